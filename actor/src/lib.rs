@@ -1,1 +1,3 @@
 //! placeholder
+pub mod learner_config;
+pub mod policy;

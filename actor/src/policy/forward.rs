@@ -1,0 +1,357 @@
+//! Pure-Rust (nalgebra) forward pass over a [`NetworkLayout`] and its flat weight vector; must
+//! match the learner's tch forward to 1e-5 (tested in `navfleet-learner`).
+//!
+//! Activations are kept column-major as `(features, batch)` matrices so that a row-major
+//! `[batch][obs_dim]` observation slice is already the right memory layout, and each dense layer
+//! is one `W * X` product (nalgebra's gemm), the shape libtorch notes measured as fast as tch.
+
+use nalgebra::{DMatrix, DVector};
+use thiserror::Error;
+
+use super::layout::{Activation, LayoutError, NetworkKind, NetworkLayout, ShuffleMode, Stage};
+use super::shuffle::permutation;
+
+/// Errors of building or running a [`Policy`].
+#[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum PolicyError {
+    /// The layout itself is invalid or does not match the weights.
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    /// A weight is NaN or infinite.
+    #[error("weight {index} of tensor '{tensor}' is not finite ({value})")]
+    NonFinite {
+        /// Tensor name.
+        tensor: String,
+        /// Index inside the tensor.
+        index: usize,
+        /// The value.
+        value: f32,
+    },
+    /// The observation slice does not hold `batch` observations.
+    #[error("observation slice has {found} values, expected batch {batch} x obs_dim {obs_dim}")]
+    ObsLen {
+        /// Values given.
+        found: usize,
+        /// Batch size asked for.
+        batch: usize,
+        /// Observation width of the layout.
+        obs_dim: usize,
+    },
+    /// `per_sample` shuffling needs one key per sample.
+    #[error("shuffle mode per_sample needs {batch} sample keys, got {found}")]
+    MissingKeys {
+        /// Batch size.
+        batch: usize,
+        /// Keys given.
+        found: usize,
+    },
+    /// Asked for Q-values of an actor-critic or logits of a Q-network.
+    #[error("network kind {kind:?} has no {what} output")]
+    WrongKind {
+        /// Network kind.
+        kind: NetworkKind,
+        /// Output asked for.
+        what: &'static str,
+    },
+}
+
+#[derive(Debug, Clone)]
+enum Op {
+    Dense {
+        w: DMatrix<f32>,
+        b: DVector<f32>,
+        act: Activation,
+    },
+    Pair {
+        /// `[pairs, out, in]` row-major, as exported.
+        w: Vec<f32>,
+        /// `[pairs, out]`.
+        b: Vec<f32>,
+        pairs: usize,
+        out: usize,
+        input: usize,
+        act: Activation,
+    },
+}
+
+/// Outputs of a batched forward: `primary` is `[batch][n_actions]` Q-values (Q-networks) or
+/// logits (actor-critics); `value` is `[batch]` state values (actor-critics, empty otherwise).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Outputs {
+    /// Q-values or logits, row-major `[batch][n_actions]`.
+    pub primary: Vec<f32>,
+    /// State values `[batch]` (actor-critics only).
+    pub value: Vec<f32>,
+}
+
+/// A network ready for inference in an actor.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    layout: NetworkLayout,
+    ops: Vec<(Stage, Op)>,
+    fixed_perm: Option<Vec<usize>>,
+}
+
+fn apply_act(m: &mut DMatrix<f32>, act: Activation) {
+    if act != Activation::Identity {
+        m.apply(|x| *x = act.apply(*x));
+    }
+}
+
+impl Policy {
+    /// Builds the network from `layout` and the flat weights exported by the learner.
+    pub fn from_flat(layout: &NetworkLayout, flat: &[f32]) -> Result<Self, PolicyError> {
+        layout.validate()?;
+        let tensors = layout.tensors();
+        let n: usize = tensors.iter().map(|t| t.len).sum();
+        if flat.len() != n {
+            return Err(LayoutError::ParamCount {
+                expected: n,
+                found: flat.len(),
+            }
+            .into());
+        }
+        for t in &tensors {
+            let s = &flat[t.offset..t.offset + t.len];
+            if let Some((i, v)) = s.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(PolicyError::NonFinite {
+                    tensor: t.name.clone(),
+                    index: i,
+                    value: *v,
+                });
+            }
+        }
+        let mut ops = Vec::with_capacity(layout.layers.len());
+        for (i, l) in layout.layers.iter().enumerate() {
+            let (wt, bt) = (&tensors[2 * i], &tensors[2 * i + 1]);
+            let w = &flat[wt.offset..wt.offset + wt.len];
+            let b = &flat[bt.offset..bt.offset + bt.len];
+            let op = if l.stage == Stage::Pair {
+                Op::Pair {
+                    w: w.to_vec(),
+                    b: b.to_vec(),
+                    pairs: l.shape[0],
+                    out: l.shape[1],
+                    input: l.shape[2],
+                    act: l.activation,
+                }
+            } else {
+                Op::Dense {
+                    w: DMatrix::from_row_slice(l.shape[0], l.shape[1], w),
+                    b: DVector::from_column_slice(b),
+                    act: l.activation,
+                }
+            };
+            ops.push((l.stage, op));
+        }
+        let fixed_perm = match layout.local_notion {
+            Some(ln) if ln.shuffle == ShuffleMode::Fixed => {
+                let mut p = vec![0; ln.n_pairs];
+                permutation(ln.shuffle_seed, 0, &mut p);
+                Some(p)
+            }
+            _ => None,
+        };
+        Ok(Self {
+            layout: layout.clone(),
+            ops,
+            fixed_perm,
+        })
+    }
+
+    /// The layout this policy was built from.
+    pub fn layout(&self) -> &NetworkLayout {
+        &self.layout
+    }
+
+    fn run_stage(&self, stage: Stage, mut x: DMatrix<f32>) -> DMatrix<f32> {
+        for (s, op) in &self.ops {
+            if *s != stage {
+                continue;
+            }
+            x = match op {
+                Op::Dense { w, b, act } => {
+                    let mut y = w * &x;
+                    for mut col in y.column_iter_mut() {
+                        col += b;
+                    }
+                    apply_act(&mut y, *act);
+                    y
+                }
+                Op::Pair {
+                    w,
+                    b,
+                    pairs,
+                    out,
+                    input,
+                    act,
+                } => {
+                    let batch = x.ncols();
+                    let mut y = DMatrix::<f32>::zeros(pairs * out, batch);
+                    for c in 0..batch {
+                        let xc = x.column(c);
+                        let mut yc = y.column_mut(c);
+                        for g in 0..*pairs {
+                            for o in 0..*out {
+                                let row = (g * out + o) * input;
+                                let mut acc = b[g * out + o];
+                                for i in 0..*input {
+                                    acc += w[row + i] * xc[g * input + i];
+                                }
+                                yc[g * out + o] = act.apply(acc);
+                            }
+                        }
+                    }
+                    y
+                }
+            };
+        }
+        x
+    }
+
+    /// Forward for `batch` observations laid out row-major in `obs`. `keys` are the per-sample
+    /// shuffle keys ([`crate::policy::sample_key`]); they are only read in `per_sample` mode.
+    pub fn forward_batch_keyed(
+        &self,
+        obs: &[f32],
+        batch: usize,
+        keys: &[u64],
+    ) -> Result<Outputs, PolicyError> {
+        let l = &self.layout;
+        if obs.len() != batch * l.obs_dim {
+            return Err(PolicyError::ObsLen {
+                found: obs.len(),
+                batch,
+                obs_dim: l.obs_dim,
+            });
+        }
+        let x = match &l.local_notion {
+            None => DMatrix::from_column_slice(l.obs_dim, batch, obs),
+            Some(ln) => {
+                if ln.shuffle == ShuffleMode::PerSample && keys.len() != batch {
+                    return Err(PolicyError::MissingKeys {
+                        batch,
+                        found: keys.len(),
+                    });
+                }
+                let m = ln.n_pairs;
+                let goal = ln.goal_dim(l.obs_dim);
+                let mut pairs = DMatrix::<f32>::zeros(2 * m, batch);
+                let mut goals = DMatrix::<f32>::zeros(goal, batch);
+                let mut perm: Vec<usize> = (0..m).collect();
+                for c in 0..batch {
+                    let o = &obs[c * l.obs_dim..(c + 1) * l.obs_dim];
+                    match ln.shuffle {
+                        ShuffleMode::Off => {}
+                        ShuffleMode::Fixed => {
+                            if let Some(p) = &self.fixed_perm {
+                                perm.copy_from_slice(p);
+                            }
+                        }
+                        ShuffleMode::PerSample => permutation(ln.shuffle_seed, keys[c], &mut perm),
+                    }
+                    let lidar = &o[ln.lidar_offset..ln.lidar_offset + 2 * m];
+                    for (j, &src) in perm.iter().enumerate() {
+                        pairs[(2 * j, c)] = lidar[2 * src];
+                        pairs[(2 * j + 1, c)] = lidar[2 * src + 1];
+                    }
+                    let rest = o[..ln.lidar_offset]
+                        .iter()
+                        .chain(&o[ln.lidar_offset + 2 * m..]);
+                    for (r, v) in rest.enumerate() {
+                        goals[(r, c)] = *v;
+                    }
+                }
+                let h = self.run_stage(Stage::Lidar, self.run_stage(Stage::Pair, pairs));
+                let hr = h.nrows();
+                let mut x = DMatrix::<f32>::zeros(hr + goal, batch);
+                x.view_mut((0, 0), (hr, batch)).copy_from(&h);
+                x.view_mut((hr, 0), (goal, batch)).copy_from(&goals);
+                x
+            }
+        };
+        let t = self.run_stage(Stage::Trunk, x);
+        let to_rows = |m: &DMatrix<f32>| -> Vec<f32> {
+            // (n, batch) column-major is exactly [batch][n] row-major.
+            m.as_slice().to_vec()
+        };
+        Ok(match l.kind {
+            NetworkKind::MlpQ => Outputs {
+                primary: to_rows(&self.run_stage(Stage::Q, t)),
+                value: Vec::new(),
+            },
+            NetworkKind::DuelingQ => {
+                let v = self.run_stage(Stage::Value, t.clone());
+                let mut a = self.run_stage(Stage::Advantage, t);
+                for (c, mut col) in a.column_iter_mut().enumerate() {
+                    let mean = col.mean();
+                    col.add_scalar_mut(v[(0, c)] - mean);
+                }
+                Outputs {
+                    primary: to_rows(&a),
+                    value: Vec::new(),
+                }
+            }
+            NetworkKind::MlpActorCritic | NetworkKind::LocalNotionActorCritic => Outputs {
+                primary: to_rows(&self.run_stage(Stage::Policy, t.clone())),
+                value: to_rows(&self.run_stage(Stage::Value, t)),
+            },
+        })
+    }
+
+    /// Forward without shuffle keys (every mode except `per_sample`).
+    pub fn forward_batch(&self, obs: &[f32], batch: usize) -> Result<Outputs, PolicyError> {
+        self.forward_batch_keyed(obs, batch, &[])
+    }
+
+    /// Q-values of one observation (Q-networks).
+    pub fn q_values(&self, obs: &[f32]) -> Result<Vec<f32>, PolicyError> {
+        if !self.layout.kind.is_q() {
+            return Err(PolicyError::WrongKind {
+                kind: self.layout.kind,
+                what: "Q-value",
+            });
+        }
+        Ok(self.forward_batch(obs, 1)?.primary)
+    }
+
+    /// Greedy action of one observation (Q-networks): the first index of the maximum.
+    pub fn greedy(&self, obs: &[f32]) -> Result<u32, PolicyError> {
+        Ok(argmax(&self.q_values(obs)?) as u32)
+    }
+
+    /// Logits and value of one observation (actor-critics); `key` is its shuffle key.
+    pub fn logits_value(&self, obs: &[f32], key: u64) -> Result<(Vec<f32>, f32), PolicyError> {
+        if self.layout.kind.is_q() {
+            return Err(PolicyError::WrongKind {
+                kind: self.layout.kind,
+                what: "logits",
+            });
+        }
+        let o = self.forward_batch_keyed(obs, 1, &[key])?;
+        Ok((o.primary, o.value[0]))
+    }
+
+    /// Logits of one observation (actor-critics).
+    pub fn logits(&self, obs: &[f32], key: u64) -> Result<Vec<f32>, PolicyError> {
+        Ok(self.logits_value(obs, key)?.0)
+    }
+
+    /// State value of one observation (actor-critics).
+    pub fn value(&self, obs: &[f32], key: u64) -> Result<f32, PolicyError> {
+        Ok(self.logits_value(obs, key)?.1)
+    }
+}
+
+/// Index of the first maximum (ties go to the lower index, as `torch.argmax` on CPU; NaN never
+/// wins).
+pub fn argmax(v: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = i;
+        }
+    }
+    best
+}
