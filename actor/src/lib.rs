@@ -1,3 +1,4 @@
 //! placeholder
 pub mod learner_config;
 pub mod policy;
+pub mod sim;

@@ -1,1 +1,219 @@
-//! placeholder
+//! Helpers for navfleet's multi-process tests: unique run prefixes, temp dirs, child processes
+//! that die with the test, deadline waits, and a watchdog that fails a hung test instead of
+//! letting it hang CI.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A run prefix unique to this process and call, short enough for iceoryx2 file names.
+pub fn unique_prefix(tag: &str) -> String {
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    let tag: String = tag.chars().filter(|c| c.is_ascii_alphanumeric()).take(8).collect();
+    format!("nft{}_{}{:x}_{}_", std::process::id(), n, nanos % 0xfff, tag)
+}
+
+/// A temporary directory removed on drop.
+#[derive(Debug)]
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    /// Creates a fresh directory under the system temp dir.
+    pub fn new(tag: &str) -> Self {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let p = std::env::temp_dir().join(format!("navfleet-test-{}-{}-{}", std::process::id(), n, tag));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).expect("create temp dir");
+        Self(p)
+    }
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Path of a workspace binary (`target/<profile>/<name>`), found next to the running test
+/// executable (`target/<profile>/deps/…`). Panics with a clear message when it was not built.
+pub fn workspace_bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("current_exe");
+    let mut dir = exe.parent().expect("exe dir").to_path_buf();
+    if dir.ends_with("deps") {
+        dir.pop();
+    }
+    let p = dir.join(name);
+    assert!(
+        p.exists(),
+        "binary {} not found; build the workspace binaries first (`cargo build --workspace --bins`, which scripts/test.sh does)",
+        p.display()
+    );
+    p
+}
+
+/// A child process killed (SIGKILL) and reaped when dropped, so a failing test never leaks one.
+#[derive(Debug)]
+pub struct KillOnDrop {
+    child: Option<Child>,
+    /// Human-readable name for messages.
+    pub name: String,
+}
+
+impl KillOnDrop {
+    /// Spawns `cmd` with piped stdout/stderr.
+    pub fn spawn(name: &str, cmd: &mut Command) -> Self {
+        let child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawning {name}: {e}"));
+        Self {
+            child: Some(child),
+            name: name.to_string(),
+        }
+    }
+    /// OS pid.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map(|c| c.id()).unwrap_or(0)
+    }
+    /// Sends a signal.
+    pub fn signal(&self, sig: i32) {
+        // SAFETY: kill(2) with a pid we own.
+        unsafe {
+            libc::kill(self.pid() as i32, sig);
+        }
+    }
+    /// Whether the child has exited (without reaping output).
+    pub fn try_status(&mut self) -> Option<ExitStatus> {
+        self.child.as_mut().and_then(|c| c.try_wait().ok().flatten())
+    }
+    /// Waits until the child exits or `deadline` passes; on timeout kills it and panics with its
+    /// stderr, so a hang becomes a failure.
+    pub fn wait_output(mut self, timeout: Duration) -> Output {
+        let start = Instant::now();
+        let mut child = self.child.take().expect("child");
+        // Drain pipes on threads so a chatty child cannot block on a full pipe.
+        let mut out = child.stdout.take().expect("stdout");
+        let mut err = child.stderr.take().expect("stderr");
+        let t_out = std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = std::io::Read::read_to_end(&mut out, &mut v);
+            v
+        });
+        let t_err = std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = std::io::Read::read_to_end(&mut err, &mut v);
+            v
+        });
+        let status = loop {
+            if let Some(s) = child.try_wait().expect("try_wait") {
+                break s;
+            }
+            if start.elapsed() > timeout {
+                let _ = child.kill();
+                let _ = child.wait();
+                let stderr = t_err.join().unwrap_or_default();
+                panic!(
+                    "watchdog: {} did not exit within {:?}; killed it. stderr:\n{}",
+                    self.name,
+                    timeout,
+                    String::from_utf8_lossy(&stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        Output {
+            status,
+            stdout: t_out.join().unwrap_or_default(),
+            stderr: t_err.join().unwrap_or_default(),
+        }
+    }
+}
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// A backstop for a whole test: if the test is still running after `limit`, SIGKILLs every
+/// registered pid and aborts the test process with a message naming the test. Deadline waits
+/// ([`KillOnDrop::wait_output`]) are the first line of defence; this catches a hang anywhere.
+#[derive(Debug)]
+pub struct Watchdog {
+    pids: Arc<Mutex<Vec<u32>>>,
+    done: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Watchdog {
+    /// Arms the watchdog.
+    pub fn new(test: &'static str, limit: Duration) -> Self {
+        let pids = Arc::new(Mutex::new(Vec::<u32>::new()));
+        let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (p, d) = (pids.clone(), done.clone());
+        std::thread::spawn(move || {
+            let start = Instant::now();
+            while start.elapsed() < limit {
+                if d.load(Ordering::Relaxed) {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            if d.load(Ordering::Relaxed) {
+                return;
+            }
+            for pid in p.lock().map(|v| v.clone()).unwrap_or_default() {
+                // SAFETY: kill(2) on pids this test spawned.
+                unsafe {
+                    libc::kill(pid as i32, libc::SIGKILL);
+                }
+            }
+            eprintln!("watchdog: test {test} exceeded {limit:?}; killed its children, aborting");
+            std::process::exit(101);
+        });
+        Self { pids, done }
+    }
+    /// Registers a child to kill if the watchdog fires.
+    pub fn watch(&self, child: &KillOnDrop) {
+        if let Ok(mut v) = self.pids.lock() {
+            v.push(child.pid());
+        }
+    }
+}
+
+impl Drop for Watchdog {
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Parses `key=value` tokens of the last line of `stdout` that starts with `tag`.
+pub fn parse_kv(stdout: &[u8], tag: &str) -> std::collections::HashMap<String, String> {
+    let text = String::from_utf8_lossy(stdout);
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with(tag))
+        .unwrap_or_else(|| panic!("no line starting with {tag:?} in output:\n{text}"));
+    line.split_whitespace()
+        .skip(1)
+        .filter_map(|kv| kv.split_once('='))
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect()
+}

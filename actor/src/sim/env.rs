@@ -1,0 +1,452 @@
+//! One navigation env (`Env`): reset, step, observation and reward, on top of `sim::world`.
+
+use std::f64::consts::PI;
+
+use super::config::{
+    EnvConfig, GoalEncoding, ObstacleReadings, OnReach, RewardConfig, RobotModel, StartConfig,
+};
+use super::error::SimError;
+use super::lidar::Lidar;
+use super::reward::{reward_000, reward_001, RewardInput};
+use super::rng::Rng;
+use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
+use super::world::{ObstacleView, World};
+
+/// Result of one `Env::step`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct StepInfo {
+    /// Reward of this step.
+    pub reward: f32,
+    /// The episode ended in a terminal state (collision, or reach with `on_reach = "end"`).
+    pub terminated: bool,
+    /// The episode hit `episode.max_steps` (or was cut by a physics NaN); bootstrap from the
+    /// final observation.
+    pub truncated: bool,
+    /// The target was reached this step.
+    pub reached: bool,
+    /// The robot overlapped an obstacle, a mover or the boundary this step.
+    pub collided: bool,
+    /// A non-finite pose or observation ended the episode (counted in `EnvStats::nan_resets`).
+    pub nan_reset: bool,
+}
+
+/// Counters over the env's lifetime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct EnvStats {
+    /// Episodes started (resets).
+    pub episodes: u64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Targets reached.
+    pub targets_reached: u64,
+    /// Collisions.
+    pub collisions: u64,
+    /// Episodes ended by a non-finite value.
+    pub nan_resets: u64,
+    /// Starts or targets that exhausted the sampling budget (a best-effort pose was used), plus
+    /// random obstacles or movers left out for lack of space.
+    pub sampling_failures: u64,
+}
+
+/// One world with one robot. See `sim` (mod.rs) for the API contract.
+#[derive(Debug)]
+pub struct Env {
+    cfg: EnvConfig,
+    world: World,
+    rng: Rng,
+    lidar: Lidar,
+    pose: RobotPose,
+    target: [f64; 2],
+    obs: Vec<f32>,
+    readings: Vec<f32>,
+    readings_prev: Vec<f32>,
+    d_prev: f64,
+    steps: u32,
+    episode_return: f64,
+    done: bool,
+    readings_kind: ObstacleReadings,
+    stats: EnvStats,
+    sampling_failures: u64,
+}
+
+impl Env {
+    /// Validates `cfg`, builds the world and runs the first reset. Fails if the config is
+    /// invalid or its first episode cannot be laid out (e.g. a fixed start inside an obstacle).
+    pub fn new(cfg: &EnvConfig, seed: u64) -> Result<Env, SimError> {
+        cfg.validate()?;
+        let sub_dt = cfg.robot.action_dt / cfg.robot.substeps as f32;
+        let readings_kind = match cfg.reward {
+            RewardConfig::Paper001 { readings, .. } => readings,
+            RewardConfig::Paper000 { .. } => ObstacleReadings::Observed,
+        };
+        let mut env = Env {
+            cfg: cfg.clone(),
+            world: World::new(&cfg.world, sub_dt),
+            rng: Rng::new(seed),
+            lidar: Lidar::new(&cfg.lidar),
+            pose: RobotPose { x: 0.0, y: 0.0, theta: 0.0 },
+            target: [0.0, 0.0],
+            obs: vec![0.0; cfg.obs_dim()],
+            readings: Vec::new(),
+            readings_prev: Vec::new(),
+            d_prev: 0.0,
+            steps: 0,
+            episode_return: 0.0,
+            done: true,
+            readings_kind,
+            stats: EnvStats::default(),
+            sampling_failures: 0,
+        };
+        env.try_reset()?;
+        Ok(env)
+    }
+
+    /// Starts a new episode and returns its first observation.
+    ///
+    /// Layout, start, movers and target are drawn from the env's own RNG. If sampling fails (a
+    /// crowded random world) the layout is redrawn a few times; after that a best-effort pose is
+    /// used and `EnvStats::sampling_failures` counts it. `Env::new` turns a failure of the very
+    /// first reset into an error, so systematic config problems surface there.
+    pub fn reset(&mut self) -> &[f32] {
+        if self.try_reset().is_err() {
+            self.sampling_failures += 1;
+        }
+        &self.obs
+    }
+
+    fn try_reset(&mut self) -> Result<(), SimError> {
+        const LAYOUT_TRIES: u32 = 8;
+        let attempts = self.cfg.episode.max_sampling_attempts;
+        let r = self.cfg.robot.radius as f64;
+        let mut result = Ok(());
+        for _ in 0..LAYOUT_TRIES {
+            // A fixed start keeps random obstacles 0.1 m clear of the robot.
+            let keep_out = match self.cfg.robot.start {
+                StartConfig::Fixed { x, y, .. } => Some((x as f64, y as f64, r + 0.1)),
+                StartConfig::Uniform { .. } => None,
+            };
+            self.world.begin_episode(&mut self.rng, keep_out, attempts);
+            result = self.place_robot(attempts);
+            if result.is_ok() {
+                self.world.add_movers(&mut self.rng, (self.pose.x, self.pose.y, r), attempts);
+                result = self.new_target(attempts);
+            }
+            if result.is_ok() {
+                break;
+            }
+        }
+        self.steps = 0;
+        self.episode_return = 0.0;
+        self.done = false;
+        self.stats.episodes += 1;
+        self.lidar.scan(&self.world, &self.pose);
+        self.lidar.readings(self.readings_kind, &mut self.readings);
+        self.readings_prev.clone_from(&self.readings);
+        self.d_prev = self.goal_distance();
+        self.write_obs();
+        result
+    }
+
+    fn place_robot(&mut self, attempts: u32) -> Result<(), SimError> {
+        let r = self.cfg.robot.radius as f64;
+        let holo = matches!(self.cfg.robot.model, RobotModel::Holonomic { .. });
+        match self.cfg.robot.start {
+            StartConfig::Fixed { x, y, heading_deg } => {
+                let theta = match heading_deg {
+                    Some(h) => wrap_angle((h as f64).to_radians()),
+                    None => self.rng.uniform(-PI, PI),
+                };
+                self.pose = RobotPose {
+                    x: x as f64,
+                    y: y as f64,
+                    theta: if holo { 0.0 } else { theta },
+                };
+                if self.world.robot_collides(self.pose.x, self.pose.y, r as f32) {
+                    return Err(SimError::invalid(
+                        "robot.start",
+                        format!("({x}, {y})"),
+                        "the robot overlaps an obstacle at the fixed start",
+                    ));
+                }
+                Ok(())
+            }
+            StartConfig::Uniform { clearance } => {
+                let c = clearance as f64;
+                for _ in 0..attempts {
+                    let (x, y) = self.world.sample_in_boundary(&mut self.rng, c);
+                    let theta = self.rng.uniform(-PI, PI);
+                    if self.world.is_clear(x, y, c) {
+                        self.pose = RobotPose {
+                            x,
+                            y,
+                            theta: if holo { 0.0 } else { theta },
+                        };
+                        return Ok(());
+                    }
+                }
+                Err(SimError::Sampling {
+                    what: "start".into(),
+                    attempts,
+                })
+            }
+        }
+    }
+
+    /// Draws a target uniform over the free space, `target_clearance` from every collider
+    /// (movers included, at their current poses) and `target_min_distance` from the robot.
+    fn new_target(&mut self, attempts: u32) -> Result<(), SimError> {
+        let c = self.cfg.episode.target_clearance as f64;
+        let dmin = self.cfg.episode.target_min_distance as f64;
+        for _ in 0..attempts {
+            let (x, y) = self.world.sample_in_boundary(&mut self.rng, c);
+            if (x - self.pose.x).hypot(y - self.pose.y) >= dmin && self.world.is_clear(x, y, c) {
+                self.target = [x, y];
+                return Ok(());
+            }
+        }
+        Err(SimError::Sampling {
+            what: "target".into(),
+            attempts,
+        })
+    }
+
+    fn goal_distance(&self) -> f64 {
+        (self.target[0] - self.pose.x).hypot(self.target[1] - self.pose.y)
+    }
+
+    fn write_obs(&mut self) {
+        let m = self.cfg.lidar.obs_len();
+        self.lidar.encode(&mut self.obs[..m]);
+        let (dx, dy) = (self.target[0] - self.pose.x, self.target[1] - self.pose.y);
+        match self.cfg.observation.goal {
+            GoalEncoding::DistanceHeading => {
+                self.obs[m] = dx.hypot(dy) as f32;
+                self.obs[m + 1] = wrap_angle(dy.atan2(dx) - self.pose.theta) as f32;
+            }
+            GoalEncoding::RobotMinusGoal => {
+                self.obs[m] = -dx as f32;
+                self.obs[m + 1] = -dy as f32;
+            }
+        }
+    }
+
+    /// Applies `action` for `robot.action_dt` and returns the step's outcome.
+    ///
+    /// Order within the action, per substep: advance the robot exactly; step rapier if there are
+    /// movers; exact overlap test. The first overlapping substep ends the motion (the robot stays
+    /// at that pose) and the step is terminal. Then the LiDAR scans once, the target check uses
+    /// the end pose (`d_t <= reach_distance`, never on a collision step), and the reward is
+    /// computed. On reach with `on_reach = "new_target"`, a new target is drawn and the
+    /// observation already shows it (R_d of the next step measures progress toward it).
+    pub fn step(&mut self, action: u32) -> Result<StepInfo, SimError> {
+        let num_actions = self.cfg.num_actions();
+        if action >= num_actions {
+            return Err(SimError::InvalidAction { action, num_actions });
+        }
+        if self.done {
+            return Err(SimError::EpisodeOver);
+        }
+        let n = self.cfg.robot.substeps;
+        let dt = self.cfg.robot.action_dt as f64 / n as f64;
+        let radius = self.cfg.robot.radius;
+        let moving_world = self.world.has_movers();
+        let mut collided = false;
+        for _ in 0..n {
+            self.pose = match &self.cfg.robot.model {
+                RobotModel::Unicycle { speed, angular_speeds } => {
+                    unicycle(self.pose, *speed as f64, angular_speeds[action as usize] as f64, dt)
+                }
+                RobotModel::Holonomic { speed } => holonomic(self.pose, action, *speed as f64, dt),
+            };
+            if moving_world {
+                self.world.step_physics();
+            }
+            if self.world.robot_collides(self.pose.x, self.pose.y, radius) {
+                collided = true;
+                break;
+            }
+        }
+        self.lidar.scan(&self.world, &self.pose);
+        std::mem::swap(&mut self.readings, &mut self.readings_prev);
+        self.lidar.readings(self.readings_kind, &mut self.readings);
+        let d_now = self.goal_distance();
+        let reached = !collided && d_now <= self.cfg.episode.reach_distance as f64;
+        let inp = RewardInput {
+            d_goal_prev: self.d_prev,
+            d_goal_now: d_now,
+            reached,
+            collided,
+            readings_prev: &self.readings_prev,
+            readings: &self.readings,
+        };
+        let reward = match self.cfg.reward {
+            RewardConfig::Paper001 {
+                progress_gain,
+                reach_bonus,
+                d_col,
+                collision_reward,
+                ..
+            } => reward_001(
+                &inp,
+                progress_gain as f64,
+                reach_bonus as f64,
+                d_col as f64,
+                collision_reward as f64,
+            ),
+            RewardConfig::Paper000 {
+                reach_reward,
+                distance_gain,
+                collision_reward,
+            } => reward_000(&inp, reach_reward as f64, distance_gain as f64, collision_reward as f64),
+        };
+        self.steps += 1;
+        self.stats.steps += 1;
+        let end_on_reach = reached && self.cfg.episode.on_reach == OnReach::End;
+        let terminated = collided || end_on_reach;
+        let mut truncated = !terminated && self.steps >= self.cfg.episode.max_steps;
+        if reached {
+            self.stats.targets_reached += 1;
+        }
+        if collided {
+            self.stats.collisions += 1;
+        }
+        if reached && !end_on_reach {
+            if self.new_target(self.cfg.episode.max_sampling_attempts).is_err() {
+                self.sampling_failures += 1;
+            }
+            self.d_prev = self.goal_distance();
+        } else {
+            self.d_prev = d_now;
+        }
+        self.write_obs();
+        let mut reward = reward as f32;
+        let mut nan_reset = false;
+        if !(reward.is_finite() && self.pose.is_finite() && self.obs.iter().all(|v| v.is_finite()))
+            || self.world.mover_states().any(|s| s.iter().any(|v| !v.is_finite()))
+        {
+            // A physics NaN: end the episode as truncated with a zero reward and a finite final
+            // observation (zeros), so nothing non-finite reaches the learner; counted.
+            nan_reset = true;
+            truncated = true;
+            reward = 0.0;
+            self.obs.iter_mut().for_each(|v| {
+                if !v.is_finite() {
+                    *v = 0.0
+                }
+            });
+            self.stats.nan_resets += 1;
+        }
+        self.episode_return += reward as f64;
+        self.done = terminated || truncated;
+        Ok(StepInfo {
+            reward,
+            terminated,
+            truncated,
+            reached,
+            collided,
+            nan_reset,
+        })
+    }
+
+    /// The current observation: LiDAR part (see `LidarOutput`) then goal part (see
+    /// `GoalEncoding`); `obs_dim()` values, SI units.
+    pub fn observation(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.obs.len()
+    }
+
+    /// Number of discrete actions.
+    pub fn num_actions(&self) -> u32 {
+        self.cfg.num_actions()
+    }
+
+    /// The resolved config.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// Robot pose (m, rad).
+    pub fn robot_pose(&self) -> RobotPose {
+        self.pose
+    }
+
+    /// Current target (m).
+    pub fn target(&self) -> [f64; 2] {
+        self.target
+    }
+
+    /// Fixed obstacles of this episode (configured, then random).
+    pub fn obstacles(&self) -> &[ObstacleView] {
+        self.world.obstacles()
+    }
+
+    /// Movers at their current poses.
+    pub fn movers(&self) -> Vec<ObstacleView> {
+        self.world.movers()
+    }
+
+    /// The world (boundary, raw queries).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Last scan's distances, one per ray (m).
+    pub fn ranges(&self) -> &[f32] {
+        self.lidar.ranges()
+    }
+
+    /// Ray angles, robot frame (rad).
+    pub fn ray_angles(&self) -> &[f32] {
+        self.lidar.angles()
+    }
+
+    /// World-frame end points of the last scan's rays.
+    pub fn ray_endpoints(&self) -> Vec<[f32; 2]> {
+        self.lidar.endpoints()
+    }
+
+    /// Steps in the current episode.
+    pub fn episode_steps(&self) -> u32 {
+        self.steps
+    }
+
+    /// Sum of rewards in the current episode.
+    pub fn episode_return(&self) -> f64 {
+        self.episode_return
+    }
+
+    /// True after a terminal or truncated step, until `reset`.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Lifetime counters.
+    pub fn stats(&self) -> EnvStats {
+        EnvStats {
+            sampling_failures: self.sampling_failures + self.world.placement_failures(),
+            ..self.stats
+        }
+    }
+
+    /// Puts the robot at `pose` without touching the world or target (scripted tests, renderers).
+    /// The observation is recomputed; the reward's "previous" values restart from here.
+    pub fn set_robot_pose(&mut self, pose: RobotPose) {
+        self.pose = pose;
+        self.lidar.scan(&self.world, &self.pose);
+        self.lidar.readings(self.readings_kind, &mut self.readings);
+        self.readings_prev.clone_from(&self.readings);
+        self.d_prev = self.goal_distance();
+        self.write_obs();
+    }
+
+    /// Sets the target (scripted tests, evaluation replays); recomputes the observation.
+    pub fn set_target(&mut self, target: [f64; 2]) {
+        self.target = target;
+        self.d_prev = self.goal_distance();
+        self.write_obs();
+    }
+}

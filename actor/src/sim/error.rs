@@ -1,0 +1,81 @@
+//! The simulation's typed errors (`SimError`): bad configs, bad actions, failed sampling.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in `sim`. Messages carry the offending key and value.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A config value is out of range; `key` is the dotted TOML path (e.g. `lidar.n_nearest`).
+    #[error("{key} = {value}: {reason}")]
+    InvalidConfig {
+        /// Dotted path of the offending key.
+        key: String,
+        /// The offending value, as written.
+        value: String,
+        /// What would be valid.
+        reason: String,
+    },
+    /// A TOML document did not parse or did not match the schema.
+    #[error("parsing env config{}: {source}", origin.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default())]
+    Toml {
+        /// The file it came from, if any.
+        origin: Option<PathBuf>,
+        /// The parser's message (names the unknown or mistyped key).
+        #[source]
+        source: toml::de::Error,
+    },
+    /// A config file could not be read.
+    #[error("reading env config {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An unknown LiDAR spec label was asked for.
+    #[error("unknown LiDAR spec {label:?}: expected one of A1..A5, B1..B5, C1..C5")]
+    UnknownSpec {
+        /// The label given.
+        label: String,
+    },
+    /// Rejection sampling found no valid pose (the world is too crowded for the clearances).
+    #[error("could not place {what} after {attempts} attempts: the world is too crowded for the configured clearance")]
+    Sampling {
+        /// What was being placed ("target", "start", "mover 2", ...).
+        what: String,
+        /// How many candidates were rejected.
+        attempts: u32,
+    },
+    /// An action index outside 0..num_actions.
+    #[error("action {action} out of range: this robot has {num_actions} actions")]
+    InvalidAction {
+        /// The action given.
+        action: u32,
+        /// The number of discrete actions.
+        num_actions: u32,
+    },
+    /// `VecEnv::step` got the wrong number of actions.
+    #[error("got {got} actions for {expected} envs")]
+    ActionCount {
+        /// Actions given.
+        got: usize,
+        /// Envs in the vector.
+        expected: usize,
+    },
+    /// `Env::step` was called after the episode ended without a `reset`.
+    #[error("step after the episode ended: call reset() first")]
+    EpisodeOver,
+}
+
+impl SimError {
+    /// Shorthand for [`SimError::InvalidConfig`].
+    pub fn invalid(key: impl Into<String>, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
+        SimError::InvalidConfig {
+            key: key.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+}

@@ -1,0 +1,195 @@
+//! 001 §3.2's evaluation protocol as a library function (`evaluate`).
+//!
+//! The protocol: a (greedy) policy drives the robot; each reached target is replaced by a new
+//! random one; on a collision, or `max_steps_per_target` steps without reaching the current
+//! target, the robot restarts from the origin (the configured start) with a new target; stop at
+//! `targets` reached targets. An "attempt" is one target the robot went for: reached, collided
+//! or timed out, so success rate = targets / attempts (001 Fig. 5a), total score = sum of all
+//! rewards (Fig. 5b, Table 5).
+
+use serde::{Deserialize, Serialize};
+
+use super::config::{EnvConfig, OnReach};
+use super::env::Env;
+use super::error::SimError;
+
+/// Options of `evaluate`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalOptions {
+    /// Reached targets to stop at (default 100, 001 §3.2).
+    pub targets: u32,
+    /// Steps without reaching the current target before a restart (default 600, 001 §3.2).
+    pub max_steps_per_target: u32,
+    /// Record the robot's path and events (default true).
+    pub record_trajectory: bool,
+    /// Safety stop for policies that never reach: give up after this many attempts
+    /// (default 10000); `EvalReport::completed` is then false.
+    pub max_attempts: u32,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            targets: 100,
+            max_steps_per_target: 600,
+            record_trajectory: true,
+            max_attempts: 10_000,
+        }
+    }
+}
+
+/// How an attempt ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AttemptEnd {
+    /// Target reached.
+    Reached,
+    /// Collision (restart from the origin).
+    Collision,
+    /// `max_steps_per_target` without reaching (restart from the origin).
+    Timeout,
+    /// Physics NaN (restart from the origin; should never happen).
+    NanReset,
+}
+
+/// One attempt at one target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Attempt {
+    /// Target position, m.
+    pub target: [f32; 2],
+    /// Index of the first trajectory point of this attempt (0 without a trajectory).
+    pub first_point: usize,
+    /// Steps taken.
+    pub steps: u32,
+    /// Sum of rewards.
+    pub score: f64,
+    /// Outcome.
+    pub end: AttemptEnd,
+}
+
+/// Result of `evaluate` (serde-serialisable for plots and run records).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// Targets reached.
+    pub targets_reached: u32,
+    /// Attempts (reached + collisions + time-outs + NaN resets).
+    pub attempts: u32,
+    /// targets_reached / attempts (0 when no attempt).
+    pub success_rate: f64,
+    /// Sum of all rewards over the evaluation.
+    pub total_score: f64,
+    /// Collisions.
+    pub collisions: u32,
+    /// Time-outs.
+    pub timeouts: u32,
+    /// Physics NaN resets.
+    pub nan_resets: u32,
+    /// Steps taken in total.
+    pub total_steps: u64,
+    /// Mean steps of the reached attempts (0 when none).
+    pub steps_per_target: f64,
+    /// False when `max_attempts` stopped the run before `targets` were reached.
+    pub completed: bool,
+    /// Robot poses [x, y, heading] (m, rad): the start of each attempt after a restart, then one
+    /// point after every step. Empty unless `record_trajectory`.
+    pub trajectory: Vec<[f32; 3]>,
+    /// Every attempt in order (always recorded; small).
+    pub attempt_log: Vec<Attempt>,
+}
+
+/// Runs 001 §3.2's protocol with `policy` (called with the current observation, returns an
+/// action) in a fresh env seeded with `seed`. The env config's episode rules are overridden for
+/// the protocol: new target on reach, and no `max_steps` truncation (the per-target time-out
+/// replaces it). An out-of-range action from the policy is an error.
+pub fn evaluate(
+    cfg: &EnvConfig,
+    policy: &mut dyn FnMut(&[f32]) -> u32,
+    opts: &EvalOptions,
+    seed: u64,
+) -> Result<EvalReport, SimError> {
+    let mut cfg = cfg.clone();
+    cfg.episode.on_reach = OnReach::NewTarget;
+    cfg.episode.max_steps = u32::MAX;
+    let mut env = Env::new(&cfg, seed)?;
+    let mut rep = EvalReport {
+        targets_reached: 0,
+        attempts: 0,
+        success_rate: 0.0,
+        total_score: 0.0,
+        collisions: 0,
+        timeouts: 0,
+        nan_resets: 0,
+        total_steps: 0,
+        steps_per_target: 0.0,
+        completed: false,
+        trajectory: Vec::new(),
+        attempt_log: Vec::new(),
+    };
+    let push_pose = |rep: &mut EvalReport, env: &Env| {
+        if opts.record_trajectory {
+            let p = env.robot_pose();
+            rep.trajectory.push([p.x as f32, p.y as f32, p.theta as f32]);
+        }
+    };
+    push_pose(&mut rep, &env);
+    let mut reached_steps: u64 = 0;
+    while rep.targets_reached < opts.targets && rep.attempts < opts.max_attempts {
+        let target = env.target();
+        let first_point = rep.trajectory.len().saturating_sub(1);
+        let mut steps = 0u32;
+        let mut score = 0.0f64;
+        let end = loop {
+            let action = policy(env.observation());
+            let info = env.step(action)?;
+            steps += 1;
+            score += info.reward as f64;
+            push_pose(&mut rep, &env);
+            if info.nan_reset {
+                break AttemptEnd::NanReset;
+            }
+            if info.collided {
+                break AttemptEnd::Collision;
+            }
+            if info.reached {
+                break AttemptEnd::Reached;
+            }
+            if steps >= opts.max_steps_per_target {
+                break AttemptEnd::Timeout;
+            }
+        };
+        rep.attempts += 1;
+        rep.total_steps += steps as u64;
+        rep.total_score += score;
+        match end {
+            AttemptEnd::Reached => {
+                rep.targets_reached += 1;
+                reached_steps += steps as u64;
+            }
+            AttemptEnd::Collision => rep.collisions += 1,
+            AttemptEnd::Timeout => rep.timeouts += 1,
+            AttemptEnd::NanReset => rep.nan_resets += 1,
+        }
+        rep.attempt_log.push(Attempt {
+            target: [target[0] as f32, target[1] as f32],
+            first_point,
+            steps,
+            score,
+            end,
+        });
+        if end != AttemptEnd::Reached {
+            // Restart from the origin with a new target (a reached target was already replaced
+            // by the env, and the robot carries on from where it is).
+            env.reset();
+            push_pose(&mut rep, &env);
+        }
+    }
+    rep.completed = rep.targets_reached >= opts.targets;
+    if rep.attempts > 0 {
+        rep.success_rate = rep.targets_reached as f64 / rep.attempts as f64;
+    }
+    if rep.targets_reached > 0 {
+        rep.steps_per_target = reached_steps as f64 / rep.targets_reached as f64;
+    }
+    Ok(rep)
+}

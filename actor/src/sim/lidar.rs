@@ -1,0 +1,140 @@
+//! The LiDAR: ray directions, casting against the rapier world, and the three encodings
+//! (001 approach A nearest pairs, 001 B/C fixed-angle distances, 000 Cartesian points).
+
+use super::config::{LidarConfig, LidarOutput, ObstacleReadings};
+use super::robot::RobotPose;
+use super::world::World;
+
+/// Ray set and per-step buffers (reused; no allocation per step).
+#[derive(Debug, Clone)]
+pub struct Lidar {
+    output: LidarOutput,
+    n_nearest: usize,
+    max_range: f32,
+    /// Ray angles in the robot frame, rad.
+    angles: Vec<f32>,
+    /// (cos, sin) of each ray angle, so a step costs one sin/cos of the heading.
+    local_dirs: Vec<(f32, f32)>,
+    world_dirs: Vec<(f32, f32)>,
+    /// Last distances, one per ray, m.
+    ranges: Vec<f32>,
+    /// Ray indices, nearest first (approach A); scratch reused each step.
+    order: Vec<u32>,
+    origin: (f32, f32),
+    heading: f32,
+}
+
+impl Lidar {
+    /// Builds the ray set of `cfg` (validated).
+    pub fn new(cfg: &LidarConfig) -> Self {
+        let angles: Vec<f32> = cfg
+            .ray_angles_deg()
+            .iter()
+            .map(|a| (*a as f64).to_radians() as f32)
+            .collect();
+        let local_dirs = angles
+            .iter()
+            .map(|a| ((*a as f64).cos() as f32, (*a as f64).sin() as f32))
+            .collect();
+        let n = angles.len();
+        Self {
+            output: cfg.output,
+            n_nearest: cfg.n_nearest as usize,
+            max_range: cfg.max_range,
+            angles,
+            local_dirs,
+            world_dirs: vec![(1.0, 0.0); n],
+            ranges: vec![cfg.max_range; n],
+            order: (0..n as u32).collect(),
+            origin: (0.0, 0.0),
+            heading: 0.0,
+        }
+    }
+
+    /// Casts every ray from the robot centre.
+    pub fn scan(&mut self, world: &World, pose: &RobotPose) {
+        let (s, c) = pose.theta.sin_cos();
+        let (s, c) = (s as f32, c as f32);
+        for (w, l) in self.world_dirs.iter_mut().zip(&self.local_dirs) {
+            // Rotate the local direction by the heading; renormalise against f32 drift so that
+            // the time of impact stays a distance in metres.
+            let (x, y) = (c * l.0 - s * l.1, s * l.0 + c * l.1);
+            let n = (x * x + y * y).sqrt();
+            *w = (x / n, y / n);
+        }
+        self.origin = (pose.x as f32, pose.y as f32);
+        self.heading = pose.theta as f32;
+        world.cast_rays(self.origin, &self.world_dirs, self.max_range, &mut self.ranges);
+        if self.output == LidarOutput::Nearest {
+            self.sort_nearest();
+        }
+    }
+
+    /// Puts the `n_nearest` nearest ray indices first, ordered by (distance, index).
+    fn sort_nearest(&mut self) {
+        let ranges = &self.ranges;
+        let key = |i: &u32| (ranges[*i as usize], *i);
+        let cmp = |a: &u32, b: &u32| {
+            let (da, ia) = key(a);
+            let (db, ib) = key(b);
+            da.total_cmp(&db).then(ia.cmp(&ib))
+        };
+        let n = self.n_nearest.min(self.order.len());
+        if n < self.order.len() {
+            self.order.select_nth_unstable_by(n - 1, cmp);
+        }
+        self.order[..n].sort_unstable_by(cmp);
+    }
+
+    /// Writes the LiDAR part of the observation (length `obs_len`).
+    ///
+    /// Units: distances m, angles rad in the robot frame, points m in the robot frame (world-
+    /// aligned for the holonomic robot). No normalisation.
+    pub fn encode(&self, out: &mut [f32]) {
+        match self.output {
+            LidarOutput::Nearest => {
+                for (k, &i) in self.order[..self.n_nearest].iter().enumerate() {
+                    out[2 * k] = self.ranges[i as usize];
+                    out[2 * k + 1] = self.angles[i as usize];
+                }
+            }
+            LidarOutput::Distances => out[..self.ranges.len()].copy_from_slice(&self.ranges),
+            LidarOutput::Points => {
+                for (k, (&d, &(c, s))) in self.ranges.iter().zip(&self.local_dirs).enumerate() {
+                    out[2 * k] = d * c;
+                    out[2 * k + 1] = d * s;
+                }
+            }
+        }
+    }
+
+    /// The distances 001's obstacle sum runs over (see `ObstacleReadings`).
+    pub fn readings(&self, which: ObstacleReadings, out: &mut Vec<f32>) {
+        out.clear();
+        match (which, self.output) {
+            (ObstacleReadings::Observed, LidarOutput::Nearest) => {
+                out.extend(self.order[..self.n_nearest].iter().map(|&i| self.ranges[i as usize]));
+            }
+            _ => out.extend_from_slice(&self.ranges),
+        }
+    }
+
+    /// Last distances, one per ray, m.
+    pub fn ranges(&self) -> &[f32] {
+        &self.ranges
+    }
+
+    /// Ray angles, rad, robot frame.
+    pub fn angles(&self) -> &[f32] {
+        &self.angles
+    }
+
+    /// World-frame end points of the last scan's rays (hit point or max-range point).
+    pub fn endpoints(&self) -> Vec<[f32; 2]> {
+        self.world_dirs
+            .iter()
+            .zip(&self.ranges)
+            .map(|(d, r)| [self.origin.0 + r * d.0, self.origin.1 + r * d.1])
+            .collect()
+    }
+}

@@ -1,0 +1,65 @@
+//! The navigation worlds of papers 001 and 000 on rapier2d: config, envs, vectorised envs and
+//! 001's evaluation protocol. Imports no IPC and no tch (issue 3).
+//!
+//! # API
+//! - [`EnvConfig`] (serde/TOML, `deny_unknown_fields`): `world`, `robot`, `lidar`,
+//!   `observation`, `reward`, `episode`. `Default` = 001's static training room, spec A1, 001
+//!   reward, unicycle, new target on reach, 500 steps. [`EnvConfig::from_toml_str`],
+//!   [`EnvConfig::from_toml_files`] (deep-merges e.g. `configs/worlds/x.toml` +
+//!   `configs/lidar/A3.toml`), [`EnvConfig::validate`] (errors name key and value),
+//!   [`LidarConfig::paper_spec`]`("B4")`.
+//! - [`Env`]: `Env::new(&cfg, seed) -> Result<Env, SimError>`, `reset() -> &[f32]`,
+//!   `step(action) -> Result<StepInfo, SimError>` (an out-of-range action is an error, not a
+//!   panic or a silent clamp), `observation()`, accessors `robot_pose()`, `target()`,
+//!   `obstacles()`, `movers()`, `ranges()`, `ray_angles()`, `ray_endpoints()`, `stats()`.
+//! - [`VecEnv`]: `VecEnv::new(&cfg, k, root_seed)`, `step(&[u32])` filling the public flat
+//!   buffers `obs`, `next_obs`, `rewards`, `terminated`, `truncated`, `reached`,
+//!   `final_return`, `final_length`; auto-reset; `obs_dim()`, `num_actions()`.
+//! - [`evaluate`]`(&cfg, &mut policy, &EvalOptions, seed) -> Result<EvalReport, SimError>`.
+//!
+//! # Observation (raw SI units, no normalisation)
+//! `[lidar part (m values)] ++ [goal part (2 values)]`:
+//! - approach A (`output = "nearest"`): `(d_1, phi_1, ..., d_n, phi_n)`, distances m from the robot
+//!   centre, angles rad in the robot frame (CCW positive, 0 = ahead), nearest first;
+//! - approaches B/C (`"distances"`): one distance per listed angle, in list order;
+//! - 000 (`"points"`): `(x_1, y_1, ...)` robot-frame points, m; no return = max-range point;
+//! - goal: 001 `(distance m, bearing rad in (-pi, pi])`, or 000 `p_robot - p_goal` (m).
+//!
+//! # Defaults chosen here (neither paper states them)
+//! Robot radius 0.15 m; LiDAR max range 3.5 m; start (= the evaluation "origin") at the world
+//! centre with a random heading; targets uniform over the free space with 0.3 m clearance and at
+//! least 1 m from the robot; bouncer speed 0.25 m/s; 000's robot holds each action 0.05 s
+//! (0.1 m at 2 m/s) with 10 collision-check substeps. Each choice is argued at its field.
+//!
+//! # Determinism
+//! All randomness comes from [`rng::Rng`] (xoshiro256**), seeded per env by
+//! [`rng::derive_seed`]`(root, index)`. Rapier is deterministic for identical inputs (note §5)
+//! and per-episode content is inserted into a clone of a pristine template, so a seed and an
+//! action sequence determine a bit-identical trajectory (tested by hash).
+
+pub mod config;
+pub mod env;
+pub mod error;
+pub mod eval;
+pub mod lidar;
+pub mod reward;
+pub mod rng;
+pub mod robot;
+pub mod vec_env;
+pub mod world;
+
+#[cfg(test)]
+mod tests;
+
+pub use config::{
+    BoundaryConfig, BouncersConfig, EnvConfig, EpisodeConfig, GoalEncoding, LidarConfig,
+    LidarOutput, MoversConfig, ObservationConfig, ObstacleConfig, ObstacleReadings, OnReach,
+    PathMoverConfig, RandomObstaclesConfig, RewardConfig, RobotConfig, RobotModel, ShapeConfig,
+    StartConfig, WorldConfig,
+};
+pub use env::{Env, EnvStats, StepInfo};
+pub use error::SimError;
+pub use eval::{evaluate, Attempt, AttemptEnd, EvalOptions, EvalReport};
+pub use robot::RobotPose;
+pub use vec_env::VecEnv;
+pub use world::ObstacleView;

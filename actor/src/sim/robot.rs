@@ -1,0 +1,123 @@
+//! Robot kinematics: 001's unicycle as an exact arc per substep, 000's holonomic point robot.
+
+use std::f64::consts::PI;
+
+/// Robot pose in the world frame: metres and radians (heading wrapped to (-pi, pi]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RobotPose {
+    /// x, m.
+    pub x: f64,
+    /// y, m.
+    pub y: f64,
+    /// Heading, rad, counter-clockwise from +x (always 0 for the holonomic robot).
+    pub theta: f64,
+}
+
+impl RobotPose {
+    /// True when every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.theta.is_finite()
+    }
+}
+
+/// Wraps an angle to (-pi, pi].
+pub fn wrap_angle(a: f64) -> f64 {
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w <= -PI {
+        w + 2.0 * PI
+    } else {
+        w
+    }
+}
+
+/// Unicycle motion for `dt` at forward speed `v` and angular speed `w` (001 eqs. 1-3).
+///
+/// 001 integrates with explicit 1 ms steps; with v and w constant over the action the exact
+/// solution is a circular arc, which those Euler steps converge to (position error O(dt)). The
+/// arc is exact at any substep size, so the substep count only sets the collision-check spacing.
+pub fn unicycle(p: RobotPose, v: f64, w: f64, dt: f64) -> RobotPose {
+    let th1 = p.theta + w * dt;
+    let (x, y) = if (w * dt).abs() < 1e-9 {
+        // Straight line (also the arc's limit for w -> 0).
+        let mid = p.theta + 0.5 * w * dt;
+        (p.x + v * dt * mid.cos(), p.y + v * dt * mid.sin())
+    } else {
+        let r = v / w;
+        (p.x + r * (th1.sin() - p.theta.sin()), p.y - r * (th1.cos() - p.theta.cos()))
+    };
+    RobotPose {
+        x,
+        y,
+        theta: wrap_angle(th1),
+    }
+}
+
+/// 000's holonomic robot: action 0 = up (+y), 1 = down (-y), 2 = left (-x), 3 = right (+x).
+pub fn holonomic(p: RobotPose, action: u32, speed: f64, dt: f64) -> RobotPose {
+    let (dx, dy) = match action {
+        0 => (0.0, 1.0),
+        1 => (0.0, -1.0),
+        2 => (-1.0, 0.0),
+        _ => (1.0, 0.0),
+    };
+    RobotPose {
+        x: p.x + speed * dt * dx,
+        y: p.y + speed * dt * dy,
+        theta: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn arc_matches_fine_euler() {
+        // 001's scheme: 1 ms Euler steps, position updated with the new heading (eqs. 1-3).
+        for w in [-4.0, -2.0, 0.0, 2.0, 4.0] {
+            let start = RobotPose { x: 0.3, y: -0.2, theta: 1.0 };
+            let mut e = start;
+            for _ in 0..50 {
+                e.theta += w * 0.001;
+                e.x += 0.5 * 0.001 * e.theta.cos();
+                e.y += 0.5 * 0.001 * e.theta.sin();
+            }
+            let a = unicycle(start, 0.5, w, 0.05);
+            let err = (a.x - e.x).hypot(a.y - e.y);
+            // Euler's O(dt) error over one 50 ms action is about v w dt^2 n / 2 = 2.5e-5 m at w = 4.
+            assert!(err < 3e-5, "w = {w}: {err}");
+            assert!((a.theta - wrap_angle(e.theta)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn substeps_compose_exactly() {
+        let p = RobotPose { x: 1.0, y: 2.0, theta: -3.0 };
+        let one = unicycle(p, 0.5, 4.0, 0.05);
+        let mut five = p;
+        for _ in 0..5 {
+            five = unicycle(five, 0.5, 4.0, 0.01);
+        }
+        assert!((one.x - five.x).abs() < 1e-12 && (one.y - five.y).abs() < 1e-12);
+        // Travelled arc length is v dt, chord slightly shorter.
+        let chord = (one.x - p.x).hypot(one.y - p.y);
+        assert!(chord < 0.025 && chord > 0.0249);
+    }
+
+    #[test]
+    fn wrap_is_half_open() {
+        assert_eq!(wrap_angle(PI), PI);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-15);
+        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn holonomic_directions() {
+        let p = RobotPose { x: 0.0, y: 0.0, theta: 0.0 };
+        let d = [(0.0, 0.1), (0.0, -0.1), (-0.1, 0.0), (0.1, 0.0)];
+        for (a, (dx, dy)) in d.iter().enumerate() {
+            let q = holonomic(p, a as u32, 2.0, 0.05);
+            assert!((q.x - dx).abs() < 1e-12 && (q.y - dy).abs() < 1e-12);
+        }
+    }
+}

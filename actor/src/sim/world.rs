@@ -1,0 +1,535 @@
+//! The rapier2d world of one env: boundary and obstacles as rapier colliders, movers as rapier
+//! bodies, LiDAR ray casts through rapier's `QueryPipeline`, and exact robot-overlap queries.
+//!
+//! Design (see `/work/shared/notes/rapier2d.md` for the measurements behind it):
+//! - The robot is **not** a rapier body. Its pose is integrated exactly (`sim::robot`) and tested
+//!   with `QueryPipeline::intersect_shape` (an exact ball-vs-shape test), never with contact
+//!   events, which fire early because of speculative contacts (note §4).
+//! - Worlds without movers never call `PhysicsPipeline::step`: nothing in them moves, so the
+//!   query BVH built once at construction stays valid. That is what makes the static room cheap.
+//! - Worlds with movers step rapier once per robot substep, and query only after the step (note
+//!   §7.3: poses set by the user are invisible to queries until a step).
+//! - Per-episode content (000's random obstacles, movers) is inserted into a clone of a pristine
+//!   template of the fixed world, then refreshed with `CollisionPipeline::step`, never with a
+//!   `dt = 0` physics step (0.36.1 bug, note §7.1). Cloning keeps episodes history-independent
+//!   even with dynamic bodies (note §5), so a seed fully determines an episode.
+
+use rapier2d::prelude::*;
+
+use super::config::{BoundaryConfig, ShapeConfig, WorldConfig};
+use super::rng::Rng;
+
+/// Everything rapier needs for one world; all of it is `Clone` (templates, note §5).
+#[derive(Clone)]
+struct Phys {
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    broad_phase: BroadPhaseBvh,
+    narrow_phase: NarrowPhase,
+    islands: IslandManager,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    soft_bodies: SoftBodySet,
+    ccd: CCDSolver,
+}
+
+impl Phys {
+    fn new() -> Self {
+        Self {
+            bodies: RigidBodySet::new(),
+            colliders: ColliderSet::new(),
+            broad_phase: BroadPhaseBvh::new(),
+            narrow_phase: NarrowPhase::new(),
+            islands: IslandManager::new(),
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints: MultibodyJointSet::new(),
+            soft_bodies: SoftBodySet::new(),
+            ccd: CCDSolver::new(),
+        }
+    }
+}
+
+/// A shape and pose, for renderers, tests and evaluation plots.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ObstacleView {
+    /// Shape.
+    pub shape: ShapeConfig,
+    /// Centre x, m.
+    pub x: f32,
+    /// Centre y, m.
+    pub y: f32,
+    /// Rotation, rad.
+    pub angle: f32,
+    /// True for movers.
+    pub moving: bool,
+}
+
+#[derive(Debug, Clone)]
+enum MoverKind {
+    /// Dynamic body; speed re-normalised after each step.
+    Bouncer { speed: f32 },
+    /// Kinematic position-based body on a closed polyline.
+    Path {
+        points: Vec<[f64; 2]>,
+        /// Cumulative arc length at each point; last = total length (closing segment included).
+        cumulative: Vec<f64>,
+        speed: f64,
+        s0: f64,
+    },
+}
+
+#[derive(Debug, Clone)]
+struct Mover {
+    body: RigidBodyHandle,
+    shape: ShapeConfig,
+    kind: MoverKind,
+}
+
+/// One world. Created by `Env`; public for benchmarks and tests that need raw queries.
+pub struct World {
+    cfg: WorldConfig,
+    phys: Phys,
+    /// Pristine fixed world, present when episodes insert content (random obstacles, movers).
+    template: Option<Phys>,
+    pipeline: PhysicsPipeline,
+    collision_pipeline: CollisionPipeline,
+    params: IntegrationParameters,
+    /// Fixed obstacles of this episode (configured + random), for accessors.
+    obstacles: Vec<ObstacleView>,
+    n_config_obstacles: usize,
+    movers: Vec<Mover>,
+    /// Time since the episode start, s (drives path movers exactly, without accumulated error).
+    time: f64,
+    /// Placements that exhausted their attempt budget (obstacles or movers left out).
+    placement_failures: u64,
+}
+
+impl std::fmt::Debug for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("World")
+            .field("obstacles", &self.obstacles.len())
+            .field("movers", &self.movers.len())
+            .field("time", &self.time)
+            .finish_non_exhaustive()
+    }
+}
+
+fn shape_of(s: &ShapeConfig) -> SharedShape {
+    match *s {
+        ShapeConfig::Circle { radius } => SharedShape::ball(radius),
+        ShapeConfig::Rect {
+            half_width,
+            half_height,
+        } => SharedShape::cuboid(half_width, half_height),
+    }
+}
+
+fn pose(x: f64, y: f64, angle: f64) -> Pose {
+    Pose::new(Vector::new(x as f32, y as f32), angle as f32)
+}
+
+impl World {
+    /// Builds the fixed part of the world. `physics_dt` is the rapier step (one robot substep).
+    pub fn new(cfg: &WorldConfig, physics_dt: f32) -> Self {
+        let mut phys = Phys::new();
+        // Boundary: solid cuboid walls for the rectangle; a closed polyline for the circle
+        // (a rapier ball would be solid and overlap the robot everywhere inside it).
+        match cfg.boundary {
+            BoundaryConfig::Rect {
+                width,
+                height,
+                wall_thickness: t,
+            } => {
+                let (hw, hh) = (width / 2.0, height / 2.0);
+                let walls = [
+                    (0.0, hh + t / 2.0, hw + t, t / 2.0),
+                    (0.0, -hh - t / 2.0, hw + t, t / 2.0),
+                    (hw + t / 2.0, 0.0, t / 2.0, hh + t),
+                    (-hw - t / 2.0, 0.0, t / 2.0, hh + t),
+                ];
+                for (x, y, hx, hy) in walls {
+                    phys.colliders
+                        .insert(ColliderBuilder::cuboid(hx, hy).translation(Vector::new(x, y)));
+                }
+            }
+            BoundaryConfig::Circle { radius, segments } => {
+                let n = segments as usize;
+                let verts: Vec<Vector> = (0..n)
+                    .map(|i| {
+                        let a = std::f64::consts::TAU * i as f64 / n as f64;
+                        Vector::new((radius as f64 * a.cos()) as f32, (radius as f64 * a.sin()) as f32)
+                    })
+                    .collect();
+                let idx: Vec<[u32; 2]> = (0..n as u32).map(|i| [i, (i + 1) % n as u32]).collect();
+                phys.colliders.insert(ColliderBuilder::polyline(verts, Some(idx)));
+            }
+        }
+        let mut obstacles = Vec::with_capacity(cfg.obstacles.len());
+        for o in &cfg.obstacles {
+            let angle = (o.angle_deg as f64).to_radians();
+            phys.colliders.insert(
+                ColliderBuilder::new(shape_of(&o.shape)).position(pose(o.x as f64, o.y as f64, angle)),
+            );
+            obstacles.push(ObstacleView {
+                shape: o.shape,
+                x: o.x,
+                y: o.y,
+                angle: angle as f32,
+                moving: false,
+            });
+        }
+        let params = IntegrationParameters {
+            dt: physics_dt,
+            ..IntegrationParameters::default()
+        };
+        let mut world = World {
+            cfg: cfg.clone(),
+            phys,
+            template: None,
+            pipeline: PhysicsPipeline::new(),
+            collision_pipeline: CollisionPipeline::new(),
+            params,
+            n_config_obstacles: obstacles.len(),
+            obstacles,
+            movers: Vec::new(),
+            time: 0.0,
+            placement_failures: 0,
+        };
+        world.refresh();
+        if world.per_episode() {
+            world.template = Some(world.phys.clone());
+        }
+        world
+    }
+
+    /// True when episodes insert content (so reset clones the template).
+    fn per_episode(&self) -> bool {
+        self.cfg.random_obstacles.is_some() || self.cfg.movers.count() > 0
+    }
+
+    /// True when rapier is stepped (there are movers).
+    pub fn has_movers(&self) -> bool {
+        self.cfg.movers.count() > 0
+    }
+
+    /// Updates the broad phase / query BVH after insertions without advancing time
+    /// (`CollisionPipeline::step`, the note's verified way; never a `dt = 0` physics step).
+    fn refresh(&mut self) {
+        let p = &mut self.phys;
+        self.collision_pipeline.step(
+            self.params.prediction_distance(),
+            &mut p.islands,
+            &mut p.broad_phase,
+            &mut p.narrow_phase,
+            &mut p.bodies,
+            &mut p.colliders,
+            &(),
+            &(),
+        );
+    }
+
+    /// Starts an episode's layout: restores the fixed world and draws 000's random obstacles.
+    /// `keep_out` = (x, y, radius): a disc random obstacles must not touch (a fixed robot start).
+    pub fn begin_episode(&mut self, rng: &mut Rng, keep_out: Option<(f64, f64, f64)>, attempts: u32) {
+        self.time = 0.0;
+        self.movers.clear();
+        let Some(template) = &self.template else {
+            return;
+        };
+        self.phys = template.clone();
+        self.obstacles.truncate(self.n_config_obstacles);
+        let Some(gen) = self.cfg.random_obstacles.clone() else {
+            return;
+        };
+        // Bounding circles of everything placed so far (configured obstacles included).
+        let mut placed: Vec<(f64, f64, f64)> = self
+            .obstacles
+            .iter()
+            .map(|o| (o.x as f64, o.y as f64, o.shape.bounding_radius() as f64))
+            .collect();
+        for _ in 0..gen.count {
+            let shape = gen.shapes[rng.below(gen.shapes.len() as u64) as usize];
+            let rb = shape.bounding_radius() as f64;
+            let margin = rb + gen.wall_gap as f64;
+            let mut ok = None;
+            for _ in 0..attempts {
+                let (x, y) = self.sample_in_boundary(rng, margin);
+                let angle = rng.uniform(0.0, std::f64::consts::TAU);
+                let clear_of_others = placed
+                    .iter()
+                    .all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb + gen.min_gap as f64);
+                let clear_of_start = keep_out.is_none_or(|(kx, ky, kr)| (x - kx).hypot(y - ky) >= kr + rb);
+                if clear_of_others && clear_of_start {
+                    ok = Some((x, y, angle));
+                    break;
+                }
+            }
+            let Some((x, y, angle)) = ok else {
+                self.placement_failures += 1;
+                continue;
+            };
+            placed.push((x, y, rb));
+            self.phys
+                .colliders
+                .insert(ColliderBuilder::new(shape_of(&shape)).position(pose(x, y, angle)));
+            self.obstacles.push(ObstacleView {
+                shape,
+                x: x as f32,
+                y: y as f32,
+                angle: angle as f32,
+                moving: false,
+            });
+        }
+        self.refresh();
+    }
+
+    /// Inserts this episode's movers, clear of the fixed obstacles, of each other and of the robot
+    /// at `robot` = (x, y, radius). Bouncers get uniform positions and directions.
+    pub fn add_movers(&mut self, rng: &mut Rng, robot: (f64, f64, f64), attempts: u32) {
+        if !self.has_movers() {
+            return;
+        }
+        let b = self.cfg.movers.bouncers.clone();
+        let rb = b.shape.bounding_radius() as f64;
+        let mut placed: Vec<(f64, f64, f64)> = Vec::new();
+        for _ in 0..b.count {
+            let mut ok = None;
+            for _ in 0..attempts {
+                let (x, y) = self.sample_in_boundary(rng, rb);
+                let dir = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
+                let clear = (x - robot.0).hypot(y - robot.1) >= rb + robot.2 + b.start_clearance as f64
+                    && placed.iter().all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb)
+                    && self.is_clear(x, y, rb);
+                if clear {
+                    ok = Some((x, y, dir));
+                    break;
+                }
+            }
+            let Some((x, y, dir)) = ok else {
+                self.placement_failures += 1;
+                continue;
+            };
+            placed.push((x, y, rb));
+            let v = Vector::new((b.speed as f64 * dir.cos()) as f32, (b.speed as f64 * dir.sin()) as f32);
+            let body = self.phys.bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .translation(Vector::new(x as f32, y as f32))
+                    .linvel(v)
+                    .lock_rotations()
+                    .can_sleep(false),
+            );
+            // Elastic and frictionless whatever the other collider says (Max/Min combine rules):
+            // bounces are mirror reflections, and the speed re-normalisation only corrects drift.
+            let collider = ColliderBuilder::new(shape_of(&b.shape))
+                .restitution(1.0)
+                .restitution_combine_rule(CoefficientCombineRule::Max)
+                .friction(0.0)
+                .friction_combine_rule(CoefficientCombineRule::Min);
+            let p = &mut self.phys;
+            p.colliders.insert_with_parent(collider, body, &mut p.bodies);
+            self.movers.push(Mover {
+                body,
+                shape: b.shape,
+                kind: MoverKind::Bouncer { speed: b.speed },
+            });
+        }
+        for pm in self.cfg.movers.paths.clone() {
+            let points: Vec<[f64; 2]> = pm.waypoints.iter().map(|w| [w[0] as f64, w[1] as f64]).collect();
+            let mut cumulative = vec![0.0];
+            for i in 0..points.len() {
+                let (a, c) = (points[i], points[(i + 1) % points.len()]);
+                let last = cumulative[cumulative.len() - 1];
+                cumulative.push(last + (c[0] - a[0]).hypot(c[1] - a[1]));
+            }
+            let total = cumulative[cumulative.len() - 1];
+            let kind = MoverKind::Path {
+                points,
+                cumulative,
+                speed: pm.speed as f64,
+                s0: pm.phase as f64 * total,
+            };
+            let (x, y) = path_point(&kind, 0.0);
+            let body = self.phys.bodies.insert(
+                RigidBodyBuilder::kinematic_position_based().translation(Vector::new(x as f32, y as f32)),
+            );
+            let p = &mut self.phys;
+            p.colliders
+                .insert_with_parent(ColliderBuilder::new(shape_of(&pm.shape)), body, &mut p.bodies);
+            self.movers.push(Mover {
+                body,
+                shape: pm.shape,
+                kind,
+            });
+        }
+        self.refresh();
+    }
+
+    /// Advances the movers by one physics step (`params.dt`).
+    pub fn step_physics(&mut self) {
+        self.time += self.params.dt as f64;
+        for m in &self.movers {
+            if let MoverKind::Path { .. } = m.kind {
+                let (x, y) = path_point(&m.kind, self.time);
+                if let Some(rb) = self.phys.bodies.get_mut(m.body) {
+                    rb.set_next_kinematic_translation(Vector::new(x as f32, y as f32));
+                }
+            }
+        }
+        let p = &mut self.phys;
+        self.pipeline.step(
+            Vector::ZERO,
+            &self.params,
+            &mut p.islands,
+            &mut p.broad_phase,
+            &mut p.narrow_phase,
+            &mut p.bodies,
+            &mut p.colliders,
+            &mut p.impulse_joints,
+            &mut p.multibody_joints,
+            &mut p.soft_bodies,
+            &mut p.ccd,
+            &(),
+            &(),
+        );
+        for m in &self.movers {
+            if let MoverKind::Bouncer { speed } = m.kind {
+                if let Some(rb) = p.bodies.get_mut(m.body) {
+                    let v = rb.linvel();
+                    let n = v.length();
+                    // A bouncer stopped dead (head-on between two others) keeps its old heading
+                    // lost; restart it along +x rather than leave it parked.
+                    let dir = if n > 1e-6 { v / n } else { Vector::new(1.0, 0.0) };
+                    rb.set_linvel(dir * speed, false);
+                }
+            }
+        }
+    }
+
+    /// Uniform point of the free area with `margin` to the boundary.
+    pub fn sample_in_boundary(&self, rng: &mut Rng, margin: f64) -> (f64, f64) {
+        match self.cfg.boundary {
+            BoundaryConfig::Rect { width, height, .. } => {
+                let hx = (width as f64 / 2.0 - margin).max(0.0);
+                let hy = (height as f64 / 2.0 - margin).max(0.0);
+                (rng.uniform(-hx, hx), rng.uniform(-hy, hy))
+            }
+            BoundaryConfig::Circle { radius, .. } => {
+                // Uniform over the disc: r = R sqrt(u).
+                let r = (radius as f64 - margin).max(0.0) * rng.next_f64().sqrt();
+                let a = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
+                (r * a.cos(), r * a.sin())
+            }
+        }
+    }
+
+    /// True when a disc of `radius` at (x, y) is inside the boundary and touches no collider
+    /// (walls, obstacles, movers). Exact (parry's ball-vs-shape intersection test).
+    pub fn is_clear(&self, x: f64, y: f64, radius: f64) -> bool {
+        self.cfg.boundary.contains(x, y, radius) && !self.overlaps_colliders(x, y, radius as f32)
+    }
+
+    /// Exact overlap of a disc with any collider. This is the collision test (issue 3, item 5).
+    pub fn overlaps_colliders(&self, x: f64, y: f64, radius: f32) -> bool {
+        let p = &self.phys;
+        let qp = p.broad_phase.as_query_pipeline(
+            p.narrow_phase.query_dispatcher(),
+            &p.bodies,
+            &p.colliders,
+            QueryFilter::default(),
+        );
+        let ball = Ball::new(radius);
+        let hit = qp.intersect_shape(pose(x, y, 0.0), &ball).next().is_some();
+        hit
+    }
+
+    /// The robot's collision test: outside the boundary, or overlapping any collider.
+    pub fn robot_collides(&self, x: f64, y: f64, radius: f32) -> bool {
+        !self.cfg.boundary.contains(x, y, radius as f64) || self.overlaps_colliders(x, y, radius)
+    }
+
+    /// Casts one ray per unit direction from `origin`, writing distances (m, capped at `max_range`;
+    /// no return = `max_range`) into `out`. Solid casts: a ray starting inside a shape reads 0.
+    pub fn cast_rays(&self, origin: (f32, f32), dirs: &[(f32, f32)], max_range: f32, out: &mut [f32]) {
+        let p = &self.phys;
+        let qp = p.broad_phase.as_query_pipeline(
+            p.narrow_phase.query_dispatcher(),
+            &p.bodies,
+            &p.colliders,
+            QueryFilter::default(),
+        );
+        let o = Vector::new(origin.0, origin.1);
+        for (d, slot) in dirs.iter().zip(out.iter_mut()) {
+            let ray = Ray::new(o, Vector::new(d.0, d.1));
+            *slot = qp
+                .cast_ray(&ray, max_range, true)
+                .map(|(_, toi)| toi.min(max_range))
+                .unwrap_or(max_range);
+        }
+    }
+
+    /// Fixed obstacles of this episode (configured, then random).
+    pub fn obstacles(&self) -> &[ObstacleView] {
+        &self.obstacles
+    }
+
+    /// Movers at their current poses.
+    pub fn movers(&self) -> Vec<ObstacleView> {
+        self.movers
+            .iter()
+            .filter_map(|m| {
+                let rb = self.phys.bodies.get(m.body)?;
+                let t = rb.translation();
+                Some(ObstacleView {
+                    shape: m.shape,
+                    x: t.x,
+                    y: t.y,
+                    angle: rb.rotation().angle(),
+                    moving: true,
+                })
+            })
+            .collect()
+    }
+
+    /// Mover centres and velocities (x, y, vx, vy), for NaN checks and tests.
+    pub fn mover_states(&self) -> impl Iterator<Item = [f32; 4]> + '_ {
+        self.movers.iter().filter_map(|m| {
+            let rb = self.phys.bodies.get(m.body)?;
+            let (t, v) = (rb.translation(), rb.linvel());
+            Some([t.x, t.y, v.x, v.y])
+        })
+    }
+
+    /// The boundary.
+    pub fn boundary(&self) -> &BoundaryConfig {
+        &self.cfg.boundary
+    }
+
+    /// Placements (random obstacles, bouncers) that were left out because no clear spot was found.
+    pub fn placement_failures(&self) -> u64 {
+        self.placement_failures
+    }
+}
+
+/// Position on a closed path at time `t` since the episode start.
+fn path_point(kind: &MoverKind, t: f64) -> (f64, f64) {
+    let MoverKind::Path {
+        points,
+        cumulative,
+        speed,
+        s0,
+    } = kind
+    else {
+        return (0.0, 0.0);
+    };
+    let total = cumulative[cumulative.len() - 1];
+    if total <= 0.0 {
+        return (points[0][0], points[0][1]);
+    }
+    let s = (s0 + speed * t).rem_euclid(total);
+    // Few waypoints: a linear scan beats a binary search.
+    let i = cumulative.iter().rposition(|&c| c <= s).unwrap_or(0).min(points.len() - 1);
+    let (a, b) = (points[i], points[(i + 1) % points.len()]);
+    let seg = cumulative[i + 1] - cumulative[i];
+    let f = if seg > 0.0 { (s - cumulative[i]) / seg } else { 0.0 };
+    (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
+}

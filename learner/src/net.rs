@@ -1,0 +1,286 @@
+//! tch networks built from a [`NetworkLayout`]: all parameters live in one flat `f32` tensor in
+//! the layout's export order, and the forward pass interprets the layout exactly as the actors'
+//! nalgebra forward does.
+//!
+//! Why one flat tensor: export is a single memcpy (the brief asks for publishing every 10 updates
+//! at < 5 % cost), the target-network sync is one `copy_`, and the hand-written Adam (needed
+//! because tch's built-in optimizer cannot save its state) runs a handful of element-wise ops
+//! over one tensor instead of a loop over 8+ parameter tensors. The per-layer weights are views
+//! produced by one `split_with_sizes` per forward, whose backward is a single concatenation, so
+//! gradients also arrive as one flat tensor.
+
+use navfleet_actor::policy::{
+    permutation, Activation, NetworkKind, NetworkLayout, ShuffleMode, SplitMix64, Stage,
+};
+use tch::{Kind, Tensor};
+use thiserror::Error;
+
+/// Errors building a network.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum NetError {
+    /// Invalid layout.
+    #[error(transparent)]
+    Layout(#[from] navfleet_actor::policy::LayoutError),
+    /// Flat vector length mismatch.
+    #[error("flat weights have {found} values, layout needs {expected}")]
+    ParamCount {
+        /// Required.
+        expected: usize,
+        /// Given.
+        found: usize,
+    },
+    /// libtorch failed.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+}
+
+/// Network outputs: `primary` is Q-values or logits `[B, n_actions]`; `value` is `[B]` for
+/// actor-critics.
+#[derive(Debug)]
+pub struct NetOut {
+    /// Q-values (Q-networks) or logits (actor-critics), `[B, n_actions]`.
+    pub primary: Tensor,
+    /// State values `[B]` (actor-critics only).
+    pub value: Option<Tensor>,
+}
+
+/// A network whose parameters are one flat tensor.
+#[derive(Debug)]
+pub struct TchNet {
+    layout: NetworkLayout,
+    params: Tensor,
+    sizes: Vec<i64>,
+    shapes: Vec<Vec<i64>>,
+    fixed_perm: Option<Tensor>,
+}
+
+fn act(x: Tensor, a: Activation) -> Tensor {
+    match a {
+        Activation::Identity => x,
+        Activation::Relu => x.relu(),
+        Activation::Tanh => x.tanh(),
+    }
+}
+
+impl TchNet {
+    /// A freshly initialised network: every weight and bias uniform in
+    /// `[-1/sqrt(fan_in), 1/sqrt(fan_in)]` (PyTorch's `nn.Linear` default, which SB3 and 000's
+    /// code used), drawn from `SplitMix64(seed)` so init does not depend on torch's global RNG.
+    pub fn new(layout: &NetworkLayout, seed: u64) -> Result<Self, NetError> {
+        layout.validate()?;
+        let mut rng = SplitMix64::new(seed);
+        let mut flat = Vec::with_capacity(layout.n_params());
+        for l in &layout.layers {
+            let bound = 1.0 / (l.in_dim() as f64).sqrt();
+            let n_w: usize = l.shape.iter().product();
+            let n_b: usize = l.bias_shape().iter().product();
+            for _ in 0..n_w + n_b {
+                flat.push(((2.0 * rng.next_f64() - 1.0) * bound) as f32);
+            }
+        }
+        Self::from_flat(layout, &flat)
+    }
+
+    /// A network with the given flat weights (layout order).
+    pub fn from_flat(layout: &NetworkLayout, flat: &[f32]) -> Result<Self, NetError> {
+        layout.validate()?;
+        let tensors = layout.tensors();
+        let n: usize = tensors.iter().map(|t| t.len).sum();
+        if flat.len() != n {
+            return Err(NetError::ParamCount {
+                expected: n,
+                found: flat.len(),
+            });
+        }
+        let params = Tensor::f_from_slice(flat)?.set_requires_grad(true);
+        let fixed_perm = match layout.local_notion {
+            Some(ln) if ln.shuffle == ShuffleMode::Fixed => {
+                let mut p = vec![0usize; ln.n_pairs];
+                permutation(ln.shuffle_seed, 0, &mut p);
+                let p: Vec<i64> = p.into_iter().map(|v| v as i64).collect();
+                Some(Tensor::f_from_slice(&p)?)
+            }
+            _ => None,
+        };
+        Ok(Self {
+            layout: layout.clone(),
+            params,
+            sizes: tensors.iter().map(|t| t.len as i64).collect(),
+            shapes: tensors
+                .iter()
+                .map(|t| t.shape.iter().map(|&d| d as i64).collect())
+                .collect(),
+            fixed_perm,
+        })
+    }
+
+    /// The layout.
+    pub fn layout(&self) -> &NetworkLayout {
+        &self.layout
+    }
+
+    /// The flat parameter tensor (a leaf that requires grad).
+    pub fn params(&self) -> &Tensor {
+        &self.params
+    }
+
+    /// Mutable access for the optimizer.
+    pub fn params_mut(&mut self) -> &mut Tensor {
+        &mut self.params
+    }
+
+    /// Number of parameters.
+    pub fn n_params(&self) -> usize {
+        self.sizes.iter().sum::<i64>() as usize
+    }
+
+    /// Per-tensor views of the parameters, `(weight, bias)` per layer.
+    fn views(&self) -> Vec<(Tensor, Tensor)> {
+        let parts = self.params.split_with_sizes(self.sizes.as_slice(), 0);
+        let mut out = Vec::with_capacity(parts.len() / 2);
+        let mut it = parts.into_iter().zip(self.shapes.iter());
+        while let (Some((w, ws)), Some((b, bs))) = (it.next(), it.next()) {
+            out.push((w.view(ws.as_slice()), b.view(bs.as_slice())));
+        }
+        out
+    }
+
+    /// Named per-tensor copies (for checkpoints), in layout order.
+    pub fn named_tensors(&self) -> Vec<(String, Tensor)> {
+        let v = tch::no_grad(|| self.views());
+        let names = self.layout.tensors();
+        let mut out = Vec::with_capacity(names.len());
+        for (i, (w, b)) in v.into_iter().enumerate() {
+            out.push((names[2 * i].name.clone(), w.detach().contiguous()));
+            out.push((names[2 * i + 1].name.clone(), b.detach().contiguous()));
+        }
+        out
+    }
+
+    /// Copies the flat weights into `out` (resized to `n_params`).
+    pub fn export_into(&self, out: &mut Vec<f32>) {
+        out.resize(self.n_params(), 0.0);
+        self.params.detach().copy_data(out.as_mut_slice(), self.n_params());
+    }
+
+    /// The flat weights as a new vector.
+    pub fn export(&self) -> Vec<f32> {
+        let mut v = Vec::new();
+        self.export_into(&mut v);
+        v
+    }
+
+    /// Overwrites this network's weights with `other`'s (same layout; the target-network sync).
+    pub fn copy_weights_from(&mut self, other: &TchNet) {
+        tch::no_grad(|| {
+            self.params.copy_(&other.params);
+        });
+    }
+
+    /// Overwrites the weights from a flat slice.
+    pub fn load_flat(&mut self, flat: &[f32]) -> Result<(), NetError> {
+        if flat.len() != self.n_params() {
+            return Err(NetError::ParamCount {
+                expected: self.n_params(),
+                found: flat.len(),
+            });
+        }
+        let src = Tensor::f_from_slice(flat)?;
+        tch::no_grad(|| self.params.copy_(&src));
+        Ok(())
+    }
+
+    /// Forward over `obs` `[B, obs_dim]`. `keys` are per-sample shuffle keys, needed (length B)
+    /// only in `per_sample` shuffle mode.
+    pub fn forward(&self, obs: &Tensor, keys: &[u64]) -> NetOut {
+        let views = self.views();
+        let l = &self.layout;
+        let run = |stage: Stage, mut x: Tensor| -> Tensor {
+            for (i, spec) in l.layers.iter().enumerate() {
+                if spec.stage != stage {
+                    continue;
+                }
+                let (w, b) = &views[i];
+                x = if stage == Stage::Pair {
+                    // x [B, m, in], w [m, out, in] -> [B, m, out]: its own weights per pair.
+                    let y = Tensor::einsum("bmi,moi->bmo", &[&x, w], None::<i64>) + b;
+                    act(y, spec.activation)
+                } else {
+                    act(x.linear(w, Some(b)), spec.activation)
+                };
+            }
+            x
+        };
+        let x = match &l.local_notion {
+            None => obs.shallow_clone(),
+            Some(ln) => {
+                let bsz = obs.size()[0];
+                let m = ln.n_pairs as i64;
+                let off = ln.lidar_offset as i64;
+                let mut pairs = obs.narrow(1, off, 2 * m).reshape([bsz, m, 2]);
+                match ln.shuffle {
+                    ShuffleMode::Off => {}
+                    ShuffleMode::Fixed => {
+                        if let Some(p) = &self.fixed_perm {
+                            pairs = pairs.index_select(1, p);
+                        }
+                    }
+                    ShuffleMode::PerSample => {
+                        let mut idx = Vec::with_capacity((bsz * m * 2) as usize);
+                        let mut p = vec![0usize; ln.n_pairs];
+                        for b in 0..bsz as usize {
+                            permutation(ln.shuffle_seed, keys.get(b).copied().unwrap_or(0), &mut p);
+                            for &src in &p {
+                                idx.push(src as i64);
+                                idx.push(src as i64);
+                            }
+                        }
+                        let idx = Tensor::from_slice(&idx).view([bsz, m, 2]);
+                        pairs = pairs.gather(1, &idx, false);
+                    }
+                }
+                let h = run(Stage::Pair, pairs).reshape([bsz, -1]);
+                let h = run(Stage::Lidar, h);
+                let mut parts = vec![h];
+                if off > 0 {
+                    parts.push(obs.narrow(1, 0, off));
+                }
+                let rest = l.obs_dim as i64 - off - 2 * m;
+                if rest > 0 {
+                    parts.push(obs.narrow(1, off + 2 * m, rest));
+                }
+                Tensor::cat(&parts, 1)
+            }
+        };
+        let t = run(Stage::Trunk, x);
+        match l.kind {
+            NetworkKind::MlpQ => NetOut {
+                primary: run(Stage::Q, t),
+                value: None,
+            },
+            NetworkKind::DuelingQ => {
+                let v = run(Stage::Value, t.shallow_clone());
+                let a = run(Stage::Advantage, t);
+                let q = &a - a.mean_dim(1, true, Kind::Float) + v;
+                NetOut {
+                    primary: q,
+                    value: None,
+                }
+            }
+            NetworkKind::MlpActorCritic | NetworkKind::LocalNotionActorCritic => NetOut {
+                primary: run(Stage::Policy, t.shallow_clone()),
+                value: Some(run(Stage::Value, t).squeeze_dim(1)),
+            },
+        }
+    }
+}
+
+/// Copies a contiguous CPU f32 tensor's contents out (helper for metrics and tests).
+pub fn to_vec_f32(t: &Tensor) -> Vec<f32> {
+    let t = t.detach().to_kind(Kind::Float).contiguous().view([-1]);
+    let n = t.numel();
+    let mut v = vec![0.0f32; n];
+    t.copy_data(&mut v, n);
+    v
+}

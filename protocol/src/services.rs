@@ -1,0 +1,221 @@
+//! Service names, limits and the one opener per service that every process uses, so that all
+//! processes of a run open each service with identical settings (iceoryx2 fixes a service's
+//! settings at creation; an opener asking for more is refused).
+//!
+//! # Delivery semantics per channel (documented choice, see ARCHITECTURE.md)
+//! | service | direction | delivery | why |
+//! |---|---|---|---|
+//! | `transitions` | actors -> learner | **lossless with bounded backpressure**: no safe overflow, `DiscardData` at the port, and [`crate::TransitionSender`] retries a batch that reached no subscriber until `send_timeout`, then counts it as dropped | a full learner queue slows the actors down instead of silently losing data; a dead or stalled learner can never hang an actor forever; every transition is delivered or counted |
+//! | `weights` | learner -> actors | lossy, latest wins (safe overflow, buffer 1, history 1) | only the newest weights matter; a slow or dead actor must never block the learner; late joiners get the latest at once |
+//! | `counters` | every process -> inspectors | lossy, latest wins, history 1 | monitoring must never slow the system |
+//! | `control` | launcher -> all | lossy with history 1, buffer 8 | commands are rare and idempotent (sequence numbers); a late joiner still sees the last command |
+//! | `run_info` | learner -> joiners | history 1 | the join handshake: version, config hash, shapes |
+
+use crate::error::ProtocolError;
+use crate::payload::{Control, Counters, RunInfo, TransitionBatchHeader, WeightsHeader};
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+/// Service names. They are relative: the run prefix (see [`crate::iox_config`]) isolates runs.
+pub mod names {
+    /// Transition batches, actors -> learner.
+    pub const TRANSITIONS: &str = "navfleet/transitions";
+    /// Event paired with `TRANSITIONS`: actors notify after each batch so the learner can block.
+    pub const TRANSITIONS_EVENT: &str = "navfleet/transitions";
+    /// Weights broadcast, learner -> actors.
+    pub const WEIGHTS: &str = "navfleet/weights";
+    /// Event paired with `WEIGHTS`: the learner notifies after each publication.
+    pub const WEIGHTS_EVENT: &str = "navfleet/weights";
+    /// Per-process counters.
+    pub const COUNTERS: &str = "navfleet/counters";
+    /// Launcher commands.
+    pub const CONTROL: &str = "navfleet/control";
+    /// The learner's run announcement (join handshake).
+    pub const RUN_INFO: &str = "navfleet/run_info";
+}
+
+/// Capacity settings shared by every process of a run. They must be equal in all processes,
+/// so they are derived from one number of the resolved run config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Largest number of concurrently running actors the run's services accept.
+    pub max_actors: usize,
+    /// Per-publisher queue length of the transitions service, in batches.
+    pub transition_queue: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_actors: 64,
+            transition_queue: 64,
+        }
+    }
+}
+
+impl Limits {
+    /// Publisher slots for per-actor services: every actor plus as many restarted ones whose
+    /// dead predecessors still hold a slot until dead-node cleanup runs, plus peers and slack.
+    pub fn actor_ports(&self) -> usize {
+        2 * self.max_actors + 8
+    }
+    /// Node slots: actors (and their restarts), learner (and restart), launcher, inspectors.
+    pub fn nodes(&self) -> usize {
+        2 * self.max_actors + 32
+    }
+    /// Subscriber slots of the broadcast services (weights, control, run info).
+    pub fn broadcast_subscribers(&self) -> usize {
+        2 * self.max_actors + 16
+    }
+    /// Slots for the learner-side ports (learner, a restarted learner, a tap or benchmark).
+    pub const LEARNER_PORTS: usize = 4;
+    /// Slots for inspectors of counters (launcher, `launcher stats`, `iox2`).
+    pub const INSPECTORS: usize = 8;
+}
+
+/// The transitions service: `[f32]` observations with a [`TransitionBatchHeader`].
+pub type TransitionsService<S> = publish_subscribe::PortFactory<S, [f32], TransitionBatchHeader>;
+/// The weights service: `[f32]` parameters with a [`WeightsHeader`].
+pub type WeightsService<S> = publish_subscribe::PortFactory<S, [f32], WeightsHeader>;
+/// The counters service.
+pub type CountersService<S> = publish_subscribe::PortFactory<S, Counters, ()>;
+/// The control service.
+pub type ControlService<S> = publish_subscribe::PortFactory<S, Control, ()>;
+/// The run-info service.
+pub type RunInfoService<S> = publish_subscribe::PortFactory<S, RunInfo, ()>;
+/// An event service.
+pub type EventService<S> = event::PortFactory<S>;
+
+fn service_name(name: &'static str) -> Result<ServiceName, ProtocolError> {
+    ServiceName::new(name).map_err(|e| ProtocolError::Service {
+        service: name,
+        detail: format!("invalid service name: {e:?}"),
+    })
+}
+
+fn service_err(service: &'static str) -> impl FnOnce(&dyn core::fmt::Debug) -> ProtocolError {
+    move |e| ProtocolError::Service {
+        service,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Opens (or creates) the transitions service.
+pub fn open_transitions<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<TransitionsService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::TRANSITIONS)?)
+        .publish_subscribe::<[f32]>()
+        .user_header::<TransitionBatchHeader>()
+        .max_publishers(limits.actor_ports())
+        .max_subscribers(Limits::LEARNER_PORTS)
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(limits.transition_queue)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(0)
+        .enable_safe_overflow(false)
+        .open_or_create()
+        .map_err(|e| service_err(names::TRANSITIONS)(&e))
+}
+
+/// Opens (or creates) the event service paired with the transitions service.
+pub fn open_transitions_event<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<EventService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::TRANSITIONS_EVENT)?)
+        .event()
+        .max_notifiers(limits.actor_ports())
+        .max_listeners(Limits::LEARNER_PORTS)
+        .max_nodes(limits.nodes())
+        .open_or_create()
+        .map_err(|e| service_err(names::TRANSITIONS_EVENT)(&e))
+}
+
+/// Opens (or creates) the weights broadcast.
+pub fn open_weights<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<WeightsService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::WEIGHTS)?)
+        .publish_subscribe::<[f32]>()
+        .user_header::<WeightsHeader>()
+        .max_publishers(Limits::LEARNER_PORTS)
+        .max_subscribers(limits.broadcast_subscribers())
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| service_err(names::WEIGHTS)(&e))
+}
+
+/// Opens (or creates) the event service paired with the weights broadcast.
+pub fn open_weights_event<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<EventService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::WEIGHTS_EVENT)?)
+        .event()
+        .max_notifiers(Limits::LEARNER_PORTS)
+        .max_listeners(limits.broadcast_subscribers())
+        .max_nodes(limits.nodes())
+        .open_or_create()
+        .map_err(|e| service_err(names::WEIGHTS_EVENT)(&e))
+}
+
+/// Opens (or creates) the counters service.
+pub fn open_counters<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<CountersService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::COUNTERS)?)
+        .publish_subscribe::<Counters>()
+        .max_publishers(limits.actor_ports() + Limits::LEARNER_PORTS + 2)
+        .max_subscribers(Limits::INSPECTORS)
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| service_err(names::COUNTERS)(&e))
+}
+
+/// Opens (or creates) the control service.
+pub fn open_control<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<ControlService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::CONTROL)?)
+        .publish_subscribe::<Control>()
+        .max_publishers(4)
+        .max_subscribers(limits.broadcast_subscribers())
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(8)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| service_err(names::CONTROL)(&e))
+}
+
+/// Opens (or creates) the run-info service.
+pub fn open_run_info<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<RunInfoService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::RUN_INFO)?)
+        .publish_subscribe::<RunInfo>()
+        .max_publishers(Limits::LEARNER_PORTS)
+        .max_subscribers(limits.broadcast_subscribers())
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| service_err(names::RUN_INFO)(&e))
+}
