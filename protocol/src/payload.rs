@@ -200,6 +200,50 @@ pub struct Counters {
     pub _reserved: u32,
 }
 
+/// Largest number of (actor, incarnation) entries in one [`Acks`] record.
+pub const MAX_ACKS: usize = 160;
+
+/// How many transitions of one actor incarnation the learner has taken out of its queue.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("navfleet.AckEntry.v1")]
+#[repr(C)]
+pub struct AckEntry {
+    /// Actor id.
+    pub actor_id: u32,
+    /// Explicit padding.
+    pub _reserved: u32,
+    /// Actor incarnation.
+    pub incarnation: u64,
+    /// Transitions received from it (accepted or refused: both left the queue).
+    pub transitions: u64,
+}
+
+/// The learner's receipt for every actor incarnation it has heard from. An actor that shuts down
+/// waits (bounded) until its delivered count is acknowledged, because iceoryx2 discards samples of
+/// a publisher that is gone before the subscriber attached to it; without the receipt, the last
+/// batches of a short-lived actor could vanish uncounted.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("navfleet.Acks.v1")]
+#[repr(C)]
+pub struct Acks {
+    /// [`crate::PROTOCOL_VERSION`].
+    pub protocol_version: u32,
+    /// Valid entries in `entries`.
+    pub len: u32,
+    /// Entries, most recently active first.
+    pub entries: [AckEntry; MAX_ACKS],
+}
+
+impl Default for Acks {
+    fn default() -> Self {
+        Self {
+            protocol_version: 0,
+            len: 0,
+            entries: [AckEntry::default(); MAX_ACKS],
+        }
+    }
+}
+
 /// Kinds of [`Control`] message.
 pub mod control {
     /// Stop in order: finish the current step, flush, write the final checkpoint, exit 0.

@@ -9,10 +9,11 @@
 //! | `weights` | learner -> actors | lossy, latest wins (safe overflow, buffer 1, history 1) | only the newest weights matter; a slow or dead actor must never block the learner; late joiners get the latest at once |
 //! | `counters` | every process -> inspectors | lossy, latest wins, history 1 | monitoring must never slow the system |
 //! | `control` | launcher -> all | lossy with history 1, buffer 8 | commands are rare and idempotent (sequence numbers); a late joiner still sees the last command |
+//! | `acks` | learner -> actors | lossy, latest wins | a cumulative receipt: only the newest matters |
 //! | `run_info` | learner -> joiners | history 1 | the join handshake: version, config hash, shapes |
 
 use crate::error::ProtocolError;
-use crate::payload::{Control, Counters, RunInfo, TransitionBatchHeader, WeightsHeader};
+use crate::payload::{Acks, Control, Counters, RunInfo, TransitionBatchHeader, WeightsHeader};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
@@ -30,6 +31,8 @@ pub mod names {
     pub const COUNTERS: &str = "navfleet/counters";
     /// Launcher commands.
     pub const CONTROL: &str = "navfleet/control";
+    /// The learner's receipts of transitions per actor incarnation.
+    pub const ACKS: &str = "navfleet/acks";
     /// The learner's run announcement (join handshake).
     pub const RUN_INFO: &str = "navfleet/run_info";
 }
@@ -83,6 +86,8 @@ pub type CountersService<S> = publish_subscribe::PortFactory<S, Counters, ()>;
 pub type ControlService<S> = publish_subscribe::PortFactory<S, Control, ()>;
 /// The run-info service.
 pub type RunInfoService<S> = publish_subscribe::PortFactory<S, RunInfo, ()>;
+/// The acks service.
+pub type AcksService<S> = publish_subscribe::PortFactory<S, Acks, ()>;
 /// An event service.
 pub type EventService<S> = event::PortFactory<S>;
 
@@ -218,4 +223,22 @@ pub fn open_run_info<S: Service>(
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| service_err(names::RUN_INFO)(&e))
+}
+
+/// Opens (or creates) the acks service.
+pub fn open_acks<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<AcksService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::ACKS)?)
+        .publish_subscribe::<Acks>()
+        .max_publishers(Limits::LEARNER_PORTS)
+        .max_subscribers(limits.broadcast_subscribers())
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| service_err(names::ACKS)(&e))
 }

@@ -4,7 +4,8 @@
 
 use crate::error::ProtocolError;
 use crate::payload::{
-    Counters, RunInfo, TransitionBatchHeader, TransitionMeta, WeightsHeader, MAX_BATCH,
+    AckEntry, Acks, Counters, RunInfo, TransitionBatchHeader, TransitionMeta, WeightsHeader,
+    MAX_ACKS, MAX_BATCH,
 };
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
@@ -313,6 +314,9 @@ pub struct SenderStats {
     pub retries: u64,
     /// Time spent inside flush (copy, send, retries), ns.
     pub transport_ns: u64,
+    /// Delivered transitions the learner had not acknowledged when [`TransitionSender::finish`]
+    /// gave up waiting (possibly lost with the queue); part of `delivered`.
+    pub unacknowledged: u64,
 }
 
 /// Sends transitions in batches of up to [`MAX_BATCH`] and accounts for every one of them.
@@ -332,6 +336,7 @@ pub struct TransitionSender<S: Service> {
     batch_len: usize,
     send_timeout: Duration,
     stats: SenderStats,
+    acks: Subscriber<S, Acks, ()>,
 }
 
 impl<S: Service> TransitionSender<S> {
@@ -371,6 +376,10 @@ impl<S: Service> TransitionSender<S> {
             .notifier_builder()
             .create()
             .map_err(|e| port_err("notifier", names::TRANSITIONS_EVENT)(format!("{e:?}")))?;
+        let acks = services::open_acks(node, limits)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port_err("subscriber", names::ACKS)(format!("{e:?}")))?;
         let header = TransitionBatchHeader {
             protocol_version: PROTOCOL_VERSION,
             actor_id,
@@ -389,7 +398,49 @@ impl<S: Service> TransitionSender<S> {
             batch_len,
             send_timeout,
             stats: SenderStats::default(),
+            acks,
         })
+    }
+
+    /// How many of this sender's transitions the learner has acknowledged (latest receipt).
+    pub fn acknowledged(&self) -> Result<Option<u64>, ProtocolError> {
+        let mut latest = None;
+        while let Some(s) = self
+            .acks
+            .receive()
+            .map_err(|e| io_err("receive", names::ACKS)(format!("{e:?}")))?
+        {
+            let a: &Acks = &s;
+            let (id, inc) = (self.header.actor_id, self.header.incarnation);
+            latest = Some(
+                a.entries[..(a.len as usize).min(MAX_ACKS)]
+                    .iter()
+                    .find(|e| e.actor_id == id && e.incarnation == inc)
+                    .map(|e| e.transitions)
+                    .unwrap_or(0),
+            );
+        }
+        Ok(latest)
+    }
+
+    /// Flushes, then waits up to `timeout` until the learner has acknowledged every delivered
+    /// transition. Call before a clean exit. What stays unacknowledged is reported in
+    /// [`SenderStats::unacknowledged`].
+    pub fn finish(&mut self, timeout: Duration) -> Result<SenderStats, ProtocolError> {
+        self.flush()?;
+        let start = Instant::now();
+        let mut acked = 0;
+        loop {
+            if let Some(a) = self.acknowledged()? {
+                acked = a;
+            }
+            if acked >= self.stats.delivered || start.elapsed() >= timeout {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.stats.unacknowledged = self.stats.delivered.saturating_sub(acked);
+        Ok(self.stats)
     }
 
     /// Current counters.
@@ -596,6 +647,12 @@ pub struct TransitionReceiver<S: Service> {
     next_seq: HashMap<(u32, u64), u64>,
     stats: ReceiverStats,
     last_refusal: Option<String>,
+    acks_publisher: Publisher<S, Acks, ()>,
+    /// (actor, incarnation) -> (transitions received, last activity tick).
+    received: HashMap<(u32, u64), (u64, u64)>,
+    activity: u64,
+    acks_dirty: bool,
+    last_ack: Instant,
 }
 
 impl<S: Service> TransitionReceiver<S> {
@@ -616,9 +673,19 @@ impl<S: Service> TransitionReceiver<S> {
             .listener_builder()
             .create()
             .map_err(|e| port_err("listener", names::TRANSITIONS_EVENT)(format!("{e:?}")))?;
+        let acks_publisher = services::open_acks(node, limits)?
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| port_err("publisher", names::ACKS)(format!("{e:?}")))?;
         // Attach to publishers that already exist, so their first batches are not discarded.
         let _ = subscriber.update_connections();
         Ok(Self {
+            acks_publisher,
+            received: HashMap::new(),
+            activity: 0,
+            acks_dirty: false,
+            last_ack: Instant::now(),
             subscriber,
             listener,
             config_hash,
@@ -658,6 +725,14 @@ impl<S: Service> TransitionReceiver<S> {
                 .map_err(|e| io_err("receive", names::TRANSITIONS)(format!("{e:?}")))?;
             let Some(sample) = sample else { break };
             let header = sample.user_header();
+            self.activity += 1;
+            let entry = self
+                .received
+                .entry((header.actor_id, header.incarnation))
+                .or_insert((0, 0));
+            entry.0 += (header.len as u64).min(MAX_BATCH as u64);
+            entry.1 = self.activity;
+            self.acks_dirty = true;
             match self.validate(header, sample.payload().len()) {
                 Ok(()) => {
                     let key = (header.actor_id, header.incarnation);
@@ -684,7 +759,46 @@ impl<S: Service> TransitionReceiver<S> {
                 }
             }
         }
+        if (self.acks_dirty && self.last_ack.elapsed() >= Duration::from_millis(2))
+            || self.last_ack.elapsed() >= Duration::from_millis(50)
+        {
+            self.publish_acks()?;
+        }
         Ok(accepted)
+    }
+
+    /// Publishes the receipt of every actor incarnation heard from (the most recently active
+    /// [`MAX_ACKS`] of them). [`Self::drain`] does this every few ms on its own.
+    pub fn publish_acks(&mut self) -> Result<(), ProtocolError> {
+        let mut entries: Vec<(&(u32, u64), &(u64, u64))> = self.received.iter().collect();
+        entries.sort_by_key(|(_, (_, tick))| std::cmp::Reverse(*tick));
+        let mut acks = Acks {
+            protocol_version: PROTOCOL_VERSION,
+            ..Default::default()
+        };
+        for (slot, ((actor_id, incarnation), (transitions, _))) in
+            acks.entries.iter_mut().zip(entries.iter())
+        {
+            *slot = AckEntry {
+                actor_id: *actor_id,
+                _reserved: 0,
+                incarnation: *incarnation,
+                transitions: *transitions,
+            };
+        }
+        acks.len = entries.len().min(MAX_ACKS) as u32;
+        if self.received.len() > 4 * MAX_ACKS {
+            // Forget long-gone incarnations (restarted actors) so the map stays bounded.
+            let keep: std::collections::HashSet<(u32, u64)> =
+                entries.iter().take(MAX_ACKS).map(|(k, _)| **k).collect();
+            self.received.retain(|k, _| keep.contains(k));
+        }
+        self.acks_publisher
+            .send_copy(acks)
+            .map_err(|e| io_err("send", names::ACKS)(format!("{e:?}")))?;
+        self.acks_dirty = false;
+        self.last_ack = Instant::now();
+        Ok(())
     }
 
     fn validate(&self, h: &TransitionBatchHeader, payload_len: usize) -> Result<(), String> {

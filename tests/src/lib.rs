@@ -17,8 +17,18 @@ pub fn unique_prefix(tag: &str) -> String {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.subsec_nanos())
         .unwrap_or(0);
-    let tag: String = tag.chars().filter(|c| c.is_ascii_alphanumeric()).take(8).collect();
-    format!("nft{}_{}{:x}_{}_", std::process::id(), n, nanos % 0xfff, tag)
+    let tag: String = tag
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .take(8)
+        .collect();
+    format!(
+        "nft{}_{}{:x}_{}_",
+        std::process::id(),
+        n,
+        nanos % 0xfff,
+        tag
+    )
 }
 
 /// A temporary directory removed on drop.
@@ -29,7 +39,12 @@ impl TempDir {
     /// Creates a fresh directory under the system temp dir.
     pub fn new(tag: &str) -> Self {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!("navfleet-test-{}-{}-{}", std::process::id(), n, tag));
+        let p = std::env::temp_dir().join(format!(
+            "navfleet-test-{}-{}-{}",
+            std::process::id(),
+            n,
+            tag
+        ));
         let _ = std::fs::remove_dir_all(&p);
         std::fs::create_dir_all(&p).expect("create temp dir");
         Self(p)
@@ -98,7 +113,9 @@ impl KillOnDrop {
     }
     /// Whether the child has exited (without reaping output).
     pub fn try_status(&mut self) -> Option<ExitStatus> {
-        self.child.as_mut().and_then(|c| c.try_wait().ok().flatten())
+        self.child
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten())
     }
     /// Waits until the child exits or `deadline` passes; on timeout kills it and panics with its
     /// stderr, so a hang becomes a failure.

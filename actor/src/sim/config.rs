@@ -149,7 +149,9 @@ impl BoundaryConfig {
             BoundaryConfig::Rect { width, height, .. } => {
                 x.abs() <= width as f64 / 2.0 - margin && y.abs() <= height as f64 / 2.0 - margin
             }
-            BoundaryConfig::Circle { radius, .. } => (x * x + y * y).sqrt() <= radius as f64 - margin,
+            BoundaryConfig::Circle { radius, .. } => {
+                (x * x + y * y).sqrt() <= radius as f64 - margin
+            }
         }
     }
 }
@@ -200,7 +202,11 @@ impl ShapeConfig {
             if v.is_finite() && v > 0.0 && v <= 10.0 {
                 Ok(())
             } else {
-                Err(SimError::invalid(format!("{key}.{k}"), v, "must be in (0, 10] m"))
+                Err(SimError::invalid(
+                    format!("{key}.{k}"),
+                    v,
+                    "must be in (0, 10] m",
+                ))
             }
         };
         match *self {
@@ -540,7 +546,9 @@ impl LidarConfig {
         }
         let fov = self.fov_deg as f64;
         if fov >= 360.0 {
-            (0..n).map(|i| (-180.0 + 360.0 * i as f64 / n as f64) as f32).collect()
+            (0..n)
+                .map(|i| (-180.0 + 360.0 * i as f64 / n as f64) as f32)
+                .collect()
         } else {
             (0..n)
                 .map(|i| (-fov / 2.0 + fov * i as f64 / (n - 1) as f64) as f32)
@@ -576,7 +584,10 @@ impl LidarConfig {
         let (Some(approach), Some(digit), None) = (chars.next(), chars.next(), chars.next()) else {
             return Err(unknown());
         };
-        let k = digit.to_digit(10).filter(|k| (1..=5).contains(k)).ok_or_else(unknown)?;
+        let k = digit
+            .to_digit(10)
+            .filter(|k| (1..=5).contains(k))
+            .ok_or_else(unknown)?;
         let base = LidarConfig::default();
         let list = |v: &[f32]| LidarConfig {
             output: LidarOutput::Distances,
@@ -779,7 +790,10 @@ impl Default for EpisodeConfig {
 impl EnvConfig {
     /// Parses one TOML document (missing keys take their defaults; unknown keys are errors).
     pub fn from_toml_str(s: &str) -> Result<EnvConfig, SimError> {
-        toml::from_str(s).map_err(|source| SimError::Toml { origin: None, source })
+        toml::from_str(s).map_err(|source| SimError::Toml {
+            origin: None,
+            source,
+        })
     }
 
     /// Reads and deep-merges several TOML files, later files overriding earlier ones table by
@@ -839,18 +853,34 @@ impl EnvConfig {
                 height,
                 wall_thickness,
             } => {
-                for (k, v) in [("width", width), ("height", height), ("wall_thickness", wall_thickness)] {
+                for (k, v) in [
+                    ("width", width),
+                    ("height", height),
+                    ("wall_thickness", wall_thickness),
+                ] {
                     if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
-                        return Err(SimError::invalid(format!("world.boundary.{k}"), v, "must be in (0, 1000] m"));
+                        return Err(SimError::invalid(
+                            format!("world.boundary.{k}"),
+                            v,
+                            "must be in (0, 1000] m",
+                        ));
                     }
                 }
             }
             BoundaryConfig::Circle { radius, segments } => {
                 if !(radius.is_finite() && radius > 0.0 && radius <= 500.0) {
-                    return Err(SimError::invalid("world.boundary.radius", radius, "must be in (0, 500] m"));
+                    return Err(SimError::invalid(
+                        "world.boundary.radius",
+                        radius,
+                        "must be in (0, 500] m",
+                    ));
                 }
                 if !(16..=65_536).contains(&segments) {
-                    return Err(SimError::invalid("world.boundary.segments", segments, "must be 16..=65536"));
+                    return Err(SimError::invalid(
+                        "world.boundary.segments",
+                        segments,
+                        "must be 16..=65536",
+                    ));
                 }
             }
         }
@@ -858,9 +888,15 @@ impl EnvConfig {
             let key = format!("world.obstacles[{i}]");
             o.shape.validate(&format!("{key}.shape"))?;
             if !(o.angle_deg.is_finite()) {
-                return Err(SimError::invalid(format!("{key}.angle_deg"), o.angle_deg, "must be finite"));
+                return Err(SimError::invalid(
+                    format!("{key}.angle_deg"),
+                    o.angle_deg,
+                    "must be finite",
+                ));
             }
-            if !(o.x.is_finite() && o.y.is_finite()) || !w.boundary.contains(o.x as f64, o.y as f64, 0.0) {
+            if !(o.x.is_finite() && o.y.is_finite())
+                || !w.boundary.contains(o.x as f64, o.y as f64, 0.0)
+            {
                 return Err(SimError::invalid(
                     format!("{key}.(x, y)"),
                     format!("({}, {})", o.x, o.y),
@@ -870,28 +906,48 @@ impl EnvConfig {
         }
         if let Some(r) = &w.random_obstacles {
             if r.count > 10_000 {
-                return Err(SimError::invalid("world.random_obstacles.count", r.count, "must be <= 10000"));
+                return Err(SimError::invalid(
+                    "world.random_obstacles.count",
+                    r.count,
+                    "must be <= 10000",
+                ));
             }
             if r.shapes.is_empty() {
-                return Err(SimError::invalid("world.random_obstacles.shapes", "[]", "needs at least one shape"));
+                return Err(SimError::invalid(
+                    "world.random_obstacles.shapes",
+                    "[]",
+                    "needs at least one shape",
+                ));
             }
             for (i, s) in r.shapes.iter().enumerate() {
                 s.validate(&format!("world.random_obstacles.shapes[{i}]"))?;
             }
             for (k, v) in [("min_gap", r.min_gap), ("wall_gap", r.wall_gap)] {
                 if !(v.is_finite() && v >= 0.0) {
-                    return Err(SimError::invalid(format!("world.random_obstacles.{k}"), v, "must be >= 0 m"));
+                    return Err(SimError::invalid(
+                        format!("world.random_obstacles.{k}"),
+                        v,
+                        "must be >= 0 m",
+                    ));
                 }
             }
         }
         let sub_dt = self.robot.action_dt / self.robot.substeps.max(1) as f32;
         let b = &w.movers.bouncers;
         if b.count > 256 {
-            return Err(SimError::invalid("world.movers.bouncers.count", b.count, "must be <= 256"));
+            return Err(SimError::invalid(
+                "world.movers.bouncers.count",
+                b.count,
+                "must be <= 256",
+            ));
         }
         b.shape.validate("world.movers.bouncers.shape")?;
         if !(b.start_clearance.is_finite() && b.start_clearance >= 0.0) {
-            return Err(SimError::invalid("world.movers.bouncers.start_clearance", b.start_clearance, "must be >= 0 m"));
+            return Err(SimError::invalid(
+                "world.movers.bouncers.start_clearance",
+                b.start_clearance,
+                "must be >= 0 m",
+            ));
         }
         // No tunnelling: per physics step a mover must move less than half its smallest size.
         let check_speed = |key: String, speed: f32, shape: &ShapeConfig| {
@@ -915,10 +971,16 @@ impl EnvConfig {
             p.shape.validate(&format!("{key}.shape"))?;
             check_speed(format!("{key}.speed"), p.speed, &p.shape)?;
             if p.waypoints.len() < 2 {
-                return Err(SimError::invalid(format!("{key}.waypoints"), p.waypoints.len(), "needs at least 2 waypoints"));
+                return Err(SimError::invalid(
+                    format!("{key}.waypoints"),
+                    p.waypoints.len(),
+                    "needs at least 2 waypoints",
+                ));
             }
             for (j, wp) in p.waypoints.iter().enumerate() {
-                if !(wp[0].is_finite() && wp[1].is_finite()) || !w.boundary.contains(wp[0] as f64, wp[1] as f64, 0.0) {
+                if !(wp[0].is_finite() && wp[1].is_finite())
+                    || !w.boundary.contains(wp[0] as f64, wp[1] as f64, 0.0)
+                {
                     return Err(SimError::invalid(
                         format!("{key}.waypoints[{j}]"),
                         format!("[{}, {}]", wp[0], wp[1]),
@@ -927,7 +989,11 @@ impl EnvConfig {
                 }
             }
             if !(p.phase.is_finite() && (0.0..=1.0).contains(&p.phase)) {
-                return Err(SimError::invalid(format!("{key}.phase"), p.phase, "must be in [0, 1]"));
+                return Err(SimError::invalid(
+                    format!("{key}.phase"),
+                    p.phase,
+                    "must be in [0, 1]",
+                ));
             }
         }
         Ok(())
@@ -936,13 +1002,25 @@ impl EnvConfig {
     fn validate_robot(&self) -> Result<(), SimError> {
         let r = &self.robot;
         if !(r.radius.is_finite() && r.radius > 0.0 && r.radius <= 5.0) {
-            return Err(SimError::invalid("robot.radius", r.radius, "must be in (0, 5] m"));
+            return Err(SimError::invalid(
+                "robot.radius",
+                r.radius,
+                "must be in (0, 5] m",
+            ));
         }
         if !(r.action_dt.is_finite() && r.action_dt > 0.0 && r.action_dt <= 10.0) {
-            return Err(SimError::invalid("robot.action_dt", r.action_dt, "must be in (0, 10] s"));
+            return Err(SimError::invalid(
+                "robot.action_dt",
+                r.action_dt,
+                "must be in (0, 10] s",
+            ));
         }
         if !(1..=1000).contains(&r.substeps) {
-            return Err(SimError::invalid("robot.substeps", r.substeps, "must be 1..=1000"));
+            return Err(SimError::invalid(
+                "robot.substeps",
+                r.substeps,
+                "must be 1..=1000",
+            ));
         }
         let speed = r.model.speed();
         // No tunnelling: the robot moves less than its radius between two overlap checks.
@@ -956,15 +1034,31 @@ impl EnvConfig {
         }
         if let RobotModel::Unicycle { angular_speeds, .. } = &r.model {
             if angular_speeds.is_empty() || angular_speeds.len() > 256 {
-                return Err(SimError::invalid("robot.model.angular_speeds", angular_speeds.len(), "needs 1..=256 actions"));
+                return Err(SimError::invalid(
+                    "robot.model.angular_speeds",
+                    angular_speeds.len(),
+                    "needs 1..=256 actions",
+                ));
             }
-            if let Some(w) = angular_speeds.iter().find(|w| !w.is_finite() || w.abs() > 1000.0) {
-                return Err(SimError::invalid("robot.model.angular_speeds", w, "must be finite, |w| <= 1000 rad/s"));
+            if let Some(w) = angular_speeds
+                .iter()
+                .find(|w| !w.is_finite() || w.abs() > 1000.0)
+            {
+                return Err(SimError::invalid(
+                    "robot.model.angular_speeds",
+                    w,
+                    "must be finite, |w| <= 1000 rad/s",
+                ));
             }
         }
         match r.start {
             StartConfig::Fixed { x, y, heading_deg } => {
-                if !(x.is_finite() && y.is_finite()) || !self.world.boundary.contains(x as f64, y as f64, r.radius as f64) {
+                if !(x.is_finite() && y.is_finite())
+                    || !self
+                        .world
+                        .boundary
+                        .contains(x as f64, y as f64, r.radius as f64)
+                {
                     return Err(SimError::invalid(
                         "robot.start.(x, y)",
                         format!("({x}, {y})"),
@@ -972,7 +1066,11 @@ impl EnvConfig {
                     ));
                 }
                 if let Some(h) = heading_deg.filter(|h| !h.is_finite()) {
-                    return Err(SimError::invalid("robot.start.heading_deg", h, "must be finite"));
+                    return Err(SimError::invalid(
+                        "robot.start.heading_deg",
+                        h,
+                        "must be finite",
+                    ));
                 }
             }
             StartConfig::Uniform { clearance } => {
@@ -991,26 +1089,54 @@ impl EnvConfig {
     fn validate_lidar(&self) -> Result<(), SimError> {
         let l = &self.lidar;
         if !(l.max_range.is_finite() && l.max_range > 0.0 && l.max_range <= 1000.0) {
-            return Err(SimError::invalid("lidar.max_range", l.max_range, "must be in (0, 1000] m"));
+            return Err(SimError::invalid(
+                "lidar.max_range",
+                l.max_range,
+                "must be in (0, 1000] m",
+            ));
         }
         if l.angles_deg.is_empty() {
             if !(1..=4096).contains(&l.num_rays) {
-                return Err(SimError::invalid("lidar.num_rays", l.num_rays, "must be 1..=4096"));
+                return Err(SimError::invalid(
+                    "lidar.num_rays",
+                    l.num_rays,
+                    "must be 1..=4096",
+                ));
             }
             if !(l.fov_deg.is_finite() && l.fov_deg > 0.0 && l.fov_deg <= 360.0) {
-                return Err(SimError::invalid("lidar.fov_deg", l.fov_deg, "must be in (0, 360] degrees"));
+                return Err(SimError::invalid(
+                    "lidar.fov_deg",
+                    l.fov_deg,
+                    "must be in (0, 360] degrees",
+                ));
             }
         } else {
             if l.angles_deg.len() > 4096 {
-                return Err(SimError::invalid("lidar.angles_deg", l.angles_deg.len(), "at most 4096 rays"));
+                return Err(SimError::invalid(
+                    "lidar.angles_deg",
+                    l.angles_deg.len(),
+                    "at most 4096 rays",
+                ));
             }
-            if let Some(a) = l.angles_deg.iter().find(|a| !(a.is_finite() && a.abs() <= 180.0)) {
-                return Err(SimError::invalid("lidar.angles_deg", a, "each angle must be in [-180, 180] degrees"));
+            if let Some(a) = l
+                .angles_deg
+                .iter()
+                .find(|a| !(a.is_finite() && a.abs() <= 180.0))
+            {
+                return Err(SimError::invalid(
+                    "lidar.angles_deg",
+                    a,
+                    "each angle must be in [-180, 180] degrees",
+                ));
             }
         }
         let rays = l.num_cast_rays() as u32;
         if l.output == LidarOutput::Nearest && !(1..=rays).contains(&l.n_nearest) {
-            return Err(SimError::invalid("lidar.n_nearest", l.n_nearest, format!("must be 1..={rays}")));
+            return Err(SimError::invalid(
+                "lidar.n_nearest",
+                l.n_nearest,
+                format!("must be 1..={rays}"),
+            ));
         }
         Ok(())
     }
@@ -1030,7 +1156,11 @@ impl EnvConfig {
                     ("collision_reward", collision_reward),
                 ] {
                     if !v.is_finite() {
-                        return Err(SimError::invalid(format!("reward.{k}"), v, "must be finite"));
+                        return Err(SimError::invalid(
+                            format!("reward.{k}"),
+                            v,
+                            "must be finite",
+                        ));
                     }
                 }
                 if !(d_col.is_finite() && d_col > 0.0) {
@@ -1048,26 +1178,50 @@ impl EnvConfig {
                     ("collision_reward", collision_reward),
                 ] {
                     if !v.is_finite() {
-                        return Err(SimError::invalid(format!("reward.{k}"), v, "must be finite"));
+                        return Err(SimError::invalid(
+                            format!("reward.{k}"),
+                            v,
+                            "must be finite",
+                        ));
                     }
                 }
             }
         }
         let e = &self.episode;
         if e.max_steps == 0 {
-            return Err(SimError::invalid("episode.max_steps", e.max_steps, "must be >= 1"));
+            return Err(SimError::invalid(
+                "episode.max_steps",
+                e.max_steps,
+                "must be >= 1",
+            ));
         }
         if !(e.reach_distance.is_finite() && e.reach_distance > 0.0) {
-            return Err(SimError::invalid("episode.reach_distance", e.reach_distance, "must be > 0 m"));
+            return Err(SimError::invalid(
+                "episode.reach_distance",
+                e.reach_distance,
+                "must be > 0 m",
+            ));
         }
         if !(e.target_clearance.is_finite() && e.target_clearance >= 0.0) {
-            return Err(SimError::invalid("episode.target_clearance", e.target_clearance, "must be >= 0 m"));
+            return Err(SimError::invalid(
+                "episode.target_clearance",
+                e.target_clearance,
+                "must be >= 0 m",
+            ));
         }
         if !(e.target_min_distance.is_finite() && e.target_min_distance >= 0.0) {
-            return Err(SimError::invalid("episode.target_min_distance", e.target_min_distance, "must be >= 0 m"));
+            return Err(SimError::invalid(
+                "episode.target_min_distance",
+                e.target_min_distance,
+                "must be >= 0 m",
+            ));
         }
         if e.max_sampling_attempts == 0 {
-            return Err(SimError::invalid("episode.max_sampling_attempts", 0, "must be >= 1"));
+            return Err(SimError::invalid(
+                "episode.max_sampling_attempts",
+                0,
+                "must be >= 1",
+            ));
         }
         Ok(())
     }
@@ -1103,7 +1257,8 @@ mod tests {
                 .collect();
             entries.sort();
             for p in entries {
-                let cfg = EnvConfig::from_toml_files(&[&p]).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                let cfg = EnvConfig::from_toml_files(&[&p])
+                    .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
                 if sub == "lidar" {
                     let label = p.file_stem().and_then(|s| s.to_str()).expect("utf-8 name");
                     let preset = LidarConfig::paper_spec(label).expect("file name is a spec label");
@@ -1129,7 +1284,8 @@ mod tests {
     fn unknown_key_rejected() {
         let err = EnvConfig::from_toml_str("[lidar]\nn_neares = 2\n").expect_err("typo must fail");
         assert!(err.to_string().contains("n_neares"), "{err}");
-        let err = EnvConfig::from_toml_str("[reward]\nkind = \"paper001\"\nd_coll = 2.0\n").expect_err("typo");
+        let err = EnvConfig::from_toml_str("[reward]\nkind = \"paper001\"\nd_coll = 2.0\n")
+            .expect_err("typo");
         assert!(err.to_string().contains("d_coll"), "{err}");
     }
 
@@ -1141,15 +1297,24 @@ mod tests {
         assert_eq!(msg, "lidar.n_nearest = 24: must be 1..=23");
         let mut cfg = EnvConfig::default();
         cfg.robot.substeps = 0;
-        assert!(cfg.validate().expect_err("0 substeps").to_string().starts_with("robot.substeps = 0"));
+        assert!(cfg
+            .validate()
+            .expect_err("0 substeps")
+            .to_string()
+            .starts_with("robot.substeps = 0"));
         let mut cfg = EnvConfig::default();
         cfg.world.obstacles[3].x = 9.0;
-        assert!(cfg.validate().expect_err("outside").to_string().starts_with("world.obstacles[3].(x, y) = (9, "));
+        assert!(cfg
+            .validate()
+            .expect_err("outside")
+            .to_string()
+            .starts_with("world.obstacles[3].(x, y) = (9, "));
     }
 
     #[test]
     fn merge_overrides_tables_not_siblings() {
-        let mut a: toml::Table = toml::from_str("[lidar]\nmax_range = 5.0\nn_nearest = 2\n").expect("toml");
+        let mut a: toml::Table =
+            toml::from_str("[lidar]\nmax_range = 5.0\nn_nearest = 2\n").expect("toml");
         let b: toml::Table = toml::from_str("[lidar]\nn_nearest = 3\n").expect("toml");
         merge_tables(&mut a, b);
         let cfg: EnvConfig = a.try_into().expect("schema");
@@ -1166,7 +1331,10 @@ mod tests {
             let a = s.ray_angles_deg();
             assert_eq!(a.len(), 23);
             for (i, v) in a.iter().enumerate() {
-                assert!((*v as f64 - (-90.0 + step * i as f64)).abs() < 1e-4, "A{n} ray {i}: {v}");
+                assert!(
+                    (*v as f64 - (-90.0 + step * i as f64)).abs() < 1e-4,
+                    "A{n} ray {i}: {v}"
+                );
             }
             assert!((a[1] - a[0] - 8.18).abs() < 0.01);
             assert_eq!(s.obs_len(), 2 * n as usize, "A{n}: m = 2n");
@@ -1201,7 +1369,11 @@ mod tests {
             let m = 2 * k + 1;
             for (i, v) in list.iter().enumerate() {
                 let centre = -90.0 + 180.0 * (i as f64 + 0.5) / m as f64;
-                assert!((*v as f64 - centre).abs() < 0.006, "B{} {v} vs {centre}", k + 1);
+                assert!(
+                    (*v as f64 - centre).abs() < 0.006,
+                    "B{} {v} vs {centre}",
+                    k + 1
+                );
             }
         }
         assert!(LidarConfig::paper_spec("A6").is_err());

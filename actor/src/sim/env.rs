@@ -84,7 +84,11 @@ impl Env {
             world: World::new(&cfg.world, sub_dt),
             rng: Rng::new(seed),
             lidar: Lidar::new(&cfg.lidar),
-            pose: RobotPose { x: 0.0, y: 0.0, theta: 0.0 },
+            pose: RobotPose {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+            },
             target: [0.0, 0.0],
             obs: vec![0.0; cfg.obs_dim()],
             readings: Vec::new(),
@@ -128,7 +132,8 @@ impl Env {
             self.world.begin_episode(&mut self.rng, keep_out, attempts);
             result = self.place_robot(attempts);
             if result.is_ok() {
-                self.world.add_movers(&mut self.rng, (self.pose.x, self.pose.y, r), attempts);
+                self.world
+                    .add_movers(&mut self.rng, (self.pose.x, self.pose.y, r), attempts);
                 result = self.new_target(attempts);
             }
             if result.is_ok() {
@@ -161,7 +166,10 @@ impl Env {
                     y: y as f64,
                     theta: if holo { 0.0 } else { theta },
                 };
-                if self.world.robot_collides(self.pose.x, self.pose.y, r as f32) {
+                if self
+                    .world
+                    .robot_collides(self.pose.x, self.pose.y, r as f32)
+                {
                     return Err(SimError::invalid(
                         "robot.start",
                         format!("({x}, {y})"),
@@ -241,7 +249,10 @@ impl Env {
     pub fn step(&mut self, action: u32) -> Result<StepInfo, SimError> {
         let num_actions = self.cfg.num_actions();
         if action >= num_actions {
-            return Err(SimError::InvalidAction { action, num_actions });
+            return Err(SimError::InvalidAction {
+                action,
+                num_actions,
+            });
         }
         if self.done {
             return Err(SimError::EpisodeOver);
@@ -253,9 +264,15 @@ impl Env {
         let mut collided = false;
         for _ in 0..n {
             self.pose = match &self.cfg.robot.model {
-                RobotModel::Unicycle { speed, angular_speeds } => {
-                    unicycle(self.pose, *speed as f64, angular_speeds[action as usize] as f64, dt)
-                }
+                RobotModel::Unicycle {
+                    speed,
+                    angular_speeds,
+                } => unicycle(
+                    self.pose,
+                    *speed as f64,
+                    angular_speeds[action as usize] as f64,
+                    dt,
+                ),
                 RobotModel::Holonomic { speed } => holonomic(self.pose, action, *speed as f64, dt),
             };
             if moving_world {
@@ -297,7 +314,12 @@ impl Env {
                 reach_reward,
                 distance_gain,
                 collision_reward,
-            } => reward_000(&inp, reach_reward as f64, distance_gain as f64, collision_reward as f64),
+            } => reward_000(
+                &inp,
+                reach_reward as f64,
+                distance_gain as f64,
+                collision_reward as f64,
+            ),
         };
         self.steps += 1;
         self.stats.steps += 1;
@@ -311,7 +333,10 @@ impl Env {
             self.stats.collisions += 1;
         }
         if reached && !end_on_reach {
-            if self.new_target(self.cfg.episode.max_sampling_attempts).is_err() {
+            if self
+                .new_target(self.cfg.episode.max_sampling_attempts)
+                .is_err()
+            {
                 self.sampling_failures += 1;
             }
             self.d_prev = self.goal_distance();
@@ -322,7 +347,10 @@ impl Env {
         let mut reward = reward as f32;
         let mut nan_reset = false;
         if !(reward.is_finite() && self.pose.is_finite() && self.obs.iter().all(|v| v.is_finite()))
-            || self.world.mover_states().any(|s| s.iter().any(|v| !v.is_finite()))
+            || self
+                .world
+                .mover_states()
+                .any(|s| s.iter().any(|v| !v.is_finite()))
         {
             // A physics NaN: end the episode as truncated with a zero reward and a finite final
             // observation (zeros), so nothing non-finite reaches the learner; counted.

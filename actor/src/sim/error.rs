@@ -71,7 +71,11 @@ pub enum SimError {
 
 impl SimError {
     /// Shorthand for [`SimError::InvalidConfig`].
-    pub fn invalid(key: impl Into<String>, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
+    pub fn invalid(
+        key: impl Into<String>,
+        value: impl std::fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
         SimError::InvalidConfig {
             key: key.into(),
             value: value.to_string(),

@@ -129,7 +129,8 @@ pub fn evaluate(
     let push_pose = |rep: &mut EvalReport, env: &Env| {
         if opts.record_trajectory {
             let p = env.robot_pose();
-            rep.trajectory.push([p.x as f32, p.y as f32, p.theta as f32]);
+            rep.trajectory
+                .push([p.x as f32, p.y as f32, p.theta as f32]);
         }
     };
     push_pose(&mut rep, &env);

@@ -64,7 +64,12 @@ impl Lidar {
         }
         self.origin = (pose.x as f32, pose.y as f32);
         self.heading = pose.theta as f32;
-        world.cast_rays(self.origin, &self.world_dirs, self.max_range, &mut self.ranges);
+        world.cast_rays(
+            self.origin,
+            &self.world_dirs,
+            self.max_range,
+            &mut self.ranges,
+        );
         if self.output == LidarOutput::Nearest {
             self.sort_nearest();
         }
@@ -113,7 +118,11 @@ impl Lidar {
         out.clear();
         match (which, self.output) {
             (ObstacleReadings::Observed, LidarOutput::Nearest) => {
-                out.extend(self.order[..self.n_nearest].iter().map(|&i| self.ranges[i as usize]));
+                out.extend(
+                    self.order[..self.n_nearest]
+                        .iter()
+                        .map(|&i| self.ranges[i as usize]),
+                );
             }
             _ => out.extend_from_slice(&self.ranges),
         }

@@ -52,7 +52,7 @@ pub mod world;
 mod tests;
 
 pub use config::{
-    BoundaryConfig, BouncersConfig, EnvConfig, EpisodeConfig, GoalEncoding, LidarConfig,
+    BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig, GoalEncoding, LidarConfig,
     LidarOutput, MoversConfig, ObservationConfig, ObstacleConfig, ObstacleReadings, OnReach,
     PathMoverConfig, RandomObstaclesConfig, RewardConfig, RobotConfig, RobotModel, ShapeConfig,
     StartConfig, WorldConfig,

@@ -64,7 +64,12 @@ pub fn reward_001(
 /// 000 §2.1: collision -> `collision_reward` (-10); reached -> `reach_reward` (+10); otherwise
 /// `distance_gain` (K = -0.1) times the remaining distance. The paper's text swaps the reach and
 /// navigation cases (a typo); this follows the intended reading (issue 3).
-pub fn reward_000(inp: &RewardInput<'_>, reach_reward: f64, distance_gain: f64, collision_reward: f64) -> f64 {
+pub fn reward_000(
+    inp: &RewardInput<'_>,
+    reach_reward: f64,
+    distance_gain: f64,
+    collision_reward: f64,
+) -> f64 {
     if inp.collided {
         collision_reward
     } else if inp.reached {
@@ -78,7 +83,14 @@ pub fn reward_000(inp: &RewardInput<'_>, reach_reward: f64, distance_gain: f64, 
 mod tests {
     use super::*;
 
-    fn inp<'a>(dp: f64, dn: f64, reached: bool, collided: bool, rp: &'a [f32], rn: &'a [f32]) -> RewardInput<'a> {
+    fn inp<'a>(
+        dp: f64,
+        dn: f64,
+        reached: bool,
+        collided: bool,
+        rp: &'a [f32],
+        rn: &'a [f32],
+    ) -> RewardInput<'a> {
         RewardInput {
             d_goal_prev: dp,
             d_goal_now: dn,
@@ -110,27 +122,65 @@ mod tests {
     fn reward_001_hand_computed() {
         let none: [f32; 0] = [];
         // Progress only: 20 (1.0 - 0.975) = 0.5.
-        let r = reward_001(&inp(1.0, 0.975, false, false, &none, &none), 20.0, 200.0, 2.0, 0.0);
+        let r = reward_001(
+            &inp(1.0, 0.975, false, false, &none, &none),
+            20.0,
+            200.0,
+            2.0,
+            0.0,
+        );
         assert!((r - 0.5).abs() < 1e-12);
         // Reaching: 20 (0.21 - 0.19) + 200 = 200.4.
-        let r = reward_001(&inp(0.21, 0.19, true, false, &none, &none), 20.0, 200.0, 2.0, 0.0);
+        let r = reward_001(
+            &inp(0.21, 0.19, true, false, &none, &none),
+            20.0,
+            200.0,
+            2.0,
+            0.0,
+        );
         assert!((r - 200.4).abs() < 1e-9);
         // Obstacle sum over two readings: 1.0 -> 0.5 (term 1) and 2.5 -> 1.0 (0.125); goal d
         // grows 1.0 -> 1.025 (R_d = -0.5): total -0.5 - 1.125 = -1.625.
-        let r = reward_001(&inp(1.0, 1.025, false, false, &[1.0, 2.5], &[0.5, 1.0]), 20.0, 200.0, 2.0, 0.0);
+        let r = reward_001(
+            &inp(1.0, 1.025, false, false, &[1.0, 2.5], &[0.5, 1.0]),
+            20.0,
+            200.0,
+            2.0,
+            0.0,
+        );
         assert!((r + 1.625).abs() < 1e-9, "{r}");
         // Collision step: no R_g, plus the (here -5) collision reward: 0.5 - 5 = -4.5.
-        let r = reward_001(&inp(1.0, 0.975, false, true, &none, &none), 20.0, 200.0, 2.0, -5.0);
+        let r = reward_001(
+            &inp(1.0, 0.975, false, true, &none, &none),
+            20.0,
+            200.0,
+            2.0,
+            -5.0,
+        );
         assert!((r + 4.5).abs() < 1e-12);
     }
 
     #[test]
     fn reward_000_cases() {
         let none: [f32; 0] = [];
-        assert_eq!(reward_000(&inp(1.0, 0.3, true, false, &none, &none), 10.0, -0.1, -10.0), 10.0);
-        assert_eq!(reward_000(&inp(1.0, 0.3, true, true, &none, &none), 10.0, -0.1, -10.0), -10.0);
-        assert_eq!(reward_000(&inp(1.0, 2.5, false, true, &none, &none), 10.0, -0.1, -10.0), -10.0);
-        let r = reward_000(&inp(1.0, 2.5, false, false, &none, &none), 10.0, -0.1, -10.0);
+        assert_eq!(
+            reward_000(&inp(1.0, 0.3, true, false, &none, &none), 10.0, -0.1, -10.0),
+            10.0
+        );
+        assert_eq!(
+            reward_000(&inp(1.0, 0.3, true, true, &none, &none), 10.0, -0.1, -10.0),
+            -10.0
+        );
+        assert_eq!(
+            reward_000(&inp(1.0, 2.5, false, true, &none, &none), 10.0, -0.1, -10.0),
+            -10.0
+        );
+        let r = reward_000(
+            &inp(1.0, 2.5, false, false, &none, &none),
+            10.0,
+            -0.1,
+            -10.0,
+        );
         assert!((r + 0.25).abs() < 1e-12);
     }
 }

@@ -32,7 +32,8 @@ impl SplitMix64 {
 /// Each (root, index) pair goes through SplitMix64's finaliser twice, so neighbouring indices and
 /// neighbouring root seeds give unrelated streams (cleanrl-style "one root seed" contract).
 pub fn derive_seed(root: u64, index: u64) -> u64 {
-    let mut sm = SplitMix64::new(root ^ 0xD1B5_4A32_D192_ED03u64.wrapping_mul(index.wrapping_add(1)));
+    let mut sm =
+        SplitMix64::new(root ^ 0xD1B5_4A32_D192_ED03u64.wrapping_mul(index.wrapping_add(1)));
     let a = sm.next_u64();
     SplitMix64::new(a ^ index).next_u64()
 }

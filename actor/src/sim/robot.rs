@@ -43,7 +43,10 @@ pub fn unicycle(p: RobotPose, v: f64, w: f64, dt: f64) -> RobotPose {
         (p.x + v * dt * mid.cos(), p.y + v * dt * mid.sin())
     } else {
         let r = v / w;
-        (p.x + r * (th1.sin() - p.theta.sin()), p.y - r * (th1.cos() - p.theta.cos()))
+        (
+            p.x + r * (th1.sin() - p.theta.sin()),
+            p.y - r * (th1.cos() - p.theta.cos()),
+        )
     };
     RobotPose {
         x,
@@ -75,7 +78,11 @@ mod tests {
     fn arc_matches_fine_euler() {
         // 001's scheme: 1 ms Euler steps, position updated with the new heading (eqs. 1-3).
         for w in [-4.0, -2.0, 0.0, 2.0, 4.0] {
-            let start = RobotPose { x: 0.3, y: -0.2, theta: 1.0 };
+            let start = RobotPose {
+                x: 0.3,
+                y: -0.2,
+                theta: 1.0,
+            };
             let mut e = start;
             for _ in 0..50 {
                 e.theta += w * 0.001;
@@ -92,7 +99,11 @@ mod tests {
 
     #[test]
     fn substeps_compose_exactly() {
-        let p = RobotPose { x: 1.0, y: 2.0, theta: -3.0 };
+        let p = RobotPose {
+            x: 1.0,
+            y: 2.0,
+            theta: -3.0,
+        };
         let one = unicycle(p, 0.5, 4.0, 0.05);
         let mut five = p;
         for _ in 0..5 {
@@ -113,7 +124,11 @@ mod tests {
 
     #[test]
     fn holonomic_directions() {
-        let p = RobotPose { x: 0.0, y: 0.0, theta: 0.0 };
+        let p = RobotPose {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+        };
         let d = [(0.0, 0.1), (0.0, -0.1), (-0.1, 0.0), (0.1, 0.0)];
         for (a, (dx, dy)) in d.iter().enumerate() {
             let q = holonomic(p, a as u32, 2.0, 0.05);

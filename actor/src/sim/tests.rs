@@ -1,1 +1,770 @@
-//! Cross-module tests of the simulation.
+//! Cross-module tests of the simulation: ray geometry, scripted collisions, truncation,
+//! rewards through the env, determinism, movers, sampling, VecEnv buffers and evaluation.
+
+use std::path::{Path, PathBuf};
+
+use super::config::*;
+use super::env::Env;
+use super::eval::{evaluate, AttemptEnd, EvalOptions};
+use super::rng::{derive_seed, Rng};
+use super::robot::RobotPose;
+use super::vec_env::VecEnv;
+use super::world::{ObstacleView, World};
+
+fn configs_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+}
+
+fn world_cfg(name: &str) -> EnvConfig {
+    let p = configs_dir().join("worlds").join(format!("{name}.toml"));
+    EnvConfig::from_toml_files(&[p]).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+const WORLDS: [&str; 5] = [
+    "train_room",
+    "dynamic_room",
+    "unseen_static",
+    "unseen_dynamic",
+    "random_000",
+];
+
+/// An empty rectangular room with a fixed start, heading 0.
+fn empty_room(w: f32, h: f32) -> EnvConfig {
+    let mut cfg = EnvConfig::default();
+    cfg.world.boundary = BoundaryConfig::Rect {
+        width: w,
+        height: h,
+        wall_thickness: 0.5,
+    };
+    cfg.world.obstacles = vec![];
+    cfg.robot.start = StartConfig::Fixed {
+        x: 0.0012,
+        y: 0.0,
+        heading_deg: Some(0.0),
+    };
+    cfg
+}
+
+fn pose(x: f64, y: f64, theta: f64) -> RobotPose {
+    RobotPose { x, y, theta }
+}
+
+/// Exact distance from a point to an obstacle's surface (negative inside), own geometry.
+fn point_obstacle_distance(px: f64, py: f64, o: &ObstacleView) -> f64 {
+    let (dx, dy) = (px - o.x as f64, py - o.y as f64);
+    match o.shape {
+        ShapeConfig::Circle { radius } => dx.hypot(dy) - radius as f64,
+        ShapeConfig::Rect {
+            half_width,
+            half_height,
+        } => {
+            let (s, c) = (o.angle as f64).sin_cos();
+            let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
+            let qx = lx.abs() - half_width as f64;
+            let qy = ly.abs() - half_height as f64;
+            let outside = qx.max(0.0).hypot(qy.max(0.0));
+            outside + qx.max(qy).min(0.0)
+        }
+    }
+}
+
+fn boundary_distance(b: &BoundaryConfig, x: f64, y: f64) -> f64 {
+    match *b {
+        BoundaryConfig::Rect { width, height, .. } => {
+            (width as f64 / 2.0 - x.abs()).min(height as f64 / 2.0 - y.abs())
+        }
+        BoundaryConfig::Circle { radius, .. } => radius as f64 - x.hypot(y),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// LiDAR geometry
+
+#[test]
+fn rays_match_analytic_walls_and_obstacles() {
+    let mut cfg = empty_room(7.0, 5.0);
+    cfg.lidar = LidarConfig {
+        output: LidarOutput::Distances,
+        angles_deg: vec![0.0, 90.0, 180.0, -90.0, 45.0, 30.0],
+        num_rays: 6,
+        max_range: 10.0,
+        ..LidarConfig::default()
+    };
+    cfg.world.obstacles = vec![
+        ObstacleConfig::circle(2.0, 1.0, 0.15),
+        ObstacleConfig::square(-2.0, -1.0, 0.15, 45.0),
+    ];
+    let mut env = Env::new(&cfg, 1).expect("env");
+    // From (0.5, 0), heading 0.
+    env.set_robot_pose(pose(0.5, 0.0, 0.0));
+    let r = env.ranges().to_vec();
+    assert!((r[0] - 3.0).abs() < 1e-5, "east wall {}", r[0]);
+    assert!((r[1] - 2.5).abs() < 1e-5, "north wall {}", r[1]);
+    assert!((r[2] - 4.0).abs() < 1e-5, "west wall {}", r[2]);
+    assert!((r[3] - 2.5).abs() < 1e-5, "south wall {}", r[3]);
+    // 45 deg: the ray y = x - 0.5 meets the top wall y = 2.5 at x = 3.0 (inside): d = 2.5 sqrt 2.
+    assert!(
+        (r[4] as f64 - 2.5 * 2f64.sqrt()).abs() < 1e-4,
+        "diagonal {}",
+        r[4]
+    );
+    // Ray toward the circle centre (2, 1) from (0.5, 0) hits it at |c - p| - r.
+    let bearing = (1.0f64).atan2(1.5);
+    env.set_robot_pose(pose(0.5, 0.0, bearing - 30f64.to_radians()));
+    let d = env.ranges()[5] as f64;
+    assert!((d - (1.5f64.hypot(1.0) - 0.15)).abs() < 1e-4, "circle {d}");
+    // The 45-deg square at (-2, -1) seen along -x from (0, -1): its corner is at x = -2 + 0.15 sqrt 2.
+    env.set_robot_pose(pose(0.0, -1.0, std::f64::consts::PI));
+    let d = env.ranges()[0] as f64;
+    assert!(
+        (d - (2.0 - 0.15 * 2f64.sqrt())).abs() < 1e-4,
+        "rotated square {d}"
+    );
+    // Off-axis ray (heading pi + 5 deg) hitting the square's face: solve analytically in the square's frame.
+    let th = std::f64::consts::PI + 5f64.to_radians();
+    env.set_robot_pose(pose(0.0, -1.0, th));
+    let d = env.ranges()[0] as f64;
+    let expect = {
+        // Ray p + t u against the rotated square: sample t finely, first t with distance <= 0.
+        let (ux, uy) = (th.cos(), th.sin());
+        let sq = &env.obstacles()[1];
+        let mut t = 0.0;
+        while point_obstacle_distance(ux * t, -1.0 + uy * t, sq) > 0.0 {
+            t += 1e-5;
+        }
+        t
+    };
+    assert!((d - expect).abs() < 1e-4, "face {d} vs {expect}");
+}
+
+#[test]
+fn rays_match_analytic_circle_boundary() {
+    let mut cfg = world_cfg("unseen_static");
+    cfg.world.obstacles = vec![];
+    cfg.lidar = LidarConfig {
+        output: LidarOutput::Distances,
+        num_rays: 72,
+        fov_deg: 360.0,
+        max_range: 10.0,
+        ..LidarConfig::default()
+    };
+    let mut env = Env::new(&cfg, 2).expect("env");
+    let (px, py, th) = (1.2, -0.7, 0.4);
+    env.set_robot_pose(pose(px, py, th));
+    let rr = 3.5f64;
+    // The polyline is inscribed: its chords lie within R (1 - cos(pi / 256)) = 0.26 mm of the circle.
+    let sagitta = rr * (1.0 - (std::f64::consts::PI / 256.0).cos());
+    for (d, a) in env.ranges().iter().zip(env.ray_angles()) {
+        let (ux, uy) = ((th + *a as f64).cos(), (th + *a as f64).sin());
+        // |p + t u| = R  ->  t = -p.u + sqrt((p.u)^2 - |p|^2 + R^2)
+        let pu = px * ux + py * uy;
+        let t = -pu + (pu * pu - (px * px + py * py) + rr * rr).sqrt();
+        assert!(
+            (*d as f64) <= t + 1e-4 && (*d as f64) >= t - 2.0 * sagitta - 1e-4,
+            "angle {a}: {d} vs {t}"
+        );
+    }
+}
+
+#[test]
+fn nearest_pairs_are_the_n_smallest() {
+    let mut cfg = world_cfg("train_room");
+    cfg.lidar = LidarConfig::paper_spec("A5").expect("A5");
+    let mut env = Env::new(&cfg, 3).expect("env");
+    let mut rng = Rng::new(9);
+    for _ in 0..200 {
+        let p = pose(
+            rng.uniform(-3.0, 3.0),
+            rng.uniform(-3.0, 3.0),
+            rng.uniform(-3.0, 3.0),
+        );
+        env.set_robot_pose(p);
+        let ranges = env.ranges().to_vec();
+        let angles = env.ray_angles().to_vec();
+        let mut idx: Vec<usize> = (0..ranges.len()).collect();
+        idx.sort_by(|&a, &b| ranges[a].total_cmp(&ranges[b]).then(a.cmp(&b)));
+        let obs = env.observation();
+        assert_eq!(obs.len(), 12);
+        for k in 0..5 {
+            assert_eq!(obs[2 * k], ranges[idx[k]]);
+            assert_eq!(obs[2 * k + 1], angles[idx[k]]);
+        }
+        // Goal part: distance and bearing.
+        let t = env.target();
+        let d = (t[0] - p.x).hypot(t[1] - p.y);
+        assert!((obs[10] as f64 - d).abs() < 1e-5);
+        let bearing = super::robot::wrap_angle((t[1] - p.y).atan2(t[0] - p.x) - p.theta);
+        assert!((obs[11] as f64 - bearing).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn points_use_max_range_without_return() {
+    let mut cfg = world_cfg("random_000");
+    cfg.world.random_obstacles = None;
+    let mut env = Env::new(&cfg, 4).expect("env");
+    env.set_robot_pose(pose(0.0, 0.0, 0.0));
+    env.set_target([1.0, 2.0]);
+    let obs = env.observation().to_vec();
+    assert_eq!(obs.len(), 2 * 36 + 2);
+    // 10 x 10 room, range 2 m, robot at the centre: every ray is a max-range point.
+    for k in 0..36 {
+        let a = (-180.0 + 10.0 * k as f64).to_radians();
+        assert!((obs[2 * k] as f64 - 2.0 * a.cos()).abs() < 1e-5);
+        assert!((obs[2 * k + 1] as f64 - 2.0 * a.sin()).abs() < 1e-5);
+    }
+    // 000's goal part: p_robot - p_goal.
+    assert_eq!(&obs[72..], &[-1.0, -2.0]);
+    // Near a wall the point is the hit, in the (world-aligned) robot frame.
+    env.set_robot_pose(pose(4.0, 0.0, 0.0));
+    let obs = env.observation();
+    let east = 18; // angle 0
+    assert!((obs[2 * east] - 1.0).abs() < 1e-5 && obs[2 * east + 1].abs() < 1e-5);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Episodes
+
+#[test]
+fn scripted_drive_hits_wall_at_known_step() {
+    let cfg = empty_room(7.0, 7.0);
+    let mut env = Env::new(&cfg, 5).expect("env");
+    env.set_target([-3.0, -3.0]);
+    // Straight (action 2, w = 0) from x = 0.0012: 5 mm per substep; the robot (r = 0.15) first
+    // overlaps the wall at x = 3.5 when 0.0012 + 0.005 k > 3.35, i.e. substep k = 670 = step 134.
+    for step in 1..=134 {
+        let info = env.step(2).expect("step");
+        assert_eq!(info.collided, step == 134, "step {step}");
+        assert_eq!(info.terminated, step == 134);
+        assert!(!info.truncated);
+    }
+    assert!((env.robot_pose().x - (0.0012 + 0.005 * 670.0)).abs() < 1e-9);
+    assert!(
+        env.step(2).is_err(),
+        "stepping a finished episode is an error"
+    );
+}
+
+#[test]
+fn scripted_drive_hits_obstacle_at_known_step() {
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.world.obstacles = vec![ObstacleConfig::circle(2.0, 0.0, 0.15)];
+    let mut env = Env::new(&cfg, 6).expect("env");
+    env.set_target([-3.0, -3.0]);
+    // Contact when x > 2.0 - 0.3 = 1.7: 0.0012 + 0.005 k > 1.7 -> k = 340 = step 68.
+    for step in 1..=68 {
+        let info = env.step(2).expect("step");
+        assert_eq!(info.collided, step == 68, "step {step}");
+    }
+    // Same for a square (face at x = 1.85): 0.0012 + 0.005 k > 1.7 as well -> step 68.
+    cfg.world.obstacles = vec![ObstacleConfig::square(2.0, 0.0, 0.15, 0.0)];
+    let mut env = Env::new(&cfg, 6).expect("env");
+    env.set_target([-3.0, -3.0]);
+    let first = (1..=100).find(|_| env.step(2).expect("step").collided);
+    assert_eq!(first, Some(68));
+}
+
+#[test]
+fn truncates_at_step_limit() {
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.episode.max_steps = 37;
+    let mut env = Env::new(&cfg, 7).expect("env");
+    env.set_target([-3.0, -3.0]);
+    // Action 4 (w = 4 rad/s) circles with radius 0.125 m near the centre: no collision, no reach.
+    for step in 1..=37 {
+        let info = env.step(4).expect("step");
+        assert!(!info.terminated && !info.collided && !info.reached);
+        assert_eq!(info.truncated, step == 37, "step {step}");
+    }
+    assert!(env.is_done());
+    env.reset();
+    assert_eq!(env.episode_steps(), 0);
+    assert!(env.step(4).is_ok());
+}
+
+#[test]
+fn env_rewards_match_hand_computation() {
+    // 20 x 20 room, no obstacles, LiDAR range 3.5 < wall distance: no obstacle term.
+    let mut cfg = empty_room(20.0, 20.0);
+    cfg.episode.target_min_distance = 0.0;
+    let mut env = Env::new(&cfg, 8).expect("env");
+    env.set_target([0.0012, 2.0]);
+    let before = env.robot_pose();
+    let info = env.step(2).expect("step");
+    let after = env.robot_pose();
+    let d0 = (0.0012 - before.x).hypot(2.0 - before.y);
+    let d1 = (0.0012 - after.x).hypot(2.0 - after.y);
+    assert!(
+        (info.reward as f64 - 20.0 * (d0 - d1)).abs() < 1e-5,
+        "{}",
+        info.reward
+    );
+    // Reach: target 0.21 m ahead, one 25 mm step leaves 0.185 <= 0.2: 20 * 0.025 + 200.
+    let p = env.robot_pose();
+    env.set_target([p.x + 0.21, p.y]);
+    let info = env.step(2).expect("step");
+    assert!(info.reached && !info.terminated);
+    assert!((info.reward - 200.5).abs() < 1e-3, "{}", info.reward);
+    // A new target was drawn and the observation shows it.
+    let t = env.target();
+    assert!((t[0] - (p.x + 0.21)).abs() > 1e-9 || (t[1] - p.y).abs() > 1e-9);
+    assert!(
+        (env.observation()[2] as f64
+            - (t[0] - env.robot_pose().x).hypot(t[1] - env.robot_pose().y))
+        .abs()
+            < 1e-5
+    );
+
+    // Obstacle term through the env: one ray straight ahead (B1), wall at 1.0 m -> 0.975 m.
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.lidar = LidarConfig::paper_spec("B1").expect("B1");
+    let mut env = Env::new(&cfg, 8).expect("env");
+    env.set_robot_pose(pose(2.5, 0.0, 0.0));
+    env.set_target([2.5, 3.0]);
+    let d_before = env.ranges()[0] as f64;
+    assert!((d_before - 1.0).abs() < 1e-5);
+    let info = env.step(2).expect("step");
+    let d_after = env.ranges()[0] as f64;
+    let term = 0.5 * ((1.0 / d_after - 0.5).powi(2) - (1.0 / d_before - 0.5).powi(2));
+    let g0 = 3.0;
+    let g1 = (2.5 - env.robot_pose().x).hypot(3.0);
+    assert!(
+        (info.reward as f64 - (20.0 * (g0 - g1) - term)).abs() < 1e-4,
+        "{}",
+        info.reward
+    );
+}
+
+#[test]
+fn reward_000_through_env() {
+    let mut cfg = world_cfg("random_000");
+    cfg.world.random_obstacles = None;
+    let mut env = Env::new(&cfg, 9).expect("env");
+    env.set_robot_pose(pose(0.0, 0.0, 0.0));
+    env.set_target([0.0, 3.0]);
+    // Up (action 0): 0.1 m per step; reward -0.1 * remaining distance.
+    let info = env.step(0).expect("step");
+    assert!(
+        (info.reward as f64 + 0.1 * 2.9).abs() < 1e-5,
+        "{}",
+        info.reward
+    );
+    // Reach within 0.4 m ends the episode (000) with +10.
+    env.set_target([0.0, 0.55]);
+    let info = env.step(0).expect("step");
+    assert!(info.reached && info.terminated);
+    assert_eq!(info.reward, 10.0);
+    // Collision with the wall: -10, terminal.
+    env.reset();
+    env.set_robot_pose(pose(0.0, 4.8, 0.0));
+    env.set_target([0.0, -3.0]);
+    let info = env.step(0).expect("step");
+    assert!(info.collided && info.terminated);
+    assert_eq!(info.reward, -10.0);
+}
+
+#[test]
+fn invalid_action_is_an_error() {
+    let mut env = Env::new(&EnvConfig::default(), 1).expect("env");
+    let err = env.step(5).expect_err("5 actions only");
+    assert_eq!(
+        err.to_string(),
+        "action 5 out of range: this robot has 5 actions"
+    );
+    let mut v = VecEnv::new(&EnvConfig::default(), 2, 1).expect("vec");
+    assert!(v.step(&[0]).is_err());
+    assert!(v.step(&[0, 9]).is_err());
+}
+
+#[test]
+fn nan_pose_resets_and_is_counted() {
+    let mut env = Env::new(&empty_room(7.0, 7.0), 1).expect("env");
+    env.set_robot_pose(pose(f64::NAN, 0.0, 0.0));
+    let info = env.step(2).expect("step");
+    assert!(info.nan_reset && info.truncated && !info.terminated);
+    assert!(env.observation().iter().all(|v| v.is_finite()));
+    assert_eq!(env.stats().nan_resets, 1);
+    env.reset();
+    assert!(env.robot_pose().is_finite());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Determinism
+
+fn trajectory_hash(cfg: &EnvConfig, seed: u64, steps: usize) -> u64 {
+    let mut env = Env::new(cfg, seed).expect("env");
+    let mut actions = Rng::new(seed ^ 0xA5A5);
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bits: u64| {
+        for b in bits.to_le_bytes() {
+            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    };
+    for _ in 0..steps {
+        let a = actions.below(env.num_actions() as u64) as u32;
+        let info = env.step(a).expect("step");
+        eat(info.reward.to_bits() as u64);
+        for v in env.observation() {
+            eat(v.to_bits() as u64);
+        }
+        let p = env.robot_pose();
+        eat(p.x.to_bits());
+        eat(p.y.to_bits());
+        for m in env.world().mover_states() {
+            m.iter().for_each(|v| eat(v.to_bits() as u64));
+        }
+        if info.terminated || info.truncated {
+            env.reset();
+        }
+    }
+    h
+}
+
+#[test]
+fn same_seed_same_trajectory_hash() {
+    for name in WORLDS {
+        let cfg = world_cfg(name);
+        let a = trajectory_hash(&cfg, 11, 1500);
+        let b = trajectory_hash(&cfg, 11, 1500);
+        assert_eq!(a, b, "{name}");
+        assert_ne!(
+            a,
+            trajectory_hash(&cfg, 12, 1500),
+            "{name}: seed must matter"
+        );
+    }
+}
+
+#[test]
+fn vec_env_matches_single_envs() {
+    let cfg = world_cfg("dynamic_room");
+    let k = 3;
+    let mut v = VecEnv::new(&cfg, k, 42).expect("vec");
+    let mut singles: Vec<Env> = (0..k)
+        .map(|i| Env::new(&cfg, derive_seed(42, i as u64)).expect("env"))
+        .collect();
+    let d = v.obs_dim();
+    let mut rng = Rng::new(5);
+    for _ in 0..600 {
+        let actions: Vec<u32> = (0..k).map(|_| rng.below(5) as u32).collect();
+        v.step(&actions).expect("step");
+        for (i, e) in singles.iter_mut().enumerate() {
+            let info = e.step(actions[i]).expect("step");
+            assert_eq!(&v.next_obs[i * d..(i + 1) * d], e.observation());
+            assert_eq!(v.rewards[i].to_bits(), info.reward.to_bits());
+            assert_eq!(v.terminated[i], info.terminated);
+            assert_eq!(v.truncated[i], info.truncated);
+            if info.terminated || info.truncated {
+                assert_eq!(v.final_length[i], e.episode_steps());
+                e.reset();
+            } else {
+                assert!(v.final_return[i].is_nan());
+            }
+            assert_eq!(&v.obs[i * d..(i + 1) * d], e.observation());
+        }
+    }
+}
+
+#[test]
+fn vec_env_next_obs_is_final_obs_on_truncation() {
+    let mut cfg = EnvConfig::default();
+    cfg.episode.max_steps = 3;
+    let mut v = VecEnv::new(&cfg, 4, 3).expect("vec");
+    for step in 1..=3 {
+        // Action 4: tight circles; never collides or reaches in 3 steps from the centre.
+        v.step(&[4; 4]).expect("step");
+        assert!(v.truncated.iter().all(|&t| t == (step == 3)));
+    }
+    let d = v.obs_dim();
+    for i in 0..4 {
+        assert_eq!(v.final_length[i], 3);
+        assert!(v.final_return[i].is_finite());
+        // Fresh episode: the robot is back at the start, so the goal distance differs from the
+        // final observation's (the target is new as well).
+        assert_ne!(&v.obs[i * d..(i + 1) * d], &v.next_obs[i * d..(i + 1) * d]);
+        assert_eq!(v.envs()[i].episode_steps(), 0);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Movers and sampling
+
+#[test]
+fn movers_stay_inside_boundary_at_constant_speed() {
+    for name in ["dynamic_room", "unseen_dynamic"] {
+        let cfg = world_cfg(name);
+        let dt = cfg.robot.action_dt / cfg.robot.substeps as f32;
+        let mut world = World::new(&cfg.world, dt);
+        let mut rng = Rng::new(77);
+        for episode in 0..3 {
+            world.begin_episode(&mut rng, None, 1000);
+            world.add_movers(&mut rng, (0.0, 0.0, 0.15), 1000);
+            assert_eq!(world.movers().len(), 4, "{name}");
+            let start: Vec<_> = world.movers();
+            for _ in 0..6000 {
+                world.step_physics();
+                for m in world.mover_states() {
+                    let margin = boundary_distance(world.boundary(), m[0] as f64, m[1] as f64);
+                    // Centre at least the radius inside, less a few mm of solver penetration.
+                    assert!(margin >= 0.15 - 0.01, "{name} ep {episode}: mover at {m:?}");
+                    let speed = (m[2] as f64).hypot(m[3] as f64);
+                    assert!((speed - 0.25).abs() < 1e-4, "{name}: speed {speed}");
+                }
+            }
+            // They did move (60 s at 0.25 m/s).
+            let end = world.movers();
+            assert!(start
+                .iter()
+                .zip(&end)
+                .all(|(a, b)| (a.x - b.x).hypot(a.y - b.y) > 0.01));
+        }
+    }
+}
+
+#[test]
+fn path_mover_follows_its_path() {
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.world.movers.paths = vec![PathMoverConfig {
+        shape: ShapeConfig::Circle { radius: 0.2 },
+        waypoints: vec![[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]],
+        speed: 0.5,
+        phase: 0.0,
+    }];
+    let dt = 0.01;
+    let mut world = World::new(&cfg.world, dt);
+    let mut rng = Rng::new(1);
+    world.begin_episode(&mut rng, None, 100);
+    world.add_movers(&mut rng, (-3.0, -3.0, 0.15), 100);
+    // After 1 s at 0.5 m/s: 0.5 m along the first segment -> (1.5, 1.0).
+    for _ in 0..100 {
+        world.step_physics();
+    }
+    let m = world.movers()[0];
+    assert!(
+        (m.x - 1.5).abs() < 1e-3 && (m.y - 1.0).abs() < 1e-3,
+        "{m:?}"
+    );
+    // After 2.5 s more: 1.75 m total -> past (2, 1) by 0.75 on the second segment -> (2, 1.75).
+    for _ in 0..250 {
+        world.step_physics();
+    }
+    let m = world.movers()[0];
+    assert!(
+        (m.x - 2.0).abs() < 1e-3 && (m.y - 1.75).abs() < 1e-3,
+        "{m:?}"
+    );
+    // The robot collides with it when driving into its path: ray and overlap see the mover.
+    assert!(world.overlaps_colliders(2.0, 1.75, 0.15));
+}
+
+#[test]
+fn starts_and_targets_never_overlap_obstacles() {
+    for name in WORLDS {
+        let cfg = world_cfg(name);
+        let mut env = Env::new(&cfg, 21).expect("env");
+        let r = cfg.robot.radius as f64;
+        let tc = cfg.episode.target_clearance as f64;
+        for _ in 0..150 {
+            env.reset();
+            let p = env.robot_pose();
+            let t = env.target();
+            let b = env.world().boundary().clone();
+            assert!(boundary_distance(&b, p.x, p.y) >= r, "{name}: start {p:?}");
+            assert!(
+                boundary_distance(&b, t[0], t[1]) >= tc - 1e-6,
+                "{name}: target {t:?}"
+            );
+            let fixed = env.obstacles().to_vec();
+            let movers = env.movers();
+            for o in fixed.iter().chain(&movers) {
+                assert!(
+                    point_obstacle_distance(p.x, p.y, o) > r,
+                    "{name}: start {p:?} in {o:?}"
+                );
+                assert!(
+                    point_obstacle_distance(t[0], t[1], o) >= tc - 1e-5,
+                    "{name}: target {t:?} in {o:?}"
+                );
+            }
+            let d = (t[0] - p.x).hypot(t[1] - p.y);
+            assert!(d >= cfg.episode.target_min_distance as f64);
+            // Later targets (after reaches) obey the same rules: force a few.
+            for _ in 0..3 {
+                let t = env.target();
+                env.set_robot_pose(RobotPose {
+                    x: t[0],
+                    y: t[1],
+                    theta: 0.0,
+                });
+                let info = env.step(0).expect("step");
+                if info.terminated || info.truncated {
+                    break;
+                }
+                let t = env.target();
+                for o in env.obstacles() {
+                    assert!(
+                        point_obstacle_distance(t[0], t[1], o) >= tc - 1e-5,
+                        "{name}: {t:?}"
+                    );
+                }
+            }
+        }
+        assert_eq!(env.stats().sampling_failures, 0, "{name}");
+    }
+}
+
+#[test]
+fn random_world_changes_every_episode() {
+    let cfg = world_cfg("random_000");
+    let mut env = Env::new(&cfg, 5).expect("env");
+    let a = env.obstacles().to_vec();
+    assert_eq!(a.len(), 30);
+    env.reset();
+    let b = env.obstacles().to_vec();
+    assert_eq!(b.len(), 30);
+    assert_ne!(a, b);
+    // Rays see the regenerated obstacles (the BVH was refreshed): compare against own geometry.
+    for _ in 0..20 {
+        env.reset();
+        let p = env.robot_pose();
+        let obs: Vec<_> = env.obstacles().to_vec();
+        for (d, a) in env.ranges().iter().zip(env.ray_angles()) {
+            let (ux, uy) = ((*a as f64).cos(), (*a as f64).sin());
+            let (hx, hy) = (p.x + ux * *d as f64, p.y + uy * *d as f64);
+            if *d < 2.0 - 1e-4 {
+                // The hit point lies on some surface (an obstacle or the wall).
+                let on_obstacle = obs
+                    .iter()
+                    .any(|o| point_obstacle_distance(hx, hy, o).abs() < 1e-3);
+                let on_wall = boundary_distance(env.world().boundary(), hx, hy).abs() < 1e-3;
+                assert!(on_obstacle || on_wall, "hit at ({hx}, {hy}) on nothing");
+            } else {
+                // No return: no obstacle within range along the ray (sampled).
+                for k in 1..200 {
+                    let t = 2.0 * k as f64 / 200.0;
+                    let (x, y) = (p.x + ux * t, p.y + uy * t);
+                    assert!(obs.iter().all(|o| point_obstacle_distance(x, y, o) > -1e-3));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn room_layout_leaves_free_paths() {
+    let obs = paper001_room_obstacles();
+    assert_eq!(obs.len(), 12);
+    let circles = obs
+        .iter()
+        .filter(|o| matches!(o.shape, ShapeConfig::Circle { radius } if radius == 0.15))
+        .count();
+    let squares = obs
+        .iter()
+        .filter(|o| matches!(o.shape, ShapeConfig::Rect { half_width, half_height } if half_width == 0.15 && half_height == 0.15))
+        .count();
+    assert_eq!((circles, squares), (7, 5), "001 §2.1: 7 circles, 5 squares");
+    for (i, a) in obs.iter().enumerate() {
+        let ra = a.shape.bounding_radius();
+        assert!(
+            3.5 - a.x.abs().max(a.y.abs()) - ra >= 0.6,
+            "obstacle {i} near a wall"
+        );
+        assert!(a.x.hypot(a.y) - ra >= 0.8, "obstacle {i} near the start");
+        for b in &obs[i + 1..] {
+            let gap = (a.x - b.x).hypot(a.y - b.y) - ra - b.shape.bounding_radius();
+            assert!(gap >= 0.9, "gap {gap}");
+        }
+    }
+    assert_eq!(world_cfg("train_room").world, WorldConfig::default());
+    assert_eq!(world_cfg("train_room"), EnvConfig::default());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Evaluation
+
+/// Steers toward the target using the goal bearing (last observation value).
+fn homing(obs: &[f32]) -> u32 {
+    let bearing = obs[obs.len() - 1];
+    if bearing > 0.3 {
+        4
+    } else if bearing > 0.05 {
+        3
+    } else if bearing < -0.3 {
+        0
+    } else if bearing < -0.05 {
+        1
+    } else {
+        2
+    }
+}
+
+#[test]
+fn evaluation_protocol_counts() {
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.robot.start = StartConfig::default();
+    let opts = EvalOptions {
+        targets: 10,
+        ..EvalOptions::default()
+    };
+    let rep = evaluate(&cfg, &mut homing, &opts, 3).expect("eval");
+    assert!(rep.completed);
+    assert_eq!(rep.targets_reached, 10);
+    assert_eq!(
+        rep.attempts,
+        rep.targets_reached + rep.collisions + rep.timeouts + rep.nan_resets
+    );
+    assert_eq!(rep.attempt_log.len() as u32, rep.attempts);
+    assert!((rep.success_rate - 10.0 / rep.attempts as f64).abs() < 1e-12);
+    let restarts = (rep.attempts - rep.targets_reached) as usize;
+    assert_eq!(
+        rep.trajectory.len(),
+        1 + rep.total_steps as usize + restarts
+    );
+    let score: f64 = rep.attempt_log.iter().map(|a| a.score).sum();
+    assert!((rep.total_score - score).abs() < 1e-9);
+    // Every reached attempt ended within 0.2 m of its target.
+    for a in rep
+        .attempt_log
+        .iter()
+        .filter(|a| a.end == AttemptEnd::Reached)
+    {
+        let last = rep.trajectory[a.first_point + a.steps as usize];
+        assert!((last[0] - a.target[0]).hypot(last[1] - a.target[1]) <= 0.2 + 1e-4);
+    }
+    assert!(rep.total_score > 10.0 * 200.0 * 0.9);
+    // Serialisable.
+    assert!(toml::to_string(&rep.attempt_log[0]).is_ok());
+}
+
+#[test]
+fn evaluation_restarts_on_collision_and_timeout() {
+    // Always straight: in the room it either hits something or times out, then restarts.
+    let cfg = world_cfg("train_room");
+    let opts = EvalOptions {
+        targets: 1,
+        max_steps_per_target: 60,
+        record_trajectory: true,
+        max_attempts: 30,
+    };
+    let rep = evaluate(&cfg, &mut |_| 2, &opts, 4).expect("eval");
+    assert_eq!(
+        rep.attempts,
+        rep.targets_reached + rep.collisions + rep.timeouts
+    );
+    assert!(rep.collisions + rep.timeouts > 0);
+    for a in &rep.attempt_log {
+        match a.end {
+            AttemptEnd::Timeout => assert_eq!(a.steps, 60),
+            AttemptEnd::Collision => assert!(a.steps <= 60),
+            _ => {}
+        }
+    }
+    // After each restart the robot is back at the origin (the configured start).
+    for w in rep.attempt_log.windows(2) {
+        if w[0].end != AttemptEnd::Reached {
+            let p = rep.trajectory[w[1].first_point];
+            assert!(p[0].hypot(p[1]) < 1e-6, "restart at {p:?}");
+            assert_eq!(w[1].first_point, w[0].first_point + w[0].steps as usize + 1);
+        }
+    }
+}

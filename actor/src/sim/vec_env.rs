@@ -88,7 +88,11 @@ impl VecEnv {
 
     /// Resets every env (new episodes) and refills `obs`.
     pub fn reset(&mut self) -> &[f32] {
-        for (e, row) in self.envs.iter_mut().zip(self.obs.chunks_exact_mut(self.obs_dim)) {
+        for (e, row) in self
+            .envs
+            .iter_mut()
+            .zip(self.obs.chunks_exact_mut(self.obs_dim))
+        {
             row.copy_from_slice(e.reset());
         }
         &self.obs
@@ -105,7 +109,10 @@ impl VecEnv {
         }
         let num_actions = self.num_actions();
         if let Some(&action) = actions.iter().find(|&&a| a >= num_actions) {
-            return Err(SimError::InvalidAction { action, num_actions });
+            return Err(SimError::InvalidAction {
+                action,
+                num_actions,
+            });
         }
         let d = self.obs_dim;
         for (i, (env, &a)) in self.envs.iter_mut().zip(actions).enumerate() {
@@ -136,13 +143,16 @@ impl VecEnv {
 
     /// Counters summed over all envs.
     pub fn stats(&self) -> EnvStats {
-        self.envs.iter().map(Env::stats).fold(EnvStats::default(), |a, s| EnvStats {
-            episodes: a.episodes + s.episodes,
-            steps: a.steps + s.steps,
-            targets_reached: a.targets_reached + s.targets_reached,
-            collisions: a.collisions + s.collisions,
-            nan_resets: a.nan_resets + s.nan_resets,
-            sampling_failures: a.sampling_failures + s.sampling_failures,
-        })
+        self.envs
+            .iter()
+            .map(Env::stats)
+            .fold(EnvStats::default(), |a, s| EnvStats {
+                episodes: a.episodes + s.episodes,
+                steps: a.steps + s.steps,
+                targets_reached: a.targets_reached + s.targets_reached,
+                collisions: a.collisions + s.collisions,
+                nan_resets: a.nan_resets + s.nan_resets,
+                sampling_failures: a.sampling_failures + s.sampling_failures,
+            })
     }
 }

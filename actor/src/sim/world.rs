@@ -157,18 +157,23 @@ impl World {
                 let verts: Vec<Vector> = (0..n)
                     .map(|i| {
                         let a = std::f64::consts::TAU * i as f64 / n as f64;
-                        Vector::new((radius as f64 * a.cos()) as f32, (radius as f64 * a.sin()) as f32)
+                        Vector::new(
+                            (radius as f64 * a.cos()) as f32,
+                            (radius as f64 * a.sin()) as f32,
+                        )
                     })
                     .collect();
                 let idx: Vec<[u32; 2]> = (0..n as u32).map(|i| [i, (i + 1) % n as u32]).collect();
-                phys.colliders.insert(ColliderBuilder::polyline(verts, Some(idx)));
+                phys.colliders
+                    .insert(ColliderBuilder::polyline(verts, Some(idx)));
             }
         }
         let mut obstacles = Vec::with_capacity(cfg.obstacles.len());
         for o in &cfg.obstacles {
             let angle = (o.angle_deg as f64).to_radians();
             phys.colliders.insert(
-                ColliderBuilder::new(shape_of(&o.shape)).position(pose(o.x as f64, o.y as f64, angle)),
+                ColliderBuilder::new(shape_of(&o.shape))
+                    .position(pose(o.x as f64, o.y as f64, angle)),
             );
             obstacles.push(ObstacleView {
                 shape: o.shape,
@@ -230,7 +235,12 @@ impl World {
 
     /// Starts an episode's layout: restores the fixed world and draws 000's random obstacles.
     /// `keep_out` = (x, y, radius): a disc random obstacles must not touch (a fixed robot start).
-    pub fn begin_episode(&mut self, rng: &mut Rng, keep_out: Option<(f64, f64, f64)>, attempts: u32) {
+    pub fn begin_episode(
+        &mut self,
+        rng: &mut Rng,
+        keep_out: Option<(f64, f64, f64)>,
+        attempts: u32,
+    ) {
         self.time = 0.0;
         self.movers.clear();
         let Some(template) = &self.template else {
@@ -258,7 +268,8 @@ impl World {
                 let clear_of_others = placed
                     .iter()
                     .all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb + gen.min_gap as f64);
-                let clear_of_start = keep_out.is_none_or(|(kx, ky, kr)| (x - kx).hypot(y - ky) >= kr + rb);
+                let clear_of_start =
+                    keep_out.is_none_or(|(kx, ky, kr)| (x - kx).hypot(y - ky) >= kr + rb);
                 if clear_of_others && clear_of_start {
                     ok = Some((x, y, angle));
                     break;
@@ -297,8 +308,11 @@ impl World {
             for _ in 0..attempts {
                 let (x, y) = self.sample_in_boundary(rng, rb);
                 let dir = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
-                let clear = (x - robot.0).hypot(y - robot.1) >= rb + robot.2 + b.start_clearance as f64
-                    && placed.iter().all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb)
+                let clear = (x - robot.0).hypot(y - robot.1)
+                    >= rb + robot.2 + b.start_clearance as f64
+                    && placed
+                        .iter()
+                        .all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb)
                     && self.is_clear(x, y, rb);
                 if clear {
                     ok = Some((x, y, dir));
@@ -310,7 +324,10 @@ impl World {
                 continue;
             };
             placed.push((x, y, rb));
-            let v = Vector::new((b.speed as f64 * dir.cos()) as f32, (b.speed as f64 * dir.sin()) as f32);
+            let v = Vector::new(
+                (b.speed as f64 * dir.cos()) as f32,
+                (b.speed as f64 * dir.sin()) as f32,
+            );
             let body = self.phys.bodies.insert(
                 RigidBodyBuilder::dynamic()
                     .translation(Vector::new(x as f32, y as f32))
@@ -326,7 +343,8 @@ impl World {
                 .friction(0.0)
                 .friction_combine_rule(CoefficientCombineRule::Min);
             let p = &mut self.phys;
-            p.colliders.insert_with_parent(collider, body, &mut p.bodies);
+            p.colliders
+                .insert_with_parent(collider, body, &mut p.bodies);
             self.movers.push(Mover {
                 body,
                 shape: b.shape,
@@ -334,7 +352,11 @@ impl World {
             });
         }
         for pm in self.cfg.movers.paths.clone() {
-            let points: Vec<[f64; 2]> = pm.waypoints.iter().map(|w| [w[0] as f64, w[1] as f64]).collect();
+            let points: Vec<[f64; 2]> = pm
+                .waypoints
+                .iter()
+                .map(|w| [w[0] as f64, w[1] as f64])
+                .collect();
             let mut cumulative = vec![0.0];
             for i in 0..points.len() {
                 let (a, c) = (points[i], points[(i + 1) % points.len()]);
@@ -350,11 +372,15 @@ impl World {
             };
             let (x, y) = path_point(&kind, 0.0);
             let body = self.phys.bodies.insert(
-                RigidBodyBuilder::kinematic_position_based().translation(Vector::new(x as f32, y as f32)),
+                RigidBodyBuilder::kinematic_position_based()
+                    .translation(Vector::new(x as f32, y as f32)),
             );
             let p = &mut self.phys;
-            p.colliders
-                .insert_with_parent(ColliderBuilder::new(shape_of(&pm.shape)), body, &mut p.bodies);
+            p.colliders.insert_with_parent(
+                ColliderBuilder::new(shape_of(&pm.shape)),
+                body,
+                &mut p.bodies,
+            );
             self.movers.push(Mover {
                 body,
                 shape: pm.shape,
@@ -398,7 +424,11 @@ impl World {
                     let n = v.length();
                     // A bouncer stopped dead (head-on between two others) keeps its old heading
                     // lost; restart it along +x rather than leave it parked.
-                    let dir = if n > 1e-6 { v / n } else { Vector::new(1.0, 0.0) };
+                    let dir = if n > 1e-6 {
+                        v / n
+                    } else {
+                        Vector::new(1.0, 0.0)
+                    };
                     rb.set_linvel(dir * speed, false);
                 }
             }
@@ -449,7 +479,13 @@ impl World {
 
     /// Casts one ray per unit direction from `origin`, writing distances (m, capped at `max_range`;
     /// no return = `max_range`) into `out`. Solid casts: a ray starting inside a shape reads 0.
-    pub fn cast_rays(&self, origin: (f32, f32), dirs: &[(f32, f32)], max_range: f32, out: &mut [f32]) {
+    pub fn cast_rays(
+        &self,
+        origin: (f32, f32),
+        dirs: &[(f32, f32)],
+        max_range: f32,
+        out: &mut [f32],
+    ) {
         let p = &self.phys;
         let qp = p.broad_phase.as_query_pipeline(
             p.narrow_phase.query_dispatcher(),
@@ -527,9 +563,17 @@ fn path_point(kind: &MoverKind, t: f64) -> (f64, f64) {
     }
     let s = (s0 + speed * t).rem_euclid(total);
     // Few waypoints: a linear scan beats a binary search.
-    let i = cumulative.iter().rposition(|&c| c <= s).unwrap_or(0).min(points.len() - 1);
+    let i = cumulative
+        .iter()
+        .rposition(|&c| c <= s)
+        .unwrap_or(0)
+        .min(points.len() - 1);
     let (a, b) = (points[i], points[(i + 1) % points.len()]);
     let seg = cumulative[i + 1] - cumulative[i];
-    let f = if seg > 0.0 { (s - cumulative[i]) / seg } else { 0.0 };
+    let f = if seg > 0.0 {
+        (s - cumulative[i]) / seg
+    } else {
+        0.0
+    };
     (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
 }

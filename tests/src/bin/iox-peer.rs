@@ -102,6 +102,9 @@ enum Cmd {
         linger_ms: u64,
         #[arg(long, default_value_t = 1)]
         first_version: u64,
+        /// Create this file once every publication was sent.
+        #[arg(long)]
+        published_file: Option<PathBuf>,
     },
     /// Receive weights; print a `SEEN version=.. latency_ns=..` line per new version; exit when
     /// `--until-version` was seen.
@@ -141,7 +144,9 @@ fn touch(p: &Option<PathBuf>) -> Result<()> {
 }
 
 fn fill(obs: &mut [f32], actor: u32, env: u32, seq: u64, sign: f32) {
-    obs.iter_mut().enumerate().for_each(|(k, v)| *v = k as f32 * 0.5);
+    obs.iter_mut()
+        .enumerate()
+        .for_each(|(k, v)| *v = k as f32 * 0.5);
     obs[0] = sign * actor as f32;
     if obs.len() > 1 {
         obs[1] = env as f32;
@@ -260,7 +265,11 @@ fn run(cli: Cli) -> Result<()> {
             let secs = first.map(|f| f.elapsed().as_secs_f64()).unwrap_or(0.0);
             let s = rx.stats();
             let bad = v.bad;
-            let actors: Vec<String> = v.per_actor.iter().map(|(a, n)| format!("a{a}={n}")).collect();
+            let actors: Vec<String> = v
+                .per_actor
+                .iter()
+                .map(|(a, n)| format!("a{a}={n}"))
+                .collect();
             println!(
                 "RESULT total={total} bad={bad} refused={} refused_batches={} missing_batches={} secs={secs:.6} rate={:.0} {}",
                 s.refused,
@@ -340,10 +349,10 @@ fn run(cli: Cli) -> Result<()> {
             }
             tx.flush()?;
             let secs = start.elapsed().as_secs_f64();
-            let s = tx.stats();
+            let s = tx.finish(Duration::from_secs(10))?;
             println!(
-                "RESULT produced={} delivered={} dropped={} batches={} dropped_batches={} retries={} secs={secs:.6}",
-                s.produced, s.delivered, s.dropped, s.batches, s.dropped_batches, s.retries
+                "RESULT produced={} delivered={} dropped={} batches={} dropped_batches={} retries={} unacknowledged={} secs={secs:.6}",
+                s.produced, s.delivered, s.dropped, s.batches, s.dropped_batches, s.retries, s.unacknowledged
             );
         }
         Cmd::Join {
@@ -353,8 +362,12 @@ fn run(cli: Cli) -> Result<()> {
             timeout_ms,
         } => {
             let node = proto::create_node::<Ipc>(prefix, "joiner")?;
-            let info =
-                proto::wait_for_run_info(&node, prefix, &limits, Duration::from_millis(timeout_ms))?;
+            let info = proto::wait_for_run_info(
+                &node,
+                prefix,
+                &limits,
+                Duration::from_millis(timeout_ms),
+            )?;
             proto::check_join(
                 &info,
                 "actor",
@@ -372,13 +385,17 @@ fn run(cli: Cli) -> Result<()> {
             interval_ms,
             linger_ms,
             first_version,
+            published_file,
         } => {
             let node = proto::create_node::<Ipc>(prefix, "wpub")?;
             let publisher = proto::WeightsPublisher::new(&node, &limits, n_params)?;
             let mut params = vec![0f32; n_params];
             for i in 0..count {
                 let version = first_version + i;
-                params.iter_mut().enumerate().for_each(|(k, p)| *p = (k as u64 ^ version) as f32);
+                params
+                    .iter_mut()
+                    .enumerate()
+                    .for_each(|(k, p)| *p = (k as u64 ^ version) as f32);
                 publisher.publish(
                     WeightsHeader {
                         version,
@@ -391,6 +408,7 @@ fn run(cli: Cli) -> Result<()> {
                     std::thread::sleep(Duration::from_millis(interval_ms));
                 }
             }
+            touch(&published_file)?;
             let end = Instant::now() + Duration::from_millis(linger_ms);
             while Instant::now() < end {
                 publisher.tick();
@@ -434,13 +452,18 @@ fn run(cli: Cli) -> Result<()> {
                     break;
                 }
                 if start.elapsed() > Duration::from_secs(timeout_s) {
-                    bail!("timed out waiting for weights version {until_version} (last seen {last})");
+                    bail!(
+                        "timed out waiting for weights version {until_version} (last seen {last})"
+                    );
                 }
                 sub.wait(Duration::from_millis(5))?;
             }
             println!("RESULT last_version={last}");
         }
-        Cmd::Hold { obs_dim, ready_file } => {
+        Cmd::Hold {
+            obs_dim,
+            ready_file,
+        } => {
             let node = proto::create_node::<Ipc>(prefix, "holder")?;
             let _rx = proto::TransitionReceiver::new(&node, &limits, 7, obs_dim as u32)?;
             let mut tx = proto::TransitionSender::new(

@@ -1,0 +1,267 @@
+//! A2C (Mnih et al. 2016, synchronous advantage actor-critic) as 000 trains its Local Notion
+//! network (Fig. 2: lr 1e-4, gamma 0.999), with optional V-trace correction (IMPALA) for the
+//! staleness of the weights the actors act with.
+//!
+//! Data: the transition stream is cut into per-(actor, env) segments of T consecutive steps
+//! (`seq` must increase by 1; a gap discards the partial segment rather than stitching across
+//! lost steps). An update takes B ready segments as a `[T, B]` batch, evaluates the network on
+//! all observations (with grad) and on all `next_obs` (without: bootstrap values, including the
+//! true final observation of time-limit truncations), computes targets on the host with
+//! [`crate::returns::vtrace_targets`] and minimises
+//! `L = -mean(adv * log pi(a|s)) + value_coef * mean((vs - V(s))^2) - entropy_coef * mean(H)`.
+
+use std::collections::{HashMap, VecDeque};
+
+use navfleet_actor::learner_config::A2cConfig;
+use navfleet_actor::policy::{sample_key, NetworkLayout};
+use tch::{Kind, Tensor};
+
+use crate::adam::{clip_grad_norm, FlatAdam};
+use crate::ingest::TransitionRef;
+use crate::net::{to_vec_f32, NetError, TchNet};
+use crate::returns::{vtrace_targets, SegmentView};
+
+/// One step of a segment.
+#[derive(Debug, Clone)]
+struct Step {
+    key: u64,
+    next_key: u64,
+    action: u32,
+    reward: f32,
+    terminated: bool,
+    truncated: bool,
+    log_mu: f32,
+    version: u64,
+}
+
+/// T consecutive steps of one (actor, env) stream.
+#[derive(Debug, Clone, Default)]
+pub struct Segment {
+    steps: Vec<Step>,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    last_seq: u64,
+}
+
+/// Cuts the stream into segments of `t` steps.
+#[derive(Debug)]
+pub struct SegmentAssembler {
+    t: usize,
+    obs_dim: usize,
+    max_ready: usize,
+    open: HashMap<(u32, u32), Segment>,
+    ready: VecDeque<Segment>,
+    /// Partial segments discarded because of a `seq` gap.
+    pub cut: u64,
+    /// Ready segments dropped because the learner fell behind (`max_ready` reached).
+    pub dropped: u64,
+}
+
+impl SegmentAssembler {
+    /// Assembler of `t`-step segments, keeping at most `max_ready` complete ones (oldest are
+    /// dropped first: on-policy data loses value with age).
+    pub fn new(t: usize, obs_dim: usize, max_ready: usize) -> Self {
+        Self {
+            t,
+            obs_dim,
+            max_ready,
+            open: HashMap::new(),
+            ready: VecDeque::new(),
+            cut: 0,
+            dropped: 0,
+        }
+    }
+
+    /// Feeds one transition.
+    pub fn push(&mut self, tr: &TransitionRef<'_>) {
+        let seg = self.open.entry((tr.actor_id, tr.env_index)).or_default();
+        if !seg.steps.is_empty() && tr.seq != seg.last_seq.wrapping_add(1) {
+            self.cut += 1;
+            seg.steps.clear();
+            seg.obs.clear();
+            seg.next_obs.clear();
+        }
+        seg.last_seq = tr.seq;
+        seg.steps.push(Step {
+            key: sample_key(tr.actor_id, tr.env_index, tr.seq),
+            next_key: sample_key(tr.actor_id, tr.env_index, tr.seq.wrapping_add(1)),
+            action: tr.action,
+            reward: tr.reward,
+            terminated: tr.terminated,
+            truncated: tr.truncated,
+            log_mu: tr.behaviour_log_prob,
+            version: tr.policy_version,
+        });
+        seg.obs.extend_from_slice(tr.obs);
+        seg.next_obs.extend_from_slice(tr.next_obs);
+        if seg.steps.len() == self.t {
+            let full = std::mem::take(seg);
+            seg.last_seq = full.last_seq;
+            // Keep the stream's position so the next step continues without a false gap.
+            seg.steps.reserve(self.t);
+            self.ready.push_back(full);
+            while self.ready.len() > self.max_ready {
+                self.ready.pop_front();
+                self.dropped += 1;
+            }
+        }
+        let _ = self.obs_dim;
+    }
+
+    /// Complete segments waiting.
+    pub fn ready(&self) -> usize {
+        self.ready.len()
+    }
+}
+
+/// Per-update statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct A2cStats {
+    /// Total loss.
+    pub loss: f64,
+    /// Policy-gradient loss.
+    pub policy_loss: f64,
+    /// Value loss (before the coefficient).
+    pub value_loss: f64,
+    /// Mean policy entropy (nats).
+    pub entropy: f64,
+    /// Mean V(s).
+    pub mean_value: f64,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f64,
+    /// Mean clipped importance weight rho (1 without V-trace).
+    pub mean_rho: f64,
+}
+
+/// A2C state.
+#[derive(Debug)]
+pub struct A2c {
+    pub(crate) cfg: A2cConfig,
+    pub(crate) net: TchNet,
+    pub(crate) adam: FlatAdam,
+    pub(crate) segments: SegmentAssembler,
+    versions: Vec<u64>,
+}
+
+impl A2c {
+    /// Builds the network from `seed` and the optimizer.
+    pub fn new(cfg: &A2cConfig, layout: &NetworkLayout, seed: u64) -> Result<Self, NetError> {
+        let net = TchNet::new(layout, seed)?;
+        Ok(Self {
+            cfg: cfg.clone(),
+            adam: FlatAdam::new(net.n_params(), cfg.lr, cfg.adam_eps),
+            segments: SegmentAssembler::new(cfg.n_steps, layout.obs_dim, 8 * cfg.batch_segments),
+            net,
+            versions: Vec::new(),
+        })
+    }
+
+    /// The network.
+    pub fn net(&self) -> &TchNet {
+        &self.net
+    }
+
+    /// True when a batch of B segments is ready.
+    pub fn can_update(&self) -> bool {
+        self.segments.ready() >= self.cfg.batch_segments
+    }
+
+    /// One update on the B oldest ready segments; `None` if not enough are ready.
+    /// Also returns the behaviour versions of every step trained on.
+    pub fn update(&mut self) -> Option<(A2cStats, &[u64])> {
+        let (t, b) = (self.cfg.n_steps, self.cfg.batch_segments);
+        if self.segments.ready() < b {
+            return None;
+        }
+        let segs: Vec<Segment> = self.segments.ready.drain(..b).collect();
+        let d = self.net.layout().obs_dim;
+        let n = t * b;
+        // Time-major [T, B] flattening: index t * B + j.
+        let mut obs = vec![0.0f32; n * d];
+        let mut next_obs = vec![0.0f32; n * d];
+        let mut keys = vec![0u64; n];
+        let mut next_keys = vec![0u64; n];
+        let mut actions = vec![0i64; n];
+        let mut rewards = vec![0.0f32; n];
+        let mut term = vec![false; n];
+        let mut end = vec![false; n];
+        let mut log_mu = vec![0.0f32; n];
+        self.versions.clear();
+        self.versions.resize(n, 0);
+        for (j, s) in segs.iter().enumerate() {
+            for (k, st) in s.steps.iter().enumerate() {
+                let i = k * b + j;
+                obs[i * d..(i + 1) * d].copy_from_slice(&s.obs[k * d..(k + 1) * d]);
+                next_obs[i * d..(i + 1) * d].copy_from_slice(&s.next_obs[k * d..(k + 1) * d]);
+                keys[i] = st.key;
+                next_keys[i] = st.next_key;
+                actions[i] = i64::from(st.action);
+                rewards[i] = st.reward;
+                term[i] = st.terminated;
+                end[i] = st.terminated || st.truncated;
+                log_mu[i] = st.log_mu;
+                self.versions[i] = st.version;
+            }
+        }
+        let obs_t = Tensor::from_slice(&obs).view([n as i64, d as i64]);
+        let next_t = Tensor::from_slice(&next_obs).view([n as i64, d as i64]);
+        let act_t = Tensor::from_slice(&actions).view([n as i64, 1]);
+        let out = self.net.forward(&obs_t, &keys);
+        let values = out.value.unwrap_or_else(|| Tensor::zeros([n as i64], (Kind::Float, tch::Device::Cpu)));
+        let log_pi_all = out.primary.log_softmax(1, Kind::Float);
+        let log_pi = log_pi_all.gather(1, &act_t, false).squeeze_dim(1);
+        let entropy = -(log_pi_all.exp() * &log_pi_all).sum_dim_intlist(1, false, Kind::Float);
+        let next_values = tch::no_grad(|| {
+            self.net
+                .forward(&next_t, &next_keys)
+                .value
+                .unwrap_or_else(|| Tensor::zeros([n as i64], (Kind::Float, tch::Device::Cpu)))
+        });
+        let v_host = to_vec_f32(&values);
+        let nv_host = to_vec_f32(&next_values);
+        let (log_ratio, rho_bar, c_bar) = if self.cfg.vtrace {
+            let lp = to_vec_f32(&log_pi);
+            let lr: Vec<f32> = lp.iter().zip(&log_mu).map(|(p, m)| p - m).collect();
+            (lr, self.cfg.rho_bar as f32, self.cfg.c_bar as f32)
+        } else {
+            (vec![0.0; n], f32::INFINITY, f32::INFINITY)
+        };
+        let view = SegmentView {
+            t,
+            b,
+            rewards: &rewards,
+            values: &v_host,
+            next_values: &nv_host,
+            terminated: &term,
+            episode_end: &end,
+            log_ratio: &log_ratio,
+        };
+        let (vs, adv) = vtrace_targets(&view, self.cfg.gamma as f32, rho_bar, c_bar);
+        let mean_rho = log_ratio
+            .iter()
+            .map(|l| f64::from(l.exp().min(rho_bar)))
+            .sum::<f64>()
+            / n as f64;
+        let vs_t = Tensor::from_slice(&vs);
+        let adv_t = Tensor::from_slice(&adv);
+        let policy_loss = -(&adv_t * &log_pi).mean(Kind::Float);
+        let value_loss = (&values - &vs_t).square().mean(Kind::Float);
+        let ent = entropy.mean(Kind::Float);
+        let loss = &policy_loss + self.cfg.value_coef * &value_loss - self.cfg.entropy_coef * &ent;
+        self.net.params_mut().zero_grad();
+        loss.backward();
+        let mut grad = self.net.params().grad();
+        let grad_norm = clip_grad_norm(&mut grad, self.cfg.max_grad_norm);
+        self.adam.step(self.net.params_mut(), &grad);
+        let stats = A2cStats {
+            loss: loss.double_value(&[]),
+            policy_loss: policy_loss.double_value(&[]),
+            value_loss: value_loss.double_value(&[]),
+            entropy: ent.double_value(&[]),
+            mean_value: v_host.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64,
+            grad_norm,
+            mean_rho,
+        };
+        Some((stats, &self.versions))
+    }
+}

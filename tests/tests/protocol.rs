@@ -1,0 +1,392 @@
+//! Multi-process tests of the iceoryx2 protocol: real `iox-peer` processes, a unique run prefix
+//! and temp dir per test, deadline waits and a watchdog so a hang fails instead of blocking CI.
+
+use navfleet_tests::{parse_kv, unique_prefix, KillOnDrop, TempDir, Watchdog};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const PEER: &str = env!("CARGO_BIN_EXE_iox-peer");
+const WAIT: Duration = Duration::from_secs(60);
+
+fn peer(prefix: &str, args: &[&str]) -> Command {
+    let mut c = Command::new(PEER);
+    c.arg("--prefix").arg(prefix).args(args);
+    c
+}
+
+fn spawn(wd: &Watchdog, name: &str, prefix: &str, args: &[&str]) -> KillOnDrop {
+    let child = KillOnDrop::spawn(name, &mut peer(prefix, args));
+    wd.watch(&child);
+    child
+}
+
+fn num(map: &std::collections::HashMap<String, String>, k: &str) -> u64 {
+    map.get(k)
+        .unwrap_or_else(|| panic!("missing {k} in {map:?}"))
+        .parse()
+        .unwrap_or_else(|e| panic!("{k}: {e}"))
+}
+
+fn wait_file(path: &std::path::Path, child: &mut KillOnDrop) {
+    let start = Instant::now();
+    while !path.exists() {
+        if let Some(s) = child.try_status() {
+            panic!("{} exited early with {s}", child.name);
+        }
+        assert!(
+            start.elapsed() < WAIT,
+            "watchdog: {} never became ready",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn assert_ok(out: &std::process::Output, who: &str) {
+    assert!(
+        out.status.success(),
+        "{who} failed with {}: stderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Runs one learner peer and `n` actor peers; returns the learner's and the actors' results.
+#[allow(clippy::type_complexity)]
+fn exchange(
+    wd: &Watchdog,
+    prefix: &str,
+    dir: &TempDir,
+    n: u32,
+    actor_args: &[&str],
+    learner_args: &[&str],
+) -> (
+    std::collections::HashMap<String, String>,
+    Vec<std::collections::HashMap<String, String>>,
+) {
+    let done = dir.path().join(format!("{prefix}done"));
+    let done_s = done.to_string_lossy().to_string();
+    let mut largs = vec!["learner", "--done-file", &done_s];
+    largs.extend_from_slice(learner_args);
+    let learner = spawn(wd, "learner", prefix, &largs);
+    let ids: Vec<String> = (0..n).map(|i| i.to_string()).collect();
+    let actors: Vec<KillOnDrop> = ids
+        .iter()
+        .map(|id| {
+            let mut a = vec!["actor", "--actor-id", id.as_str()];
+            a.extend_from_slice(actor_args);
+            spawn(wd, &format!("actor {id}"), prefix, &a)
+        })
+        .collect();
+    let actor_results: Vec<_> = actors
+        .into_iter()
+        .map(|a| {
+            let name = a.name.clone();
+            let out = a.wait_output(WAIT);
+            assert_ok(&out, &name);
+            parse_kv(&out.stdout, "RESULT")
+        })
+        .collect();
+    std::fs::write(&done, b"").unwrap();
+    let out = learner.wait_output(WAIT);
+    assert_ok(&out, "learner");
+    (parse_kv(&out.stdout, "RESULT"), actor_results)
+}
+
+#[test]
+fn several_publishers_deliver_every_transition_exactly_once() {
+    let wd = Watchdog::new("several_publishers", Duration::from_secs(120));
+    let dir = TempDir::new("exactly-once");
+    let prefix = unique_prefix("once");
+    let (l, actors) = exchange(
+        &wd,
+        &prefix,
+        &dir,
+        3,
+        &["--batches", "300", "--batch-len", "50"],
+        &[],
+    );
+    let mut delivered = 0;
+    for (i, a) in actors.iter().enumerate() {
+        let (p, d, x) = (num(a, "produced"), num(a, "delivered"), num(a, "dropped"));
+        assert_eq!(p, 300 * 50);
+        assert_eq!(
+            num(a, "unacknowledged"),
+            0,
+            "actor {i}: the learner did not receipt everything"
+        );
+        assert_eq!(p, d + x, "actor {i}: produced != delivered + dropped");
+        assert_eq!(
+            num(&l, &format!("a{i}")),
+            d,
+            "actor {i}: received != delivered"
+        );
+        delivered += d;
+    }
+    assert_eq!(num(&l, "total"), delivered);
+    assert_eq!(
+        num(&l, "bad"),
+        0,
+        "duplicated, reordered or corrupted transitions"
+    );
+    assert_eq!(num(&l, "refused"), 0);
+}
+
+#[test]
+fn a_slow_learner_causes_counted_drops_never_silent_loss() {
+    let wd = Watchdog::new("slow_learner", Duration::from_secs(120));
+    let dir = TempDir::new("drops");
+    let prefix = unique_prefix("drops");
+    let (l, actors) = exchange(
+        &wd,
+        &prefix,
+        &dir,
+        2,
+        &["--batches", "400", "--send-timeout-ms", "1"],
+        &["--slow-us", "20000"],
+    );
+    let mut dropped = 0;
+    let mut dropped_batches = 0;
+    for (i, a) in actors.iter().enumerate() {
+        let (p, d, x) = (num(a, "produced"), num(a, "delivered"), num(a, "dropped"));
+        assert_eq!(p, d + x, "actor {i}: produced != delivered + dropped");
+        assert_eq!(
+            num(&l, &format!("a{i}")),
+            d,
+            "actor {i}: received != delivered"
+        );
+        dropped += x;
+        dropped_batches += num(a, "dropped_batches");
+    }
+    assert!(
+        dropped > 0,
+        "the learner was slow on purpose: drops were expected and must be counted"
+    );
+    // The receiver sees the dropped batches as sequence gaps (all but trailing ones).
+    assert!(num(&l, "missing_batches") <= dropped_batches);
+    assert_eq!(num(&l, "bad"), 0);
+}
+
+#[test]
+fn a_late_subscriber_gets_the_latest_weights_at_once() {
+    let wd = Watchdog::new("late_weights", Duration::from_secs(60));
+    let dir = TempDir::new("weights");
+    let prefix = unique_prefix("weights");
+    let published = dir.path().join("published");
+    let mut publisher = spawn(
+        &wd,
+        "weights publisher",
+        &prefix,
+        &[
+            "weights-pub",
+            "--n-params",
+            "262144",
+            "--count",
+            "5",
+            "--linger-ms",
+            "20000",
+            "--published-file",
+            &published.to_string_lossy(),
+        ],
+    );
+    wait_file(&published, &mut publisher);
+    let sub = spawn(
+        &wd,
+        "late subscriber",
+        &prefix,
+        &[
+            "weights-sub",
+            "--n-params",
+            "262144",
+            "--until-version",
+            "5",
+            "--timeout-s",
+            "20",
+        ],
+    );
+    let out = sub.wait_output(WAIT);
+    assert_ok(&out, "late subscriber");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let first = text
+        .lines()
+        .find(|l| l.starts_with("SEEN"))
+        .expect("a SEEN line");
+    assert!(
+        first.starts_with("SEEN version=5 ") && first.ends_with("intact=1"),
+        "the first weights a late subscriber sees must be the latest, intact: {first}"
+    );
+    drop(publisher);
+}
+
+#[test]
+fn a_peer_with_another_protocol_version_is_refused_by_name() {
+    let wd = Watchdog::new("version_mismatch", Duration::from_secs(60));
+    let prefix = unique_prefix("version");
+    let dir = TempDir::new("version");
+    let done = dir.path().join("done");
+    let learner = spawn(
+        &wd,
+        "learner",
+        &prefix,
+        &[
+            "learner",
+            "--announce-version",
+            "999",
+            "--done-file",
+            &done.to_string_lossy(),
+        ],
+    );
+    let out = spawn(&wd, "joiner", &prefix, &["join"]).wait_output(WAIT);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a mismatched actor must exit non-zero"
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    let want = format!(
+        "protocol version mismatch: learner (pid {}) has 999, this actor has 1",
+        learner.pid()
+    );
+    assert!(
+        err.contains(&want),
+        "stderr should contain {want:?}, got:\n{err}"
+    );
+    std::fs::write(&done, b"").unwrap();
+    assert_ok(&learner.wait_output(WAIT), "learner");
+}
+
+#[test]
+fn a_peer_with_another_observation_size_is_refused_by_name() {
+    let wd = Watchdog::new("obs_mismatch", Duration::from_secs(60));
+    let prefix = unique_prefix("obsdim");
+    let dir = TempDir::new("obsdim");
+    let done = dir.path().join("done");
+    let learner = spawn(
+        &wd,
+        "learner",
+        &prefix,
+        &[
+            "learner",
+            "--obs-dim",
+            "20",
+            "--done-file",
+            &done.to_string_lossy(),
+        ],
+    );
+    let out = spawn(&wd, "joiner", &prefix, &["join", "--obs-dim", "12"]).wait_output(WAIT);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let want = format!(
+        "observation size mismatch: learner (pid {}) has 20, this actor has 12",
+        learner.pid()
+    );
+    assert!(
+        err.contains(&want),
+        "stderr should contain {want:?}, got:\n{err}"
+    );
+    std::fs::write(&done, b"").unwrap();
+    assert_ok(&learner.wait_output(WAIT), "learner");
+}
+
+#[test]
+fn the_learner_refuses_and_counts_batches_of_another_protocol_version() {
+    let wd = Watchdog::new("learner_refuses", Duration::from_secs(60));
+    let dir = TempDir::new("refuse");
+    let prefix = unique_prefix("refuse");
+    let (l, actors) = exchange(
+        &wd,
+        &prefix,
+        &dir,
+        1,
+        &["--batches", "10", "--header-version", "9"],
+        &[],
+    );
+    assert_eq!(num(&actors[0], "delivered"), 640);
+    assert_eq!(num(&l, "total"), 0, "foreign batches must not be accepted");
+    assert_eq!(num(&l, "refused"), 640);
+    assert_eq!(num(&l, "refused_batches"), 10);
+}
+
+#[test]
+fn two_prefixes_never_see_each_other() {
+    let wd = Watchdog::new("isolation", Duration::from_secs(120));
+    let dir = TempDir::new("iso");
+    let a = unique_prefix("isoA");
+    let b = unique_prefix("isoB");
+    // A joiner on prefix B finds no learner while a learner runs on prefix A.
+    let done_a = dir.path().join("doneA");
+    let learner_a = spawn(
+        &wd,
+        "learner A",
+        &a,
+        &["learner", "--done-file", &done_a.to_string_lossy()],
+    );
+    let out = spawn(&wd, "joiner B", &b, &["join", "--timeout-ms", "300"]).wait_output(WAIT);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains(&format!("no learner announced run prefix \"{b}\"")));
+    std::fs::write(&done_a, b"").unwrap();
+    assert_ok(&learner_a.wait_output(WAIT), "learner A");
+    // Two complete runs at once, same service names, different config hashes: each learner
+    // gets exactly its own actors' transitions and refuses nothing.
+    let (ra, rb) = std::thread::scope(|s| {
+        let ha = s.spawn(|| {
+            exchange(
+                &wd,
+                &a,
+                &dir,
+                2,
+                &["--batches", "50", "--config-hash", "1"],
+                &["--config-hash", "1"],
+            )
+        });
+        let hb = s.spawn(|| {
+            exchange(
+                &wd,
+                &b,
+                &dir,
+                2,
+                &["--batches", "70", "--config-hash", "2"],
+                &["--config-hash", "2"],
+            )
+        });
+        (ha.join().unwrap(), hb.join().unwrap())
+    });
+    assert_eq!(num(&ra.0, "total"), 2 * 50 * 64);
+    assert_eq!(num(&rb.0, "total"), 2 * 70 * 64);
+    assert_eq!(num(&ra.0, "refused") + num(&rb.0, "refused"), 0);
+}
+
+#[test]
+fn a_sigkilled_process_leaves_nothing_that_blocks_the_next_run() {
+    let wd = Watchdog::new("sigkill", Duration::from_secs(120));
+    let dir = TempDir::new("kill");
+    let prefix = unique_prefix("kill");
+    let ready = dir.path().join("ready");
+    let mut holder = spawn(
+        &wd,
+        "holder",
+        &prefix,
+        &["hold", "--ready-file", &ready.to_string_lossy()],
+    );
+    wait_file(&ready, &mut holder);
+    assert!(
+        !navfleet_protocol::leftover_files(&prefix).is_empty(),
+        "the holder should own shared-memory resources"
+    );
+    holder.signal(libc::SIGKILL);
+    let out = holder.wait_output(WAIT);
+    assert!(!out.status.success());
+    // The next run with the same prefix (same service names, same settings) works in full.
+    let (l, actors) = exchange(&wd, &prefix, &dir, 2, &["--batches", "100"], &[]);
+    assert_eq!(num(&l, "total"), 2 * 100 * 64);
+    for a in &actors {
+        assert_eq!(num(a, "dropped"), 0);
+    }
+    // And once everything has exited, no resource of the run is left behind.
+    let left = navfleet_protocol::leftover_files(&prefix);
+    assert!(
+        left.is_empty(),
+        "leftover iceoryx2 files after the run: {left:?}"
+    );
+}
