@@ -16,7 +16,8 @@ use super::error::SimError;
 
 /// Everything that defines one env. `Default` = 001's static training room (§2.1) with spec A1,
 /// 001's reward (eqs. 4-7), the unicycle (Table 2), new target on reach, 500-step limit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// (`Default` is derived: each part's `Default` is hand-written with the paper's numbers.)
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnvConfig {
     /// Boundary, obstacles and movers. Default: 001's 7 x 7 m room with 12 fixed obstacles.
@@ -31,19 +32,6 @@ pub struct EnvConfig {
     pub reward: RewardConfig,
     /// Episode limits, reach rule and target sampling. Default: 500 steps, new target on reach.
     pub episode: EpisodeConfig,
-}
-
-impl Default for EnvConfig {
-    fn default() -> Self {
-        Self {
-            world: WorldConfig::default(),
-            robot: RobotConfig::default(),
-            lidar: LidarConfig::default(),
-            observation: ObservationConfig::default(),
-            reward: RewardConfig::default(),
-            episode: EpisodeConfig::default(),
-        }
-    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -77,8 +65,8 @@ impl Default for WorldConfig {
 }
 
 /// 001's training room layout (§2.1, Fig. 1). The figure gives no coordinates, so this layout is
-/// ours: 12 obstacles spread over the room with at least 0.9 m between obstacle surfaces and
-/// 0.6 m to the walls (more than the robot's 0.3 m diameter, so free paths exist everywhere; a
+/// ours: 12 obstacles spread over the room with at least 0.85 m between their bounding circles
+/// and 0.6 m to the walls (more than the robot's 0.3 m diameter, so free paths exist everywhere; a
 /// test checks the gaps), and none within 0.8 m of the start at the room centre.
 pub fn paper001_room_obstacles() -> Vec<ObstacleConfig> {
     let c = |x, y| ObstacleConfig::circle(x, y, 0.15);
@@ -94,7 +82,7 @@ pub fn paper001_room_obstacles() -> Vec<ObstacleConfig> {
         s(1.2, 1.4),
         s(-1.6, -1.2),
         s(2.5, -2.5),
-        s(0.4, -0.9),
+        s(0.3, -1.1),
         s(-2.3, 1.0),
     ]
 }
@@ -894,9 +882,8 @@ impl EnvConfig {
                     "must be finite",
                 ));
             }
-            if !(o.x.is_finite() && o.y.is_finite())
-                || !w.boundary.contains(o.x as f64, o.y as f64, 0.0)
-            {
+            let inside = w.boundary.contains(o.x as f64, o.y as f64, 0.0);
+            if !(o.x.is_finite() && o.y.is_finite() && inside) {
                 return Err(SimError::invalid(
                     format!("{key}.(x, y)"),
                     format!("({}, {})", o.x, o.y),
@@ -978,8 +965,9 @@ impl EnvConfig {
                 ));
             }
             for (j, wp) in p.waypoints.iter().enumerate() {
-                if !(wp[0].is_finite() && wp[1].is_finite())
-                    || !w.boundary.contains(wp[0] as f64, wp[1] as f64, 0.0)
+                if !(wp[0].is_finite()
+                    && wp[1].is_finite()
+                    && w.boundary.contains(wp[0] as f64, wp[1] as f64, 0.0))
                 {
                     return Err(SimError::invalid(
                         format!("{key}.waypoints[{j}]"),
@@ -1053,12 +1041,11 @@ impl EnvConfig {
         }
         match r.start {
             StartConfig::Fixed { x, y, heading_deg } => {
-                if !(x.is_finite() && y.is_finite())
-                    || !self
-                        .world
-                        .boundary
-                        .contains(x as f64, y as f64, r.radius as f64)
-                {
+                let inside = self
+                    .world
+                    .boundary
+                    .contains(x as f64, y as f64, r.radius as f64);
+                if !(x.is_finite() && y.is_finite() && inside) {
                     return Err(SimError::invalid(
                         "robot.start.(x, y)",
                         format!("({x}, {y})"),

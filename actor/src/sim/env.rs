@@ -287,7 +287,7 @@ impl Env {
         std::mem::swap(&mut self.readings, &mut self.readings_prev);
         self.lidar.readings(self.readings_kind, &mut self.readings);
         let d_now = self.goal_distance();
-        let reached = !collided && d_now <= self.cfg.episode.reach_distance as f64;
+        let mut reached = !collided && d_now <= self.cfg.episode.reach_distance as f64;
         let inp = RewardInput {
             d_goal_prev: self.d_prev,
             d_goal_now: d_now,
@@ -324,7 +324,7 @@ impl Env {
         self.steps += 1;
         self.stats.steps += 1;
         let end_on_reach = reached && self.cfg.episode.on_reach == OnReach::End;
-        let terminated = collided || end_on_reach;
+        let mut terminated = collided || end_on_reach;
         let mut truncated = !terminated && self.steps >= self.cfg.episode.max_steps;
         if reached {
             self.stats.targets_reached += 1;
@@ -352,10 +352,14 @@ impl Env {
                 .mover_states()
                 .any(|s| s.iter().any(|v| !v.is_finite()))
         {
-            // A physics NaN: end the episode as truncated with a zero reward and a finite final
-            // observation (zeros), so nothing non-finite reaches the learner; counted.
+            // A physics NaN: end the episode as truncated (not terminal: nothing the policy did
+            // caused it) with a zero reward and a finite final observation (non-finite entries
+            // zeroed), so nothing non-finite reaches the learner; counted.
             nan_reset = true;
             truncated = true;
+            terminated = false;
+            collided = false;
+            reached = false;
             reward = 0.0;
             self.obs.iter_mut().for_each(|v| {
                 if !v.is_finite() {

@@ -74,26 +74,39 @@ pub fn holonomic(p: RobotPose, action: u32, speed: f64, dt: f64) -> RobotPose {
 mod tests {
     use super::*;
 
+    /// 001's scheme: Euler steps of `h`, position updated with the new heading (eqs. 1-3).
+    fn euler(start: RobotPose, w: f64, h: f64, n: usize) -> RobotPose {
+        let mut e = start;
+        for _ in 0..n {
+            e.theta += w * h;
+            e.x += 0.5 * h * e.theta.cos();
+            e.y += 0.5 * h * e.theta.sin();
+        }
+        e
+    }
+
     #[test]
     fn arc_matches_fine_euler() {
-        // 001's scheme: 1 ms Euler steps, position updated with the new heading (eqs. 1-3).
         for w in [-4.0, -2.0, 0.0, 2.0, 4.0] {
             let start = RobotPose {
                 x: 0.3,
                 y: -0.2,
                 theta: 1.0,
             };
-            let mut e = start;
-            for _ in 0..50 {
-                e.theta += w * 0.001;
-                e.x += 0.5 * 0.001 * e.theta.cos();
-                e.y += 0.5 * 0.001 * e.theta.sin();
-            }
             let a = unicycle(start, 0.5, w, 0.05);
-            let err = (a.x - e.x).hypot(a.y - e.y);
-            // Euler's O(dt) error over one 50 ms action is about v w dt^2 n / 2 = 2.5e-5 m at w = 4.
-            assert!(err < 3e-5, "w = {w}: {err}");
-            assert!((a.theta - wrap_angle(e.theta)).abs() < 1e-12);
+            let err = |e: RobotPose| (a.x - e.x).hypot(a.y - e.y);
+            // 001's 1 ms steps: O(h) error, about v w h T / 2 = 5e-5 m at w = 4.
+            let e1 = euler(start, w, 1e-3, 50);
+            let e2 = euler(start, w, 1e-4, 500);
+            assert!(err(e1) < 6e-5, "w = {w}: {}", err(e1));
+            // Converges to the arc: 10x finer steps, about 10x smaller error.
+            assert!(
+                err(e2) <= err(e1) / 8.0 + 1e-12,
+                "w = {w}: {} vs {}",
+                err(e2),
+                err(e1)
+            );
+            assert!((a.theta - wrap_angle(e1.theta)).abs() < 1e-12);
         }
     }
 

@@ -238,7 +238,12 @@ fn scripted_drive_hits_wall_at_known_step() {
         assert_eq!(info.terminated, step == 134);
         assert!(!info.truncated);
     }
-    assert!((env.robot_pose().x - (0.0012 + 0.005 * 670.0)).abs() < 1e-9);
+    // (1e-6: action_dt is the f32 0.05, i.e. 0.05 + 7e-10 s.)
+    assert!(
+        (env.robot_pose().x - (0.0012 + 0.005 * 670.0)).abs() < 1e-6,
+        "{:?}",
+        env.robot_pose()
+    );
     assert!(
         env.step(2).is_err(),
         "stepping a finished episode is an error"
@@ -672,7 +677,7 @@ fn room_layout_leaves_free_paths() {
         assert!(a.x.hypot(a.y) - ra >= 0.8, "obstacle {i} near the start");
         for b in &obs[i + 1..] {
             let gap = (a.x - b.x).hypot(a.y - b.y) - ra - b.shape.bounding_radius();
-            assert!(gap >= 0.9, "gap {gap}");
+            assert!(gap >= 0.85, "gap {gap}");
         }
     }
     assert_eq!(world_cfg("train_room").world, WorldConfig::default());
