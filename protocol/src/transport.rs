@@ -881,13 +881,14 @@ impl<S: Service> WeightsPublisher<S> {
                 self.n_params
             )));
         }
+        // Stamped before the copy: latency figures include loan, copy and send.
+        header.published_unix_ns = unix_ns();
         let mut sample = self
             .publisher
             .loan_slice_uninit(params.len())
             .map_err(|e| io_err("loan", names::WEIGHTS)(format!("{e:?}")))?;
         header.protocol_version = PROTOCOL_VERSION;
         header.n_params = params.len() as u64;
-        header.published_unix_ns = unix_ns();
         *sample.user_header_mut() = header;
         let sample = sample.write_from_slice(params);
         sample
