@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+#! Sets up everything a fresh machine lacks (libtorch), builds every binary, and runs the whole
+#! test suite. This is the README's test command; .ci/run calls it.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+bash scripts/bootstrap-libtorch.sh
+# Multi-process tests spawn the workspace's binaries (learner, actor, launcher), so build them all
+# first; `cargo test` alone only builds binaries of packages with integration tests.
+cargo build --workspace --bins --locked
+cargo test --workspace --locked "$@"
