@@ -1,0 +1,431 @@
+//! The whole configuration of a training run (run, env, actor, learner, eval sections), its
+//! `--set key=value` overrides, validation that names the offending key, and the config hash
+//! that every process of the run checks when it joins.
+//!
+//! The launcher resolves and validates it once, writes the resolved TOML into the run directory,
+//! and passes that file's path to every child; children never re-derive defaults on their own.
+
+use crate::learner_config::LearnerConfig;
+use crate::sim::EnvConfig;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// The default run (`launcher --actors 2`): 001's static training room, spec A1, DQN with
+/// Table 3's settings. Kept as a file so users can copy it; embedded so nothing else is needed.
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../configs/default.toml");
+
+/// A run configuration error; the message names the key and the reason.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum RunConfigError {
+    /// The TOML did not parse or did not match the schema (unknown key, wrong type).
+    #[error("{origin}: {message}")]
+    Parse {
+        /// File name or "--set key=value".
+        origin: String,
+        /// The parser's message (it names the key).
+        message: String,
+    },
+    /// A `--set` override is malformed or names an unknown key.
+    #[error("--set {assignment:?}: {reason}")]
+    Override {
+        /// The override as given.
+        assignment: String,
+        /// Why it was rejected.
+        reason: String,
+    },
+    /// A value is out of range.
+    #[error("{key} = {value}: {reason}")]
+    Invalid {
+        /// Dotted key.
+        key: String,
+        /// The value given.
+        value: String,
+        /// Why it was rejected.
+        reason: String,
+    },
+    /// The env section is invalid.
+    #[error("env: {0}")]
+    Env(#[from] crate::sim::SimError),
+    /// The learner section is invalid.
+    #[error(transparent)]
+    Learner(#[from] crate::learner_config::ConfigError),
+}
+
+/// Run-level settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunSection {
+    /// Name used for the run directory and the iceoryx2 prefix. Default "navfleet".
+    pub name: String,
+    /// Root seed; every env, actor and the learner derive their seeds from it. Default 1.
+    pub seed: u64,
+    /// Stop after this many env steps (received by the learner). Default 0 = no limit.
+    pub max_env_steps: u64,
+    /// Stop after this many seconds of wall-clock. Default 0 = no limit.
+    pub max_seconds: f64,
+    /// Stop once a periodic evaluation reaches this success rate in [0, 1]. Default 0 = off.
+    pub target_success: f64,
+    /// Also require the mean length of the last 100 training episodes to be at least this
+    /// (001's saturation criterion, Fig. 3) before `target_success` stops the run. Default 0.
+    pub target_episode_len: f64,
+    /// Largest number of concurrent actors the run's services accept. Default 64.
+    pub max_actors: u32,
+}
+
+impl Default for RunSection {
+    fn default() -> Self {
+        Self {
+            name: "navfleet".into(),
+            seed: 1,
+            max_env_steps: 0,
+            max_seconds: 0.0,
+            target_success: 0.0,
+            target_episode_len: 0.0,
+            max_actors: 64,
+        }
+    }
+}
+
+/// Actor process settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ActorConfig {
+    /// Worlds stepped per actor process (the vectorized env width K). Default 32: large enough
+    /// that the batched forward pass amortises its per-call cost, small enough that a batch of
+    /// transitions leaves the actor within a few ms (see docs/benchmarks.md).
+    pub num_envs: usize,
+    /// Transitions per message, 1..=64. Default 64.
+    pub batch_len: usize,
+    /// A batch that finds the learner's queue full is retried this long before it counts as
+    /// dropped, ms. Default 2000.
+    pub send_timeout_ms: u64,
+    /// Counters publication interval, ms. Default 500.
+    pub counters_interval_ms: u64,
+    /// How long a starting actor waits for the learner's announcement, ms. Default 60000
+    /// (the learner loads libtorch first).
+    pub join_timeout_ms: u64,
+}
+
+impl Default for ActorConfig {
+    fn default() -> Self {
+        Self {
+            num_envs: 32,
+            batch_len: 64,
+            send_timeout_ms: 2000,
+            counters_interval_ms: 500,
+            join_timeout_ms: 60_000,
+        }
+    }
+}
+
+/// Periodic evaluation during training (001 §3.2 protocol, greedy policy).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Seconds between evaluations; 0 disables periodic evaluation. Default 10.
+    pub interval_s: f64,
+    /// Targets per evaluation. Default 100 (001 §3.2).
+    pub targets: u32,
+    /// Steps without reaching the current target before a restart. Default 600 (001 §3.2).
+    pub max_steps_per_target: u32,
+    /// Do not evaluate before the learner has received this many env steps. Default 20000.
+    pub min_env_steps: u64,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            interval_s: 10.0,
+            targets: 100,
+            max_steps_per_target: 600,
+            min_env_steps: 20_000,
+        }
+    }
+}
+
+/// A whole run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Run-level settings.
+    pub run: RunSection,
+    /// The world, robot, LiDAR, reward and episode settings.
+    pub env: EnvConfig,
+    /// Actor process settings.
+    pub actor: ActorConfig,
+    /// Learner hyperparameters.
+    pub learner: LearnerConfig,
+    /// Periodic evaluation.
+    pub eval: EvalConfig,
+}
+
+impl RunConfig {
+    /// The embedded default run.
+    pub fn embedded_default() -> Result<Self, RunConfigError> {
+        Self::from_layers(&[(
+            "embedded default config".into(),
+            DEFAULT_CONFIG_TOML.into(),
+            None,
+        )])
+    }
+
+    /// Parses a TOML document (`origin` names it in errors).
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, RunConfigError> {
+        toml::from_str(text).map_err(|e| RunConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Builds a run configuration from layers over [`RunConfig::default`]: each `(origin, text,
+    /// section)` is a TOML document deep-merged in order, into the root (`section = None`) or
+    /// under one section (`Some("env")` for world/LiDAR fragments such as
+    /// `configs/lidar/A3.toml`). Unknown keys are rejected after merging, naming the key.
+    pub fn from_layers(layers: &[(String, String, Option<&str>)]) -> Result<Self, RunConfigError> {
+        let mut root = toml::Value::try_from(RunConfig::default()).map_err(|e| RunConfigError::Parse {
+            origin: "defaults".into(),
+            message: e.to_string(),
+        })?;
+        for (origin, text, section) in layers {
+            let layer: toml::Table = toml::from_str(text).map_err(|e| RunConfigError::Parse {
+                origin: origin.clone(),
+                message: e.to_string(),
+            })?;
+            let target = match section {
+                None => &mut root,
+                Some(s) => root
+                    .as_table_mut()
+                    .and_then(|t| t.get_mut(*s))
+                    .ok_or_else(|| RunConfigError::Parse {
+                        origin: origin.clone(),
+                        message: format!("no section {s:?}"),
+                    })?,
+            };
+            deep_merge(target, toml::Value::Table(layer));
+            // Parse after every layer so an error names the file that introduced it.
+            let text = toml::to_string(&root).map_err(|e| RunConfigError::Parse {
+                origin: origin.clone(),
+                message: e.to_string(),
+            })?;
+            toml::from_str::<RunConfig>(&text).map_err(|e| RunConfigError::Parse {
+                origin: origin.clone(),
+                message: first_line(&e.to_string()),
+            })?;
+        }
+        let text = toml::to_string(&root).map_err(|e| RunConfigError::Parse {
+            origin: "merged config".into(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, "merged config")
+    }
+
+    /// Serializes to TOML (the resolved form written into a run directory).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# serialization failed: {e}\n"))
+    }
+
+    /// Applies `key=value` overrides in order. The value is a TOML literal (`0.5`, `true`,
+    /// `[64, 64]`, `"text"`); a bare word is taken as a string. Unknown keys are rejected.
+    pub fn apply_overrides(&mut self, assignments: &[String]) -> Result<(), RunConfigError> {
+        for a in assignments {
+            self.apply_override(a)?;
+        }
+        Ok(())
+    }
+
+    fn apply_override(&mut self, assignment: &str) -> Result<(), RunConfigError> {
+        let bad = |reason: String| RunConfigError::Override {
+            assignment: assignment.to_string(),
+            reason,
+        };
+        let (key, raw) = assignment
+            .split_once('=')
+            .ok_or_else(|| bad("expected key=value".into()))?;
+        let key = key.trim();
+        if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
+            return Err(bad(format!("invalid key {key:?}")));
+        }
+        let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {}", raw.trim())) {
+            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
+            Err(_) => toml::Value::String(raw.trim().to_string()),
+        };
+        let mut root = toml::Value::try_from(&*self).map_err(|e| bad(e.to_string()))?;
+        let parts: Vec<&str> = key.split('.').collect();
+        let mut node = &mut root;
+        for (i, part) in parts.iter().enumerate() {
+            let table = node
+                .as_table_mut()
+                .ok_or_else(|| bad(format!("{} is not a table", parts[..i].join("."))))?;
+            if i + 1 == parts.len() {
+                table.insert(part.to_string(), value.clone());
+                break;
+            }
+            // Optional sub-tables that are absent in the serialized form are created.
+            node = table
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        }
+        let text = toml::to_string(&root).map_err(|e| bad(e.to_string()))?;
+        *self = toml::from_str(&text).map_err(|e| bad(format!("unknown key or wrong type for {key}: {}", first_line(&e.to_string()))))?;
+        Ok(())
+    }
+
+    /// Checks every section; the first problem is reported with its key.
+    pub fn validate(&self) -> Result<(), RunConfigError> {
+        let invalid = |key: &str, value: String, reason: &str| RunConfigError::Invalid {
+            key: key.into(),
+            value,
+            reason: reason.into(),
+        };
+        let r = &self.run;
+        if r.name.is_empty()
+            || r.name.len() > 24
+            || !r.name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+        {
+            return Err(invalid(
+                "run.name",
+                format!("{:?}", r.name),
+                "1..=24 characters of A-Z, a-z, 0-9, '-', '_'",
+            ));
+        }
+        if !(r.max_seconds >= 0.0 && r.max_seconds.is_finite()) {
+            return Err(invalid("run.max_seconds", r.max_seconds.to_string(), "must be >= 0"));
+        }
+        if !(0.0..=1.0).contains(&r.target_success) {
+            return Err(invalid("run.target_success", r.target_success.to_string(), "must be in [0, 1]"));
+        }
+        if !(r.target_episode_len >= 0.0 && r.target_episode_len.is_finite()) {
+            return Err(invalid("run.target_episode_len", r.target_episode_len.to_string(), "must be >= 0"));
+        }
+        if r.max_actors == 0 || r.max_actors > 1024 {
+            return Err(invalid("run.max_actors", r.max_actors.to_string(), "must be in 1..=1024"));
+        }
+        let a = &self.actor;
+        if a.num_envs == 0 || a.num_envs > 4096 {
+            return Err(invalid("actor.num_envs", a.num_envs.to_string(), "must be in 1..=4096"));
+        }
+        if a.batch_len == 0 || a.batch_len > navfleet_protocol_max_batch() {
+            return Err(invalid("actor.batch_len", a.batch_len.to_string(), "must be in 1..=64"));
+        }
+        if a.counters_interval_ms == 0 {
+            return Err(invalid("actor.counters_interval_ms", "0".into(), "must be > 0"));
+        }
+        let e = &self.eval;
+        if !(e.interval_s >= 0.0 && e.interval_s.is_finite()) {
+            return Err(invalid("eval.interval_s", e.interval_s.to_string(), "must be >= 0"));
+        }
+        if e.targets == 0 {
+            return Err(invalid("eval.targets", "0".into(), "must be > 0"));
+        }
+        if e.max_steps_per_target == 0 {
+            return Err(invalid("eval.max_steps_per_target", "0".into(), "must be > 0"));
+        }
+        self.env.validate()?;
+        self.learner
+            .build_layout(self.env.obs_dim(), self.env.num_actions() as usize)?;
+        Ok(())
+    }
+
+    /// Hash of the resolved configuration (FNV-1a over its canonical TOML). Every process of a
+    /// run computes it from the same file and compares it at join time.
+    pub fn config_hash(&self) -> u64 {
+        crate::policy::layout::fnv1a64(self.to_toml().as_bytes())
+    }
+}
+
+/// Transitions per message at most (mirrors `navfleet_protocol::MAX_BATCH`; the actor crate's
+/// library part does not depend on the protocol crate, and a test pins the two together).
+pub const fn navfleet_protocol_max_batch() -> usize {
+    64
+}
+
+/// Merges `over` into `base`: tables merge key by key, everything else is replaced.
+fn deep_merge(base: &mut toml::Value, over: toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(existing) if existing.is_table() && v.is_table() => deep_merge(existing, v),
+                    _ => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
+
+fn first_line(s: &str) -> String {
+    s.lines()
+        .filter(|l| !l.trim().is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
+        .chars()
+        .take(300)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_embedded_default_parses_validates_and_is_001_a1_dqn() {
+        let c = RunConfig::embedded_default().unwrap();
+        c.validate().unwrap();
+        assert_eq!(c.env.obs_dim(), 4, "spec A1: m = 2 LiDAR values + 2 goal values");
+        assert_eq!(c.env.num_actions(), 5);
+        assert_eq!(c.learner.algo, crate::learner_config::Algo::Dqn);
+        assert_eq!(c.learner.dqn.batch_size, 256);
+        assert_eq!(c.learner.network.hidden, vec![256, 256, 256]);
+    }
+
+    #[test]
+    fn overrides_set_nested_values_and_reject_unknown_keys() {
+        let mut c = RunConfig::default();
+        c.apply_overrides(&["learner.dqn.lr=0.001".into(), "actor.num_envs=8".into(), "run.name=abc".into()])
+            .unwrap();
+        assert_eq!(c.learner.dqn.lr, 0.001);
+        assert_eq!(c.actor.num_envs, 8);
+        assert_eq!(c.run.name, "abc");
+        let err = c.apply_overrides(&["actor.num_envz=8".into()]).unwrap_err().to_string();
+        assert!(err.contains("num_envz"), "{err}");
+        let err = c.apply_overrides(&["nonsense".into()]).unwrap_err().to_string();
+        assert!(err.contains("expected key=value"), "{err}");
+    }
+
+    #[test]
+    fn env_fragments_layer_under_the_env_section() {
+        let a3 = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/lidar/A3.toml")).unwrap();
+        let c = RunConfig::from_layers(&[("A3.toml".into(), a3, Some("env"))]).unwrap();
+        c.validate().unwrap();
+        assert_eq!(c.env.obs_dim(), 6 + 2);
+        let err = RunConfig::from_layers(&[("typo.toml".into(), "[run]\nnmae = 1\n".into(), None)])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("typo.toml") && err.contains("nmae"), "{err}");
+    }
+
+    #[test]
+    fn invalid_values_name_their_key() {
+        let mut c = RunConfig::default();
+        c.actor.num_envs = 0;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("actor.num_envs = 0"), "{err}");
+        let mut c = RunConfig::default();
+        c.run.target_success = 1.5;
+        assert!(c.validate().unwrap_err().to_string().contains("run.target_success = 1.5"));
+    }
+
+    #[test]
+    fn the_hash_changes_with_the_config_and_survives_a_round_trip() {
+        let a = RunConfig::default();
+        let b = RunConfig::from_toml_str(&a.to_toml(), "round trip").unwrap();
+        assert_eq!(a.config_hash(), b.config_hash());
+        let mut c = a.clone();
+        c.learner.dqn.gamma = 0.9;
+        assert_ne!(a.config_hash(), c.config_hash());
+    }
+}
