@@ -276,13 +276,29 @@ impl Default for RandomObstaclesConfig {
 }
 
 /// Obstacles that move by themselves.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MoversConfig {
     /// Free bouncers placed at random each episode (default count 0).
     pub bouncers: BouncersConfig,
     /// Movers on fixed closed paths (default none).
     pub paths: Vec<PathMoverConfig>,
+    /// Rapier steps per action (default 1: dt = 50 ms; must divide `robot.substeps`). The robot
+    /// is still checked at every substep, against mover poses interpolated within the step (see
+    /// `World::robot_collides_moving`). One step per action is what makes the dynamic world
+    /// reach the 50k steps/s (measured 5 steps/action: ~45k, 1 step: see benchmarks.md);
+    /// at 0.25 m/s a mover moves 12.5 mm per step, far below its 0.15 m radius.
+    pub physics_steps_per_action: u32,
+}
+
+impl Default for MoversConfig {
+    fn default() -> Self {
+        Self {
+            bouncers: BouncersConfig::default(),
+            paths: Vec::new(),
+            physics_steps_per_action: 1,
+        }
+    }
 }
 
 impl MoversConfig {
@@ -919,7 +935,18 @@ impl EnvConfig {
                 }
             }
         }
-        let sub_dt = self.robot.action_dt / self.robot.substeps.max(1) as f32;
+        let psteps = w.movers.physics_steps_per_action;
+        if psteps == 0 || self.robot.substeps % psteps != 0 {
+            return Err(SimError::invalid(
+                "world.movers.physics_steps_per_action",
+                psteps,
+                format!(
+                    "must be >= 1 and divide robot.substeps = {}",
+                    self.robot.substeps
+                ),
+            ));
+        }
+        let sub_dt = self.robot.action_dt / psteps as f32;
         let b = &w.movers.bouncers;
         if b.count > 256 {
             return Err(SimError::invalid(
@@ -943,7 +970,7 @@ impl EnvConfig {
                     key,
                     speed,
                     format!(
-                        "must be >= 0 and move less than {} m per substep of {} s",
+                        "must be >= 0 and move less than {} m per physics step of {} s",
                         shape.min_half_size(),
                         sub_dt
                     ),

@@ -74,14 +74,14 @@ impl Env {
     /// invalid or its first episode cannot be laid out (e.g. a fixed start inside an obstacle).
     pub fn new(cfg: &EnvConfig, seed: u64) -> Result<Env, SimError> {
         cfg.validate()?;
-        let sub_dt = cfg.robot.action_dt / cfg.robot.substeps as f32;
+        let physics_dt = cfg.robot.action_dt / cfg.world.movers.physics_steps_per_action as f32;
         let readings_kind = match cfg.reward {
             RewardConfig::Paper001 { readings, .. } => readings,
             RewardConfig::Paper000 { .. } => ObstacleReadings::Observed,
         };
         let mut env = Env {
             cfg: cfg.clone(),
-            world: World::new(&cfg.world, sub_dt),
+            world: World::new(&cfg.world, physics_dt),
             rng: Rng::new(seed),
             lidar: Lidar::new(&cfg.lidar),
             pose: RobotPose {
@@ -240,8 +240,9 @@ impl Env {
 
     /// Applies `action` for `robot.action_dt` and returns the step's outcome.
     ///
-    /// Order within the action, per substep: advance the robot exactly; step rapier if there are
-    /// movers; exact overlap test. The first overlapping substep ends the motion (the robot stays
+    /// Order within the action, per substep: advance the robot exactly; with movers, step rapier
+    /// at the start of each physics interval; exact overlap test (movers at their pose at the
+    /// substep's instant). The first overlapping substep ends the motion (the robot stays
     /// at that pose) and the step is terminal. Then the LiDAR scans once, the target check uses
     /// the end pose (`d_t <= reach_distance`, never on a collision step), and the reward is
     /// computed. On reach with `on_reach = "new_target"`, a new target is drawn and the
@@ -261,8 +262,10 @@ impl Env {
         let dt = self.cfg.robot.action_dt as f64 / n as f64;
         let radius = self.cfg.robot.radius;
         let moving_world = self.world.has_movers();
+        // Robot substeps per physics step (validated to divide `n`).
+        let per = n / self.cfg.world.movers.physics_steps_per_action;
         let mut collided = false;
-        for _ in 0..n {
+        for k in 0..n {
             self.pose = match &self.cfg.robot.model {
                 RobotModel::Unicycle {
                     speed,
@@ -275,10 +278,17 @@ impl Env {
                 ),
                 RobotModel::Holonomic { speed } => holonomic(self.pose, action, *speed as f64, dt),
             };
-            if moving_world {
-                self.world.step_physics();
-            }
-            if self.world.robot_collides(self.pose.x, self.pose.y, radius) {
+            let hit = if moving_world {
+                if k % per == 0 {
+                    self.world.step_physics();
+                }
+                let frac = ((k % per) + 1) as f32 / per as f32;
+                self.world
+                    .robot_collides_moving(self.pose.x, self.pose.y, radius, frac)
+            } else {
+                self.world.robot_collides(self.pose.x, self.pose.y, radius)
+            };
+            if hit {
                 collided = true;
                 break;
             }

@@ -498,7 +498,7 @@ fn vec_env_next_obs_is_final_obs_on_truncation() {
 fn movers_stay_inside_boundary_at_constant_speed() {
     for name in ["dynamic_room", "unseen_dynamic"] {
         let cfg = world_cfg(name);
-        let dt = cfg.robot.action_dt / cfg.robot.substeps as f32;
+        let dt = cfg.robot.action_dt / cfg.world.movers.physics_steps_per_action as f32;
         let mut world = World::new(&cfg.world, dt);
         let mut rng = Rng::new(77);
         for episode in 0..3 {
@@ -506,7 +506,7 @@ fn movers_stay_inside_boundary_at_constant_speed() {
             world.add_movers(&mut rng, (0.0, 0.0, 0.15), 1000);
             assert_eq!(world.movers().len(), 4, "{name}");
             let start: Vec<_> = world.movers();
-            for _ in 0..6000 {
+            for _ in 0..(300.0 / dt) as usize {
                 world.step_physics();
                 for m in world.mover_states() {
                     let margin = boundary_distance(world.boundary(), m[0] as f64, m[1] as f64);
@@ -516,7 +516,7 @@ fn movers_stay_inside_boundary_at_constant_speed() {
                     assert!((speed - 0.25).abs() < 1e-4, "{name}: speed {speed}");
                 }
             }
-            // They did move (60 s at 0.25 m/s).
+            // They did move (300 s at 0.25 m/s).
             let end = world.movers();
             assert!(start
                 .iter()
@@ -560,6 +560,42 @@ fn path_mover_follows_its_path() {
     );
     // The robot collides with it when driving into its path: ray and overlap see the mover.
     assert!(world.overlaps_colliders(2.0, 1.75, 0.15));
+}
+
+#[test]
+fn interpolated_mover_overlap_matches_exact_motion() {
+    // One path mover crossing the robot's position at 1 m/s; rapier steps every 50 ms and the
+    // robot is checked at fifths of each step against the interpolated mover pose.
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.world.movers.paths = vec![PathMoverConfig {
+        shape: ShapeConfig::Circle { radius: 0.15 },
+        waypoints: vec![[-2.0, 0.0], [2.0, 0.0]],
+        speed: 1.0,
+        phase: 0.0,
+    }];
+    let mut world = World::new(&cfg.world, 0.05);
+    let mut rng = Rng::new(1);
+    world.begin_episode(&mut rng, None, 100);
+    world.add_movers(&mut rng, (0.5, 3.0, 0.15), 100);
+    let (rx, ry, r) = (0.5, 0.25, 0.15f32);
+    // Overlap while |x_m - 0.5| <= sqrt(0.3^2 - 0.25^2) = 0.1658, x_m(t) = -2 + t.
+    let half = (0.09f64 - 0.0625).sqrt();
+    let mut hits = 0;
+    for step in 0..80 {
+        world.step_physics();
+        for k in 1..=5 {
+            let frac = k as f32 / 5.0;
+            let t = (step as f64 + frac as f64) * 0.05;
+            let expect = ((-2.0 + t) - rx).abs() <= half;
+            let got = world.robot_collides_moving(rx, ry, r, frac);
+            if ((-2.0 + t - rx).abs() - half).abs() > 1e-4 {
+                assert_eq!(got, expect, "t = {t}");
+            }
+            hits += got as u32;
+        }
+    }
+    // 0.33 s of overlap sampled every 10 ms.
+    assert!((32..=35).contains(&hits), "{hits}");
 }
 
 #[test]

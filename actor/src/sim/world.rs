@@ -78,11 +78,14 @@ enum MoverKind {
     },
 }
 
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 struct Mover {
     body: RigidBodyHandle,
     shape: ShapeConfig,
+    collider_shape: SharedShape,
     kind: MoverKind,
+    /// Centre before the last physics step (for interpolated overlap tests).
+    prev: Vector,
 }
 
 /// One world. Created by `Env`; public for benchmarks and tests that need raw queries.
@@ -153,19 +156,27 @@ impl World {
                 }
             }
             BoundaryConfig::Circle { radius, segments } => {
+                // The circle is split into arcs of ARC_SEGMENTS chords, one polyline collider
+                // each, so the top-level BVH culls: a ray then descends into the one or two
+                // arcs it can hit instead of a single polyline whose AABB covers the whole
+                // world (measured: rays were 27% of the unseen dynamic world's step).
+                const ARC_SEGMENTS: usize = 8;
                 let n = segments as usize;
-                let verts: Vec<Vector> = (0..n)
-                    .map(|i| {
-                        let a = std::f64::consts::TAU * i as f64 / n as f64;
-                        Vector::new(
-                            (radius as f64 * a.cos()) as f32,
-                            (radius as f64 * a.sin()) as f32,
-                        )
-                    })
-                    .collect();
-                let idx: Vec<[u32; 2]> = (0..n as u32).map(|i| [i, (i + 1) % n as u32]).collect();
-                phys.colliders
-                    .insert(ColliderBuilder::polyline(verts, Some(idx)));
+                let vertex = |i: usize| {
+                    let a = std::f64::consts::TAU * (i % n) as f64 / n as f64;
+                    Vector::new(
+                        (radius as f64 * a.cos()) as f32,
+                        (radius as f64 * a.sin()) as f32,
+                    )
+                };
+                let mut start = 0;
+                while start < n {
+                    let end = (start + ARC_SEGMENTS).min(n);
+                    let verts: Vec<Vector> = (start..=end).map(vertex).collect();
+                    phys.colliders
+                        .insert(ColliderBuilder::polyline(verts, None));
+                    start = end;
+                }
             }
         }
         let mut obstacles = Vec::with_capacity(cfg.obstacles.len());
@@ -348,7 +359,9 @@ impl World {
             self.movers.push(Mover {
                 body,
                 shape: b.shape,
+                collider_shape: shape_of(&b.shape),
                 kind: MoverKind::Bouncer { speed: b.speed },
+                prev: Vector::new(x as f32, y as f32),
             });
         }
         for pm in self.cfg.movers.paths.clone() {
@@ -384,7 +397,9 @@ impl World {
             self.movers.push(Mover {
                 body,
                 shape: pm.shape,
+                collider_shape: shape_of(&pm.shape),
                 kind,
+                prev: Vector::new(x as f32, y as f32),
             });
         }
         self.refresh();
@@ -393,6 +408,11 @@ impl World {
     /// Advances the movers by one physics step (`params.dt`).
     pub fn step_physics(&mut self) {
         self.time += self.params.dt as f64;
+        for m in &mut self.movers {
+            if let Some(rb) = self.phys.bodies.get(m.body) {
+                m.prev = rb.translation();
+            }
+        }
         for m in &self.movers {
             if let MoverKind::Path { .. } = m.kind {
                 let (x, y) = path_point(&m.kind, self.time);
@@ -475,6 +495,46 @@ impl World {
     /// The robot's collision test: outside the boundary, or overlapping any collider.
     pub fn robot_collides(&self, x: f64, y: f64, radius: f32) -> bool {
         !self.cfg.boundary.contains(x, y, radius as f64) || self.overlaps_colliders(x, y, radius)
+    }
+
+    /// The robot's collision test in a world with movers, at fraction `frac` (0..=1] of the last
+    /// physics step: fixed colliders through the query pipeline (movers filtered out), movers by
+    /// an exact parry test at their pose linearly interpolated between the step's start and end.
+    ///
+    /// Why interpolate: rapier moves each body along a straight line within one step (contacts
+    /// are resolved at the step's start), so the interpolated pose is rapier's own trajectory at
+    /// that instant, and the robot can be checked every 5 mm while rapier steps once per action
+    /// (`world.movers.physics_steps_per_action`). At `frac = 1` this is exactly the post-step
+    /// rapier state, so the check after every physics step still holds.
+    pub fn robot_collides_moving(&self, x: f64, y: f64, radius: f32, frac: f32) -> bool {
+        if !self.cfg.boundary.contains(x, y, radius as f64) {
+            return true;
+        }
+        let p = &self.phys;
+        let filter = QueryFilter::from(
+            QueryFilterFlags::EXCLUDE_DYNAMIC | QueryFilterFlags::EXCLUDE_KINEMATIC,
+        );
+        let qp = p.broad_phase.as_query_pipeline(
+            p.narrow_phase.query_dispatcher(),
+            &p.bodies,
+            &p.colliders,
+            filter,
+        );
+        let ball = Ball::new(radius);
+        let robot = pose(x, y, 0.0);
+        if qp.intersect_shape(robot, &ball).next().is_some() {
+            return true;
+        }
+        self.movers.iter().any(|m| {
+            let Some(rb) = p.bodies.get(m.body) else {
+                return false;
+            };
+            let now = rb.translation();
+            let at = m.prev + (now - m.prev) * frac;
+            let mover = Pose::new(at, rb.rotation().angle());
+            rapier2d::parry::query::intersection_test(&robot, &ball, &mover, &*m.collider_shape)
+                .is_ok_and(|hit| hit.intersecting)
+        })
     }
 
     /// Casts one ray per unit direction from `origin`, writing distances (m, capped at `max_range`;

@@ -1,0 +1,152 @@
+//! sim-bench: env steps per second of the simulation on one core (issue 3, item 9).
+//!
+//! Steps a `VecEnv` (auto-reset included, so reset cost is part of the figure) with uniformly
+//! random actions from a seeded RNG, and reports steps/s and us/step per repeat plus the median.
+//!
+//! Examples:
+//!   sim-bench --config configs/worlds/train_room.toml --config configs/lidar/A1.toml
+//!   sim-bench --suite          # the issue's three cases (+ the unseen dynamic world)
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Parser;
+use navfleet_actor::sim::rng::Rng;
+use navfleet_actor::sim::{EnvConfig, VecEnv};
+
+#[derive(Debug, Parser)]
+#[command(about = "Simulation throughput: env steps/s on one core")]
+struct Args {
+    /// Env config files, deep-merged in order (e.g. a world then a LiDAR spec). Default: the
+    /// built-in default (001 training room, A1).
+    #[arg(long = "config")]
+    configs: Vec<PathBuf>,
+    /// Run the standard cases instead: train_room+A1, dynamic_room+A3, unseen_dynamic+A3,
+    /// random_000. Paths are relative to --configs-dir.
+    #[arg(long)]
+    suite: bool,
+    /// Folder holding worlds/ and lidar/ (for --suite).
+    #[arg(long, default_value = "configs")]
+    configs_dir: PathBuf,
+    /// Env steps per repeat (summed over envs).
+    #[arg(long, default_value_t = 200_000)]
+    steps: u64,
+    /// Timed repeats (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    /// Envs in the VecEnv, stepped round-robin on this one thread.
+    #[arg(long, default_value_t = 1)]
+    envs: usize,
+    /// Root seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+fn main() {
+    let args = Args::parse();
+    if let Err(e) = run(&args) {
+        eprintln!("sim-bench: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    let cases: Vec<(String, EnvConfig)> = if args.suite {
+        let d = &args.configs_dir;
+        let mut v = Vec::new();
+        for (world, lidar) in [
+            ("train_room", Some("A1")),
+            ("dynamic_room", Some("A3")),
+            ("unseen_dynamic", Some("A3")),
+            ("random_000", None),
+        ] {
+            let mut files = vec![d.join("worlds").join(format!("{world}.toml"))];
+            if let Some(l) = lidar {
+                files.push(d.join("lidar").join(format!("{l}.toml")));
+            }
+            let cfg =
+                EnvConfig::from_toml_files(&files).with_context(|| format!("loading {files:?}"))?;
+            v.push((
+                format!(
+                    "{world}{}",
+                    lidar.map(|l| format!(" + {l}")).unwrap_or_default()
+                ),
+                cfg,
+            ));
+        }
+        v
+    } else if args.configs.is_empty() {
+        vec![("default (train_room + A1)".into(), EnvConfig::default())]
+    } else {
+        let cfg = EnvConfig::from_toml_files(&args.configs)
+            .with_context(|| format!("loading {:?}", args.configs))?;
+        vec![(format!("{:?}", args.configs), cfg)]
+    };
+    println!(
+        "steps/repeat = {}, repeats = {}, envs = {}, seed = {}",
+        args.steps, args.repeats, args.envs, args.seed
+    );
+    for (name, cfg) in cases {
+        bench(&name, &cfg, args)?;
+    }
+    Ok(())
+}
+
+fn bench(name: &str, cfg: &EnvConfig, args: &Args) -> anyhow::Result<()> {
+    let mut venv = VecEnv::new(cfg, args.envs, args.seed).context("building the VecEnv")?;
+    let mut rng = Rng::new(args.seed ^ 0x5EED);
+    let n_actions = venv.num_actions() as u64;
+    let mut actions = vec![0u32; args.envs];
+    let iters = (args.steps / args.envs as u64).max(1);
+    let mut one_round = |venv: &mut VecEnv, iters: u64| -> anyhow::Result<(f64, u64, f64)> {
+        let mut episodes = 0u64;
+        let mut checksum = 0.0f64;
+        let t0 = Instant::now();
+        for _ in 0..iters {
+            for a in actions.iter_mut() {
+                *a = rng.below(n_actions) as u32;
+            }
+            venv.step(&actions)?;
+            episodes += venv
+                .terminated
+                .iter()
+                .zip(&venv.truncated)
+                .filter(|(a, b)| **a || **b)
+                .count() as u64;
+            checksum += venv.rewards[0] as f64;
+        }
+        Ok((t0.elapsed().as_secs_f64(), episodes, checksum))
+    };
+    // Warm-up: caches, first episodes.
+    one_round(&mut venv, (iters / 10).max(1))?;
+    let mut rates = Vec::with_capacity(args.repeats);
+    let mut total_eps = 0;
+    for r in 0..args.repeats {
+        let (secs, eps, checksum) = one_round(&mut venv, iters)?;
+        let steps = (iters * args.envs as u64) as f64;
+        let rate = steps / secs;
+        total_eps += eps;
+        println!(
+            "  {name}: repeat {r}: {:>9.0} steps/s  {:>6.2} us/step  ({eps} episodes, checksum {checksum:.1})",
+            rate,
+            1e6 / rate
+        );
+        rates.push(rate);
+    }
+    rates.sort_by(f64::total_cmp);
+    let median = rates[rates.len() / 2];
+    let stats = venv.stats();
+    println!(
+        "{name}: median {:.0} steps/s, {:.2} us/step (min {:.0}, max {:.0}); obs_dim {}, mean episode length {:.0} steps, nan resets {}, sampling failures {}",
+        median,
+        1e6 / median,
+        rates[0],
+        rates[rates.len() - 1],
+        venv.obs_dim(),
+        (iters * args.envs as u64 * args.repeats as u64) as f64 / total_eps.max(1) as f64,
+        stats.nan_resets,
+        stats.sampling_failures,
+    );
+    Ok(())
+}
