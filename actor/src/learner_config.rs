@@ -582,8 +582,8 @@ impl LearnerConfig {
             )?,
             (Algo::A2c, Encoder::LocalNotion) => {
                 let ln = &n.local_notion;
-                let lidar = obs_dim.checked_sub(ln.goal_dim).unwrap_or(0);
-                if lidar == 0 || lidar % 2 != 0 {
+                let lidar = obs_dim.saturating_sub(ln.goal_dim);
+                if lidar == 0 || !lidar.is_multiple_of(2) {
                     return Err(invalid(
                         "network.local_notion.goal_dim",
                         ln.goal_dim,

@@ -47,7 +47,6 @@ pub struct Segment {
 #[derive(Debug)]
 pub struct SegmentAssembler {
     t: usize,
-    obs_dim: usize,
     max_ready: usize,
     open: HashMap<(u32, u32), Segment>,
     ready: VecDeque<Segment>,
@@ -60,10 +59,9 @@ pub struct SegmentAssembler {
 impl SegmentAssembler {
     /// Assembler of `t`-step segments, keeping at most `max_ready` complete ones (oldest are
     /// dropped first: on-policy data loses value with age).
-    pub fn new(t: usize, obs_dim: usize, max_ready: usize) -> Self {
+    pub fn new(t: usize, max_ready: usize) -> Self {
         Self {
             t,
-            obs_dim,
             max_ready,
             open: HashMap::new(),
             ready: VecDeque::new(),
@@ -105,7 +103,6 @@ impl SegmentAssembler {
                 self.dropped += 1;
             }
         }
-        let _ = self.obs_dim;
     }
 
     /// Complete segments waiting.
@@ -150,7 +147,7 @@ impl A2c {
         Ok(Self {
             cfg: cfg.clone(),
             adam: FlatAdam::new(net.n_params(), cfg.lr, cfg.adam_eps),
-            segments: SegmentAssembler::new(cfg.n_steps, layout.obs_dim, 8 * cfg.batch_segments),
+            segments: SegmentAssembler::new(cfg.n_steps, 8 * cfg.batch_segments),
             net,
             versions: Vec::new(),
         })
@@ -207,7 +204,9 @@ impl A2c {
         let next_t = Tensor::from_slice(&next_obs).view([n as i64, d as i64]);
         let act_t = Tensor::from_slice(&actions).view([n as i64, 1]);
         let out = self.net.forward(&obs_t, &keys);
-        let values = out.value.unwrap_or_else(|| Tensor::zeros([n as i64], (Kind::Float, tch::Device::Cpu)));
+        let values = out
+            .value
+            .unwrap_or_else(|| Tensor::zeros([n as i64], (Kind::Float, tch::Device::Cpu)));
         let log_pi_all = out.primary.log_softmax(1, Kind::Float);
         let log_pi = log_pi_all.gather(1, &act_t, false).squeeze_dim(1);
         let entropy = -(log_pi_all.exp() * &log_pi_all).sum_dim_intlist(1, false, Kind::Float);

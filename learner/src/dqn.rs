@@ -44,7 +44,12 @@ pub struct Dqn {
 
 impl Dqn {
     /// Builds networks (online initialised from `seed`, target a copy), optimizer and replay.
-    pub fn new(cfg: &DqnConfig, layout: &NetworkLayout, seed: u64, replay_seed: u64) -> Result<Self, NetError> {
+    pub fn new(
+        cfg: &DqnConfig,
+        layout: &NetworkLayout,
+        seed: u64,
+        replay_seed: u64,
+    ) -> Result<Self, NetError> {
         let online = TchNet::new(layout, seed)?;
         let mut target = TchNet::from_flat(layout, &online.export())?;
         target.copy_weights_from(&online);
@@ -77,8 +82,20 @@ impl Dqn {
 
     /// The loss on given batch tensors (exposed for the hand-computed test):
     /// returns `(loss, q_sa)`, loss with grad.
-    pub fn loss(&self, obs: &Tensor, action: &Tensor, reward: &Tensor, discount: &Tensor, next_obs: &Tensor) -> (Tensor, Tensor) {
-        let q_sa = self.online.forward(obs, &[]).primary.gather(1, action, false).squeeze_dim(1);
+    pub fn loss(
+        &self,
+        obs: &Tensor,
+        action: &Tensor,
+        reward: &Tensor,
+        discount: &Tensor,
+        next_obs: &Tensor,
+    ) -> (Tensor, Tensor) {
+        let q_sa = self
+            .online
+            .forward(obs, &[])
+            .primary
+            .gather(1, action, false)
+            .squeeze_dim(1);
         let y = tch::no_grad(|| {
             let q_next_t = self.target.forward(next_obs, &[]).primary;
             let next = if self.cfg.double_dqn {

@@ -213,7 +213,11 @@ pub struct IngestCounters {
 }
 
 /// Checks one record against the learner's dimensions.
-pub fn validate(t: &TransitionRef<'_>, obs_dim: usize, n_actions: usize) -> Result<(), IngestError> {
+pub fn validate(
+    t: &TransitionRef<'_>,
+    obs_dim: usize,
+    n_actions: usize,
+) -> Result<(), IngestError> {
     for (field, s) in [("obs", t.obs), ("next_obs", t.next_obs)] {
         if s.len() != obs_dim {
             return Err(IngestError::ObsDim {

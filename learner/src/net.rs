@@ -161,7 +161,9 @@ impl TchNet {
     /// Copies the flat weights into `out` (resized to `n_params`).
     pub fn export_into(&self, out: &mut Vec<f32>) {
         out.resize(self.n_params(), 0.0);
-        self.params.detach().copy_data(out.as_mut_slice(), self.n_params());
+        self.params
+            .detach()
+            .copy_data(out.as_mut_slice(), self.n_params());
     }
 
     /// The flat weights as a new vector.

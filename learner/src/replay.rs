@@ -53,7 +53,7 @@ impl Batch {
 /// # Safety
 /// `t` must be contiguous, on the CPU, of element type `T`, hold `len` elements, and no other
 /// reference to its storage may be used while the returned slice lives.
-unsafe fn tensor_slice_mut<T>(t: &Tensor, len: usize) -> &mut [T] {
+unsafe fn tensor_slice_mut<T>(t: &mut Tensor, len: usize) -> &mut [T] {
     debug_assert!(t.is_contiguous() && t.numel() == len);
     // SAFETY: guaranteed by the caller (see above).
     unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut T, len) }
@@ -171,11 +171,11 @@ impl ReplayBuffer {
         // not read by libtorch while we write (the update runs after this returns).
         let (obs, next, act, rew, disc) = unsafe {
             (
-                tensor_slice_mut::<f32>(&batch.obs, b * d),
-                tensor_slice_mut::<f32>(&batch.next_obs, b * d),
-                tensor_slice_mut::<i64>(&batch.action, b),
-                tensor_slice_mut::<f32>(&batch.reward, b),
-                tensor_slice_mut::<f32>(&batch.discount, b),
+                tensor_slice_mut::<f32>(&mut batch.obs, b * d),
+                tensor_slice_mut::<f32>(&mut batch.next_obs, b * d),
+                tensor_slice_mut::<i64>(&mut batch.action, b),
+                tensor_slice_mut::<f32>(&mut batch.reward, b),
+                tensor_slice_mut::<f32>(&mut batch.discount, b),
             )
         };
         for k in 0..b {

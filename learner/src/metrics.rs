@@ -1,0 +1,162 @@
+//! Learner metrics: one JSON object per line in `<run_dir>/metrics.jsonl` every
+//! `metrics.interval_secs`. Each field is documented in `docs/metrics.md`.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+/// One metrics line. Window quantities cover the time since the previous line.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct MetricsRecord {
+    /// Seconds since the learner started.
+    pub time_s: f64,
+    /// "dqn" or "a2c".
+    pub algo: &'static str,
+    /// Weight version at the end of the window.
+    pub version: u64,
+    /// Total gradient updates.
+    pub updates: u64,
+    /// Total env steps received.
+    pub env_steps: u64,
+    /// Updates per second in the window.
+    pub updates_per_s: f64,
+    /// Env steps (transitions) received per second in the window.
+    pub samples_per_s: f64,
+    /// Transitions consumed by updates per second (updates/s x batch).
+    pub trained_samples_per_s: f64,
+    /// Mean total loss over the window's updates.
+    pub loss: Option<f64>,
+    /// DQN: mean Q(s, a) of the sampled batches.
+    pub mean_q: Option<f64>,
+    /// A2C: mean V(s) over the trained steps.
+    pub mean_value: Option<f64>,
+    /// A2C: mean policy-gradient loss.
+    pub policy_loss: Option<f64>,
+    /// A2C: mean value loss (before its coefficient).
+    pub value_loss: Option<f64>,
+    /// A2C: mean policy entropy in nats.
+    pub entropy: Option<f64>,
+    /// A2C with V-trace: mean clipped importance weight.
+    pub mean_rho: Option<f64>,
+    /// Mean global gradient norm before clipping.
+    pub grad_norm: Option<f64>,
+    /// DQN: transitions in replay.
+    pub replay_size: Option<u64>,
+    /// A2C: complete segments waiting for an update.
+    pub segments_ready: Option<u64>,
+    /// Policy lag (versions) minimum over the window.
+    pub policy_lag_min: Option<u64>,
+    /// Policy lag mean.
+    pub policy_lag_mean: Option<f64>,
+    /// Policy lag maximum.
+    pub policy_lag_max: Option<u64>,
+    /// DQN: scheduled epsilon published with the weights.
+    pub epsilon: Option<f64>,
+    /// DQN: target-network syncs so far.
+    pub target_syncs: u64,
+    /// Records waiting in the staging buffer.
+    pub staged: u64,
+    /// Total records dropped because staging was full.
+    pub dropped_full: u64,
+    /// Total records rejected as invalid.
+    pub rejected_invalid: u64,
+    /// Total sequence gaps (DQN n-step streams) or cut partial segments (A2C).
+    pub seq_gaps: u64,
+    /// A2C: total ready segments dropped because the learner fell behind.
+    pub segments_dropped: u64,
+}
+
+/// Running sums of one window.
+#[derive(Debug, Clone)]
+pub(crate) struct Window {
+    pub start: Instant,
+    pub updates_at_start: u64,
+    pub env_steps_at_start: u64,
+    pub n: u64,
+    pub loss: f64,
+    pub q_or_v: f64,
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub rho: f64,
+    pub grad_norm: f64,
+    pub lag_min: u64,
+    pub lag_max: u64,
+    pub lag_sum: f64,
+    pub lag_n: u64,
+}
+
+impl Window {
+    pub fn new(updates: u64, env_steps: u64) -> Self {
+        Self {
+            start: Instant::now(),
+            updates_at_start: updates,
+            env_steps_at_start: env_steps,
+            n: 0,
+            loss: 0.0,
+            q_or_v: 0.0,
+            policy_loss: 0.0,
+            value_loss: 0.0,
+            entropy: 0.0,
+            rho: 0.0,
+            grad_norm: 0.0,
+            lag_min: u64::MAX,
+            lag_max: 0,
+            lag_sum: 0.0,
+            lag_n: 0,
+        }
+    }
+
+    pub fn lag(&mut self, lag: u64) {
+        self.lag_min = self.lag_min.min(lag);
+        self.lag_max = self.lag_max.max(lag);
+        self.lag_sum += lag as f64;
+        self.lag_n += 1;
+    }
+}
+
+/// Appends [`MetricsRecord`]s to `metrics.jsonl` at a fixed interval.
+#[derive(Debug)]
+pub struct MetricsWriter {
+    path: PathBuf,
+    out: BufWriter<File>,
+    interval: Duration,
+    last: Instant,
+}
+
+impl MetricsWriter {
+    /// Opens (appends to) `<run_dir>/metrics.jsonl`; a resumed run continues the same file.
+    pub fn open(run_dir: &Path, interval_secs: f64) -> std::io::Result<Self> {
+        std::fs::create_dir_all(run_dir)?;
+        let path = run_dir.join("metrics.jsonl");
+        let f = OpenOptions::new().create(true).append(true).open(&path)?;
+        Ok(Self {
+            path,
+            out: BufWriter::new(f),
+            interval: Duration::from_secs_f64(interval_secs),
+            last: Instant::now(),
+        })
+    }
+
+    /// The file path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// True when the interval has elapsed since the last line.
+    pub fn due(&self) -> bool {
+        self.last.elapsed() >= self.interval
+    }
+
+    /// Writes one line and flushes it.
+    pub fn write(&mut self, r: &MetricsRecord) -> std::io::Result<()> {
+        serde_json::to_writer(&mut self.out, r)?;
+        self.out.write_all(b"\n")?;
+        self.out.flush()?;
+        self.last = Instant::now();
+        Ok(())
+    }
+}

@@ -1,0 +1,182 @@
+//! Checkpoints: save, load, identical outputs and continued counters after resuming; truncated,
+//! foreign and corrupted files are rejected with clear errors.
+
+use std::path::PathBuf;
+
+use navfleet_actor::learner_config::{Algo, LearnerConfig, ReplayRatio, Unlimited};
+use navfleet_actor::policy::SplitMix64;
+use tch::Tensor;
+
+use super::uniform;
+use crate::checkpoint::{latest_checkpoint, list_checkpoints, read_checkpoint, CheckpointError};
+use crate::ingest::TransitionRef;
+use crate::learner::{Learner, LearnerError};
+use crate::net::to_vec_f32;
+
+const OBS: usize = 6;
+const ACT: usize = 3;
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("navfleet-learner-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn small_cfg(algo: Algo) -> LearnerConfig {
+    let mut c = LearnerConfig {
+        algo,
+        seed: 3,
+        ..Default::default()
+    };
+    c.network.hidden = vec![16, 16];
+    c.dqn.batch_size = 8;
+    c.dqn.replay_capacity = 256;
+    c.dqn.learning_starts = 16;
+    c.dqn.replay_ratio = ReplayRatio::Max(Unlimited::Max);
+    c.dqn.target_update_interval = 5;
+    c.a2c.n_steps = 3;
+    c.a2c.batch_segments = 2;
+    c.checkpoint.keep_last = 2;
+    c
+}
+
+fn feed(l: &Learner, rng: &mut SplitMix64, n: usize, start_seq: u64) {
+    for k in 0..n {
+        let obs = uniform(rng, OBS, 1.0);
+        let next = uniform(rng, OBS, 1.0);
+        l.ingest(&TransitionRef {
+            actor_id: 0,
+            env_index: (k % 2) as u32,
+            seq: start_seq + (k / 2) as u64,
+            policy_version: 0,
+            obs: &obs,
+            action: (k % ACT) as u32,
+            reward: rng.next_f32(),
+            terminated: k % 7 == 6,
+            truncated: false,
+            next_obs: &next,
+            behaviour_log_prob: -(ACT as f32).ln(),
+        })
+        .unwrap();
+    }
+}
+
+fn outputs(l: &Learner) -> Vec<f32> {
+    let obs = uniform(&mut SplitMix64::new(77), 4 * OBS, 1.0);
+    let t = Tensor::from_slice(&obs).view([4, OBS as i64]);
+    to_vec_f32(&tch::no_grad(|| l.net().forward(&t, &[])).primary)
+}
+
+fn roundtrip(algo: Algo) {
+    let dir = tmpdir(&format!("rt-{algo:?}"));
+    let mut rng = SplitMix64::new(1);
+    let mut l = Learner::new(small_cfg(algo), OBS, ACT).unwrap();
+    feed(&l, &mut rng, 64, 0);
+    for _ in 0..5 {
+        l.step();
+    }
+    assert!(l.counters().updates > 0);
+    for _ in 0..3 {
+        feed(&l, &mut rng, 12, 1000 + l.counters().env_steps);
+        l.step();
+        l.save_checkpoint(&dir).unwrap();
+    }
+    // keep_last = 2
+    assert_eq!(list_checkpoints(&dir).unwrap().len(), 2);
+    let path = latest_checkpoint(&dir).unwrap();
+    let mut r = Learner::resume(small_cfg(algo), OBS, ACT, &path).unwrap();
+    assert_eq!(r.counters(), l.counters());
+    assert_eq!(outputs(&r), outputs(&l));
+    let (mut wa, mut wb) = (Vec::new(), Vec::new());
+    assert_eq!(
+        r.export_weights(&mut wa).version,
+        l.export_weights(&mut wb).version
+    );
+    assert_eq!(wa, wb);
+    // DQN resumed training continues exactly: same data, same next update, same weights.
+    // A2C does not save partially assembled segments (stale on-policy data after a restart),
+    // so there the resumed learner only has to train again from fresh data.
+    let mut rng_a = SplitMix64::new(9);
+    let mut rng_b = SplitMix64::new(9);
+    feed(&l, &mut rng_a, 12, 5000);
+    feed(&r, &mut rng_b, 12, 5000);
+    let (sa, sb) = (l.step(), r.step());
+    assert!(sa.is_some() && sb.is_some());
+    if algo == Algo::Dqn {
+        assert_eq!(sa, sb);
+        assert_eq!(outputs(&r), outputs(&l));
+    }
+    assert_eq!(r.counters().version, l.counters().version);
+}
+
+#[test]
+fn dqn_checkpoint_roundtrip_and_exact_resume() {
+    roundtrip(Algo::Dqn);
+}
+
+#[test]
+fn a2c_checkpoint_roundtrip_and_exact_resume() {
+    roundtrip(Algo::A2c);
+}
+
+#[test]
+fn corrupted_checkpoints_are_rejected_with_clear_errors() {
+    let dir = tmpdir("corrupt");
+    let mut l = Learner::new(small_cfg(Algo::Dqn), OBS, ACT).unwrap();
+    feed(&l, &mut SplitMix64::new(2), 32, 0);
+    let path = l.save_checkpoint(&dir).unwrap();
+    let model = path.join("model.safetensors");
+    let replay = path.join("replay.bin");
+    let good_model = std::fs::read(&model).unwrap();
+    let good_replay = std::fs::read(&replay).unwrap();
+
+    // Truncated model file.
+    std::fs::write(&model, &good_model[..good_model.len() / 2]).unwrap();
+    let e = read_checkpoint(&path).unwrap_err();
+    assert!(matches!(e, CheckpointError::Safetensors { .. }), "{e}");
+    assert!(e.to_string().contains("model.safetensors"), "{e}");
+
+    // Garbage.
+    std::fs::write(&model, b"definitely not a checkpoint").unwrap();
+    assert!(matches!(
+        read_checkpoint(&path),
+        Err(CheckpointError::Safetensors { .. })
+    ));
+
+    // A valid safetensors file without navfleet metadata (e.g. a PyTorch export).
+    let data = vec![0u8; 16];
+    let v = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![4], &data).unwrap();
+    let foreign = safetensors::tensor::serialize([("w", v)], None).unwrap();
+    std::fs::write(&model, foreign).unwrap();
+    let e = read_checkpoint(&path).unwrap_err();
+    assert!(matches!(e, CheckpointError::Foreign { .. }), "{e}");
+    assert!(e.to_string().contains("navfleet.format"), "{e}");
+
+    // Flipped byte in the replay body, then a truncated replay file.
+    std::fs::write(&model, &good_model).unwrap();
+    let mut bad = good_replay.clone();
+    let k = bad.len() - 10;
+    bad[k] ^= 0xff;
+    std::fs::write(&replay, &bad).unwrap();
+    let e = read_checkpoint(&path).unwrap_err();
+    assert!(e.to_string().contains("checksum"), "{e}");
+    std::fs::write(&replay, &good_replay[..good_replay.len() - 100]).unwrap();
+    let e = read_checkpoint(&path).unwrap_err();
+    assert!(matches!(e, CheckpointError::Replay { .. }), "{e}");
+    assert!(e.to_string().contains("truncated"), "{e}");
+
+    // Intact again: loads; but a different network config is refused.
+    std::fs::write(&replay, &good_replay).unwrap();
+    read_checkpoint(&path).unwrap();
+    let mut other = small_cfg(Algo::Dqn);
+    other.network.hidden = vec![16, 17];
+    let e = Learner::resume(other, OBS, ACT, &path).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            LearnerError::Checkpoint(CheckpointError::Mismatch { .. })
+        ),
+        "{e}"
+    );
+}

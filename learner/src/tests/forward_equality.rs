@@ -1,0 +1,118 @@
+//! The actors' nalgebra forward equals the learner's tch forward (max abs diff <= 1e-5) for
+//! every network type, on random weights and inputs.
+
+use navfleet_actor::policy::{
+    Activation, LocalNotionSpec, NetworkLayout, Policy, ShuffleMode, SplitMix64,
+};
+use tch::Tensor;
+
+use super::uniform;
+use crate::net::{to_vec_f32, TchNet};
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+fn check(layout: &NetworkLayout, seed: u64) {
+    let net = TchNet::new(layout, seed).unwrap();
+    let flat = net.export();
+    let policy = Policy::from_flat(layout, &flat).unwrap();
+    let mut rng = SplitMix64::new(seed ^ 99);
+    let batch = 33;
+    let obs = uniform(&mut rng, batch * layout.obs_dim, 3.0);
+    let keys: Vec<u64> = (0..batch).map(|_| rng.next_u64()).collect();
+    let t_obs = Tensor::from_slice(&obs).view([batch as i64, layout.obs_dim as i64]);
+    let out = tch::no_grad(|| net.forward(&t_obs, &keys));
+    let rust = policy.forward_batch_keyed(&obs, batch, &keys).unwrap();
+    let d = max_diff(&to_vec_f32(&out.primary), &rust.primary);
+    assert!(d <= 1e-5, "{:?}: primary max abs diff {d}", layout.kind);
+    if let Some(v) = out.value {
+        let dv = max_diff(&to_vec_f32(&v), &rust.value);
+        assert!(dv <= 1e-5, "{:?}: value max abs diff {dv}", layout.kind);
+    }
+    // Outputs must not be trivially zero (a forward that ignores weights would pass otherwise).
+    assert!(rust.primary.iter().any(|v| v.abs() > 1e-3));
+}
+
+#[test]
+fn mlp_q_paper_001() {
+    check(
+        &NetworkLayout::mlp_q(12, 5, &[256, 256, 256], &[], Activation::Relu, false).unwrap(),
+        1,
+    );
+}
+
+#[test]
+fn dueling_q() {
+    check(
+        &NetworkLayout::mlp_q(12, 5, &[64, 64], &[32], Activation::Relu, true).unwrap(),
+        2,
+    );
+}
+
+#[test]
+fn mlp_actor_critic_tanh() {
+    check(
+        &NetworkLayout::mlp_actor_critic(12, 5, &[64, 64], &[16], Activation::Tanh).unwrap(),
+        3,
+    );
+}
+
+#[test]
+fn local_notion_every_shuffle_mode() {
+    for (i, shuffle) in [ShuffleMode::Off, ShuffleMode::Fixed, ShuffleMode::PerSample]
+        .into_iter()
+        .enumerate()
+    {
+        // Goal inputs on both sides of the LiDAR block exercise the concatenation order.
+        let spec = LocalNotionSpec {
+            lidar_offset: 1,
+            n_pairs: 6,
+            shuffle,
+            shuffle_seed: 17,
+        };
+        let layout = NetworkLayout::local_notion(
+            14,
+            4,
+            spec,
+            &[2, 4],
+            &[32, 16, 16, 16],
+            &[32, 16],
+            &[8],
+            Activation::Relu,
+        )
+        .unwrap();
+        check(&layout, 10 + i as u64);
+    }
+}
+
+#[test]
+fn per_sample_shuffle_changes_outputs() {
+    // Guards the test above: if the shuffle were ignored on both sides, equality would still hold.
+    let spec = LocalNotionSpec {
+        lidar_offset: 0,
+        n_pairs: 6,
+        shuffle: ShuffleMode::PerSample,
+        shuffle_seed: 5,
+    };
+    let layout =
+        NetworkLayout::local_notion(14, 4, spec, &[4], &[16], &[16], &[], Activation::Relu)
+            .unwrap();
+    let net = TchNet::new(&layout, 4).unwrap();
+    let p = Policy::from_flat(&layout, &net.export()).unwrap();
+    let obs = uniform(&mut SplitMix64::new(1), 14, 2.0);
+    let a = p.logits(&obs, 1).unwrap();
+    let b = p.logits(&obs, 2).unwrap();
+    assert!(max_diff(&a, &b) > 1e-4);
+}
+
+#[test]
+fn wrong_weight_count_is_an_error() {
+    let layout = NetworkLayout::mlp_q(4, 2, &[8], &[], Activation::Relu, false).unwrap();
+    assert!(Policy::from_flat(&layout, &[0.0; 3]).is_err());
+    assert!(TchNet::from_flat(&layout, &[0.0; 3]).is_err());
+}
