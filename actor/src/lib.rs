@@ -1,6 +1,9 @@
 //! navfleet's libtorch-free library: the simulation (`sim`), the pure-Rust policy (`policy`), and
-//! the run configuration shared by the launcher, the actors and the learner.
+//! the run configuration shared by the launcher, the actors and the learner, and the actor
+//! process (`process`, the only module here that speaks IPC; `sim` and `policy` never do).
 pub mod learner_config;
 pub mod policy;
 pub mod sim;
+pub mod process;
 pub mod run_config;
+pub mod signals;
