@@ -826,9 +826,8 @@ impl EnvConfig {
     }
 
     /// The config as TOML (for writing the resolved config into a run directory).
-    pub fn to_toml_string(&self) -> String {
-        // Serialising plain structs of numbers, strings and arrays cannot fail.
-        toml::to_string(self).unwrap_or_default()
+    pub fn to_toml_string(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
     }
 
     /// Observation length: LiDAR part (001's m) + 2 goal values.
@@ -936,7 +935,7 @@ impl EnvConfig {
             }
         }
         let psteps = w.movers.physics_steps_per_action;
-        if psteps == 0 || self.robot.substeps % psteps != 0 {
+        if psteps == 0 || !self.robot.substeps.is_multiple_of(psteps) {
             return Err(SimError::invalid(
                 "world.movers.physics_steps_per_action",
                 psteps,
@@ -1273,6 +1272,10 @@ mod tests {
             for p in entries {
                 let cfg = EnvConfig::from_toml_files(&[&p])
                     .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                let text = cfg.to_toml_string().expect("serialise");
+                let back = EnvConfig::from_toml_str(&text)
+                    .unwrap_or_else(|e| panic!("{}: {e}\n{text}", p.display()));
+                assert_eq!(back, cfg, "{}: TOML roundtrip", p.display());
                 if sub == "lidar" {
                     let label = p.file_stem().and_then(|s| s.to_str()).expect("utf-8 name");
                     let preset = LidarConfig::paper_spec(label).expect("file name is a spec label");
@@ -1288,7 +1291,8 @@ mod tests {
     fn default_is_valid_and_roundtrips() {
         let cfg = EnvConfig::default();
         cfg.validate().expect("default valid");
-        let back = EnvConfig::from_toml_str(&cfg.to_toml_string()).expect("roundtrip");
+        let back =
+            EnvConfig::from_toml_str(&cfg.to_toml_string().expect("ser")).expect("roundtrip");
         assert_eq!(back, cfg);
         assert_eq!(cfg.obs_dim(), 4);
         assert_eq!(cfg.num_actions(), 5);

@@ -442,8 +442,8 @@ impl World {
                 if let Some(rb) = p.bodies.get_mut(m.body) {
                     let v = rb.linvel();
                     let n = v.length();
-                    // A bouncer stopped dead (head-on between two others) keeps its old heading
-                    // lost; restart it along +x rather than leave it parked.
+                    // A bouncer stopped dead (squeezed head-on between two others) has no
+                    // direction left to keep; restart it along +x rather than leave it parked.
                     let dir = if n > 1e-6 {
                         v / n
                     } else {
