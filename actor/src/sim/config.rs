@@ -1284,7 +1284,7 @@ mod tests {
                 seen += 1;
             }
         }
-        assert!(seen >= 5 + 15, "only {seen} config files");
+        assert!(seen >= 6 + 15, "only {seen} config files");
     }
 
     #[test]

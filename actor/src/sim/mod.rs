@@ -31,6 +31,14 @@
 //! least 1 m from the robot; bouncer speed 0.25 m/s; 000's robot holds each action 0.05 s
 //! (0.1 m at 2 m/s) with 10 collision-check substeps. Each choice is argued at its field.
 //!
+//! # Physics and collisions
+//! The robot is not a rapier body: its motion is exact (arc / straight line) and it is tested for
+//! overlap at every substep (5 per action for the unicycle: every 5 mm) with exact shape queries,
+//! never with contact events. Static worlds never step rapier (queries only). Worlds with movers
+//! step rapier once per action by default (`world.movers.physics_steps_per_action`) and check
+//! the robot against mover poses interpolated within the step; see `World::robot_collides_moving`
+//! and `docs/benchmarks.md` for why (2x throughput, same check after every physics step).
+//!
 //! # Determinism
 //! All randomness comes from [`rng::Rng`] (xoshiro256**), seeded per env by
 //! [`rng::derive_seed`]`(root, index)`. Rapier is deterministic for identical inputs (note §5)

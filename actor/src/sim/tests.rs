@@ -20,9 +20,10 @@ fn world_cfg(name: &str) -> EnvConfig {
     EnvConfig::from_toml_files(&[p]).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
-const WORLDS: [&str; 5] = [
+const WORLDS: [&str; 6] = [
     "train_room",
     "dynamic_room",
+    "path_movers_room",
     "unseen_static",
     "unseen_dynamic",
     "random_000",
