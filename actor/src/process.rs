@@ -147,8 +147,19 @@ pub fn run(args: ActorArgs) -> Result<()> {
         .create()
         .map_err(|e| anyhow::anyhow!("{me}: control subscriber: {e:?}"))?;
     let mut counters = proto::CountersPublisher::new(&node, &limits)?;
+    let pace = proto::services::open_pace(&node, &limits)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{me}: pace subscriber: {e:?}"))?;
+    let mut pace_level = proto::Pace {
+        env_steps_allowed: u64::MAX,
+        ..Default::default()
+    };
+    let mut paused = Duration::ZERO;
 
     let mut policy: Option<Policy> = None;
+    // None until the first weights arrive (the learner's initial weights have version 0).
+    let mut loaded: Option<u64> = None;
     let mut version = 0u64;
     let mut epsilon = 1.0f32;
     let mut seqs = vec![0u64; k];
@@ -223,7 +234,7 @@ pub fn run(args: ActorArgs) -> Result<()> {
         }
         if let Some(sample) = weights.latest()? {
             let h = *sample.user_header();
-            if h.version != version {
+            if loaded != Some(h.version) {
                 proto::check_weights(&h, sample.payload().len(), layout_hash, n_params)
                     .with_context(|| format!("{me}: weights version {}", h.version))?;
                 policy = Some(
@@ -231,6 +242,7 @@ pub fn run(args: ActorArgs) -> Result<()> {
                         .with_context(|| format!("{me}: loading weights version {}", h.version))?,
                 );
                 version = h.version;
+                loaded = Some(h.version);
                 epsilon = if h.apex_actors > 1 {
                     crate::learner_config::apex_epsilon(
                         h.epsilon as f64,
@@ -241,6 +253,26 @@ pub fn run(args: ActorArgs) -> Result<()> {
                 } else {
                     h.epsilon
                 };
+            }
+        }
+        if cfg.actor.pace {
+            while let Some(p) = pace
+                .receive()
+                .map_err(|e| anyhow::anyhow!("{me}: pace receive: {e:?}"))?
+            {
+                pace_level = *p;
+            }
+            if pace_level.env_steps_received >= pace_level.env_steps_allowed {
+                // The learner is behind its replay ratio: hand it what we have and wait.
+                let t = Instant::now();
+                tx.flush()?;
+                std::thread::sleep(Duration::from_micros(500));
+                paused += t.elapsed();
+                if last_counters.elapsed() >= counters_every {
+                    publish(&mut counters, &tx, steps, episodes, version, busy, &returns, &lengths)?;
+                    last_counters = Instant::now();
+                }
+                continue;
             }
         }
         let t0 = Instant::now();
@@ -313,8 +345,8 @@ pub fn run(args: ActorArgs) -> Result<()> {
         .with_context(|| format!("{me}: flushing transitions"))?;
     publish(&mut counters, &tx, steps, episodes, version, busy, &returns, &lengths)?;
     eprintln!(
-        "{me}: stopped ({stop_reason}): env_steps={steps} delivered={} dropped={} unacknowledged={} episodes={episodes} weight_version={version}",
-        s.delivered, s.dropped, s.unacknowledged
+        "{me}: stopped ({stop_reason}) after pausing {:.1} s for the learner: env_steps={steps} delivered={} dropped={} unacknowledged={} episodes={episodes} weight_version={version}",
+        paused.as_secs_f64(), s.delivered, s.dropped, s.unacknowledged
     );
     // Machine-readable summary for the launcher and tests.
     println!(

@@ -105,6 +105,10 @@ pub struct ActorConfig {
     /// How long a starting actor waits for the learner's announcement, ms. Default 60000
     /// (the learner loads libtorch first).
     pub join_timeout_ms: u64,
+    /// Follow the learner's pacing signal (pause while the learner is behind its replay ratio).
+    /// Default true: with 2 cores shared by actors and learner, unpaced actors take the CPU the
+    /// learner needs and generate data it never trains on. `launcher bench` ignores pacing.
+    pub pace: bool,
 }
 
 impl Default for ActorConfig {
@@ -115,6 +119,7 @@ impl Default for ActorConfig {
             send_timeout_ms: 2000,
             counters_interval_ms: 500,
             join_timeout_ms: 60_000,
+            pace: true,
         }
     }
 }
@@ -131,6 +136,9 @@ pub struct EvalConfig {
     pub max_steps_per_target: u32,
     /// Do not evaluate before the learner has received this many env steps. Default 20000.
     pub min_env_steps: u64,
+    /// Give up an evaluation after this many attempts (success is then targets / attempts
+    /// below 100%), so a poor early policy cannot stall evaluation for minutes. Default 300.
+    pub max_attempts: u32,
 }
 
 impl Default for EvalConfig {
@@ -140,6 +148,7 @@ impl Default for EvalConfig {
             targets: 100,
             max_steps_per_target: 600,
             min_env_steps: 20_000,
+            max_attempts: 300,
         }
     }
 }

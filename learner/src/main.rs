@@ -150,10 +150,32 @@ fn run_eval(cfg: &RunConfig, layout: &navfleet_actor::policy::NetworkLayout, wei
         targets: cfg.eval.targets,
         max_steps_per_target: cfg.eval.max_steps_per_target,
         record_trajectory: false,
-        ..EvalOptions::default()
+        max_attempts: cfg.eval.max_attempts.max(cfg.eval.targets),
     };
     let mut act = |obs: &[f32]| policy.greedy(obs).unwrap_or(0);
     Ok(evaluate(&cfg.env, &mut act, &opts, seed)?)
+}
+
+/// Env steps the learner wants at most right now: enough for its next update at the configured
+/// replay ratio plus slack for batches in flight (DQN), or the next A2C batch of segments.
+fn pace_allowed(cfg: &RunConfig, learner: &Learner) -> u64 {
+    use navfleet_actor::learner_config::{Algo, ReplayRatio};
+    let c = learner.counters();
+    // Slack: every actor may have a full vector step plus a batch in flight.
+    let slack = 4 * (cfg.actor.num_envs.max(cfg.actor.batch_len) as u64) * cfg.run.max_actors.min(8) as u64;
+    match cfg.learner.algo {
+        Algo::Dqn => match cfg.learner.dqn.replay_ratio {
+            ReplayRatio::Ratio(r) if r > 0.0 => {
+                let start = cfg.learner.dqn.learning_starts.max(cfg.learner.dqn.batch_size as u64);
+                start + ((c.updates + 1) as f64 / r).ceil() as u64 + slack
+            }
+            _ => u64::MAX,
+        },
+        Algo::A2c => {
+            let per_update = (cfg.learner.a2c.batch_segments * cfg.learner.a2c.n_steps) as u64;
+            (c.updates + 2) * per_update + slack
+        }
+    }
 }
 
 fn append_line(path: &Path, line: &str) -> Result<()> {
@@ -199,6 +221,11 @@ fn run(cli: Cli) -> Result<()> {
     let node = proto::create_node::<Ipc>(&cli.prefix, "learner").context("creating iceoryx2 node")?;
     let weights_pub = proto::WeightsPublisher::new(&node, &limits, layout.n_params())?;
     let mut counters_pub = proto::CountersPublisher::new(&node, &limits)?;
+    let pace_pub = proto::services::open_pace(&node, &limits)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("pace publisher: {e:?}"))?;
+    let mut last_pace = (Instant::now(), u64::MAX - 1);
     let control_sub = proto::services::open_control(&node, &limits)?
         .subscriber_builder()
         .create()
@@ -286,6 +313,19 @@ fn run(cli: Cli) -> Result<()> {
             if learner.publish_due() {
                 version = publish(&mut learner, &mut weights)?;
             }
+        }
+        let allowed = if cli.consume_only { u64::MAX } else { pace_allowed(&cfg, &learner) };
+        if allowed != last_pace.1 || last_pace.0.elapsed() >= Duration::from_millis(20) {
+            pace_pub
+                .send_copy(proto::Pace {
+                    protocol_version: proto::PROTOCOL_VERSION,
+                    _reserved: 0,
+                    env_steps_received: stats.transitions.load(Ordering::Relaxed),
+                    env_steps_allowed: allowed,
+                    unix_ns: proto::unix_ns(),
+                })
+                .map_err(|e| anyhow::anyhow!("pace send: {e:?}"))?;
+            last_pace = (Instant::now(), allowed);
         }
         if last_tick.elapsed() >= Duration::from_millis(50) {
             weights_pub.tick();

@@ -244,6 +244,26 @@ impl Default for Acks {
     }
 }
 
+/// The learner's pacing signal: actors pause (after flushing) while the learner has received
+/// `env_steps_allowed` or more env steps, so that the configured replay ratio holds on both
+/// sides (like a sample-to-insert rate limiter) instead of actors flooding a learner that cannot
+/// keep up. `u64::MAX` = no limit.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("navfleet.Pace.v1")]
+#[repr(C)]
+pub struct Pace {
+    /// [`crate::PROTOCOL_VERSION`].
+    pub protocol_version: u32,
+    /// Explicit padding.
+    pub _reserved: u32,
+    /// Env steps the learner has received so far.
+    pub env_steps_received: u64,
+    /// Env steps the learner wants at most, given its update count.
+    pub env_steps_allowed: u64,
+    /// Publication time, ns since the Unix epoch.
+    pub unix_ns: u64,
+}
+
 /// Kinds of [`Control`] message.
 pub mod control {
     /// Stop in order: finish the current step, flush, write the final checkpoint, exit 0.

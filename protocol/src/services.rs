@@ -10,10 +10,13 @@
 //! | `counters` | every process -> inspectors | lossy, latest wins, history 1 | monitoring must never slow the system |
 //! | `control` | launcher -> all | lossy with history 1, buffer 8 | commands are rare and idempotent (sequence numbers); a late joiner still sees the last command |
 //! | `acks` | learner -> actors | lossy, latest wins | a cumulative receipt: only the newest matters |
+//! | `pace` | learner -> actors | lossy, latest wins | a level, not an event: only the newest matters |
 //! | `run_info` | learner -> joiners | history 1 | the join handshake: version, config hash, shapes |
 
 use crate::error::ProtocolError;
-use crate::payload::{Acks, Control, Counters, RunInfo, TransitionBatchHeader, WeightsHeader};
+use crate::payload::{
+    Acks, Control, Counters, Pace, RunInfo, TransitionBatchHeader, WeightsHeader,
+};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
@@ -33,6 +36,8 @@ pub mod names {
     pub const CONTROL: &str = "navfleet/control";
     /// The learner's receipts of transitions per actor incarnation.
     pub const ACKS: &str = "navfleet/acks";
+    /// The learner's pacing signal.
+    pub const PACE: &str = "navfleet/pace";
     /// The learner's run announcement (join handshake).
     pub const RUN_INFO: &str = "navfleet/run_info";
 }
@@ -88,6 +93,8 @@ pub type ControlService<S> = publish_subscribe::PortFactory<S, Control, ()>;
 pub type RunInfoService<S> = publish_subscribe::PortFactory<S, RunInfo, ()>;
 /// The acks service.
 pub type AcksService<S> = publish_subscribe::PortFactory<S, Acks, ()>;
+/// The pace service.
+pub type PaceService<S> = publish_subscribe::PortFactory<S, Pace, ()>;
 /// An event service.
 pub type EventService<S> = event::PortFactory<S>;
 
@@ -241,4 +248,22 @@ pub fn open_acks<S: Service>(
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| service_err(names::ACKS)(&e))
+}
+
+/// Opens (or creates) the pace service.
+pub fn open_pace<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<PaceService<S>, ProtocolError> {
+    node.service_builder(&service_name(names::PACE)?)
+        .publish_subscribe::<Pace>()
+        .max_publishers(Limits::LEARNER_PORTS)
+        .max_subscribers(limits.broadcast_subscribers())
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| service_err(names::PACE)(&e))
 }

@@ -51,7 +51,10 @@ fn peer_path() -> Result<PathBuf> {
     let exe = std::env::current_exe()?;
     let p = exe.parent().context("exe dir")?.join("iox-peer");
     if !p.exists() {
-        bail!("{} not found: build with `cargo build --release -p navfleet-tests --bins`", p.display());
+        bail!(
+            "{} not found: build with `cargo build --release -p navfleet-tests --bins`",
+            p.display()
+        );
     }
     Ok(p)
 }
@@ -74,14 +77,31 @@ fn throughput(cli: &Cli, peer: &PathBuf, publishers: u32) -> Result<(f64, u64, u
     let prefix = unique_prefix("bench");
     let done = dir.path().join("done");
     let mut learner = Command::new(peer);
-    learner.args(["--prefix", &prefix, "learner", "--no-verify", "--timeout-s", "120"]);
-    learner.args(["--obs-dim", &cli.obs_dim.to_string(), "--done-file", &done.to_string_lossy()]);
+    learner.args([
+        "--prefix",
+        &prefix,
+        "learner",
+        "--no-verify",
+        "--timeout-s",
+        "120",
+    ]);
+    learner.args([
+        "--obs-dim",
+        &cli.obs_dim.to_string(),
+        "--done-file",
+        &done.to_string_lossy(),
+    ]);
     let learner = KillOnDrop::spawn("learner", &mut learner);
     let actors: Vec<KillOnDrop> = (0..publishers)
         .map(|i| {
             let mut c = Command::new(peer);
             c.args(["--prefix", &prefix, "actor", "--actor-id", &i.to_string()]);
-            c.args(["--obs-dim", &cli.obs_dim.to_string(), "--seconds", &cli.seconds.to_string()]);
+            c.args([
+                "--obs-dim",
+                &cli.obs_dim.to_string(),
+                "--seconds",
+                &cli.seconds.to_string(),
+            ]);
             c.args(["--batch-len", &cli.batch_len.to_string(), "--envs", "16"]);
             KillOnDrop::spawn(&format!("actor {i}"), &mut c)
         })
@@ -120,8 +140,19 @@ fn latency(cli: &Cli, peer: &PathBuf, subscribers: usize) -> Result<(f64, f64, f
     for i in 0..subscribers {
         let ready = dir.path().join(format!("ready{i}"));
         let mut c = Command::new(peer);
-        c.args(["--prefix", &prefix, "weights-sub", "--n-params", &cli.n_params.to_string()]);
-        c.args(["--until-version", &cli.publications.to_string(), "--timeout-s", "120"]);
+        c.args([
+            "--prefix",
+            &prefix,
+            "weights-sub",
+            "--n-params",
+            &cli.n_params.to_string(),
+        ]);
+        c.args([
+            "--until-version",
+            &cli.publications.to_string(),
+            "--timeout-s",
+            "120",
+        ]);
         c.args(["--ready-file", &ready.to_string_lossy()]);
         subs.push((KillOnDrop::spawn(&format!("sub {i}"), &mut c), ready));
     }
@@ -138,7 +169,10 @@ fn latency(cli: &Cli, peer: &PathBuf, subscribers: usize) -> Result<(f64, f64, f
     let params: Vec<f32> = vec![0.0; cli.n_params];
     let mut params = params;
     for version in 1..=cli.publications {
-        params.iter_mut().enumerate().for_each(|(k, p)| *p = (k as u64 ^ version) as f32);
+        params
+            .iter_mut()
+            .enumerate()
+            .for_each(|(k, p)| *p = (k as u64 ^ version) as f32);
         publisher.publish(
             WeightsHeader {
                 version,
@@ -158,9 +192,15 @@ fn latency(cli: &Cli, peer: &PathBuf, subscribers: usize) -> Result<(f64, f64, f
     for (s, _) in subs {
         let out = s.wait_output(Duration::from_secs(120));
         if !out.status.success() {
-            bail!("subscriber failed: {}", String::from_utf8_lossy(&out.stderr));
+            bail!(
+                "subscriber failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
         }
-        for line in String::from_utf8_lossy(&out.stdout).lines().filter(|l| l.starts_with("SEEN")) {
+        for line in String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter(|l| l.starts_with("SEEN"))
+        {
             let kv = parse_kv(line.as_bytes(), "SEEN");
             if kv["intact"] != "1" {
                 bail!("corrupted weights: {line}");
@@ -190,7 +230,12 @@ fn latency(cli: &Cli, peer: &PathBuf, subscribers: usize) -> Result<(f64, f64, f
 fn main() -> Result<()> {
     let cli = Cli::parse();
     let peer = peer_path()?;
-    println!("# navfleet transport benchmark ({} cores)", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0));
+    println!(
+        "# navfleet transport benchmark ({} cores)",
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(0)
+    );
     if !cli.skip_throughput {
         println!(
             "## transitions/s, {} B per transition, {} per message, {} s per run, median of {}",

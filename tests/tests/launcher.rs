@@ -1,0 +1,284 @@
+//! End-to-end tests of `launcher`: real learner and actor processes, a temp run directory per
+//! test (so a unique iceoryx2 prefix per run), and deadline waits plus a watchdog so a hang fails.
+
+use navfleet_tests::{workspace_bin, KillOnDrop, TempDir, Watchdog};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// A small, fast training run: tiny network and batch, short warm-up, few envs.
+const FAST: &[&str] = &[
+    "--set",
+    "learner.network.hidden=[32, 32]",
+    "--set",
+    "learner.dqn.batch_size=32",
+    "--set",
+    "learner.dqn.learning_starts=500",
+    "--set",
+    "learner.dqn.replay_capacity=20000",
+    "--set",
+    "actor.num_envs=4",
+    "--set",
+    "eval.interval_s=0",
+    "--set",
+    "run.target_success=0",
+    "--set",
+    "learner.metrics.interval_secs=0.5",
+];
+
+fn launcher(run_dir: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(workspace_bin("launcher"));
+    c.arg("train")
+        .arg("--run-dir")
+        .arg(run_dir)
+        .args(FAST)
+        .args(extra);
+    c
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn sum(v: &serde_json::Value, key: &str) -> f64 {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a[key].as_f64().unwrap())
+        .sum()
+}
+
+fn checkpoints(run: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(run.join("checkpoints"))
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.join("model.safetensors").exists())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn prefix(run: &Path) -> String {
+    json(&run.join("run.json"))["prefix"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+/// Every transition the actors produced was received by the learner or counted as dropped.
+fn assert_accounting(run: &Path) -> serde_json::Value {
+    let s = json(&run.join("summary.json"));
+    let actors = &s["actor_summaries"];
+    let produced = sum(actors, "produced");
+    let dropped = sum(actors, "dropped");
+    let unacked = sum(actors, "unacknowledged");
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    assert_eq!(sum(actors, "env_steps"), produced);
+    assert_eq!(
+        produced,
+        received + dropped,
+        "produced != received + dropped: {s:#}"
+    );
+    assert_eq!(unacked, 0.0, "{s:#}");
+    s
+}
+
+fn wait_for(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !f() {
+        assert!(
+            start.elapsed() < timeout,
+            "watchdog: {what} did not happen within {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn lines(path: &Path) -> usize {
+    std::fs::read_to_string(path)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+}
+
+#[test]
+fn a_short_run_completes_with_a_checkpoint_finite_metrics_and_both_actors() {
+    let wd = Watchdog::new("short_run", Duration::from_secs(240));
+    let dir = TempDir::new("short");
+    let run = dir.path().join("run");
+    let child = KillOnDrop::spawn(
+        "launcher",
+        &mut launcher(&run, &["--actors", "2", "--set", "run.max_env_steps=4000"]),
+    );
+    wd.watch(&child);
+    let out = child.wait_output(Duration::from_secs(200));
+    assert!(
+        out.status.success(),
+        "launcher failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!checkpoints(&run).is_empty(), "no checkpoint written");
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let mut with_loss = 0;
+    for l in metrics.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        if let Some(loss) = v["loss"].as_f64() {
+            assert!(loss.is_finite(), "non-finite loss in {l}");
+            with_loss += 1;
+        }
+        assert!(v["env_steps"].as_f64().unwrap().is_finite());
+    }
+    assert!(with_loss > 0, "no metrics line with a loss:\n{metrics}");
+    let s = assert_accounting(&run);
+    let ids: Vec<f64> = s["actor_summaries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["actor_id"].as_f64().unwrap())
+        .collect();
+    for id in [0.0, 1.0] {
+        let steps: f64 = s["actor_summaries"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|a| a["actor_id"].as_f64() == Some(id))
+            .map(|a| a["env_steps"].as_f64().unwrap())
+            .sum();
+        assert!(steps > 0.0, "actor {id} contributed nothing ({ids:?})");
+    }
+    assert!(navfleet_protocol::leftover_files(&prefix(&run)).is_empty());
+}
+
+fn actor_pid(run: &Path, id: u32) -> Option<i32> {
+    let needle = format!("--actor-id\0{id}\0");
+    let run_s = run.display().to_string();
+    for e in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let cmd = String::from_utf8_lossy(&cmd);
+        if cmd.contains(&needle) && cmd.contains(&run_s) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+#[test]
+fn a_sigkilled_actor_is_restarted_and_the_run_completes() {
+    let wd = Watchdog::new("sigkill_actor", Duration::from_secs(240));
+    let dir = TempDir::new("kill");
+    let run = dir.path().join("run");
+    let child = KillOnDrop::spawn(
+        "launcher",
+        &mut launcher(
+            &run,
+            &[
+                "--actors",
+                "2",
+                "--set",
+                "run.max_env_steps=30000",
+                "--set",
+                "run.max_seconds=150",
+            ],
+        ),
+    );
+    wd.watch(&child);
+    // Wait until actor 0 is running and training has started, then kill it.
+    let mut pid = None;
+    wait_for(
+        "actor 0 running and counters flowing",
+        Duration::from_secs(90),
+        || {
+            pid = actor_pid(&run, 0);
+            pid.is_some() && lines(&run.join("throughput.jsonl")) >= 3
+        },
+    );
+    // SAFETY: kill(2) on the actor process this test's launcher started.
+    unsafe {
+        libc::kill(pid.unwrap(), libc::SIGKILL);
+    }
+    let out = child.wait_output(Duration::from_secs(200));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "launcher failed: {stderr}");
+    assert!(
+        stderr.contains("actor 0 exited with signal 9; restarting"),
+        "{stderr}"
+    );
+    let s = json(&run.join("summary.json"));
+    assert!(s["actor_restarts"][0].as_u64().unwrap() >= 1, "{s:#}");
+    // The restarted incarnation finished cleanly and contributed.
+    let restarted = s["actor_summaries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|a| a["actor_id"].as_f64() == Some(0.0))
+        .count();
+    assert!(restarted >= 1, "{s:#}");
+    assert!(!checkpoints(&run).is_empty());
+    assert!(navfleet_protocol::leftover_files(&prefix(&run)).is_empty());
+}
+
+#[test]
+fn sigint_stops_everything_in_order_with_a_final_checkpoint_and_no_leftovers() {
+    let wd = Watchdog::new("sigint", Duration::from_secs(240));
+    let dir = TempDir::new("sigint");
+    let run = dir.path().join("run");
+    let child = KillOnDrop::spawn(
+        "launcher",
+        &mut launcher(&run, &["--actors", "2", "--set", "run.max_seconds=150"]),
+    );
+    wd.watch(&child);
+    wait_for("training started", Duration::from_secs(90), || {
+        lines(&run.join("metrics.jsonl")) >= 2
+    });
+    assert!(
+        checkpoints(&run).is_empty(),
+        "no periodic checkpoint is due this early"
+    );
+    child.signal(libc::SIGINT);
+    let out = child.wait_output(Duration::from_secs(120));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "launcher failed after SIGINT: {stderr}"
+    );
+    assert!(stderr.contains("stopping (signal 2)"), "{stderr}");
+    assert_eq!(checkpoints(&run).len(), 1, "exactly the final checkpoint");
+    assert_accounting(&run);
+    let left = navfleet_protocol::leftover_files(&prefix(&run));
+    assert!(left.is_empty(), "leftover shared-memory files: {left:?}");
+}
+
+#[test]
+fn a_config_error_exits_non_zero_before_spawning_anything() {
+    let dir = TempDir::new("cfgerr");
+    for (args, want) in [
+        (vec!["--set", "actor.num_envs=0"], "actor.num_envs = 0"),
+        (vec!["--set", "learner.dqn.nosuch=1"], "nosuch"),
+        (vec!["--set", "env.lidar.n_nearest=24"], "n_nearest"),
+    ] {
+        let run = dir.path().join("never");
+        let out = Command::new(workspace_bin("launcher"))
+            .arg("train")
+            .arg("--run-dir")
+            .arg(&run)
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains(want),
+            "{args:?}: stderr should name {want:?}: {stderr}"
+        );
+        assert!(
+            !run.exists(),
+            "{args:?}: a run directory was created before validation"
+        );
+    }
+}
