@@ -315,6 +315,10 @@ pub struct A2cConfig {
     pub entropy_coef: f64,
     /// Global gradient L2-norm clip. Default 0.5 (SB3 A2C `max_grad_norm`).
     pub max_grad_norm: f64,
+    /// Complete segments kept waiting, in batches: at most `max_ready_batches * batch_segments`
+    /// segments; beyond that the oldest are dropped (and counted), because on-policy data loses
+    /// value with age. Default 8.
+    pub max_ready_batches: usize,
     /// V-trace off-policy correction (IMPALA, Espeholt et al. 2018). Default false.
     pub vtrace: bool,
     /// V-trace rho-bar (truncation of the importance weight in the target). Default 1.0.
@@ -334,6 +338,7 @@ impl Default for A2cConfig {
             value_coef: 0.5,
             entropy_coef: 0.01,
             max_grad_norm: 0.5,
+            max_ready_batches: 8,
             vtrace: false,
             rho_bar: 1.0,
             c_bar: 1.0,
@@ -547,6 +552,7 @@ impl LearnerConfig {
             ));
         }
         positive("a2c.max_grad_norm", a.max_grad_norm)?;
+        nonzero("a2c.max_ready_batches", a.max_ready_batches as u64)?;
         positive("a2c.rho_bar", a.rho_bar)?;
         positive("a2c.c_bar", a.c_bar)?;
         positive("checkpoint.interval_secs", self.checkpoint.interval_secs)?;

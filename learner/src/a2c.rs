@@ -147,7 +147,10 @@ impl A2c {
         Ok(Self {
             cfg: cfg.clone(),
             adam: FlatAdam::new(net.n_params(), cfg.lr, cfg.adam_eps),
-            segments: SegmentAssembler::new(cfg.n_steps, 8 * cfg.batch_segments),
+            segments: SegmentAssembler::new(
+                cfg.n_steps,
+                cfg.max_ready_batches * cfg.batch_segments,
+            ),
             net,
             versions: Vec::new(),
         })

@@ -185,7 +185,23 @@ impl Learner {
                     // DQN lag is measured at arrival: replay age is intended, acting staleness
                     // is what the metric is for.
                     self.window.lag(version.saturating_sub(t.policy_version));
-                    let Dqn { nstep, replay, .. } = &mut **d;
+                    let Dqn {
+                        nstep, replay, cfg, ..
+                    } = &mut **d;
+                    if cfg.n_step == 1 {
+                        // Fast path (001's setting): no per-transition allocation; terminal
+                        // transitions do not bootstrap, truncated ones do.
+                        let disc = if t.terminated { 0.0 } else { cfg.gamma as f32 };
+                        replay.push(
+                            t.obs,
+                            t.action,
+                            t.reward,
+                            disc,
+                            t.next_obs,
+                            t.policy_version,
+                        );
+                        continue;
+                    }
                     nstep.push(&t, |x| {
                         replay.push(
                             &x.obs,

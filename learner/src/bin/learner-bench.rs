@@ -1,0 +1,469 @@
+//! Learner benchmark: DQN and A2C updates/s with 1 and 2 torch threads, standalone, while an
+//! ingest thread pushes synthetic transitions at the rate of two actors, and with weight export
+//! every 10 updates; plus a bare tch DQN loop (tch `nn::Linear` + built-in Adam) as the baseline.
+//!
+//! Every figure is the median over `--repeats` runs of `--updates` updates after a warm-up.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use navfleet_actor::learner_config::{Algo, Encoder, LearnerConfig, ReplayRatio, Unlimited};
+use navfleet_actor::policy::{Activation, NetworkLayout, SplitMix64};
+use navfleet_learner::adam::{clip_grad_norm, FlatAdam};
+use navfleet_learner::net::TchNet;
+use navfleet_learner::{IngestHandle, Learner, TransitionRef};
+use tch::nn::{self, Module, OptimizerConfig};
+use tch::{Kind, Reduction, Tensor};
+
+#[derive(Parser, Debug)]
+#[command(about = "navfleet learner throughput benchmark")]
+struct Args {
+    /// Repeats per case (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    /// Timed DQN updates per repeat.
+    #[arg(long, default_value_t = 300)]
+    updates: usize,
+    /// Timed A2C updates per repeat.
+    #[arg(long, default_value_t = 300)]
+    a2c_updates: usize,
+    /// Torch thread counts to test.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
+    threads: Vec<usize>,
+    /// Observation width (001: m + 2 with m = 10).
+    #[arg(long, default_value_t = 12)]
+    obs_dim: usize,
+    /// Actions (001 Table 2: 5).
+    #[arg(long, default_value_t = 5)]
+    n_actions: usize,
+    /// DQN batch size.
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+    /// Hidden layers of the DQN MLP.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![256, 256, 256])]
+    hidden: Vec<usize>,
+    /// Synthetic ingest rate (transitions/s) of the "while ingesting" cases.
+    #[arg(long, default_value_t = 130_000.0)]
+    ingest_rate: f64,
+    /// Cases to run (comma list of: bare, flat, dqn, dqn-ingest, dqn-publish, a2c, a2c-ingest,
+    /// a2c-ln, a2c-ln-ingest), or "all".
+    #[arg(long, value_delimiter = ',', default_values_t = vec!["all".to_string()])]
+    cases: Vec<String>,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Synthetic transitions at a fixed rate from 2 actors x 64 envs, in 1 ms chunks.
+struct Ingestor {
+    stop: Arc<AtomicBool>,
+    pushed: Arc<AtomicU64>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    started: Instant,
+}
+
+impl Ingestor {
+    fn start(h: IngestHandle, rate: f64, n_actions: usize) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let pushed = Arc::new(AtomicU64::new(0));
+        let (s2, p2) = (stop.clone(), pushed.clone());
+        let d = h.obs_dim();
+        let thread = std::thread::spawn(move || {
+            let mut rng = SplitMix64::new(5);
+            let pool: Vec<f32> = (0..4096 * d).map(|_| rng.next_f32()).collect();
+            let mut seq = vec![0u64; 128];
+            let t0 = Instant::now();
+            let mut sent = 0u64;
+            let mut k = 0usize;
+            while !s2.load(Ordering::Relaxed) {
+                let due = (t0.elapsed().as_secs_f64() * rate) as u64;
+                while sent < due {
+                    let e = k % 128;
+                    let i = k % 4095;
+                    let t = TransitionRef {
+                        actor_id: (e / 64) as u32,
+                        env_index: (e % 64) as u32,
+                        seq: seq[e],
+                        policy_version: 0,
+                        obs: &pool[i * d..(i + 1) * d],
+                        action: (k % n_actions) as u32,
+                        reward: 0.1,
+                        terminated: k % 499 == 0,
+                        truncated: false,
+                        next_obs: &pool[(i + 1) * d..(i + 2) * d],
+                        behaviour_log_prob: -(n_actions as f32).ln(),
+                    };
+                    let _ = h.push(&t);
+                    seq[e] += 1;
+                    k += 1;
+                    sent += 1;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            p2.store(sent, Ordering::Relaxed);
+        });
+        Self {
+            stop,
+            pushed,
+            thread: Some(thread),
+            started: Instant::now(),
+        }
+    }
+
+    /// Stops and returns the achieved rate.
+    fn stop(mut self) -> f64 {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        self.pushed.load(Ordering::Relaxed) as f64 / self.started.elapsed().as_secs_f64()
+    }
+}
+
+/// The baseline: the same DQN arithmetic with tch's own modules and optimizer, on a fixed batch.
+fn bare_dqn(a: &Args) -> f64 {
+    let vs = nn::VarStore::new(tch::Device::Cpu);
+    let tvs = nn::VarStore::new(tch::Device::Cpu);
+    let build = |p: nn::Path| {
+        let mut s = nn::seq();
+        let mut i = a.obs_dim as i64;
+        for (k, &h) in a.hidden.iter().enumerate() {
+            s = s
+                .add(nn::linear(&p / k, i, h as i64, Default::default()))
+                .add_fn(|x| x.relu());
+            i = h as i64;
+        }
+        s.add(nn::linear(
+            &p / "out",
+            i,
+            a.n_actions as i64,
+            Default::default(),
+        ))
+    };
+    let q = build(vs.root());
+    let target = build(tvs.root());
+    let mut opt = nn::Adam::default().build(&vs, 3e-4).unwrap();
+    let b = a.batch as i64;
+    let obs = Tensor::rand([b, a.obs_dim as i64], (Kind::Float, tch::Device::Cpu));
+    let next = Tensor::rand([b, a.obs_dim as i64], (Kind::Float, tch::Device::Cpu));
+    let act = Tensor::randint(a.n_actions as i64, [b, 1], (Kind::Int64, tch::Device::Cpu));
+    let rew = Tensor::rand([b], (Kind::Float, tch::Device::Cpu));
+    let disc = Tensor::full([b], 0.995, (Kind::Float, tch::Device::Cpu));
+    let mut one = || {
+        let qsa = q.forward(&obs).gather(1, &act, false).squeeze_dim(1);
+        let y = tch::no_grad(|| &rew + &disc * target.forward(&next).amax(1, false));
+        let loss = qsa.huber_loss(&y, Reduction::Mean, 1.0);
+        opt.zero_grad();
+        loss.backward();
+        opt.clip_grad_norm(10.0);
+        opt.step();
+        let _ = loss.double_value(&[]);
+    };
+    time_updates(a.updates, &mut one)
+}
+
+/// TchNet (flat parameters) + FlatAdam on a fixed batch: isolates the cost of our network and
+/// optimizer from replay sampling.
+fn flat_dqn(a: &Args) -> f64 {
+    let layout = NetworkLayout::mlp_q(
+        a.obs_dim,
+        a.n_actions,
+        &a.hidden,
+        &[],
+        Activation::Relu,
+        false,
+    )
+    .expect("benchmark layout");
+    let mut q = TchNet::new(&layout, 1).expect("net");
+    let target = TchNet::new(&layout, 2).expect("net");
+    let mut adam = FlatAdam::new(q.n_params(), 3e-4, 1e-8);
+    let b = a.batch as i64;
+    let obs = Tensor::rand([b, a.obs_dim as i64], (Kind::Float, tch::Device::Cpu));
+    let next = Tensor::rand([b, a.obs_dim as i64], (Kind::Float, tch::Device::Cpu));
+    let act = Tensor::randint(a.n_actions as i64, [b, 1], (Kind::Int64, tch::Device::Cpu));
+    let rew = Tensor::rand([b], (Kind::Float, tch::Device::Cpu));
+    let disc = Tensor::full([b], 0.995, (Kind::Float, tch::Device::Cpu));
+    let mut one = || {
+        let qsa = q
+            .forward(&obs, &[])
+            .primary
+            .gather(1, &act, false)
+            .squeeze_dim(1);
+        let y = tch::no_grad(|| &rew + &disc * target.forward(&next, &[]).primary.amax(1, false));
+        let loss = qsa.huber_loss(&y, Reduction::Mean, 1.0);
+        q.params_mut().zero_grad();
+        loss.backward();
+        let mut g = q.params().grad();
+        clip_grad_norm(&mut g, 10.0);
+        adam.step(q.params_mut(), &g);
+        let _ = loss.double_value(&[]);
+    };
+    time_updates(a.updates, &mut one)
+}
+
+fn time_updates(n: usize, one: &mut dyn FnMut()) -> f64 {
+    for _ in 0..20 {
+        one();
+    }
+    let t0 = Instant::now();
+    for _ in 0..n {
+        one();
+    }
+    n as f64 / t0.elapsed().as_secs_f64()
+}
+
+fn dqn_cfg(a: &Args, threads: usize) -> LearnerConfig {
+    let mut c = LearnerConfig {
+        torch_threads: threads,
+        ..Default::default()
+    };
+    c.network.hidden = a.hidden.clone();
+    c.dqn.batch_size = a.batch;
+    c.dqn.replay_capacity = 200_000;
+    c.dqn.learning_starts = 0;
+    c.dqn.replay_ratio = ReplayRatio::Max(Unlimited::Max);
+    c
+}
+
+fn a2c_cfg(threads: usize, encoder: Encoder) -> LearnerConfig {
+    let mut c = LearnerConfig {
+        algo: Algo::A2c,
+        torch_threads: threads,
+        ..Default::default()
+    };
+    c.network.encoder = encoder;
+    // Standalone runs prefill every segment they will train on.
+    c.a2c.max_ready_batches = 1_000;
+    c
+}
+
+/// Runs `updates` learner updates; `ingest` adds the synthetic ingest thread, `publish` exports
+/// weights every 10 updates. Returns (updates/s, achieved ingest rate).
+fn learner_case(
+    a: &Args,
+    cfg: LearnerConfig,
+    updates: usize,
+    ingest: bool,
+    publish: bool,
+) -> (f64, f64) {
+    let mut l = Learner::new(cfg, a.obs_dim, a.n_actions).expect("learner");
+    let is_a2c = l.dqn().is_none();
+    let per_update = if is_a2c {
+        l.config().a2c.n_steps * l.config().a2c.batch_segments
+    } else {
+        0
+    };
+    // Prefill: DQN replay with 100k transitions; A2C with segments for the whole run when
+    // standalone (drained before timing).
+    let prefill = if is_a2c {
+        if ingest {
+            20_000
+        } else {
+            (updates + 30) * per_update + 1000
+        }
+    } else {
+        100_000
+    };
+    {
+        let h = l.ingest_handle();
+        let mut rng = SplitMix64::new(3);
+        let d = a.obs_dim;
+        let pool: Vec<f32> = (0..1024 * d).map(|_| rng.next_f32()).collect();
+        let mut seq = vec![0u64; 128];
+        for k in 0..prefill {
+            let e = k % 128;
+            let i = k % 1023;
+            let _ = h.push(&TransitionRef {
+                actor_id: (e / 64) as u32,
+                env_index: (e % 64) as u32,
+                seq: 1_000_000_000 + seq[e],
+                policy_version: 0,
+                obs: &pool[i * d..(i + 1) * d],
+                action: (k % a.n_actions) as u32,
+                reward: 0.1,
+                terminated: k % 499 == 0,
+                truncated: false,
+                next_obs: &pool[(i + 1) * d..(i + 2) * d],
+                behaviour_log_prob: -(a.n_actions as f32).ln(),
+            });
+            seq[e] += 1;
+            if k % 50_000 == 0 {
+                l.drain();
+            }
+        }
+        l.drain();
+    }
+    let ing = ingest.then(|| Ingestor::start(l.ingest_handle(), a.ingest_rate, a.n_actions));
+    let mut buf = Vec::new();
+    let mut run = |n: usize, l: &mut Learner| -> usize {
+        let mut done = 0;
+        let mut last = Instant::now();
+        while done < n {
+            if last.elapsed() > Duration::from_secs(10) {
+                eprintln!("no update possible for 10 s (no data); stopping this case");
+                break;
+            }
+            l.drain();
+            if l.update_now().is_some() {
+                done += 1;
+                last = Instant::now();
+                if publish && l.publish_due() {
+                    let _ = l.export_weights(&mut buf);
+                }
+            } else if is_a2c {
+                // Standalone A2C ran out of prefilled segments: should not happen by design.
+                std::thread::yield_now();
+            }
+        }
+        done
+    };
+    run(20, &mut l);
+    let t0 = Instant::now();
+    let n = run(updates, &mut l);
+    let ups = n as f64 / t0.elapsed().as_secs_f64();
+    let rate = ing.map(|i| i.stop()).unwrap_or(0.0);
+    (ups, rate)
+}
+
+/// One benchmark case: name, the case it is compared with (ratio per repeat), and the runner.
+type Runner<'a> = Box<dyn FnMut() -> (f64, f64) + 'a>;
+
+fn main() {
+    let a = Args::parse();
+    let all = a.cases.iter().any(|c| c == "all");
+    let want = |c: &str| all || a.cases.iter().any(|x| x == c);
+    println!(
+        "learner-bench: obs_dim {} actions {} DQN batch {} hidden {:?}; A2C T=5 B=16; \
+         ingest {} transitions/s; median of {} repeats (cases interleaved within each repeat, \
+         ratios are medians of per-repeat ratios)",
+        a.obs_dim, a.n_actions, a.batch, a.hidden, a.ingest_rate, a.repeats
+    );
+    for &th in &a.threads {
+        tch::set_num_threads(th as i32);
+        let mut cases: Vec<(&str, Option<&str>, Runner<'_>)> = Vec::new();
+        let ar = &a;
+        if want("bare") {
+            cases.push((
+                "bare tch DQN loop (nn::Linear + nn::Adam), fixed batch",
+                None,
+                Box::new(move || (bare_dqn(ar), 0.0)),
+            ));
+        }
+        if want("flat") {
+            cases.push((
+                "TchNet + FlatAdam DQN, fixed batch",
+                Some("bare tch DQN loop (nn::Linear + nn::Adam), fixed batch"),
+                Box::new(move || (flat_dqn(ar), 0.0)),
+            ));
+        }
+        const DQN: &str = "Learner DQN standalone (replay sampling)";
+        if want("dqn") {
+            cases.push((
+                DQN,
+                Some("bare tch DQN loop (nn::Linear + nn::Adam), fixed batch"),
+                Box::new(move || learner_case(ar, dqn_cfg(ar, th), ar.updates, false, false)),
+            ));
+        }
+        if want("dqn-ingest") {
+            cases.push((
+                "Learner DQN + ingest thread",
+                Some(DQN),
+                Box::new(move || learner_case(ar, dqn_cfg(ar, th), ar.updates, true, false)),
+            ));
+        }
+        if want("dqn-publish") {
+            cases.push((
+                "Learner DQN + export every 10 updates",
+                Some(DQN),
+                Box::new(move || learner_case(ar, dqn_cfg(ar, th), ar.updates, false, true)),
+            ));
+        }
+        if want("dqn-ingest") && want("dqn-publish") {
+            cases.push((
+                "Learner DQN + ingest + export/10",
+                Some(DQN),
+                Box::new(move || learner_case(ar, dqn_cfg(ar, th), ar.updates, true, true)),
+            ));
+        }
+        const A2C: &str = "Learner A2C MLP 3x256 standalone";
+        const A2C_LN: &str = "Learner A2C Local Notion standalone";
+        if want("a2c") {
+            cases.push((
+                A2C,
+                None,
+                Box::new(move || {
+                    learner_case(ar, a2c_cfg(th, Encoder::Mlp), ar.a2c_updates, false, false)
+                }),
+            ));
+        }
+        if want("a2c-ingest") {
+            cases.push((
+                "Learner A2C MLP + ingest + export/10",
+                Some(A2C),
+                Box::new(move || {
+                    learner_case(ar, a2c_cfg(th, Encoder::Mlp), ar.a2c_updates, true, true)
+                }),
+            ));
+        }
+        if want("a2c-ln") {
+            cases.push((
+                A2C_LN,
+                None,
+                Box::new(move || {
+                    learner_case(
+                        ar,
+                        a2c_cfg(th, Encoder::LocalNotion),
+                        ar.a2c_updates,
+                        false,
+                        false,
+                    )
+                }),
+            ));
+        }
+        if want("a2c-ln-ingest") {
+            cases.push((
+                "Learner A2C Local Notion + ingest + export/10",
+                Some(A2C_LN),
+                Box::new(move || {
+                    learner_case(
+                        ar,
+                        a2c_cfg(th, Encoder::LocalNotion),
+                        ar.a2c_updates,
+                        true,
+                        true,
+                    )
+                }),
+            ));
+        }
+        let names: Vec<&str> = cases.iter().map(|c| c.0).collect();
+        let mut ups: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+        let mut rates: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+        for _ in 0..a.repeats {
+            for (k, c) in cases.iter_mut().enumerate() {
+                let (u, r) = (c.2)();
+                ups[k].push(u);
+                rates[k].push(r);
+            }
+        }
+        for (k, c) in cases.iter().enumerate() {
+            let mut line = format!(
+                "threads {th} | {:<52} | {:8.1} updates/s",
+                c.0,
+                median(ups[k].clone())
+            );
+            let r = median(rates[k].clone());
+            if r > 0.0 {
+                line += &format!(" | ingest {r:.0}/s");
+            }
+            if let Some(base) = c.1.and_then(|b| names.iter().position(|n| *n == b)) {
+                let ratios: Vec<f64> = ups[k].iter().zip(&ups[base]).map(|(x, y)| x / y).collect();
+                line += &format!(" | {:.1}% of '{}'", 100.0 * median(ratios), names[base]);
+            }
+            println!("{line}");
+        }
+    }
+}
