@@ -2,6 +2,10 @@
 //! supervising the learner and the actors, and showing (or attaching to) live counters.
 
 pub mod display;
+pub mod draw;
+pub mod eval;
+pub mod plot;
+pub mod render;
 pub mod rundir;
 pub mod supervise;
 

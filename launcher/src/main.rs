@@ -43,6 +43,86 @@ enum Cmd {
         #[arg(long, default_value = "runs")]
         runs_root: PathBuf,
     },
+    /// Evaluate a checkpoint with 001's protocol (greedy, no libtorch) and write eval-<world>.json.
+    Eval(EvalCmd),
+    /// Draw a configured world (robot, LiDAR rays, obstacles, target) into a PNG or SVG file.
+    Render(RenderCmd),
+    /// Draw a run directory's training curves (PNG + SVG) into <RUN>/plots or --out.
+    Plot {
+        /// Run directory.
+        run: PathBuf,
+        /// Output directory (default <RUN>/plots).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Draw the LiDAR study's success rate and total score per spec (001 Fig. 5) from a JSON list
+    /// of {"spec", "success_rate", "total_score"}.
+    PlotStudy {
+        /// Results file.
+        file: PathBuf,
+        /// Output path stem (default: FILE without extension); .png and .svg are written.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+#[derive(Args, Debug, Clone)]
+struct EvalCmd {
+    /// Checkpoint directory (with model.safetensors), or a run directory (its newest checkpoint).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// World: train, unseen-static, unseen-dynamic, or an env fragment TOML file.
+    #[arg(long, default_value = "train")]
+    world: String,
+    /// Targets to reach (001: 100).
+    #[arg(long, default_value_t = 100)]
+    targets: u32,
+    /// Steps without reaching the current target before a restart (001: 600).
+    #[arg(long, default_value_t = 600)]
+    max_steps_per_target: u32,
+    /// Give up after this many attempts (a policy that never reaches).
+    #[arg(long, default_value_t = 10_000)]
+    max_attempts: u32,
+    /// Env seed (default: derived from the run's seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Run config (default: config.toml of the checkpoint's run directory).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output directory (default: the checkpoint directory).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also draw the paths to 2, 10 and 100 targets (PNG + SVG).
+    #[arg(long)]
+    plot: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+struct RenderCmd {
+    /// Run config file(s), layered like `launcher train --config` (default: the embedded default).
+    #[arg(long = "config", value_name = "FILE")]
+    configs: Vec<PathBuf>,
+    /// Env fragment(s) layered under [env].
+    #[arg(long = "env", value_name = "FILE")]
+    envs: Vec<PathBuf>,
+    /// Override a config value (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Output file, .png or .svg.
+    #[arg(long)]
+    out: PathBuf,
+    /// Env seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Random actions to take before drawing.
+    #[arg(long, default_value_t = 0)]
+    steps: u32,
+    /// Width, pixels.
+    #[arg(long, default_value_t = 800)]
+    width: u32,
+    /// Height, pixels.
+    #[arg(long, default_value_t = 800)]
+    height: u32,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -113,6 +193,73 @@ fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i
     Ok(if out.failed { 1 } else { 0 })
 }
 
+fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
+    use navfleet_launcher::eval::{eval_checkpoint, EvalArgs, WorldChoice};
+    if a.targets == 0 || a.max_steps_per_target == 0 || a.max_attempts == 0 {
+        anyhow::bail!("--targets, --max-steps-per-target and --max-attempts must be > 0");
+    }
+    let args = EvalArgs {
+        checkpoint: a.checkpoint.clone(),
+        config: a.config.clone(),
+        world: WorldChoice::parse(&a.world),
+        options: navfleet_actor::sim::EvalOptions {
+            targets: a.targets,
+            max_steps_per_target: a.max_steps_per_target,
+            record_trajectory: true,
+            max_attempts: a.max_attempts,
+        },
+        seed: a.seed,
+        out: a.out.clone(),
+        plot: a.plot,
+    };
+    let (file, written) = eval_checkpoint(&args)?;
+    for p in &written {
+        eprintln!("launcher: wrote {}", p.display());
+    }
+    println!("{}", file.summary());
+    Ok(0)
+}
+
+fn render(a: &RenderCmd) -> anyhow::Result<i32> {
+    use navfleet_launcher::render::{render, RenderOptions};
+    let cfg = resolve_config(&ConfigArgs {
+        configs: a.configs.clone(),
+        envs: a.envs.clone(),
+        sets: a.sets.clone(),
+    })?;
+    let opts = RenderOptions {
+        seed: a.seed,
+        steps: a.steps,
+        size: (a.width, a.height),
+    };
+    render(&cfg, &opts, &a.out)?;
+    println!("RENDER out={}", a.out.display());
+    Ok(0)
+}
+
+fn plot(run: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<i32> {
+    let o = navfleet_launcher::plot::plot_run(run, out)?;
+    for n in &o.notes {
+        eprintln!("launcher: {n}");
+    }
+    for p in &o.written {
+        eprintln!("launcher: wrote {}", p.display());
+    }
+    println!("PLOT figures={} skipped={}", o.written.len() / 2, o.notes.len());
+    Ok(0)
+}
+
+fn plot_study(file: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<i32> {
+    let results = navfleet_launcher::plot::read_study(file)?;
+    let stem = out.map(|p| p.to_path_buf()).unwrap_or_else(|| file.with_extension(""));
+    let written = navfleet_launcher::plot::plot_study(&results, &stem)?;
+    for p in &written {
+        eprintln!("launcher: wrote {}", p.display());
+    }
+    println!("PLOT-STUDY specs={} out={}", results.len(), stem.display());
+    Ok(0)
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.cmd {
@@ -122,6 +269,10 @@ fn main() {
         Some(Cmd::Stats { run, once, interval, runs_root }) => rundir::find(run, runs_root)
             .and_then(|d| supervise::stats(&d, *once, Duration::from_secs_f64(interval.max(0.1))))
             .map(|_| 0),
+        Some(Cmd::Eval(a)) => eval(a),
+        Some(Cmd::Render(a)) => render(a),
+        Some(Cmd::Plot { run, out }) => plot(run, out.as_deref()),
+        Some(Cmd::PlotStudy { file, out }) => plot_study(file, out.as_deref()),
     };
     match result {
         Ok(code) => std::process::exit(code),

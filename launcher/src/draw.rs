@@ -1,0 +1,341 @@
+//! Shared figure plumbing for `render`, `plot`, `plot-study` and `eval --plot`: the embedded
+//! font, PNG/SVG output chosen by file extension, and drawing a world (boundary, obstacles,
+//! movers, robot with heading, LiDAR rays, targets) in metres with equal axis scales.
+
+use anyhow::{anyhow, bail, Context, Result};
+use navfleet_actor::sim::{BoundaryConfig, Env, ObstacleView, RobotPose, ShapeConfig};
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Open Sans Regular, subset to ASCII and a few symbols (Apache-2.0; see
+/// `launcher/assets/README.md`). Embedded so figures have text on machines without fonts.
+pub const FONT: &[u8] = include_bytes!("../assets/OpenSans-Regular-subset.ttf");
+
+/// The family name every figure uses.
+pub const FAMILY: &str = "sans-serif";
+
+/// Registers the embedded font with plotters (once per process) under the generic family names.
+pub fn ensure_fonts() -> Result<()> {
+    static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *ONCE.get_or_init(|| {
+        ["sans-serif", "serif", "monospace"]
+            .iter()
+            .all(|n| plotters::style::register_font(n, FontStyle::Normal, FONT).is_ok())
+    });
+    if ok {
+        Ok(())
+    } else {
+        bail!("the embedded figure font does not parse")
+    }
+}
+
+/// Turns a plotters error (which borrows nothing but is generic) into anyhow.
+pub fn de<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow!("drawing failed: {e}")
+}
+
+/// Something drawable on any plotters backend.
+pub trait Figure {
+    /// Draws onto `root` (already sized; not yet filled).
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
+}
+
+/// Output format, from the file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// `.png`
+    Png,
+    /// `.svg`
+    Svg,
+}
+
+/// The format of `path` (`.png` or `.svg`, case-insensitive); anything else is an error.
+pub fn format_of(path: &Path) -> Result<Format> {
+    match path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .as_deref()
+    {
+        Some("png") => Ok(Format::Png),
+        Some("svg") => Ok(Format::Svg),
+        _ => bail!("{}: output file must end in .png or .svg", path.display()),
+    }
+}
+
+/// Draws `fig` into `path` (PNG or SVG by extension) at `size` pixels; creates the parent.
+pub fn save<F: Figure>(fig: &F, path: &Path, size: (u32, u32)) -> Result<()> {
+    ensure_fonts()?;
+    if size.0 < 64 || size.1 < 64 || size.0 > 8192 || size.1 > 8192 {
+        bail!(
+            "figure size {}x{}: each side must be in 64..=8192 pixels",
+            size.0,
+            size.1
+        );
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let ctx = || format!("writing {}", path.display());
+    match format_of(path)? {
+        Format::Png => {
+            let root = BitMapBackend::new(path, size).into_drawing_area();
+            fig.draw(&root).with_context(ctx)?;
+            root.present().map_err(de).with_context(ctx)?;
+        }
+        Format::Svg => {
+            let root = SVGBackend::new(path, size).into_drawing_area();
+            fig.draw(&root).with_context(ctx)?;
+            root.present().map_err(de).with_context(ctx)?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes `<stem>.png` and `<stem>.svg`; returns both paths.
+pub fn save_png_svg<F: Figure>(fig: &F, stem: &Path, size: (u32, u32)) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for ext in ["png", "svg"] {
+        let p = stem.with_extension(ext);
+        save(fig, &p, size)?;
+        out.push(p);
+    }
+    Ok(out)
+}
+
+/// A chart in metres.
+pub type MetreChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// What of a world to draw (a snapshot, independent of the env).
+#[derive(Debug, Clone)]
+pub struct WorldView {
+    /// The boundary.
+    pub boundary: BoundaryConfig,
+    /// Fixed obstacles.
+    pub obstacles: Vec<ObstacleView>,
+    /// Movers at their poses.
+    pub movers: Vec<ObstacleView>,
+}
+
+impl WorldView {
+    /// Snapshot of `env`'s world.
+    pub fn of(env: &Env) -> Self {
+        Self {
+            boundary: env.world().boundary().clone(),
+            obstacles: env.obstacles().to_vec(),
+            movers: env.movers(),
+        }
+    }
+
+    /// Half extents of the boundary (x, y), m.
+    pub fn half_extent(&self) -> (f64, f64) {
+        match self.boundary {
+            BoundaryConfig::Rect { width, height, .. } => (width as f64 / 2.0, height as f64 / 2.0),
+            BoundaryConfig::Circle { radius, .. } => (radius as f64, radius as f64),
+        }
+    }
+}
+
+/// Builds a metre chart on `root` whose plotting area has equal x and y scales and shows the
+/// whole world plus a small margin.
+pub fn world_chart<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    world: &WorldView,
+    caption: &str,
+) -> Result<MetreChart<'a, DB>> {
+    const MARGIN: u32 = 12;
+    const XLAB: u32 = 40;
+    const YLAB: u32 = 50;
+    const CAPTION: u32 = 20;
+    let (w, h) = root.dim_in_pixel();
+    let (hx, hy) = world.half_extent();
+    let pad = 0.05 * hx.max(hy) + 0.1;
+    let (mut ex, mut ey) = (hx + pad, hy + pad);
+    // Pixel size of the plotting area (approximate: the caption's height is font-dependent).
+    let pw = w.saturating_sub(2 * MARGIN + YLAB).max(1) as f64;
+    let ph = h.saturating_sub(2 * MARGIN + XLAB + CAPTION + 10).max(1) as f64;
+    if ex / ey < pw / ph {
+        ex = ey * pw / ph;
+    } else {
+        ey = ex * ph / pw;
+    }
+    let chart = ChartBuilder::on(root)
+        .caption(caption, (FAMILY, CAPTION))
+        .margin(MARGIN)
+        .x_label_area_size(XLAB)
+        .y_label_area_size(YLAB)
+        .build_cartesian_2d(-ex..ex, -ey..ey)
+        .map_err(de)?;
+    Ok(chart)
+}
+
+/// Draws the mesh with metre labels.
+pub fn world_mesh<DB: DrawingBackend>(chart: &mut MetreChart<'_, DB>) -> Result<()> {
+    chart
+        .configure_mesh()
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .label_style((FAMILY, 13))
+        .axis_desc_style((FAMILY, 14))
+        .draw()
+        .map_err(de)?;
+    Ok(())
+}
+
+fn circle_points(x: f64, y: f64, r: f64, n: usize) -> Vec<(f64, f64)> {
+    (0..n)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / n as f64;
+            (x + r * a.cos(), y + r * a.sin())
+        })
+        .collect()
+}
+
+/// Outline of a shape at a pose, as a closed polygon (first point not repeated).
+pub fn shape_outline(o: &ObstacleView) -> Vec<(f64, f64)> {
+    let (x, y) = (o.x as f64, o.y as f64);
+    match o.shape {
+        ShapeConfig::Circle { radius } => circle_points(x, y, radius as f64, 48),
+        ShapeConfig::Rect {
+            half_width,
+            half_height,
+        } => {
+            let (c, s) = ((o.angle as f64).cos(), (o.angle as f64).sin());
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                .iter()
+                .map(|(sx, sy)| {
+                    let (lx, ly) = (sx * half_width as f64, sy * half_height as f64);
+                    (x + c * lx - s * ly, y + s * lx + c * ly)
+                })
+                .collect()
+        }
+    }
+}
+
+fn closed(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    if let Some(&p) = v.first() {
+        v.push(p);
+    }
+    v
+}
+
+/// Obstacle fill colour.
+pub const OBSTACLE: RGBColor = RGBColor(90, 90, 90);
+/// Mover fill colour.
+pub const MOVER: RGBColor = RGBColor(230, 126, 34);
+/// Robot colour.
+pub const ROBOT: RGBColor = RGBColor(31, 119, 180);
+/// Target colour.
+pub const TARGET: RGBColor = RGBColor(44, 160, 44);
+/// Ray colour.
+pub const RAY: RGBColor = RGBColor(214, 39, 40);
+
+/// Draws boundary, obstacles and (with `movers`) movers.
+pub fn draw_world<DB: DrawingBackend>(
+    chart: &mut MetreChart<'_, DB>,
+    world: &WorldView,
+    movers: bool,
+) -> Result<()> {
+    let outline = match world.boundary {
+        BoundaryConfig::Rect { width, height, .. } => {
+            let (hw, hh) = (width as f64 / 2.0, height as f64 / 2.0);
+            vec![(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
+        }
+        BoundaryConfig::Circle { radius, .. } => circle_points(0.0, 0.0, radius as f64, 256),
+    };
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            closed(outline),
+            BLACK.stroke_width(3),
+        )))
+        .map_err(de)?;
+    chart
+        .draw_series(
+            world
+                .obstacles
+                .iter()
+                .map(|o| Polygon::new(shape_outline(o), OBSTACLE.filled())),
+        )
+        .map_err(de)?;
+    if movers {
+        chart
+            .draw_series(
+                world
+                    .movers
+                    .iter()
+                    .map(|o| Polygon::new(shape_outline(o), MOVER.mix(0.85).filled())),
+            )
+            .map_err(de)?;
+    }
+    Ok(())
+}
+
+/// Draws the robot (disc of `radius`, heading line) at `pose`.
+pub fn draw_robot<DB: DrawingBackend>(
+    chart: &mut MetreChart<'_, DB>,
+    pose: RobotPose,
+    radius: f64,
+) -> Result<()> {
+    chart
+        .draw_series(std::iter::once(Polygon::new(
+            circle_points(pose.x, pose.y, radius, 48),
+            ROBOT.mix(0.8).filled(),
+        )))
+        .map_err(de)?;
+    let tip = (
+        pose.x + 1.6 * radius * pose.theta.cos(),
+        pose.y + 1.6 * radius * pose.theta.sin(),
+    );
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![(pose.x, pose.y), tip],
+            BLACK.stroke_width(2),
+        )))
+        .map_err(de)?;
+    Ok(())
+}
+
+/// Draws LiDAR rays from `origin` to each end point, with a dot at each return.
+pub fn draw_rays<DB: DrawingBackend>(
+    chart: &mut MetreChart<'_, DB>,
+    origin: (f64, f64),
+    ends: &[[f32; 2]],
+) -> Result<()> {
+    chart
+        .draw_series(ends.iter().map(|e| {
+            PathElement::new(
+                vec![origin, (e[0] as f64, e[1] as f64)],
+                RAY.mix(0.7).stroke_width(1),
+            )
+        }))
+        .map_err(de)?;
+    chart
+        .draw_series(
+            ends.iter()
+                .map(|e| Circle::new((e[0] as f64, e[1] as f64), 2, RAY.filled())),
+        )
+        .map_err(de)?;
+    Ok(())
+}
+
+/// Draws a target marker (ring + cross) of `radius` m (the reach distance) at `t`.
+pub fn draw_target<DB: DrawingBackend>(
+    chart: &mut MetreChart<'_, DB>,
+    t: (f64, f64),
+    radius: f64,
+    color: RGBColor,
+) -> Result<()> {
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            closed(circle_points(t.0, t.1, radius, 32)),
+            color.stroke_width(2),
+        )))
+        .map_err(de)?;
+    chart
+        .draw_series(std::iter::once(Cross::new(t, 4, color.stroke_width(2))))
+        .map_err(de)?;
+    Ok(())
+}

@@ -1,0 +1,100 @@
+//! `launcher render`: one picture of a configured world (001 Fig. 1, 000 Fig. 2a): boundary,
+//! obstacles, movers, the robot with its heading, its LiDAR rays and the target.
+
+use crate::draw::{self, Figure, WorldView};
+use anyhow::{Context, Result};
+use navfleet_actor::run_config::RunConfig;
+use navfleet_actor::sim::{Env, RobotPose};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// Options of [`render`].
+#[derive(Debug, Clone)]
+pub struct RenderOptions {
+    /// Env seed.
+    pub seed: u64,
+    /// Random actions to take after the reset (the picture shows the state after them; an
+    /// episode that ends is reset).
+    pub steps: u32,
+    /// Pixel size.
+    pub size: (u32, u32),
+}
+
+/// One env state, ready to draw.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    /// The world.
+    pub world: WorldView,
+    /// Robot pose.
+    pub pose: RobotPose,
+    /// Robot radius, m.
+    pub radius: f64,
+    /// LiDAR ray end points (world frame).
+    pub rays: Vec<[f32; 2]>,
+    /// Target.
+    pub target: [f64; 2],
+    /// Reach distance, m.
+    pub reach: f64,
+    /// Caption.
+    pub caption: String,
+}
+
+impl Snapshot {
+    /// Captures `env`'s current state.
+    pub fn of(env: &Env, caption: String) -> Self {
+        Self {
+            world: WorldView::of(env),
+            pose: env.robot_pose(),
+            radius: env.config().robot.radius as f64,
+            rays: env.ray_endpoints(),
+            target: env.target(),
+            reach: env.config().episode.reach_distance as f64,
+            caption,
+        }
+    }
+}
+
+impl Figure for Snapshot {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        root.fill(&WHITE).map_err(draw::de)?;
+        let mut chart = draw::world_chart(root, &self.world, &self.caption)?;
+        draw::world_mesh(&mut chart)?;
+        draw::draw_world(&mut chart, &self.world, true)?;
+        draw::draw_rays(&mut chart, (self.pose.x, self.pose.y), &self.rays)?;
+        draw::draw_target(
+            &mut chart,
+            (self.target[0], self.target[1]),
+            self.reach,
+            draw::TARGET,
+        )?;
+        draw::draw_robot(&mut chart, self.pose, self.radius)?;
+        Ok(())
+    }
+}
+
+/// Builds the run's env, resets it with `opts.seed`, takes `opts.steps` random actions and draws
+/// the result into `out` (PNG or SVG by extension).
+pub fn render(cfg: &RunConfig, opts: &RenderOptions, out: &Path) -> Result<Snapshot> {
+    draw::format_of(out)?;
+    let mut env = Env::new(&cfg.env, opts.seed).context("building the env")?;
+    let mut rng = navfleet_actor::policy::SplitMix64::new(opts.seed ^ 0x5EED_0F4E);
+    let n = env.num_actions() as u64;
+    for _ in 0..opts.steps {
+        let a = (rng.next_u64() % n) as u32;
+        let info = env.step(a).context("stepping the env")?;
+        if info.terminated || info.truncated {
+            env.reset();
+        }
+    }
+    let caption = format!(
+        "{}: {} rays, seed {}, step {}",
+        cfg.run.name,
+        env.ray_angles().len(),
+        opts.seed,
+        opts.steps
+    );
+    let snap = Snapshot::of(&env, caption);
+    draw::save(&snap, out, opts.size)?;
+    Ok(snap)
+}

@@ -1,0 +1,208 @@
+//! Helpers of the launcher's integration tests: a temp dir per test, running the built
+//! `launcher` binary under a deadline (killed and reported on a hang), PNG decoding, and a
+//! synthetic run directory with a checkpoint written by the `safetensors` crate in the learner's
+//! naming scheme.
+
+#![allow(dead_code)]
+
+use navfleet_actor::policy::{NetworkLayout, SplitMix64};
+use navfleet_actor::run_config::RunConfig;
+use safetensors::tensor::{Dtype, TensorView};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A temporary directory removed on drop.
+#[derive(Debug)]
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> Self {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let p = std::env::temp_dir().join(format!(
+            "navfleet-launcher-test-{}-{n}-{tag}",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).expect("create temp dir");
+        Self(p)
+    }
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Runs `launcher args..` in `cwd`; kills it and panics after `timeout`.
+pub fn launcher(cwd: &Path, args: &[&str], timeout: Duration) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_launcher"))
+        .args(args)
+        .current_dir(cwd)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawning launcher");
+    let mut out = child.stdout.take().expect("stdout");
+    let mut err = child.stderr.take().expect("stderr");
+    let t_out = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        let _ = std::io::Read::read_to_end(&mut out, &mut v);
+        v
+    });
+    let t_err = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        let _ = std::io::Read::read_to_end(&mut err, &mut v);
+        v
+    });
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            break s;
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            let e = t_err.join().unwrap_or_default();
+            panic!(
+                "watchdog: launcher {args:?} did not exit within {timeout:?}; killed. stderr:\n{}",
+                String::from_utf8_lossy(&e)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    Output {
+        status,
+        stdout: t_out.join().unwrap_or_default(),
+        stderr: t_err.join().unwrap_or_default(),
+    }
+}
+
+/// Asserts success and returns stdout.
+pub fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "launcher failed ({}):\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+/// Asserts a clean failure (non-zero exit, no panic) and returns stderr.
+pub fn fails(o: &Output) -> String {
+    let e = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(
+        !o.status.success(),
+        "expected failure, got success; stderr:\n{e}"
+    );
+    assert!(!e.contains("panicked"), "the launcher panicked:\n{e}");
+    e
+}
+
+/// Decodes a PNG; returns its size and how many pixels are not white.
+pub fn decode_png(p: &Path) -> (u32, u32, usize) {
+    let meta = std::fs::metadata(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    assert!(meta.len() > 0, "{} is empty", p.display());
+    let img = image::open(p)
+        .unwrap_or_else(|e| panic!("{} does not decode: {e}", p.display()))
+        .to_rgb8();
+    let inked = img.pixels().filter(|px| px.0 != [255, 255, 255]).count();
+    (img.width(), img.height(), inked)
+}
+
+/// Checks an SVG file is non-empty and looks like SVG.
+pub fn check_svg(p: &Path) {
+    let s = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    assert!(
+        s.contains("<svg") && s.trim_end().ends_with("</svg>"),
+        "{} is not an SVG",
+        p.display()
+    );
+}
+
+/// Random weights uniform in [-1/sqrt(fan_in), 1/sqrt(fan_in)] (the learner's init), flat.
+pub fn random_flat(layout: &NetworkLayout, seed: u64) -> Vec<f32> {
+    let mut rng = SplitMix64::new(seed);
+    let mut flat = Vec::with_capacity(layout.n_params());
+    for l in &layout.layers {
+        let bound = 1.0 / (l.in_dim() as f64).sqrt();
+        let n = l.shape.iter().product::<usize>() + l.bias_shape().iter().product::<usize>();
+        for _ in 0..n {
+            flat.push(((2.0 * rng.next_f64() - 1.0) * bound) as f32);
+        }
+    }
+    flat
+}
+
+/// Writes `<dir>/config.toml` and `<dir>/checkpoints/ckpt-.../model.safetensors` for `cfg`
+/// with `flat` weights, named like the learner names them (`<layer>.weight`, `<layer>.bias`,
+/// plus `target/<name>` and `optim/adam_m`, which evaluation must ignore) and with the
+/// learner's `navfleet.format` / `navfleet.meta` metadata. Returns the checkpoint directory.
+pub fn write_run(dir: &Path, cfg: &RunConfig, flat: &[f32], with_meta: bool) -> PathBuf {
+    let layout = cfg
+        .learner
+        .build_layout(cfg.env.obs_dim(), cfg.env.num_actions() as usize)
+        .expect("layout");
+    std::fs::write(dir.join("config.toml"), cfg.to_toml()).unwrap();
+    let ck = dir
+        .join("checkpoints")
+        .join("ckpt-000000000007-000000000012345");
+    std::fs::create_dir_all(&ck).unwrap();
+    let specs = layout.tensors();
+    let mut named: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    for t in &specs {
+        let bytes: Vec<u8> = flat[t.offset..t.offset + t.len]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        named.push((t.name.clone(), t.shape.clone(), bytes.clone()));
+        // A target network with different values: must not be picked up.
+        let neg: Vec<u8> = flat[t.offset..t.offset + t.len]
+            .iter()
+            .flat_map(|v| (-v).to_le_bytes())
+            .collect();
+        named.push((format!("target/{}", t.name), t.shape.clone(), neg));
+    }
+    named.push((
+        "optim/adam_m".into(),
+        vec![flat.len()],
+        vec![0u8; 4 * flat.len()],
+    ));
+    let views: Vec<(String, TensorView<'_>)> = named
+        .iter()
+        .map(|(n, s, b)| {
+            (
+                n.clone(),
+                TensorView::new(Dtype::F32, s.clone(), b).unwrap(),
+            )
+        })
+        .collect();
+    let info = with_meta.then(|| {
+        let meta = serde_json::json!({
+            "format": 1,
+            "layout": layout,
+            "layout_hash": layout.layout_hash(),
+            "counters": {"updates": 7, "version": 7, "env_steps": 12345, "samples_trained": 0,
+                          "target_syncs": 0, "last_target_sync": 0, "adam_step": 7, "replay_rng": 1},
+            "config": cfg.learner,
+        });
+        HashMap::from([
+            ("navfleet.format".to_string(), "1".to_string()),
+            ("navfleet.meta".to_string(), meta.to_string()),
+        ])
+    });
+    let bytes = safetensors::tensor::serialize(views, info).unwrap();
+    std::fs::write(ck.join("model.safetensors"), bytes).unwrap();
+    ck
+}
