@@ -176,6 +176,7 @@ pub fn world_mesh<DB: DrawingBackend>(chart: &mut MetreChart<'_, DB>) -> Result<
         .configure_mesh()
         .light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(215, 215, 215))
+        .max_light_lines(4)
         .x_desc("x (m)")
         .y_desc("y (m)")
         .label_style((FAMILY, 13))
@@ -298,11 +299,13 @@ pub fn draw_robot<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Draws LiDAR rays from `origin` to each end point, with a dot at each return.
+/// Draws LiDAR rays from `origin` to each end point, with a dot where `hit` (a return; rays at
+/// their maximum range get none).
 pub fn draw_rays<DB: DrawingBackend>(
     chart: &mut MetreChart<'_, DB>,
     origin: (f64, f64),
     ends: &[[f32; 2]],
+    hit: &[bool],
 ) -> Result<()> {
     chart
         .draw_series(ends.iter().map(|e| {
@@ -315,7 +318,9 @@ pub fn draw_rays<DB: DrawingBackend>(
     chart
         .draw_series(
             ends.iter()
-                .map(|e| Circle::new((e[0] as f64, e[1] as f64), 2, RAY.filled())),
+                .zip(hit)
+                .filter(|(_, &h)| h)
+                .map(|(e, _)| Circle::new((e[0] as f64, e[1] as f64), 2, RAY.filled())),
         )
         .map_err(de)?;
     Ok(())

@@ -442,11 +442,11 @@ mod tests {
             e.contains("trunk.1.bias") && e.contains("m.safetensors"),
             "{e}"
         );
-        let b = st_bytes(&l, None, Some("q.2.weight"));
+        let b = st_bytes(&l, None, Some("q.0.weight"));
         let e = flat_weights(&l, &SafeTensors::deserialize(&b).unwrap(), f)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("q.2.weight") && e.contains("shape"), "{e}");
+        assert!(e.contains("q.0.weight") && e.contains("shape"), "{e}");
     }
 
     #[test]

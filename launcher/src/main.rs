@@ -108,6 +108,10 @@ struct RenderCmd {
     /// Override a config value (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
+    /// Replace the world: unseen-static, unseen-dynamic (001 Fig. 10, embedded) or an env
+    /// fragment file (as for `launcher eval --world`).
+    #[arg(long)]
+    world: Option<String>,
     /// Output file, .png or .svg.
     #[arg(long)]
     out: PathBuf,
@@ -222,11 +226,14 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
 
 fn render(a: &RenderCmd) -> anyhow::Result<i32> {
     use navfleet_launcher::render::{render, RenderOptions};
-    let cfg = resolve_config(&ConfigArgs {
+    let mut cfg = resolve_config(&ConfigArgs {
         configs: a.configs.clone(),
         envs: a.envs.clone(),
         sets: a.sets.clone(),
     })?;
+    if let Some(w) = &a.world {
+        cfg.env = navfleet_launcher::eval::WorldChoice::parse(w).env_config(&cfg)?;
+    }
     let opts = RenderOptions {
         seed: a.seed,
         steps: a.steps,

@@ -9,6 +9,7 @@ use anyhow::{bail, Context, Result};
 use navfleet_actor::sim::{AttemptEnd, Env, EnvConfig};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -83,6 +84,7 @@ impl Figure for LineFigure {
             .configure_mesh()
             .light_line_style(RGBColor(238, 238, 238))
             .bold_line_style(RGBColor(215, 215, 215))
+            .max_light_lines(4)
             .x_desc(self.x_label.as_str())
             .y_desc(self.y_label.as_str())
             .x_label_formatter(&|v| si(*v))
@@ -248,7 +250,7 @@ pub fn plot_run(run: &Path, out: Option<&Path>) -> Result<PlotOutcome> {
             let len = xy(rows, ENV_STEPS, &["ep_len"]);
             let ret = xy(rows, ENV_STEPS, &["ep_return"]);
             let rate = xy(rows, &["time_s"], &["env_steps_per_s"]);
-            let upd = xy(rows, &["time_s"], &["updates_per_s"]);
+            let recv = xy(rows, &["time_s"], &["recv_per_s"]);
             let why = "no rows with these values in throughput.jsonl".to_string();
             emit(
                 &mut o,
@@ -284,10 +286,10 @@ pub fn plot_run(run: &Path, out: Option<&Path>) -> Result<PlotOutcome> {
                 label: "env steps/s".into(),
                 points: rate,
             }];
-            if !upd.is_empty() {
+            if !recv.is_empty() {
                 series.push(Series {
-                    label: "updates/s".into(),
-                    points: upd,
+                    label: "received by the learner/s".into(),
+                    points: recv,
                 });
             }
             emit(
@@ -405,7 +407,7 @@ impl Figure for StudyFigure<'_> {
                 .margin(12)
                 .x_label_area_size(40)
                 .y_label_area_size(65)
-                .build_cartesian_2d((0..n).into_segmented(), y0..y1)
+                .build_cartesian_2d((0..(n - 1).max(1)).into_segmented(), y0..y1)
                 .map_err(de)?;
             let fmt = |v: &SegmentValue<i32>| match v {
                 SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
@@ -416,6 +418,7 @@ impl Figure for StudyFigure<'_> {
             chart
                 .configure_mesh()
                 .disable_x_mesh()
+                .max_light_lines(4)
                 .x_labels(self.results.len().max(1))
                 .x_label_formatter(&fmt)
                 .y_label_formatter(&|v| si(*v))
@@ -438,6 +441,19 @@ impl Figure for StudyFigure<'_> {
                     );
                     r.set_margin(0, 0, 6, 6);
                     r
+                }))
+                .map_err(de)?;
+            chart
+                .draw_series(vals.iter().enumerate().map(|(i, &v)| {
+                    let text = if pi == 0 { format!("{v:.2}") } else { si(v) };
+                    Text::new(
+                        text,
+                        (SegmentValue::CenterOf(i as i32), v),
+                        (FAMILY, 12)
+                            .into_font()
+                            .color(&BLACK)
+                            .pos(Pos::new(HPos::Center, VPos::Bottom)),
+                    )
                 }))
                 .map_err(de)?;
         }

@@ -32,6 +32,8 @@ pub struct Snapshot {
     pub radius: f64,
     /// LiDAR ray end points (world frame).
     pub rays: Vec<[f32; 2]>,
+    /// Whether each ray hit something before its maximum range.
+    pub hit: Vec<bool>,
     /// Target.
     pub target: [f64; 2],
     /// Reach distance, m.
@@ -48,6 +50,10 @@ impl Snapshot {
             pose: env.robot_pose(),
             radius: env.config().robot.radius as f64,
             rays: env.ray_endpoints(),
+            hit: {
+                let max = env.config().lidar.max_range;
+                env.ranges().iter().map(|&r| r < max - 1e-4).collect()
+            },
             target: env.target(),
             reach: env.config().episode.reach_distance as f64,
             caption,
@@ -61,7 +67,12 @@ impl Figure for Snapshot {
         let mut chart = draw::world_chart(root, &self.world, &self.caption)?;
         draw::world_mesh(&mut chart)?;
         draw::draw_world(&mut chart, &self.world, true)?;
-        draw::draw_rays(&mut chart, (self.pose.x, self.pose.y), &self.rays)?;
+        draw::draw_rays(
+            &mut chart,
+            (self.pose.x, self.pose.y),
+            &self.rays,
+            &self.hit,
+        )?;
         draw::draw_target(
             &mut chart,
             (self.target[0], self.target[1]),

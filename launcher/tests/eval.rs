@@ -301,3 +301,75 @@ fn checkpoints_that_do_not_fit_are_rejected_with_clear_errors() {
     ));
     assert!(e.contains("not a readable safetensors file"), "{e}");
 }
+
+/// Weights that implement "turn toward the target when its bearing exceeds 0.1 rad, else drive
+/// straight" for spec A1 (obs = d1, phi1, d_goal, bearing): hidden unit 0 = relu(bearing),
+/// 1 = relu(-bearing), 2 = 1; Q4 = 2 h0, Q0 = 2 h1, Q2 = 0.2 h2.
+fn homing_weights(layout: &NetworkLayout) -> Vec<f32> {
+    let mut flat = vec![0.0f32; layout.n_params()];
+    let t = layout.tensors();
+    let find = |n: &str| {
+        t.iter()
+            .find(|s| s.name == n)
+            .unwrap_or_else(|| panic!("no tensor {n}"))
+    };
+    let (w0, b0, w1, wq) = (
+        find("trunk.0.weight"),
+        find("trunk.0.bias"),
+        find("trunk.1.weight"),
+        t.iter()
+            .rev()
+            .find(|s| s.name.starts_with("q.") && s.name.ends_with(".weight"))
+            .expect("Q head"),
+    );
+    let in0 = w0.shape[1];
+    flat[w0.offset + 3] = 1.0; // row 0, column 3 (bearing): row-major [out, in]
+    flat[w0.offset + in0 + 3] = -1.0; // row 1
+    flat[b0.offset + 2] = 1.0; // unit 2 is constant 1
+    let in1 = w1.shape[1];
+    for i in 0..3 {
+        flat[w1.offset + i * in1 + i] = 1.0;
+    }
+    let inq = wq.shape[1];
+    flat[wq.offset + 4 * inq] = 2.0; // Q4 (turn left at 4 rad/s) = 2 relu(bearing)
+    flat[wq.offset + 1] = 2.0; // Q0 (turn right) = 2 relu(-bearing)
+    flat[wq.offset + 2 * inq + 2] = 0.2; // Q2 (straight) = 0.2
+    flat
+}
+
+#[test]
+fn weights_are_read_in_the_learners_layout_a_homing_network_reaches_its_targets() {
+    // A mistake in names, offsets or the [out, in] orientation turns this network into noise.
+    let d = TempDir::new("eval-homing");
+    let cfg = small_cfg();
+    let layout = layout_of(&cfg);
+    write_run(d.path(), &cfg, &homing_weights(&layout), true);
+    let o = launcher(
+        d.path(),
+        &[
+            "eval",
+            "--checkpoint",
+            ".",
+            "--targets",
+            "10",
+            "--max-attempts",
+            "200",
+            "--seed",
+            "2",
+            "--plot",
+            "--out",
+            "o",
+        ],
+        T,
+    );
+    ok(&o);
+    let j = read_json(&d.path().join("o").join("eval-train.json"));
+    assert_eq!(u(&j, "targets_reached"), 10);
+    let sr = j["success_rate"].as_f64().unwrap();
+    assert!(sr > 0.5, "success rate {sr}");
+    assert!(j["steps_per_target"].as_f64().unwrap() < 200.0);
+    for n in [2, 10] {
+        let (_, _, inked) = decode_png(&d.path().join("o").join(format!("paths-train-{n}.png")));
+        assert!(inked > 1000);
+    }
+}
