@@ -3,7 +3,7 @@
 //! process (`process`, the only module here that speaks IPC; `sim` and `policy` never do).
 pub mod learner_config;
 pub mod policy;
-pub mod sim;
 pub mod process;
 pub mod run_config;
 pub mod signals;
+pub mod sim;

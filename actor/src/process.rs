@@ -3,7 +3,9 @@
 //! (never waiting for the learner), counters out about twice a second.
 
 use crate::learner_config::Algo;
-use crate::policy::{derive_seed, epsilon_greedy, sample_from_logits, sample_key, Policy, SplitMix64};
+use crate::policy::{
+    derive_seed, epsilon_greedy, sample_from_logits, sample_key, Policy, SplitMix64,
+};
 use crate::run_config::RunConfig;
 use crate::signals;
 use crate::sim::VecEnv;
@@ -269,7 +271,16 @@ pub fn run(args: ActorArgs) -> Result<()> {
                 std::thread::sleep(Duration::from_micros(500));
                 paused += t.elapsed();
                 if last_counters.elapsed() >= counters_every {
-                    publish(&mut counters, &tx, steps, episodes, version, busy, &returns, &lengths)?;
+                    publish(
+                        &mut counters,
+                        &tx,
+                        steps,
+                        episodes,
+                        version,
+                        busy,
+                        &returns,
+                        &lengths,
+                    )?;
                     last_counters = Instant::now();
                 }
                 continue;
@@ -336,14 +347,32 @@ pub fn run(args: ActorArgs) -> Result<()> {
         }
         steps += k as u64;
         if last_counters.elapsed() >= counters_every {
-            publish(&mut counters, &tx, steps, episodes, version, busy, &returns, &lengths)?;
+            publish(
+                &mut counters,
+                &tx,
+                steps,
+                episodes,
+                version,
+                busy,
+                &returns,
+                &lengths,
+            )?;
             last_counters = Instant::now();
         }
     }
     let s = tx
         .finish(Duration::from_millis(cfg.actor.send_timeout_ms))
         .with_context(|| format!("{me}: flushing transitions"))?;
-    publish(&mut counters, &tx, steps, episodes, version, busy, &returns, &lengths)?;
+    publish(
+        &mut counters,
+        &tx,
+        steps,
+        episodes,
+        version,
+        busy,
+        &returns,
+        &lengths,
+    )?;
     eprintln!(
         "{me}: stopped ({stop_reason}) after pausing {:.1} s for the learner: env_steps={steps} delivered={} dropped={} unacknowledged={} episodes={episodes} weight_version={version}",
         paused.as_secs_f64(), s.delivered, s.dropped, s.unacknowledged

@@ -192,10 +192,11 @@ impl RunConfig {
     /// under one section (`Some("env")` for world/LiDAR fragments such as
     /// `configs/lidar/A3.toml`). Unknown keys are rejected after merging, naming the key.
     pub fn from_layers(layers: &[(String, String, Option<&str>)]) -> Result<Self, RunConfigError> {
-        let mut root = toml::Value::try_from(RunConfig::default()).map_err(|e| RunConfigError::Parse {
-            origin: "defaults".into(),
-            message: e.to_string(),
-        })?;
+        let mut root =
+            toml::Value::try_from(RunConfig::default()).map_err(|e| RunConfigError::Parse {
+                origin: "defaults".into(),
+                message: e.to_string(),
+            })?;
         for (origin, text, section) in layers {
             let layer: toml::Table = toml::from_str(text).map_err(|e| RunConfigError::Parse {
                 origin: origin.clone(),
@@ -255,8 +256,11 @@ impl RunConfig {
         if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
             return Err(bad(format!("invalid key {key:?}")));
         }
-        let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {}", raw.trim())) {
-            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
+        let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {}", raw.trim()))
+        {
+            Ok(mut t) => t
+                .remove("v")
+                .unwrap_or(toml::Value::String(raw.to_string())),
             Err(_) => toml::Value::String(raw.trim().to_string()),
         };
         let mut root = toml::Value::try_from(&*self).map_err(|e| bad(e.to_string()))?;
@@ -276,7 +280,12 @@ impl RunConfig {
                 .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         }
         let text = toml::to_string(&root).map_err(|e| bad(e.to_string()))?;
-        *self = toml::from_str(&text).map_err(|e| bad(format!("unknown key or wrong type for {key}: {}", first_line(&e.to_string()))))?;
+        *self = toml::from_str(&text).map_err(|e| {
+            bad(format!(
+                "unknown key or wrong type for {key}: {}",
+                first_line(&e.to_string())
+            ))
+        })?;
         Ok(())
     }
 
@@ -290,7 +299,10 @@ impl RunConfig {
         let r = &self.run;
         if r.name.is_empty()
             || r.name.len() > 24
-            || !r.name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+            || !r
+                .name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
         {
             return Err(invalid(
                 "run.name",
@@ -299,36 +311,72 @@ impl RunConfig {
             ));
         }
         if !(r.max_seconds >= 0.0 && r.max_seconds.is_finite()) {
-            return Err(invalid("run.max_seconds", r.max_seconds.to_string(), "must be >= 0"));
+            return Err(invalid(
+                "run.max_seconds",
+                r.max_seconds.to_string(),
+                "must be >= 0",
+            ));
         }
         if !(0.0..=1.0).contains(&r.target_success) {
-            return Err(invalid("run.target_success", r.target_success.to_string(), "must be in [0, 1]"));
+            return Err(invalid(
+                "run.target_success",
+                r.target_success.to_string(),
+                "must be in [0, 1]",
+            ));
         }
         if !(r.target_episode_len >= 0.0 && r.target_episode_len.is_finite()) {
-            return Err(invalid("run.target_episode_len", r.target_episode_len.to_string(), "must be >= 0"));
+            return Err(invalid(
+                "run.target_episode_len",
+                r.target_episode_len.to_string(),
+                "must be >= 0",
+            ));
         }
         if r.max_actors == 0 || r.max_actors > 1024 {
-            return Err(invalid("run.max_actors", r.max_actors.to_string(), "must be in 1..=1024"));
+            return Err(invalid(
+                "run.max_actors",
+                r.max_actors.to_string(),
+                "must be in 1..=1024",
+            ));
         }
         let a = &self.actor;
         if a.num_envs == 0 || a.num_envs > 4096 {
-            return Err(invalid("actor.num_envs", a.num_envs.to_string(), "must be in 1..=4096"));
+            return Err(invalid(
+                "actor.num_envs",
+                a.num_envs.to_string(),
+                "must be in 1..=4096",
+            ));
         }
         if a.batch_len == 0 || a.batch_len > navfleet_protocol_max_batch() {
-            return Err(invalid("actor.batch_len", a.batch_len.to_string(), "must be in 1..=64"));
+            return Err(invalid(
+                "actor.batch_len",
+                a.batch_len.to_string(),
+                "must be in 1..=64",
+            ));
         }
         if a.counters_interval_ms == 0 {
-            return Err(invalid("actor.counters_interval_ms", "0".into(), "must be > 0"));
+            return Err(invalid(
+                "actor.counters_interval_ms",
+                "0".into(),
+                "must be > 0",
+            ));
         }
         let e = &self.eval;
         if !(e.interval_s >= 0.0 && e.interval_s.is_finite()) {
-            return Err(invalid("eval.interval_s", e.interval_s.to_string(), "must be >= 0"));
+            return Err(invalid(
+                "eval.interval_s",
+                e.interval_s.to_string(),
+                "must be >= 0",
+            ));
         }
         if e.targets == 0 {
             return Err(invalid("eval.targets", "0".into(), "must be > 0"));
         }
         if e.max_steps_per_target == 0 {
-            return Err(invalid("eval.max_steps_per_target", "0".into(), "must be > 0"));
+            return Err(invalid(
+                "eval.max_steps_per_target",
+                "0".into(),
+                "must be > 0",
+            ));
         }
         self.env.validate()?;
         self.learner
@@ -355,7 +403,9 @@ fn deep_merge(base: &mut toml::Value, over: toml::Value) {
         (toml::Value::Table(b), toml::Value::Table(o)) => {
             for (k, v) in o {
                 match b.get_mut(&k) {
-                    Some(existing) if existing.is_table() && v.is_table() => deep_merge(existing, v),
+                    Some(existing) if existing.is_table() && v.is_table() => {
+                        deep_merge(existing, v)
+                    }
                     _ => {
                         b.insert(k, v);
                     }
@@ -384,7 +434,11 @@ mod tests {
     fn the_embedded_default_parses_validates_and_is_001_a1_dqn() {
         let c = RunConfig::embedded_default().unwrap();
         c.validate().unwrap();
-        assert_eq!(c.env.obs_dim(), 4, "spec A1: m = 2 LiDAR values + 2 goal values");
+        assert_eq!(
+            c.env.obs_dim(),
+            4,
+            "spec A1: m = 2 LiDAR values + 2 goal values"
+        );
         assert_eq!(c.env.num_actions(), 5);
         assert_eq!(c.learner.algo, crate::learner_config::Algo::Dqn);
         assert_eq!(c.learner.dqn.batch_size, 256);
@@ -394,20 +448,34 @@ mod tests {
     #[test]
     fn overrides_set_nested_values_and_reject_unknown_keys() {
         let mut c = RunConfig::default();
-        c.apply_overrides(&["learner.dqn.lr=0.001".into(), "actor.num_envs=8".into(), "run.name=abc".into()])
-            .unwrap();
+        c.apply_overrides(&[
+            "learner.dqn.lr=0.001".into(),
+            "actor.num_envs=8".into(),
+            "run.name=abc".into(),
+        ])
+        .unwrap();
         assert_eq!(c.learner.dqn.lr, 0.001);
         assert_eq!(c.actor.num_envs, 8);
         assert_eq!(c.run.name, "abc");
-        let err = c.apply_overrides(&["actor.num_envz=8".into()]).unwrap_err().to_string();
+        let err = c
+            .apply_overrides(&["actor.num_envz=8".into()])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("num_envz"), "{err}");
-        let err = c.apply_overrides(&["nonsense".into()]).unwrap_err().to_string();
+        let err = c
+            .apply_overrides(&["nonsense".into()])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("expected key=value"), "{err}");
     }
 
     #[test]
     fn env_fragments_layer_under_the_env_section() {
-        let a3 = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/lidar/A3.toml")).unwrap();
+        let a3 = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../configs/lidar/A3.toml"
+        ))
+        .unwrap();
         let c = RunConfig::from_layers(&[("A3.toml".into(), a3, Some("env"))]).unwrap();
         c.validate().unwrap();
         assert_eq!(c.env.obs_dim(), 6 + 2);
@@ -425,7 +493,11 @@ mod tests {
         assert!(err.contains("actor.num_envs = 0"), "{err}");
         let mut c = RunConfig::default();
         c.run.target_success = 1.5;
-        assert!(c.validate().unwrap_err().to_string().contains("run.target_success = 1.5"));
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("run.target_success = 1.5"));
     }
 
     #[test]

@@ -60,7 +60,9 @@ pub struct Summary {
 }
 
 fn mean(v: impl Iterator<Item = f32>) -> f32 {
-    let (s, n) = v.filter(|x| x.is_finite()).fold((0.0, 0), |(s, n), x| (s + x, n + 1));
+    let (s, n) = v
+        .filter(|x| x.is_finite())
+        .fold((0.0, 0), |(s, n), x| (s + x, n + 1));
     if n == 0 {
         f32::NAN
     } else {
@@ -70,7 +72,9 @@ fn mean(v: impl Iterator<Item = f32>) -> f32 {
 
 /// Derives the summary of `cur` (rates against `prev`, if any).
 pub fn summarize(prev: Option<&Snapshot>, cur: &Snapshot) -> Summary {
-    let dt = prev.map(|p| cur.at.duration_since(p.at).as_secs_f64()).unwrap_or(0.0);
+    let dt = prev
+        .map(|p| cur.at.duration_since(p.at).as_secs_f64())
+        .unwrap_or(0.0);
     let key = |c: &Counters| (c.role, c.id, c.incarnation);
     let prev_map: BTreeMap<_, &Counters> = prev
         .map(|p| p.counters.iter().map(|c| (key(c), c)).collect())
@@ -150,7 +154,11 @@ fn f(x: f32, digits: usize) -> String {
 
 /// One plain log line (for logs and non-terminal stdout).
 pub fn line(s: &Summary, elapsed_s: f64) -> String {
-    let per: Vec<String> = s.actor_rates.iter().map(|(i, r)| format!("a{i}={}", k(*r))).collect();
+    let per: Vec<String> = s
+        .actor_rates
+        .iter()
+        .map(|(i, r)| format!("a{i}={}", k(*r)))
+        .collect();
     format!(
         "t={elapsed_s:.1}s env_steps/s={} [{}] recv/s={} drops={} refused={} updates/s={:.0} replay={} version={} lag={}/{} ep_return={} ep_len={} eval_success={} loss={}",
         k(s.env_per_s),
@@ -172,10 +180,21 @@ pub fn line(s: &Summary, elapsed_s: f64) -> String {
 
 /// A multi-line block for a terminal.
 pub fn block(s: &Summary, elapsed_s: f64, title: &str) -> Vec<String> {
-    let per: Vec<String> = s.actor_rates.iter().map(|(i, r)| format!("actor {i}: {}/s", k(*r))).collect();
+    let per: Vec<String> = s
+        .actor_rates
+        .iter()
+        .map(|(i, r)| format!("actor {i}: {}/s", k(*r)))
+        .collect();
     vec![
-        format!("navfleet {title}   t = {elapsed_s:.0} s   live actors: {}", s.live_actors),
-        format!("  env steps/s   {:>9}   ({})", k(s.env_per_s), per.join(", ")),
+        format!(
+            "navfleet {title}   t = {elapsed_s:.0} s   live actors: {}",
+            s.live_actors
+        ),
+        format!(
+            "  env steps/s   {:>9}   ({})",
+            k(s.env_per_s),
+            per.join(", ")
+        ),
         format!(
             "  learner       recv {}/s   updates {:.0}/s   replay {}   weights v{}",
             k(s.recv_per_s),
@@ -241,14 +260,23 @@ mod tests {
     #[test]
     fn rates_come_from_deltas_per_actor() {
         let t0 = Instant::now();
-        let a = Snapshot { at: t0, counters: vec![actor(0, 1000), actor(1, 0)] };
-        let b = Snapshot { at: t0 + Duration::from_secs(2), counters: vec![actor(0, 5000), actor(1, 2000)] };
+        let a = Snapshot {
+            at: t0,
+            counters: vec![actor(0, 1000), actor(1, 0)],
+        };
+        let b = Snapshot {
+            at: t0 + Duration::from_secs(2),
+            counters: vec![actor(0, 5000), actor(1, 2000)],
+        };
         let s = summarize(Some(&a), &b);
         assert_eq!(s.actor_rates, vec![(0, 2000.0), (1, 1000.0)]);
         assert_eq!(s.env_per_s, 3000.0);
         assert_eq!(s.actor_env_steps, 7000);
         assert_eq!(s.ep_return, 15.0);
-        assert!(s.ep_len.is_nan(), "NaN averages stay unknown instead of becoming 0");
+        assert!(
+            s.ep_len.is_nan(),
+            "NaN averages stay unknown instead of becoming 0"
+        );
         assert!(line(&s, 2.0).contains("env_steps/s=3.0k"));
     }
 }

@@ -40,15 +40,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let tmp = dir.join(format!(
         ".{}.tmp{}",
-        path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default(),
+        path.file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default(),
         std::process::id()
     ));
     {
-        let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        f.write_all(bytes).with_context(|| format!("writing {}", tmp.display()))?;
-        f.sync_all().with_context(|| format!("syncing {}", tmp.display()))?;
+        let mut f =
+            std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        f.write_all(bytes)
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        f.sync_all()
+            .with_context(|| format!("syncing {}", tmp.display()))?;
     }
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     if let Ok(d) = std::fs::File::open(dir) {
         let _ = d.sync_all();
     }
@@ -65,9 +71,19 @@ fn git(args: &[&str]) -> Option<String> {
 /// The iceoryx2 prefix of a run: short, unique per launch, valid as a file-name prefix.
 pub fn run_prefix(name: &str, dir: &Path) -> String {
     let h = navfleet_actor::policy::layout::fnv1a64(
-        format!("{}:{}:{}", dir.display(), std::process::id(), navfleet_protocol::unix_ns()).as_bytes(),
+        format!(
+            "{}:{}:{}",
+            dir.display(),
+            std::process::id(),
+            navfleet_protocol::unix_ns()
+        )
+        .as_bytes(),
     );
-    let short: String = name.chars().filter(|c| c.is_ascii_alphanumeric()).take(8).collect();
+    let short: String = name
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .take(8)
+        .collect();
     format!("nf_{short}_{:08x}_", h as u32)
 }
 
@@ -89,7 +105,8 @@ pub fn create(
             runs_root.join(format!("{}-{}-{}", cfg.run.name, secs, std::process::id()))
         }
     };
-    std::fs::create_dir_all(dir.join("logs")).with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(dir.join("logs"))
+        .with_context(|| format!("creating {}", dir.display()))?;
     std::fs::create_dir_all(dir.join("config"))?;
     let prefix = run_prefix(&cfg.run.name, &dir);
     let record = RunRecord {
@@ -99,14 +116,19 @@ pub fn create(
         actors,
         config_hash: format!("{:016x}", cfg.config_hash()),
         git_revision: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),
-        git_dirty: git(&["status", "--porcelain"]).map(|s| !s.is_empty()).unwrap_or(false),
+        git_dirty: git(&["status", "--porcelain"])
+            .map(|s| !s.is_empty())
+            .unwrap_or(false),
         started_unix_s: navfleet_protocol::unix_ns() as f64 / 1e9,
         launcher_pid: std::process::id(),
         command: std::env::args().collect(),
         mode: mode.into(),
     };
     write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
-    write_atomic(&dir.join("run.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
+    write_atomic(
+        &dir.join("run.json"),
+        serde_json::to_string_pretty(&record)?.as_bytes(),
+    )?;
     write_atomic(
         &dir.join("config").join("iceoryx2.toml"),
         navfleet_protocol::iox2_cli_config_toml(&prefix).as_bytes(),
@@ -124,8 +146,12 @@ pub fn find(run: &str, runs_root: &Path) -> Result<PathBuf> {
     if let Ok(entries) = std::fs::read_dir(runs_root) {
         for e in entries.flatten() {
             let n = e.file_name().to_string_lossy().to_string();
-            if (n == run || n.starts_with(&format!("{run}-"))) && e.path().join("run.json").exists() {
-                let t = e.metadata().and_then(|m| m.modified()).unwrap_or(std::time::UNIX_EPOCH);
+            if (n == run || n.starts_with(&format!("{run}-"))) && e.path().join("run.json").exists()
+            {
+                let t = e
+                    .metadata()
+                    .and_then(|m| m.modified())
+                    .unwrap_or(std::time::UNIX_EPOCH);
                 if best.as_ref().is_none_or(|(bt, _)| t > *bt) {
                     best = Some((t, e.path()));
                 }
@@ -133,14 +159,18 @@ pub fn find(run: &str, runs_root: &Path) -> Result<PathBuf> {
         }
     }
     best.map(|(_, p)| p).with_context(|| {
-        format!("no run directory {run:?} (looked for {run}/run.json and {}/{run}-*/run.json)", runs_root.display())
+        format!(
+            "no run directory {run:?} (looked for {run}/run.json and {}/{run}-*/run.json)",
+            runs_root.display()
+        )
     })
 }
 
 /// Reads run.json and config.toml of a run directory.
 pub fn load(dir: &Path) -> Result<(RunRecord, RunConfig)> {
     let rec: RunRecord = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("run.json")).with_context(|| format!("reading {}/run.json", dir.display()))?,
+        &std::fs::read_to_string(dir.join("run.json"))
+            .with_context(|| format!("reading {}/run.json", dir.display()))?,
     )
     .with_context(|| format!("parsing {}/run.json", dir.display()))?;
     let text = std::fs::read_to_string(dir.join("config.toml"))

@@ -90,7 +90,8 @@ fn spawn_child(bin: &Path, args: &[String], log_dir: &Path, log_name: &str) -> R
             Ok(())
         });
     }
-    cmd.spawn().with_context(|| format!("starting {}", bin.display()))
+    cmd.spawn()
+        .with_context(|| format!("starting {}", bin.display()))
 }
 
 /// The last `n` lines of a log file.
@@ -155,12 +156,25 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
     let actor_bin = opts.bin_dir.join("actor");
     for b in [&learner_bin, &actor_bin] {
         if !b.exists() {
-            anyhow::bail!("{} not found (build with `cargo build --release --workspace --bins`)", b.display());
+            anyhow::bail!(
+                "{} not found (build with `cargo build --release --workspace --bins`)",
+                b.display()
+            );
         }
     }
     signals::install();
-    let mode = if opts.mode == Mode::Bench { "bench" } else { "train" };
-    let (dir, record) = rundir::create(&cfg, &opts.runs_root, opts.run_dir.as_deref(), opts.actors, mode)?;
+    let mode = if opts.mode == Mode::Bench {
+        "bench"
+    } else {
+        "train"
+    };
+    let (dir, record) = rundir::create(
+        &cfg,
+        &opts.runs_root,
+        opts.run_dir.as_deref(),
+        opts.actors,
+        mode,
+    )?;
     let logs = dir.join("logs");
     let prefix = record.prefix.clone();
     let config_path = dir.join("config.toml");
@@ -172,7 +186,8 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
         dir.display()
     );
 
-    let node = proto::create_node::<Ipc>(&prefix, "launcher").context("creating the launcher's iceoryx2 node")?;
+    let node = proto::create_node::<Ipc>(&prefix, "launcher")
+        .context("creating the launcher's iceoryx2 node")?;
     let mut reader = proto::CountersReader::new(&node, &limits)?;
     let control = proto::services::open_control(&node, &limits)?
         .publisher_builder()
@@ -208,7 +223,12 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
     };
     let mut slots: Vec<ActorSlot> = Vec::new();
     for id in 0..opts.actors {
-        let child = spawn_child(&actor_bin, &actor_args(id, 0), &logs, &format!("actor-{id}"))?;
+        let child = spawn_child(
+            &actor_bin,
+            &actor_args(id, 0),
+            &logs,
+            &format!("actor-{id}"),
+        )?;
         slots.push(ActorSlot {
             id,
             child: Some(child),
@@ -258,7 +278,9 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
                         s.consecutive_failures = 0;
                     }
                     s.consecutive_failures += 1;
-                    let backoff = Duration::from_millis((500u64 << (s.consecutive_failures - 1).min(6)).min(30_000));
+                    let backoff = Duration::from_millis(
+                        (500u64 << (s.consecutive_failures - 1).min(6)).min(30_000),
+                    );
                     eprintln!(
                         "launcher: actor {} exited with {}; restarting in {:.1} s (restart #{}). Last lines of its stderr:\n{}",
                         s.id,
@@ -271,7 +293,12 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
                 }
             } else if s.restart_at.is_some_and(|t| Instant::now() >= t) {
                 s.restarts += 1;
-                s.child = Some(spawn_child(&actor_bin, &actor_args(s.id, s.restarts), &logs, &format!("actor-{}", s.id))?);
+                s.child = Some(spawn_child(
+                    &actor_bin,
+                    &actor_args(s.id, s.restarts),
+                    &logs,
+                    &format!("actor-{}", s.id),
+                )?);
                 s.started = Instant::now();
                 s.restart_at = None;
             }
@@ -281,7 +308,10 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
             let _ = node.try_cleanup_dead_nodes();
         }
         if last_display.elapsed() >= Duration::from_secs(1) {
-            let cur = Snapshot { at: Instant::now(), counters: reader.poll()? };
+            let cur = Snapshot {
+                at: Instant::now(),
+                counters: reader.poll()?,
+            };
             let s = display::summarize(prev.as_ref(), &cur);
             let t = start.elapsed().as_secs_f64();
             if prev.is_some() {
@@ -322,7 +352,8 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
             if r.target_success > 0.0
                 && s.eval_success.is_finite()
                 && s.eval_success as f64 >= r.target_success
-                && (r.target_episode_len <= 0.0 || (s.ep_len.is_finite() && s.ep_len as f64 >= r.target_episode_len))
+                && (r.target_episode_len <= 0.0
+                    || (s.ep_len.is_finite() && s.ep_len as f64 >= r.target_episode_len))
             {
                 reason = format!(
                     "target reached: eval success {:.3} >= {} and mean episode length {:.1} >= {} after {t:.1} s",
@@ -333,7 +364,10 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    eprintln!("launcher: stopping ({})", reason.lines().next().unwrap_or(""));
+    eprintln!(
+        "launcher: stopping ({})",
+        reason.lines().next().unwrap_or("")
+    );
 
     // Ordered stop: actors first (they flush and wait for the learner's receipt), then the
     // learner (final checkpoint), each with a deadline after which it is killed.
@@ -345,7 +379,10 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
     for s in &mut slots {
         if let Some(c) = &mut s.child {
             if wait_until(c, Duration::from_secs(20)).is_none() {
-                eprintln!("launcher: actor {} did not stop within 20 s; killing it", s.id);
+                eprintln!(
+                    "launcher: actor {} did not stop within 20 s; killing it",
+                    s.id
+                );
                 let _ = c.kill();
                 let _ = c.wait();
             }
@@ -377,7 +414,10 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
             }
         }
     }
-    let final_snapshot = Snapshot { at: Instant::now(), counters: reader.poll().unwrap_or_default() };
+    let final_snapshot = Snapshot {
+        at: Instant::now(),
+        counters: reader.poll().unwrap_or_default(),
+    };
     let final_summary = display::summarize(prev.as_ref(), &final_snapshot);
     drop(reader);
     drop(control);
@@ -418,7 +458,10 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
         },
         "iceoryx2_files_removed": removed,
     });
-    write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    write_atomic(
+        &dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
     Ok(Outcome {
         run_dir: dir,
         reason,
@@ -441,7 +484,12 @@ fn finite(x: f32) -> serde_json::Value {
 pub fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
     let mut out = Vec::new();
     let mut files: Vec<PathBuf> = std::fs::read_dir(logs)
-        .map(|d| d.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "out")).collect())
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|e| e == "out"))
+                .collect()
+        })
         .unwrap_or_default();
     files.sort();
     for f in files {
@@ -451,7 +499,10 @@ pub fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
                 for kv in rest.split_whitespace() {
                     if let Some((k, v)) = kv.split_once('=') {
                         let v = v.trim_matches('"');
-                        let val = v.parse::<f64>().map(serde_json::Value::from).unwrap_or_else(|_| v.into());
+                        let val = v
+                            .parse::<f64>()
+                            .map(serde_json::Value::from)
+                            .unwrap_or_else(|_| v.into());
                         m.insert(k.into(), val);
                     }
                 }
@@ -466,7 +517,8 @@ pub fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
 pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
     let (rec, cfg) = rundir::load(dir)?;
     let limits = limits_of(&cfg);
-    let node = proto::create_node::<Ipc>(&rec.prefix, "stats").context("creating an iceoryx2 node")?;
+    let node =
+        proto::create_node::<Ipc>(&rec.prefix, "stats").context("creating an iceoryx2 node")?;
     let mut reader = proto::CountersReader::new(&node, &limits)?;
     signals::install();
     let started = Instant::now();
@@ -475,10 +527,17 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
     let mut drawn = 0;
     loop {
         std::thread::sleep(interval);
-        let cur = Snapshot { at: Instant::now(), counters: reader.poll()? };
+        let cur = Snapshot {
+            at: Instant::now(),
+            counters: reader.poll()?,
+        };
         if cur.counters.is_empty() {
             if started.elapsed() > Duration::from_secs(5) {
-                anyhow::bail!("no process of run {} (prefix {}) is publishing counters", dir.display(), rec.prefix);
+                anyhow::bail!(
+                    "no process of run {} (prefix {}) is publishing counters",
+                    dir.display(),
+                    rec.prefix
+                );
             }
             continue;
         }

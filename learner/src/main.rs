@@ -70,7 +70,8 @@ fn ingest_thread(
         let rx = proto::TransitionReceiver::new(&node, &limits, info.config_hash, info.obs_dim)
             .context("subscribing to transitions")?;
         // Announce only once the subscriber exists, so actors' first batches have a receiver.
-        let announcer = proto::RunAnnouncer::new(&node, &limits, info).context("announcing the run")?;
+        let announcer =
+            proto::RunAnnouncer::new(&node, &limits, info).context("announcing the run")?;
         Ok((node, rx, announcer))
     };
     let (_node, mut rx, announcer) = match setup() {
@@ -128,7 +129,9 @@ fn ingest_thread(
         stats.transitions.store(s.transitions, Ordering::Relaxed);
         stats.batches.store(s.batches, Ordering::Relaxed);
         stats.refused.store(s.refused, Ordering::Relaxed);
-        stats.missing_batches.store(s.missing_batches, Ordering::Relaxed);
+        stats
+            .missing_batches
+            .store(s.missing_batches, Ordering::Relaxed);
         if let Some(r) = rx.take_last_refusal() {
             eprintln!("learner: {r}");
         }
@@ -144,7 +147,12 @@ fn ingest_thread(
 }
 
 /// Greedy evaluation with 001 §3.2's protocol on the pure-Rust policy (what the actors run).
-fn run_eval(cfg: &RunConfig, layout: &navfleet_actor::policy::NetworkLayout, weights: &[f32], seed: u64) -> Result<EvalReport> {
+fn run_eval(
+    cfg: &RunConfig,
+    layout: &navfleet_actor::policy::NetworkLayout,
+    weights: &[f32],
+    seed: u64,
+) -> Result<EvalReport> {
     let policy = navfleet_actor::policy::Policy::from_flat(layout, weights)?;
     let opts = EvalOptions {
         targets: cfg.eval.targets,
@@ -162,11 +170,16 @@ fn pace_allowed(cfg: &RunConfig, learner: &Learner) -> u64 {
     use navfleet_actor::learner_config::{Algo, ReplayRatio};
     let c = learner.counters();
     // Slack: every actor may have a full vector step plus a batch in flight.
-    let slack = 4 * (cfg.actor.num_envs.max(cfg.actor.batch_len) as u64) * cfg.run.max_actors.min(8) as u64;
+    let slack =
+        4 * (cfg.actor.num_envs.max(cfg.actor.batch_len) as u64) * cfg.run.max_actors.min(8) as u64;
     match cfg.learner.algo {
         Algo::Dqn => match cfg.learner.dqn.replay_ratio {
             ReplayRatio::Ratio(r) if r > 0.0 => {
-                let start = cfg.learner.dqn.learning_starts.max(cfg.learner.dqn.batch_size as u64);
+                let start = cfg
+                    .learner
+                    .dqn
+                    .learning_starts
+                    .max(cfg.learner.dqn.batch_size as u64);
                 start + ((c.updates + 1) as f64 / r).ceil() as u64 + slack
             }
             _ => u64::MAX,
@@ -196,14 +209,17 @@ fn run(cli: Cli) -> Result<()> {
     let obs_dim = cfg.env.obs_dim();
     let n_actions = cfg.env.num_actions() as usize;
     let ckpt_dir = cli.run_dir.join("checkpoints");
-    std::fs::create_dir_all(&ckpt_dir).with_context(|| format!("creating {}", ckpt_dir.display()))?;
+    std::fs::create_dir_all(&ckpt_dir)
+        .with_context(|| format!("creating {}", ckpt_dir.display()))?;
     let mut learner = match navfleet_learner::latest_checkpoint(&ckpt_dir) {
         Ok(path) if cli.resume => {
             eprintln!("learner: resuming from {}", path.display());
             Learner::resume(cfg.learner.clone(), obs_dim, n_actions, &path)
                 .with_context(|| format!("resuming from {}", path.display()))?
         }
-        _ => Learner::new(cfg.learner.clone(), obs_dim, n_actions).context("building the learner")?,
+        _ => {
+            Learner::new(cfg.learner.clone(), obs_dim, n_actions).context("building the learner")?
+        }
     };
     let layout = learner.layout().clone();
     let incarnation = proto::unix_ns();
@@ -218,7 +234,8 @@ fn run(cli: Cli) -> Result<()> {
         incarnation,
     };
 
-    let node = proto::create_node::<Ipc>(&cli.prefix, "learner").context("creating iceoryx2 node")?;
+    let node =
+        proto::create_node::<Ipc>(&cli.prefix, "learner").context("creating iceoryx2 node")?;
     let weights_pub = proto::WeightsPublisher::new(&node, &limits, layout.n_params())?;
     let mut counters_pub = proto::CountersPublisher::new(&node, &limits)?;
     let pace_pub = proto::services::open_pace(&node, &limits)?
@@ -240,7 +257,11 @@ fn run(cli: Cli) -> Result<()> {
         let max_staged = cfg.learner.max_staged;
         std::thread::Builder::new()
             .name("ingest".into())
-            .spawn(move || ingest_thread(prefix, limits, info, handle, max_staged, stats, stop, ready_tx))
+            .spawn(move || {
+                ingest_thread(
+                    prefix, limits, info, handle, max_staged, stats, stop, ready_tx,
+                )
+            })
             .context("spawning the ingest thread")?
     };
     ready_rx
@@ -248,8 +269,9 @@ fn run(cli: Cli) -> Result<()> {
         .context("ingest thread died during setup")?
         .context("ingest setup")?;
 
-    let mut metrics = navfleet_learner::MetricsWriter::open(&cli.run_dir, cfg.learner.metrics.interval_secs)
-        .with_context(|| format!("opening metrics in {}", cli.run_dir.display()))?;
+    let mut metrics =
+        navfleet_learner::MetricsWriter::open(&cli.run_dir, cfg.learner.metrics.interval_secs)
+            .with_context(|| format!("opening metrics in {}", cli.run_dir.display()))?;
     let evals_path = cli.run_dir.join("evals.jsonl");
     let mut weights = Vec::with_capacity(layout.n_params());
     let publish = |learner: &mut Learner, weights: &mut Vec<f32>| -> Result<u64> {
@@ -262,7 +284,11 @@ fn run(cli: Cli) -> Result<()> {
                 env_steps: learner.counters().env_steps,
                 epsilon: h.epsilon,
                 apex_alpha: apex.unwrap_or(0.0) as f32,
-                apex_actors: if apex.is_some() { cfg.run.max_actors } else { 0 },
+                apex_actors: if apex.is_some() {
+                    cfg.run.max_actors
+                } else {
+                    0
+                },
                 ..Default::default()
             },
             weights,
@@ -314,7 +340,11 @@ fn run(cli: Cli) -> Result<()> {
                 version = publish(&mut learner, &mut weights)?;
             }
         }
-        let allowed = if cli.consume_only { u64::MAX } else { pace_allowed(&cfg, &learner) };
+        let allowed = if cli.consume_only {
+            u64::MAX
+        } else {
+            pace_allowed(&cfg, &learner)
+        };
         if allowed != last_pace.1 || last_pace.0.elapsed() >= Duration::from_millis(20) {
             pace_pub
                 .send_copy(proto::Pace {
@@ -385,7 +415,9 @@ fn run(cli: Cli) -> Result<()> {
             metrics.write(&m).context("writing metrics")?;
         }
         if !cli.consume_only && last_ckpt.elapsed() >= ckpt_every {
-            learner.save_checkpoint(&ckpt_dir).context("writing a checkpoint")?;
+            learner
+                .save_checkpoint(&ckpt_dir)
+                .context("writing a checkpoint")?;
             last_ckpt = Instant::now();
         }
         if last_counters.elapsed() >= Duration::from_millis(250) {
@@ -394,7 +426,11 @@ fn run(cli: Cli) -> Result<()> {
                 role: role::LEARNER,
                 pid: std::process::id(),
                 incarnation,
-                env_steps: if cli.consume_only { stats.transitions.load(Ordering::Relaxed) } else { c.env_steps },
+                env_steps: if cli.consume_only {
+                    stats.transitions.load(Ordering::Relaxed)
+                } else {
+                    c.env_steps
+                },
                 transitions: stats.transitions.load(Ordering::Relaxed),
                 messages: stats.batches.load(Ordering::Relaxed),
                 drops: stats.missing_batches.load(Ordering::Relaxed),
@@ -426,8 +462,12 @@ fn run(cli: Cli) -> Result<()> {
     }
     if !cli.consume_only {
         learner.drain();
-        let path = learner.save_checkpoint(&ckpt_dir).context("writing the final checkpoint")?;
-        metrics.write(&learner.metrics()).context("writing final metrics")?;
+        let path = learner
+            .save_checkpoint(&ckpt_dir)
+            .context("writing the final checkpoint")?;
+        metrics
+            .write(&learner.metrics())
+            .context("writing final metrics")?;
         eprintln!("learner: final checkpoint {}", path.display());
     }
     let c = learner.counters();

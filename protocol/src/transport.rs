@@ -770,7 +770,8 @@ impl<S: Service> TransitionReceiver<S> {
     /// Publishes the receipt of every actor incarnation heard from (the most recently active
     /// [`MAX_ACKS`] of them). [`Self::drain`] does this every few ms on its own.
     pub fn publish_acks(&mut self) -> Result<(), ProtocolError> {
-        let mut entries: Vec<(&(u32, u64), &(u64, u64))> = self.received.iter().collect();
+        type Entry<'a> = (&'a (u32, u64), &'a (u64, u64));
+        let mut entries: Vec<Entry<'_>> = self.received.iter().collect();
         entries.sort_by_key(|(_, (_, tick))| std::cmp::Reverse(*tick));
         let mut acks = Acks {
             protocol_version: PROTOCOL_VERSION,

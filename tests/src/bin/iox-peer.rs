@@ -328,7 +328,11 @@ fn run(cli: Cli) -> Result<()> {
             let mut produced = 0u64;
             loop {
                 match seconds {
-                    Some(s) if produced % 4096 == 0 && start.elapsed().as_secs_f64() >= s => break,
+                    Some(s)
+                        if produced.is_multiple_of(4096) && start.elapsed().as_secs_f64() >= s =>
+                    {
+                        break
+                    }
                     None if produced >= total => break,
                     _ => {}
                 }
