@@ -50,6 +50,7 @@ pub struct SegmentAssembler {
     max_ready: usize,
     open: HashMap<(u32, u32), Segment>,
     ready: VecDeque<Segment>,
+    free: Vec<Segment>,
     /// Partial segments discarded because of a `seq` gap.
     pub cut: u64,
     /// Ready segments dropped because the learner fell behind (`max_ready` reached).
@@ -65,6 +66,7 @@ impl SegmentAssembler {
             max_ready,
             open: HashMap::new(),
             ready: VecDeque::new(),
+            free: Vec::new(),
             cut: 0,
             dropped: 0,
         }
@@ -93,15 +95,28 @@ impl SegmentAssembler {
         seg.obs.extend_from_slice(tr.obs);
         seg.next_obs.extend_from_slice(tr.next_obs);
         if seg.steps.len() == self.t {
-            let full = std::mem::take(seg);
-            seg.last_seq = full.last_seq;
-            // Keep the stream's position so the next step continues without a false gap.
-            seg.steps.reserve(self.t);
-            self.ready.push_back(full);
+            // Swap in a recycled (cleared) segment so steady state allocates nothing; keep the
+            // stream's position so the next step continues without a false gap.
+            let mut fresh = self.free.pop().unwrap_or_default();
+            fresh.last_seq = seg.last_seq;
+            std::mem::swap(seg, &mut fresh);
+            self.ready.push_back(fresh);
             while self.ready.len() > self.max_ready {
-                self.ready.pop_front();
+                if let Some(old) = self.ready.pop_front() {
+                    self.recycle(old);
+                }
                 self.dropped += 1;
             }
+        }
+    }
+
+    /// Returns a consumed segment's buffers for reuse.
+    fn recycle(&mut self, mut s: Segment) {
+        if self.free.len() < self.max_ready {
+            s.steps.clear();
+            s.obs.clear();
+            s.next_obs.clear();
+            self.free.push(s);
         }
     }
 
@@ -202,6 +217,9 @@ impl A2c {
                 log_mu[i] = st.log_mu;
                 self.versions[i] = st.version;
             }
+        }
+        for s in segs {
+            self.segments.recycle(s);
         }
         let obs_t = Tensor::from_slice(&obs).view([n as i64, d as i64]);
         let next_t = Tensor::from_slice(&next_obs).view([n as i64, d as i64]);

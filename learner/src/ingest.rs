@@ -331,3 +331,79 @@ impl IngestHandle {
         self.shared.obs_dim
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(actor: u32, seq: u64, obs: &[f32]) -> TransitionRef<'_> {
+        TransitionRef {
+            actor_id: actor,
+            env_index: 0,
+            seq,
+            policy_version: 0,
+            obs,
+            action: 0,
+            reward: seq as f32,
+            terminated: false,
+            truncated: false,
+            next_obs: obs,
+            behaviour_log_prob: 0.0,
+        }
+    }
+
+    #[test]
+    fn concurrent_pushes_arrive_once_and_in_order() {
+        let h = IngestHandle::new(2, 3, 1 << 20);
+        let producers: Vec<_> = (0..2u32)
+            .map(|a| {
+                let h = h.clone();
+                std::thread::spawn(move || {
+                    for s in 0..5_000u64 {
+                        h.push(&rec(a, s, &[a as f32, s as f32])).unwrap();
+                    }
+                })
+            })
+            .collect();
+        let mut spare = Staged::new(2);
+        let mut next = [0u64; 2];
+        let mut drain = |spare: &mut Staged| {
+            h.swap(spare);
+            for i in 0..spare.len() {
+                let t = spare.get(i);
+                assert_eq!(t.seq, next[t.actor_id as usize]);
+                assert_eq!(t.obs, &[t.actor_id as f32, t.seq as f32]);
+                next[t.actor_id as usize] += 1;
+            }
+        };
+        while producers.iter().any(|p| !p.is_finished()) {
+            drain(&mut spare);
+        }
+        for p in producers {
+            p.join().unwrap();
+        }
+        drain(&mut spare);
+        assert_eq!(next, [5_000, 5_000]);
+        assert_eq!(h.counters().accepted, 10_000);
+    }
+
+    #[test]
+    fn invalid_and_overflow_are_counted() {
+        let h = IngestHandle::new(2, 3, 1);
+        assert!(matches!(
+            h.push(&rec(0, 0, &[1.0])),
+            Err(IngestError::ObsDim { .. })
+        ));
+        assert!(matches!(
+            h.push(&rec(0, 0, &[f32::NAN, 0.0])),
+            Err(IngestError::NonFinite { .. })
+        ));
+        h.push(&rec(0, 0, &[0.0, 0.0])).unwrap();
+        assert!(matches!(
+            h.push(&rec(0, 1, &[0.0, 0.0])),
+            Err(IngestError::Full { capacity: 1 })
+        ));
+        let c = h.counters();
+        assert_eq!((c.accepted, c.dropped_full, c.rejected_invalid), (1, 1, 2));
+    }
+}
