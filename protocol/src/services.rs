@@ -112,6 +112,30 @@ fn service_err(service: &'static str) -> impl FnOnce(&dyn core::fmt::Debug) -> P
     }
 }
 
+/// The settings shared by every "latest wins" service of a fixed-size payload: history 1 (a late
+/// subscriber gets the newest value at once) and safe overflow (a publisher never blocks).
+fn open_latest_wins<S: Service, T: core::fmt::Debug + ZeroCopySend>(
+    node: &Node<S>,
+    limits: &Limits,
+    name: &'static str,
+    max_publishers: usize,
+    max_subscribers: usize,
+    buffer: usize,
+    borrowed: usize,
+) -> Result<publish_subscribe::PortFactory<S, T, ()>, ProtocolError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .max_publishers(max_publishers)
+        .max_subscribers(max_subscribers)
+        .max_nodes(limits.nodes())
+        .subscriber_max_buffer_size(buffer)
+        .subscriber_max_borrowed_samples(borrowed)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| service_err(name)(&e))
+}
+
 /// Opens (or creates) the transitions service.
 pub fn open_transitions<S: Service>(
     node: &Node<S>,
@@ -183,17 +207,15 @@ pub fn open_counters<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<CountersService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::COUNTERS)?)
-        .publish_subscribe::<Counters>()
-        .max_publishers(limits.actor_ports() + Limits::LEARNER_PORTS + 2)
-        .max_subscribers(Limits::INSPECTORS)
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(1)
-        .subscriber_max_borrowed_samples(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| service_err(names::COUNTERS)(&e))
+    open_latest_wins::<S, Counters>(
+        node,
+        limits,
+        names::COUNTERS,
+        limits.actor_ports() + Limits::LEARNER_PORTS + 2,
+        Limits::INSPECTORS,
+        1,
+        1,
+    )
 }
 
 /// Opens (or creates) the control service.
@@ -201,17 +223,15 @@ pub fn open_control<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<ControlService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::CONTROL)?)
-        .publish_subscribe::<Control>()
-        .max_publishers(4)
-        .max_subscribers(limits.broadcast_subscribers())
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(8)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| service_err(names::CONTROL)(&e))
+    open_latest_wins::<S, Control>(
+        node,
+        limits,
+        names::CONTROL,
+        4,
+        limits.broadcast_subscribers(),
+        8,
+        2,
+    )
 }
 
 /// Opens (or creates) the run-info service.
@@ -219,17 +239,15 @@ pub fn open_run_info<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<RunInfoService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::RUN_INFO)?)
-        .publish_subscribe::<RunInfo>()
-        .max_publishers(Limits::LEARNER_PORTS)
-        .max_subscribers(limits.broadcast_subscribers())
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(1)
-        .subscriber_max_borrowed_samples(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| service_err(names::RUN_INFO)(&e))
+    open_latest_wins::<S, RunInfo>(
+        node,
+        limits,
+        names::RUN_INFO,
+        Limits::LEARNER_PORTS,
+        limits.broadcast_subscribers(),
+        1,
+        1,
+    )
 }
 
 /// Opens (or creates) the acks service.
@@ -237,17 +255,15 @@ pub fn open_acks<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<AcksService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::ACKS)?)
-        .publish_subscribe::<Acks>()
-        .max_publishers(Limits::LEARNER_PORTS)
-        .max_subscribers(limits.broadcast_subscribers())
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(1)
-        .subscriber_max_borrowed_samples(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| service_err(names::ACKS)(&e))
+    open_latest_wins::<S, Acks>(
+        node,
+        limits,
+        names::ACKS,
+        Limits::LEARNER_PORTS,
+        limits.broadcast_subscribers(),
+        1,
+        1,
+    )
 }
 
 /// Opens (or creates) the pace service.
@@ -255,15 +271,13 @@ pub fn open_pace<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<PaceService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::PACE)?)
-        .publish_subscribe::<Pace>()
-        .max_publishers(Limits::LEARNER_PORTS)
-        .max_subscribers(limits.broadcast_subscribers())
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(1)
-        .subscriber_max_borrowed_samples(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| service_err(names::PACE)(&e))
+    open_latest_wins::<S, Pace>(
+        node,
+        limits,
+        names::PACE,
+        Limits::LEARNER_PORTS,
+        limits.broadcast_subscribers(),
+        1,
+        1,
+    )
 }
