@@ -240,6 +240,26 @@ fn sigint_stops_everything_in_order_with_a_final_checkpoint_and_no_leftovers() {
         checkpoints(&run).is_empty(),
         "no periodic checkpoint is due this early"
     );
+    // Another terminal can attach and read the same counters over iceoryx2.
+    let stats = KillOnDrop::spawn(
+        "launcher stats",
+        Command::new(workspace_bin("launcher"))
+            .arg("stats")
+            .arg(&run)
+            .arg("--once"),
+    );
+    wd.watch(&stats);
+    let out = stats.wait_output(Duration::from_secs(60));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "launcher stats failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("env_steps/s=") && text.contains("a0=") && text.contains("a1="),
+        "{text}"
+    );
     child.signal(libc::SIGINT);
     let out = child.wait_output(Duration::from_secs(120));
     let stderr = String::from_utf8_lossy(&out.stderr);
