@@ -303,6 +303,30 @@ impl IngestHandle {
         Ok(())
     }
 
+    /// Validates and stages many records under one lock acquisition (an IPC batch). Invalid
+    /// records are skipped and counted; records beyond `max_staged` are dropped and counted.
+    /// Returns how many were staged.
+    pub fn push_many<'a>(&self, records: impl IntoIterator<Item = TransitionRef<'a>>) -> usize {
+        let s = &self.shared;
+        let mut fill = s.fill.lock().unwrap_or_else(|p| p.into_inner());
+        let (mut ok, mut bad, mut full) = (0u64, 0u64, 0u64);
+        for t in records {
+            if validate(&t, s.obs_dim, s.n_actions).is_err() {
+                bad += 1;
+            } else if fill.len() >= s.max_staged {
+                full += 1;
+            } else {
+                fill.push(&t);
+                ok += 1;
+            }
+        }
+        drop(fill);
+        s.accepted.fetch_add(ok, Ordering::Relaxed);
+        s.rejected_invalid.fetch_add(bad, Ordering::Relaxed);
+        s.dropped_full.fetch_add(full, Ordering::Relaxed);
+        ok as usize
+    }
+
     /// Swaps the fill buffer with `spare` (which must be empty): afterwards `spare` holds every
     /// record staged so far and producers fill the old spare.
     pub fn swap(&self, spare: &mut Staged) {
@@ -405,5 +429,15 @@ mod tests {
         ));
         let c = h.counters();
         assert_eq!((c.accepted, c.dropped_full, c.rejected_invalid), (1, 1, 2));
+        let h = IngestHandle::new(2, 3, 2);
+        let recs = [
+            rec(0, 0, &[0.0, 0.0]),
+            rec(0, 1, &[1.0]),
+            rec(0, 2, &[0.0, 0.0]),
+            rec(0, 3, &[0.0, 0.0]),
+        ];
+        assert_eq!(h.push_many(recs), 2);
+        let c = h.counters();
+        assert_eq!((c.accepted, c.dropped_full, c.rejected_invalid), (2, 1, 1));
     }
 }

@@ -47,6 +47,10 @@ struct Args {
     /// Synthetic ingest rate (transitions/s) of the "while ingesting" cases.
     #[arg(long, default_value_t = 130_000.0)]
     ingest_rate: f64,
+    /// Period of the synthetic ingest thread's bursts (ms): every period it pushes the
+    /// transitions due since the last burst, then sleeps.
+    #[arg(long, default_value_t = 1)]
+    ingest_period_ms: u64,
     /// Cases to run (comma list of: bare, flat, dqn, dqn-ingest, dqn-publish, a2c, a2c-ingest,
     /// a2c-ln, a2c-ln-ingest), or "all".
     #[arg(long, value_delimiter = ',', default_values_t = vec!["all".to_string()])]
@@ -58,7 +62,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Synthetic transitions at a fixed rate from 2 actors x 64 envs, in 1 ms chunks.
+/// Synthetic transitions at a fixed rate from 2 actors x 64 envs, in bursts every `period_ms`.
 struct Ingestor {
     stop: Arc<AtomicBool>,
     pushed: Arc<AtomicU64>,
@@ -67,7 +71,7 @@ struct Ingestor {
 }
 
 impl Ingestor {
-    fn start(h: IngestHandle, rate: f64, n_actions: usize) -> Self {
+    fn start(h: IngestHandle, rate: f64, n_actions: usize, period_ms: u64) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let pushed = Arc::new(AtomicU64::new(0));
         let (s2, p2) = (stop.clone(), pushed.clone());
@@ -79,12 +83,14 @@ impl Ingestor {
             let t0 = Instant::now();
             let mut sent = 0u64;
             let mut k = 0usize;
+            let mut chunk: Vec<TransitionRef<'_>> = Vec::new();
             while !s2.load(Ordering::Relaxed) {
                 let due = (t0.elapsed().as_secs_f64() * rate) as u64;
+                chunk.clear();
                 while sent < due {
                     let e = k % 128;
                     let i = k % 4095;
-                    let t = TransitionRef {
+                    chunk.push(TransitionRef {
                         actor_id: (e / 64) as u32,
                         env_index: (e % 64) as u32,
                         seq: seq[e],
@@ -96,13 +102,13 @@ impl Ingestor {
                         truncated: false,
                         next_obs: &pool[(i + 1) * d..(i + 2) * d],
                         behaviour_log_prob: -(n_actions as f32).ln(),
-                    };
-                    let _ = h.push(&t);
+                    });
                     seq[e] += 1;
                     k += 1;
                     sent += 1;
                 }
-                std::thread::sleep(Duration::from_millis(1));
+                h.push_many(chunk.iter().copied());
+                std::thread::sleep(Duration::from_millis(period_ms));
             }
             p2.store(sent, Ordering::Relaxed);
         });
@@ -297,7 +303,14 @@ fn learner_case(
         }
         l.drain();
     }
-    let ing = ingest.then(|| Ingestor::start(l.ingest_handle(), a.ingest_rate, a.n_actions));
+    let ing = ingest.then(|| {
+        Ingestor::start(
+            l.ingest_handle(),
+            a.ingest_rate,
+            a.n_actions,
+            a.ingest_period_ms,
+        )
+    });
     let mut buf = Vec::new();
     let mut run = |n: usize, l: &mut Learner| -> usize {
         let mut done = 0;

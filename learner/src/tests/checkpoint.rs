@@ -108,6 +108,7 @@ fn roundtrip(algo: Algo) {
         assert_eq!(outputs(&r), outputs(&l));
     }
     assert_eq!(r.counters().version, l.counters().version);
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -179,4 +180,5 @@ fn corrupted_checkpoints_are_rejected_with_clear_errors() {
         ),
         "{e}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
 }
