@@ -106,10 +106,10 @@ fn ingest_thread(
         }
         let n = rx.drain(|b| {
             if let Some(h) = &handle {
-                for i in 0..b.len() {
+                // One lock per IPC batch; invalid records are counted by the handle.
+                h.push_many((0..b.len()).map(|i| {
                     let (m, obs, next_obs) = b.get(i);
-                    // Invalid records are counted by the handle (rejected_invalid).
-                    let _ = h.push(&TransitionRef {
+                    TransitionRef {
                         actor_id: b.header.actor_id,
                         env_index: m.env_index,
                         seq: m.seq,
@@ -121,8 +121,8 @@ fn ingest_thread(
                         truncated: m.truncated(),
                         next_obs,
                         behaviour_log_prob: m.behaviour_log_prob,
-                    });
-                }
+                    }
+                }));
             }
         })?;
         let s = rx.stats();
