@@ -312,7 +312,8 @@ fn learner_case(
         )
     });
     let mut buf = Vec::new();
-    let mut run = |n: usize, l: &mut Learner| -> usize {
+    let mut run = |n: usize, l: &mut Learner| -> (usize, Duration) {
+        let mut drain_time = Duration::ZERO;
         let mut done = 0;
         let mut last = Instant::now();
         while done < n {
@@ -320,7 +321,9 @@ fn learner_case(
                 eprintln!("no update possible for 10 s (no data); stopping this case");
                 break;
             }
+            let td = Instant::now();
             l.drain();
+            drain_time += td.elapsed();
             if l.update_now().is_some() {
                 done += 1;
                 last = Instant::now();
@@ -332,12 +335,19 @@ fn learner_case(
                 std::thread::yield_now();
             }
         }
-        done
+        (done, drain_time)
     };
     run(20, &mut l);
     let t0 = Instant::now();
-    let n = run(updates, &mut l);
-    let ups = n as f64 / t0.elapsed().as_secs_f64();
+    let (n, drain_time) = run(updates, &mut l);
+    let total = t0.elapsed().as_secs_f64();
+    let ups = n as f64 / total;
+    if std::env::var_os("LEARNER_BENCH_VERBOSE").is_some() {
+        eprintln!(
+            "  drain took {:.1}% of the timed loop",
+            100.0 * drain_time.as_secs_f64() / total
+        );
+    }
     let rate = ing.map(|i| i.stop()).unwrap_or(0.0);
     (ups, rate)
 }
