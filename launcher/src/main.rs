@@ -95,6 +95,10 @@ struct EvalCmd {
     /// Also draw the paths to 2, 10 and 100 targets (PNG + SVG).
     #[arg(long)]
     plot: bool,
+    /// Leave the trajectory out of the JSON (about 34 bytes per step; a policy that never
+    /// reaches can take millions of steps).
+    #[arg(long, conflicts_with = "plot")]
+    no_trajectory: bool,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -209,7 +213,7 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
         options: navfleet_actor::sim::EvalOptions {
             targets: a.targets,
             max_steps_per_target: a.max_steps_per_target,
-            record_trajectory: true,
+            record_trajectory: !a.no_trajectory,
             max_attempts: a.max_attempts,
         },
         seed: a.seed,

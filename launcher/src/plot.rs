@@ -109,9 +109,13 @@ impl Figure for LineFigure {
                     .map_err(de)?;
             }
         }
+        if self.series.len() < 2 {
+            // One curve: the caption and the y label say what it is.
+            return Ok(());
+        }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
+            .position(SeriesLabelPosition::UpperLeft)
             .label_font((FAMILY, 13))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
@@ -121,13 +125,20 @@ impl Figure for LineFigure {
     }
 }
 
-/// Short number labels: 1.5k, 2M, 0.25.
+/// Short number labels: 1.5k, 2M, 6.9M, 0.25.
 fn si(v: f64) -> String {
+    let trim = |s: String| {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
     let a = v.abs();
     if a >= 1e6 {
-        format!("{:.3}M", v / 1e6).replace(".000M", "M")
+        format!("{}M", trim(format!("{:.3}", v / 1e6)))
     } else if a >= 1e4 {
-        format!("{:.1}k", v / 1e3).replace(".0k", "k")
+        format!("{}k", trim(format!("{:.1}", v / 1e3)))
     } else if a >= 100.0 || v == v.round() {
         format!("{v:.0}")
     } else {
@@ -534,6 +545,9 @@ impl Figure for PathFigure<'_> {
             chart
                 .draw_series(std::iter::once(PathElement::new(pts, c.stroke_width(2))))
                 .map_err(de)?;
+        }
+        // Targets on top of every path.
+        for a in attempts {
             let t = (a.target[0] as f64, a.target[1] as f64);
             if a.end == AttemptEnd::Reached {
                 k += 1;
@@ -641,7 +655,9 @@ mod tests {
 
     #[test]
     fn si_labels_are_short() {
-        assert_eq!(si(1_500_000.0), "1.500M");
+        assert_eq!(si(1_500_000.0), "1.5M");
+        assert_eq!(si(6_900_000.0), "6.9M");
+        assert_eq!(si(7_213_120.0), "7.213M");
         assert_eq!(si(2_000_000.0), "2M");
         assert_eq!(si(25_000.0), "25k");
         assert_eq!(si(0.25), "0.25");

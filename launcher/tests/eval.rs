@@ -7,7 +7,7 @@ mod common;
 use common::*;
 use navfleet_actor::policy::{NetworkLayout, Policy};
 use navfleet_actor::run_config::RunConfig;
-use navfleet_actor::sim::{evaluate, AttemptEnd, EvalOptions};
+use navfleet_actor::sim::{evaluate, EvalOptions};
 use std::time::Duration;
 
 const T: Duration = Duration::from_secs(240);
@@ -104,6 +104,20 @@ fn random_weights_give_consistent_counts_and_match_policy_from_flat() {
             e => panic!("unexpected end {e}"),
         }
     }
+    // Restarts (after a collision or a time-out) begin at the origin (the configured start).
+    let log = j["attempt_log"].as_array().unwrap();
+    let traj = j["trajectory"].as_array().unwrap();
+    assert!(
+        u(&j, "collisions") > 0,
+        "this seed exercises collision restarts"
+    );
+    for w in log.windows(2) {
+        if w[0]["end"] != "reached" {
+            let p = &traj[u(&w[1], "first_point") as usize];
+            let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+            assert!(x.hypot(y) < 1e-6, "restart at ({x}, {y})");
+        }
+    }
     // The same evaluation in-process with the actors' policy on the same flat weights.
     let policy = Policy::from_flat(&layout, &flat).unwrap();
     let opts = EvalOptions {
@@ -182,7 +196,33 @@ fn a_robot_spinning_on_the_spot_times_out_after_600_steps_and_restarts_at_the_or
         let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
         assert!(x.hypot(y) < 1e-6, "restart at the origin, got ({x}, {y})");
     }
-    let _ = AttemptEnd::Timeout;
+    // --no-trajectory: same counts, no path.
+    let o = launcher(
+        d.path(),
+        &[
+            "eval",
+            "--checkpoint",
+            ".",
+            "--targets",
+            "1",
+            "--max-attempts",
+            "3",
+            "--no-trajectory",
+            "--out",
+            "o2",
+        ],
+        T,
+    );
+    ok(&o);
+    let j2 = read_json(&d.path().join("o2").join("eval-train.json"));
+    assert_eq!(u(&j2, "timeouts"), 3);
+    assert_eq!(j2["trajectory"].as_array().unwrap().len(), 0);
+    let e = fails(&launcher(
+        d.path(),
+        &["eval", "--checkpoint", ".", "--no-trajectory", "--plot"],
+        T,
+    ));
+    assert!(e.contains("--plot") || e.contains("--no-trajectory"), "{e}");
 }
 
 #[test]
