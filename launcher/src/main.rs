@@ -256,13 +256,19 @@ fn plot(run: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<
     for p in &o.written {
         eprintln!("launcher: wrote {}", p.display());
     }
-    println!("PLOT figures={} skipped={}", o.written.len() / 2, o.notes.len());
+    println!(
+        "PLOT figures={} skipped={}",
+        o.written.len() / 2,
+        o.notes.len()
+    );
     Ok(0)
 }
 
 fn plot_study(file: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<i32> {
     let results = navfleet_launcher::plot::read_study(file)?;
-    let stem = out.map(|p| p.to_path_buf()).unwrap_or_else(|| file.with_extension(""));
+    let stem = out
+        .map(|p| p.to_path_buf())
+        .unwrap_or_else(|| file.with_extension(""));
     let written = navfleet_launcher::plot::plot_study(&results, &stem)?;
     for p in &written {
         eprintln!("launcher: wrote {}", p.display());
