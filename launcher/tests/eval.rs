@@ -413,3 +413,68 @@ fn weights_are_read_in_the_learners_layout_a_homing_network_reaches_its_targets(
         assert!(inked > 1000);
     }
 }
+
+#[test]
+fn actor_critic_checkpoints_evaluate_greedily_on_their_logits() {
+    // 000's Local Notion actor-critic on the points LiDAR of configs/figures/000_fig2a.toml.
+    let d = TempDir::new("eval-a2c");
+    let fig = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/figures/000_fig2a.toml"
+    ))
+    .unwrap();
+    let mut cfg = RunConfig::from_layers(&[("000_fig2a.toml".into(), fig, None)]).unwrap();
+    cfg.apply_overrides(&[
+        "learner.algo=\"a2c\"".into(),
+        "learner.network.encoder=\"local_notion\"".into(),
+    ])
+    .unwrap();
+    let layout = layout_of(&cfg);
+    assert!(!layout.kind.is_q() && layout.local_notion.is_some());
+    // Scaled up: at the init scale the logits are nearly constant and one action always wins.
+    let flat: Vec<f32> = random_flat(&layout, 21).iter().map(|w| 4.0 * w).collect();
+    write_run(d.path(), &cfg, &flat, true);
+    let o = launcher(
+        d.path(),
+        &[
+            "eval",
+            "--checkpoint",
+            ".",
+            "--targets",
+            "2",
+            "--max-attempts",
+            "6",
+            "--max-steps-per-target",
+            "80",
+            "--seed",
+            "4",
+            "--out",
+            "o",
+        ],
+        T,
+    );
+    ok(&o);
+    let j = read_json(&d.path().join("o").join("eval-train.json"));
+    // In-process: argmax of the logits with the step index as the shuffle key.
+    let policy = Policy::from_flat(&layout, &flat).unwrap();
+    let mut step = 0u64;
+    let mut used = std::collections::HashSet::new();
+    let mut act = |o: &[f32]| {
+        step += 1;
+        let a = navfleet_actor::policy::argmax(&policy.logits(o, step).unwrap()) as u32;
+        used.insert(a);
+        a
+    };
+    let opts = EvalOptions {
+        targets: 2,
+        max_steps_per_target: 80,
+        record_trajectory: false,
+        max_attempts: 6,
+    };
+    let rep = evaluate(&cfg.env, &mut act, &opts, 4).unwrap();
+    // Several actions are chosen, so a binary that fell back to a constant action would differ.
+    assert!(used.len() > 1, "actions used: {used:?}");
+    assert_eq!(rep.total_steps, u(&j, "total_steps"));
+    assert_eq!(rep.total_score, j["total_score"].as_f64().unwrap());
+    assert_eq!(rep.attempts as u64, u(&j, "attempts"));
+}
