@@ -403,7 +403,12 @@ fn deep_merge(base: &mut toml::Value, over: toml::Value) {
         (toml::Value::Table(b), toml::Value::Table(o)) => {
             for (k, v) in o {
                 match b.get_mut(&k) {
-                    Some(existing) if existing.is_table() && v.is_table() => {
+                    // A tagged table whose `kind` changes (e.g. a rect boundary becoming a
+                    // circle) is a different variant: replace it whole, or the old variant's
+                    // keys would linger and be rejected as unknown.
+                    Some(existing)
+                        if existing.is_table() && v.is_table() && !kind_changes(existing, &v) =>
+                    {
                         deep_merge(existing, v)
                     }
                     _ => {
@@ -413,6 +418,13 @@ fn deep_merge(base: &mut toml::Value, over: toml::Value) {
             }
         }
         (b, o) => *b = o,
+    }
+}
+
+fn kind_changes(a: &toml::Value, b: &toml::Value) -> bool {
+    match (a.get("kind"), b.get("kind")) {
+        (Some(x), Some(y)) => x != y,
+        _ => false,
     }
 }
 
@@ -483,6 +495,21 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("typo.toml") && err.contains("nmae"), "{err}");
+    }
+
+    #[test]
+    fn every_world_fragment_layers_over_the_default_run() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/worlds");
+        let mut n = 0;
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let text = std::fs::read_to_string(e.path()).unwrap();
+            let origin = e.path().display().to_string();
+            let c = RunConfig::from_layers(&[(origin.clone(), text, Some("env"))])
+                .unwrap_or_else(|err| panic!("{origin}: {err}"));
+            c.validate().unwrap_or_else(|err| panic!("{origin}: {err}"));
+            n += 1;
+        }
+        assert!(n >= 5);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use navfleet_actor::learner_config::LearnerConfig;
-use navfleet_actor::policy::{argmax, NetworkLayout, Policy};
+use navfleet_actor::policy::{NetworkLayout, Policy};
 use navfleet_actor::run_config::RunConfig;
 use navfleet_actor::sim::{evaluate, EnvConfig, EvalOptions, EvalReport};
 use safetensors::tensor::{Dtype, SafeTensors};
@@ -253,12 +253,7 @@ pub fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<LoadedCheck
 /// The greedy action of `policy`: argmax of Q-values, or of the logits for actor-critics (the
 /// shuffle key is the step index, which only matters for `per_sample` shuffling).
 pub fn greedy_action(policy: &Policy, obs: &[f32], step: u64) -> Result<u32> {
-    let v = if policy.layout().kind.is_q() {
-        policy.q_values(obs)?
-    } else {
-        policy.logits(obs, step)?
-    };
-    Ok(argmax(&v) as u32)
+    Ok(policy.greedy_action(obs, step)?)
 }
 
 /// Runs 001's protocol with the checkpoint's greedy policy in `env`.

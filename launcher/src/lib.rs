@@ -35,11 +35,13 @@ pub fn resolve_config(args: &ConfigArgs) -> Result<RunConfig> {
         ));
     }
     for p in &args.configs {
-        let text = std::fs::read_to_string(p).with_context(|| format!("reading config {}", p.display()))?;
+        let text = std::fs::read_to_string(p)
+            .with_context(|| format!("reading config {}", p.display()))?;
         layers.push((p.display().to_string(), text, None));
     }
     for p in &args.envs {
-        let text = std::fs::read_to_string(p).with_context(|| format!("reading env file {}", p.display()))?;
+        let text = std::fs::read_to_string(p)
+            .with_context(|| format!("reading env file {}", p.display()))?;
         layers.push((p.display().to_string(), text, Some("env")));
     }
     let mut cfg = RunConfig::from_layers(&layers)?;

@@ -8,7 +8,11 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 #[derive(Parser, Debug)]
-#[command(name = "launcher", version, about = "Train robot-navigation policies with a learner and N actor processes over iceoryx2")]
+#[command(
+    name = "launcher",
+    version,
+    about = "Train robot-navigation policies with a learner and N actor processes over iceoryx2"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,
@@ -182,7 +186,11 @@ fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i
         resume: args.resume,
     };
     let out = supervise::run(cfg, &opts)?;
-    eprintln!("launcher: run {} ended: {}", out.run_dir.display(), out.reason);
+    eprintln!(
+        "launcher: run {} ended: {}",
+        out.run_dir.display(),
+        out.reason
+    );
     if mode == Mode::Bench {
         println!(
             "BENCH actors={} env_steps_per_s={:.0} received={} drops={}",
@@ -283,7 +291,12 @@ fn main() {
         None => train(&cli.train, Mode::Train, None),
         Some(Cmd::Train(a)) => train(a, Mode::Train, None),
         Some(Cmd::Bench { args, seconds }) => train(args, Mode::Bench, Some(*seconds)),
-        Some(Cmd::Stats { run, once, interval, runs_root }) => rundir::find(run, runs_root)
+        Some(Cmd::Stats {
+            run,
+            once,
+            interval,
+            runs_root,
+        }) => rundir::find(run, runs_root)
             .and_then(|d| supervise::stats(&d, *once, Duration::from_secs_f64(interval.max(0.1))))
             .map(|_| 0),
         Some(Cmd::Eval(a)) => eval(a),

@@ -160,8 +160,24 @@ fn run_eval(
         record_trajectory: false,
         max_attempts: cfg.eval.max_attempts.max(cfg.eval.targets),
     };
-    let mut act = |obs: &[f32]| policy.greedy(obs).unwrap_or(0);
-    Ok(evaluate(&cfg.env, &mut act, &opts, seed)?)
+    // The first policy error is kept and reported; evaluate() needs an action meanwhile.
+    let mut failure = None;
+    let mut step = 0u64;
+    let mut act = |obs: &[f32]| {
+        step += 1;
+        match policy.greedy_action(obs, step) {
+            Ok(a) => a,
+            Err(e) => {
+                failure.get_or_insert(e);
+                0
+            }
+        }
+    };
+    let report = evaluate(&cfg.env, &mut act, &opts, seed)?;
+    if let Some(e) = failure {
+        return Err(e.into());
+    }
+    Ok(report)
 }
 
 /// Env steps the learner wants at most right now: enough for its next update at the configured

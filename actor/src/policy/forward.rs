@@ -321,6 +321,18 @@ impl Policy {
         Ok(argmax(&self.q_values(obs)?) as u32)
     }
 
+    /// The greedy action for any network kind: argmax of the Q-values (Q-networks) or of the
+    /// logits (actor-critics; `key` is the shuffle key, only read in per-sample shuffle mode).
+    /// Evaluation uses this, so DQN and A2C policies are evaluated the same way.
+    pub fn greedy_action(&self, obs: &[f32], key: u64) -> Result<u32, PolicyError> {
+        let v = if self.layout.kind.is_q() {
+            self.q_values(obs)?
+        } else {
+            self.logits(obs, key)?
+        };
+        Ok(argmax(&v) as u32)
+    }
+
     /// Logits and value of one observation (actor-critics); `key` is its shuffle key.
     pub fn logits_value(&self, obs: &[f32], key: u64) -> Result<(Vec<f32>, f32), PolicyError> {
         if self.layout.kind.is_q() {
