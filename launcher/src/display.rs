@@ -128,8 +128,21 @@ pub fn summarize(prev: Option<&Snapshot>, cur: &Snapshot) -> Summary {
         }
     }
     s.live_actors = live_actor_records.len();
-    s.ep_return = mean(live_actor_records.iter().map(|c| c.episode_return_avg));
-    s.ep_len = mean(live_actor_records.iter().map(|c| c.episode_len_avg));
+    // The learner's figures cover the last 100 episodes of the whole run (001's criterion);
+    // the actors' (last 100 of each) are the fallback before the learner has any.
+    let learner = cur
+        .counters
+        .iter()
+        .filter(|c| c.role == role::LEARNER)
+        .max_by_key(|c| c.incarnation);
+    s.ep_return = learner
+        .map(|c| c.episode_return_avg)
+        .filter(|x| x.is_finite())
+        .unwrap_or_else(|| mean(live_actor_records.iter().map(|c| c.episode_return_avg)));
+    s.ep_len = learner
+        .map(|c| c.episode_len_avg)
+        .filter(|x| x.is_finite())
+        .unwrap_or_else(|| mean(live_actor_records.iter().map(|c| c.episode_len_avg)));
     s.actor_rates = per_actor.into_iter().collect();
     s
 }

@@ -11,7 +11,7 @@ use navfleet_actor::sim::{evaluate, EvalOptions, EvalReport};
 use navfleet_learner::{IngestHandle, Learner, TransitionRef};
 use navfleet_protocol::{self as proto, control, role, Counters, Ipc, Limits, RunInfo};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
@@ -44,6 +44,42 @@ struct IngestStats {
     refused: AtomicU64,
     missing_batches: AtomicU64,
     backpressure_waits: AtomicU64,
+    /// Mean length and return of the last 100 training episodes over all actors (f32 bits),
+    /// reconstructed from the transition stream: 001's saturation criterion (Fig. 3) is about
+    /// the last 100 episodes of the run, not of one actor.
+    episode_len_avg: AtomicU32,
+    episode_return_avg: AtomicU32,
+}
+
+/// The last 100 finished training episodes, from per-(actor, incarnation, env) running sums.
+#[derive(Debug, Default)]
+struct Episodes {
+    running: std::collections::HashMap<(u32, u64, u32), (u32, f64)>,
+    finished: std::collections::VecDeque<(u32, f64)>,
+}
+
+impl Episodes {
+    fn record(&mut self, key: (u32, u64, u32), reward: f32, done: bool) {
+        let e = self.running.entry(key).or_insert((0, 0.0));
+        e.0 += 1;
+        e.1 += reward as f64;
+        if done {
+            if self.finished.len() == 100 {
+                self.finished.pop_front();
+            }
+            self.finished.push_back(*e);
+            *e = (0, 0.0);
+        }
+    }
+    fn means(&self) -> (f32, f32) {
+        if self.finished.is_empty() {
+            return (f32::NAN, f32::NAN);
+        }
+        let n = self.finished.len() as f64;
+        let len = self.finished.iter().map(|e| e.0 as f64).sum::<f64>() / n;
+        let ret = self.finished.iter().map(|e| e.1).sum::<f64>() / n;
+        (len as f32, ret as f32)
+    }
 }
 
 fn main() {
@@ -87,6 +123,7 @@ fn ingest_thread(
     };
     let mut last_tick = Instant::now();
     let mut draining_after_stop = 0;
+    let mut episodes = Episodes::default();
     loop {
         if stop.load(Ordering::Relaxed) {
             // Keep receiving briefly after a stop so actors finishing in order are acknowledged.
@@ -105,6 +142,11 @@ fn ingest_thread(
             }
         }
         let n = rx.drain(|b| {
+            for i in 0..b.len() {
+                let (m, _, _) = b.get(i);
+                let key = (b.header.actor_id, b.header.incarnation, m.env_index);
+                episodes.record(key, m.reward, m.terminated() || m.truncated());
+            }
             if let Some(h) = &handle {
                 // One lock per IPC batch; invalid records are counted by the handle.
                 h.push_many((0..b.len()).map(|i| {
@@ -125,6 +167,13 @@ fn ingest_thread(
                 }));
             }
         })?;
+        let (len, ret) = episodes.means();
+        stats
+            .episode_len_avg
+            .store(len.to_bits(), Ordering::Relaxed);
+        stats
+            .episode_return_avg
+            .store(ret.to_bits(), Ordering::Relaxed);
         let s = rx.stats();
         stats.transitions.store(s.transitions, Ordering::Relaxed);
         stats.batches.store(s.batches, Ordering::Relaxed);
@@ -265,6 +314,12 @@ fn run(cli: Cli) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("control subscriber: {e:?}"))?;
 
     let stats = Arc::new(IngestStats::default());
+    stats
+        .episode_len_avg
+        .store(f32::NAN.to_bits(), Ordering::Relaxed);
+    stats
+        .episode_return_avg
+        .store(f32::NAN.to_bits(), Ordering::Relaxed);
     let stop_ingest = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready_rx) = mpsc::channel();
     let ingest = {
@@ -455,8 +510,10 @@ fn run(cli: Cli) -> Result<()> {
                 replay_size: learner.dqn().map(|d| d.replay().len() as u64).unwrap_or(0),
                 weight_version: version,
                 busy_ns: busy.as_nanos() as u64,
-                episode_return_avg: f32::NAN,
-                episode_len_avg: f32::NAN,
+                episode_return_avg: f32::from_bits(
+                    stats.episode_return_avg.load(Ordering::Relaxed),
+                ),
+                episode_len_avg: f32::from_bits(stats.episode_len_avg.load(Ordering::Relaxed)),
                 policy_lag_min: lag.0,
                 policy_lag_mean: lag.1,
                 policy_lag_max: lag.2,
