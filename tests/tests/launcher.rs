@@ -180,10 +180,10 @@ fn a_sigkilled_actor_is_restarted_and_the_run_completes() {
             &[
                 "--actors",
                 "2",
+                // A time budget, not an env-step one: the run must outlive the kill and the
+                // restart however fast this machine trains.
                 "--set",
-                "run.max_env_steps=30000",
-                "--set",
-                "run.max_seconds=150",
+                "run.max_seconds=15",
             ],
         ),
     );
@@ -195,7 +195,7 @@ fn a_sigkilled_actor_is_restarted_and_the_run_completes() {
         Duration::from_secs(90),
         || {
             pid = actor_pid(&run, 0);
-            pid.is_some() && lines(&run.join("throughput.jsonl")) >= 3
+            pid.is_some() && lines(&run.join("throughput.jsonl")) >= 1
         },
     );
     // SAFETY: kill(2) on the actor process this test's launcher started.
