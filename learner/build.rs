@@ -1,5 +1,5 @@
 //! Emits an rpath to `$LIBTORCH/lib` so learner binaries and tests find libtorch without
-//! `LD_LIBRARY_PATH` (see /work/shared/notes/libtorch.md; `LIBTORCH` comes from `.cargo/config.toml`).
+//! `LD_LIBRARY_PATH` (`LIBTORCH` comes from `.cargo/config.toml`; see scripts/bootstrap-libtorch.sh).
 
 fn main() {
     println!("cargo:rerun-if-env-changed=LIBTORCH");

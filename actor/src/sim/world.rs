@@ -1,7 +1,7 @@
 //! The rapier2d world of one env: boundary and obstacles as rapier colliders, movers as rapier
 //! bodies, LiDAR ray casts through rapier's `QueryPipeline`, and exact robot-overlap queries.
 //!
-//! Design (see `/work/shared/notes/rapier2d.md` for the measurements behind it):
+//! Design (the step costs behind it are in docs/benchmarks.md, "Simulation"):
 //! - The robot is **not** a rapier body. Its pose is integrated exactly (`sim::robot`) and tested
 //!   with `QueryPipeline::intersect_shape` (an exact ball-vs-shape test), never with contact
 //!   events, which fire early because of speculative contacts (note §4).
