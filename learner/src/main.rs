@@ -229,15 +229,19 @@ fn run_eval(
     Ok(report)
 }
 
-/// Env steps the learner wants at most right now: enough for its next update at the configured
-/// replay ratio plus slack for batches in flight (DQN), or the next A2C batch of segments.
-fn pace_allowed(cfg: &RunConfig, learner: &Learner) -> u64 {
+/// Env steps the learner wants at most right now. DQN: enough for its next update at the
+/// configured replay ratio, plus slack for batches in flight. A2C: more only while no batch of
+/// segments is waiting, which keeps the policy lag small. Either way a learner with nothing to do
+/// is never left waiting for paused actors: then the limit is what it has received plus slack.
+fn pace_allowed(cfg: &RunConfig, learner: &Learner, received: u64) -> u64 {
     use navfleet_actor::learner_config::{Algo, ReplayRatio};
     let c = learner.counters();
     // Slack: every actor may have a full vector step plus a batch in flight.
-    let slack =
-        4 * (cfg.actor.num_envs.max(cfg.actor.batch_len) as u64) * cfg.run.max_actors.min(8) as u64;
-    match cfg.learner.algo {
+    let slack = 4
+        * (cfg.actor.num_envs.max(cfg.actor.batch_len) as u64)
+        * cfg.run.max_actors.min(8) as u64;
+    let starving = learner.updates_due() == 0;
+    let by_ratio = match cfg.learner.algo {
         Algo::Dqn => match cfg.learner.dqn.replay_ratio {
             ReplayRatio::Ratio(r) if r > 0.0 => {
                 let start = cfg
@@ -249,10 +253,12 @@ fn pace_allowed(cfg: &RunConfig, learner: &Learner) -> u64 {
             }
             _ => u64::MAX,
         },
-        Algo::A2c => {
-            let per_update = (cfg.learner.a2c.batch_segments * cfg.learner.a2c.n_steps) as u64;
-            (c.updates + 2) * per_update + slack
-        }
+        Algo::A2c => received,
+    };
+    if starving {
+        by_ratio.max(received + slack)
+    } else {
+        by_ratio
     }
 }
 
@@ -414,7 +420,7 @@ fn run(cli: Cli) -> Result<()> {
         let allowed = if cli.consume_only {
             u64::MAX
         } else {
-            pace_allowed(&cfg, &learner)
+            pace_allowed(&cfg, &learner, stats.transitions.load(Ordering::Relaxed))
         };
         if allowed != last_pace.1 || last_pace.0.elapsed() >= Duration::from_millis(20) {
             pace_pub
