@@ -237,9 +237,8 @@ fn pace_allowed(cfg: &RunConfig, learner: &Learner, received: u64) -> u64 {
     use navfleet_actor::learner_config::{Algo, ReplayRatio};
     let c = learner.counters();
     // Slack: every actor may have a full vector step plus a batch in flight.
-    let slack = 4
-        * (cfg.actor.num_envs.max(cfg.actor.batch_len) as u64)
-        * cfg.run.max_actors.min(8) as u64;
+    let slack =
+        4 * (cfg.actor.num_envs.max(cfg.actor.batch_len) as u64) * cfg.run.max_actors.min(8) as u64;
     let starving = learner.updates_due() == 0;
     let by_ratio = match cfg.learner.algo {
         Algo::Dqn => match cfg.learner.dqn.replay_ratio {
