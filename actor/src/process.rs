@@ -257,6 +257,20 @@ pub fn run(args: ActorArgs) -> Result<()> {
                 };
             }
         }
+        // Once per loop turn, whether the turn steps the worlds or waits for the learner.
+        if last_counters.elapsed() >= counters_every {
+            publish(
+                &mut counters,
+                &tx,
+                steps,
+                episodes,
+                version,
+                busy,
+                &returns,
+                &lengths,
+            )?;
+            last_counters = Instant::now();
+        }
         if cfg.actor.pace {
             while let Some(p) = pace
                 .receive()
@@ -270,19 +284,6 @@ pub fn run(args: ActorArgs) -> Result<()> {
                 tx.flush()?;
                 std::thread::sleep(Duration::from_micros(500));
                 paused += t.elapsed();
-                if last_counters.elapsed() >= counters_every {
-                    publish(
-                        &mut counters,
-                        &tx,
-                        steps,
-                        episodes,
-                        version,
-                        busy,
-                        &returns,
-                        &lengths,
-                    )?;
-                    last_counters = Instant::now();
-                }
                 continue;
             }
         }
@@ -346,19 +347,6 @@ pub fn run(args: ActorArgs) -> Result<()> {
             )?;
         }
         steps += k as u64;
-        if last_counters.elapsed() >= counters_every {
-            publish(
-                &mut counters,
-                &tx,
-                steps,
-                episodes,
-                version,
-                busy,
-                &returns,
-                &lengths,
-            )?;
-            last_counters = Instant::now();
-        }
     }
     let s = tx
         .finish(Duration::from_millis(cfg.actor.send_timeout_ms))
