@@ -57,6 +57,11 @@ impl TempDir {
 
 impl Drop for TempDir {
     fn drop(&mut self) {
+        // NAVFLEET_KEEP_TEST_DIRS=1 keeps them for looking at what a test wrote (figures, logs).
+        if std::env::var_os("NAVFLEET_KEEP_TEST_DIRS").is_some() {
+            eprintln!("kept {}", self.0.display());
+            return;
+        }
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
