@@ -26,8 +26,15 @@ pub enum ConfigError {
         reason: &'static str,
     },
     /// The network sections do not describe a valid network for the environment.
+    // Not `#[from]`, which would print the message twice under `{:#}` (as source too).
     #[error("learner.network: {0}")]
-    Layout(#[from] LayoutError),
+    Layout(LayoutError),
+}
+
+impl From<LayoutError> for ConfigError {
+    fn from(e: LayoutError) -> Self {
+        Self::Layout(e)
+    }
 }
 
 fn invalid(key: &'static str, value: impl std::fmt::Display, reason: &'static str) -> ConfigError {

@@ -45,11 +45,19 @@ pub enum RunConfigError {
         reason: String,
     },
     /// The env section is invalid.
+    // Not `#[from]`: that would also make the SimError the source, and `{:#}` printed the
+    // message twice ("env: X: X").
     #[error("env: {0}")]
-    Env(#[from] crate::sim::SimError),
+    Env(crate::sim::SimError),
     /// The learner section is invalid.
     #[error(transparent)]
     Learner(#[from] crate::learner_config::ConfigError),
+}
+
+impl From<crate::sim::SimError> for RunConfigError {
+    fn from(e: crate::sim::SimError) -> Self {
+        Self::Env(e)
+    }
 }
 
 /// Run-level settings.
@@ -62,6 +70,9 @@ pub struct RunSection {
     pub seed: u64,
     /// Stop after this many env steps (received by the learner). Default 0 = no limit.
     pub max_env_steps: u64,
+    /// Stop once the learner has received this many finished training episodes (counted by
+    /// the current learner incarnation; 000 Fig. 2b trains 1000). Default 0 = no limit.
+    pub max_episodes: u64,
     /// Stop after this many seconds of wall-clock. Default 0 = no limit.
     pub max_seconds: f64,
     /// Stop once a periodic evaluation reaches this success rate in [0, 1]. Default 0 = off.
@@ -79,6 +90,7 @@ impl Default for RunSection {
             name: "navfleet".into(),
             seed: 1,
             max_env_steps: 0,
+            max_episodes: 0,
             max_seconds: 0.0,
             target_success: 0.0,
             target_episode_len: 0.0,

@@ -53,6 +53,8 @@ pub struct Summary {
     pub loss: f32,
     /// Env steps the learner has received (drives stop conditions).
     pub learner_env_steps: u64,
+    /// Training episodes the learner has seen finish (drives `run.max_episodes`).
+    pub learner_episodes: u64,
     /// Whether a learner record was seen.
     pub have_learner: bool,
     /// Live actor processes (records younger than 3 s).
@@ -123,6 +125,7 @@ pub fn summarize(prev: Option<&Snapshot>, cur: &Snapshot) -> Summary {
                 s.eval_success = c.eval_success;
                 s.loss = c.loss;
                 s.learner_env_steps = c.env_steps;
+                s.learner_episodes = c.episodes;
             }
             _ => {}
         }

@@ -226,6 +226,49 @@ const ENV_STEPS: &[&str] = &[
     "received",
 ];
 
+/// Series of 000 Fig. 2b from `episodes.jsonl`: every line (one episode, or the mean of a block
+/// of episodes after the first 1000) at the block's centre, and a moving mean over 50 episodes;
+/// then the same restricted to the first 1000 episodes.
+fn episode_return_series(
+    blocks: &[navfleet_actor::episode_log::EpisodeBlock],
+) -> (Vec<Series>, Vec<Series>) {
+    let pts: Vec<(f64, f64)> = blocks
+        .iter()
+        .map(|b| {
+            (
+                b.episode as f64 + (b.count as f64 - 1.0) / 2.0,
+                b.return_mean,
+            )
+        })
+        .collect();
+    // Moving mean over the last 50 episodes, weighting each line by its episode count.
+    let mut window: std::collections::VecDeque<(u32, f64)> = Default::default();
+    let mut smooth = Vec::with_capacity(blocks.len());
+    for (b, p) in blocks.iter().zip(&pts) {
+        window.push_back((b.count, b.return_mean * b.count as f64));
+        while window.len() > 1 && window.iter().map(|w| w.0).sum::<u32>() - window[0].0 >= 50 {
+            window.pop_front();
+        }
+        let n: u32 = window.iter().map(|w| w.0).sum();
+        smooth.push((p.0, window.iter().map(|w| w.1).sum::<f64>() / n as f64));
+    }
+    let series = |pts: Vec<(f64, f64)>, smooth: Vec<(f64, f64)>| {
+        vec![
+            Series {
+                label: "episode (block mean after episode 1000)".into(),
+                points: pts,
+            },
+            Series {
+                label: "moving mean, 50 episodes".into(),
+                points: smooth,
+            },
+        ]
+    };
+    let cut = |v: &[(f64, f64)]| v.iter().copied().filter(|p| p.0 <= 1000.0).collect();
+    let first = series(cut(&pts), cut(&smooth));
+    (series(pts, smooth), first)
+}
+
 /// Writes the training figures of run directory `run` into `out` (default `<run>/plots`).
 pub fn plot_run(run: &Path, out: Option<&Path>) -> Result<PlotOutcome> {
     if !run.is_dir() {
@@ -339,6 +382,43 @@ pub fn plot_run(run: &Path, out: Option<&Path>) -> Result<PlotOutcome> {
         None => o
             .notes
             .push(format!("eval_success: skipped ({})", none("evals.jsonl"))),
+    }
+    // 000 Fig. 2b: the accumulated reward of every training episode against its index.
+    let ep_path = run.join("episodes.jsonl");
+    if ep_path.exists() {
+        let blocks = navfleet_actor::episode_log::read_episode_log(&ep_path)
+            .with_context(|| format!("reading {}", ep_path.display()))?;
+        let why = "no episodes in episodes.jsonl".to_string();
+        let (all, first) = episode_return_series(&blocks);
+        emit(
+            &mut o,
+            "episode_return_per_episode",
+            Some(line(
+                "Accumulated reward per episode (000 Fig. 2b)",
+                "episode",
+                "accumulated reward",
+                all,
+                None,
+            )),
+            why.clone(),
+        )?;
+        emit(
+            &mut o,
+            "episode_return_first_1000",
+            Some(line(
+                "Accumulated reward, first 1000 episodes (000 Fig. 2b's span)",
+                "episode",
+                "accumulated reward",
+                first,
+                None,
+            )),
+            why,
+        )?;
+    } else {
+        for n in ["episode_return_per_episode", "episode_return_first_1000"] {
+            o.notes
+                .push(format!("{n}: skipped ({})", none("episodes.jsonl")));
+        }
     }
     match read_jsonl(&run.join("metrics.jsonl"))? {
         Some(rows) => {

@@ -325,7 +325,7 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
                 serde_json::json!({
                     "time_s": t, "env_steps_per_s": s.env_per_s, "recv_per_s": s.recv_per_s,
                     "updates_per_s": s.updates_per_s, "actor_env_steps": s.actor_env_steps,
-                    "received": s.received, "drops": s.drops, "replay": s.replay, "version": s.version,
+                    "received": s.received, "episodes": s.learner_episodes, "drops": s.drops, "replay": s.replay, "version": s.version,
                     "ep_return": finite(s.ep_return), "ep_len": finite(s.ep_len),
                     "eval_success": finite(s.eval_success), "actors": s.actor_rates,
                 })
@@ -347,6 +347,10 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
             }
             if r.max_env_steps > 0 && s.learner_env_steps >= r.max_env_steps {
                 reason = format!("run.max_env_steps = {} reached", r.max_env_steps);
+                break;
+            }
+            if r.max_episodes > 0 && s.learner_episodes >= r.max_episodes {
+                reason = format!("run.max_episodes = {} reached", r.max_episodes);
                 break;
             }
             if r.target_success > 0.0

@@ -108,6 +108,12 @@ fn write_logs(run: &std::path::Path) {
         );
     }
     std::fs::write(run.join("metrics.jsonl"), m).unwrap();
+    // 1100 episodes: 1000 lines of one, then one block of 100.
+    let mut log = navfleet_actor::episode_log::EpisodeLog::open(run).unwrap();
+    for i in 0..1100u64 {
+        log.push(20, -50.0 + (i % 97) as f64, 20 * i).unwrap();
+    }
+    log.finish(22000).unwrap();
 }
 
 #[test]
@@ -116,7 +122,7 @@ fn plot_writes_every_training_figure_as_png_and_svg() {
     write_logs(d.path());
     let o = launcher(d.path(), &["plot", "."], T);
     assert!(
-        ok(&o).contains("PLOT figures=5 skipped=0"),
+        ok(&o).contains("PLOT figures=7 skipped=0"),
         "{}",
         String::from_utf8_lossy(&o.stdout)
     );
@@ -126,6 +132,8 @@ fn plot_writes_every_training_figure_as_png_and_svg() {
         "throughput",
         "eval_success",
         "loss",
+        "episode_return_per_episode",
+        "episode_return_first_1000",
     ] {
         let (w, h, inked) = decode_png(&d.path().join("plots").join(format!("{f}.png")));
         assert_eq!((w, h), (900, 560), "{f}");
@@ -141,7 +149,7 @@ fn plot_skips_missing_logs_and_names_the_line_of_a_malformed_one() {
     std::fs::remove_file(d.path().join("throughput.jsonl")).unwrap();
     std::fs::remove_file(d.path().join("metrics.jsonl")).unwrap();
     let o = launcher(d.path(), &["plot", ".", "--out", "figs"], T);
-    assert!(ok(&o).contains("PLOT figures=1 skipped=4"));
+    assert!(ok(&o).contains("PLOT figures=3 skipped=4"));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
         e.contains("throughput.jsonl not found") && e.contains("metrics.jsonl not found"),

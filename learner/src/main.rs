@@ -4,6 +4,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use navfleet_actor::episode_log::{EpisodeLog, Episodes};
 use navfleet_actor::process::{limits_of, load_config};
 use navfleet_actor::run_config::RunConfig;
 use navfleet_actor::signals;
@@ -49,37 +50,8 @@ struct IngestStats {
     /// the last 100 episodes of the run, not of one actor.
     episode_len_avg: AtomicU32,
     episode_return_avg: AtomicU32,
-}
-
-/// The last 100 finished training episodes, from per-(actor, incarnation, env) running sums.
-#[derive(Debug, Default)]
-struct Episodes {
-    running: std::collections::HashMap<(u32, u64, u32), (u32, f64)>,
-    finished: std::collections::VecDeque<(u32, f64)>,
-}
-
-impl Episodes {
-    fn record(&mut self, key: (u32, u64, u32), reward: f32, done: bool) {
-        let e = self.running.entry(key).or_insert((0, 0.0));
-        e.0 += 1;
-        e.1 += reward as f64;
-        if done {
-            if self.finished.len() == 100 {
-                self.finished.pop_front();
-            }
-            self.finished.push_back(*e);
-            *e = (0, 0.0);
-        }
-    }
-    fn means(&self) -> (f32, f32) {
-        if self.finished.is_empty() {
-            return (f32::NAN, f32::NAN);
-        }
-        let n = self.finished.len() as f64;
-        let len = self.finished.iter().map(|e| e.0 as f64).sum::<f64>() / n;
-        let ret = self.finished.iter().map(|e| e.1).sum::<f64>() / n;
-        (len as f32, ret as f32)
-    }
+    /// Training episodes finished (this incarnation).
+    episodes: AtomicU64,
 }
 
 fn main() {
@@ -100,6 +72,7 @@ fn ingest_thread(
     stats: Arc<IngestStats>,
     stop: Arc<AtomicBool>,
     ready: mpsc::Sender<Result<()>>,
+    mut episode_log: EpisodeLog,
 ) -> Result<()> {
     let setup = || -> Result<_> {
         let node = proto::create_node::<Ipc>(&prefix, "learner-ingest")?;
@@ -124,6 +97,7 @@ fn ingest_thread(
     let mut last_tick = Instant::now();
     let mut draining_after_stop = 0;
     let mut episodes = Episodes::default();
+    let mut finished = Vec::new();
     loop {
         if stop.load(Ordering::Relaxed) {
             // Keep receiving briefly after a stop so actors finishing in order are acknowledged.
@@ -145,7 +119,9 @@ fn ingest_thread(
             for i in 0..b.len() {
                 let (m, _, _) = b.get(i);
                 let key = (b.header.actor_id, b.header.incarnation, m.env_index);
-                episodes.record(key, m.reward, m.terminated() || m.truncated());
+                if let Some(ep) = episodes.record(key, m.reward, m.terminated() || m.truncated()) {
+                    finished.push(ep);
+                }
             }
             if let Some(h) = &handle {
                 // One lock per IPC batch; invalid records are counted by the handle.
@@ -167,6 +143,12 @@ fn ingest_thread(
                 }));
             }
         })?;
+        let received = rx.stats().transitions;
+        for (len, ret) in finished.drain(..) {
+            episode_log.push(len, ret, received)?;
+        }
+        episode_log.maybe_flush()?;
+        stats.episodes.store(episodes.total(), Ordering::Relaxed);
         let (len, ret) = episodes.means();
         stats
             .episode_len_avg
@@ -192,6 +174,7 @@ fn ingest_thread(
             rx.wait(Duration::from_millis(5))?;
         }
     }
+    episode_log.finish(rx.stats().transitions)?;
     Ok(())
 }
 
@@ -327,6 +310,7 @@ fn run(cli: Cli) -> Result<()> {
         .store(f32::NAN.to_bits(), Ordering::Relaxed);
     let stop_ingest = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready_rx) = mpsc::channel();
+    let episode_log = EpisodeLog::open(&cli.run_dir)?;
     let ingest = {
         let (prefix, stats, stop) = (cli.prefix.clone(), stats.clone(), stop_ingest.clone());
         let handle = (!cli.consume_only).then(|| learner.ingest_handle());
@@ -335,7 +319,15 @@ fn run(cli: Cli) -> Result<()> {
             .name("ingest".into())
             .spawn(move || {
                 ingest_thread(
-                    prefix, limits, info, handle, max_staged, stats, stop, ready_tx,
+                    prefix,
+                    limits,
+                    info,
+                    handle,
+                    max_staged,
+                    stats,
+                    stop,
+                    ready_tx,
+                    episode_log,
                 )
             })
             .context("spawning the ingest thread")?
@@ -512,6 +504,7 @@ fn run(cli: Cli) -> Result<()> {
                 drops: stats.missing_batches.load(Ordering::Relaxed),
                 refused: stats.refused.load(Ordering::Relaxed),
                 updates: c.updates,
+                episodes: stats.episodes.load(Ordering::Relaxed),
                 replay_size: learner.dqn().map(|d| d.replay().len() as u64).unwrap_or(0),
                 weight_version: version,
                 busy_ns: busy.as_nanos() as u64,

@@ -150,6 +150,61 @@ fn a_short_run_completes_with_a_checkpoint_finite_metrics_and_both_actors() {
     assert!(navfleet_protocol::leftover_files(&prefix(&run)).is_empty());
 }
 
+#[test]
+fn max_episodes_stops_the_run_and_every_finished_episode_is_logged() {
+    let wd = Watchdog::new("max_episodes", Duration::from_secs(240));
+    let dir = TempDir::new("episodes");
+    let run = dir.path().join("run");
+    // 000's world: episodes end on reach or collision, so a random policy finishes them fast.
+    let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/worlds/random_000.toml");
+    let child = KillOnDrop::spawn(
+        "launcher",
+        &mut launcher(
+            &run,
+            &[
+                "--actors",
+                "2",
+                "--env",
+                world.to_str().unwrap(),
+                "--set",
+                "run.max_episodes=40",
+                "--set",
+                "run.max_seconds=150",
+            ],
+        ),
+    );
+    wd.watch(&child);
+    let out = child.wait_output(Duration::from_secs(200));
+    assert!(
+        out.status.success(),
+        "launcher failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = assert_accounting(&run);
+    assert_eq!(
+        s["reason"].as_str(),
+        Some("run.max_episodes = 40 reached"),
+        "{s:#}"
+    );
+    let blocks =
+        navfleet_actor::episode_log::read_episode_log(&run.join("episodes.jsonl")).unwrap();
+    // Numbered 1, 2, ... one episode per line (the first 1000 are logged exactly).
+    for (i, b) in blocks.iter().enumerate() {
+        assert_eq!((b.episode, b.count), (i as u64 + 1, 1), "line {i}: {b:?}");
+        assert!(b.return_mean.is_finite() && b.len_mean >= 1.0, "{b:?}");
+    }
+    // Every episode an actor finished reached the learner's log, and no more.
+    let actor_episodes = sum(&s["actor_summaries"], "episodes") as usize;
+    assert!(actor_episodes >= 40, "{s:#}");
+    assert_eq!(blocks.len(), actor_episodes, "{s:#}");
+    let steps_in_episodes: f64 = blocks.iter().map(|b| b.len_mean).sum();
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    assert!(
+        steps_in_episodes <= received,
+        "{steps_in_episodes} > {received}"
+    );
+}
+
 fn actor_pid(run: &Path, id: u32) -> Option<i32> {
     let needle = format!("--actor-id\0{id}\0");
     let run_s = run.display().to_string();
