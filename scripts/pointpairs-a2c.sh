@@ -4,19 +4,20 @@
 #! in three runs, each evaluated with `launcher eval` and plotted with `launcher plot`:
 #!   paper-loop    000's own loop: 1 actor, 1 world, an update after every step, 1000 episodes;
 #!   fleet         2 actors x 32 worlds, segments of 5 steps, 16 per update, FLEET_SECONDS long;
-#!   fleet-sparse  as fleet, with 000's distance term K set to 0 (a stated deviation, see the report).
+#!   fleet-sparse  as fleet, with 000's distance term K set to 0 (a stated deviation, see the report);
+#!   fleet-code-advantage  as fleet, with the terminal-step advantage of 000's published code.
+#! Each run writes OUT_DIR/RUN/ (figures, result.json); the table covers every run present.
 #! Usage: scripts/pointpairs-a2c.sh [OUT_DIR=docs/results/pointpairs-a2c] [RUN ...]
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 out="${1:-docs/results/pointpairs-a2c}"; shift || true
-names=("$@"); [[ ${#names[@]} -eq 0 ]] && names=(paper-loop fleet fleet-sparse)
+all=(paper-loop fleet fleet-sparse fleet-code-advantage)
+names=("$@"); [[ ${#names[@]} -eq 0 ]] && names=("${all[@]}")
 fleet_s="${FLEET_SECONDS:-300}"; seed="${SEED:-1}"
 L=target/release/launcher
 [[ -x "$L" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
 mkdir -p "$out"
 runs="$(mktemp -d /tmp/navfleet-pointpairs.XXXXXX)"
-results="$out/results.jsonl"
-: > "$results"
 base=(--env configs/worlds/random_000.toml --config configs/experiments/pointpairs_a2c.toml
       --set run.seed="$seed")
 for name in "${names[@]}"; do
@@ -27,19 +28,21 @@ for name in "${names[@]}"; do
         fleet) actors=2; extra=(--set run.max_episodes=0 --set run.max_seconds="$fleet_s") ;;
         fleet-sparse) actors=2; extra=(--set run.max_episodes=0 --set run.max_seconds="$fleet_s"
                         --set env.reward.distance_gain=0.0) ;;
-        *) echo "unknown run $name (paper-loop, fleet, fleet-sparse)" >&2; exit 2 ;;
+        fleet-code-advantage) actors=2; extra=(--set run.max_episodes=0 --set run.max_seconds="$fleet_s"
+                        --set learner.a2c.terminal_advantage=reward) ;;
+        *) echo "unknown run $name (${all[*]})" >&2; exit 2 ;;
     esac
     run="$runs/$name"
     start=$(date +%s.%N)
-    "$L" train --actors "$actors" "${base[@]}" "${extra[@]}" --set run.name="pointpairs-$name" \
+    "$L" train --actors "$actors" "${base[@]}" "${extra[@]}" --set run.name="pp-$name" \
         --run-dir "$run" > "$run.log" 2>&1 || { echo "training $name failed, see $run.log" >&2; exit 1; }
     train_s=$(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$start" "$(date +%s.%N)")
     line=$("$L" eval --checkpoint "$run" --world train --max-attempts 2000 --no-trajectory \
         --out "$run/eval" 2>>"$run.log" | grep '^EVAL')
-    "$L" plot "$run" --out "$out/$name" > /dev/null
+    "$L" plot "$run" --out "$out/$name" > /dev/null 2>&1
     cp "$run/summary.json" "$out/$name/summary.json"
     cp "$run/config.toml" "$out/$name/config.toml"
-    python3 - "$name" "$train_s" "$run" "$line" >> "$results" <<'PY'
+    python3 - "$name" "$train_s" "$run" "$line" > "$out/$name/result.json" <<'PY'
 import json, sys
 name, train_s, run, line = sys.argv[1:5]
 kv = dict(p.split("=", 1) for p in line.split()[1:])
@@ -65,13 +68,14 @@ print(json.dumps({
     "eval_total_score": float(kv["total_score"]),
 }))
 PY
-    echo "$name done in ${train_s} s: $(tail -1 "$results")"
+    echo "$name done in ${train_s} s: $(cat "$out/$name/result.json")"
 done
-python3 - "$results" "$out" <<'PY'
-import json, sys
-rows = [json.loads(l) for l in open(sys.argv[1])]
+python3 - "$out" "${all[@]}" <<'PY'
+import json, os, sys
+out, names = sys.argv[1], sys.argv[2:]
+rows = [json.load(open(f"{out}/{n}/result.json")) for n in names if os.path.exists(f"{out}/{n}/result.json")]
 f = lambda v, p="%.1f": "-" if v is None else p % v
-with open(f"{sys.argv[2]}/table.md", "w") as t:
+with open(f"{out}/table.md", "w") as t:
     t.write("| run | wall-clock | episodes | env steps | updates | return, episodes 1-100 | return, 901-1000 | return, last 1000 | final entropy | eval success | eval collisions / time-outs | steps per target |\n")
     t.write("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")
     for r in rows:

@@ -332,6 +332,21 @@ pub struct A2cConfig {
     pub rho_bar: f64,
     /// V-trace c-bar (truncation of the trace). Default 1.0.
     pub c_bar: f64,
+    /// Advantage of a step that ends the episode in a terminal state. Default `baseline`.
+    pub terminal_advantage: TerminalAdvantage,
+}
+
+/// How A2C treats the step that ends an episode in a terminal state (collision or reach).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TerminalAdvantage {
+    /// The usual estimate, `r - V(s)`, and the value is trained towards `r`. Default.
+    #[default]
+    Baseline,
+    /// 000's published code (`algorithms/a2ci.py`: `advantage = reward + (1 - done) * (gamma *
+    /// V(s') - V(s))`): the advantage is `r` alone, with no baseline, and that step gives the
+    /// value no gradient. Biased; offered to reproduce 000, see docs/results/pointpairs-a2c.md.
+    Reward,
 }
 
 impl Default for A2cConfig {
@@ -349,6 +364,7 @@ impl Default for A2cConfig {
             vtrace: false,
             rho_bar: 1.0,
             c_bar: 1.0,
+            terminal_advantage: TerminalAdvantage::Baseline,
         }
     }
 }

@@ -227,8 +227,9 @@ const ENV_STEPS: &[&str] = &[
 ];
 
 /// Series of 000 Fig. 2b from `episodes.jsonl`: every line (one episode, or the mean of a block
-/// of episodes after the first 1000) at the block's centre, and a moving mean over 50 episodes;
-/// then the same restricted to the first 1000 episodes.
+/// of episodes after the first 1000) at the block's centre, and a moving mean over 50 episodes
+/// (or 1% of the run's episodes, whichever is more); then the first 1000 episodes with a moving
+/// mean over 50.
 fn episode_return_series(
     blocks: &[navfleet_actor::episode_log::EpisodeBlock],
 ) -> (Vec<Series>, Vec<Series>) {
@@ -241,32 +242,38 @@ fn episode_return_series(
             )
         })
         .collect();
-    // Moving mean over the last 50 episodes, weighting each line by its episode count.
-    let mut window: std::collections::VecDeque<(u32, f64)> = Default::default();
-    let mut smooth = Vec::with_capacity(blocks.len());
-    for (b, p) in blocks.iter().zip(&pts) {
-        window.push_back((b.count, b.return_mean * b.count as f64));
-        while window.len() > 1 && window.iter().map(|w| w.0).sum::<u32>() - window[0].0 >= 50 {
-            window.pop_front();
+    // Moving mean over the last `w` episodes, weighting each line by its episode count.
+    let smooth_over = |w: u32| {
+        let mut window: std::collections::VecDeque<(u32, f64)> = Default::default();
+        let mut smooth = Vec::with_capacity(blocks.len());
+        for (b, p) in blocks.iter().zip(&pts) {
+            window.push_back((b.count, b.return_mean * b.count as f64));
+            while window.len() > 1 && window.iter().map(|w| w.0).sum::<u32>() - window[0].0 >= w {
+                window.pop_front();
+            }
+            let n: u32 = window.iter().map(|w| w.0).sum();
+            smooth.push((p.0, window.iter().map(|w| w.1).sum::<f64>() / n as f64));
         }
-        let n: u32 = window.iter().map(|w| w.0).sum();
-        smooth.push((p.0, window.iter().map(|w| w.1).sum::<f64>() / n as f64));
-    }
-    let series = |pts: Vec<(f64, f64)>, smooth: Vec<(f64, f64)>| {
+        smooth
+    };
+    let total: u64 = blocks.iter().map(|b| b.count as u64).sum();
+    let w_all = (total / 100).max(50) as u32;
+    let series = |pts: Vec<(f64, f64)>, smooth: Vec<(f64, f64)>, w: u32| {
         vec![
             Series {
                 label: "episode (block mean after episode 1000)".into(),
                 points: pts,
             },
             Series {
-                label: "moving mean, 50 episodes".into(),
+                label: format!("moving mean, {w} episodes"),
                 points: smooth,
             },
         ]
     };
     let cut = |v: &[(f64, f64)]| v.iter().copied().filter(|p| p.0 <= 1000.0).collect();
-    let first = series(cut(&pts), cut(&smooth));
-    (series(pts, smooth), first)
+    let first = series(cut(&pts), cut(&smooth_over(50)), 50);
+    let smooth_all = smooth_over(w_all);
+    (series(pts, smooth_all, w_all), first)
 }
 
 /// Writes the training figures of run directory `run` into `out` (default `<run>/plots`).

@@ -12,7 +12,7 @@
 
 use std::collections::{HashMap, VecDeque};
 
-use navfleet_actor::learner_config::A2cConfig;
+use navfleet_actor::learner_config::{A2cConfig, TerminalAdvantage};
 use navfleet_actor::policy::{sample_key, NetworkLayout};
 use tch::{Kind, Tensor};
 
@@ -256,7 +256,10 @@ impl A2c {
             episode_end: &end,
             log_ratio: &log_ratio,
         };
-        let (vs, adv) = vtrace_targets(&view, self.cfg.gamma as f32, rho_bar, c_bar);
+        let (mut vs, mut adv) = vtrace_targets(&view, self.cfg.gamma as f32, rho_bar, c_bar);
+        if self.cfg.terminal_advantage == TerminalAdvantage::Reward {
+            apply_reward_terminal_advantage(&rewards, &v_host, &term, &mut vs, &mut adv);
+        }
         let mean_rho = log_ratio
             .iter()
             .map(|l| f64::from(l.exp().min(rho_bar)))
@@ -283,5 +286,41 @@ impl A2c {
             mean_rho,
         };
         Some((stats, &self.versions))
+    }
+}
+
+/// 000's code's rule for terminal steps ([`TerminalAdvantage::Reward`]): the advantage is the
+/// reward alone, and the value target is the value itself (no gradient from that step).
+fn apply_reward_terminal_advantage(
+    rewards: &[f32],
+    values: &[f32],
+    terminated: &[bool],
+    vs: &mut [f32],
+    adv: &mut [f32],
+) {
+    for i in 0..rewards.len() {
+        if terminated[i] {
+            adv[i] = rewards[i];
+            vs[i] = values[i];
+        }
+    }
+}
+
+#[cfg(test)]
+mod terminal_tests {
+    use super::apply_reward_terminal_advantage;
+
+    #[test]
+    fn reward_rule_changes_only_terminal_steps() {
+        let rewards = [1.0, -10.0, 0.5, 10.0];
+        let values = [3.0, -20.0, 2.0, 4.0];
+        let term = [false, true, false, true];
+        let mut vs = [5.0, -10.0, 6.0, 10.0];
+        let mut adv = [2.0, 10.0, 4.0, 6.0];
+        apply_reward_terminal_advantage(&rewards, &values, &term, &mut vs, &mut adv);
+        // A collision at V = -20 is "better than expected" (+10) under the baseline rule; under
+        // 000's rule it is penalised by its reward.
+        assert_eq!(adv, [2.0, -10.0, 4.0, 10.0]);
+        assert_eq!(vs, [5.0, -20.0, 6.0, 4.0]);
     }
 }
