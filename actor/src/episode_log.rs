@@ -97,6 +97,14 @@ pub enum EpisodeLogError {
     },
 }
 
+/// Maps an I/O error on `path` to [`EpisodeLogError::Io`].
+fn io_error(path: &Path) -> impl Fn(std::io::Error) -> EpisodeLogError + '_ {
+    move |source| EpisodeLogError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
 /// Appends [`EpisodeBlock`]s to `episodes.jsonl`. A resumed learner continues the numbering of
 /// the existing file.
 #[derive(Debug)]
@@ -114,26 +122,20 @@ impl EpisodeLog {
     /// Opens (appending) `<dir>/episodes.jsonl`.
     pub fn open(dir: &Path) -> Result<Self, EpisodeLogError> {
         let path = dir.join("episodes.jsonl");
-        let io = |source| EpisodeLogError::Io {
-            path: path.clone(),
-            source,
+        // The last complete line tells how many episodes an earlier incarnation logged (a torn
+        // last line, from a crash mid-write, is skipped by the reader).
+        let written = if path.exists() {
+            read_episode_log(&path)?
+                .last()
+                .map_or(0, |b| b.episode + b.count as u64 - 1)
+        } else {
+            0
         };
-        let mut written = 0;
-        if let Ok(f) = std::fs::File::open(&path) {
-            // The last complete line tells how many episodes an earlier incarnation logged; a
-            // torn last line (crash mid-write) is ignored.
-            for line in std::io::BufReader::new(f).lines() {
-                let line = line.map_err(io)?;
-                if let Ok(b) = serde_json::from_str::<EpisodeBlock>(&line) {
-                    written = b.episode + b.count as u64 - 1;
-                }
-            }
-        }
         let f = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(&path)
-            .map_err(io)?;
+            .map_err(io_error(&path))?;
         Ok(Self {
             path,
             out: BufWriter::new(f),
@@ -184,10 +186,7 @@ impl EpisodeLog {
         self.written += self.block.len() as u64;
         self.block.clear();
         let line = serde_json::to_string(&b).expect("an EpisodeBlock always serializes");
-        writeln!(self.out, "{line}").map_err(|source| EpisodeLogError::Io {
-            path: self.path.clone(),
-            source,
-        })
+        writeln!(self.out, "{line}").map_err(io_error(&self.path))
     }
 
     /// Flushes buffered lines if a second has passed since the last flush.
@@ -206,23 +205,17 @@ impl EpisodeLog {
 
     fn flush(&mut self) -> Result<(), EpisodeLogError> {
         self.last_flush = Instant::now();
-        self.out.flush().map_err(|source| EpisodeLogError::Io {
-            path: self.path.clone(),
-            source,
-        })
+        self.out.flush().map_err(io_error(&self.path))
     }
 }
 
 /// Reads `episodes.jsonl` (skipping a torn last line).
 pub fn read_episode_log(path: &Path) -> Result<Vec<EpisodeBlock>, EpisodeLogError> {
-    let io = |source| EpisodeLogError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let f = std::fs::File::open(path).map_err(io)?;
+    let io = io_error(path);
+    let f = std::fs::File::open(path).map_err(&io)?;
     let mut out = Vec::new();
     for line in std::io::BufReader::new(f).lines() {
-        if let Ok(b) = serde_json::from_str::<EpisodeBlock>(&line.map_err(io)?) {
+        if let Ok(b) = serde_json::from_str::<EpisodeBlock>(&line.map_err(&io)?) {
             out.push(b);
         }
     }

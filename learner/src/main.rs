@@ -143,9 +143,9 @@ fn ingest_thread(
                 }));
             }
         })?;
-        let received = rx.stats().transitions;
+        let s = rx.stats();
         for (len, ret) in finished.drain(..) {
-            episode_log.push(len, ret, received)?;
+            episode_log.push(len, ret, s.transitions)?;
         }
         episode_log.maybe_flush()?;
         stats.episodes.store(episodes.total(), Ordering::Relaxed);
@@ -156,7 +156,6 @@ fn ingest_thread(
         stats
             .episode_return_avg
             .store(ret.to_bits(), Ordering::Relaxed);
-        let s = rx.stats();
         stats.transitions.store(s.transitions, Ordering::Relaxed);
         stats.batches.store(s.batches, Ordering::Relaxed);
         stats.refused.store(s.refused, Ordering::Relaxed);
