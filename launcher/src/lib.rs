@@ -13,14 +13,18 @@ use anyhow::{Context, Result};
 use navfleet_actor::run_config::RunConfig;
 use std::path::PathBuf;
 
-/// How the user described the run's configuration on the command line.
-#[derive(Debug, Clone, Default)]
+/// How the user described the run's configuration on the command line (the `--config`,
+/// `--env` and `--set` flags that `train`, `bench` and `render` share).
+#[derive(Debug, Clone, Default, clap::Args)]
 pub struct ConfigArgs {
-    /// Run config files, layered in order over the defaults (none: the embedded default run).
+    /// Run config file(s), layered in order over the defaults (default: the embedded default run).
+    #[arg(long = "config", value_name = "FILE")]
     pub configs: Vec<PathBuf>,
-    /// Env fragments (world, LiDAR spec) layered under `[env]`, e.g. `configs/lidar/A3.toml`.
+    /// Env fragment(s) layered under [env], e.g. configs/worlds/dynamic_room.toml configs/lidar/A3.toml.
+    #[arg(long = "env", value_name = "FILE")]
     pub envs: Vec<PathBuf>,
-    /// `key=value` overrides applied last.
+    /// Override a config value, e.g. --set learner.dqn.lr=1e-3 (repeatable; applied last).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
 }
 

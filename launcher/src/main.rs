@@ -107,15 +107,8 @@ struct EvalCmd {
 
 #[derive(Args, Debug, Clone)]
 struct RenderCmd {
-    /// Run config file(s), layered like `launcher train --config` (default: the embedded default).
-    #[arg(long = "config", value_name = "FILE")]
-    configs: Vec<PathBuf>,
-    /// Env fragment(s) layered under [env].
-    #[arg(long = "env", value_name = "FILE")]
-    envs: Vec<PathBuf>,
-    /// Override a config value (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
+    #[command(flatten)]
+    config: ConfigArgs,
     /// Replace the world: unseen-static, unseen-dynamic (001 Fig. 10, embedded) or an env
     /// fragment file (as for `launcher eval --world`).
     #[arg(long)]
@@ -142,15 +135,8 @@ struct TrainArgs {
     /// Number of actor processes.
     #[arg(long, default_value_t = 2)]
     actors: u32,
-    /// Run config file(s), layered in order over the defaults (default: the embedded default run).
-    #[arg(long = "config", value_name = "FILE")]
-    configs: Vec<PathBuf>,
-    /// Env fragment(s) layered under [env], e.g. configs/worlds/dynamic_room.toml configs/lidar/A3.toml.
-    #[arg(long = "env", value_name = "FILE")]
-    envs: Vec<PathBuf>,
-    /// Override a config value, e.g. --set learner.dqn.lr=1e-3 (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
+    #[command(flatten)]
+    config: ConfigArgs,
     /// Where run directories are created.
     #[arg(long, default_value = "runs")]
     runs_root: PathBuf,
@@ -168,15 +154,11 @@ fn bin_dir() -> anyhow::Result<PathBuf> {
 }
 
 fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i32> {
-    let mut sets = args.sets.clone();
+    let mut config = args.config.clone();
     if let Some(s) = seconds {
-        sets.push(format!("run.max_seconds={s}"));
+        config.sets.push(format!("run.max_seconds={s}"));
     }
-    let cfg = resolve_config(&ConfigArgs {
-        configs: args.configs.clone(),
-        envs: args.envs.clone(),
-        sets,
-    })?;
+    let cfg = resolve_config(&config)?;
     let opts = Options {
         actors: args.actors,
         mode,
@@ -238,11 +220,7 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
 
 fn render(a: &RenderCmd) -> anyhow::Result<i32> {
     use navfleet_launcher::render::{render, RenderOptions};
-    let mut cfg = resolve_config(&ConfigArgs {
-        configs: a.configs.clone(),
-        envs: a.envs.clone(),
-        sets: a.sets.clone(),
-    })?;
+    let mut cfg = resolve_config(&a.config)?;
     if let Some(w) = &a.world {
         cfg.env = navfleet_launcher::eval::WorldChoice::parse(w).env_config(&cfg)?;
     }
