@@ -1,10 +1,3 @@
-//! navfleet's libtorch-free library: the simulation (`sim`), the pure-Rust policy (`policy`), and
-//! the run configuration shared by the launcher, the actors and the learner, and the actor
-//! process (`process`, the only module here that speaks IPC; `sim` and `policy` never do).
-pub mod episode_log;
-pub mod learner_config;
-pub mod policy;
+//! navfleet-actor: the actor process (K worlds, the pure-Rust policy, transitions out over
+//! iceoryx2, weights in). The worlds and the policy themselves live in `navfleet-core`.
 pub mod process;
-pub mod run_config;
-pub mod signals;
-pub mod sim;

@@ -2,14 +2,13 @@
 //! sampling (A2C), transitions out over iceoryx2, weights in whenever their version changes
 //! (never waiting for the learner), counters out about twice a second.
 
-use crate::learner_config::Algo;
-use crate::policy::{
-    derive_seed, epsilon_greedy, sample_from_logits, sample_key, Policy, SplitMix64,
-};
-use crate::run_config::RunConfig;
-use crate::signals;
-use crate::sim::VecEnv;
 use anyhow::{bail, Context, Result};
+use navfleet_core::config::Algo;
+use navfleet_core::config::RunConfig;
+use navfleet_core::policy::{epsilon_greedy, sample_from_logits, sample_key, Policy};
+use navfleet_core::seed::{actor_seed, derive_seed, stream, SplitMix64};
+use navfleet_core::signals;
+use navfleet_core::sim::VecEnv;
 use navfleet_protocol::{
     self as proto, control, role, Counters, Ipc, Limits, TransitionMeta, FLAG_TERMINATED,
     FLAG_TRUNCATED,
@@ -31,29 +30,6 @@ pub struct ActorArgs {
     pub restart: u32,
     /// Stop after this many env steps (0 = run until told to stop). For benchmarks and tests.
     pub max_steps: u64,
-}
-
-/// The service limits of a run, derived from its config (identical in every process).
-pub fn limits_of(cfg: &RunConfig) -> Limits {
-    Limits {
-        max_actors: cfg.run.max_actors as usize,
-        ..Limits::default()
-    }
-}
-
-/// Seed of actor `actor_id` after `restart` restarts: derived from the run's root seed only.
-pub fn actor_seed(root: u64, actor_id: u32, restart: u32) -> u64 {
-    derive_seed(derive_seed(root, 1 + actor_id as u64), restart as u64)
-}
-
-/// Loads and validates a resolved run config file.
-pub fn load_config(path: &std::path::Path) -> Result<RunConfig> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading config {}", path.display()))?;
-    let cfg = RunConfig::from_toml_str(&text, &path.display().to_string())?;
-    cfg.validate()
-        .with_context(|| format!("validating config {}", path.display()))?;
-    Ok(cfg)
 }
 
 /// Mean over the last `cap` values.
@@ -88,8 +64,8 @@ impl Window {
 /// Runs an actor until a stop (signal, control message, or `max_steps`).
 pub fn run(args: ActorArgs) -> Result<()> {
     signals::install();
-    let cfg = load_config(&args.config)?;
-    let limits = limits_of(&cfg);
+    let cfg = RunConfig::load(&args.config)?;
+    let limits = Limits::with_max_actors(cfg.run.max_actors as usize);
     let me = format!("actor {}", args.actor_id);
     if args.actor_id >= cfg.run.max_actors {
         bail!(
@@ -110,7 +86,7 @@ pub fn run(args: ActorArgs) -> Result<()> {
     let k = cfg.actor.num_envs;
     let seed = actor_seed(cfg.run.seed, args.actor_id, args.restart);
     let mut venv = VecEnv::new(&cfg.env, k, seed).context("building the worlds")?;
-    let mut rng = SplitMix64::new(derive_seed(seed, 0xac70));
+    let mut rng = SplitMix64::new(derive_seed(seed, stream::EXPLORATION));
 
     let node = proto::create_node::<Ipc>(&args.prefix, &format!("actor{}", args.actor_id))
         .with_context(|| format!("{me}: creating iceoryx2 node"))?;
@@ -246,7 +222,7 @@ pub fn run(args: ActorArgs) -> Result<()> {
                 version = h.version;
                 loaded = Some(h.version);
                 epsilon = if h.apex_actors > 1 {
-                    crate::learner_config::apex_epsilon(
+                    navfleet_core::config::apex_epsilon(
                         h.epsilon as f64,
                         h.apex_alpha as f64,
                         args.actor_id as usize,
@@ -294,7 +270,7 @@ pub fn run(args: ActorArgs) -> Result<()> {
                 // No weights yet: uniform random actions (DQN fills its replay buffer with them
                 // anyway); never wait for the learner.
                 for (a, lp) in actions.iter_mut().zip(logps.iter_mut()) {
-                    *a = rng.below(n_actions as u32);
+                    *a = rng.below(n_actions as u64) as u32;
                     *lp = uniform_logp;
                 }
             }

@@ -3,7 +3,7 @@
 //! movers, robot with heading, LiDAR rays, targets) in metres with equal axis scales.
 
 use anyhow::{anyhow, bail, Context, Result};
-use navfleet_actor::sim::{BoundaryConfig, Env, ObstacleView, RobotPose, ShapeConfig};
+use navfleet_core::sim::{BoundaryConfig, Env, ObstacleView, RobotPose, ShapeConfig};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;

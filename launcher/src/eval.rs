@@ -3,10 +3,10 @@
 //! pure-Rust policy (`Policy::from_flat`), greedy, in the training world or an unseen one.
 
 use anyhow::{anyhow, bail, Context, Result};
-use navfleet_actor::learner_config::LearnerConfig;
-use navfleet_actor::policy::{NetworkLayout, Policy};
-use navfleet_actor::run_config::RunConfig;
-use navfleet_actor::sim::{evaluate, EnvConfig, EvalOptions, EvalReport};
+use navfleet_core::config::LearnerConfig;
+use navfleet_core::config::RunConfig;
+use navfleet_core::policy::{NetworkLayout, Policy};
+use navfleet_core::sim::{evaluate, EnvConfig, EvalOptions, EvalReport};
 use safetensors::tensor::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -356,9 +356,12 @@ pub fn eval_checkpoint(a: &EvalArgs) -> Result<(EvalFile, Vec<PathBuf>)> {
     let env = a.world.env_config(&ck.config)?;
     let policy = Policy::from_flat(&ck.layout, &ck.flat)
         .with_context(|| format!("building the policy from {}", ck.dir.display()))?;
-    let seed = a
-        .seed
-        .unwrap_or_else(|| navfleet_actor::policy::derive_seed(ck.config.run.seed, 0xe7a1_0000));
+    let seed = a.seed.unwrap_or_else(|| {
+        navfleet_core::seed::derive_seed(
+            ck.config.run.seed,
+            navfleet_core::seed::stream::OFFLINE_EVAL,
+        )
+    });
     let report = run_protocol(&policy, &env, &a.options, seed)?;
     let file = EvalFile {
         checkpoint: ck.dir.display().to_string(),
@@ -386,7 +389,7 @@ pub fn eval_checkpoint(a: &EvalArgs) -> Result<(EvalFile, Vec<PathBuf>)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use navfleet_actor::policy::Activation;
+    use navfleet_core::policy::Activation;
     use safetensors::tensor::TensorView;
 
     fn layout() -> NetworkLayout {
@@ -447,7 +450,7 @@ mod tests {
     #[test]
     fn unseen_worlds_replace_only_the_world() {
         let mut run = RunConfig::embedded_default().unwrap();
-        run.env.lidar = navfleet_actor::sim::LidarConfig::paper_spec("B4").unwrap();
+        run.env.lidar = navfleet_core::sim::LidarConfig::paper_spec("B4").unwrap();
         let e = WorldChoice::UnseenDynamic.env_config(&run).unwrap();
         assert_eq!(e.lidar, run.env.lidar);
         assert_eq!(e.reward, run.env.reward);

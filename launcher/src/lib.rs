@@ -10,7 +10,7 @@ pub mod rundir;
 pub mod supervise;
 
 use anyhow::{Context, Result};
-use navfleet_actor::run_config::RunConfig;
+use navfleet_core::config::RunConfig;
 use std::path::PathBuf;
 
 /// How the user described the run's configuration on the command line (the `--config`,
@@ -34,7 +34,7 @@ pub fn resolve_config(args: &ConfigArgs) -> Result<RunConfig> {
     if args.configs.is_empty() {
         layers.push((
             "embedded default config".into(),
-            navfleet_actor::run_config::DEFAULT_CONFIG_TOML.into(),
+            navfleet_core::config::DEFAULT_CONFIG_TOML.into(),
             None,
         ));
     }

@@ -200,7 +200,7 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
         checkpoint: a.checkpoint.clone(),
         config: a.config.clone(),
         world: WorldChoice::parse(&a.world),
-        options: navfleet_actor::sim::EvalOptions {
+        options: navfleet_core::sim::EvalOptions {
             targets: a.targets,
             max_steps_per_target: a.max_steps_per_target,
             record_trajectory: !a.no_trajectory,

@@ -6,7 +6,7 @@
 use crate::draw::{self, de, Figure, WorldView, FAMILY};
 use crate::eval::EvalFile;
 use anyhow::{bail, Context, Result};
-use navfleet_actor::sim::{AttemptEnd, Env, EnvConfig};
+use navfleet_core::sim::{AttemptEnd, Env, EnvConfig};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -231,7 +231,7 @@ const ENV_STEPS: &[&str] = &[
 /// (or 1% of the run's episodes, whichever is more); then the first 1000 episodes with a moving
 /// mean over 50.
 fn episode_return_series(
-    blocks: &[navfleet_actor::episode_log::EpisodeBlock],
+    blocks: &[navfleet_core::episode_log::EpisodeBlock],
 ) -> (Vec<Series>, Vec<Series>) {
     let pts: Vec<(f64, f64)> = blocks
         .iter()
@@ -393,7 +393,7 @@ pub fn plot_run(run: &Path, out: Option<&Path>) -> Result<PlotOutcome> {
     // 000 Fig. 2b: the accumulated reward of every training episode against its index.
     let ep_path = run.join("episodes.jsonl");
     if ep_path.exists() {
-        let blocks = navfleet_actor::episode_log::read_episode_log(&ep_path)
+        let blocks = navfleet_core::episode_log::read_episode_log(&ep_path)
             .with_context(|| format!("reading {}", ep_path.display()))?;
         let why = "no episodes in episodes.jsonl".to_string();
         let (all, first) = episode_return_series(&blocks);

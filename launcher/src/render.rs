@@ -3,8 +3,8 @@
 
 use crate::draw::{self, Figure, WorldView};
 use anyhow::{Context, Result};
-use navfleet_actor::run_config::RunConfig;
-use navfleet_actor::sim::{Env, RobotPose};
+use navfleet_core::config::RunConfig;
+use navfleet_core::sim::{Env, RobotPose};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -89,7 +89,7 @@ impl Figure for Snapshot {
 pub fn render(cfg: &RunConfig, opts: &RenderOptions, out: &Path) -> Result<Snapshot> {
     draw::format_of(out)?;
     let mut env = Env::new(&cfg.env, opts.seed).context("building the env")?;
-    let mut rng = navfleet_actor::policy::SplitMix64::new(opts.seed ^ 0x5EED_0F4E);
+    let mut rng = navfleet_core::seed::SplitMix64::new(opts.seed ^ 0x5EED_0F4E);
     let n = env.num_actions() as u64;
     for _ in 0..opts.steps {
         let a = (rng.next_u64() % n) as u32;

@@ -2,7 +2,7 @@
 //! writes that keep those files whole even if the launcher dies mid-write.
 
 use anyhow::{Context, Result};
-use navfleet_actor::run_config::RunConfig;
+use navfleet_core::config::RunConfig;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -70,7 +70,7 @@ fn git(args: &[&str]) -> Option<String> {
 
 /// The iceoryx2 prefix of a run: short, unique per launch, valid as a file-name prefix.
 pub fn run_prefix(name: &str, dir: &Path) -> String {
-    let h = navfleet_actor::policy::layout::fnv1a64(
+    let h = navfleet_core::seed::fnv1a64(
         format!(
             "{}:{}:{}",
             dir.display(),

@@ -10,9 +10,8 @@
 use crate::display::{self, Snapshot, Summary};
 use crate::rundir::{self, write_atomic};
 use anyhow::{Context, Result};
-use navfleet_actor::process::limits_of;
-use navfleet_actor::run_config::RunConfig;
-use navfleet_actor::signals;
+use navfleet_core::config::RunConfig;
+use navfleet_core::signals;
 use navfleet_protocol::{self as proto, Ipc};
 use std::fs::File;
 use std::os::unix::process::CommandExt;
@@ -178,7 +177,7 @@ pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
     let logs = dir.join("logs");
     let prefix = record.prefix.clone();
     let config_path = dir.join("config.toml");
-    let limits = limits_of(&cfg);
+    let limits = proto::Limits::with_max_actors(cfg.run.max_actors as usize);
     eprintln!(
         "launcher: run {} ({} actors, mode {mode}), prefix {prefix}; inspect with `launcher stats {}`",
         dir.display(),
@@ -520,7 +519,7 @@ pub fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
 /// `launcher stats`: attach to a running system and print its counters.
 pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
     let (rec, cfg) = rundir::load(dir)?;
-    let limits = limits_of(&cfg);
+    let limits = proto::Limits::with_max_actors(cfg.run.max_actors as usize);
     let node =
         proto::create_node::<Ipc>(&rec.prefix, "stats").context("creating an iceoryx2 node")?;
     let mut reader = proto::CountersReader::new(&node, &limits)?;

@@ -5,9 +5,9 @@
 mod common;
 
 use common::*;
-use navfleet_actor::policy::{NetworkLayout, Policy};
-use navfleet_actor::run_config::RunConfig;
-use navfleet_actor::sim::{evaluate, EvalOptions};
+use navfleet_core::config::RunConfig;
+use navfleet_core::policy::{NetworkLayout, Policy};
+use navfleet_core::sim::{evaluate, EvalOptions};
 use std::time::Duration;
 
 const T: Duration = Duration::from_secs(240);
@@ -461,7 +461,7 @@ fn actor_critic_checkpoints_evaluate_greedily_on_their_logits() {
     let mut used = std::collections::HashSet::new();
     let mut act = |o: &[f32]| {
         step += 1;
-        let a = navfleet_actor::policy::argmax(&policy.logits(o, step).unwrap()) as u32;
+        let a = navfleet_core::policy::argmax(&policy.logits(o, step).unwrap()) as u32;
         used.insert(a);
         a
     };

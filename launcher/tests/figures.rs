@@ -109,7 +109,7 @@ fn write_logs(run: &std::path::Path) {
     }
     std::fs::write(run.join("metrics.jsonl"), m).unwrap();
     // 1100 episodes: 1000 lines of one, then one block of 100.
-    let mut log = navfleet_actor::episode_log::EpisodeLog::open(run).unwrap();
+    let mut log = navfleet_core::episode_log::EpisodeLog::open(run).unwrap();
     for i in 0..1100u64 {
         log.push(20, -50.0 + (i % 97) as f64, 20 * i).unwrap();
     }

@@ -12,8 +12,8 @@
 
 use std::collections::{HashMap, VecDeque};
 
-use navfleet_actor::learner_config::{A2cConfig, TerminalAdvantage};
-use navfleet_actor::policy::{sample_key, NetworkLayout};
+use navfleet_core::config::{A2cConfig, TerminalAdvantage};
+use navfleet_core::policy::{sample_key, NetworkLayout};
 use tch::{Kind, Tensor};
 
 use crate::adam::{clip_grad_norm, FlatAdam};

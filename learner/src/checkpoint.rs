@@ -19,8 +19,9 @@ use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use navfleet_actor::learner_config::LearnerConfig;
-use navfleet_actor::policy::{fnv1a64, NetworkLayout};
+use navfleet_core::config::LearnerConfig;
+use navfleet_core::policy::NetworkLayout;
+use navfleet_core::seed::fnv1a64;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;

@@ -8,8 +8,8 @@
 //! gradient norm; Adam step. The target network is hard-copied every `target_update_interval`
 //! env steps (SB3 semantics) or updates.
 
-use navfleet_actor::learner_config::{DqnConfig, IntervalUnit};
-use navfleet_actor::policy::NetworkLayout;
+use navfleet_core::config::{DqnConfig, IntervalUnit};
+use navfleet_core::policy::NetworkLayout;
 use tch::{Kind, Reduction, Tensor};
 
 use crate::adam::{clip_grad_norm, FlatAdam};

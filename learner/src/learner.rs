@@ -16,8 +16,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use navfleet_actor::learner_config::{Algo, ConfigError, LearnerConfig, ReplayRatio};
-use navfleet_actor::policy::NetworkLayout;
+use navfleet_core::config::{Algo, ConfigError, LearnerConfig, ReplayRatio};
+use navfleet_core::policy::NetworkLayout;
 use thiserror::Error;
 
 use crate::a2c::{A2c, A2cStats};
@@ -94,8 +94,10 @@ impl Learner {
     pub fn new(cfg: LearnerConfig, obs_dim: usize, n_actions: usize) -> Result<Self, LearnerError> {
         let layout = cfg.build_layout(obs_dim, n_actions)?;
         tch::set_num_threads(cfg.torch_threads as i32);
-        let init_seed = navfleet_actor::policy::derive_seed(cfg.seed, 1);
-        let replay_seed = navfleet_actor::policy::derive_seed(cfg.seed, 2);
+        let init_seed =
+            navfleet_core::seed::derive_seed(cfg.seed, navfleet_core::seed::stream::INIT);
+        let replay_seed =
+            navfleet_core::seed::derive_seed(cfg.seed, navfleet_core::seed::stream::REPLAY);
         let state = match cfg.algo {
             Algo::Dqn => State::Dqn(Box::new(Dqn::new(
                 &cfg.dqn,

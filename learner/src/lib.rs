@@ -19,7 +19,7 @@ pub use checkpoint::{latest_checkpoint, CheckpointError, Counters};
 pub use ingest::{IngestError, IngestHandle, TransitionRef};
 pub use learner::{Learner, LearnerError, UpdateStats, WeightsHeader};
 pub use metrics::{MetricsRecord, MetricsWriter};
-pub use navfleet_actor::learner_config::LearnerConfig;
+pub use navfleet_core::config::LearnerConfig;
 
 #[cfg(test)]
 mod tests;

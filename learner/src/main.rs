@@ -4,11 +4,10 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use navfleet_actor::episode_log::{EpisodeLog, Episodes};
-use navfleet_actor::process::{limits_of, load_config};
-use navfleet_actor::run_config::RunConfig;
-use navfleet_actor::signals;
-use navfleet_actor::sim::{evaluate, EvalOptions, EvalReport};
+use navfleet_core::config::RunConfig;
+use navfleet_core::episode_log::{EpisodeLog, Episodes};
+use navfleet_core::signals;
+use navfleet_core::sim::{evaluate, EvalOptions, EvalReport};
 use navfleet_learner::{IngestHandle, Learner, TransitionRef};
 use navfleet_protocol::{self as proto, control, role, Counters, Ipc, Limits, RunInfo};
 use std::path::{Path, PathBuf};
@@ -180,11 +179,11 @@ fn ingest_thread(
 /// Greedy evaluation with 001 §3.2's protocol on the pure-Rust policy (what the actors run).
 fn run_eval(
     cfg: &RunConfig,
-    layout: &navfleet_actor::policy::NetworkLayout,
+    layout: &navfleet_core::policy::NetworkLayout,
     weights: &[f32],
     seed: u64,
 ) -> Result<EvalReport> {
-    let policy = navfleet_actor::policy::Policy::from_flat(layout, weights)?;
+    let policy = navfleet_core::policy::Policy::from_flat(layout, weights)?;
     let opts = EvalOptions {
         targets: cfg.eval.targets,
         max_steps_per_target: cfg.eval.max_steps_per_target,
@@ -216,7 +215,7 @@ fn run_eval(
 /// segments is waiting, which keeps the policy lag small. Either way a learner with nothing to do
 /// is never left waiting for paused actors: then the limit is what it has received plus slack.
 fn pace_allowed(cfg: &RunConfig, learner: &Learner, received: u64) -> u64 {
-    use navfleet_actor::learner_config::{Algo, ReplayRatio};
+    use navfleet_core::config::{Algo, ReplayRatio};
     let c = learner.counters();
     // Slack: every actor may have a full vector step plus a batch in flight.
     let slack =
@@ -256,8 +255,8 @@ fn append_line(path: &Path, line: &str) -> Result<()> {
 
 fn run(cli: Cli) -> Result<()> {
     signals::install();
-    let cfg = load_config(&cli.config)?;
-    let limits = limits_of(&cfg);
+    let cfg = RunConfig::load(&cli.config)?;
+    let limits = Limits::with_max_actors(cfg.run.max_actors as usize);
     let obs_dim = cfg.env.obs_dim();
     let n_actions = cfg.env.num_actions() as usize;
     let ckpt_dir = cli.run_dir.join("checkpoints");
@@ -463,7 +462,10 @@ fn run(cli: Cli) -> Result<()> {
             && learner.counters().env_steps >= e.min_env_steps
         {
             let (c, l, w) = (cfg.clone(), layout.clone(), weights.clone());
-            let seed = navfleet_actor::policy::derive_seed(cfg.run.seed, 0xe7a1 + evals_done);
+            let seed = navfleet_core::seed::derive_seed(
+                cfg.run.seed,
+                navfleet_core::seed::stream::EVAL_BASE + evals_done,
+            );
             eval_thread = Some(
                 std::thread::Builder::new()
                     .name("eval".into())

@@ -9,9 +9,10 @@
 //! produced by one `split_with_sizes` per forward, whose backward is a single concatenation, so
 //! gradients also arrive as one flat tensor.
 
-use navfleet_actor::policy::{
-    permutation, Activation, NetworkKind, NetworkLayout, ShuffleMode, SplitMix64, Stage,
+use navfleet_core::policy::{
+    permutation, Activation, NetworkKind, NetworkLayout, ShuffleMode, Stage,
 };
+use navfleet_core::seed::SplitMix64;
 use tch::{Kind, Tensor};
 use thiserror::Error;
 
@@ -21,7 +22,7 @@ use thiserror::Error;
 pub enum NetError {
     /// Invalid layout.
     #[error(transparent)]
-    Layout(#[from] navfleet_actor::policy::LayoutError),
+    Layout(#[from] navfleet_core::policy::LayoutError),
     /// Flat vector length mismatch.
     #[error("flat weights have {found} values, layout needs {expected}")]
     ParamCount {

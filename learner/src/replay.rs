@@ -10,7 +10,7 @@
 //! The batch tensors are ordinary CPU tensors allocated once: "pinned" memory is a CUDA
 //! host-allocator concept and this learner runs on CPU only.
 
-use navfleet_actor::policy::SplitMix64;
+use navfleet_core::seed::SplitMix64;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 

@@ -62,6 +62,14 @@ impl Default for Limits {
 }
 
 impl Limits {
+    /// The limits of a run that admits `max_actors` concurrent actors (`run.max_actors`); every
+    /// process of the run derives the same limits from its config.
+    pub fn with_max_actors(max_actors: usize) -> Self {
+        Self {
+            max_actors,
+            ..Self::default()
+        }
+    }
     /// Publisher slots for per-actor services: every actor plus as many restarted ones whose
     /// dead predecessors still hold a slot until dead-node cleanup runs, plus peers and slack.
     pub fn actor_ports(&self) -> usize {

@@ -186,8 +186,7 @@ fn max_episodes_stops_the_run_and_every_finished_episode_is_logged() {
         Some("run.max_episodes = 40 reached"),
         "{s:#}"
     );
-    let blocks =
-        navfleet_actor::episode_log::read_episode_log(&run.join("episodes.jsonl")).unwrap();
+    let blocks = navfleet_core::episode_log::read_episode_log(&run.join("episodes.jsonl")).unwrap();
     // Numbered 1, 2, ... one episode per line (the first 1000 are logged exactly).
     for (i, b) in blocks.iter().enumerate() {
         assert_eq!((b.episode, b.count), (i as u64 + 1, 1), "line {i}: {b:?}");

@@ -12,8 +12,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Parser;
-use navfleet_actor::sim::rng::Rng;
-use navfleet_actor::sim::{EnvConfig, VecEnv};
+use navfleet_core::seed::SplitMix64;
+use navfleet_core::sim::{EnvConfig, VecEnv};
 
 #[derive(Debug, Parser)]
 #[command(about = "Simulation throughput: env steps/s on one core")]
@@ -95,7 +95,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
 
 fn bench(name: &str, cfg: &EnvConfig, args: &Args) -> anyhow::Result<()> {
     let mut venv = VecEnv::new(cfg, args.envs, args.seed).context("building the VecEnv")?;
-    let mut rng = Rng::new(args.seed ^ 0x5EED);
+    let mut rng = SplitMix64::new(args.seed ^ 0x5EED);
     let n_actions = venv.num_actions() as u64;
     let mut actions = vec![0u32; args.envs];
     let iters = (args.steps / args.envs as u64).max(1);

@@ -5,8 +5,9 @@
 
 #![allow(dead_code)]
 
-use navfleet_actor::policy::{NetworkLayout, SplitMix64};
-use navfleet_actor::run_config::RunConfig;
+use navfleet_core::config::RunConfig;
+use navfleet_core::policy::NetworkLayout;
+use navfleet_core::seed::SplitMix64;
 use navfleet_tests::KillOnDrop;
 use safetensors::tensor::{Dtype, TensorView};
 use std::collections::HashMap;

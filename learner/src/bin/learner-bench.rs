@@ -9,8 +9,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use navfleet_actor::learner_config::{Algo, Encoder, LearnerConfig, ReplayRatio, Unlimited};
-use navfleet_actor::policy::{Activation, NetworkLayout, SplitMix64};
+use navfleet_core::config::{Algo, Encoder, LearnerConfig, ReplayRatio, Unlimited};
+use navfleet_core::policy::{Activation, NetworkLayout};
+use navfleet_core::seed::SplitMix64;
 use navfleet_learner::adam::{clip_grad_norm, FlatAdam};
 use navfleet_learner::net::TchNet;
 use navfleet_learner::{IngestHandle, Learner, TransitionRef};

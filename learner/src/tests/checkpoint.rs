@@ -3,8 +3,8 @@
 
 use std::path::PathBuf;
 
-use navfleet_actor::learner_config::{Algo, LearnerConfig, ReplayRatio, Unlimited};
-use navfleet_actor::policy::SplitMix64;
+use navfleet_core::config::{Algo, LearnerConfig, ReplayRatio, Unlimited};
+use navfleet_core::seed::SplitMix64;
 use tch::Tensor;
 
 use super::uniform;

@@ -1,7 +1,7 @@
 //! The DQN loss on a hand-made 3-sample batch equals the value computed by hand.
 
-use navfleet_actor::learner_config::DqnConfig;
-use navfleet_actor::policy::{Activation, NetworkLayout};
+use navfleet_core::config::DqnConfig;
+use navfleet_core::policy::{Activation, NetworkLayout};
 use tch::Tensor;
 
 use crate::dqn::Dqn;

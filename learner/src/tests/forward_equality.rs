@@ -1,9 +1,8 @@
 //! The actors' nalgebra forward equals the learner's tch forward (max abs diff <= 1e-5) for
 //! every network type, on random weights and inputs.
 
-use navfleet_actor::policy::{
-    Activation, LocalNotionSpec, NetworkLayout, Policy, ShuffleMode, SplitMix64,
-};
+use navfleet_core::policy::{Activation, LocalNotionSpec, NetworkLayout, Policy, ShuffleMode};
+use navfleet_core::seed::SplitMix64;
 use tch::Tensor;
 
 use super::uniform;

@@ -6,7 +6,7 @@ mod forward_equality;
 mod returns;
 mod toy;
 
-use navfleet_actor::policy::SplitMix64;
+use navfleet_core::seed::SplitMix64;
 
 /// `n` values uniform in [-scale, scale].
 pub(crate) fn uniform(rng: &mut SplitMix64, n: usize, scale: f32) -> Vec<f32> {

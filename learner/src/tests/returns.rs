@@ -1,6 +1,6 @@
 //! n-step returns and V-trace equal naive reference loops written from the definitions.
 
-use navfleet_actor::policy::SplitMix64;
+use navfleet_core::seed::SplitMix64;
 
 use super::uniform;
 use crate::ingest::TransitionRef;

@@ -6,8 +6,9 @@
 //! (clamped at 0). Reaching state L-1 gives +1 and terminates; every other step gives -0.01;
 //! episodes are truncated after 20 steps. The optimal policy moves right everywhere.
 
-use navfleet_actor::learner_config::{Algo, LearnerConfig, ReplayRatio};
-use navfleet_actor::policy::{epsilon_greedy, sample_from_logits, sample_key, Policy, SplitMix64};
+use navfleet_core::config::{Algo, LearnerConfig, ReplayRatio};
+use navfleet_core::policy::{epsilon_greedy, sample_from_logits, sample_key, Policy};
+use navfleet_core::seed::SplitMix64;
 
 use crate::ingest::TransitionRef;
 use crate::learner::Learner;

@@ -623,7 +623,7 @@ impl LearnerConfig {
                     lidar_offset: ln.lidar_offset,
                     n_pairs: lidar / 2,
                     shuffle: ln.shuffle,
-                    shuffle_seed: crate::policy::derive_seed(self.seed, ln.shuffle_seed),
+                    shuffle_seed: crate::seed::derive_seed(self.seed, ln.shuffle_seed),
                 };
                 NetworkLayout::local_notion(
                     obs_dim,

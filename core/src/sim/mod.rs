@@ -51,7 +51,6 @@ pub mod error;
 pub mod eval;
 pub mod lidar;
 pub mod reward;
-pub mod rng;
 pub mod robot;
 pub mod vec_env;
 pub mod world;

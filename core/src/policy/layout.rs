@@ -12,6 +12,8 @@
 //! feed the whole observation to the trunk.
 
 use serde::{Deserialize, Serialize};
+
+use crate::seed::fnv1a64;
 use thiserror::Error;
 
 /// Layout format version; bump when the meaning of any field or of the flat order changes.
@@ -700,16 +702,6 @@ impl NetworkLayout {
     }
 }
 
-/// FNV-1a, 64 bit.
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -732,9 +724,6 @@ mod tests {
         let b = NetworkLayout::mlp_q(12, 5, &[64, 64], &[], Activation::Tanh, false).unwrap();
         assert_eq!(a.layout_hash(), a.clone().layout_hash());
         assert_ne!(a.layout_hash(), b.layout_hash());
-        // FNV-1a reference value for the empty input and "a".
-        assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
-        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
     }
 
     #[test]

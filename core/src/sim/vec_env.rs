@@ -3,7 +3,7 @@
 use super::config::EnvConfig;
 use super::env::{Env, EnvStats};
 use super::error::SimError;
-use super::rng::derive_seed;
+use crate::seed::derive_seed;
 
 /// K independent envs of one config. Env i is seeded with `derive_seed(root_seed, i)`, so env i
 /// of a `VecEnv` is bit-identical to `Env::new(cfg, derive_seed(root_seed, i))`.

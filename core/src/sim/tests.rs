@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use super::config::*;
 use super::env::Env;
 use super::eval::{evaluate, AttemptEnd, EvalOptions};
-use super::rng::{derive_seed, Rng};
 use super::robot::RobotPose;
 use super::vec_env::VecEnv;
 use super::world::{ObstacleView, World};
+use crate::seed::{derive_seed, SplitMix64};
 
 fn configs_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
@@ -172,7 +172,7 @@ fn nearest_pairs_are_the_n_smallest() {
     let mut cfg = world_cfg("train_room");
     cfg.lidar = LidarConfig::paper_spec("A5").expect("A5");
     let mut env = Env::new(&cfg, 3).expect("env");
-    let mut rng = Rng::new(9);
+    let mut rng = SplitMix64::new(9);
     for _ in 0..200 {
         let p = pose(
             rng.uniform(-3.0, 3.0),
@@ -399,7 +399,7 @@ fn nan_pose_resets_and_is_counted() {
 
 fn trajectory_hash(cfg: &EnvConfig, seed: u64, steps: usize) -> u64 {
     let mut env = Env::new(cfg, seed).expect("env");
-    let mut actions = Rng::new(seed ^ 0xA5A5);
+    let mut actions = SplitMix64::new(seed ^ 0xA5A5);
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     let mut eat = |bits: u64| {
         for b in bits.to_le_bytes() {
@@ -450,7 +450,7 @@ fn vec_env_matches_single_envs() {
         .map(|i| Env::new(&cfg, derive_seed(42, i as u64)).expect("env"))
         .collect();
     let d = v.obs_dim();
-    let mut rng = Rng::new(5);
+    let mut rng = SplitMix64::new(5);
     for _ in 0..600 {
         let actions: Vec<u32> = (0..k).map(|_| rng.below(5) as u32).collect();
         v.step(&actions).expect("step");
@@ -501,7 +501,7 @@ fn movers_stay_inside_boundary_at_constant_speed() {
         let cfg = world_cfg(name);
         let dt = cfg.robot.action_dt / cfg.world.movers.physics_steps_per_action as f32;
         let mut world = World::new(&cfg.world, dt);
-        let mut rng = Rng::new(77);
+        let mut rng = SplitMix64::new(77);
         for episode in 0..3 {
             world.begin_episode(&mut rng, None, 1000);
             world.add_movers(&mut rng, (0.0, 0.0, 0.15), 1000);
@@ -538,7 +538,7 @@ fn path_mover_follows_its_path() {
     }];
     let dt = 0.01;
     let mut world = World::new(&cfg.world, dt);
-    let mut rng = Rng::new(1);
+    let mut rng = SplitMix64::new(1);
     world.begin_episode(&mut rng, None, 100);
     world.add_movers(&mut rng, (-3.0, -3.0, 0.15), 100);
     // After 1 s at 0.5 m/s: 0.5 m along the first segment -> (1.5, 1.0).
@@ -575,7 +575,7 @@ fn interpolated_mover_overlap_matches_exact_motion() {
         phase: 0.0,
     }];
     let mut world = World::new(&cfg.world, 0.05);
-    let mut rng = Rng::new(1);
+    let mut rng = SplitMix64::new(1);
     world.begin_episode(&mut rng, None, 100);
     world.add_movers(&mut rng, (0.5, 3.0, 0.15), 100);
     let (rx, ry, r) = (0.5, 0.25, 0.15f32);

@@ -9,7 +9,7 @@
 //! the learner, which receives those three numbers with every transition, recomputes the exact
 //! permutation the actor used. For `next_obs` the key is that of the transition `seq + 1`.
 
-use super::rng::{derive_seed, mix64, SplitMix64};
+use crate::seed::{derive_seed, mix64, SplitMix64};
 
 /// The per-sample shuffle key of the observation that an actor's env `env_index` saw at its step
 /// `seq`.
@@ -24,7 +24,7 @@ pub fn permutation(seed: u64, key: u64, out: &mut [usize]) {
     }
     let mut rng = SplitMix64::new(derive_seed(seed, key));
     for i in (1..out.len()).rev() {
-        let j = rng.below((i + 1) as u32) as usize;
+        let j = rng.below_usize(i + 1);
         out.swap(i, j);
     }
 }

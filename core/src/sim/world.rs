@@ -17,7 +17,7 @@
 use rapier2d::prelude::*;
 
 use super::config::{BoundaryConfig, ShapeConfig, WorldConfig};
-use super::rng::Rng;
+use crate::seed::SplitMix64;
 
 /// Everything rapier needs for one world; all of it is `Clone` (templates, note §5).
 #[derive(Clone)]
@@ -248,7 +248,7 @@ impl World {
     /// `keep_out` = (x, y, radius): a disc random obstacles must not touch (a fixed robot start).
     pub fn begin_episode(
         &mut self,
-        rng: &mut Rng,
+        rng: &mut SplitMix64,
         keep_out: Option<(f64, f64, f64)>,
         attempts: u32,
     ) {
@@ -307,7 +307,7 @@ impl World {
 
     /// Inserts this episode's movers, clear of the fixed obstacles, of each other and of the robot
     /// at `robot` = (x, y, radius). Bouncers get uniform positions and directions.
-    pub fn add_movers(&mut self, rng: &mut Rng, robot: (f64, f64, f64), attempts: u32) {
+    pub fn add_movers(&mut self, rng: &mut SplitMix64, robot: (f64, f64, f64), attempts: u32) {
         if !self.has_movers() {
             return;
         }
@@ -456,7 +456,7 @@ impl World {
     }
 
     /// Uniform point of the free area with `margin` to the boundary.
-    pub fn sample_in_boundary(&self, rng: &mut Rng, margin: f64) -> (f64, f64) {
+    pub fn sample_in_boundary(&self, rng: &mut SplitMix64, margin: f64) -> (f64, f64) {
         match self.cfg.boundary {
             BoundaryConfig::Rect { width, height, .. } => {
                 let hx = (width as f64 / 2.0 - margin).max(0.0);

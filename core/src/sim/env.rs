@@ -8,9 +8,9 @@ use super::config::{
 use super::error::SimError;
 use super::lidar::Lidar;
 use super::reward::{reward_000, reward_001, RewardInput};
-use super::rng::Rng;
 use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
 use super::world::{ObstacleView, World};
+use crate::seed::SplitMix64;
 
 /// Result of one `Env::step`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
@@ -53,7 +53,7 @@ pub struct EnvStats {
 pub struct Env {
     cfg: EnvConfig,
     world: World,
-    rng: Rng,
+    rng: SplitMix64,
     lidar: Lidar,
     pose: RobotPose,
     target: [f64; 2],
@@ -82,7 +82,7 @@ impl Env {
         let mut env = Env {
             cfg: cfg.clone(),
             world: World::new(&cfg.world, physics_dt),
-            rng: Rng::new(seed),
+            rng: SplitMix64::new(seed),
             lidar: Lidar::new(&cfg.lidar),
             pose: RobotPose {
                 x: 0.0,

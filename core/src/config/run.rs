@@ -5,14 +5,14 @@
 //! The launcher resolves and validates it once, writes the resolved TOML into the run directory,
 //! and passes that file's path to every child; children never re-derive defaults on their own.
 
-use crate::learner_config::LearnerConfig;
+use crate::config::LearnerConfig;
 use crate::sim::EnvConfig;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// The default run (`launcher --actors 2`): 001's static training room, spec A1, DQN with
 /// Table 3's settings. Kept as a file so users can copy it; embedded so nothing else is needed.
-pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../configs/default.toml");
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../configs/default.toml");
 
 /// A run configuration error; the message names the key and the reason.
 #[derive(Debug, Error)]
@@ -51,7 +51,16 @@ pub enum RunConfigError {
     Env(crate::sim::SimError),
     /// The learner section is invalid.
     #[error(transparent)]
-    Learner(#[from] crate::learner_config::ConfigError),
+    Learner(#[from] crate::config::ConfigError),
+    /// A config file could not be read.
+    #[error("reading config {}", path.display())]
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 impl From<crate::sim::SimError> for RunConfigError {
@@ -183,6 +192,17 @@ pub struct RunConfig {
 
 impl RunConfig {
     /// The embedded default run.
+    /// Loads and validates a resolved run config file (what every child process reads).
+    pub fn load(path: &std::path::Path) -> Result<Self, RunConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| RunConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let cfg = Self::from_toml_str(&text, &path.display().to_string())?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     pub fn embedded_default() -> Result<Self, RunConfigError> {
         Self::from_layers(&[(
             "embedded default config".into(),
@@ -399,7 +419,7 @@ impl RunConfig {
     /// Hash of the resolved configuration (FNV-1a over its canonical TOML). Every process of a
     /// run computes it from the same file and compares it at join time.
     pub fn config_hash(&self) -> u64 {
-        crate::policy::layout::fnv1a64(self.to_toml().as_bytes())
+        crate::seed::fnv1a64(self.to_toml().as_bytes())
     }
 }
 
@@ -464,7 +484,7 @@ mod tests {
             "spec A1: m = 2 LiDAR values + 2 goal values"
         );
         assert_eq!(c.env.num_actions(), 5);
-        assert_eq!(c.learner.algo, crate::learner_config::Algo::Dqn);
+        assert_eq!(c.learner.algo, crate::config::Algo::Dqn);
         assert_eq!(c.learner.dqn.batch_size, 256);
         assert_eq!(c.learner.network.hidden, vec![256, 256, 256]);
     }

@@ -3,15 +3,13 @@
 
 pub mod forward;
 pub mod layout;
-pub mod rng;
 pub mod sample;
 pub mod shuffle;
 
 pub use forward::{argmax, Outputs, Policy, PolicyError};
 pub use layout::{
-    fnv1a64, Activation, LayerSpec, LayoutError, LocalNotionSpec, NetworkKind, NetworkLayout,
-    ShuffleMode, Stage, TensorSpec, LAYOUT_FORMAT,
+    Activation, LayerSpec, LayoutError, LocalNotionSpec, NetworkKind, NetworkLayout, ShuffleMode,
+    Stage, TensorSpec, LAYOUT_FORMAT,
 };
-pub use rng::{derive_seed, mix64, SplitMix64};
 pub use sample::{epsilon_greedy, log_prob, log_softmax, sample_from_logits};
 pub use shuffle::{permutation, sample_key};

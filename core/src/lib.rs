@@ -1,0 +1,15 @@
+//! navfleet-core: what every navfleet process shares, with no IPC and no libtorch.
+//!
+//! - [`sim`]: the navigation worlds of both papers on rapier2d (`Env`, `VecEnv`, `evaluate`).
+//! - [`policy`]: the weight layout shared with the learner and the pure-Rust forward pass.
+//! - [`config`]: the configuration of a whole run (run, actor, learner and env sections),
+//!   layering, `--set` overrides, validation and the config hash.
+//! - [`seed`]: the one generator, seed derivation and content hash.
+//! - [`episode_log`]: episode bookkeeping and `episodes.jsonl`.
+//! - [`signals`]: SIGINT/SIGTERM as a polled stop flag.
+pub mod config;
+pub mod episode_log;
+pub mod policy;
+pub mod seed;
+pub mod signals;
+pub mod sim;
