@@ -1,25 +1,352 @@
-//! A2C (Mnih et al. 2016, synchronous advantage actor-critic) as 000 trains its Local Notion
-//! network (Fig. 2: lr 1e-4, gamma 0.999), with optional V-trace correction (IMPALA) for the
-//! staleness of the weights the actors act with.
+//! A2C (Mnih et al. 2016, synchronous advantage actor-critic) as the point-pairs paper trains
+//! its Local Notion network (its Fig. 2: lr 1e-4, gamma 0.999), with optional V-trace correction
+//! (IMPALA) for the staleness of the weights the actors act with. The whole loop is here, in the
+//! order it runs:
 //!
-//! Data: the transition stream is cut into per-(actor, env) segments of T consecutive steps
-//! (`seq` must increase by 1; a gap discards the partial segment rather than stitching across
-//! lost steps). An update takes B ready segments as a `[T, B]` batch, evaluates the network on
-//! all observations (with grad) and on all `next_obs` (without: bootstrap values, including the
-//! true final observation of time-limit truncations), computes targets on the host with
-//! [`crate::returns::vtrace_targets`] and minimises
-//! `L = -mean(adv * log pi(a|s)) + value_coef * mean((vs - V(s))^2) - entropy_coef * mean(H)`.
+//! 1. **Settings**: [`A2cConfig`] (defined in `navfleet-core` so the launcher validates a run
+//!    without libtorch; every field is documented there with its unit and default: lr 1e-4,
+//!    gamma 0.999, T = 5 steps per segment, B = 16 segments per update, value and entropy
+//!    coefficients 0.5 and 0.01, gradient clip 0.5).
+//! 2. **Ingest**: the transition stream is cut into per-(actor, env) segments of T consecutive
+//!    steps ([`SegmentAssembler`], at the bottom of this file); `seq` must increase by 1, and a
+//!    gap discards the partial segment rather than stitching across lost steps.
+//! 3. **Schedule**: one update per B ready segments; no warm-up.
+//! 4. **Update** ([`A2c::update`]): take B ready segments as a time-major `[T, B]` batch,
+//!    evaluate the network on all observations (with grad) and on all `next_obs` (without:
+//!    bootstrap values, including the true final observation of time-limit truncations),
+//!    compute V-trace targets on the host ([`crate::returns::vtrace_targets`]; without V-trace
+//!    they are the n-step returns and advantages of A2C) and minimise
+//!    `L = -mean(adv * log pi(a|s)) + value_coef * mean((vs - V(s))^2) - entropy_coef * mean(H)`.
+//! 5. **Pacing**: on-policy, so the actors are asked for more only while no batch is waiting,
+//!    which keeps the policy lag small.
 
 use std::collections::{HashMap, VecDeque};
 
-use navfleet_core::config::{A2cConfig, TerminalAdvantage};
+pub use navfleet_core::config::A2cConfig;
+use navfleet_core::config::TerminalAdvantage;
 use navfleet_core::policy::{sample_key, NetworkLayout};
 use tch::{Kind, Tensor};
 
 use crate::adam::{clip_grad_norm, FlatAdam};
+use crate::algo::{
+    Algorithm, LagWindow, StateReader, StateWriter, TrainingProgress, UpdateSummary,
+};
+use crate::checkpoint::CheckpointError;
 use crate::ingest::TransitionRef;
+use crate::metrics::MetricsRecord;
 use crate::net::{to_vec_f32, NetError, TchNet};
 use crate::returns::{vtrace_targets, SegmentView};
+
+/// Per-update statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct A2cStats {
+    /// Total loss.
+    pub loss: f64,
+    /// Policy-gradient loss.
+    pub policy_loss: f64,
+    /// Value loss (before the coefficient).
+    pub value_loss: f64,
+    /// Mean policy entropy (nats).
+    pub entropy: f64,
+    /// Mean V(s).
+    pub mean_value: f64,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f64,
+    /// Mean clipped importance weight rho (1 without V-trace).
+    pub mean_rho: f64,
+}
+
+/// A2C state.
+#[derive(Debug)]
+pub struct A2c {
+    pub(crate) cfg: A2cConfig,
+    pub(crate) net: TchNet,
+    pub(crate) adam: FlatAdam,
+    pub(crate) segments: SegmentAssembler,
+    batch: SegmentBatch,
+    /// Sums of the window's update statistics, and their count.
+    window: (A2cStats, u64),
+}
+
+/// A `[T, B]` batch of segments flattened time-major (index `t * B + j`), on the host.
+#[derive(Debug, Default)]
+struct SegmentBatch {
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    keys: Vec<u64>,
+    next_keys: Vec<u64>,
+    actions: Vec<i64>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    episode_end: Vec<bool>,
+    log_mu: Vec<f32>,
+    versions: Vec<u64>,
+}
+
+impl SegmentBatch {
+    /// Refills the batch from `segs` (each of `t` steps, observations of width `d`).
+    fn fill(&mut self, segs: &[Segment], t: usize, d: usize) {
+        let b = segs.len();
+        let n = t * b;
+        self.obs.resize(n * d, 0.0);
+        self.next_obs.resize(n * d, 0.0);
+        self.keys.resize(n, 0);
+        self.next_keys.resize(n, 0);
+        self.actions.resize(n, 0);
+        self.rewards.resize(n, 0.0);
+        self.terminated.resize(n, false);
+        self.episode_end.resize(n, false);
+        self.log_mu.resize(n, 0.0);
+        self.versions.resize(n, 0);
+        for (j, s) in segs.iter().enumerate() {
+            for (k, st) in s.steps.iter().enumerate() {
+                let i = k * b + j;
+                self.obs[i * d..(i + 1) * d].copy_from_slice(&s.obs[k * d..(k + 1) * d]);
+                self.next_obs[i * d..(i + 1) * d].copy_from_slice(&s.next_obs[k * d..(k + 1) * d]);
+                self.keys[i] = st.key;
+                self.next_keys[i] = st.next_key;
+                self.actions[i] = i64::from(st.action);
+                self.rewards[i] = st.reward;
+                self.terminated[i] = st.terminated;
+                self.episode_end[i] = st.terminated || st.truncated;
+                self.log_mu[i] = st.log_mu;
+                self.versions[i] = st.version;
+            }
+        }
+    }
+}
+
+impl A2c {
+    /// Builds the network from `seed` and the optimizer.
+    pub fn new(cfg: &A2cConfig, layout: &NetworkLayout, seed: u64) -> Result<Self, NetError> {
+        let net = TchNet::new(layout, seed)?;
+        Ok(Self {
+            cfg: cfg.clone(),
+            adam: FlatAdam::new(net.n_params(), cfg.lr, cfg.adam_eps),
+            segments: SegmentAssembler::new(
+                cfg.n_steps,
+                cfg.max_ready_batches * cfg.batch_segments,
+            ),
+            net,
+            batch: SegmentBatch::default(),
+            window: (A2cStats::default(), 0),
+        })
+    }
+
+    /// The network.
+    pub fn net(&self) -> &TchNet {
+        &self.net
+    }
+
+    /// True when a batch of B segments is ready.
+    pub fn can_update(&self) -> bool {
+        self.segments.ready() >= self.cfg.batch_segments
+    }
+
+    /// One update on the B oldest ready segments; `None` if not enough are ready.
+    /// Also returns the behaviour versions of every step trained on.
+    pub fn update_batch(&mut self) -> Option<(A2cStats, &[u64])> {
+        let (t, b) = (self.cfg.n_steps, self.cfg.batch_segments);
+        if self.segments.ready() < b {
+            return None;
+        }
+        let d = self.net.layout().obs_dim;
+        let n = t * b;
+
+        // 1. The B oldest ready segments as a time-major [T, B] batch.
+        let segs: Vec<Segment> = self.segments.ready.drain(..b).collect();
+        self.batch.fill(&segs, t, d);
+        for s in segs {
+            self.segments.recycle(s);
+        }
+        let bt = &self.batch;
+
+        // 2. Policy and value on every observation (with grad), log pi(a|s) and entropy.
+        let obs_t = Tensor::from_slice(&bt.obs).view([n as i64, d as i64]);
+        let act_t = Tensor::from_slice(&bt.actions).view([n as i64, 1]);
+        let zeros = || Tensor::zeros([n as i64], (Kind::Float, tch::Device::Cpu));
+        let out = self.net.forward(&obs_t, &bt.keys);
+        let values = out.value.unwrap_or_else(zeros);
+        let log_pi_all = out.primary.log_softmax(1, Kind::Float);
+        let log_pi = log_pi_all.gather(1, &act_t, false).squeeze_dim(1);
+        let entropy = -(log_pi_all.exp() * &log_pi_all).sum_dim_intlist(1, false, Kind::Float);
+
+        // 3. Bootstrap values V(s') without grad (the true final observation at truncations).
+        let next_t = Tensor::from_slice(&bt.next_obs).view([n as i64, d as i64]);
+        let next_values = tch::no_grad(|| {
+            self.net
+                .forward(&next_t, &bt.next_keys)
+                .value
+                .unwrap_or_else(zeros)
+        });
+
+        // 4. Targets vs and advantages on the host: V-trace with clipped importance weights,
+        //    or plain n-step returns (infinite clips, zero log-ratios) without it.
+        let v_host = to_vec_f32(&values);
+        let nv_host = to_vec_f32(&next_values);
+        let (log_ratio, rho_bar, c_bar) = if self.cfg.vtrace {
+            let lp = to_vec_f32(&log_pi);
+            let lr: Vec<f32> = lp.iter().zip(&bt.log_mu).map(|(p, m)| p - m).collect();
+            (lr, self.cfg.rho_bar as f32, self.cfg.c_bar as f32)
+        } else {
+            (vec![0.0; n], f32::INFINITY, f32::INFINITY)
+        };
+        let view = SegmentView {
+            t,
+            b,
+            rewards: &bt.rewards,
+            values: &v_host,
+            next_values: &nv_host,
+            terminated: &bt.terminated,
+            episode_end: &bt.episode_end,
+            log_ratio: &log_ratio,
+        };
+        let (mut vs, mut adv) = vtrace_targets(&view, self.cfg.gamma as f32, rho_bar, c_bar);
+        if self.cfg.terminal_advantage == TerminalAdvantage::Reward {
+            apply_reward_terminal_advantage(
+                &bt.rewards,
+                &v_host,
+                &bt.terminated,
+                &mut vs,
+                &mut adv,
+            );
+        }
+        let mean_rho = log_ratio
+            .iter()
+            .map(|l| f64::from(l.exp().min(rho_bar)))
+            .sum::<f64>()
+            / n as f64;
+
+        // 5. Loss: policy gradient + value regression - entropy bonus.
+        let vs_t = Tensor::from_slice(&vs);
+        let adv_t = Tensor::from_slice(&adv);
+        let policy_loss = -(&adv_t * &log_pi).mean(Kind::Float);
+        let value_loss = (&values - &vs_t).square().mean(Kind::Float);
+        let ent = entropy.mean(Kind::Float);
+        let loss = &policy_loss + self.cfg.value_coef * &value_loss - self.cfg.entropy_coef * &ent;
+
+        // 6. Backprop, clip the global gradient norm, Adam step.
+        self.net.params_mut().zero_grad();
+        loss.backward();
+        let mut grad = self.net.params().grad();
+        let grad_norm = clip_grad_norm(&mut grad, self.cfg.max_grad_norm);
+        self.adam.step(self.net.params_mut(), &grad);
+        let stats = A2cStats {
+            loss: loss.double_value(&[]),
+            policy_loss: policy_loss.double_value(&[]),
+            value_loss: value_loss.double_value(&[]),
+            entropy: ent.double_value(&[]),
+            mean_value: v_host.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64,
+            grad_norm,
+            mean_rho,
+        };
+        Some((stats, &self.batch.versions))
+    }
+}
+
+impl Algorithm for A2c {
+    fn name(&self) -> &'static str {
+        "a2c"
+    }
+
+    fn ingest(&mut self, t: &TransitionRef<'_>, _learner_version: u64, _lag: &mut LagWindow) {
+        self.segments.push(t);
+    }
+
+    fn updates_due(&self, _p: &TrainingProgress) -> u64 {
+        (self.segments.ready() / self.cfg.batch_segments) as u64
+    }
+
+    fn update(&mut self, p: &TrainingProgress, lag: &mut LagWindow) -> Option<UpdateSummary> {
+        let version = p.version;
+        let (s, versions) = self.update_batch()?;
+        // On-policy lag is measured at training time: how stale the acting weights were.
+        for &v in versions {
+            lag.record(version.saturating_sub(v));
+        }
+        let w = &mut self.window.0;
+        w.policy_loss += s.policy_loss;
+        w.value_loss += s.value_loss;
+        w.entropy += s.entropy;
+        w.mean_value += s.mean_value;
+        w.mean_rho += s.mean_rho;
+        self.window.1 += 1;
+        Some(UpdateSummary {
+            loss: s.loss,
+            grad_norm: s.grad_norm,
+            samples: (self.cfg.n_steps * self.cfg.batch_segments) as u64,
+            target_synced: false,
+        })
+    }
+
+    fn env_steps_wanted(&self, _p: &TrainingProgress, received: u64, slack: u64) -> u64 {
+        if self.can_update() {
+            received
+        } else {
+            received + slack
+        }
+    }
+
+    fn policy_net(&self) -> &TchNet {
+        &self.net
+    }
+
+    fn epsilon(&self, _p: &TrainingProgress) -> f64 {
+        0.0
+    }
+
+    fn record_progress(&self, p: &mut TrainingProgress) {
+        p.adam_step = self.adam.steps();
+    }
+
+    fn take_metrics(&mut self, _p: &TrainingProgress, r: &mut MetricsRecord) {
+        let (w, n) = std::mem::take(&mut self.window);
+        let mean = |x: f64| (n > 0).then(|| x / n as f64);
+        r.mean_value = mean(w.mean_value);
+        r.policy_loss = mean(w.policy_loss);
+        r.value_loss = mean(w.value_loss);
+        r.entropy = mean(w.entropy);
+        r.mean_rho = mean(w.mean_rho);
+        r.segments_ready = Some(self.segments.ready() as u64);
+        r.seq_gaps = self.segments.cut;
+        r.segments_dropped = self.segments.dropped;
+    }
+
+    fn buffered(&self) -> u64 {
+        (self.segments.ready() * self.cfg.n_steps) as u64
+    }
+
+    fn save(&self, w: &mut StateWriter) {
+        w.net("", &self.net);
+        w.adam(&self.adam);
+    }
+
+    fn restore(&mut self, r: &StateReader<'_>) -> Result<(), CheckpointError> {
+        r.net("", &mut self.net)?;
+        r.adam(&mut self.adam)
+    }
+}
+
+/// The point-pairs paper's code's rule for terminal steps ([`TerminalAdvantage::Reward`]): the advantage is the
+/// reward alone, and the value target is the value itself (no gradient from that step).
+fn apply_reward_terminal_advantage(
+    rewards: &[f32],
+    values: &[f32],
+    terminated: &[bool],
+    vs: &mut [f32],
+    adv: &mut [f32],
+) {
+    for i in 0..rewards.len() {
+        if terminated[i] {
+            adv[i] = rewards[i];
+            vs[i] = values[i];
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Segment assembly
+// ---------------------------------------------------------------------------------------------
 
 /// One step of a segment.
 #[derive(Debug, Clone)]
@@ -126,186 +453,6 @@ impl SegmentAssembler {
     }
 }
 
-/// Per-update statistics.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct A2cStats {
-    /// Total loss.
-    pub loss: f64,
-    /// Policy-gradient loss.
-    pub policy_loss: f64,
-    /// Value loss (before the coefficient).
-    pub value_loss: f64,
-    /// Mean policy entropy (nats).
-    pub entropy: f64,
-    /// Mean V(s).
-    pub mean_value: f64,
-    /// Global gradient norm before clipping.
-    pub grad_norm: f64,
-    /// Mean clipped importance weight rho (1 without V-trace).
-    pub mean_rho: f64,
-}
-
-/// A2C state.
-#[derive(Debug)]
-pub struct A2c {
-    pub(crate) cfg: A2cConfig,
-    pub(crate) net: TchNet,
-    pub(crate) adam: FlatAdam,
-    pub(crate) segments: SegmentAssembler,
-    versions: Vec<u64>,
-}
-
-impl A2c {
-    /// Builds the network from `seed` and the optimizer.
-    pub fn new(cfg: &A2cConfig, layout: &NetworkLayout, seed: u64) -> Result<Self, NetError> {
-        let net = TchNet::new(layout, seed)?;
-        Ok(Self {
-            cfg: cfg.clone(),
-            adam: FlatAdam::new(net.n_params(), cfg.lr, cfg.adam_eps),
-            segments: SegmentAssembler::new(
-                cfg.n_steps,
-                cfg.max_ready_batches * cfg.batch_segments,
-            ),
-            net,
-            versions: Vec::new(),
-        })
-    }
-
-    /// The network.
-    pub fn net(&self) -> &TchNet {
-        &self.net
-    }
-
-    /// True when a batch of B segments is ready.
-    pub fn can_update(&self) -> bool {
-        self.segments.ready() >= self.cfg.batch_segments
-    }
-
-    /// One update on the B oldest ready segments; `None` if not enough are ready.
-    /// Also returns the behaviour versions of every step trained on.
-    pub fn update(&mut self) -> Option<(A2cStats, &[u64])> {
-        let (t, b) = (self.cfg.n_steps, self.cfg.batch_segments);
-        if self.segments.ready() < b {
-            return None;
-        }
-        let segs: Vec<Segment> = self.segments.ready.drain(..b).collect();
-        let d = self.net.layout().obs_dim;
-        let n = t * b;
-        // Time-major [T, B] flattening: index t * B + j.
-        let mut obs = vec![0.0f32; n * d];
-        let mut next_obs = vec![0.0f32; n * d];
-        let mut keys = vec![0u64; n];
-        let mut next_keys = vec![0u64; n];
-        let mut actions = vec![0i64; n];
-        let mut rewards = vec![0.0f32; n];
-        let mut term = vec![false; n];
-        let mut end = vec![false; n];
-        let mut log_mu = vec![0.0f32; n];
-        self.versions.clear();
-        self.versions.resize(n, 0);
-        for (j, s) in segs.iter().enumerate() {
-            for (k, st) in s.steps.iter().enumerate() {
-                let i = k * b + j;
-                obs[i * d..(i + 1) * d].copy_from_slice(&s.obs[k * d..(k + 1) * d]);
-                next_obs[i * d..(i + 1) * d].copy_from_slice(&s.next_obs[k * d..(k + 1) * d]);
-                keys[i] = st.key;
-                next_keys[i] = st.next_key;
-                actions[i] = i64::from(st.action);
-                rewards[i] = st.reward;
-                term[i] = st.terminated;
-                end[i] = st.terminated || st.truncated;
-                log_mu[i] = st.log_mu;
-                self.versions[i] = st.version;
-            }
-        }
-        for s in segs {
-            self.segments.recycle(s);
-        }
-        let obs_t = Tensor::from_slice(&obs).view([n as i64, d as i64]);
-        let next_t = Tensor::from_slice(&next_obs).view([n as i64, d as i64]);
-        let act_t = Tensor::from_slice(&actions).view([n as i64, 1]);
-        let out = self.net.forward(&obs_t, &keys);
-        let values = out
-            .value
-            .unwrap_or_else(|| Tensor::zeros([n as i64], (Kind::Float, tch::Device::Cpu)));
-        let log_pi_all = out.primary.log_softmax(1, Kind::Float);
-        let log_pi = log_pi_all.gather(1, &act_t, false).squeeze_dim(1);
-        let entropy = -(log_pi_all.exp() * &log_pi_all).sum_dim_intlist(1, false, Kind::Float);
-        let next_values = tch::no_grad(|| {
-            self.net
-                .forward(&next_t, &next_keys)
-                .value
-                .unwrap_or_else(|| Tensor::zeros([n as i64], (Kind::Float, tch::Device::Cpu)))
-        });
-        let v_host = to_vec_f32(&values);
-        let nv_host = to_vec_f32(&next_values);
-        let (log_ratio, rho_bar, c_bar) = if self.cfg.vtrace {
-            let lp = to_vec_f32(&log_pi);
-            let lr: Vec<f32> = lp.iter().zip(&log_mu).map(|(p, m)| p - m).collect();
-            (lr, self.cfg.rho_bar as f32, self.cfg.c_bar as f32)
-        } else {
-            (vec![0.0; n], f32::INFINITY, f32::INFINITY)
-        };
-        let view = SegmentView {
-            t,
-            b,
-            rewards: &rewards,
-            values: &v_host,
-            next_values: &nv_host,
-            terminated: &term,
-            episode_end: &end,
-            log_ratio: &log_ratio,
-        };
-        let (mut vs, mut adv) = vtrace_targets(&view, self.cfg.gamma as f32, rho_bar, c_bar);
-        if self.cfg.terminal_advantage == TerminalAdvantage::Reward {
-            apply_reward_terminal_advantage(&rewards, &v_host, &term, &mut vs, &mut adv);
-        }
-        let mean_rho = log_ratio
-            .iter()
-            .map(|l| f64::from(l.exp().min(rho_bar)))
-            .sum::<f64>()
-            / n as f64;
-        let vs_t = Tensor::from_slice(&vs);
-        let adv_t = Tensor::from_slice(&adv);
-        let policy_loss = -(&adv_t * &log_pi).mean(Kind::Float);
-        let value_loss = (&values - &vs_t).square().mean(Kind::Float);
-        let ent = entropy.mean(Kind::Float);
-        let loss = &policy_loss + self.cfg.value_coef * &value_loss - self.cfg.entropy_coef * &ent;
-        self.net.params_mut().zero_grad();
-        loss.backward();
-        let mut grad = self.net.params().grad();
-        let grad_norm = clip_grad_norm(&mut grad, self.cfg.max_grad_norm);
-        self.adam.step(self.net.params_mut(), &grad);
-        let stats = A2cStats {
-            loss: loss.double_value(&[]),
-            policy_loss: policy_loss.double_value(&[]),
-            value_loss: value_loss.double_value(&[]),
-            entropy: ent.double_value(&[]),
-            mean_value: v_host.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64,
-            grad_norm,
-            mean_rho,
-        };
-        Some((stats, &self.versions))
-    }
-}
-
-/// 000's code's rule for terminal steps ([`TerminalAdvantage::Reward`]): the advantage is the
-/// reward alone, and the value target is the value itself (no gradient from that step).
-fn apply_reward_terminal_advantage(
-    rewards: &[f32],
-    values: &[f32],
-    terminated: &[bool],
-    vs: &mut [f32],
-    adv: &mut [f32],
-) {
-    for i in 0..rewards.len() {
-        if terminated[i] {
-            adv[i] = rewards[i];
-            vs[i] = values[i];
-        }
-    }
-}
-
 #[cfg(test)]
 mod terminal_tests {
     use super::apply_reward_terminal_advantage;
@@ -319,7 +466,7 @@ mod terminal_tests {
         let mut adv = [2.0, 10.0, 4.0, 6.0];
         apply_reward_terminal_advantage(&rewards, &values, &term, &mut vs, &mut adv);
         // A collision at V = -20 is "better than expected" (+10) under the baseline rule; under
-        // 000's rule it is penalised by its reward.
+        // the point-pairs code's rule it is penalised by its reward.
         assert_eq!(adv, [2.0, -10.0, 4.0, 10.0]);
         assert_eq!(vs, [5.0, -20.0, 6.0, 4.0]);
     }

@@ -41,6 +41,11 @@ impl FlatAdam {
         }
     }
 
+    /// Number of parameters.
+    pub fn n_params(&self) -> usize {
+        self.m.numel()
+    }
+
     /// Steps taken.
     pub fn steps(&self) -> u64 {
         self.step

@@ -26,6 +26,7 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::algo::TrainingProgress;
 use crate::replay::ReplayBuffer;
 
 /// Checkpoint format version (metadata key `navfleet.format`).
@@ -104,27 +105,6 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
     }
 }
 
-/// Every counter that must continue across a resume.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Counters {
-    /// Gradient updates applied.
-    pub updates: u64,
-    /// Weight version (incremented by every update; published with the weights).
-    pub version: u64,
-    /// Env steps (transitions) received and drained.
-    pub env_steps: u64,
-    /// Transitions consumed by updates (batch size per update).
-    pub samples_trained: u64,
-    /// Target-network syncs (DQN).
-    pub target_syncs: u64,
-    /// Env steps or updates at the last target sync (DQN).
-    pub last_target_sync: u64,
-    /// Adam steps.
-    pub adam_step: u64,
-    /// Replay sampling RNG state (DQN).
-    pub replay_rng: u64,
-}
-
 /// JSON metadata stored under `navfleet.meta`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CheckpointMeta {
@@ -134,8 +114,9 @@ pub struct CheckpointMeta {
     pub layout: NetworkLayout,
     /// Its hash (checked on load).
     pub layout_hash: u64,
-    /// Counters.
-    pub counters: Counters,
+    /// Progress counters (named `counters` in the file).
+    #[serde(rename = "counters")]
+    pub progress: TrainingProgress,
     /// The resolved learner config of the run.
     pub config: LearnerConfig,
 }
@@ -251,7 +232,7 @@ pub fn write_checkpoint(
     keep_last: usize,
 ) -> Result<PathBuf, CheckpointError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
-    let c = &data.meta.counters;
+    let c = &data.meta.progress;
     let name = format!("ckpt-{:012}-{:015}", c.version, c.env_steps);
     let final_path = dir.join(&name);
     let tmp = dir.join(format!(".tmp-{name}-{}", std::process::id()));

@@ -1,23 +1,27 @@
-//! navfleet learner library: networks on tch built from the shared weight layout, DQN (001) and
-//! A2C with optional V-trace (000), replay, ingest staging, checkpoints and metrics.
+//! navfleet learner library: networks on tch built from the shared weight layout, the
+//! [`Algorithm`] interface with DQN (LiDAR-spec study) and A2C with optional V-trace (point-pairs
+//! paper), replay, ingest staging, checkpoints, metrics, and the learner process itself.
 //!
-//! Only this crate links libtorch. The learner process (`main.rs`, IPC) is built on
-//! [`Learner`]; see its module docs for the loop.
+//! Only this crate links libtorch. Where to start reading: `dqn.rs` (the DQN loop top to
+//! bottom), `a2c.rs`, then `learner.rs` (what drives them) and `process/` (the IPC around it).
 
 pub mod a2c;
 pub mod adam;
+pub mod algo;
 pub mod checkpoint;
 pub mod dqn;
 pub mod ingest;
 pub mod learner;
 pub mod metrics;
 pub mod net;
+pub mod process;
 pub mod replay;
 pub mod returns;
 
-pub use checkpoint::{latest_checkpoint, CheckpointError, Counters};
+pub use algo::{Algorithm, TrainingProgress, UpdateSummary};
+pub use checkpoint::{latest_checkpoint, CheckpointError};
 pub use ingest::{IngestError, IngestHandle, TransitionRef};
-pub use learner::{Learner, LearnerError, UpdateStats, WeightsHeader};
+pub use learner::{ExportedWeights, Learner, LearnerError};
 pub use metrics::{MetricsRecord, MetricsWriter};
 pub use navfleet_core::config::LearnerConfig;
 

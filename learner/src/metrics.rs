@@ -69,55 +69,6 @@ pub struct MetricsRecord {
     pub segments_dropped: u64,
 }
 
-/// Running sums of one window.
-#[derive(Debug, Clone)]
-pub(crate) struct Window {
-    pub start: Instant,
-    pub updates_at_start: u64,
-    pub env_steps_at_start: u64,
-    pub n: u64,
-    pub loss: f64,
-    pub q_or_v: f64,
-    pub policy_loss: f64,
-    pub value_loss: f64,
-    pub entropy: f64,
-    pub rho: f64,
-    pub grad_norm: f64,
-    pub lag_min: u64,
-    pub lag_max: u64,
-    pub lag_sum: f64,
-    pub lag_n: u64,
-}
-
-impl Window {
-    pub fn new(updates: u64, env_steps: u64) -> Self {
-        Self {
-            start: Instant::now(),
-            updates_at_start: updates,
-            env_steps_at_start: env_steps,
-            n: 0,
-            loss: 0.0,
-            q_or_v: 0.0,
-            policy_loss: 0.0,
-            value_loss: 0.0,
-            entropy: 0.0,
-            rho: 0.0,
-            grad_norm: 0.0,
-            lag_min: u64::MAX,
-            lag_max: 0,
-            lag_sum: 0.0,
-            lag_n: 0,
-        }
-    }
-
-    pub fn lag(&mut self, lag: u64) {
-        self.lag_min = self.lag_min.min(lag);
-        self.lag_max = self.lag_max.max(lag);
-        self.lag_sum += lag as f64;
-        self.lag_n += 1;
-    }
-}
-
 /// Appends [`MetricsRecord`]s to `metrics.jsonl` at a fixed interval.
 #[derive(Debug)]
 pub struct MetricsWriter {

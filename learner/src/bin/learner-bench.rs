@@ -258,7 +258,7 @@ fn learner_case(
     publish: bool,
 ) -> (f64, f64) {
     let mut l = Learner::new(cfg, a.obs_dim, a.n_actions).expect("learner");
-    let is_a2c = l.dqn().is_none();
+    let is_a2c = l.config().algo == Algo::A2c;
     let per_update = if is_a2c {
         l.config().a2c.n_steps * l.config().a2c.batch_segments
     } else {

@@ -76,9 +76,9 @@ fn roundtrip(algo: Algo) {
     for _ in 0..5 {
         l.step();
     }
-    assert!(l.counters().updates > 0);
+    assert!(l.progress().updates > 0);
     for _ in 0..3 {
-        feed(&l, &mut rng, 12, 1000 + l.counters().env_steps);
+        feed(&l, &mut rng, 12, 1000 + l.progress().env_steps);
         l.step();
         l.save_checkpoint(&dir).unwrap();
     }
@@ -86,7 +86,7 @@ fn roundtrip(algo: Algo) {
     assert_eq!(list_checkpoints(&dir).unwrap().len(), 2);
     let path = latest_checkpoint(&dir).unwrap();
     let mut r = Learner::resume(small_cfg(algo), OBS, ACT, &path).unwrap();
-    assert_eq!(r.counters(), l.counters());
+    assert_eq!(r.progress(), l.progress());
     assert_eq!(outputs(&r), outputs(&l));
     let (mut wa, mut wb) = (Vec::new(), Vec::new());
     assert_eq!(
@@ -107,7 +107,7 @@ fn roundtrip(algo: Algo) {
         assert_eq!(sa, sb);
         assert_eq!(outputs(&r), outputs(&l));
     }
-    assert_eq!(r.counters().version, l.counters().version);
+    assert_eq!(r.progress().version, l.progress().version);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -3,8 +3,9 @@
 use navfleet_core::seed::SplitMix64;
 
 use super::uniform;
+use crate::dqn::NStepAssembler;
 use crate::ingest::TransitionRef;
-use crate::returns::{vtrace_targets, NStepAssembler, NStepTransition, SegmentView};
+use crate::returns::{vtrace_targets, SegmentView};
 
 #[derive(Clone)]
 struct Rec {
@@ -44,7 +45,8 @@ fn nstep_assembler_matches_naive_sums() {
         }
     }
     let mut asm = NStepAssembler::new(n, f64::from(gamma));
-    let mut got: Vec<NStepTransition> = Vec::new();
+    // (obs id, return, discount, next_obs id) of every emitted transition.
+    let mut got: Vec<(f32, f32, f32, f32)> = Vec::new();
     for k in 0..40 {
         for s in &streams {
             let r = &s[k];
@@ -64,7 +66,7 @@ fn nstep_assembler_matches_naive_sums() {
                     next_obs: &next,
                     behaviour_log_prob: 0.0,
                 },
-                |x| got.push(x),
+                |x| got.push((x.obs[0], x.reward, x.discount, x.next_obs[0])),
             );
         }
     }
@@ -106,26 +108,52 @@ fn nstep_assembler_matches_naive_sums() {
     }
     assert_eq!(asm.gaps, 2);
     assert_eq!(got.len(), expected.len());
-    got.sort_by(|a, b| a.obs[0].total_cmp(&b.obs[0]));
+    got.sort_by(|a, b| a.0.total_cmp(&b.0));
     expected.sort_by(|a, b| a.0.total_cmp(&b.0));
     for (g, e) in got.iter().zip(&expected) {
-        assert_eq!(g.obs[0], e.0);
-        assert!(
-            (g.reward - e.1).abs() < 1e-5,
-            "id {}: {} vs {}",
-            e.0,
-            g.reward,
-            e.1
-        );
-        assert!(
-            (g.discount - e.2).abs() < 1e-6,
-            "id {}: {} vs {}",
-            e.0,
-            g.discount,
-            e.2
-        );
-        assert_eq!(g.next_obs[0], e.3, "id {}", e.0);
+        assert_eq!(g.0, e.0);
+        assert!((g.1 - e.1).abs() < 1e-5, "id {}: {} vs {}", e.0, g.1, e.1);
+        assert!((g.2 - e.2).abs() < 1e-6, "id {}: {} vs {}", e.0, g.2, e.2);
+        assert_eq!(g.3, e.3, "id {}", e.0);
     }
+}
+
+#[test]
+fn one_step_assembly_passes_every_transition_through() {
+    let gamma = 0.99f32;
+    let mut asm = NStepAssembler::new(1, f64::from(gamma));
+    let mut got = Vec::new();
+    // A seq gap, a terminal and a truncation: each record comes out at once, unchanged, with
+    // discount 0 only at the terminal.
+    for (seq, term, trunc) in [(0u64, false, false), (5, true, false), (6, false, true)] {
+        let obs = [seq as f32];
+        let next = [seq as f32 + 0.5];
+        asm.push(
+            &TransitionRef {
+                actor_id: 1,
+                env_index: 2,
+                seq,
+                policy_version: seq,
+                obs: &obs,
+                action: 1,
+                reward: 2.0,
+                terminated: term,
+                truncated: trunc,
+                next_obs: &next,
+                behaviour_log_prob: 0.0,
+            },
+            |x| got.push((x.obs[0], x.reward, x.discount, x.next_obs[0], x.version)),
+        );
+    }
+    assert_eq!(
+        got,
+        vec![
+            (0.0, 2.0, gamma, 0.5, 0),
+            (5.0, 2.0, 0.0, 5.5, 5),
+            (6.0, 2.0, gamma, 6.5, 6)
+        ]
+    );
+    assert_eq!(asm.gaps, 0);
 }
 
 struct Case {

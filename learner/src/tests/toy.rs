@@ -89,7 +89,7 @@ fn train(mut l: Learner, steps: usize, max_updates: u64) -> Learner {
             hdr = l.export_weights(&mut buf);
             policy = Policy::from_flat(l.layout(), &buf).unwrap();
         }
-        if l.counters().updates >= max_updates {
+        if l.progress().updates >= max_updates {
             break;
         }
     }
@@ -132,11 +132,11 @@ fn dqn_solves_chain() {
     let l = Learner::new(c, L, 2).unwrap();
     let mut l = train(l, 800, 1_500);
     let wrong = greedy_is_right_everywhere(&mut l);
-    assert!(l.counters().updates <= 1_500);
+    assert!(l.progress().updates <= 1_500);
     assert!(
         wrong.is_empty(),
         "greedy action is not 'right' in states {wrong:?} after {} updates",
-        l.counters().updates
+        l.progress().updates
     );
 }
 
@@ -160,6 +160,6 @@ fn a2c_solves_chain() {
     assert!(
         wrong.is_empty(),
         "most likely action is not 'right' in states {wrong:?} after {} updates",
-        l.counters().updates
+        l.progress().updates
     );
 }

@@ -1,0 +1,232 @@
+//! The learner's ingest thread: receives transition batches over iceoryx2, announces the run
+//! (the join handshake) once its subscriber exists, rebuilds finished training episodes for the
+//! episode log and the episode-length stop condition, and stages the records for the update
+//! thread, leaving batches in iceoryx2's queues (backpressure) while staging is full.
+
+use anyhow::{Context, Result};
+use navfleet_core::episode_log::{EpisodeLog, Episodes};
+use navfleet_protocol::{self as proto, Ipc, Limits, RunInfo};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant};
+
+use crate::ingest::{IngestHandle, TransitionRef};
+
+/// Counters the ingest thread shares with the update thread.
+#[derive(Debug)]
+pub(crate) struct IngestStats {
+    pub(crate) transitions: AtomicU64,
+    pub(crate) batches: AtomicU64,
+    pub(crate) refused: AtomicU64,
+    pub(crate) missing_batches: AtomicU64,
+    pub(crate) backpressure_waits: AtomicU64,
+    /// Mean length and return of the last 100 training episodes over all actors (f32 bits),
+    /// reconstructed from the transition stream: the LiDAR-spec study's saturation criterion
+    /// (its Fig. 3) is about the last 100 episodes of the run, not of one actor.
+    episode_len_avg: AtomicU32,
+    episode_return_avg: AtomicU32,
+    /// Training episodes finished (this incarnation).
+    pub(crate) episodes: AtomicU64,
+}
+
+impl Default for IngestStats {
+    fn default() -> Self {
+        Self {
+            transitions: AtomicU64::new(0),
+            batches: AtomicU64::new(0),
+            refused: AtomicU64::new(0),
+            missing_batches: AtomicU64::new(0),
+            backpressure_waits: AtomicU64::new(0),
+            episode_len_avg: AtomicU32::new(f32::NAN.to_bits()),
+            episode_return_avg: AtomicU32::new(f32::NAN.to_bits()),
+            episodes: AtomicU64::new(0),
+        }
+    }
+}
+
+impl IngestStats {
+    /// Transitions received so far.
+    pub(crate) fn received(&self) -> u64 {
+        self.transitions.load(Ordering::Relaxed)
+    }
+
+    /// Mean length and return of the run's last 100 training episodes (NaN before the first).
+    pub(crate) fn episode_means(&self) -> (f32, f32) {
+        (
+            f32::from_bits(self.episode_len_avg.load(Ordering::Relaxed)),
+            f32::from_bits(self.episode_return_avg.load(Ordering::Relaxed)),
+        )
+    }
+}
+
+/// What the ingest thread needs; [`IngestThread::spawn`] starts it and waits until its
+/// subscriber exists and the run is announced.
+#[derive(Debug)]
+pub(crate) struct IngestThread {
+    pub(crate) prefix: String,
+    pub(crate) limits: Limits,
+    pub(crate) info: RunInfo,
+    /// Where records go; `None` counts only (`launcher bench`).
+    pub(crate) handle: Option<IngestHandle>,
+    pub(crate) max_staged: usize,
+    pub(crate) stats: Arc<IngestStats>,
+    pub(crate) stop: Arc<AtomicBool>,
+    pub(crate) episode_log: EpisodeLog,
+}
+
+/// Ports of the ingest thread.
+struct Ports {
+    _node: iceoryx2::node::Node<Ipc>,
+    rx: proto::TransitionReceiver<Ipc>,
+    announcer: proto::RunAnnouncer<Ipc>,
+}
+
+impl IngestThread {
+    /// Starts the thread; returns once the run is announced (or with the setup error).
+    pub(crate) fn spawn(self) -> Result<std::thread::JoinHandle<Result<()>>> {
+        let (ready_tx, ready_rx) = mpsc::channel();
+        let join = std::thread::Builder::new()
+            .name("ingest".into())
+            .spawn(move || self.run(ready_tx))
+            .context("spawning the ingest thread")?;
+        ready_rx
+            .recv()
+            .context("ingest thread died during setup")?
+            .context("ingest setup")?;
+        Ok(join)
+    }
+
+    fn setup(&self) -> Result<Ports> {
+        let node = proto::create_node::<Ipc>(&self.prefix, "learner-ingest")?;
+        let rx = proto::TransitionReceiver::new(
+            &node,
+            &self.limits,
+            self.info.config_hash,
+            self.info.obs_dim,
+        )
+        .context("subscribing to transitions")?;
+        // Announce only once the subscriber exists, so actors' first batches have a receiver.
+        let announcer = proto::RunAnnouncer::new(&node, &self.limits, self.info)
+            .context("announcing the run")?;
+        Ok(Ports {
+            _node: node,
+            rx,
+            announcer,
+        })
+    }
+
+    fn run(mut self, ready: mpsc::Sender<Result<()>>) -> Result<()> {
+        let mut ports = match self.setup() {
+            Ok(p) => {
+                let _ = ready.send(Ok(()));
+                p
+            }
+            Err(e) => {
+                // The setup error goes to the spawner, which reports it with its context.
+                let _ = ready.send(Err(e));
+                return Ok(());
+            }
+        };
+        let mut last_tick = Instant::now();
+        let mut draining_after_stop = 0;
+        let mut episodes = Episodes::default();
+        let mut finished = Vec::new();
+        loop {
+            if self.stop.load(Ordering::Relaxed) {
+                // Keep receiving briefly after a stop so actors finishing in order are
+                // acknowledged.
+                draining_after_stop += 1;
+                if draining_after_stop > 200 {
+                    break;
+                }
+            }
+            // Backpressure: while the update loop has not taken the staged records, leave the
+            // batches in iceoryx2's queues; full queues slow the actors down instead of dropping.
+            if let Some(h) = &self.handle {
+                if h.staged() >= self.max_staged {
+                    self.stats
+                        .backpressure_waits
+                        .fetch_add(1, Ordering::Relaxed);
+                    std::thread::sleep(Duration::from_micros(200));
+                    continue;
+                }
+            }
+            let n = Self::receive(
+                &mut ports.rx,
+                self.handle.as_ref(),
+                &mut episodes,
+                &mut finished,
+            )?;
+            let s = ports.rx.stats();
+            for (len, ret) in finished.drain(..) {
+                self.episode_log.push(len, ret, s.transitions)?;
+            }
+            self.episode_log.maybe_flush()?;
+            self.publish_stats(&s, &episodes);
+            if let Some(r) = ports.rx.take_last_refusal() {
+                eprintln!("learner: {r}");
+            }
+            if last_tick.elapsed() >= Duration::from_millis(20) {
+                ports.announcer.tick();
+                last_tick = Instant::now();
+            }
+            if n == 0 {
+                ports.rx.wait(Duration::from_millis(5))?;
+            }
+        }
+        self.episode_log.finish(ports.rx.stats().transitions)?;
+        Ok(())
+    }
+
+    /// Drains what has arrived: episode bookkeeping for every record, then one staging lock
+    /// per IPC batch (invalid records are counted by the handle).
+    fn receive(
+        rx: &mut proto::TransitionReceiver<Ipc>,
+        handle: Option<&IngestHandle>,
+        episodes: &mut Episodes,
+        finished: &mut Vec<(u32, f64)>,
+    ) -> Result<u64> {
+        let n = rx.drain(|b| {
+            for i in 0..b.len() {
+                let (m, _, _) = b.get(i);
+                let key = (b.header.actor_id, b.header.incarnation, m.env_index);
+                if let Some(ep) = episodes.record(key, m.reward, m.terminated() || m.truncated()) {
+                    finished.push(ep);
+                }
+            }
+            if let Some(h) = handle {
+                h.push_many((0..b.len()).map(|i| {
+                    let (m, obs, next_obs) = b.get(i);
+                    TransitionRef {
+                        actor_id: b.header.actor_id,
+                        env_index: m.env_index,
+                        seq: m.seq,
+                        policy_version: m.policy_version,
+                        obs,
+                        action: m.action,
+                        reward: m.reward,
+                        terminated: m.terminated(),
+                        truncated: m.truncated(),
+                        next_obs,
+                        behaviour_log_prob: m.behaviour_log_prob,
+                    }
+                }));
+            }
+        })?;
+        Ok(n)
+    }
+
+    fn publish_stats(&self, s: &proto::ReceiverStats, episodes: &Episodes) {
+        let st = &self.stats;
+        st.episodes.store(episodes.total(), Ordering::Relaxed);
+        let (len, ret) = episodes.means();
+        st.episode_len_avg.store(len.to_bits(), Ordering::Relaxed);
+        st.episode_return_avg
+            .store(ret.to_bits(), Ordering::Relaxed);
+        st.transitions.store(s.transitions, Ordering::Relaxed);
+        st.batches.store(s.batches, Ordering::Relaxed);
+        st.refused.store(s.refused, Ordering::Relaxed);
+        st.missing_batches
+            .store(s.missing_batches, Ordering::Relaxed);
+    }
+}

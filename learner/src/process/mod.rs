@@ -1,0 +1,428 @@
+//! The learner process: setup (config, learner or resume, ports), join (the ingest thread
+//! subscribes, then announces the run; initial weights), the training loop, and an orderly
+//! shutdown (drain, final checkpoint and metrics, summary line). `main.rs` only parses flags.
+
+mod ingest_thread;
+mod periodic_eval;
+
+use anyhow::{Context, Result};
+use navfleet_core::config::{Algo, RunConfig};
+use navfleet_core::policy::NetworkLayout;
+use navfleet_core::signals;
+use navfleet_protocol::{self as proto, control, role, Counters, Ipc, Limits, RunInfo};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crate::{Learner, MetricsWriter};
+use ingest_thread::{IngestStats, IngestThread};
+use periodic_eval::{EvalStamp, PeriodicEval};
+
+/// What the launcher tells the learner.
+#[derive(Debug, Clone)]
+pub struct LearnerArgs {
+    /// Resolved run config (written by the launcher into the run directory).
+    pub config: PathBuf,
+    /// iceoryx2 run prefix.
+    pub prefix: String,
+    /// Run directory (metrics, checkpoints, evaluations).
+    pub run_dir: PathBuf,
+    /// Resume from the latest checkpoint in `<run-dir>/checkpoints` if there is one.
+    pub resume: bool,
+    /// Consume and count transitions without training (the `launcher bench` fleet measurement).
+    pub consume_only: bool,
+}
+
+/// Runs the learner until a stop (signal or the launcher's stop command).
+pub fn run(args: LearnerArgs) -> Result<()> {
+    signals::install();
+    let mut p = LearnerProcess::setup(args)?;
+    p.join()?;
+    let reason = p.train_loop()?;
+    p.shutdown(reason)
+}
+
+/// Ports of the learner's main thread.
+struct Ports {
+    _node: iceoryx2::node::Node<Ipc>,
+    weights: proto::WeightsPublisher<Ipc>,
+    counters: proto::CountersPublisher<Ipc>,
+    pace: iceoryx2::port::publisher::Publisher<Ipc, proto::Pace, ()>,
+    control: iceoryx2::port::subscriber::Subscriber<Ipc, proto::Control, ()>,
+}
+
+impl Ports {
+    fn open(prefix: &str, limits: &Limits, n_params: usize) -> Result<Self> {
+        let node =
+            proto::create_node::<Ipc>(prefix, "learner").context("creating iceoryx2 node")?;
+        let weights = proto::WeightsPublisher::new(&node, limits, n_params)?;
+        let counters = proto::CountersPublisher::new(&node, limits)?;
+        let pace = proto::services::open_pace(&node, limits)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("pace publisher: {e:?}"))?;
+        let control = proto::services::open_control(&node, limits)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("control subscriber: {e:?}"))?;
+        Ok(Self {
+            _node: node,
+            weights,
+            counters,
+            pace,
+            control,
+        })
+    }
+
+    /// True if the launcher sent a stop command.
+    fn stop_commanded(&self) -> Result<bool> {
+        let mut stop = false;
+        while let Some(c) = self
+            .control
+            .receive()
+            .map_err(|e| anyhow::anyhow!("control receive: {e:?}"))?
+        {
+            stop |= c.kind == control::STOP;
+        }
+        Ok(stop)
+    }
+
+    fn send_pace(&self, received: u64, allowed: u64) -> Result<()> {
+        self.pace
+            .send_copy(proto::Pace {
+                protocol_version: proto::PROTOCOL_VERSION,
+                _reserved: 0,
+                env_steps_received: received,
+                env_steps_allowed: allowed,
+                unix_ns: proto::unix_ns(),
+            })
+            .map_err(|e| anyhow::anyhow!("pace send: {e:?}"))?;
+        Ok(())
+    }
+}
+
+/// Timers of the periodic duties of the training loop.
+#[derive(Debug)]
+struct Timers {
+    start: Instant,
+    checkpoint: Instant,
+    counters: Instant,
+    weights_tick: Instant,
+    /// When the pace level was last sent, and the level.
+    pace: (Instant, u64),
+}
+
+/// Values the live counters report between metrics windows.
+#[derive(Debug)]
+struct LiveStats {
+    last_loss: f32,
+    lag: (f32, f32, f32),
+    busy: Duration,
+}
+
+struct LearnerProcess {
+    args: LearnerArgs,
+    cfg: RunConfig,
+    limits: Limits,
+    learner: Learner,
+    layout: NetworkLayout,
+    info: RunInfo,
+    ports: Ports,
+    stats: Arc<IngestStats>,
+    stop_ingest: Arc<AtomicBool>,
+    ingest: Option<JoinHandle<Result<()>>>,
+    metrics: MetricsWriter,
+    eval: PeriodicEval,
+    weights: Vec<f32>,
+    version: u64,
+    timers: Timers,
+    live: LiveStats,
+}
+
+impl LearnerProcess {
+    /// Setup: config, a fresh or resumed learner, the main thread's ports, metrics.
+    fn setup(args: LearnerArgs) -> Result<Self> {
+        let cfg = RunConfig::load(&args.config)?;
+        let limits = Limits::with_max_actors(cfg.run.max_actors as usize);
+        let obs_dim = cfg.env.obs_dim();
+        let n_actions = cfg.env.num_actions() as usize;
+        let ckpt_dir = args.run_dir.join("checkpoints");
+        std::fs::create_dir_all(&ckpt_dir)
+            .with_context(|| format!("creating {}", ckpt_dir.display()))?;
+        let learner = match crate::latest_checkpoint(&ckpt_dir) {
+            Ok(path) if args.resume => {
+                eprintln!("learner: resuming from {}", path.display());
+                Learner::resume(cfg.learner.clone(), obs_dim, n_actions, &path)
+                    .with_context(|| format!("resuming from {}", path.display()))?
+            }
+            _ => Learner::new(cfg.learner.clone(), obs_dim, n_actions)
+                .context("building the learner")?,
+        };
+        let layout = learner.layout().clone();
+        let info = RunInfo {
+            protocol_version: proto::PROTOCOL_VERSION,
+            obs_dim: obs_dim as u32,
+            config_hash: cfg.config_hash(),
+            n_actions: n_actions as u32,
+            learner_pid: std::process::id(),
+            layout_hash: layout.layout_hash(),
+            n_params: layout.n_params() as u64,
+            incarnation: proto::unix_ns(),
+        };
+        let ports = Ports::open(&args.prefix, &limits, layout.n_params())?;
+        let metrics = MetricsWriter::open(&args.run_dir, cfg.learner.metrics.interval_secs)
+            .with_context(|| format!("opening metrics in {}", args.run_dir.display()))?;
+        let now = Instant::now();
+        Ok(Self {
+            eval: PeriodicEval::new(&args.run_dir),
+            weights: Vec::with_capacity(layout.n_params()),
+            version: 0,
+            timers: Timers {
+                start: now,
+                checkpoint: now,
+                counters: now - Duration::from_secs(10),
+                weights_tick: now,
+                pace: (now, u64::MAX - 1),
+            },
+            live: LiveStats {
+                last_loss: f32::NAN,
+                lag: (f32::NAN, f32::NAN, f32::NAN),
+                busy: Duration::ZERO,
+            },
+            stats: Arc::new(IngestStats::default()),
+            stop_ingest: Arc::new(AtomicBool::new(false)),
+            ingest: None,
+            args,
+            cfg,
+            limits,
+            learner,
+            layout,
+            info,
+            ports,
+            metrics,
+        })
+    }
+
+    /// Join: the ingest thread subscribes to transitions and then announces the run; the
+    /// initial weights go out at once, so actors act with the configured network from the start.
+    fn join(&mut self) -> Result<()> {
+        let episode_log = navfleet_core::episode_log::EpisodeLog::open(&self.args.run_dir)?;
+        let thread = IngestThread {
+            prefix: self.args.prefix.clone(),
+            limits: self.limits,
+            info: self.info,
+            handle: (!self.args.consume_only).then(|| self.learner.ingest_handle()),
+            max_staged: self.cfg.learner.max_staged,
+            stats: self.stats.clone(),
+            stop: self.stop_ingest.clone(),
+            episode_log,
+        };
+        self.ingest = Some(thread.spawn()?);
+        self.publish_weights()
+    }
+
+    /// The training loop; returns why it stopped.
+    fn train_loop(&mut self) -> Result<&'static str> {
+        let training = !self.args.consume_only;
+        loop {
+            if signals::stop_requested() {
+                return Ok("signal");
+            }
+            if self.ports.stop_commanded()? {
+                signals::request_stop();
+                return Ok("stop command");
+            }
+            let did_work = training && self.train_step()?;
+            self.publish_pace()?;
+            if self.timers.weights_tick.elapsed() >= Duration::from_millis(50) {
+                self.ports.weights.tick();
+                self.timers.weights_tick = Instant::now();
+            }
+            if training {
+                self.evaluate()?;
+                self.write_metrics()?;
+                self.checkpoint_if_due()?;
+            }
+            self.publish_counters()?;
+            if !did_work {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        }
+    }
+
+    /// At most one update, and the new weights when they are due. True if it updated.
+    fn train_step(&mut self) -> Result<bool> {
+        let t0 = Instant::now();
+        let update = self.learner.step();
+        self.live.busy += t0.elapsed();
+        if let Some(s) = update {
+            self.live.last_loss = s.loss as f32;
+        }
+        if self.learner.publish_due() {
+            self.publish_weights()?;
+        }
+        Ok(update.is_some())
+    }
+
+    fn publish_weights(&mut self) -> Result<()> {
+        let h = self.learner.export_weights(&mut self.weights);
+        let apex = self.cfg.learner.dqn.epsilon.apex_alpha;
+        self.ports.weights.publish(
+            proto::WeightsHeader {
+                version: h.version,
+                layout_hash: h.layout_hash,
+                env_steps: self.learner.progress().env_steps,
+                epsilon: h.epsilon,
+                apex_alpha: apex.unwrap_or(0.0) as f32,
+                apex_actors: if apex.is_some() {
+                    self.cfg.run.max_actors
+                } else {
+                    0
+                },
+                ..Default::default()
+            },
+            &self.weights,
+        )?;
+        self.version = h.version;
+        Ok(())
+    }
+
+    /// Sends the pacing level when it changes, and at least every 20 ms.
+    fn publish_pace(&mut self) -> Result<()> {
+        let received = self.stats.received();
+        let allowed = if self.args.consume_only {
+            u64::MAX
+        } else {
+            // Slack: every actor may have a full vector step plus a batch in flight.
+            let a = &self.cfg.actor;
+            let slack =
+                4 * (a.num_envs.max(a.batch_len) as u64) * self.cfg.run.max_actors.min(8) as u64;
+            self.learner.env_steps_wanted(received, slack)
+        };
+        let (last, level) = self.timers.pace;
+        if allowed != level || last.elapsed() >= Duration::from_millis(20) {
+            self.ports.send_pace(received, allowed)?;
+            self.timers.pace = (Instant::now(), allowed);
+        }
+        Ok(())
+    }
+
+    /// Collects a finished evaluation and starts the next one when due.
+    fn evaluate(&mut self) -> Result<()> {
+        let p = self.learner.progress();
+        self.eval.poll(EvalStamp {
+            time_s: self.timers.start.elapsed().as_secs_f64(),
+            env_steps: p.env_steps,
+            version: self.version,
+        })?;
+        self.eval
+            .maybe_start(&self.cfg, &self.layout, &self.weights, p.env_steps)
+    }
+
+    fn write_metrics(&mut self) -> Result<()> {
+        if !self.metrics.due() {
+            return Ok(());
+        }
+        let m = self.learner.metrics();
+        let nan_if_none = |v: Option<f64>| v.map_or(f32::NAN, |v| v as f32);
+        self.live.lag = (
+            nan_if_none(m.policy_lag_min.map(|v| v as f64)),
+            nan_if_none(m.policy_lag_mean),
+            nan_if_none(m.policy_lag_max.map(|v| v as f64)),
+        );
+        self.metrics.write(&m).context("writing metrics")
+    }
+
+    fn checkpoint_if_due(&mut self) -> Result<()> {
+        let every = Duration::from_secs_f64(self.cfg.learner.checkpoint.interval_secs.max(1.0));
+        if self.timers.checkpoint.elapsed() < every {
+            return Ok(());
+        }
+        self.learner
+            .save_checkpoint(&self.args.run_dir.join("checkpoints"))
+            .context("writing a checkpoint")?;
+        self.timers.checkpoint = Instant::now();
+        Ok(())
+    }
+
+    /// The learner's live counters, about four times a second.
+    fn publish_counters(&mut self) -> Result<()> {
+        if self.timers.counters.elapsed() < Duration::from_millis(250) {
+            return Ok(());
+        }
+        let p = self.learner.progress();
+        let st = &self.stats;
+        let (len_avg, return_avg) = st.episode_means();
+        self.ports.counters.publish(Counters {
+            role: role::LEARNER,
+            pid: std::process::id(),
+            incarnation: self.info.incarnation,
+            env_steps: if self.args.consume_only {
+                st.received()
+            } else {
+                p.env_steps
+            },
+            transitions: st.received(),
+            messages: st.batches.load(Ordering::Relaxed),
+            drops: st.missing_batches.load(Ordering::Relaxed),
+            refused: st.refused.load(Ordering::Relaxed),
+            updates: p.updates,
+            episodes: st.episodes.load(Ordering::Relaxed),
+            // Replay fill is a DQN quantity; A2C's ready segments are in metrics.jsonl.
+            replay_size: match self.cfg.learner.algo {
+                Algo::Dqn if !self.args.consume_only => self.learner.buffered(),
+                _ => 0,
+            },
+            weight_version: self.version,
+            busy_ns: self.live.busy.as_nanos() as u64,
+            episode_return_avg: return_avg,
+            episode_len_avg: len_avg,
+            policy_lag_min: self.live.lag.0,
+            policy_lag_mean: self.live.lag.1,
+            policy_lag_max: self.live.lag.2,
+            eval_success: self.eval.success,
+            loss: self.live.last_loss,
+            ..Default::default()
+        })?;
+        self.timers.counters = Instant::now();
+        Ok(())
+    }
+
+    /// Orderly stop: let the ingest thread acknowledge what actors flush, stop it, then write
+    /// the final checkpoint and metrics and the summary line the launcher reads.
+    fn shutdown(mut self, reason: &str) -> Result<()> {
+        self.stop_ingest.store(true, Ordering::Relaxed);
+        if let Some(t) = self.ingest.take() {
+            match t.join() {
+                Ok(r) => r.context("ingest thread")?,
+                Err(_) => anyhow::bail!("ingest thread panicked"),
+            }
+        }
+        if !self.args.consume_only {
+            self.learner.drain();
+            let path = self
+                .learner
+                .save_checkpoint(&self.args.run_dir.join("checkpoints"))
+                .context("writing the final checkpoint")?;
+            self.metrics
+                .write(&self.learner.metrics())
+                .context("writing final metrics")?;
+            eprintln!("learner: final checkpoint {}", path.display());
+        }
+        let p = self.learner.progress();
+        let st = &self.stats;
+        println!(
+            "LEARNER_SUMMARY reason={reason:?} received={} refused={} missing_batches={} env_steps={} updates={} version={} eval_success={}",
+            st.received(),
+            st.refused.load(Ordering::Relaxed),
+            st.missing_batches.load(Ordering::Relaxed),
+            p.env_steps,
+            p.updates,
+            self.version,
+            self.eval.success,
+        );
+        Ok(())
+    }
+}

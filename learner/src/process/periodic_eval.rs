@@ -1,0 +1,146 @@
+//! The learner's periodic greedy evaluation (the LiDAR-spec study's §3.2 protocol on the
+//! pure-Rust policy the actors run), on a helper thread so the update loop never waits for it;
+//! each finished evaluation is one line of `evals.jsonl`.
+
+use anyhow::{Context, Result};
+use navfleet_core::config::RunConfig;
+use navfleet_core::policy::{NetworkLayout, Policy};
+use navfleet_core::seed::{derive_seed, stream};
+use navfleet_core::sim::{evaluate, EvalOptions, EvalReport};
+use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+/// Schedules evaluations and records their results.
+#[derive(Debug)]
+pub(crate) struct PeriodicEval {
+    path: PathBuf,
+    running: Option<JoinHandle<Result<EvalReport>>>,
+    last_start: Instant,
+    done: u64,
+    /// Success rate of the latest finished evaluation (NaN before the first).
+    pub(crate) success: f32,
+}
+
+/// Where the learner was when an evaluation finished (for its `evals.jsonl` line).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct EvalStamp {
+    pub(crate) time_s: f64,
+    pub(crate) env_steps: u64,
+    pub(crate) version: u64,
+}
+
+impl PeriodicEval {
+    pub(crate) fn new(run_dir: &Path) -> Self {
+        Self {
+            path: run_dir.join("evals.jsonl"),
+            running: None,
+            last_start: Instant::now(),
+            done: 0,
+            success: f32::NAN,
+        }
+    }
+
+    /// Starts an evaluation of `weights` if none is running, the interval has passed and the
+    /// run has trained on enough env steps.
+    pub(crate) fn maybe_start(
+        &mut self,
+        cfg: &RunConfig,
+        layout: &NetworkLayout,
+        weights: &[f32],
+        env_steps: u64,
+    ) -> Result<()> {
+        let e = &cfg.eval;
+        if self.running.is_some()
+            || e.interval_s <= 0.0
+            || self.last_start.elapsed().as_secs_f64() < e.interval_s
+            || env_steps < e.min_env_steps
+        {
+            return Ok(());
+        }
+        let (c, l, w) = (cfg.clone(), layout.clone(), weights.to_vec());
+        let seed = derive_seed(cfg.run.seed, stream::EVAL_BASE + self.done);
+        self.running = Some(
+            std::thread::Builder::new()
+                .name("eval".into())
+                .spawn(move || run_eval(&c, &l, &w, seed))
+                .context("spawning the evaluation thread")?,
+        );
+        self.last_start = Instant::now();
+        Ok(())
+    }
+
+    /// Collects a finished evaluation, if any, and appends its line to `evals.jsonl`.
+    pub(crate) fn poll(&mut self, at: EvalStamp) -> Result<()> {
+        if !self.running.as_ref().is_some_and(|t| t.is_finished()) {
+            return Ok(());
+        }
+        match self.running.take().map(|t| t.join()) {
+            Some(Ok(Ok(r))) => {
+                self.success = r.success_rate as f32;
+                self.done += 1;
+                let line = serde_json::json!({
+                    "time_s": at.time_s,
+                    "env_steps": at.env_steps,
+                    "version": at.version,
+                    "success_rate": r.success_rate,
+                    "total_score": r.total_score,
+                    "targets_reached": r.targets_reached,
+                    "attempts": r.attempts,
+                    "collisions": r.collisions,
+                    "timeouts": r.timeouts,
+                    "steps_per_target": r.steps_per_target,
+                });
+                append_line(&self.path, &line.to_string())?;
+            }
+            Some(Ok(Err(e))) => eprintln!("learner: evaluation failed: {e:#}"),
+            _ => eprintln!("learner: evaluation thread panicked"),
+        }
+        Ok(())
+    }
+}
+
+/// Greedy evaluation with the LiDAR-spec study's §3.2 protocol on the pure-Rust policy.
+fn run_eval(
+    cfg: &RunConfig,
+    layout: &NetworkLayout,
+    weights: &[f32],
+    seed: u64,
+) -> Result<EvalReport> {
+    let policy = Policy::from_flat(layout, weights)?;
+    let opts = EvalOptions {
+        targets: cfg.eval.targets,
+        max_steps_per_target: cfg.eval.max_steps_per_target,
+        record_trajectory: false,
+        max_attempts: cfg.eval.max_attempts.max(cfg.eval.targets),
+    };
+    // The first policy error is kept and reported; evaluate() needs an action meanwhile.
+    let mut failure = None;
+    let mut step = 0u64;
+    let mut act = |obs: &[f32]| {
+        step += 1;
+        match policy.greedy_action(obs, step) {
+            Ok(a) => a,
+            Err(e) => {
+                failure.get_or_insert(e);
+                0
+            }
+        }
+    };
+    let report = evaluate(&cfg.env, &mut act, &opts, seed)?;
+    if let Some(e) = failure {
+        return Err(e.into());
+    }
+    Ok(report)
+}
+
+fn append_line(path: &Path, line: &str) -> Result<()> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    writeln!(f, "{line}").with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
