@@ -41,7 +41,7 @@ pub const REPLAY_FORMAT: u32 = 1;
 #[non_exhaustive]
 pub enum CheckpointError {
     /// File-system error.
-    #[error("{path}: {source}")]
+    #[error("checkpoint I/O on {path}")]
     Io {
         /// File or directory.
         path: PathBuf,

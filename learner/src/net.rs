@@ -2,8 +2,8 @@
 //! the layout's export order, and the forward pass interprets the layout exactly as the actors'
 //! nalgebra forward does.
 //!
-//! Why one flat tensor: export is a single memcpy (the brief asks for publishing every 10 updates
-//! at < 5 % cost), the target-network sync is one `copy_`, and the hand-written Adam (needed
+//! Why one flat tensor: export is a single memcpy (weights go out every 10 updates and must
+//! cost under 5 % of the update loop, see docs/benchmarks.md), the target-network sync is one `copy_`, and the hand-written Adam (needed
 //! because tch's built-in optimizer cannot save its state) runs a handful of element-wise ops
 //! over one tensor instead of a loop over 8+ parameter tensors. The per-layer weights are views
 //! produced by one `split_with_sizes` per forward, whose backward is a single concatenation, so
@@ -32,7 +32,7 @@ pub enum NetError {
         found: usize,
     },
     /// libtorch failed.
-    #[error("libtorch: {0}")]
+    #[error("libtorch call failed")]
     Torch(#[from] tch::TchError),
 }
 
@@ -66,8 +66,8 @@ fn act(x: Tensor, a: Activation) -> Tensor {
 
 impl TchNet {
     /// A freshly initialised network: every weight and bias uniform in
-    /// `[-1/sqrt(fan_in), 1/sqrt(fan_in)]` (PyTorch's `nn.Linear` default, which SB3 and 000's
-    /// code used), drawn from `SplitMix64(seed)` so init does not depend on torch's global RNG.
+    /// `[-1/sqrt(fan_in), 1/sqrt(fan_in)]` (PyTorch's `nn.Linear` default, which SB3 and the
+    /// point-pairs paper's code used), drawn from `SplitMix64(seed)` so init does not depend on torch's global RNG.
     pub fn new(layout: &NetworkLayout, seed: u64) -> Result<Self, NetError> {
         layout.validate()?;
         let mut rng = SplitMix64::new(seed);

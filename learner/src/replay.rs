@@ -3,7 +3,7 @@
 //!
 //! Memory: per transition `2 * obs_dim` f32 (obs, next_obs) + action u32 + return f32 +
 //! bootstrap discount f32 + behaviour version u64 = 8 * obs_dim + 20 bytes: 116 MB for 1,000,000
-//! transitions at obs_dim 12 (the brief's bound is 1.5 GiB). Storing next_obs instead of
+//! transitions at obs_dim 12 (well under the 1.5 GiB a 2-actor run may use, see docs/benchmarks.md, Memory). Storing next_obs instead of
 //! indexing the following slot costs 48 MB at that size but keeps truncated episodes correct (the
 //! true final observation is not the next slot's obs) and works with many interleaved streams.
 //!

@@ -33,10 +33,10 @@ struct Args {
     /// Torch thread counts to test.
     #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
     threads: Vec<usize>,
-    /// Observation width (001: m + 2 with m = 10).
+    /// Observation width (LiDAR-spec study: m + 2 with m = 10).
     #[arg(long, default_value_t = 12)]
     obs_dim: usize,
-    /// Actions (001 Table 2: 5).
+    /// Actions (LiDAR-spec study, Table 2: 5).
     #[arg(long, default_value_t = 5)]
     n_actions: usize,
     /// DQN batch size.
