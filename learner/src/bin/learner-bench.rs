@@ -154,12 +154,13 @@ fn bare_dqn(a: &Args) -> f64 {
     let q = build(vs.root());
     let target = build(tvs.root());
     let mut opt = nn::Adam::default().build(&vs, 3e-4).unwrap();
-    let b = a.batch as i64;
-    let obs = Tensor::rand([b, a.obs_dim as i64], (Kind::Float, tch::Device::Cpu));
-    let next = Tensor::rand([b, a.obs_dim as i64], (Kind::Float, tch::Device::Cpu));
-    let act = Tensor::randint(a.n_actions as i64, [b, 1], (Kind::Int64, tch::Device::Cpu));
-    let rew = Tensor::rand([b], (Kind::Float, tch::Device::Cpu));
-    let disc = Tensor::full([b], 0.995, (Kind::Float, tch::Device::Cpu));
+    let FixedBatch {
+        obs,
+        next,
+        act,
+        rew,
+        disc,
+    } = FixedBatch::random(a);
     let mut one = || {
         let qsa = q.forward(&obs).gather(1, &act, false).squeeze_dim(1);
         let y = tch::no_grad(|| &rew + &disc * target.forward(&next).amax(1, false));
@@ -171,6 +172,29 @@ fn bare_dqn(a: &Args) -> f64 {
         let _ = loss.double_value(&[]);
     };
     time_updates(a.updates, &mut one)
+}
+
+/// A random DQN batch reused by every update of the fixed-batch cases.
+struct FixedBatch {
+    obs: Tensor,
+    next: Tensor,
+    act: Tensor,
+    rew: Tensor,
+    disc: Tensor,
+}
+
+impl FixedBatch {
+    fn random(a: &Args) -> Self {
+        let b = a.batch as i64;
+        let cpu = tch::Device::Cpu;
+        Self {
+            obs: Tensor::rand([b, a.obs_dim as i64], (Kind::Float, cpu)),
+            next: Tensor::rand([b, a.obs_dim as i64], (Kind::Float, cpu)),
+            act: Tensor::randint(a.n_actions as i64, [b, 1], (Kind::Int64, cpu)),
+            rew: Tensor::rand([b], (Kind::Float, cpu)),
+            disc: Tensor::full([b], 0.995, (Kind::Float, cpu)),
+        }
+    }
 }
 
 /// TchNet (flat parameters) + FlatAdam on a fixed batch: isolates the cost of our network and
@@ -188,12 +212,13 @@ fn flat_dqn(a: &Args) -> f64 {
     let mut q = TchNet::new(&layout, 1).expect("net");
     let target = TchNet::new(&layout, 2).expect("net");
     let mut adam = FlatAdam::new(q.n_params(), 3e-4, 1e-8);
-    let b = a.batch as i64;
-    let obs = Tensor::rand([b, a.obs_dim as i64], (Kind::Float, tch::Device::Cpu));
-    let next = Tensor::rand([b, a.obs_dim as i64], (Kind::Float, tch::Device::Cpu));
-    let act = Tensor::randint(a.n_actions as i64, [b, 1], (Kind::Int64, tch::Device::Cpu));
-    let rew = Tensor::rand([b], (Kind::Float, tch::Device::Cpu));
-    let disc = Tensor::full([b], 0.995, (Kind::Float, tch::Device::Cpu));
+    let FixedBatch {
+        obs,
+        next,
+        act,
+        rew,
+        disc,
+    } = FixedBatch::random(a);
     let mut one = || {
         let qsa = q
             .forward(&obs, &[])

@@ -20,18 +20,24 @@ use crate::{Learner, MetricsWriter};
 use ingest_thread::{IngestStats, IngestThread};
 use periodic_eval::{EvalStamp, PeriodicEval};
 
-/// What the launcher tells the learner.
-#[derive(Debug, Clone)]
+/// The learner process's command line. Normally started by `launcher`, which passes these.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(name = "learner", version)]
 pub struct LearnerArgs {
     /// Resolved run config (written by the launcher into the run directory).
+    #[arg(long)]
     pub config: PathBuf,
     /// iceoryx2 run prefix.
+    #[arg(long)]
     pub prefix: String,
     /// Run directory (metrics, checkpoints, evaluations).
+    #[arg(long)]
     pub run_dir: PathBuf,
     /// Resume from the latest checkpoint in `<run-dir>/checkpoints` if there is one.
+    #[arg(long)]
     pub resume: bool,
     /// Consume and count transitions without training (the `launcher bench` fleet measurement).
+    #[arg(long)]
     pub consume_only: bool,
 }
 
