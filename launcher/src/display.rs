@@ -7,11 +7,21 @@ use std::time::Instant;
 
 /// All counters seen at one moment.
 #[derive(Debug, Clone)]
-pub struct Snapshot {
+pub(crate) struct CountersSnapshot {
     /// When it was taken.
-    pub at: Instant,
+    pub(crate) at: Instant,
     /// Latest record per (role, id, incarnation).
-    pub counters: Vec<Counters>,
+    pub(crate) counters: Vec<Counters>,
+}
+
+impl CountersSnapshot {
+    /// `counters`, as seen now.
+    pub(crate) fn now(counters: Vec<Counters>) -> Self {
+        Self {
+            at: Instant::now(),
+            counters,
+        }
+    }
 }
 
 /// Rates and levels derived from two snapshots.
@@ -73,7 +83,7 @@ fn mean(v: impl Iterator<Item = f32>) -> f32 {
 }
 
 /// Derives the summary of `cur` (rates against `prev`, if any).
-pub fn summarize(prev: Option<&Snapshot>, cur: &Snapshot) -> Summary {
+pub(crate) fn summarize(prev: Option<&CountersSnapshot>, cur: &CountersSnapshot) -> Summary {
     let dt = prev
         .map(|p| cur.at.duration_since(p.at).as_secs_f64())
         .unwrap_or(0.0);
@@ -131,8 +141,9 @@ pub fn summarize(prev: Option<&Snapshot>, cur: &Snapshot) -> Summary {
         }
     }
     s.live_actors = live_actor_records.len();
-    // The learner's figures cover the last 100 episodes of the whole run (001's criterion);
-    // the actors' (last 100 of each) are the fallback before the learner has any.
+    // The learner's figures cover the last 100 episodes of the whole run (the LiDAR-spec
+    // study's criterion); the actors' (last 100 of each) are the fallback before the learner
+    // has any.
     let learner = cur
         .counters
         .iter()
@@ -169,7 +180,7 @@ fn f(x: f32, digits: usize) -> String {
 }
 
 /// One plain log line (for logs and non-terminal stdout).
-pub fn line(s: &Summary, elapsed_s: f64) -> String {
+fn line(s: &Summary, elapsed_s: f64) -> String {
     let per: Vec<String> = s
         .actor_rates
         .iter()
@@ -195,7 +206,7 @@ pub fn line(s: &Summary, elapsed_s: f64) -> String {
 }
 
 /// A multi-line block for a terminal.
-pub fn block(s: &Summary, elapsed_s: f64, title: &str) -> Vec<String> {
+fn block(s: &Summary, elapsed_s: f64, title: &str) -> Vec<String> {
     let per: Vec<String> = s
         .actor_rates
         .iter()
@@ -237,13 +248,13 @@ pub fn block(s: &Summary, elapsed_s: f64, title: &str) -> Vec<String> {
 }
 
 /// Whether stdout is a terminal (then the block is redrawn in place).
-pub fn stdout_is_tty() -> bool {
+pub(crate) fn stdout_is_tty() -> bool {
     // SAFETY: isatty on a standard descriptor.
     unsafe { libc::isatty(1) == 1 }
 }
 
 /// Prints `lines`, replacing the previous block of `prev_len` lines on a terminal.
-pub fn redraw(lines: &[String], prev_len: usize) {
+fn redraw(lines: &[String], prev_len: usize) {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     if prev_len > 0 {
@@ -253,6 +264,33 @@ pub fn redraw(lines: &[String], prev_len: usize) {
         let _ = writeln!(out, "{l}");
     }
     let _ = out.flush();
+}
+
+/// Where the live counters go: a block redrawn in place on a terminal, or one [`line`] per
+/// sample otherwise.
+#[derive(Debug)]
+pub(crate) struct Screen {
+    tty: bool,
+    /// Lines of the block drawn last (0: none yet).
+    drawn: usize,
+}
+
+impl Screen {
+    /// A screen that redraws a block when `tty`, and prints lines otherwise.
+    pub(crate) fn new(tty: bool) -> Self {
+        Self { tty, drawn: 0 }
+    }
+
+    /// Shows `s`, taken `elapsed_s` into the run, under `title`.
+    pub(crate) fn show(&mut self, s: &Summary, elapsed_s: f64, title: &str) {
+        if self.tty {
+            let b = block(s, elapsed_s, title);
+            redraw(&b, self.drawn);
+            self.drawn = b.len();
+        } else {
+            println!("{}", line(s, elapsed_s));
+        }
+    }
 }
 
 #[cfg(test)]
@@ -276,11 +314,11 @@ mod tests {
     #[test]
     fn rates_come_from_deltas_per_actor() {
         let t0 = Instant::now();
-        let a = Snapshot {
+        let a = CountersSnapshot {
             at: t0,
             counters: vec![actor(0, 1000), actor(1, 0)],
         };
-        let b = Snapshot {
+        let b = CountersSnapshot {
             at: t0 + Duration::from_secs(2),
             counters: vec![actor(0, 5000), actor(1, 2000)],
         };

@@ -1,5 +1,6 @@
-//! `launcher render`: one picture of a configured world (001 Fig. 1, 000 Fig. 2a): boundary,
-//! obstacles, movers, the robot with its heading, its LiDAR rays and the target.
+//! `launcher render`: one picture of a configured world (the LiDAR-spec study's Fig. 1, the
+//! point-pairs paper's Fig. 2a): boundary, obstacles, movers, the robot with its heading, its
+//! LiDAR rays and the target.
 
 use crate::draw::{self, Figure, WorldView};
 use anyhow::{Context, Result};
@@ -21,30 +22,30 @@ pub struct RenderOptions {
     pub size: (u32, u32),
 }
 
-/// One env state, ready to draw.
+/// One env state as a picture of the world: what [`render`] drew.
 #[derive(Debug, Clone)]
-pub struct Snapshot {
+pub struct WorldSnapshot {
     /// The world.
-    pub world: WorldView,
+    pub(crate) world: WorldView,
     /// Robot pose.
-    pub pose: RobotPose,
+    pub(crate) pose: RobotPose,
     /// Robot radius, m.
-    pub radius: f64,
+    pub(crate) radius: f64,
     /// LiDAR ray end points (world frame).
-    pub rays: Vec<[f32; 2]>,
+    pub(crate) rays: Vec<[f32; 2]>,
     /// Whether each ray hit something before its maximum range.
-    pub hit: Vec<bool>,
+    pub(crate) hit: Vec<bool>,
     /// Target.
-    pub target: [f64; 2],
+    pub(crate) target: [f64; 2],
     /// Reach distance, m.
-    pub reach: f64,
+    pub(crate) reach: f64,
     /// Caption.
-    pub caption: String,
+    pub(crate) caption: String,
 }
 
-impl Snapshot {
+impl WorldSnapshot {
     /// Captures `env`'s current state.
-    pub fn of(env: &Env, caption: String) -> Self {
+    pub(crate) fn of(env: &Env, caption: String) -> Self {
         Self {
             world: WorldView::of(env),
             pose: env.robot_pose(),
@@ -61,7 +62,7 @@ impl Snapshot {
     }
 }
 
-impl Figure for Snapshot {
+impl Figure for WorldSnapshot {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
         root.fill(&WHITE).map_err(draw::de)?;
         let mut chart = draw::world_chart(root, &self.world, &self.caption)?;
@@ -86,7 +87,7 @@ impl Figure for Snapshot {
 
 /// Builds the run's env, resets it with `opts.seed`, takes `opts.steps` random actions and draws
 /// the result into `out` (PNG or SVG by extension).
-pub fn render(cfg: &RunConfig, opts: &RenderOptions, out: &Path) -> Result<Snapshot> {
+pub fn render(cfg: &RunConfig, opts: &RenderOptions, out: &Path) -> Result<WorldSnapshot> {
     draw::format_of(out)?;
     let mut env = Env::new(&cfg.env, opts.seed).context("building the env")?;
     let mut rng = navfleet_core::seed::SplitMix64::new(opts.seed ^ 0x5EED_0F4E);
@@ -105,7 +106,7 @@ pub fn render(cfg: &RunConfig, opts: &RenderOptions, out: &Path) -> Result<Snaps
         opts.seed,
         opts.steps
     );
-    let snap = Snapshot::of(&env, caption);
+    let snap = WorldSnapshot::of(&env, caption);
     draw::save(&snap, out, opts.size)?;
     Ok(snap)
 }

@@ -6,18 +6,36 @@
 //! once the learner announces the run) -> supervise (1 s counters, 100 ms child checks) -> stop:
 //! SIGTERM actors, wait (they flush and wait for the learner's receipt), then SIGTERM the learner
 //! (final checkpoint), then remove the run's iceoryx2 files.
+//!
+//! [`run`] walks these phases in order: [`Launch::prepare`] (setup), [`Supervisor::spawn`]
+//! (spawn/join), the supervise loop, [`Supervisor::stop_actors`] and
+//! [`Supervisor::stop_learner`] (shutdown), and [`Supervisor::finish`] (cleanup and
+//! `summary.json`).
 
-use crate::display::{self, Snapshot, Summary};
+use crate::display::{self, CountersSnapshot, Screen, Summary};
 use crate::rundir::{self, write_atomic};
 use anyhow::{Context, Result};
-use navfleet_core::config::RunConfig;
+use navfleet_core::config::{RunConfig, RunSection};
 use navfleet_core::signals;
-use navfleet_protocol::{self as proto, Ipc};
+use navfleet_protocol::{self as proto, Counters, CountersReader, Ipc};
 use std::fs::File;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
+
+/// How often the loop checks the children for exits and due restarts.
+const CHILD_CHECK: Duration = Duration::from_millis(100);
+/// How often the counters are sampled, shown and appended to `throughput.jsonl`.
+const COUNTERS_INTERVAL: Duration = Duration::from_secs(1);
+/// Samples taken before this many seconds (the warm-up) stay out of the run's mean rates.
+const WARM_UP_S: f64 = 3.0;
+/// An actor that ran at least this long before it died starts its backoff afresh.
+const HEALTHY_RUN: Duration = Duration::from_secs(60);
+/// How long a SIGTERMed actor may take to flush before it is killed.
+const ACTOR_STOP_DEADLINE: Duration = Duration::from_secs(20);
+/// How long a SIGTERMed learner may take to write its final checkpoint before it is killed.
+const LEARNER_STOP_DEADLINE: Duration = Duration::from_secs(180);
 
 /// What kind of run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,6 +44,16 @@ pub enum Mode {
     Train,
     /// Bench: the learner only consumes and counts; measures the rollout fleet alone.
     Bench,
+}
+
+impl Mode {
+    /// The mode's name in `run.json`, `summary.json` and the live display.
+    fn name(self) -> &'static str {
+        match self {
+            Mode::Train => "train",
+            Mode::Bench => "bench",
+        }
+    }
 }
 
 /// Launch options.
@@ -62,17 +90,183 @@ pub struct Outcome {
     pub updates_per_s: f64,
 }
 
+/// Runs a whole training (or bench) run and returns how it ended.
+pub fn run(cfg: RunConfig, opts: &Options) -> Result<Outcome> {
+    let launch = Launch::prepare(cfg, opts)?;
+    // The launcher's own ports live here rather than in the Supervisor: the protocol crate does
+    // not name their iceoryx2 types, and they must be dropped before the run's files are removed.
+    let node = proto::create_node::<Ipc>(&launch.prefix, "launcher")
+        .context("creating the launcher's iceoryx2 node")?;
+    let mut reader =
+        CountersReader::new(&node, &launch.limits).context("subscribing to the run's counters")?;
+    let control = proto::services::open_control(&node, &launch.limits)
+        .context("opening the control service")?
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("control publisher: {e:?}"))?;
+
+    let mut sup = Supervisor::spawn(launch)?;
+    let reason = loop {
+        if let Some(reason) = sup.interruption() {
+            break reason;
+        }
+        if sup.tend_actors()? {
+            // Frees the dead process's ports at once (and unblocks anyone waiting on it).
+            let _ = node.try_cleanup_dead_nodes();
+        }
+        if let Some(reason) = sup.sample_counters(&mut reader)? {
+            break reason;
+        }
+        std::thread::sleep(CHILD_CHECK);
+    };
+    eprintln!(
+        "launcher: stopping ({})",
+        reason.lines().next().unwrap_or("")
+    );
+
+    // Ordered stop: actors first (they flush and wait for the learner's receipt), then the
+    // learner (final checkpoint), each with a deadline after which it is killed.
+    sup.stop_actors();
+    let _ = control.send_copy(stop_message());
+    sup.stop_learner();
+
+    let final_counters = reader.poll().unwrap_or_default();
+    drop(reader);
+    drop(control);
+    drop(node);
+    sup.finish(reason, final_counters)
+}
+
+/// The control message that tells every process of the run to stop.
+fn stop_message() -> proto::Control {
+    proto::Control {
+        protocol_version: proto::PROTOCOL_VERSION,
+        kind: proto::control::STOP,
+        seq: 1,
+        unix_ns: proto::unix_ns(),
+    }
+}
+
+/// Setup, decided before the first child starts: the checked options and binaries, the run
+/// directory, and what the children are told.
+struct Launch {
+    cfg: RunConfig,
+    actors: u32,
+    mode: Mode,
+    resume: bool,
+    learner_bin: PathBuf,
+    actor_bin: PathBuf,
+    dir: PathBuf,
+    logs: PathBuf,
+    prefix: String,
+    limits: proto::Limits,
+}
+
+impl Launch {
+    /// Checks the options and the binaries, installs the signal handlers and creates the run
+    /// directory (config.toml, run.json, the iceoryx2 config, logs/).
+    fn prepare(mut cfg: RunConfig, opts: &Options) -> Result<Self> {
+        if opts.actors == 0 || opts.actors > cfg.run.max_actors {
+            anyhow::bail!(
+                "--actors {}: must be in 1..=run.max_actors ({})",
+                opts.actors,
+                cfg.run.max_actors
+            );
+        }
+        if opts.mode == Mode::Bench {
+            // The fleet alone: no evaluation competes for the cores.
+            cfg.eval.interval_s = 0.0;
+        }
+        let learner_bin = opts.bin_dir.join("learner");
+        let actor_bin = opts.bin_dir.join("actor");
+        for b in [&learner_bin, &actor_bin] {
+            if !b.exists() {
+                anyhow::bail!(
+                    "{} not found (build with `cargo build --release --workspace --bins`)",
+                    b.display()
+                );
+            }
+        }
+        signals::install();
+        let (dir, record) = rundir::create(
+            &cfg,
+            &opts.runs_root,
+            opts.run_dir.as_deref(),
+            opts.actors,
+            opts.mode.name(),
+        )?;
+        eprintln!(
+            "launcher: run {} ({} actors, mode {}), prefix {}; inspect with `launcher stats {}`",
+            dir.display(),
+            opts.actors,
+            opts.mode.name(),
+            record.prefix,
+            dir.display()
+        );
+        Ok(Self {
+            limits: proto::Limits::with_max_actors(cfg.run.max_actors as usize),
+            cfg,
+            actors: opts.actors,
+            mode: opts.mode,
+            resume: opts.resume,
+            learner_bin,
+            actor_bin,
+            logs: dir.join("logs"),
+            dir,
+            prefix: record.prefix,
+        })
+    }
+
+    /// The arguments every child gets: the run's config file and iceoryx2 prefix.
+    fn common_args(&self) -> Vec<String> {
+        vec![
+            "--config".into(),
+            self.dir.join("config.toml").display().to_string(),
+            "--prefix".into(),
+            self.prefix.clone(),
+        ]
+    }
+
+    fn spawn_learner(&self) -> Result<Child> {
+        let mut args = self.common_args();
+        args.extend(["--run-dir".into(), self.dir.display().to_string()]);
+        if self.mode == Mode::Bench {
+            args.push("--consume-only".into());
+        }
+        if self.resume {
+            args.push("--resume".into());
+        }
+        spawn_child(&self.learner_bin, &args, &self.logs, "learner")
+    }
+
+    /// Starts actor `id`; `restart` counts its earlier incarnations.
+    fn spawn_actor(&self, id: u32, restart: u32) -> Result<Child> {
+        let mut args = self.common_args();
+        args.extend([
+            "--actor-id".into(),
+            id.to_string(),
+            "--restart".into(),
+            restart.to_string(),
+        ]);
+        spawn_child(&self.actor_bin, &args, &self.logs, &format!("actor-{id}"))
+    }
+
+    /// The last `n` lines of a child's log file (e.g. `learner.err`).
+    fn log_tail(&self, name: &str, n: usize) -> String {
+        tail(&self.logs.join(name), n)
+    }
+}
+
 fn spawn_child(bin: &Path, args: &[String], log_dir: &Path, log_name: &str) -> Result<Child> {
-    let out = File::options()
-        .create(true)
-        .append(true)
-        .open(log_dir.join(format!("{log_name}.out")))
-        .with_context(|| format!("opening log {log_name}.out"))?;
-    let err = File::options()
-        .create(true)
-        .append(true)
-        .open(log_dir.join(format!("{log_name}.err")))
-        .with_context(|| format!("opening log {log_name}.err"))?;
+    let open_log = |ext: &str| {
+        File::options()
+            .create(true)
+            .append(true)
+            .open(log_dir.join(format!("{log_name}.{ext}")))
+            .with_context(|| format!("opening log {log_name}.{ext}"))
+    };
+    let out = open_log("out")?;
+    let err = open_log("err")?;
     let mut cmd = Command::new(bin);
     cmd.args(args)
         .stdin(Stdio::null())
@@ -94,7 +288,7 @@ fn spawn_child(bin: &Path, args: &[String], log_dir: &Path, log_name: &str) -> R
 }
 
 /// The last `n` lines of a log file.
-pub fn tail(path: &Path, n: usize) -> String {
+fn tail(path: &Path, n: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let lines: Vec<&str> = text.lines().collect();
     lines[lines.len().saturating_sub(n)..].join("\n")
@@ -129,6 +323,14 @@ fn describe(status: &ExitStatus) -> String {
     }
 }
 
+/// How long to wait before restarting an actor that failed `consecutive_failures` times in a
+/// row: 0.5 s, doubling, at most 30 s.
+fn restart_backoff(consecutive_failures: u32) -> Duration {
+    let doublings = consecutive_failures.saturating_sub(1).min(6);
+    Duration::from_millis((500u64 << doublings).min(30_000))
+}
+
+/// One actor id: its current process (none while it waits for a restart) and its restart state.
 struct ActorSlot {
     id: u32,
     child: Option<Child>,
@@ -138,340 +340,357 @@ struct ActorSlot {
     consecutive_failures: u32,
 }
 
-/// Runs a whole training (or bench) run and returns how it ended.
-pub fn run(mut cfg: RunConfig, opts: &Options) -> Result<Outcome> {
-    if opts.actors == 0 || opts.actors > cfg.run.max_actors {
-        anyhow::bail!(
-            "--actors {}: must be in 1..=run.max_actors ({})",
-            opts.actors,
-            cfg.run.max_actors
-        );
-    }
-    if opts.mode == Mode::Bench {
-        // The fleet alone: no evaluation competes for the cores.
-        cfg.eval.interval_s = 0.0;
-    }
-    let learner_bin = opts.bin_dir.join("learner");
-    let actor_bin = opts.bin_dir.join("actor");
-    for b in [&learner_bin, &actor_bin] {
-        if !b.exists() {
-            anyhow::bail!(
-                "{} not found (build with `cargo build --release --workspace --bins`)",
-                b.display()
-            );
-        }
-    }
-    signals::install();
-    let mode = if opts.mode == Mode::Bench {
-        "bench"
-    } else {
-        "train"
-    };
-    let (dir, record) = rundir::create(
-        &cfg,
-        &opts.runs_root,
-        opts.run_dir.as_deref(),
-        opts.actors,
-        mode,
-    )?;
-    let logs = dir.join("logs");
-    let prefix = record.prefix.clone();
-    let config_path = dir.join("config.toml");
-    let limits = proto::Limits::with_max_actors(cfg.run.max_actors as usize);
-    eprintln!(
-        "launcher: run {} ({} actors, mode {mode}), prefix {prefix}; inspect with `launcher stats {}`",
-        dir.display(),
-        opts.actors,
-        dir.display()
-    );
-
-    let node = proto::create_node::<Ipc>(&prefix, "launcher")
-        .context("creating the launcher's iceoryx2 node")?;
-    let mut reader = proto::CountersReader::new(&node, &limits)?;
-    let control = proto::services::open_control(&node, &limits)?
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("control publisher: {e:?}"))?;
-
-    let mut learner_args = vec![
-        "--config".to_string(),
-        config_path.display().to_string(),
-        "--prefix".into(),
-        prefix.clone(),
-        "--run-dir".into(),
-        dir.display().to_string(),
-    ];
-    if opts.mode == Mode::Bench {
-        learner_args.push("--consume-only".into());
-    }
-    if opts.resume {
-        learner_args.push("--resume".into());
-    }
-    let mut learner = spawn_child(&learner_bin, &learner_args, &logs, "learner")?;
-    let actor_args = |id: u32, restart: u32| -> Vec<String> {
-        vec![
-            "--config".into(),
-            config_path.display().to_string(),
-            "--prefix".into(),
-            prefix.clone(),
-            "--actor-id".into(),
-            id.to_string(),
-            "--restart".into(),
-            restart.to_string(),
-        ]
-    };
-    let mut slots: Vec<ActorSlot> = Vec::new();
-    for id in 0..opts.actors {
-        let child = spawn_child(
-            &actor_bin,
-            &actor_args(id, 0),
-            &logs,
-            &format!("actor-{id}"),
-        )?;
-        slots.push(ActorSlot {
+impl ActorSlot {
+    fn new(id: u32, child: Child) -> Self {
+        Self {
             id,
             child: Some(child),
             restarts: 0,
             started: Instant::now(),
             restart_at: None,
             consecutive_failures: 0,
-        });
+        }
     }
 
-    let tty = display::stdout_is_tty();
-    let start = Instant::now();
-    let mut prev: Option<Snapshot> = None;
-    let mut last_summary = Summary::default();
-    let mut last_display = Instant::now();
-    let mut drawn = 0usize;
-    let mut window: Vec<(f64, f64, f64)> = Vec::new(); // (t, env/s, updates/s)
-    let mut throughput_log = File::options()
-        .create(true)
-        .append(true)
-        .open(dir.join("throughput.jsonl"))
-        .context("opening throughput.jsonl")?;
-    let mut failed = false;
-    let reason: String;
-    loop {
+    /// Reaps a running actor that exited, or restarts a dead one whose backoff is over; true
+    /// when it found the actor dead.
+    fn tend(&mut self, launch: &Launch) -> Result<bool> {
+        if self.child.is_some() {
+            Ok(self.reap(launch))
+        } else {
+            self.restart_if_due(launch)?;
+            Ok(false)
+        }
+    }
+
+    /// If the actor exited: reports it and schedules its restart after the backoff.
+    fn reap(&mut self, launch: &Launch) -> bool {
+        let Some(Ok(Some(status))) = self.child.as_mut().map(Child::try_wait) else {
+            return false;
+        };
+        self.child = None;
+        if self.started.elapsed() > HEALTHY_RUN {
+            self.consecutive_failures = 0;
+        }
+        self.consecutive_failures += 1;
+        let backoff = restart_backoff(self.consecutive_failures);
+        eprintln!(
+            "launcher: actor {} exited with {}; restarting in {:.1} s (restart #{}). Last lines of its stderr:\n{}",
+            self.id,
+            describe(&status),
+            backoff.as_secs_f64(),
+            self.restarts + 1,
+            launch.log_tail(&format!("actor-{}.err", self.id), 5)
+        );
+        self.restart_at = Some(Instant::now() + backoff);
+        true
+    }
+
+    fn restart_if_due(&mut self, launch: &Launch) -> Result<()> {
+        if !self.restart_at.is_some_and(|t| Instant::now() >= t) {
+            return Ok(());
+        }
+        self.restarts += 1;
+        self.child = Some(launch.spawn_actor(self.id, self.restarts)?);
+        self.started = Instant::now();
+        self.restart_at = None;
+        Ok(())
+    }
+
+    /// Waits for a SIGTERMed actor to exit; kills it after the deadline.
+    fn wait_stopped(&mut self) {
+        let Some(c) = &mut self.child else { return };
+        if wait_until(c, ACTOR_STOP_DEADLINE).is_none() {
+            eprintln!(
+                "launcher: actor {} did not stop within {} s; killing it",
+                self.id,
+                ACTOR_STOP_DEADLINE.as_secs()
+            );
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// The running launch: its children, the sampled counters, and whether it has failed.
+struct Supervisor {
+    launch: Launch,
+    learner: Child,
+    actors: Vec<ActorSlot>,
+    meter: Meter,
+    failed: bool,
+}
+
+impl Supervisor {
+    /// Spawn/join: the learner first, then the actors (they join once it announces the run).
+    fn spawn(launch: Launch) -> Result<Self> {
+        let learner = launch.spawn_learner()?;
+        let mut actors = Vec::new();
+        for id in 0..launch.actors {
+            actors.push(ActorSlot::new(id, launch.spawn_actor(id, 0)?));
+        }
+        let meter = Meter::new(&launch.dir, launch.mode.name())?;
+        Ok(Self {
+            launch,
+            learner,
+            actors,
+            meter,
+            failed: false,
+        })
+    }
+
+    /// Why the run must end regardless of its counters, if it must: a stop signal, or the
+    /// learner exited (a failure).
+    fn interruption(&mut self) -> Option<String> {
         if signals::stop_requested() {
-            reason = format!("signal {}", signals::last_signal());
-            break;
+            return Some(format!("signal {}", signals::last_signal()));
         }
-        if let Ok(Some(status)) = learner.try_wait() {
-            failed = true;
-            reason = format!(
-                "the learner exited unexpectedly with {}; last lines of {}:\n{}",
-                describe(&status),
-                logs.join("learner.err").display(),
-                tail(&logs.join("learner.err"), 20)
-            );
-            break;
-        }
-        let mut someone_died = false;
-        for s in &mut slots {
-            if let Some(c) = &mut s.child {
-                if let Ok(Some(status)) = c.try_wait() {
-                    someone_died = true;
-                    s.child = None;
-                    if s.started.elapsed() > Duration::from_secs(60) {
-                        s.consecutive_failures = 0;
-                    }
-                    s.consecutive_failures += 1;
-                    let backoff = Duration::from_millis(
-                        (500u64 << (s.consecutive_failures - 1).min(6)).min(30_000),
-                    );
-                    eprintln!(
-                        "launcher: actor {} exited with {}; restarting in {:.1} s (restart #{}). Last lines of its stderr:\n{}",
-                        s.id,
-                        describe(&status),
-                        backoff.as_secs_f64(),
-                        s.restarts + 1,
-                        tail(&logs.join(format!("actor-{}.err", s.id)), 5)
-                    );
-                    s.restart_at = Some(Instant::now() + backoff);
-                }
-            } else if s.restart_at.is_some_and(|t| Instant::now() >= t) {
-                s.restarts += 1;
-                s.child = Some(spawn_child(
-                    &actor_bin,
-                    &actor_args(s.id, s.restarts),
-                    &logs,
-                    &format!("actor-{}", s.id),
-                )?);
-                s.started = Instant::now();
-                s.restart_at = None;
-            }
-        }
-        if someone_died {
-            // Frees the dead process's ports at once (and unblocks anyone waiting on it).
-            let _ = node.try_cleanup_dead_nodes();
-        }
-        if last_display.elapsed() >= Duration::from_secs(1) {
-            let cur = Snapshot {
-                at: Instant::now(),
-                counters: reader.poll()?,
-            };
-            let s = display::summarize(prev.as_ref(), &cur);
-            let t = start.elapsed().as_secs_f64();
-            if prev.is_some() {
-                window.push((t, s.env_per_s, s.updates_per_s));
-            }
-            let line = display::line(&s, t);
-            use std::io::Write;
-            let _ = writeln!(
-                throughput_log,
-                "{}",
-                serde_json::json!({
-                    "time_s": t, "env_steps_per_s": s.env_per_s, "recv_per_s": s.recv_per_s,
-                    "updates_per_s": s.updates_per_s, "actor_env_steps": s.actor_env_steps,
-                    "received": s.received, "episodes": s.learner_episodes, "drops": s.drops, "replay": s.replay, "version": s.version,
-                    "ep_return": finite(s.ep_return), "ep_len": finite(s.ep_len),
-                    "eval_success": finite(s.eval_success), "actors": s.actor_rates,
-                })
-            );
-            if tty {
-                let b = display::block(&s, t, mode);
-                display::redraw(&b, drawn);
-                drawn = b.len();
-            } else {
-                println!("{line}");
-            }
-            last_summary = s.clone();
-            prev = Some(cur);
-            last_display = Instant::now();
-            let r = &cfg.run;
-            if r.max_seconds > 0.0 && t >= r.max_seconds {
-                reason = format!("run.max_seconds = {} reached", r.max_seconds);
-                break;
-            }
-            if r.max_env_steps > 0 && s.learner_env_steps >= r.max_env_steps {
-                reason = format!("run.max_env_steps = {} reached", r.max_env_steps);
-                break;
-            }
-            if r.max_episodes > 0 && s.learner_episodes >= r.max_episodes {
-                reason = format!("run.max_episodes = {} reached", r.max_episodes);
-                break;
-            }
-            if r.target_success > 0.0
-                && s.eval_success.is_finite()
-                && s.eval_success as f64 >= r.target_success
-                && (r.target_episode_len <= 0.0
-                    || (s.ep_len.is_finite() && s.ep_len as f64 >= r.target_episode_len))
-            {
-                reason = format!(
-                    "target reached: eval success {:.3} >= {} and mean episode length {:.1} >= {} after {t:.1} s",
-                    s.eval_success, r.target_success, s.ep_len, r.target_episode_len
-                );
-                break;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(100));
+        let Ok(Some(status)) = self.learner.try_wait() else {
+            return None;
+        };
+        self.failed = true;
+        Some(format!(
+            "the learner exited unexpectedly with {}; last lines of {}:\n{}",
+            describe(&status),
+            self.launch.logs.join("learner.err").display(),
+            self.launch.log_tail("learner.err", 20)
+        ))
     }
-    eprintln!(
-        "launcher: stopping ({})",
-        reason.lines().next().unwrap_or("")
-    );
 
-    // Ordered stop: actors first (they flush and wait for the learner's receipt), then the
-    // learner (final checkpoint), each with a deadline after which it is killed.
-    for s in &slots {
-        if let Some(c) = &s.child {
+    /// Reaps exited actors and restarts those whose backoff is over; true if one had died.
+    fn tend_actors(&mut self) -> Result<bool> {
+        let mut someone_died = false;
+        for s in &mut self.actors {
+            someone_died |= s.tend(&self.launch)?;
+        }
+        Ok(someone_died)
+    }
+
+    /// Once per [`COUNTERS_INTERVAL`]: samples, shows and logs the counters; returns the stop
+    /// condition they meet, if any.
+    fn sample_counters(&mut self, reader: &mut CountersReader<Ipc>) -> Result<Option<String>> {
+        if !self.meter.due() {
+            return Ok(None);
+        }
+        let counters = reader.poll().context("reading the run's counters")?;
+        let (s, t) = self.meter.sample(counters);
+        Ok(stop_condition(&self.launch.cfg.run, &s, t))
+    }
+
+    /// SIGTERMs every running actor, then waits for each (killing it after the deadline).
+    fn stop_actors(&mut self) {
+        for c in self.actors.iter().filter_map(|s| s.child.as_ref()) {
             signal(c, libc::SIGTERM);
         }
-    }
-    for s in &mut slots {
-        if let Some(c) = &mut s.child {
-            if wait_until(c, Duration::from_secs(20)).is_none() {
-                eprintln!(
-                    "launcher: actor {} did not stop within 20 s; killing it",
-                    s.id
-                );
-                let _ = c.kill();
-                let _ = c.wait();
-            }
+        for s in &mut self.actors {
+            s.wait_stopped();
         }
     }
-    let _ = control.send_copy(proto::Control {
-        protocol_version: proto::PROTOCOL_VERSION,
-        kind: proto::control::STOP,
-        seq: 1,
-        unix_ns: proto::unix_ns(),
-    });
-    if !failed {
-        signal(&learner, libc::SIGTERM);
-        match wait_until(&mut learner, Duration::from_secs(180)) {
+
+    /// SIGTERMs a learner that is still running and waits for its final checkpoint; a failure
+    /// or a kill after the deadline marks the run failed.
+    fn stop_learner(&mut self) {
+        if self.failed {
+            return;
+        }
+        signal(&self.learner, libc::SIGTERM);
+        match wait_until(&mut self.learner, LEARNER_STOP_DEADLINE) {
             Some(st) if !st.success() => {
-                failed = true;
+                self.failed = true;
                 eprintln!(
                     "launcher: the learner failed while stopping ({}):\n{}",
                     describe(&st),
-                    tail(&logs.join("learner.err"), 20)
+                    self.launch.log_tail("learner.err", 20)
                 );
             }
             Some(_) => {}
             None => {
-                failed = true;
-                eprintln!("launcher: the learner did not stop within 180 s; killing it");
-                let _ = learner.kill();
-                let _ = learner.wait();
+                self.failed = true;
+                eprintln!(
+                    "launcher: the learner did not stop within {} s; killing it",
+                    LEARNER_STOP_DEADLINE.as_secs()
+                );
+                let _ = self.learner.kill();
+                let _ = self.learner.wait();
             }
         }
     }
-    let final_snapshot = Snapshot {
-        at: Instant::now(),
-        counters: reader.poll().unwrap_or_default(),
-    };
-    let final_summary = display::summarize(prev.as_ref(), &final_snapshot);
-    drop(reader);
-    drop(control);
-    drop(node);
-    let removed = proto::remove_run_files(&prefix);
-    let left = proto::leftover_files(&prefix);
+
+    /// Cleanup, once every iceoryx2 port of the launcher is dropped: removes the run's files,
+    /// writes `summary.json` and returns the outcome. `final_counters` is the last poll, taken
+    /// after the children stopped.
+    fn finish(self, reason: String, final_counters: Vec<Counters>) -> Result<Outcome> {
+        let final_summary = self.meter.summarize_final(final_counters);
+        let removed = remove_run_files(&self.launch.prefix);
+        let (env_steps_per_s, updates_per_s) = self.meter.mean_rates();
+        let last = &self.meter.last;
+        let logs = &self.launch.logs;
+        let summary = serde_json::json!({
+            "reason": reason,
+            "failed": self.failed,
+            "elapsed_s": self.meter.start.elapsed().as_secs_f64(),
+            "actors": self.launch.actors,
+            "mode": self.launch.mode.name(),
+            "actor_restarts": self.actors.iter().map(|s| s.restarts).collect::<Vec<_>>(),
+            "env_steps_per_s_mean": env_steps_per_s,
+            "updates_per_s_mean": updates_per_s,
+            "actor_summaries": collect_tagged(logs, "ACTOR_SUMMARY"),
+            "learner_summary": collect_tagged(logs, "LEARNER_SUMMARY"),
+            "last_counters": {
+                "learner_received": last.received.max(final_summary.received),
+                "eval_success": finite(last.eval_success),
+                "ep_len": finite(last.ep_len),
+                "ep_return": finite(last.ep_return),
+                "version": last.version.max(final_summary.version),
+            },
+            "iceoryx2_files_removed": removed,
+        });
+        write_atomic(
+            &self.launch.dir.join("summary.json"),
+            serde_json::to_string_pretty(&summary)?.as_bytes(),
+        )?;
+        Ok(Outcome {
+            run_dir: self.launch.dir,
+            reason,
+            failed: self.failed,
+            last: self.meter.last,
+            env_steps_per_s,
+            updates_per_s,
+        })
+    }
+}
+
+/// Removes the run's iceoryx2 files and warns about any left behind; returns how many were
+/// removed.
+fn remove_run_files(prefix: &str) -> usize {
+    let removed = proto::remove_run_files(prefix);
+    let left = proto::leftover_files(prefix);
     if !left.is_empty() {
         eprintln!("launcher: warning: iceoryx2 files of the run left behind: {left:?}");
     }
+    removed
+}
 
-    let measured: Vec<&(f64, f64, f64)> = window.iter().filter(|(t, _, _)| *t >= 3.0).collect();
-    let mean_of = |f: fn(&(f64, f64, f64)) -> f64| {
-        if measured.is_empty() {
-            0.0
-        } else {
-            measured.iter().map(|x| f(x)).sum::<f64>() / measured.len() as f64
+/// The configured stop condition that summary `s`, taken `t` seconds into the run, meets.
+fn stop_condition(r: &RunSection, s: &Summary, t: f64) -> Option<String> {
+    if r.max_seconds > 0.0 && t >= r.max_seconds {
+        return Some(format!("run.max_seconds = {} reached", r.max_seconds));
+    }
+    if r.max_env_steps > 0 && s.learner_env_steps >= r.max_env_steps {
+        return Some(format!("run.max_env_steps = {} reached", r.max_env_steps));
+    }
+    if r.max_episodes > 0 && s.learner_episodes >= r.max_episodes {
+        return Some(format!("run.max_episodes = {} reached", r.max_episodes));
+    }
+    if r.target_success > 0.0
+        && s.eval_success.is_finite()
+        && s.eval_success as f64 >= r.target_success
+        && (r.target_episode_len <= 0.0
+            || (s.ep_len.is_finite() && s.ep_len as f64 >= r.target_episode_len))
+    {
+        return Some(format!(
+            "target reached: eval success {:.3} >= {} and mean episode length {:.1} >= {} after {t:.1} s",
+            s.eval_success, r.target_success, s.ep_len, r.target_episode_len
+        ));
+    }
+    None
+}
+
+/// One sample of the measured window: seconds into the run, env steps/s, learner updates/s.
+#[derive(Debug, Clone, Copy)]
+struct Rates {
+    t: f64,
+    env_per_s: f64,
+    updates_per_s: f64,
+}
+
+/// The counters as the supervise loop samples them: rates against the previous sample, the live
+/// display, one line of `throughput.jsonl` per sample, and the window of rates the run's means
+/// come from.
+struct Meter {
+    start: Instant,
+    last_sample: Instant,
+    prev: Option<CountersSnapshot>,
+    last: Summary,
+    screen: Screen,
+    title: &'static str,
+    window: Vec<Rates>,
+    throughput_log: File,
+}
+
+impl Meter {
+    fn new(dir: &Path, title: &'static str) -> Result<Self> {
+        let screen = Screen::new(display::stdout_is_tty());
+        let start = Instant::now();
+        let throughput_log = File::options()
+            .create(true)
+            .append(true)
+            .open(dir.join("throughput.jsonl"))
+            .context("opening throughput.jsonl")?;
+        Ok(Self {
+            start,
+            last_sample: Instant::now(),
+            prev: None,
+            last: Summary::default(),
+            screen,
+            title,
+            window: Vec::new(),
+            throughput_log,
+        })
+    }
+
+    fn due(&self) -> bool {
+        self.last_sample.elapsed() >= COUNTERS_INTERVAL
+    }
+
+    /// Takes a sample; returns its summary and the seconds since the start.
+    fn sample(&mut self, counters: Vec<Counters>) -> (Summary, f64) {
+        use std::io::Write;
+        let cur = CountersSnapshot::now(counters);
+        let s = display::summarize(self.prev.as_ref(), &cur);
+        let t = self.start.elapsed().as_secs_f64();
+        if self.prev.is_some() {
+            self.window.push(Rates {
+                t,
+                env_per_s: s.env_per_s,
+                updates_per_s: s.updates_per_s,
+            });
         }
-    };
-    let env_steps_per_s = mean_of(|x| x.1);
-    let updates_per_s = mean_of(|x| x.2);
-    let summary = serde_json::json!({
-        "reason": reason,
-        "failed": failed,
-        "elapsed_s": start.elapsed().as_secs_f64(),
-        "actors": opts.actors,
-        "mode": mode,
-        "actor_restarts": slots.iter().map(|s| s.restarts).collect::<Vec<_>>(),
-        "env_steps_per_s_mean": env_steps_per_s,
-        "updates_per_s_mean": updates_per_s,
-        "actor_summaries": collect_tagged(&logs, "ACTOR_SUMMARY"),
-        "learner_summary": collect_tagged(&logs, "LEARNER_SUMMARY"),
-        "last_counters": {
-            "learner_received": last_summary.received.max(final_summary.received),
-            "eval_success": finite(last_summary.eval_success),
-            "ep_len": finite(last_summary.ep_len),
-            "ep_return": finite(last_summary.ep_return),
-            "version": last_summary.version.max(final_summary.version),
-        },
-        "iceoryx2_files_removed": removed,
-    });
-    write_atomic(
-        &dir.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
-    Ok(Outcome {
-        run_dir: dir,
-        reason,
-        failed,
-        last: last_summary,
-        env_steps_per_s,
-        updates_per_s,
+        let _ = writeln!(self.throughput_log, "{}", throughput_record(&s, t));
+        self.screen.show(&s, t, self.title);
+        self.last = s.clone();
+        self.prev = Some(cur);
+        self.last_sample = Instant::now();
+        (s, t)
+    }
+
+    /// The summary of the last poll, with rates against the last sample.
+    fn summarize_final(&self, counters: Vec<Counters>) -> Summary {
+        display::summarize(self.prev.as_ref(), &CountersSnapshot::now(counters))
+    }
+
+    /// Mean env steps/s and updates/s over the samples after the warm-up (0 without any).
+    fn mean_rates(&self) -> (f64, f64) {
+        let measured: Vec<&Rates> = self.window.iter().filter(|r| r.t >= WARM_UP_S).collect();
+        let mean_of = |f: fn(&Rates) -> f64| {
+            if measured.is_empty() {
+                0.0
+            } else {
+                measured.iter().map(|r| f(r)).sum::<f64>() / measured.len() as f64
+            }
+        };
+        (mean_of(|r| r.env_per_s), mean_of(|r| r.updates_per_s))
+    }
+}
+
+/// One line of `throughput.jsonl` (docs/metrics.md describes the fields).
+fn throughput_record(s: &Summary, t: f64) -> serde_json::Value {
+    serde_json::json!({
+        "time_s": t, "env_steps_per_s": s.env_per_s, "recv_per_s": s.recv_per_s,
+        "updates_per_s": s.updates_per_s, "actor_env_steps": s.actor_env_steps,
+        "received": s.received, "episodes": s.learner_episodes, "drops": s.drops, "replay": s.replay, "version": s.version,
+        "ep_return": finite(s.ep_return), "ep_len": finite(s.ep_len),
+        "eval_success": finite(s.eval_success), "actors": s.actor_rates,
     })
 }
 
@@ -484,7 +703,7 @@ fn finite(x: f32) -> serde_json::Value {
 }
 
 /// Collects `TAG key=value ...` lines from the children's stdout logs as JSON objects.
-pub fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
+fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
     let mut out = Vec::new();
     let mut files: Vec<PathBuf> = std::fs::read_dir(logs)
         .map(|d| {
@@ -498,22 +717,27 @@ pub fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
     for f in files {
         for l in std::fs::read_to_string(&f).unwrap_or_default().lines() {
             if let Some(rest) = l.strip_prefix(tag) {
-                let mut m = serde_json::Map::new();
-                for kv in rest.split_whitespace() {
-                    if let Some((k, v)) = kv.split_once('=') {
-                        let v = v.trim_matches('"');
-                        let val = v
-                            .parse::<f64>()
-                            .map(serde_json::Value::from)
-                            .unwrap_or_else(|_| v.into());
-                        m.insert(k.into(), val);
-                    }
-                }
-                out.push(serde_json::Value::Object(m));
+                out.push(serde_json::Value::Object(parse_key_values(rest)));
             }
         }
     }
     out
+}
+
+/// `key=value key2="text"` as a JSON object; numbers become JSON numbers.
+fn parse_key_values(text: &str) -> serde_json::Map<String, serde_json::Value> {
+    let mut m = serde_json::Map::new();
+    for kv in text.split_whitespace() {
+        if let Some((k, v)) = kv.split_once('=') {
+            let v = v.trim_matches('"');
+            let val = v
+                .parse::<f64>()
+                .map(serde_json::Value::from)
+                .unwrap_or_else(|_| v.into());
+            m.insert(k.into(), val);
+        }
+    }
+    m
 }
 
 /// `launcher stats`: attach to a running system and print its counters.
@@ -522,18 +746,16 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
     let limits = proto::Limits::with_max_actors(cfg.run.max_actors as usize);
     let node =
         proto::create_node::<Ipc>(&rec.prefix, "stats").context("creating an iceoryx2 node")?;
-    let mut reader = proto::CountersReader::new(&node, &limits)?;
+    let mut reader =
+        CountersReader::new(&node, &limits).context("subscribing to the run's counters")?;
     signals::install();
     let started = Instant::now();
-    let mut prev: Option<Snapshot> = None;
-    let tty = display::stdout_is_tty() && !once;
-    let mut drawn = 0;
+    let mut prev: Option<CountersSnapshot> = None;
+    let mut screen = Screen::new(display::stdout_is_tty() && !once);
+    let title = format!("stats {}", rec.name);
     loop {
         std::thread::sleep(interval);
-        let cur = Snapshot {
-            at: Instant::now(),
-            counters: reader.poll()?,
-        };
+        let cur = CountersSnapshot::now(reader.poll().context("reading the run's counters")?);
         if cur.counters.is_empty() {
             if started.elapsed() > Duration::from_secs(5) {
                 anyhow::bail!(
@@ -546,14 +768,8 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
         }
         if prev.is_some() {
             let s = display::summarize(prev.as_ref(), &cur);
-            let t = navfleet_protocol::unix_ns() as f64 / 1e9 - rec.started_unix_s;
-            if tty {
-                let b = display::block(&s, t, &format!("stats {}", rec.name));
-                display::redraw(&b, drawn);
-                drawn = b.len();
-            } else {
-                println!("{}", display::line(&s, t));
-            }
+            let t = proto::unix_ns() as f64 / 1e9 - rec.started_unix_s;
+            screen.show(&s, t, &title);
             if once {
                 return Ok(());
             }
@@ -562,5 +778,29 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
         if signals::stop_requested() {
             return Ok(());
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn restart_backoff_doubles_from_half_a_second_up_to_30_s() {
+        let ms: Vec<u128> = (1..=9).map(|n| restart_backoff(n).as_millis()).collect();
+        assert_eq!(
+            ms,
+            vec![500, 1000, 2000, 4000, 8000, 16000, 30000, 30000, 30000]
+        );
+    }
+
+    #[test]
+    fn tagged_lines_become_objects_with_numbers() {
+        let m = parse_key_values(r#" actor=3 steps=1200 world="room" rate=1.5e3 stray"#);
+        assert_eq!(m.len(), 4);
+        assert_eq!(m["actor"], serde_json::json!(3.0));
+        assert_eq!(m["steps"], serde_json::json!(1200.0));
+        assert_eq!(m["world"], serde_json::json!("room"));
+        assert_eq!(m["rate"], serde_json::json!(1500.0));
     }
 }
