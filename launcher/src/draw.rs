@@ -11,13 +11,13 @@ use std::path::{Path, PathBuf};
 
 /// Open Sans Regular, subset to ASCII and a few symbols (Apache-2.0; see
 /// `launcher/assets/README.md`). Embedded so figures have text on machines without fonts.
-pub const FONT: &[u8] = include_bytes!("../assets/OpenSans-Regular-subset.ttf");
+pub(crate) const FONT: &[u8] = include_bytes!("../assets/OpenSans-Regular-subset.ttf");
 
 /// The family name every figure uses.
-pub const FAMILY: &str = "sans-serif";
+pub(crate) const FAMILY: &str = "sans-serif";
 
 /// Registers the embedded font with plotters (once per process) under the generic family names.
-pub fn ensure_fonts() -> Result<()> {
+pub(crate) fn ensure_fonts() -> Result<()> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *ONCE.get_or_init(|| {
         ["sans-serif", "serif", "monospace"]
@@ -32,19 +32,19 @@ pub fn ensure_fonts() -> Result<()> {
 }
 
 /// Turns a plotters error (which borrows nothing but is generic) into anyhow.
-pub fn de<E: std::fmt::Display>(e: E) -> anyhow::Error {
+pub(crate) fn de<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e}")
 }
 
 /// Something drawable on any plotters backend.
-pub trait Figure {
+pub(crate) trait Figure {
     /// Draws onto `root` (already sized; not yet filled).
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
 }
 
 /// Output format, from the file extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Format {
+pub(crate) enum Format {
     /// `.png`
     Png,
     /// `.svg`
@@ -52,7 +52,7 @@ pub enum Format {
 }
 
 /// The format of `path` (`.png` or `.svg`, case-insensitive); anything else is an error.
-pub fn format_of(path: &Path) -> Result<Format> {
+pub(crate) fn format_of(path: &Path) -> Result<Format> {
     match path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
@@ -65,7 +65,7 @@ pub fn format_of(path: &Path) -> Result<Format> {
 }
 
 /// Draws `fig` into `path` (PNG or SVG by extension) at `size` pixels; creates the parent.
-pub fn save<F: Figure>(fig: &F, path: &Path, size: (u32, u32)) -> Result<()> {
+pub(crate) fn save<F: Figure>(fig: &F, path: &Path, size: (u32, u32)) -> Result<()> {
     ensure_fonts()?;
     if size.0 < 64 || size.1 < 64 || size.0 > 8192 || size.1 > 8192 {
         bail!(
@@ -94,7 +94,11 @@ pub fn save<F: Figure>(fig: &F, path: &Path, size: (u32, u32)) -> Result<()> {
 }
 
 /// Writes `<stem>.png` and `<stem>.svg`; returns both paths.
-pub fn save_png_svg<F: Figure>(fig: &F, stem: &Path, size: (u32, u32)) -> Result<Vec<PathBuf>> {
+pub(crate) fn save_png_svg<F: Figure>(
+    fig: &F,
+    stem: &Path,
+    size: (u32, u32),
+) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for ext in ["png", "svg"] {
         let p = stem.with_extension(ext);
@@ -105,22 +109,23 @@ pub fn save_png_svg<F: Figure>(fig: &F, stem: &Path, size: (u32, u32)) -> Result
 }
 
 /// A chart in metres.
-pub type MetreChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+pub(crate) type MetreChart<'a, DB> =
+    ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// What of a world to draw (a snapshot, independent of the env).
 #[derive(Debug, Clone)]
-pub struct WorldView {
+pub(crate) struct WorldView {
     /// The boundary.
-    pub boundary: BoundaryConfig,
+    pub(crate) boundary: BoundaryConfig,
     /// Fixed obstacles.
-    pub obstacles: Vec<ObstacleView>,
+    pub(crate) obstacles: Vec<ObstacleView>,
     /// Movers at their poses.
-    pub movers: Vec<ObstacleView>,
+    pub(crate) movers: Vec<ObstacleView>,
 }
 
 impl WorldView {
     /// Snapshot of `env`'s world.
-    pub fn of(env: &Env) -> Self {
+    pub(crate) fn of(env: &Env) -> Self {
         Self {
             boundary: env.world().boundary().clone(),
             obstacles: env.obstacles().to_vec(),
@@ -129,7 +134,7 @@ impl WorldView {
     }
 
     /// Half extents of the boundary (x, y), m.
-    pub fn half_extent(&self) -> (f64, f64) {
+    pub(crate) fn half_extent(&self) -> (f64, f64) {
         match self.boundary {
             BoundaryConfig::Rect { width, height, .. } => (width as f64 / 2.0, height as f64 / 2.0),
             BoundaryConfig::Circle { radius, .. } => (radius as f64, radius as f64),
@@ -139,7 +144,7 @@ impl WorldView {
 
 /// Builds a metre chart on `root` whose plotting area has equal x and y scales and shows the
 /// whole world plus a small margin.
-pub fn world_chart<'a, DB: DrawingBackend>(
+pub(crate) fn world_chart<'a, DB: DrawingBackend>(
     root: &'a DrawingArea<DB, Shift>,
     world: &WorldView,
     caption: &str,
@@ -171,7 +176,7 @@ pub fn world_chart<'a, DB: DrawingBackend>(
 }
 
 /// Draws the mesh with metre labels.
-pub fn world_mesh<DB: DrawingBackend>(chart: &mut MetreChart<'_, DB>) -> Result<()> {
+pub(crate) fn world_mesh<DB: DrawingBackend>(chart: &mut MetreChart<'_, DB>) -> Result<()> {
     chart
         .configure_mesh()
         .light_line_style(RGBColor(235, 235, 235))
@@ -196,7 +201,7 @@ fn circle_points(x: f64, y: f64, r: f64, n: usize) -> Vec<(f64, f64)> {
 }
 
 /// Outline of a shape at a pose, as a closed polygon (first point not repeated).
-pub fn shape_outline(o: &ObstacleView) -> Vec<(f64, f64)> {
+pub(crate) fn shape_outline(o: &ObstacleView) -> Vec<(f64, f64)> {
     let (x, y) = (o.x as f64, o.y as f64);
     match o.shape {
         ShapeConfig::Circle { radius } => circle_points(x, y, radius as f64, 48),
@@ -224,18 +229,18 @@ fn closed(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
 }
 
 /// Obstacle fill colour.
-pub const OBSTACLE: RGBColor = RGBColor(90, 90, 90);
+pub(crate) const OBSTACLE: RGBColor = RGBColor(90, 90, 90);
 /// Mover fill colour.
-pub const MOVER: RGBColor = RGBColor(230, 126, 34);
+pub(crate) const MOVER: RGBColor = RGBColor(230, 126, 34);
 /// Robot colour.
-pub const ROBOT: RGBColor = RGBColor(31, 119, 180);
+pub(crate) const ROBOT: RGBColor = RGBColor(31, 119, 180);
 /// Target colour.
-pub const TARGET: RGBColor = RGBColor(44, 160, 44);
+pub(crate) const TARGET: RGBColor = RGBColor(44, 160, 44);
 /// Ray colour.
-pub const RAY: RGBColor = RGBColor(214, 39, 40);
+pub(crate) const RAY: RGBColor = RGBColor(214, 39, 40);
 
 /// Draws boundary, obstacles and (with `movers`) movers.
-pub fn draw_world<DB: DrawingBackend>(
+pub(crate) fn draw_world<DB: DrawingBackend>(
     chart: &mut MetreChart<'_, DB>,
     world: &WorldView,
     movers: bool,
@@ -275,7 +280,7 @@ pub fn draw_world<DB: DrawingBackend>(
 }
 
 /// Draws the robot (disc of `radius`, heading line) at `pose`.
-pub fn draw_robot<DB: DrawingBackend>(
+pub(crate) fn draw_robot<DB: DrawingBackend>(
     chart: &mut MetreChart<'_, DB>,
     pose: RobotPose,
     radius: f64,
@@ -301,7 +306,7 @@ pub fn draw_robot<DB: DrawingBackend>(
 
 /// Draws LiDAR rays from `origin` to each end point, with a dot where `hit` (a return; rays at
 /// their maximum range get none).
-pub fn draw_rays<DB: DrawingBackend>(
+pub(crate) fn draw_rays<DB: DrawingBackend>(
     chart: &mut MetreChart<'_, DB>,
     origin: (f64, f64),
     ends: &[[f32; 2]],
@@ -327,7 +332,7 @@ pub fn draw_rays<DB: DrawingBackend>(
 }
 
 /// Draws a target marker (ring + cross) of `radius` m (the reach distance) at `t`.
-pub fn draw_target<DB: DrawingBackend>(
+pub(crate) fn draw_target<DB: DrawingBackend>(
     chart: &mut MetreChart<'_, DB>,
     t: (f64, f64),
     radius: f64,

@@ -1,6 +1,7 @@
-//! `launcher eval`: 001 §3.2's evaluation protocol on a checkpoint, without libtorch: the
-//! checkpoint's `model.safetensors` is read with the `safetensors` crate and run by the actors'
-//! pure-Rust policy (`Policy::from_flat`), greedy, in the training world or an unseen one.
+//! `launcher eval`: the LiDAR-spec study's evaluation protocol (§3.2) on a checkpoint, without
+//! libtorch: the checkpoint's `model.safetensors` is read with the `safetensors` crate and run by
+//! the actors' pure-Rust policy (`Policy::from_flat`), greedy, in the training world or an unseen
+//! one.
 
 use anyhow::{anyhow, bail, Context, Result};
 use navfleet_core::config::LearnerConfig;
@@ -11,19 +12,22 @@ use safetensors::tensor::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// 001 Fig. 10(a), embedded so the binary works from any directory.
-pub const UNSEEN_STATIC_TOML: &str = include_str!("../../configs/worlds/unseen_static.toml");
-/// 001 Fig. 10(b), embedded.
-pub const UNSEEN_DYNAMIC_TOML: &str = include_str!("../../configs/worlds/unseen_dynamic.toml");
+/// The LiDAR-spec study's unseen static world (Fig. 10(a)), embedded so the binary works from
+/// any directory.
+pub(crate) const UNSEEN_STATIC_TOML: &str = include_str!("../../configs/worlds/unseen_static.toml");
+/// The LiDAR-spec study's unseen dynamic world (Fig. 10(b)), embedded.
+pub(crate) const UNSEEN_DYNAMIC_TOML: &str =
+    include_str!("../../configs/worlds/unseen_dynamic.toml");
 
 /// Which world to evaluate in.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum WorldChoice {
     /// The run's own env.
     Train,
-    /// 001 Fig. 10(a): its `[world]` replaces the run's (LiDAR, robot, reward, episode kept).
+    /// The LiDAR-spec study's Fig. 10(a): its `[world]` replaces the run's (LiDAR, robot,
+    /// reward, episode kept).
     UnseenStatic,
-    /// 001 Fig. 10(b): likewise.
+    /// The LiDAR-spec study's Fig. 10(b): likewise.
     UnseenDynamic,
     /// An env fragment file deep-merged over the run's env (like `launcher train --env FILE`).
     File(PathBuf),
@@ -41,7 +45,7 @@ impl WorldChoice {
     }
 
     /// The label used in file names and output (`train`, `unseen-static`, ..., or the file stem).
-    pub fn label(&self) -> String {
+    pub(crate) fn label(&self) -> String {
         match self {
             Self::Train => "train".into(),
             Self::UnseenStatic => "unseen-static".into(),
@@ -85,38 +89,38 @@ impl WorldChoice {
 /// The subset of the learner's `navfleet.meta` JSON that evaluation needs (the learner crate
 /// owns the full `CheckpointMeta`; unknown fields are ignored here).
 #[derive(Debug, Clone, Deserialize)]
-pub struct MetaView {
+pub(crate) struct MetaView {
     /// Network layout the weights were trained with.
-    pub layout: NetworkLayout,
+    pub(crate) layout: NetworkLayout,
     /// Its hash.
-    pub layout_hash: u64,
+    pub(crate) layout_hash: u64,
     /// Counters (`env_steps`, `version`, ...), kept as JSON.
     #[serde(default)]
-    pub counters: serde_json::Value,
+    pub(crate) counters: serde_json::Value,
     /// The resolved learner config.
     #[serde(default)]
-    pub config: Option<LearnerConfig>,
+    pub(crate) config: Option<LearnerConfig>,
 }
 
 /// A loaded checkpoint: where it is, its metadata and the flat policy weights.
 #[derive(Debug, Clone)]
-pub struct LoadedCheckpoint {
+pub(crate) struct LoadedCheckpoint {
     /// The checkpoint directory.
-    pub dir: PathBuf,
+    pub(crate) dir: PathBuf,
     /// Metadata, when the file has `navfleet.meta`.
-    pub meta: Option<MetaView>,
+    pub(crate) meta: Option<MetaView>,
     /// The run config (from `--config` or the run directory's `config.toml`), with the
     /// learner section taken from the checkpoint's metadata when it has one.
-    pub config: RunConfig,
+    pub(crate) config: RunConfig,
     /// The policy layout.
-    pub layout: NetworkLayout,
+    pub(crate) layout: NetworkLayout,
     /// Flat weights in `layout.tensors()` order.
-    pub flat: Vec<f32>,
+    pub(crate) flat: Vec<f32>,
 }
 
 /// Resolves `path` to a checkpoint directory: a directory with `model.safetensors`, or a run
 /// directory (or its `checkpoints/`) whose newest `ckpt-*` is taken.
-pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
+pub(crate) fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
     if path.join("model.safetensors").is_file() {
         return Ok(path.to_path_buf());
     }
@@ -144,7 +148,7 @@ pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
 
 /// Finds the run's `config.toml` for a checkpoint directory: in it, its parent, or its
 /// grandparent (`<run>/checkpoints/ckpt-*`).
-pub fn find_run_config(ckpt: &Path) -> Option<PathBuf> {
+pub(crate) fn find_run_config(ckpt: &Path) -> Option<PathBuf> {
     ckpt.ancestors()
         .take(3)
         .map(|d| d.join("config.toml"))
@@ -153,7 +157,11 @@ pub fn find_run_config(ckpt: &Path) -> Option<PathBuf> {
 
 /// Copies the tensors named by `layout.tensors()` out of `st` into one flat vector, checking
 /// dtype and shape; other tensors (`target/...`, `optim/...`) are ignored.
-pub fn flat_weights(layout: &NetworkLayout, st: &SafeTensors<'_>, file: &Path) -> Result<Vec<f32>> {
+pub(crate) fn flat_weights(
+    layout: &NetworkLayout,
+    st: &SafeTensors<'_>,
+    file: &Path,
+) -> Result<Vec<f32>> {
     let specs = layout.tensors();
     let mut flat = vec![0.0f32; specs.iter().map(|t| t.len).sum()];
     for t in &specs {
@@ -191,15 +199,20 @@ pub fn flat_weights(layout: &NetworkLayout, st: &SafeTensors<'_>, file: &Path) -
     Ok(flat)
 }
 
+/// The error for a file the `safetensors` crate cannot parse: the cause's text is part of the
+/// message and not chained as well, so `{:#}` prints it once.
+fn unreadable(file: &Path, e: safetensors::SafeTensorError) -> anyhow::Error {
+    anyhow!("{}: not a readable safetensors file: {e}", file.display())
+}
+
 /// Loads a checkpoint (see [`resolve_checkpoint`]) and its run config (`config`, or the run
 /// directory's `config.toml`). The layout is built with the learner config's `build_layout` for
 /// the run's env and must equal the layout stored in the checkpoint.
-pub fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<LoadedCheckpoint> {
+pub(crate) fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<LoadedCheckpoint> {
     let dir = resolve_checkpoint(path)?;
     let file = dir.join("model.safetensors");
     let bytes = std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
-    let (_, md) = SafeTensors::read_metadata(&bytes)
-        .map_err(|e| anyhow!("{}: not a readable safetensors file: {e}", file.display()))?;
+    let (_, md) = SafeTensors::read_metadata(&bytes).map_err(|e| unreadable(&file, e))?;
     let meta: Option<MetaView> = match md.metadata().as_ref().and_then(|m| m.get("navfleet.meta")) {
         Some(s) => Some(
             serde_json::from_str(s)
@@ -238,8 +251,7 @@ pub fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<LoadedCheck
             );
         }
     }
-    let st = SafeTensors::deserialize(&bytes)
-        .map_err(|e| anyhow!("{}: not a readable safetensors file: {e}", file.display()))?;
+    let st = SafeTensors::deserialize(&bytes).map_err(|e| unreadable(&file, e))?;
     let flat = flat_weights(&layout, &st, &file)?;
     Ok(LoadedCheckpoint {
         dir,
@@ -252,12 +264,12 @@ pub fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<LoadedCheck
 
 /// The greedy action of `policy`: argmax of Q-values, or of the logits for actor-critics (the
 /// shuffle key is the step index, which only matters for `per_sample` shuffling).
-pub fn greedy_action(policy: &Policy, obs: &[f32], step: u64) -> Result<u32> {
+pub(crate) fn greedy_action(policy: &Policy, obs: &[f32], step: u64) -> Result<u32> {
     Ok(policy.greedy_action(obs, step)?)
 }
 
-/// Runs 001's protocol with the checkpoint's greedy policy in `env`.
-pub fn run_protocol(
+/// Runs the LiDAR-spec study's protocol (§3.2) with the checkpoint's greedy policy in `env`.
+pub(crate) fn run_protocol(
     policy: &Policy,
     env: &EnvConfig,
     opts: &EvalOptions,
@@ -297,18 +309,18 @@ pub fn run_protocol(
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvalFile {
     /// Checkpoint directory evaluated.
-    pub checkpoint: String,
+    pub(crate) checkpoint: String,
     /// World label.
-    pub world: String,
+    pub(crate) world: String,
     /// Env seed of the evaluation.
-    pub seed: u64,
+    pub(crate) seed: u64,
     /// Protocol options.
-    pub options: EvalOptions,
+    pub(crate) options: EvalOptions,
     /// Env steps the checkpoint had trained on (from its metadata), if known.
-    pub env_steps: Option<u64>,
+    pub(crate) env_steps: Option<u64>,
     /// The report (flattened).
     #[serde(flatten)]
-    pub report: EvalReport,
+    pub(crate) report: EvalReport,
 }
 
 impl EvalFile {

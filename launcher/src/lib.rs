@@ -2,7 +2,7 @@
 //! supervising the learner and the actors, and showing (or attaching to) live counters.
 
 pub mod display;
-pub mod draw;
+pub(crate) mod draw;
 pub mod eval;
 pub mod plot;
 pub mod render;

@@ -47,7 +47,8 @@ enum Cmd {
         #[arg(long, default_value = "runs")]
         runs_root: PathBuf,
     },
-    /// Evaluate a checkpoint with 001's protocol (greedy, no libtorch) and write eval-<world>.json.
+    /// Evaluate a checkpoint with the LiDAR-spec study's protocol (greedy, no libtorch) and write
+    /// eval-<world>.json.
     Eval(EvalCmd),
     /// Draw a configured world (robot, LiDAR rays, obstacles, target) into a PNG or SVG file.
     Render(RenderCmd),
@@ -59,8 +60,8 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Draw the LiDAR study's success rate and total score per spec (001 Fig. 5) from a JSON list
-    /// of {"spec", "success_rate", "total_score"}.
+    /// Draw the LiDAR study's success rate and total score per spec (the LiDAR-spec study's
+    /// Fig. 5) from a JSON list of {"spec", "success_rate", "total_score"}.
     PlotStudy {
         /// Results file.
         file: PathBuf,
@@ -78,10 +79,10 @@ struct EvalCmd {
     /// World: train, unseen-static, unseen-dynamic, or an env fragment TOML file.
     #[arg(long, default_value = "train")]
     world: String,
-    /// Targets to reach (001: 100).
+    /// Targets to reach (the LiDAR-spec study: 100).
     #[arg(long, default_value_t = 100)]
     targets: u32,
-    /// Steps without reaching the current target before a restart (001: 600).
+    /// Steps without reaching the current target before a restart (the LiDAR-spec study: 600).
     #[arg(long, default_value_t = 600)]
     max_steps_per_target: u32,
     /// Give up after this many attempts (a policy that never reaches).
@@ -109,8 +110,8 @@ struct EvalCmd {
 struct RenderCmd {
     #[command(flatten)]
     config: ConfigArgs,
-    /// Replace the world: unseen-static, unseen-dynamic (001 Fig. 10, embedded) or an env
-    /// fragment file (as for `launcher eval --world`).
+    /// Replace the world: unseen-static, unseen-dynamic (the LiDAR-spec study's Fig. 10,
+    /// embedded) or an env fragment file (as for `launcher eval --world`).
     #[arg(long)]
     world: Option<String>,
     /// Output file, .png or .svg.

@@ -9,34 +9,34 @@ use std::path::{Path, PathBuf};
 
 /// `run.json`: what another terminal needs to attach, and what reproduces the run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RunRecord {
+pub(crate) struct RunRecord {
     /// Run name (from the config).
-    pub name: String,
+    pub(crate) name: String,
     /// iceoryx2 prefix of every resource of the run.
-    pub prefix: String,
+    pub(crate) prefix: String,
     /// Root seed.
-    pub seed: u64,
+    pub(crate) seed: u64,
     /// Number of actors.
-    pub actors: u32,
+    pub(crate) actors: u32,
     /// Hash of the resolved config.
-    pub config_hash: String,
+    pub(crate) config_hash: String,
     /// `git rev-parse HEAD` of the checkout the launcher ran from (or "unknown").
-    pub git_revision: String,
+    pub(crate) git_revision: String,
     /// Whether the work tree had uncommitted changes.
-    pub git_dirty: bool,
+    pub(crate) git_dirty: bool,
     /// Launch time, s since the Unix epoch.
-    pub started_unix_s: f64,
+    pub(crate) started_unix_s: f64,
     /// The launcher's pid.
-    pub launcher_pid: u32,
+    pub(crate) launcher_pid: u32,
     /// The command line.
-    pub command: Vec<String>,
+    pub(crate) command: Vec<String>,
     /// Mode: "train" or "bench".
-    pub mode: String,
+    pub(crate) mode: String,
 }
 
 /// Writes `bytes` to `path` atomically: temp file in the same directory, fsync, rename, fsync of
 /// the directory. Readers see the old file or the new one, never a torn one.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let tmp = dir.join(format!(
         ".{}.tmp{}",
@@ -69,7 +69,7 @@ fn git(args: &[&str]) -> Option<String> {
 }
 
 /// The iceoryx2 prefix of a run: short, unique per launch, valid as a file-name prefix.
-pub fn run_prefix(name: &str, dir: &Path) -> String {
+fn run_prefix(name: &str, dir: &Path) -> String {
     let h = navfleet_core::seed::fnv1a64(
         format!(
             "{}:{}:{}",
@@ -88,7 +88,7 @@ pub fn run_prefix(name: &str, dir: &Path) -> String {
 }
 
 /// Creates the run directory and writes config.toml, run.json and config/iceoryx2.toml.
-pub fn create(
+pub(crate) fn create(
     cfg: &RunConfig,
     runs_root: &Path,
     explicit: Option<&Path>,
@@ -167,7 +167,7 @@ pub fn find(run: &str, runs_root: &Path) -> Result<PathBuf> {
 }
 
 /// Reads run.json and config.toml of a run directory.
-pub fn load(dir: &Path) -> Result<(RunRecord, RunConfig)> {
+pub(crate) fn load(dir: &Path) -> Result<(RunRecord, RunConfig)> {
     let rec: RunRecord = serde_json::from_str(
         &std::fs::read_to_string(dir.join("run.json"))
             .with_context(|| format!("reading {}/run.json", dir.display()))?,

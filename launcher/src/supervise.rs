@@ -387,7 +387,7 @@ impl ActorSlot {
     }
 
     fn restart_if_due(&mut self, launch: &Launch) -> Result<()> {
-        if !self.restart_at.is_some_and(|t| Instant::now() >= t) {
+        if self.restart_at.is_none_or(|t| Instant::now() < t) {
             return Ok(());
         }
         self.restarts += 1;

@@ -91,10 +91,10 @@ impl Figure for PathFigure<'_> {
     }
 }
 
-/// The LiDAR-spec study's Figs. 6-9: the robot's paths to the first 2, 10 and 100 targets of an evaluation
-/// (as many as `options.targets` allows), targets marked (reached: ring, numbered up to 10;
-/// abandoned after a collision or time-out: grey cross; paths blue, red ending in a collision,
-/// orange timing out). The obstacles drawn are those of the evaluation's first episode.
+/// The LiDAR-spec study's Figs. 6-9: the robot's paths to the first 2, 10 and 100 targets of an
+/// evaluation (as many as `options.targets` allows), targets marked (reached: ring, numbered up
+/// to 10; abandoned after a collision or time-out: grey cross; paths blue, red ending in a
+/// collision, orange timing out). The obstacles drawn are those of the evaluation's first episode.
 /// Writes `paths-<world>-<n>.png/.svg` into `out_dir`.
 pub(crate) fn eval_path_figures(
     file: &EvalFile,

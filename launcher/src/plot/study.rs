@@ -116,8 +116,8 @@ impl Figure for StudyFigure<'_> {
     }
 }
 
-/// The LiDAR-spec study's Fig. 5: success rate (a) and total score (b) per LiDAR spec, side by side; writes
-/// `<out>.png` and `<out>.svg` (`out` is a path stem; an extension is replaced).
+/// The LiDAR-spec study's Fig. 5: success rate (a) and total score (b) per LiDAR spec, side by
+/// side; writes `<out>.png` and `<out>.svg` (`out` is a path stem; an extension is replaced).
 pub fn plot_study(results: &[(String, f64, f64)], out: &Path) -> Result<Vec<PathBuf>> {
     if results.is_empty() {
         bail!("plot-study: no results to plot");
