@@ -1,6 +1,7 @@
 //! `launcher`: starts and supervises a navfleet run, shows live counters, and attaches to a
 //! running one. `launcher --actors 2` trains the embedded default config.
 
+use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use navfleet_launcher::supervise::{self, Mode, Options};
 use navfleet_launcher::{resolve_config, rundir, ConfigArgs};
@@ -150,7 +151,7 @@ struct TrainArgs {
 }
 
 fn bin_dir() -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe()?;
+    let exe = std::env::current_exe().context("locating the launcher's executable")?;
     Ok(exe.parent().map(|p| p.to_path_buf()).unwrap_or_default())
 }
 

@@ -107,7 +107,8 @@ pub(crate) fn create(
     };
     std::fs::create_dir_all(dir.join("logs"))
         .with_context(|| format!("creating {}", dir.display()))?;
-    std::fs::create_dir_all(dir.join("config"))?;
+    std::fs::create_dir_all(dir.join("config"))
+        .with_context(|| format!("creating {}/config", dir.display()))?;
     let prefix = run_prefix(&cfg.run.name, &dir);
     let record = RunRecord {
         name: cfg.run.name.clone(),
