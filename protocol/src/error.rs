@@ -1,59 +1,235 @@
-//! The typed errors of the protocol crate; every message names the offending value or peer.
+//! The typed errors of the protocol crate: one enum per operation that fails in its own ways
+//! (naming a run, creating a node, opening a service, creating a port, publishing, receiving,
+//! joining, comparing with a peer, shaping a message), plus [`ProtocolError`] for calls that can
+//! fail in more than one of them.
+//!
+//! Every message names the offending value (service, prefix, node, peer). An iceoryx2 cause is
+//! kept as the typed `#[source]` and is never repeated in the message, so `{:#}` (anyhow) prints
+//! each cause once.
 
+use iceoryx2::node::NodeCreationFailure;
+use iceoryx2::port::listener::{ListenerCreateError, ListenerWaitError};
+use iceoryx2::port::notifier::NotifierCreateError;
+use iceoryx2::port::publisher::PublisherCreateError;
+use iceoryx2::port::subscriber::SubscriberCreateError;
+use iceoryx2::port::{LoanError, ReceiveError, SendError};
+use iceoryx2::prelude::SemanticStringError;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::service_name::ServiceNameError;
 use thiserror::Error;
 
-/// Failure to set up or use a navfleet iceoryx2 service.
+/// The run prefix is not usable as an iceoryx2 file-name prefix.
+#[derive(Debug, Error)]
+#[error("invalid run prefix {prefix:?}: {reason}")]
+#[non_exhaustive]
+pub struct PrefixError {
+    /// The prefix given.
+    pub prefix: String,
+    /// Why it was rejected.
+    pub reason: &'static str,
+    /// iceoryx2's refusal, when iceoryx2 (not navfleet's own check) rejected it.
+    #[source]
+    pub source: Option<SemanticStringError>,
+}
+
+/// Creating the iceoryx2 node of a process failed.
 #[derive(Debug, Error)]
 #[non_exhaustive]
-pub enum ProtocolError {
-    /// The run prefix is not usable as an iceoryx2 file-name prefix.
-    #[error("invalid run prefix {prefix:?}: {reason}")]
-    InvalidPrefix {
-        /// The prefix given.
-        prefix: String,
-        /// Why it was rejected.
-        reason: &'static str,
+pub enum NodeError {
+    /// The run prefix is invalid.
+    #[error(transparent)]
+    Prefix(#[from] PrefixError),
+    /// The node name is not a valid iceoryx2 node name.
+    #[error("invalid iceoryx2 node name {name:?}")]
+    Name {
+        /// The name given.
+        name: String,
+        /// iceoryx2's refusal.
+        #[source]
+        source: SemanticStringError,
     },
-    /// Creating the iceoryx2 node failed.
-    #[error("creating iceoryx2 node {name:?}: {source:?}")]
-    Node {
+    /// iceoryx2 could not create the node.
+    #[error("creating iceoryx2 node {name:?} for run prefix {prefix:?}")]
+    Create {
         /// Node name.
         name: String,
-        /// Underlying failure.
-        source: iceoryx2::node::NodeCreationFailure,
+        /// Run prefix.
+        prefix: String,
+        /// iceoryx2's failure.
+        #[source]
+        source: NodeCreationFailure,
     },
-    /// Opening or creating a service failed.
-    #[error("opening service {service:?}: {detail}")]
-    Service {
+}
+
+/// Opening (or creating) a service failed.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum OpenError {
+    /// The service name is not a valid iceoryx2 service name.
+    #[error("invalid service name {service:?}")]
+    Name {
         /// Service name.
         service: &'static str,
-        /// Underlying failure, rendered.
-        detail: String,
+        /// iceoryx2's refusal.
+        #[source]
+        source: ServiceNameError,
     },
-    /// Creating a port (publisher, subscriber, notifier, listener) failed.
-    #[error("creating {port} on service {service:?}: {detail}")]
-    Port {
-        /// Port kind.
-        port: &'static str,
+    /// The publish-subscribe service could not be opened or created (for example because a
+    /// process of the run created it with other settings, or its limits are exhausted).
+    #[error("opening service {service:?}")]
+    PublishSubscribe {
         /// Service name.
         service: &'static str,
-        /// Underlying failure, rendered.
-        detail: String,
+        /// iceoryx2's failure.
+        #[source]
+        source: PublishSubscribeOpenOrCreateError,
     },
-    /// Sending or receiving failed at the iceoryx2 level.
-    #[error("{op} on service {service:?}: {detail}")]
-    Io {
-        /// What was attempted.
-        op: &'static str,
+    /// The event service could not be opened or created.
+    #[error("opening event service {service:?}")]
+    Event {
         /// Service name.
         service: &'static str,
-        /// Underlying failure, rendered.
-        detail: String,
+        /// iceoryx2's failure.
+        #[source]
+        source: EventOpenOrCreateError,
     },
-    /// A peer runs another protocol version.
+}
+
+/// Creating a port (publisher, subscriber, notifier, listener) failed.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum PortError {
+    /// The port's service could not be opened.
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// Creating a publisher failed.
+    #[error("creating a publisher on service {service:?}")]
+    Publisher {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: PublisherCreateError,
+    },
+    /// Creating a subscriber failed.
+    #[error("creating a subscriber on service {service:?}")]
+    Subscriber {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: SubscriberCreateError,
+    },
+    /// Creating a notifier failed.
+    #[error("creating a notifier on event service {service:?}")]
+    Notifier {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: NotifierCreateError,
+    },
+    /// Creating a listener failed.
+    #[error("creating a listener on event service {service:?}")]
+    Listener {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: ListenerCreateError,
+    },
+}
+
+impl PortError {
+    pub(crate) fn publisher(service: &'static str) -> impl FnOnce(PublisherCreateError) -> Self {
+        move |source| Self::Publisher { service, source }
+    }
+    pub(crate) fn subscriber(service: &'static str) -> impl FnOnce(SubscriberCreateError) -> Self {
+        move |source| Self::Subscriber { service, source }
+    }
+    pub(crate) fn notifier(service: &'static str) -> impl FnOnce(NotifierCreateError) -> Self {
+        move |source| Self::Notifier { service, source }
+    }
+    pub(crate) fn listener(service: &'static str) -> impl FnOnce(ListenerCreateError) -> Self {
+        move |source| Self::Listener { service, source }
+    }
+}
+
+/// Publishing a message failed at the iceoryx2 level (not backpressure, which the ports handle).
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum PublishError {
+    /// No sample could be loaned from the publisher.
+    #[error("loaning a sample on service {service:?}")]
+    Loan {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: LoanError,
+    },
+    /// The sample could not be sent.
+    #[error("sending on service {service:?}")]
+    Send {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: SendError,
+    },
+}
+
+impl PublishError {
+    pub(crate) fn loan(service: &'static str) -> impl FnOnce(LoanError) -> Self {
+        move |source| Self::Loan { service, source }
+    }
+    pub(crate) fn send(service: &'static str) -> impl FnOnce(SendError) -> Self {
+        move |source| Self::Send { service, source }
+    }
+}
+
+/// Receiving from a subscriber or waiting on a listener failed at the iceoryx2 level.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum PollError {
+    /// Receiving a sample failed.
+    #[error("receiving on service {service:?}")]
+    Receive {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: ReceiveError,
+    },
+    /// Waiting for an event failed.
+    #[error("waiting on event service {service:?}")]
+    Wait {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: ListenerWaitError,
+    },
+}
+
+impl PollError {
+    pub(crate) fn receive(service: &'static str) -> impl FnOnce(ReceiveError) -> Self {
+        move |source| Self::Receive { service, source }
+    }
+    pub(crate) fn wait(service: &'static str) -> impl FnOnce(ListenerWaitError) -> Self {
+        move |source| Self::Wait { service, source }
+    }
+}
+
+/// A peer's announcement (or weights) does not fit this process.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum MismatchError {
+    /// The peer runs another protocol version.
     #[error("protocol version mismatch: {peer} has {theirs}, this {me} has {ours}")]
-    VersionMismatch {
-        /// Who the peer is ("learner", "actor 3", ...).
+    Version {
+        /// Who the peer is ("learner (pid 12)", ...).
         peer: String,
         /// What this process is.
         me: &'static str,
@@ -62,9 +238,9 @@ pub enum ProtocolError {
         /// This process's version.
         ours: u32,
     },
-    /// A peer runs with another configuration (or observation/action shape).
+    /// The peer runs with another configuration (or observation/action shape, network layout).
     #[error("{what} mismatch: {peer} has {theirs}, this {me} has {ours}")]
-    ConfigMismatch {
+    Value {
         /// Which value differs ("config hash", "observation size", ...).
         what: &'static str,
         /// Who the peer is.
@@ -76,6 +252,18 @@ pub enum ProtocolError {
         /// This process's value.
         ours: String,
     },
+}
+
+/// Waiting for the learner's run announcement failed.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum JoinError {
+    /// The run-info subscriber could not be created.
+    #[error(transparent)]
+    Port(#[from] PortError),
+    /// Receiving the announcement failed.
+    #[error(transparent)]
+    Poll(#[from] PollError),
     /// The learner did not announce the run in time.
     #[error("no learner announced run prefix {prefix:?} within {waited_ms} ms")]
     NoLearner {
@@ -84,7 +272,72 @@ pub enum ProtocolError {
         /// How long we waited.
         waited_ms: u64,
     },
-    /// A batch handed to the sender is malformed.
-    #[error("invalid transition batch: {0}")]
-    InvalidBatch(String),
+}
+
+/// A message handed to a port does not have the shape the port was created for.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum ShapeError {
+    /// A transition sender's batch length is out of range.
+    #[error("invalid transition batch: batch length {len} must be in 1..={max}")]
+    BatchLen {
+        /// The length asked for.
+        len: usize,
+        /// The largest allowed ([`crate::MAX_BATCH`]).
+        max: usize,
+    },
+    /// A transition sender was asked for observations of size 0.
+    #[error("invalid transition batch: observation size 0 is not allowed")]
+    ZeroObsDim,
+    /// A transition's observations do not have the run's observation size.
+    #[error("invalid transition batch: observation lengths {obs} and {next_obs} differ from the run's observation size {obs_dim}")]
+    ObsLen {
+        /// Length of the observation.
+        obs: usize,
+        /// Length of the successor observation.
+        next_obs: usize,
+        /// The run's observation size.
+        obs_dim: usize,
+    },
+    /// Weights handed to the publisher have another parameter count than it was created for.
+    #[error("invalid weights: {got} parameters, the publisher was created for {expected}")]
+    ParamCount {
+        /// Parameters given.
+        got: usize,
+        /// Parameters the publisher was created for.
+        expected: usize,
+    },
+}
+
+/// Any failure of the protocol crate, for calls that can fail in more than one way.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum ProtocolError {
+    /// See [`PrefixError`].
+    #[error(transparent)]
+    Prefix(#[from] PrefixError),
+    /// See [`NodeError`].
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// See [`OpenError`].
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// See [`PortError`].
+    #[error(transparent)]
+    Port(#[from] PortError),
+    /// See [`PublishError`].
+    #[error(transparent)]
+    Publish(#[from] PublishError),
+    /// See [`PollError`].
+    #[error(transparent)]
+    Poll(#[from] PollError),
+    /// See [`MismatchError`].
+    #[error(transparent)]
+    Mismatch(#[from] MismatchError),
+    /// See [`JoinError`].
+    #[error(transparent)]
+    Join(#[from] JoinError),
+    /// See [`ShapeError`].
+    #[error(transparent)]
+    Shape(#[from] ShapeError),
 }

@@ -6,18 +6,45 @@
 //!
 //! - [`payload`]: the `#[repr(C)]` message types.
 //! - [`services`]: one opener per service with identical limits in all processes.
-//! - [`transport`]: run isolation, the join handshake, lossless-or-counted transition transport,
-//!   the weights broadcast, counters, leftover inspection.
+//! - [`isolation`]: the run prefix, per-run iceoryx2 config, node creation, leftover files.
+//! - [`join`]: the join handshake (run announcement, waiting for it, checking it).
+//! - [`transitions`]: lossless-or-counted transition transport with receipts.
+//! - [`weights`], [`counters`], [`pace`], [`control`]: one port pair per remaining channel.
+//! - [`error`]: one error enum per operation, [`ProtocolError`] for calls that combine several.
+//!
+//! Everything a process uses is re-exported here (`navfleet_protocol::create_node`, ...).
 
+pub mod control;
+pub mod counters;
 pub mod error;
+pub mod isolation;
+pub mod join;
+pub mod pace;
 pub mod payload;
+mod ports;
 pub mod services;
-pub mod transport;
+pub mod transitions;
+pub mod weights;
 
-pub use error::ProtocolError;
+pub use control::{ControlPublisher, ControlSubscriber};
+pub use counters::{CountersPublisher, CountersReader};
+pub use error::{
+    JoinError, MismatchError, NodeError, OpenError, PollError, PortError, PrefixError,
+    ProtocolError, PublishError, ShapeError,
+};
+pub use isolation::{
+    create_node, iox2_cli_config_toml, iox_config, leftover_files, remove_run_files,
+    validate_prefix, MAX_PREFIX_LEN,
+};
+pub use join::{check_join, wait_for_run_info, JoinExpectation, RunAnnouncer};
+pub use pace::{PacePublisher, PaceSubscriber};
 pub use payload::*;
+pub use ports::unix_ns;
 pub use services::{names, Limits};
-pub use transport::*;
+pub use transitions::{
+    BatchView, ReceiverStats, SenderStats, TransitionReceiver, TransitionSender,
+};
+pub use weights::{check_weights, WeightsPublisher, WeightsSubscriber};
 
 /// Version of the wire protocol. Bump it (and the `.vN` suffix of the changed type names) on
 /// every layout or semantics change; peers of different versions refuse each other by name.

@@ -13,11 +13,12 @@
 //! | `pace` | learner -> actors | lossy, latest wins | a level, not an event: only the newest matters |
 //! | `run_info` | learner -> joiners | history 1 | the join handshake: version, config hash, shapes |
 
-use crate::error::ProtocolError;
+use crate::error::OpenError;
 use crate::payload::{
     Acks, Control, Counters, Pace, RunInfo, TransitionBatchHeader, WeightsHeader,
 };
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 /// Service names. They are relative: the run prefix (see [`crate::iox_config`]) isolates runs.
@@ -106,18 +107,14 @@ pub type PaceService<S> = publish_subscribe::PortFactory<S, Pace, ()>;
 /// An event service.
 pub type EventService<S> = event::PortFactory<S>;
 
-fn service_name(name: &'static str) -> Result<ServiceName, ProtocolError> {
-    ServiceName::new(name).map_err(|e| ProtocolError::Service {
-        service: name,
-        detail: format!("invalid service name: {e:?}"),
-    })
+fn service_name(service: &'static str) -> Result<ServiceName, OpenError> {
+    ServiceName::new(service).map_err(|source| OpenError::Name { service, source })
 }
 
-fn service_err(service: &'static str) -> impl FnOnce(&dyn core::fmt::Debug) -> ProtocolError {
-    move |e| ProtocolError::Service {
-        service,
-        detail: format!("{e:?}"),
-    }
+fn pub_sub_err(
+    service: &'static str,
+) -> impl FnOnce(PublishSubscribeOpenOrCreateError) -> OpenError {
+    move |source| OpenError::PublishSubscribe { service, source }
 }
 
 /// The settings shared by every "latest wins" service of a fixed-size payload: history 1 (a late
@@ -130,7 +127,7 @@ fn open_latest_wins<S: Service, T: core::fmt::Debug + ZeroCopySend>(
     max_subscribers: usize,
     buffer: usize,
     borrowed: usize,
-) -> Result<publish_subscribe::PortFactory<S, T, ()>, ProtocolError> {
+) -> Result<publish_subscribe::PortFactory<S, T, ()>, OpenError> {
     node.service_builder(&service_name(name)?)
         .publish_subscribe::<T>()
         .max_publishers(max_publishers)
@@ -141,14 +138,34 @@ fn open_latest_wins<S: Service, T: core::fmt::Debug + ZeroCopySend>(
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| service_err(name)(&e))
+        .map_err(pub_sub_err(name))
+}
+
+/// The event service paired with a publish-subscribe service.
+fn open_event<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+    name: &'static str,
+    max_notifiers: usize,
+    max_listeners: usize,
+) -> Result<EventService<S>, OpenError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(max_notifiers)
+        .max_listeners(max_listeners)
+        .max_nodes(limits.nodes())
+        .open_or_create()
+        .map_err(|source| OpenError::Event {
+            service: name,
+            source,
+        })
 }
 
 /// Opens (or creates) the transitions service.
 pub fn open_transitions<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<TransitionsService<S>, ProtocolError> {
+) -> Result<TransitionsService<S>, OpenError> {
     node.service_builder(&service_name(names::TRANSITIONS)?)
         .publish_subscribe::<[f32]>()
         .user_header::<TransitionBatchHeader>()
@@ -160,28 +177,28 @@ pub fn open_transitions<S: Service>(
         .history_size(0)
         .enable_safe_overflow(false)
         .open_or_create()
-        .map_err(|e| service_err(names::TRANSITIONS)(&e))
+        .map_err(pub_sub_err(names::TRANSITIONS))
 }
 
 /// Opens (or creates) the event service paired with the transitions service.
 pub fn open_transitions_event<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<EventService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::TRANSITIONS_EVENT)?)
-        .event()
-        .max_notifiers(limits.actor_ports())
-        .max_listeners(Limits::LEARNER_PORTS)
-        .max_nodes(limits.nodes())
-        .open_or_create()
-        .map_err(|e| service_err(names::TRANSITIONS_EVENT)(&e))
+) -> Result<EventService<S>, OpenError> {
+    open_event(
+        node,
+        limits,
+        names::TRANSITIONS_EVENT,
+        limits.actor_ports(),
+        Limits::LEARNER_PORTS,
+    )
 }
 
 /// Opens (or creates) the weights broadcast.
 pub fn open_weights<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<WeightsService<S>, ProtocolError> {
+) -> Result<WeightsService<S>, OpenError> {
     node.service_builder(&service_name(names::WEIGHTS)?)
         .publish_subscribe::<[f32]>()
         .user_header::<WeightsHeader>()
@@ -193,28 +210,28 @@ pub fn open_weights<S: Service>(
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| service_err(names::WEIGHTS)(&e))
+        .map_err(pub_sub_err(names::WEIGHTS))
 }
 
 /// Opens (or creates) the event service paired with the weights broadcast.
 pub fn open_weights_event<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<EventService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::WEIGHTS_EVENT)?)
-        .event()
-        .max_notifiers(Limits::LEARNER_PORTS)
-        .max_listeners(limits.broadcast_subscribers())
-        .max_nodes(limits.nodes())
-        .open_or_create()
-        .map_err(|e| service_err(names::WEIGHTS_EVENT)(&e))
+) -> Result<EventService<S>, OpenError> {
+    open_event(
+        node,
+        limits,
+        names::WEIGHTS_EVENT,
+        Limits::LEARNER_PORTS,
+        limits.broadcast_subscribers(),
+    )
 }
 
 /// Opens (or creates) the counters service.
 pub fn open_counters<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<CountersService<S>, ProtocolError> {
+) -> Result<CountersService<S>, OpenError> {
     open_latest_wins::<S, Counters>(
         node,
         limits,
@@ -230,7 +247,7 @@ pub fn open_counters<S: Service>(
 pub fn open_control<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<ControlService<S>, ProtocolError> {
+) -> Result<ControlService<S>, OpenError> {
     open_latest_wins::<S, Control>(
         node,
         limits,
@@ -246,7 +263,7 @@ pub fn open_control<S: Service>(
 pub fn open_run_info<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<RunInfoService<S>, ProtocolError> {
+) -> Result<RunInfoService<S>, OpenError> {
     open_latest_wins::<S, RunInfo>(
         node,
         limits,
@@ -259,10 +276,7 @@ pub fn open_run_info<S: Service>(
 }
 
 /// Opens (or creates) the acks service.
-pub fn open_acks<S: Service>(
-    node: &Node<S>,
-    limits: &Limits,
-) -> Result<AcksService<S>, ProtocolError> {
+pub fn open_acks<S: Service>(node: &Node<S>, limits: &Limits) -> Result<AcksService<S>, OpenError> {
     open_latest_wins::<S, Acks>(
         node,
         limits,
@@ -275,10 +289,7 @@ pub fn open_acks<S: Service>(
 }
 
 /// Opens (or creates) the pace service.
-pub fn open_pace<S: Service>(
-    node: &Node<S>,
-    limits: &Limits,
-) -> Result<PaceService<S>, ProtocolError> {
+pub fn open_pace<S: Service>(node: &Node<S>, limits: &Limits) -> Result<PaceService<S>, OpenError> {
     open_latest_wins::<S, Pace>(
         node,
         limits,

@@ -1,0 +1,98 @@
+//! Launcher commands, launcher -> every process (lossy, history 1, buffer 8): the kinds of
+//! [`Control`] message (re-exported from [`crate::payload::control`], so `control::STOP` is
+//! here too), the launcher's [`ControlPublisher`] and the [`ControlSubscriber`] that learner and
+//! actors poll once per loop turn.
+//!
+//! ```ignore
+//! // launcher, when the run should end
+//! let mut control = ControlPublisher::new(&node, &limits)?;
+//! control.send_stop()?;
+//! // learner or actor, once per loop turn
+//! let control = ControlSubscriber::new(&node, &limits)?;
+//! if control.stop_requested()? { signals::request_stop(); }
+//! ```
+
+pub use crate::payload::control::*;
+
+use crate::error::{PollError, PortError, PublishError};
+use crate::payload::Control;
+use crate::ports::unix_ns;
+use crate::services::{self, names, Limits};
+use crate::PROTOCOL_VERSION;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+/// The launcher's publisher of commands. Numbers its commands 1, 2, ... (receivers act once per
+/// sequence number).
+#[derive(Debug)]
+pub struct ControlPublisher<S: Service> {
+    publisher: Publisher<S, Control, ()>,
+    seq: u64,
+}
+
+impl<S: Service> ControlPublisher<S> {
+    /// Creates the publisher.
+    pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
+        let publisher = services::open_control(node, limits)?
+            .publisher_builder()
+            .create()
+            .map_err(PortError::publisher(names::CONTROL))?;
+        Ok(Self { publisher, seq: 0 })
+    }
+
+    /// Sends a command of `kind` (one of [`crate::payload::control`]) with the next sequence
+    /// number, which it returns. Never blocks on subscribers (safe overflow).
+    pub fn send(&mut self, kind: u32) -> Result<u64, PublishError> {
+        self.seq += 1;
+        self.publisher
+            .send_copy(Control {
+                protocol_version: PROTOCOL_VERSION,
+                kind,
+                seq: self.seq,
+                unix_ns: unix_ns(),
+            })
+            .map_err(PublishError::send(names::CONTROL))?;
+        Ok(self.seq)
+    }
+
+    /// Sends [`STOP`]: every process finishes its current step, flushes, and exits in order.
+    pub fn send_stop(&mut self) -> Result<u64, PublishError> {
+        self.send(STOP)
+    }
+}
+
+/// A learner's or actor's view of the launcher's commands.
+#[derive(Debug)]
+pub struct ControlSubscriber<S: Service> {
+    subscriber: Subscriber<S, Control, ()>,
+}
+
+impl<S: Service> ControlSubscriber<S> {
+    /// Subscribes to the launcher's commands.
+    pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
+        let subscriber = services::open_control(node, limits)?
+            .subscriber_builder()
+            .create()
+            .map_err(PortError::subscriber(names::CONTROL))?;
+        Ok(Self { subscriber })
+    }
+
+    /// The next pending command, or `None` when none is pending. Never waits.
+    pub fn receive(&self) -> Result<Option<Control>, PollError> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(PollError::receive(names::CONTROL))?
+            .map(|s| *s))
+    }
+
+    /// Takes every pending command and returns whether one of them was [`STOP`]. Never waits.
+    pub fn stop_requested(&self) -> Result<bool, PollError> {
+        let mut stop = false;
+        while let Some(c) = self.receive()? {
+            stop |= c.kind == STOP;
+        }
+        Ok(stop)
+    }
+}

@@ -1,0 +1,143 @@
+//! The join handshake: the learner announces its run ([`RunAnnouncer`]), a joining process waits
+//! for the announcement ([`wait_for_run_info`]) and refuses to run on any mismatch
+//! ([`check_join`]), naming both values.
+//!
+//! ```ignore
+//! // learner
+//! let announcer = RunAnnouncer::new(&node, &limits, info)?;
+//! loop { /* ... */ announcer.tick(); }
+//! // actor
+//! let info = wait_for_run_info(&node, prefix, &limits, Duration::from_secs(10))?;
+//! check_join(&info, "actor", &JoinExpectation { config_hash, obs_dim, n_actions })?;
+//! ```
+
+use crate::error::{JoinError, MismatchError, PortError, ProtocolError, PublishError};
+use crate::payload::RunInfo;
+use crate::ports::drain_latest;
+use crate::services::{self, names, Limits};
+use crate::PROTOCOL_VERSION;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::time::{Duration, Instant};
+
+/// What a joining process expects of the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct JoinExpectation {
+    /// Hash of the joiner's resolved run configuration.
+    pub config_hash: u64,
+    /// Observation size the joiner produces.
+    pub obs_dim: u32,
+    /// Number of actions the joiner's env has.
+    pub n_actions: u32,
+}
+
+/// Compares the learner's announcement with what the joiner (`me`) expects. Checks the protocol
+/// version first, so a peer of another version gets that (most useful) message.
+pub fn check_join(
+    info: &RunInfo,
+    me: &'static str,
+    expect: &JoinExpectation,
+) -> Result<(), MismatchError> {
+    let peer = || format!("learner (pid {})", info.learner_pid);
+    if info.protocol_version != PROTOCOL_VERSION {
+        return Err(MismatchError::Version {
+            peer: peer(),
+            me,
+            theirs: info.protocol_version,
+            ours: PROTOCOL_VERSION,
+        });
+    }
+    let checks = [
+        (
+            "observation size",
+            info.obs_dim != expect.obs_dim,
+            info.obs_dim.to_string(),
+            expect.obs_dim.to_string(),
+        ),
+        (
+            "action count",
+            info.n_actions != expect.n_actions,
+            info.n_actions.to_string(),
+            expect.n_actions.to_string(),
+        ),
+        (
+            "config hash",
+            info.config_hash != expect.config_hash,
+            format!("{:016x}", info.config_hash),
+            format!("{:016x}", expect.config_hash),
+        ),
+    ];
+    match checks.into_iter().find(|(_, differs, _, _)| *differs) {
+        Some((what, _, theirs, ours)) => Err(MismatchError::Value {
+            what,
+            peer: peer(),
+            me,
+            theirs,
+            ours,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Waits until the learner's [`RunInfo`] is visible (it is published with history 1), up to
+/// `timeout`. Polls every 2 ms: joining happens once per process start.
+pub fn wait_for_run_info<S: Service>(
+    node: &Node<S>,
+    prefix: &str,
+    limits: &Limits,
+    timeout: Duration,
+) -> Result<RunInfo, JoinError> {
+    let subscriber = services::open_run_info(node, limits)
+        .map_err(PortError::from)?
+        .subscriber_builder()
+        .create()
+        .map_err(PortError::subscriber(names::RUN_INFO))?;
+    let start = Instant::now();
+    loop {
+        if let Some(info) = drain_latest(&subscriber, names::RUN_INFO, |s| **s)? {
+            return Ok(info);
+        }
+        if start.elapsed() >= timeout {
+            return Err(JoinError::NoLearner {
+                prefix: prefix.to_string(),
+                waited_ms: timeout.as_millis() as u64,
+            });
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// The learner's side of the handshake: publishes its [`RunInfo`] and keeps it visible to
+/// processes that join later.
+#[derive(Debug)]
+pub struct RunAnnouncer<S: Service> {
+    publisher: Publisher<S, RunInfo, ()>,
+    info: RunInfo,
+}
+
+impl<S: Service> RunAnnouncer<S> {
+    /// Publishes `info` (history 1).
+    pub fn new(node: &Node<S>, limits: &Limits, info: RunInfo) -> Result<Self, ProtocolError> {
+        let publisher = services::open_run_info(node, limits)
+            .map_err(PortError::from)?
+            .publisher_builder()
+            .create()
+            .map_err(PortError::publisher(names::RUN_INFO))?;
+        publisher
+            .send_copy(info)
+            .map_err(PublishError::send(names::RUN_INFO))?;
+        Ok(Self { publisher, info })
+    }
+    /// The announced info.
+    pub fn info(&self) -> &RunInfo {
+        &self.info
+    }
+    /// Delivers the history sample to subscribers that joined since the last call. iceoryx2 pushes
+    /// history only when the publisher sends or updates its connections, so call this
+    /// periodically (every ~10-100 ms).
+    pub fn tick(&self) {
+        // A failure here only delays a late joiner until the next tick.
+        let _ = self.publisher.update_connections();
+    }
+}

@@ -1,0 +1,73 @@
+//! The pacing signal, learner -> actors (lossy, latest wins, history 1): the learner publishes
+//! how many env steps it has received and how many it wants at most ([`Pace`]); an actor pauses
+//! (after flushing) while the first reaches the second, so the configured replay ratio holds.
+//!
+//! ```ignore
+//! // learner, whenever the allowance changes and every ~20 ms
+//! let pace = PacePublisher::new(&node, &limits)?;
+//! pace.publish(Pace { env_steps_received, env_steps_allowed, ..Default::default() })?;
+//! // actor, once per loop turn
+//! let pace = PaceSubscriber::new(&node, &limits)?;
+//! if let Some(p) = pace.latest()? { level = p; }
+//! if level.env_steps_received >= level.env_steps_allowed { /* flush and wait */ }
+//! ```
+
+use crate::error::{PollError, PortError, PublishError};
+use crate::payload::Pace;
+use crate::ports::{drain_latest, unix_ns};
+use crate::services::{self, names, Limits};
+use crate::PROTOCOL_VERSION;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+/// The learner's publisher of the pacing signal.
+#[derive(Debug)]
+pub struct PacePublisher<S: Service> {
+    publisher: Publisher<S, Pace, ()>,
+}
+
+impl<S: Service> PacePublisher<S> {
+    /// Creates the publisher.
+    pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
+        let publisher = services::open_pace(node, limits)?
+            .publisher_builder()
+            .create()
+            .map_err(PortError::publisher(names::PACE))?;
+        Ok(Self { publisher })
+    }
+
+    /// Publishes `pace` (its `protocol_version` and `unix_ns` are filled in here). Never blocks
+    /// on subscribers (safe overflow).
+    pub fn publish(&self, mut pace: Pace) -> Result<(), PublishError> {
+        pace.protocol_version = PROTOCOL_VERSION;
+        pace.unix_ns = unix_ns();
+        self.publisher
+            .send_copy(pace)
+            .map(|_| ())
+            .map_err(PublishError::send(names::PACE))
+    }
+}
+
+/// An actor's view of the pacing signal.
+#[derive(Debug)]
+pub struct PaceSubscriber<S: Service> {
+    subscriber: Subscriber<S, Pace, ()>,
+}
+
+impl<S: Service> PaceSubscriber<S> {
+    /// Subscribes to the pacing signal.
+    pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
+        let subscriber = services::open_pace(node, limits)?
+            .subscriber_builder()
+            .create()
+            .map_err(PortError::subscriber(names::PACE))?;
+        Ok(Self { subscriber })
+    }
+
+    /// The newest signal published since the last call, or `None` when nothing new arrived
+    /// (the previous level still holds). Never waits.
+    pub fn latest(&self) -> Result<Option<Pace>, PollError> {
+        drain_latest(&self.subscriber, names::PACE, |s| **s)
+    }
+}

@@ -1,0 +1,560 @@
+//! Transition transport, actors -> learner: [`TransitionSender`] batches transitions and never
+//! loses one uncounted (lossless with bounded backpressure, see [`crate::services`]);
+//! [`TransitionReceiver`] validates batches, counts refusals and gaps, and publishes the receipts
+//! (acks) that let a sender know before exiting that everything it delivered was taken.
+//!
+//! ```ignore
+//! // actor
+//! let mut tx = TransitionSender::new(&node, &limits, id, incarnation, hash, obs_dim, 64, timeout)?;
+//! tx.push(meta, &obs, &next_obs)?;            // flushes on its own when a batch is full
+//! let stats = tx.finish(Duration::from_secs(10))?; // flush, then wait for the receipt
+//! // learner
+//! let mut rx = TransitionReceiver::new(&node, &limits, hash, obs_dim)?;
+//! rx.wait(Duration::from_millis(10))?;
+//! rx.drain(|batch| replay.extend(batch))?;
+//! ```
+
+use crate::error::{PollError, PortError, ProtocolError, PublishError, ShapeError};
+use crate::payload::{AckEntry, Acks, TransitionBatchHeader, TransitionMeta, MAX_ACKS, MAX_BATCH};
+use crate::ports::drain_latest;
+use crate::services::{self, names, Limits};
+use crate::PROTOCOL_VERSION;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::port::{LoanError, SendError};
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+/// Counters of a [`TransitionSender`]. Invariant: `produced == delivered + dropped + pending`.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct SenderStats {
+    /// Transitions handed to [`TransitionSender::push`].
+    pub produced: u64,
+    /// Transitions placed in the learner's queue.
+    pub delivered: u64,
+    /// Transitions given up after `send_timeout` (no subscriber had room), counted, never silent.
+    pub dropped: u64,
+    /// Batches delivered.
+    pub batches: u64,
+    /// Batches dropped.
+    pub dropped_batches: u64,
+    /// Send attempts that found the queue full (backpressure events).
+    pub retries: u64,
+    /// Time spent inside flush (copy, send, retries), ns.
+    pub transport_ns: u64,
+    /// Delivered transitions the learner had not acknowledged when [`TransitionSender::finish`]
+    /// gave up waiting (possibly lost with the queue); part of `delivered`.
+    pub unacknowledged: u64,
+}
+
+/// Sends transitions in batches of up to [`MAX_BATCH`] and accounts for every one of them.
+///
+/// A batch that reaches no subscriber (the learner's queue is full, or the learner's subscriber
+/// has not attached this publisher yet) is retried with a short backoff until `send_timeout`;
+/// only then is it counted as dropped. This gives lossless delivery with bounded backpressure:
+/// a slow learner slows the actors down, a dead one cannot hang them.
+#[derive(Debug)]
+pub struct TransitionSender<S: Service> {
+    publisher: Publisher<S, [f32], TransitionBatchHeader>,
+    notifier: Notifier<S>,
+    header: TransitionBatchHeader,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    obs_dim: usize,
+    batch_len: usize,
+    send_timeout: Duration,
+    stats: SenderStats,
+    acks: Subscriber<S, Acks, ()>,
+}
+
+impl<S: Service> TransitionSender<S> {
+    /// Creates the publisher for actor `actor_id`. `batch_len` transitions (1..=MAX_BATCH) make
+    /// one message.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        node: &Node<S>,
+        limits: &Limits,
+        actor_id: u32,
+        incarnation: u64,
+        config_hash: u64,
+        obs_dim: usize,
+        batch_len: usize,
+        send_timeout: Duration,
+    ) -> Result<Self, ProtocolError> {
+        if batch_len == 0 || batch_len > MAX_BATCH {
+            return Err(ShapeError::BatchLen {
+                len: batch_len,
+                max: MAX_BATCH,
+            }
+            .into());
+        }
+        if obs_dim == 0 {
+            return Err(ShapeError::ZeroObsDim.into());
+        }
+        let publisher = services::open_transitions(node, limits)
+            .map_err(PortError::from)?
+            .publisher_builder()
+            .initial_max_slice_len(2 * MAX_BATCH * obs_dim)
+            .allocation_strategy(AllocationStrategy::Static)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(PortError::publisher(names::TRANSITIONS))?;
+        let notifier = services::open_transitions_event(node, limits)
+            .map_err(PortError::from)?
+            .notifier_builder()
+            .create()
+            .map_err(PortError::notifier(names::TRANSITIONS_EVENT))?;
+        let acks = services::open_acks(node, limits)
+            .map_err(PortError::from)?
+            .subscriber_builder()
+            .create()
+            .map_err(PortError::subscriber(names::ACKS))?;
+        let header = TransitionBatchHeader {
+            protocol_version: PROTOCOL_VERSION,
+            actor_id,
+            config_hash,
+            incarnation,
+            obs_dim: obs_dim as u32,
+            ..Default::default()
+        };
+        Ok(Self {
+            publisher,
+            notifier,
+            header,
+            obs: Vec::with_capacity(MAX_BATCH * obs_dim),
+            next_obs: Vec::with_capacity(MAX_BATCH * obs_dim),
+            obs_dim,
+            batch_len,
+            send_timeout,
+            stats: SenderStats::default(),
+            acks,
+        })
+    }
+
+    /// How many of this sender's transitions the learner has acknowledged (latest receipt).
+    pub fn acknowledged(&self) -> Result<Option<u64>, PollError> {
+        let (id, inc) = (self.header.actor_id, self.header.incarnation);
+        drain_latest(&self.acks, names::ACKS, |a| {
+            a.entries[..(a.len as usize).min(MAX_ACKS)]
+                .iter()
+                .find(|e| e.actor_id == id && e.incarnation == inc)
+                .map(|e| e.transitions)
+                .unwrap_or(0)
+        })
+    }
+
+    /// Flushes, then waits up to `timeout` until the learner has acknowledged every delivered
+    /// transition. Call before a clean exit. What stays unacknowledged is reported in
+    /// [`SenderStats::unacknowledged`].
+    pub fn finish(&mut self, timeout: Duration) -> Result<SenderStats, ProtocolError> {
+        self.flush()?;
+        let start = Instant::now();
+        let mut acked = 0;
+        loop {
+            if let Some(a) = self.acknowledged()? {
+                acked = a;
+            }
+            if acked >= self.stats.delivered || start.elapsed() >= timeout {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.stats.unacknowledged = self.stats.delivered.saturating_sub(acked);
+        Ok(self.stats)
+    }
+
+    /// Current counters.
+    pub fn stats(&self) -> SenderStats {
+        self.stats
+    }
+
+    /// Puts another protocol version into every batch header. Only for tests of the learner's
+    /// refusal path; a real actor never calls it.
+    #[doc(hidden)]
+    pub fn override_protocol_version(&mut self, version: u32) {
+        self.header.protocol_version = version;
+    }
+
+    /// Transitions buffered but not yet flushed.
+    pub fn pending(&self) -> usize {
+        self.header.len as usize
+    }
+
+    /// Adds one transition; flushes when the batch is full.
+    pub fn push(
+        &mut self,
+        meta: TransitionMeta,
+        obs: &[f32],
+        next_obs: &[f32],
+    ) -> Result<(), ProtocolError> {
+        if obs.len() != self.obs_dim || next_obs.len() != self.obs_dim {
+            return Err(ShapeError::ObsLen {
+                obs: obs.len(),
+                next_obs: next_obs.len(),
+                obs_dim: self.obs_dim,
+            }
+            .into());
+        }
+        let i = self.header.len as usize;
+        self.header.meta[i] = meta;
+        self.header.len += 1;
+        self.obs.extend_from_slice(obs);
+        self.next_obs.extend_from_slice(next_obs);
+        self.stats.produced += 1;
+        if self.header.len as usize >= self.batch_len {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Sends the pending batch (if any). Returns whether it was delivered (`true` also when
+    /// nothing was pending).
+    pub fn flush(&mut self) -> Result<bool, PublishError> {
+        let len = self.header.len as usize;
+        if len == 0 {
+            return Ok(true);
+        }
+        let start = Instant::now();
+        let mut backoff = Backoff::default();
+        let delivered = loop {
+            match self.try_send() {
+                Ok(n) if n > 0 => break true,
+                Ok(_) | Err(SendOutcome::Full) => {}
+                Err(SendOutcome::Fatal(e)) => return Err(e),
+            }
+            if start.elapsed() >= self.send_timeout {
+                break false;
+            }
+            self.stats.retries += 1;
+            backoff.wait();
+        };
+        if delivered {
+            self.stats.delivered += len as u64;
+            self.stats.batches += 1;
+            // A lost wake-up only delays the learner until its wait times out.
+            let _ = self.notifier.notify();
+        } else {
+            self.stats.dropped += len as u64;
+            self.stats.dropped_batches += 1;
+        }
+        self.header.batch_seq += 1;
+        self.header.len = 0;
+        self.obs.clear();
+        self.next_obs.clear();
+        self.stats.transport_ns += start.elapsed().as_nanos() as u64;
+        Ok(delivered)
+    }
+
+    fn try_send(&mut self) -> Result<usize, SendOutcome> {
+        let len = self.header.len as usize;
+        let n = len * self.obs_dim;
+        let mut sample = match self.publisher.loan_slice_uninit(2 * n) {
+            Ok(s) => s,
+            // All chunks are in flight (the learner holds them): that is backpressure too.
+            Err(LoanError::OutOfMemory) | Err(LoanError::ExceedsMaxLoans) => {
+                return Err(SendOutcome::Full)
+            }
+            Err(e) => {
+                return Err(SendOutcome::Fatal(PublishError::loan(names::TRANSITIONS)(
+                    e,
+                )))
+            }
+        };
+        *sample.user_header_mut() = self.header;
+        let payload = sample.payload_mut();
+        for (dst, src) in payload[..n].iter_mut().zip(&self.obs) {
+            dst.write(*src);
+        }
+        for (dst, src) in payload[n..].iter_mut().zip(&self.next_obs) {
+            dst.write(*src);
+        }
+        // SAFETY: all 2n elements were written just above.
+        let sample = unsafe { sample.assume_init() };
+        match sample.send() {
+            Ok(n) => Ok(n),
+            Err(SendError::LoanError(_)) | Err(SendError::UnableToDeliver) => {
+                Err(SendOutcome::Full)
+            }
+            Err(e) => Err(SendOutcome::Fatal(PublishError::send(names::TRANSITIONS)(
+                e,
+            ))),
+        }
+    }
+}
+
+enum SendOutcome {
+    Full,
+    Fatal(PublishError),
+}
+
+/// Spin briefly, then yield, then sleep with growing steps up to 1 ms: cheap when the queue
+/// frees quickly, and no busy loop stealing one of two cores when the learner is slow.
+#[derive(Debug, Default)]
+struct Backoff {
+    n: u32,
+}
+
+impl Backoff {
+    fn wait(&mut self) {
+        self.n += 1;
+        if self.n <= 16 {
+            std::thread::yield_now();
+        } else {
+            let us = (20u64 << (self.n - 16).min(6)).min(1000);
+            std::thread::sleep(Duration::from_micros(us));
+        }
+    }
+}
+
+/// One validated batch: its header and its two observation blocks.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchView<'a> {
+    /// The batch header (metadata of every transition).
+    pub header: &'a TransitionBatchHeader,
+    /// `len * obs_dim` observations.
+    pub obs: &'a [f32],
+    /// `len * obs_dim` successor observations.
+    pub next_obs: &'a [f32],
+}
+
+impl<'a> BatchView<'a> {
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.header.len as usize
+    }
+    /// Whether the batch is empty (never true for a validated batch).
+    pub fn is_empty(&self) -> bool {
+        self.header.len == 0
+    }
+    /// The i-th transition: metadata, observation, successor observation.
+    pub fn get(&self, i: usize) -> (&'a TransitionMeta, &'a [f32], &'a [f32]) {
+        let d = self.header.obs_dim as usize;
+        (
+            &self.header.meta[i],
+            &self.obs[i * d..(i + 1) * d],
+            &self.next_obs[i * d..(i + 1) * d],
+        )
+    }
+}
+
+/// Counters of a [`TransitionReceiver`].
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct ReceiverStats {
+    /// Batches accepted.
+    pub batches: u64,
+    /// Transitions accepted.
+    pub transitions: u64,
+    /// Batches refused (wrong version, config hash, or malformed).
+    pub refused_batches: u64,
+    /// Transitions in refused batches.
+    pub refused: u64,
+    /// Batches missing according to per-actor `batch_seq` gaps (dropped by the actor, which
+    /// counts their transitions).
+    pub missing_batches: u64,
+}
+
+/// Receives and validates transition batches from all actors.
+#[derive(Debug)]
+pub struct TransitionReceiver<S: Service> {
+    subscriber: Subscriber<S, [f32], TransitionBatchHeader>,
+    listener: Listener<S>,
+    config_hash: u64,
+    obs_dim: u32,
+    next_seq: HashMap<(u32, u64), u64>,
+    stats: ReceiverStats,
+    last_refusal: Option<String>,
+    acks_publisher: Publisher<S, Acks, ()>,
+    /// (actor, incarnation) -> (transitions received, last activity tick).
+    received: HashMap<(u32, u64), (u64, u64)>,
+    activity: u64,
+    acks_dirty: bool,
+    last_ack: Instant,
+}
+
+impl<S: Service> TransitionReceiver<S> {
+    /// Subscribes to the transitions of a run with `config_hash` and `obs_dim`.
+    pub fn new(
+        node: &Node<S>,
+        limits: &Limits,
+        config_hash: u64,
+        obs_dim: u32,
+    ) -> Result<Self, PortError> {
+        let subscriber = services::open_transitions(node, limits)?
+            .subscriber_builder()
+            .buffer_size(limits.transition_queue)
+            .create()
+            .map_err(PortError::subscriber(names::TRANSITIONS))?;
+        let listener = services::open_transitions_event(node, limits)?
+            .listener_builder()
+            .create()
+            .map_err(PortError::listener(names::TRANSITIONS_EVENT))?;
+        let acks_publisher = services::open_acks(node, limits)?
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(PortError::publisher(names::ACKS))?;
+        // Attach to publishers that already exist, so their first batches are not discarded.
+        let _ = subscriber.update_connections();
+        Ok(Self {
+            acks_publisher,
+            received: HashMap::new(),
+            activity: 0,
+            acks_dirty: false,
+            last_ack: Instant::now(),
+            subscriber,
+            listener,
+            config_hash,
+            obs_dim,
+            next_seq: HashMap::new(),
+            stats: ReceiverStats::default(),
+            last_refusal: None,
+        })
+    }
+
+    /// Current counters.
+    pub fn stats(&self) -> ReceiverStats {
+        self.stats
+    }
+
+    /// The reason for the most recent refusal (names the actor and both values), taken.
+    pub fn take_last_refusal(&mut self) -> Option<String> {
+        self.last_refusal.take()
+    }
+
+    /// Blocks until an actor signals a new batch or `timeout` passes.
+    pub fn wait(&self, timeout: Duration) -> Result<(), PollError> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map(|_| ())
+            .map_err(PollError::wait(names::TRANSITIONS_EVENT))
+    }
+
+    /// Drains every queued batch, calling `f` for each valid one. Returns the number of
+    /// transitions accepted in this call.
+    pub fn drain(&mut self, mut f: impl FnMut(BatchView<'_>)) -> Result<u64, ProtocolError> {
+        let mut accepted = 0;
+        loop {
+            let sample: Option<Sample<S, [f32], TransitionBatchHeader>> = self
+                .subscriber
+                .receive()
+                .map_err(PollError::receive(names::TRANSITIONS))?;
+            let Some(sample) = sample else { break };
+            let header = sample.user_header();
+            self.activity += 1;
+            let entry = self
+                .received
+                .entry((header.actor_id, header.incarnation))
+                .or_insert((0, 0));
+            entry.0 += (header.len as u64).min(MAX_BATCH as u64);
+            entry.1 = self.activity;
+            self.acks_dirty = true;
+            match self.validate(header, sample.payload().len()) {
+                Ok(()) => {
+                    let key = (header.actor_id, header.incarnation);
+                    let expected = self.next_seq.get(&key).copied().unwrap_or(0);
+                    if header.batch_seq > expected {
+                        self.stats.missing_batches += header.batch_seq - expected;
+                    }
+                    self.next_seq.insert(key, header.batch_seq + 1);
+                    let n = header.len as usize * header.obs_dim as usize;
+                    let payload = sample.payload();
+                    f(BatchView {
+                        header,
+                        obs: &payload[..n],
+                        next_obs: &payload[n..2 * n],
+                    });
+                    self.stats.batches += 1;
+                    self.stats.transitions += header.len as u64;
+                    accepted += header.len as u64;
+                }
+                Err(reason) => {
+                    self.stats.refused_batches += 1;
+                    self.stats.refused += header.len.min(MAX_BATCH as u32) as u64;
+                    self.last_refusal = Some(reason);
+                }
+            }
+        }
+        if (self.acks_dirty && self.last_ack.elapsed() >= Duration::from_millis(2))
+            || self.last_ack.elapsed() >= Duration::from_millis(50)
+        {
+            self.publish_acks()?;
+        }
+        Ok(accepted)
+    }
+
+    /// Publishes the receipt of every actor incarnation heard from (the most recently active
+    /// [`MAX_ACKS`] of them). [`Self::drain`] does this every few ms on its own.
+    pub fn publish_acks(&mut self) -> Result<(), PublishError> {
+        type Entry<'a> = (&'a (u32, u64), &'a (u64, u64));
+        let mut entries: Vec<Entry<'_>> = self.received.iter().collect();
+        entries.sort_by_key(|(_, (_, tick))| std::cmp::Reverse(*tick));
+        let mut acks = Acks {
+            protocol_version: PROTOCOL_VERSION,
+            ..Default::default()
+        };
+        for (slot, ((actor_id, incarnation), (transitions, _))) in
+            acks.entries.iter_mut().zip(entries.iter())
+        {
+            *slot = AckEntry {
+                actor_id: *actor_id,
+                _reserved: 0,
+                incarnation: *incarnation,
+                transitions: *transitions,
+            };
+        }
+        acks.len = entries.len().min(MAX_ACKS) as u32;
+        if self.received.len() > 4 * MAX_ACKS {
+            // Forget long-gone incarnations (restarted actors) so the map stays bounded.
+            let keep: std::collections::HashSet<(u32, u64)> =
+                entries.iter().take(MAX_ACKS).map(|(k, _)| **k).collect();
+            self.received.retain(|k, _| keep.contains(k));
+        }
+        self.acks_publisher
+            .send_copy(acks)
+            .map_err(PublishError::send(names::ACKS))?;
+        self.acks_dirty = false;
+        self.last_ack = Instant::now();
+        Ok(())
+    }
+
+    fn validate(&self, h: &TransitionBatchHeader, payload_len: usize) -> Result<(), String> {
+        let who = format!("actor {} (incarnation {})", h.actor_id, h.incarnation);
+        if h.protocol_version != PROTOCOL_VERSION {
+            return Err(format!(
+                "refused batch from {who}: protocol version mismatch: actor has {}, learner has {}",
+                h.protocol_version, PROTOCOL_VERSION
+            ));
+        }
+        if h.config_hash != self.config_hash {
+            return Err(format!(
+                "refused batch from {who}: config hash mismatch: actor has {:016x}, learner has {:016x}",
+                h.config_hash, self.config_hash
+            ));
+        }
+        if h.obs_dim != self.obs_dim {
+            return Err(format!(
+                "refused batch from {who}: observation size mismatch: actor has {}, learner has {}",
+                h.obs_dim, self.obs_dim
+            ));
+        }
+        if h.len == 0 || h.len as usize > MAX_BATCH {
+            return Err(format!(
+                "refused batch from {who}: length {} not in 1..={MAX_BATCH}",
+                h.len
+            ));
+        }
+        let want = 2 * h.len as usize * h.obs_dim as usize;
+        if payload_len != want {
+            return Err(format!(
+                "refused batch from {who}: payload has {payload_len} values, header implies {want}"
+            ));
+        }
+        Ok(())
+    }
+}
