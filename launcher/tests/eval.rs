@@ -2,12 +2,10 @@
 //! safetensors crate in the learner's naming scheme; the binary must reproduce the pure-Rust
 //! `Policy::from_flat` evaluation exactly and keep consistent counts.
 
-mod common;
-
-use common::*;
 use navfleet_core::config::RunConfig;
 use navfleet_core::policy::{NetworkLayout, Policy};
 use navfleet_core::sim::{evaluate, EvalOptions};
+use navfleet_tests::fixtures::*;
 use std::time::Duration;
 
 const T: Duration = Duration::from_secs(240);

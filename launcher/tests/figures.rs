@@ -2,9 +2,7 @@
 //! figures exist, decode as images of the requested size and have ink on them; missing logs are
 //! skipped with a note, malformed ones are errors naming file and line.
 
-mod common;
-
-use common::*;
+use navfleet_tests::fixtures::*;
 use std::time::Duration;
 
 const T: Duration = Duration::from_secs(120);

@@ -96,3 +96,25 @@ impl<S: Service> ControlSubscriber<S> {
         Ok(stop)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::service::local::Service as Local;
+
+    #[test]
+    fn commands_are_numbered_and_a_stop_is_seen_once() {
+        let limits = Limits::default();
+        let node = crate::create_node::<Local>("nfunit_control", "t").unwrap();
+        let sub = ControlSubscriber::new(&node, &limits).unwrap();
+        let mut publisher = ControlPublisher::new(&node, &limits).unwrap();
+        assert!(!sub.stop_requested().unwrap());
+        assert_eq!(publisher.send(0).unwrap(), 1);
+        assert_eq!(publisher.send_stop().unwrap(), 2);
+        let first = sub.receive().unwrap().unwrap();
+        assert_eq!((first.kind, first.seq), (0, 1));
+        assert_eq!(first.protocol_version, PROTOCOL_VERSION);
+        assert!(sub.stop_requested().unwrap());
+        assert!(!sub.stop_requested().unwrap());
+    }
+}

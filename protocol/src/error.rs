@@ -341,3 +341,22 @@ pub enum ProtocolError {
     #[error(transparent)]
     Shape(#[from] ShapeError),
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error as _;
+
+    #[test]
+    fn the_cause_is_the_source_and_not_repeated_in_the_message() {
+        let e = ProtocolError::from(PortError::publisher("navfleet/pace")(
+            PublisherCreateError::ExceedsMaxSupportedPublishers,
+        ));
+        let cause = e.source().expect("a source").to_string();
+        assert_eq!(
+            e.to_string(),
+            "creating a publisher on service \"navfleet/pace\""
+        );
+        assert!(!e.to_string().contains(&cause));
+    }
+}

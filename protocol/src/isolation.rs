@@ -126,3 +126,29 @@ pub fn remove_run_files(prefix: &str) -> usize {
     }
     removed
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prefixes_are_checked_before_iceoryx2_sees_them() {
+        validate_prefix("nf_run-1.a").unwrap();
+        for bad in ["", "a/b", "with space", &"x".repeat(MAX_PREFIX_LEN + 1)] {
+            let e = validate_prefix(bad).unwrap_err();
+            assert!(e
+                .to_string()
+                .starts_with(&format!("invalid run prefix {bad:?}: ")));
+        }
+        assert!(matches!(
+            create_node::<iceoryx2::service::local::Service>("a/b", "t"),
+            Err(NodeError::Prefix(_))
+        ));
+    }
+
+    #[test]
+    fn the_config_carries_the_prefix() {
+        let c = iox_config("nf_run").unwrap();
+        assert_eq!(c.global.prefix.as_bytes(), b"nf_run");
+    }
+}

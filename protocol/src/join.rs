@@ -141,3 +141,76 @@ impl<S: Service> RunAnnouncer<S> {
         let _ = self.publisher.update_connections();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn info() -> RunInfo {
+        RunInfo {
+            protocol_version: PROTOCOL_VERSION,
+            obs_dim: 20,
+            config_hash: 7,
+            n_actions: 5,
+            learner_pid: 42,
+            ..Default::default()
+        }
+    }
+
+    const EXPECT: JoinExpectation = JoinExpectation {
+        config_hash: 7,
+        obs_dim: 20,
+        n_actions: 5,
+    };
+
+    #[test]
+    fn a_matching_announcement_is_accepted() {
+        check_join(&info(), "actor", &EXPECT).unwrap();
+    }
+
+    #[test]
+    fn the_version_is_reported_before_any_other_mismatch() {
+        let theirs = RunInfo {
+            protocol_version: 999,
+            obs_dim: 3,
+            ..info()
+        };
+        let e = check_join(&theirs, "actor", &EXPECT).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!("protocol version mismatch: learner (pid 42) has 999, this actor has {PROTOCOL_VERSION}")
+        );
+    }
+
+    #[test]
+    fn each_mismatch_names_both_values() {
+        let cases = [
+            (
+                RunInfo {
+                    obs_dim: 12,
+                    n_actions: 9,
+                    ..info()
+                },
+                "observation size mismatch: learner (pid 42) has 12, this actor has 20",
+            ),
+            (
+                RunInfo {
+                    n_actions: 9,
+                    ..info()
+                },
+                "action count mismatch: learner (pid 42) has 9, this actor has 5",
+            ),
+            (
+                RunInfo {
+                    config_hash: 0xab,
+                    ..info()
+                },
+                "config hash mismatch: learner (pid 42) has 00000000000000ab, this actor has 0000000000000007",
+            ),
+        ];
+        for (theirs, want) in cases {
+            let e = check_join(&theirs, "actor", &EXPECT).unwrap_err();
+            assert_eq!(e.to_string(), want);
+        }
+    }
+}

@@ -71,3 +71,32 @@ impl<S: Service> PaceSubscriber<S> {
         drain_latest(&self.subscriber, names::PACE, |s| **s)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::service::local::Service as Local;
+
+    #[test]
+    fn the_newest_signal_wins_and_is_stamped() {
+        let limits = Limits::default();
+        let node = crate::create_node::<Local>("nfunit_pace", "t").unwrap();
+        let sub = PaceSubscriber::new(&node, &limits).unwrap();
+        let publisher = PacePublisher::new(&node, &limits).unwrap();
+        assert_eq!(sub.latest().unwrap(), None);
+        for allowed in [10, 20] {
+            publisher
+                .publish(Pace {
+                    env_steps_received: 5,
+                    env_steps_allowed: allowed,
+                    ..Default::default()
+                })
+                .unwrap();
+        }
+        let p = sub.latest().unwrap().unwrap();
+        assert_eq!((p.env_steps_received, p.env_steps_allowed), (5, 20));
+        assert_eq!(p.protocol_version, PROTOCOL_VERSION);
+        assert!(p.unix_ns > 0);
+        assert_eq!(sub.latest().unwrap(), None);
+    }
+}

@@ -1,6 +1,13 @@
-//! Helpers for navfleet's multi-process tests: unique run prefixes, temp dirs, child processes
-//! that die with the test, deadline waits, and a watchdog that fails a hung test instead of
-//! letting it hang CI.
+//! The one helper crate of navfleet's tests and benchmarks: unique run prefixes, temp dirs, child
+//! processes that die with the test, deadline waits, a watchdog that fails a hung test instead of
+//! letting it hang CI, and assertions on a finished child's output.
+//!
+//! - [`fixtures`]: the launcher's integration-test fixtures (running `launcher`, images,
+//!   synthetic checkpoints).
+//! - [`peer_weights`]: the synthetic weights `iox-peer` and `transport-bench` exchange.
+
+pub mod fixtures;
+pub mod peer_weights;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
@@ -66,15 +73,20 @@ impl Drop for TempDir {
     }
 }
 
-/// Path of a workspace binary (`target/<profile>/<name>`), found next to the running test
-/// executable (`target/<profile>/deps/…`). Panics with a clear message when it was not built.
-pub fn workspace_bin(name: &str) -> PathBuf {
+/// Where a workspace binary (`target/<profile>/<name>`) is, next to the running executable
+/// (a test's `target/<profile>/deps/…` or a binary's `target/<profile>/…`); it may not exist.
+pub fn workspace_bin_path(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("current_exe");
     let mut dir = exe.parent().expect("exe dir").to_path_buf();
     if dir.ends_with("deps") {
         dir.pop();
     }
-    let p = dir.join(name);
+    dir.join(name)
+}
+
+/// [`workspace_bin_path`], panicking with a clear message when the binary was not built.
+pub fn workspace_bin(name: &str) -> PathBuf {
+    let p = workspace_bin_path(name);
     assert!(
         p.exists(),
         "binary {} not found; build the workspace binaries first (`cargo build --workspace --bins`, which scripts/test.sh does)",
@@ -238,4 +250,33 @@ pub fn parse_kv(stdout: &[u8], tag: &str) -> std::collections::HashMap<String, S
         .filter_map(|kv| kv.split_once('='))
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect()
+}
+
+/// Asserts that `who` exited successfully and returns its stdout; the panic shows both streams.
+pub fn assert_success(out: &Output, who: &str) -> String {
+    assert!(
+        out.status.success(),
+        "{who} failed ({}):\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+/// Asserts that `who` failed cleanly (non-zero exit, no panic) and returns its stderr.
+pub fn assert_clean_failure(out: &Output, who: &str) -> String {
+    let e = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(
+        !out.status.success(),
+        "expected {who} to fail, got success; stderr:\n{e}"
+    );
+    assert!(!e.contains("panicked"), "{who} panicked:\n{e}");
+    e
+}
+
+/// Reads and parses a JSON file; panics naming the file.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }

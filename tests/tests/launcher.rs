@@ -1,7 +1,7 @@
 //! End-to-end tests of `launcher`: real learner and actor processes, a temp run directory per
 //! test (so a unique iceoryx2 prefix per run), and deadline waits plus a watchdog so a hang fails.
 
-use navfleet_tests::{workspace_bin, KillOnDrop, TempDir, Watchdog};
+use navfleet_tests::{assert_success, read_json, workspace_bin, KillOnDrop, TempDir, Watchdog};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -26,19 +26,17 @@ const FAST: &[&str] = &[
     "learner.metrics.interval_secs=0.5",
 ];
 
-fn launcher(run_dir: &Path, extra: &[&str]) -> Command {
+/// Starts `launcher train` on `run_dir` with [`FAST`] and `extra`, watched by `wd`.
+fn train(wd: &Watchdog, run_dir: &Path, extra: &[&str]) -> KillOnDrop {
     let mut c = Command::new(workspace_bin("launcher"));
     c.arg("train")
         .arg("--run-dir")
         .arg(run_dir)
         .args(FAST)
         .args(extra);
-    c
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    let child = KillOnDrop::spawn("launcher", &mut c);
+    wd.watch(&child);
+    child
 }
 
 fn sum(v: &serde_json::Value, key: &str) -> f64 {
@@ -61,7 +59,7 @@ fn checkpoints(run: &Path) -> Vec<PathBuf> {
 }
 
 fn prefix(run: &Path) -> String {
-    json(&run.join("run.json"))["prefix"]
+    read_json(&run.join("run.json"))["prefix"]
         .as_str()
         .unwrap()
         .to_string()
@@ -69,7 +67,7 @@ fn prefix(run: &Path) -> String {
 
 /// Every transition the actors produced was received by the learner or counted as dropped.
 fn assert_accounting(run: &Path) -> serde_json::Value {
-    let s = json(&run.join("summary.json"));
+    let s = read_json(&run.join("summary.json"));
     let actors = &s["actor_summaries"];
     let produced = sum(actors, "produced");
     let dropped = sum(actors, "dropped");
@@ -107,17 +105,12 @@ fn a_short_run_completes_with_a_checkpoint_finite_metrics_and_both_actors() {
     let wd = Watchdog::new("short_run", Duration::from_secs(240));
     let dir = TempDir::new("short");
     let run = dir.path().join("run");
-    let child = KillOnDrop::spawn(
-        "launcher",
-        &mut launcher(&run, &["--actors", "2", "--set", "run.max_env_steps=4000"]),
+    let child = train(
+        &wd,
+        &run,
+        &["--actors", "2", "--set", "run.max_env_steps=4000"],
     );
-    wd.watch(&child);
-    let out = child.wait_output(Duration::from_secs(200));
-    assert!(
-        out.status.success(),
-        "launcher failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&child.wait_output(Duration::from_secs(200)), "launcher");
     assert!(!checkpoints(&run).is_empty(), "no checkpoint written");
     let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
     let mut with_loss = 0;
@@ -157,29 +150,21 @@ fn max_episodes_stops_the_run_and_every_finished_episode_is_logged() {
     let run = dir.path().join("run");
     // 000's world: episodes end on reach or collision, so a random policy finishes them fast.
     let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/worlds/random_000.toml");
-    let child = KillOnDrop::spawn(
-        "launcher",
-        &mut launcher(
-            &run,
-            &[
-                "--actors",
-                "2",
-                "--env",
-                world.to_str().unwrap(),
-                "--set",
-                "run.max_episodes=40",
-                "--set",
-                "run.max_seconds=150",
-            ],
-        ),
+    let child = train(
+        &wd,
+        &run,
+        &[
+            "--actors",
+            "2",
+            "--env",
+            world.to_str().unwrap(),
+            "--set",
+            "run.max_episodes=40",
+            "--set",
+            "run.max_seconds=150",
+        ],
     );
-    wd.watch(&child);
-    let out = child.wait_output(Duration::from_secs(200));
-    assert!(
-        out.status.success(),
-        "launcher failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&child.wait_output(Duration::from_secs(200)), "launcher");
     let s = assert_accounting(&run);
     assert_eq!(
         s["reason"].as_str(),
@@ -227,21 +212,18 @@ fn a_sigkilled_actor_is_restarted_and_the_run_completes() {
     let wd = Watchdog::new("sigkill_actor", Duration::from_secs(240));
     let dir = TempDir::new("kill");
     let run = dir.path().join("run");
-    let child = KillOnDrop::spawn(
-        "launcher",
-        &mut launcher(
-            &run,
-            &[
-                "--actors",
-                "2",
-                // A time budget, not an env-step one: the run must outlive the kill and the
-                // restart however fast this machine trains.
-                "--set",
-                "run.max_seconds=15",
-            ],
-        ),
+    let child = train(
+        &wd,
+        &run,
+        &[
+            "--actors",
+            "2",
+            // A time budget, not an env-step one: the run must outlive the kill and the
+            // restart however fast this machine trains.
+            "--set",
+            "run.max_seconds=15",
+        ],
     );
-    wd.watch(&child);
     // Wait until actor 0 is running and training has started, then kill it.
     let mut pid = None;
     wait_for(
@@ -257,13 +239,13 @@ fn a_sigkilled_actor_is_restarted_and_the_run_completes() {
         libc::kill(pid.unwrap(), libc::SIGKILL);
     }
     let out = child.wait_output(Duration::from_secs(200));
+    assert_success(&out, "launcher");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "launcher failed: {stderr}");
     assert!(
         stderr.contains("actor 0 exited with signal 9; restarting"),
         "{stderr}"
     );
-    let s = json(&run.join("summary.json"));
+    let s = read_json(&run.join("summary.json"));
     assert!(s["actor_restarts"][0].as_u64().unwrap() >= 1, "{s:#}");
     // The restarted incarnation finished cleanly and contributed.
     let restarted = s["actor_summaries"]
@@ -282,11 +264,11 @@ fn sigint_stops_everything_in_order_with_a_final_checkpoint_and_no_leftovers() {
     let wd = Watchdog::new("sigint", Duration::from_secs(240));
     let dir = TempDir::new("sigint");
     let run = dir.path().join("run");
-    let child = KillOnDrop::spawn(
-        "launcher",
-        &mut launcher(&run, &["--actors", "2", "--set", "run.max_seconds=150"]),
+    let child = train(
+        &wd,
+        &run,
+        &["--actors", "2", "--set", "run.max_seconds=150"],
     );
-    wd.watch(&child);
     wait_for("training started", Duration::from_secs(90), || {
         lines(&run.join("metrics.jsonl")) >= 2
     });
@@ -303,12 +285,9 @@ fn sigint_stops_everything_in_order_with_a_final_checkpoint_and_no_leftovers() {
             .arg("--once"),
     );
     wd.watch(&stats);
-    let out = stats.wait_output(Duration::from_secs(60));
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "launcher stats failed: {}",
-        String::from_utf8_lossy(&out.stderr)
+    let text = assert_success(
+        &stats.wait_output(Duration::from_secs(60)),
+        "launcher stats",
     );
     assert!(
         text.contains("env_steps/s=") && text.contains("a0=") && text.contains("a1="),
@@ -316,11 +295,8 @@ fn sigint_stops_everything_in_order_with_a_final_checkpoint_and_no_leftovers() {
     );
     child.signal(libc::SIGINT);
     let out = child.wait_output(Duration::from_secs(120));
+    assert_success(&out, "launcher (after SIGINT)");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "launcher failed after SIGINT: {stderr}"
-    );
     assert!(stderr.contains("stopping (signal 2)"), "{stderr}");
     assert_eq!(checkpoints(&run).len(), 1, "exactly the final checkpoint");
     assert_accounting(&run);

@@ -1,7 +1,7 @@
 //! Multi-process tests of the iceoryx2 protocol: real `iox-peer` processes, a unique run prefix
 //! and temp dir per test, deadline waits and a watchdog so a hang fails instead of blocking CI.
 
-use navfleet_tests::{parse_kv, unique_prefix, KillOnDrop, TempDir, Watchdog};
+use navfleet_tests::{assert_success, parse_kv, unique_prefix, KillOnDrop, TempDir, Watchdog};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -42,15 +42,6 @@ fn wait_file(path: &std::path::Path, child: &mut KillOnDrop) {
     }
 }
 
-fn assert_ok(out: &std::process::Output, who: &str) {
-    assert!(
-        out.status.success(),
-        "{who} failed with {}: stderr:\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 /// Runs one learner peer and `n` actor peers; returns the learner's and the actors' results.
 #[allow(clippy::type_complexity)]
 fn exchange(
@@ -83,13 +74,13 @@ fn exchange(
         .map(|a| {
             let name = a.name.clone();
             let out = a.wait_output(WAIT);
-            assert_ok(&out, &name);
+            assert_success(&out, &name);
             parse_kv(&out.stdout, "RESULT")
         })
         .collect();
     std::fs::write(&done, b"").unwrap();
     let out = learner.wait_output(WAIT);
-    assert_ok(&out, "learner");
+    assert_success(&out, "learner");
     (parse_kv(&out.stdout, "RESULT"), actor_results)
 }
 
@@ -205,7 +196,7 @@ fn a_late_subscriber_gets_the_latest_weights_at_once() {
         ],
     );
     let out = sub.wait_output(WAIT);
-    assert_ok(&out, "late subscriber");
+    assert_success(&out, "late subscriber");
     let text = String::from_utf8_lossy(&out.stdout);
     let first = text
         .lines()
@@ -218,25 +209,27 @@ fn a_late_subscriber_gets_the_latest_weights_at_once() {
     drop(publisher);
 }
 
-#[test]
-fn a_peer_with_another_protocol_version_is_refused_by_name() {
-    let wd = Watchdog::new("version_mismatch", Duration::from_secs(60));
-    let prefix = unique_prefix("version");
-    let dir = TempDir::new("version");
+/// Starts a learner peer with `learner_args`, lets a joiner with `join_args` try to join, and
+/// asserts that the joiner exits with code 2 naming the learner's pid and `mismatch` (the text
+/// after "learner (pid N) ").
+fn assert_join_refused(
+    tag: &'static str,
+    learner_args: &[&str],
+    join_args: &[&str],
+    what: &str,
+    mismatch: &str,
+) {
+    let wd = Watchdog::new(tag, Duration::from_secs(60));
+    let prefix = unique_prefix(tag);
+    let dir = TempDir::new(tag);
     let done = dir.path().join("done");
-    let learner = spawn(
-        &wd,
-        "learner",
-        &prefix,
-        &[
-            "learner",
-            "--announce-version",
-            "999",
-            "--done-file",
-            &done.to_string_lossy(),
-        ],
-    );
-    let out = spawn(&wd, "joiner", &prefix, &["join"]).wait_output(WAIT);
+    let done_s = done.to_string_lossy().to_string();
+    let mut largs = vec!["learner", "--done-file", &done_s];
+    largs.extend_from_slice(learner_args);
+    let learner = spawn(&wd, "learner", &prefix, &largs);
+    let mut jargs = vec!["join"];
+    jargs.extend_from_slice(join_args);
+    let out = spawn(&wd, "joiner", &prefix, &jargs).wait_output(WAIT);
     assert_eq!(
         out.status.code(),
         Some(2),
@@ -244,7 +237,7 @@ fn a_peer_with_another_protocol_version_is_refused_by_name() {
     );
     let err = String::from_utf8_lossy(&out.stderr);
     let want = format!(
-        "protocol version mismatch: learner (pid {}) has 999, this actor has 1",
+        "{what} mismatch: learner (pid {}) {mismatch}",
         learner.pid()
     );
     assert!(
@@ -252,40 +245,29 @@ fn a_peer_with_another_protocol_version_is_refused_by_name() {
         "stderr should contain {want:?}, got:\n{err}"
     );
     std::fs::write(&done, b"").unwrap();
-    assert_ok(&learner.wait_output(WAIT), "learner");
+    assert_success(&learner.wait_output(WAIT), "learner");
+}
+
+#[test]
+fn a_peer_with_another_protocol_version_is_refused_by_name() {
+    assert_join_refused(
+        "version",
+        &["--announce-version", "999"],
+        &[],
+        "protocol version",
+        "has 999, this actor has 1",
+    );
 }
 
 #[test]
 fn a_peer_with_another_observation_size_is_refused_by_name() {
-    let wd = Watchdog::new("obs_mismatch", Duration::from_secs(60));
-    let prefix = unique_prefix("obsdim");
-    let dir = TempDir::new("obsdim");
-    let done = dir.path().join("done");
-    let learner = spawn(
-        &wd,
-        "learner",
-        &prefix,
-        &[
-            "learner",
-            "--obs-dim",
-            "20",
-            "--done-file",
-            &done.to_string_lossy(),
-        ],
+    assert_join_refused(
+        "obsdim",
+        &["--obs-dim", "20"],
+        &["--obs-dim", "12"],
+        "observation size",
+        "has 20, this actor has 12",
     );
-    let out = spawn(&wd, "joiner", &prefix, &["join", "--obs-dim", "12"]).wait_output(WAIT);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    let want = format!(
-        "observation size mismatch: learner (pid {}) has 20, this actor has 12",
-        learner.pid()
-    );
-    assert!(
-        err.contains(&want),
-        "stderr should contain {want:?}, got:\n{err}"
-    );
-    std::fs::write(&done, b"").unwrap();
-    assert_ok(&learner.wait_output(WAIT), "learner");
 }
 
 #[test]
@@ -326,7 +308,7 @@ fn two_prefixes_never_see_each_other() {
     assert!(String::from_utf8_lossy(&out.stderr)
         .contains(&format!("no learner announced run prefix \"{b}\"")));
     std::fs::write(&done_a, b"").unwrap();
-    assert_ok(&learner_a.wait_output(WAIT), "learner A");
+    assert_success(&learner_a.wait_output(WAIT), "learner A");
     // Two complete runs at once, same service names, different config hashes: each learner
     // gets exactly its own actors' transitions and refuses nothing.
     let (ra, rb) = std::thread::scope(|s| {

@@ -5,7 +5,8 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
-use navfleet_protocol::{self as proto, Ipc, Limits, RunInfo, TransitionMeta, WeightsHeader};
+use navfleet_protocol::{self as proto, Ipc, Limits, RunInfo, TransitionMeta};
+use navfleet_tests::peer_weights;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -189,6 +190,19 @@ impl Verifier {
     }
 }
 
+/// Waits for the learner's announcement and checks it against `expect`, as an actor does.
+fn join(
+    node: &iceoryx2::prelude::Node<Ipc>,
+    prefix: &str,
+    limits: &Limits,
+    timeout: Duration,
+    expect: &proto::JoinExpectation,
+) -> Result<RunInfo> {
+    let info = proto::wait_for_run_info(node, prefix, limits, timeout)?;
+    proto::check_join(&info, "actor", expect)?;
+    Ok(info)
+}
+
 fn run(cli: Cli) -> Result<()> {
     let limits = Limits::default();
     let prefix = cli.prefix.as_str();
@@ -294,17 +308,12 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let node = proto::create_node::<Ipc>(prefix, &format!("actor{actor_id}"))?;
             if !no_join {
-                let info =
-                    proto::wait_for_run_info(&node, prefix, &limits, Duration::from_secs(10))?;
-                proto::check_join(
-                    &info,
-                    "actor",
-                    &proto::JoinExpectation {
-                        config_hash,
-                        obs_dim,
-                        n_actions,
-                    },
-                )?;
+                let expect = proto::JoinExpectation {
+                    config_hash,
+                    obs_dim,
+                    n_actions,
+                };
+                join(&node, prefix, &limits, Duration::from_secs(10), &expect)?;
             }
             let mut tx = proto::TransitionSender::new(
                 &node,
@@ -366,20 +375,17 @@ fn run(cli: Cli) -> Result<()> {
             timeout_ms,
         } => {
             let node = proto::create_node::<Ipc>(prefix, "joiner")?;
-            let info = proto::wait_for_run_info(
+            let expect = proto::JoinExpectation {
+                config_hash,
+                obs_dim,
+                n_actions,
+            };
+            let info = join(
                 &node,
                 prefix,
                 &limits,
                 Duration::from_millis(timeout_ms),
-            )?;
-            proto::check_join(
-                &info,
-                "actor",
-                &proto::JoinExpectation {
-                    config_hash,
-                    obs_dim,
-                    n_actions,
-                },
+                &expect,
             )?;
             println!("RESULT joined=1 learner_pid={}", info.learner_pid);
         }
@@ -395,19 +401,7 @@ fn run(cli: Cli) -> Result<()> {
             let publisher = proto::WeightsPublisher::new(&node, &limits, n_params)?;
             let mut params = vec![0f32; n_params];
             for i in 0..count {
-                let version = first_version + i;
-                params
-                    .iter_mut()
-                    .enumerate()
-                    .for_each(|(k, p)| *p = (k as u64 ^ version) as f32);
-                publisher.publish(
-                    WeightsHeader {
-                        version,
-                        layout_hash: 42,
-                        ..Default::default()
-                    },
-                    &params,
-                )?;
+                peer_weights::publish(&publisher, &mut params, first_version + i)?;
                 if interval_ms > 0 {
                     std::thread::sleep(Duration::from_millis(interval_ms));
                 }
@@ -435,15 +429,15 @@ fn run(cli: Cli) -> Result<()> {
                 if let Some(s) = sub.latest()? {
                     let now = proto::unix_ns();
                     let h = *s.user_header();
-                    proto::check_weights(&h, s.payload().len(), 42, n_params)?;
+                    proto::check_weights(
+                        &h,
+                        s.payload().len(),
+                        peer_weights::LAYOUT_HASH,
+                        n_params,
+                    )?;
                     if h.version > last {
                         last = h.version;
-                        let p = s.payload();
-                        let ok = p
-                            .iter()
-                            .enumerate()
-                            .step_by(4099)
-                            .all(|(k, v)| *v == (k as u64 ^ h.version) as f32);
+                        let ok = peer_weights::intact(s.payload(), h.version);
                         println!(
                             "SEEN version={} latency_ns={} intact={}",
                             h.version,

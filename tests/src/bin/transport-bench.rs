@@ -4,10 +4,12 @@
 //!
 //! `cargo build --release -p navfleet-tests --bins && target/release/transport-bench`
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Parser;
-use navfleet_protocol::{self as proto, Ipc, Limits, WeightsHeader};
-use navfleet_tests::{parse_kv, unique_prefix, KillOnDrop, TempDir};
+use navfleet_protocol::{self as proto, Ipc, Limits};
+use navfleet_tests::{
+    parse_kv, peer_weights, unique_prefix, workspace_bin_path, KillOnDrop, TempDir,
+};
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -48,8 +50,7 @@ struct Cli {
 }
 
 fn peer_path() -> Result<PathBuf> {
-    let exe = std::env::current_exe()?;
-    let p = exe.parent().context("exe dir")?.join("iox-peer");
+    let p = workspace_bin_path("iox-peer");
     if !p.exists() {
         bail!(
             "{} not found: build with `cargo build --release -p navfleet-tests --bins`",
@@ -166,21 +167,9 @@ fn latency(cli: &Cli, peer: &PathBuf, subscribers: usize) -> Result<(f64, f64, f
         }
     }
     std::thread::sleep(Duration::from_millis(100));
-    let params: Vec<f32> = vec![0.0; cli.n_params];
-    let mut params = params;
+    let mut params = vec![0.0; cli.n_params];
     for version in 1..=cli.publications {
-        params
-            .iter_mut()
-            .enumerate()
-            .for_each(|(k, p)| *p = (k as u64 ^ version) as f32);
-        publisher.publish(
-            WeightsHeader {
-                version,
-                layout_hash: 42,
-                ..Default::default()
-            },
-            &params,
-        )?;
+        peer_weights::publish(&publisher, &mut params, version)?;
         // Publications 20 ms apart, as a learner publishing every ~10 updates would.
         std::thread::sleep(Duration::from_millis(20));
     }

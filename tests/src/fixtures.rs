@@ -1,50 +1,36 @@
-//! Helpers of the launcher's integration tests: a temp dir per test, running the built
-//! `launcher` binary under a deadline (killed and reported on a hang), PNG decoding, and a
-//! synthetic run directory with a checkpoint written by the `safetensors` crate in the learner's
-//! naming scheme.
+//! Fixtures of the launcher's integration tests: running the built `launcher` binary under a
+//! deadline (killed and reported on a hang), PNG and SVG checks, and a synthetic run directory
+//! with a checkpoint written by the `safetensors` crate in the learner's naming scheme.
+//!
+//! `use navfleet_tests::fixtures::*;` brings these and [`TempDir`] into a test file.
 
-#![allow(dead_code)]
-
+use crate::{assert_clean_failure, assert_success, workspace_bin, KillOnDrop};
 use navfleet_core::config::RunConfig;
 use navfleet_core::policy::NetworkLayout;
 use navfleet_core::seed::SplitMix64;
-use navfleet_tests::KillOnDrop;
 use safetensors::tensor::{Dtype, TensorView};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
 
-pub use navfleet_tests::TempDir;
+pub use crate::{read_json, TempDir};
 
 /// Runs `launcher args..` in `cwd`; kills it and panics after `timeout`.
 pub fn launcher(cwd: &Path, args: &[&str], timeout: Duration) -> Output {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_launcher"));
+    let mut cmd = Command::new(workspace_bin("launcher"));
     cmd.args(args).current_dir(cwd);
     KillOnDrop::spawn(&format!("launcher {args:?}"), &mut cmd).wait_output(timeout)
 }
 
-/// Asserts success and returns stdout.
+/// Asserts the launcher succeeded and returns its stdout.
 pub fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "launcher failed ({}):\nstdout:\n{}\nstderr:\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).to_string()
+    assert_success(o, "launcher")
 }
 
-/// Asserts a clean failure (non-zero exit, no panic) and returns stderr.
+/// Asserts the launcher failed cleanly (non-zero exit, no panic) and returns its stderr.
 pub fn fails(o: &Output) -> String {
-    let e = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(
-        !o.status.success(),
-        "expected failure, got success; stderr:\n{e}"
-    );
-    assert!(!e.contains("panicked"), "the launcher panicked:\n{e}");
-    e
+    assert_clean_failure(o, "launcher")
 }
 
 /// Decodes a PNG; returns its size and how many pixels are not white.
