@@ -16,7 +16,7 @@ pub use crate::payload::control::*;
 
 use crate::error::{PollError, PortError, PublishError};
 use crate::payload::Control;
-use crate::ports::unix_ns;
+use crate::ports::{publisher, subscriber, unix_ns};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::publisher::Publisher;
@@ -34,10 +34,7 @@ pub struct ControlPublisher<S: Service> {
 impl<S: Service> ControlPublisher<S> {
     /// Creates the publisher.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
-        let publisher = services::open_control(node, limits)?
-            .publisher_builder()
-            .create()
-            .map_err(PortError::publisher(names::CONTROL))?;
+        let publisher = publisher(&services::open_control(node, limits)?, names::CONTROL)?;
         Ok(Self { publisher, seq: 0 })
     }
 
@@ -71,10 +68,7 @@ pub struct ControlSubscriber<S: Service> {
 impl<S: Service> ControlSubscriber<S> {
     /// Subscribes to the launcher's commands.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
-        let subscriber = services::open_control(node, limits)?
-            .subscriber_builder()
-            .create()
-            .map_err(PortError::subscriber(names::CONTROL))?;
+        let subscriber = subscriber(&services::open_control(node, limits)?, names::CONTROL)?;
         Ok(Self { subscriber })
     }
 

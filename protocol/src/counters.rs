@@ -12,7 +12,7 @@
 
 use crate::error::{PollError, PortError, PublishError};
 use crate::payload::Counters;
-use crate::ports::unix_ns;
+use crate::ports::{subscriber, unix_ns};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::publisher::Publisher;
@@ -64,10 +64,7 @@ pub struct CountersReader<S: Service> {
 impl<S: Service> CountersReader<S> {
     /// Subscribes to the counters service.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
-        let subscriber = services::open_counters(node, limits)?
-            .subscriber_builder()
-            .create()
-            .map_err(PortError::subscriber(names::COUNTERS))?;
+        let subscriber = subscriber(&services::open_counters(node, limits)?, names::COUNTERS)?;
         Ok(Self {
             subscriber,
             latest: HashMap::new(),

@@ -13,7 +13,7 @@
 
 use crate::error::{JoinError, MismatchError, PortError, ProtocolError, PublishError};
 use crate::payload::RunInfo;
-use crate::ports::drain_latest;
+use crate::ports::{drain_latest, publisher, subscriber};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::publisher::Publisher;
@@ -88,11 +88,8 @@ pub fn wait_for_run_info<S: Service>(
     limits: &Limits,
     timeout: Duration,
 ) -> Result<RunInfo, JoinError> {
-    let subscriber = services::open_run_info(node, limits)
-        .map_err(PortError::from)?
-        .subscriber_builder()
-        .create()
-        .map_err(PortError::subscriber(names::RUN_INFO))?;
+    let service = services::open_run_info(node, limits).map_err(PortError::from)?;
+    let subscriber = subscriber(&service, names::RUN_INFO)?;
     let start = Instant::now();
     loop {
         if let Some(info) = drain_latest(&subscriber, names::RUN_INFO, |s| **s)? {
@@ -119,11 +116,7 @@ pub struct RunAnnouncer<S: Service> {
 impl<S: Service> RunAnnouncer<S> {
     /// Publishes `info` (history 1).
     pub fn new(node: &Node<S>, limits: &Limits, info: RunInfo) -> Result<Self, ProtocolError> {
-        let publisher = services::open_run_info(node, limits)
-            .map_err(PortError::from)?
-            .publisher_builder()
-            .create()
-            .map_err(PortError::publisher(names::RUN_INFO))?;
+        let publisher = publisher(&services::open_run_info(node, limits)?, names::RUN_INFO)?;
         publisher
             .send_copy(info)
             .map_err(PublishError::send(names::RUN_INFO))?;

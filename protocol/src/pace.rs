@@ -14,7 +14,7 @@
 
 use crate::error::{PollError, PortError, PublishError};
 use crate::payload::Pace;
-use crate::ports::{drain_latest, unix_ns};
+use crate::ports::{drain_latest, publisher, subscriber, unix_ns};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::publisher::Publisher;
@@ -30,10 +30,7 @@ pub struct PacePublisher<S: Service> {
 impl<S: Service> PacePublisher<S> {
     /// Creates the publisher.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
-        let publisher = services::open_pace(node, limits)?
-            .publisher_builder()
-            .create()
-            .map_err(PortError::publisher(names::PACE))?;
+        let publisher = publisher(&services::open_pace(node, limits)?, names::PACE)?;
         Ok(Self { publisher })
     }
 
@@ -58,10 +55,7 @@ pub struct PaceSubscriber<S: Service> {
 impl<S: Service> PaceSubscriber<S> {
     /// Subscribes to the pacing signal.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
-        let subscriber = services::open_pace(node, limits)?
-            .subscriber_builder()
-            .create()
-            .map_err(PortError::subscriber(names::PACE))?;
+        let subscriber = subscriber(&services::open_pace(node, limits)?, names::PACE)?;
         Ok(Self { subscriber })
     }
 

@@ -1,10 +1,13 @@
-//! Building blocks shared by the port modules: the wall clock that stamps messages, and draining
-//! a subscriber of a "latest wins" service down to its newest sample.
+//! Building blocks shared by the port modules: the wall clock that stamps messages, ports with
+//! iceoryx2's default settings on a fixed-size service, and draining a subscriber of a "latest
+//! wins" service down to its newest sample.
 
-use crate::error::PollError;
+use crate::error::{PollError, PortError};
+use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Wall-clock now in ns since the Unix epoch (0 if the clock is before 1970).
@@ -28,4 +31,26 @@ pub(crate) fn drain_latest<S: Service, T: core::fmt::Debug + ZeroCopySend, R>(
         latest = Some(read(&sample));
     }
     Ok(latest)
+}
+
+/// A publisher with default settings on the fixed-size service `service` (named `name`).
+pub(crate) fn publisher<S: Service, T: core::fmt::Debug + ZeroCopySend>(
+    service: &PortFactory<S, T, ()>,
+    name: &'static str,
+) -> Result<Publisher<S, T, ()>, PortError> {
+    service
+        .publisher_builder()
+        .create()
+        .map_err(PortError::publisher(name))
+}
+
+/// A subscriber with default settings on the fixed-size service `service` (named `name`).
+pub(crate) fn subscriber<S: Service, T: core::fmt::Debug + ZeroCopySend>(
+    service: &PortFactory<S, T, ()>,
+    name: &'static str,
+) -> Result<Subscriber<S, T, ()>, PortError> {
+    service
+        .subscriber_builder()
+        .create()
+        .map_err(PortError::subscriber(name))
 }

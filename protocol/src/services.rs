@@ -18,6 +18,7 @@ use crate::payload::{
     Acks, Control, Counters, Pace, RunInfo, TransitionBatchHeader, WeightsHeader,
 };
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
@@ -117,26 +118,92 @@ fn pub_sub_err(
     move |source| OpenError::PublishSubscribe { service, source }
 }
 
-/// The settings shared by every "latest wins" service of a fixed-size payload: history 1 (a late
-/// subscriber gets the newest value at once) and safe overflow (a publisher never blocks).
-fn open_latest_wins<S: Service, T: core::fmt::Debug + ZeroCopySend>(
+/// The capacity and delivery settings of one publish-subscribe service.
+#[derive(Debug, Clone, Copy)]
+struct PubSub {
+    max_publishers: usize,
+    max_subscribers: usize,
+    /// Per-subscriber queue length.
+    buffer: usize,
+    /// Samples a subscriber may hold at once.
+    borrowed: usize,
+    history: usize,
+    safe_overflow: bool,
+}
+
+impl PubSub {
+    /// A "latest wins" service: history 1 (a late subscriber gets the newest value at once) and
+    /// safe overflow (a publisher never blocks).
+    fn latest_wins(
+        max_publishers: usize,
+        max_subscribers: usize,
+        buffer: usize,
+        borrowed: usize,
+    ) -> Self {
+        Self {
+            max_publishers,
+            max_subscribers,
+            buffer,
+            borrowed,
+            history: 1,
+            safe_overflow: true,
+        }
+    }
+
+    /// A value the learner broadcasts to every process, latest wins, one sample at a time.
+    fn learner_broadcast(limits: &Limits) -> Self {
+        Self::latest_wins(Limits::LEARNER_PORTS, limits.broadcast_subscribers(), 1, 1)
+    }
+
+    fn apply<
+        S: Service,
+        P: core::fmt::Debug + IceoryxSend + ?Sized,
+        H: core::fmt::Debug + ZeroCopySend,
+    >(
+        self,
+        limits: &Limits,
+        builder: PubSubBuilder<P, H, S>,
+    ) -> PubSubBuilder<P, H, S> {
+        builder
+            .max_publishers(self.max_publishers)
+            .max_subscribers(self.max_subscribers)
+            .max_nodes(limits.nodes())
+            .subscriber_max_buffer_size(self.buffer)
+            .subscriber_max_borrowed_samples(self.borrowed)
+            .history_size(self.history)
+            .enable_safe_overflow(self.safe_overflow)
+    }
+}
+
+/// Opens (or creates) a service of a fixed-size payload.
+fn open_fixed<S: Service, T: core::fmt::Debug + ZeroCopySend>(
     node: &Node<S>,
     limits: &Limits,
     name: &'static str,
-    max_publishers: usize,
-    max_subscribers: usize,
-    buffer: usize,
-    borrowed: usize,
+    settings: PubSub,
 ) -> Result<publish_subscribe::PortFactory<S, T, ()>, OpenError> {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<T>()
-        .max_publishers(max_publishers)
-        .max_subscribers(max_subscribers)
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(buffer)
-        .subscriber_max_borrowed_samples(borrowed)
-        .history_size(1)
-        .enable_safe_overflow(true)
+    let builder = node
+        .service_builder(&service_name(name)?)
+        .publish_subscribe::<T>();
+    settings
+        .apply(limits, builder)
+        .open_or_create()
+        .map_err(pub_sub_err(name))
+}
+
+/// Opens (or creates) a service of `[f32]` slices with a user header `H`.
+fn open_f32_slices<S: Service, H: core::fmt::Debug + ZeroCopySend>(
+    node: &Node<S>,
+    limits: &Limits,
+    name: &'static str,
+    settings: PubSub,
+) -> Result<publish_subscribe::PortFactory<S, [f32], H>, OpenError> {
+    let builder = node
+        .service_builder(&service_name(name)?)
+        .publish_subscribe::<[f32]>()
+        .user_header::<H>();
+    settings
+        .apply(limits, builder)
         .open_or_create()
         .map_err(pub_sub_err(name))
 }
@@ -166,18 +233,19 @@ pub fn open_transitions<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<TransitionsService<S>, OpenError> {
-    node.service_builder(&service_name(names::TRANSITIONS)?)
-        .publish_subscribe::<[f32]>()
-        .user_header::<TransitionBatchHeader>()
-        .max_publishers(limits.actor_ports())
-        .max_subscribers(Limits::LEARNER_PORTS)
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(limits.transition_queue)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(0)
-        .enable_safe_overflow(false)
-        .open_or_create()
-        .map_err(pub_sub_err(names::TRANSITIONS))
+    open_f32_slices(
+        node,
+        limits,
+        names::TRANSITIONS,
+        PubSub {
+            max_publishers: limits.actor_ports(),
+            max_subscribers: Limits::LEARNER_PORTS,
+            buffer: limits.transition_queue,
+            borrowed: 2,
+            history: 0,
+            safe_overflow: false,
+        },
+    )
 }
 
 /// Opens (or creates) the event service paired with the transitions service.
@@ -199,18 +267,12 @@ pub fn open_weights<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<WeightsService<S>, OpenError> {
-    node.service_builder(&service_name(names::WEIGHTS)?)
-        .publish_subscribe::<[f32]>()
-        .user_header::<WeightsHeader>()
-        .max_publishers(Limits::LEARNER_PORTS)
-        .max_subscribers(limits.broadcast_subscribers())
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(1)
-        .subscriber_max_borrowed_samples(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(pub_sub_err(names::WEIGHTS))
+    open_f32_slices(
+        node,
+        limits,
+        names::WEIGHTS,
+        PubSub::learner_broadcast(limits),
+    )
 }
 
 /// Opens (or creates) the event service paired with the weights broadcast.
@@ -232,14 +294,16 @@ pub fn open_counters<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<CountersService<S>, OpenError> {
-    open_latest_wins::<S, Counters>(
+    open_fixed::<S, Counters>(
         node,
         limits,
         names::COUNTERS,
-        limits.actor_ports() + Limits::LEARNER_PORTS + 2,
-        Limits::INSPECTORS,
-        1,
-        1,
+        PubSub::latest_wins(
+            limits.actor_ports() + Limits::LEARNER_PORTS + 2,
+            Limits::INSPECTORS,
+            1,
+            1,
+        ),
     )
 }
 
@@ -248,14 +312,11 @@ pub fn open_control<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<ControlService<S>, OpenError> {
-    open_latest_wins::<S, Control>(
+    open_fixed::<S, Control>(
         node,
         limits,
         names::CONTROL,
-        4,
-        limits.broadcast_subscribers(),
-        8,
-        2,
+        PubSub::latest_wins(4, limits.broadcast_subscribers(), 8, 2),
     )
 }
 
@@ -264,39 +325,20 @@ pub fn open_run_info<S: Service>(
     node: &Node<S>,
     limits: &Limits,
 ) -> Result<RunInfoService<S>, OpenError> {
-    open_latest_wins::<S, RunInfo>(
+    open_fixed::<S, RunInfo>(
         node,
         limits,
         names::RUN_INFO,
-        Limits::LEARNER_PORTS,
-        limits.broadcast_subscribers(),
-        1,
-        1,
+        PubSub::learner_broadcast(limits),
     )
 }
 
 /// Opens (or creates) the acks service.
 pub fn open_acks<S: Service>(node: &Node<S>, limits: &Limits) -> Result<AcksService<S>, OpenError> {
-    open_latest_wins::<S, Acks>(
-        node,
-        limits,
-        names::ACKS,
-        Limits::LEARNER_PORTS,
-        limits.broadcast_subscribers(),
-        1,
-        1,
-    )
+    open_fixed::<S, Acks>(node, limits, names::ACKS, PubSub::learner_broadcast(limits))
 }
 
 /// Opens (or creates) the pace service.
 pub fn open_pace<S: Service>(node: &Node<S>, limits: &Limits) -> Result<PaceService<S>, OpenError> {
-    open_latest_wins::<S, Pace>(
-        node,
-        limits,
-        names::PACE,
-        Limits::LEARNER_PORTS,
-        limits.broadcast_subscribers(),
-        1,
-        1,
-    )
+    open_fixed::<S, Pace>(node, limits, names::PACE, PubSub::learner_broadcast(limits))
 }

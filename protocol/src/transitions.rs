@@ -16,7 +16,7 @@
 
 use crate::error::{PollError, PortError, ProtocolError, PublishError, ShapeError};
 use crate::payload::{AckEntry, Acks, TransitionBatchHeader, TransitionMeta, MAX_ACKS, MAX_BATCH};
-use crate::ports::drain_latest;
+use crate::ports::{drain_latest, subscriber};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::listener::Listener;
@@ -96,8 +96,7 @@ impl<S: Service> TransitionSender<S> {
         if obs_dim == 0 {
             return Err(ShapeError::ZeroObsDim.into());
         }
-        let publisher = services::open_transitions(node, limits)
-            .map_err(PortError::from)?
+        let publisher = services::open_transitions(node, limits)?
             .publisher_builder()
             .initial_max_slice_len(2 * MAX_BATCH * obs_dim)
             .allocation_strategy(AllocationStrategy::Static)
@@ -105,16 +104,11 @@ impl<S: Service> TransitionSender<S> {
             .max_loaned_samples(2)
             .create()
             .map_err(PortError::publisher(names::TRANSITIONS))?;
-        let notifier = services::open_transitions_event(node, limits)
-            .map_err(PortError::from)?
+        let notifier = services::open_transitions_event(node, limits)?
             .notifier_builder()
             .create()
             .map_err(PortError::notifier(names::TRANSITIONS_EVENT))?;
-        let acks = services::open_acks(node, limits)
-            .map_err(PortError::from)?
-            .subscriber_builder()
-            .create()
-            .map_err(PortError::subscriber(names::ACKS))?;
+        let acks = subscriber(&services::open_acks(node, limits)?, names::ACKS)?;
         let header = TransitionBatchHeader {
             protocol_version: PROTOCOL_VERSION,
             actor_id,

@@ -4,7 +4,7 @@
 //! Results go to stdout as one `RESULT key=value ...` line so the caller can assert on them.
 
 use anyhow::{bail, Context, Result};
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use navfleet_protocol::{self as proto, Ipc, Limits, RunInfo, TransitionMeta};
 use navfleet_tests::peer_weights;
 use std::path::PathBuf;
@@ -20,17 +20,34 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// What a peer's run looks like: the values the join handshake and the batch headers compare.
+#[derive(Args, Debug, Clone, Copy)]
+struct RunShape {
+    #[arg(long, default_value_t = 20)]
+    obs_dim: u32,
+    #[arg(long, default_value_t = 5)]
+    n_actions: u32,
+    #[arg(long, default_value_t = 7)]
+    config_hash: u64,
+}
+
+impl RunShape {
+    fn expectation(&self) -> proto::JoinExpectation {
+        proto::JoinExpectation {
+            config_hash: self.config_hash,
+            obs_dim: self.obs_dim,
+            n_actions: self.n_actions,
+        }
+    }
+}
+
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Announce a run (like the learner) and receive transitions until `--done-file` exists and
     /// the queue is empty, or `--expect` transitions arrived.
     Learner {
-        #[arg(long, default_value_t = 20)]
-        obs_dim: u32,
-        #[arg(long, default_value_t = 5)]
-        n_actions: u32,
-        #[arg(long, default_value_t = 7)]
-        config_hash: u64,
+        #[command(flatten)]
+        shape: RunShape,
         /// Announce this protocol version instead of the real one (to test refusal).
         #[arg(long)]
         announce_version: Option<u32>,
@@ -54,12 +71,8 @@ enum Cmd {
     Actor {
         #[arg(long)]
         actor_id: u32,
-        #[arg(long, default_value_t = 20)]
-        obs_dim: u32,
-        #[arg(long, default_value_t = 5)]
-        n_actions: u32,
-        #[arg(long, default_value_t = 7)]
-        config_hash: u64,
+        #[command(flatten)]
+        shape: RunShape,
         #[arg(long, default_value_t = 100)]
         batches: u64,
         /// Publish for this many seconds instead of a fixed number of batches.
@@ -81,12 +94,8 @@ enum Cmd {
     },
     /// Only perform the join handshake and report the result.
     Join {
-        #[arg(long, default_value_t = 20)]
-        obs_dim: u32,
-        #[arg(long, default_value_t = 5)]
-        n_actions: u32,
-        #[arg(long, default_value_t = 7)]
-        config_hash: u64,
+        #[command(flatten)]
+        shape: RunShape,
         #[arg(long, default_value_t = 5000)]
         timeout_ms: u64,
     },
@@ -208,9 +217,12 @@ fn run(cli: Cli) -> Result<()> {
     let prefix = cli.prefix.as_str();
     match cli.cmd {
         Cmd::Learner {
-            obs_dim,
-            n_actions,
-            config_hash,
+            shape:
+                RunShape {
+                    obs_dim,
+                    n_actions,
+                    config_hash,
+                },
             announce_version,
             expect,
             done_file,
@@ -295,9 +307,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Actor {
             actor_id,
-            obs_dim,
-            n_actions,
-            config_hash,
+            shape,
             batches,
             seconds,
             batch_len,
@@ -308,13 +318,19 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let node = proto::create_node::<Ipc>(prefix, &format!("actor{actor_id}"))?;
             if !no_join {
-                let expect = proto::JoinExpectation {
-                    config_hash,
-                    obs_dim,
-                    n_actions,
-                };
-                join(&node, prefix, &limits, Duration::from_secs(10), &expect)?;
+                join(
+                    &node,
+                    prefix,
+                    &limits,
+                    Duration::from_secs(10),
+                    &shape.expectation(),
+                )?;
             }
+            let RunShape {
+                obs_dim,
+                n_actions,
+                config_hash,
+            } = shape;
             let mut tx = proto::TransitionSender::new(
                 &node,
                 &limits,
@@ -368,24 +384,14 @@ fn run(cli: Cli) -> Result<()> {
                 s.produced, s.delivered, s.dropped, s.batches, s.dropped_batches, s.retries, s.unacknowledged
             );
         }
-        Cmd::Join {
-            obs_dim,
-            n_actions,
-            config_hash,
-            timeout_ms,
-        } => {
+        Cmd::Join { shape, timeout_ms } => {
             let node = proto::create_node::<Ipc>(prefix, "joiner")?;
-            let expect = proto::JoinExpectation {
-                config_hash,
-                obs_dim,
-                n_actions,
-            };
             let info = join(
                 &node,
                 prefix,
                 &limits,
                 Duration::from_millis(timeout_ms),
-                &expect,
+                &shape.expectation(),
             )?;
             println!("RESULT joined=1 learner_pid={}", info.learner_pid);
         }
