@@ -280,3 +280,23 @@ pub fn read_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unique_prefixes_are_valid_run_prefixes_and_differ() {
+        let a = unique_prefix("a very long tag with spaces");
+        let b = unique_prefix("a very long tag with spaces");
+        navfleet_protocol::validate_prefix(&a).unwrap();
+        assert_ne!(a, b);
+    }
+
+    #[test]
+    fn parse_kv_reads_the_last_tagged_line() {
+        let out = b"RESULT total=1\nnoise\nRESULT total=2 bad=0\n";
+        let kv = parse_kv(out, "RESULT");
+        assert_eq!((kv["total"].as_str(), kv["bad"].as_str()), ("2", "0"));
+    }
+}

@@ -148,7 +148,8 @@ fn max_episodes_stops_the_run_and_every_finished_episode_is_logged() {
     let wd = Watchdog::new("max_episodes", Duration::from_secs(240));
     let dir = TempDir::new("episodes");
     let run = dir.path().join("run");
-    // 000's world: episodes end on reach or collision, so a random policy finishes them fast.
+    // In the random_000 world episodes end on reach or collision, so a random policy finishes
+    // them fast.
     let world = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/worlds/random_000.toml");
     let child = train(
         &wd,
