@@ -13,11 +13,13 @@
 //! | `pace` | learner -> actors | lossy, latest wins | a level, not an event: only the newest matters |
 //! | `run_info` | learner -> joiners | history 1 | the join handshake: version, config hash, shapes |
 
-use crate::error::ProtocolError;
+use crate::error::OpenError;
 use crate::payload::{
     Acks, Control, Counters, Pace, RunInfo, TransitionBatchHeader, WeightsHeader,
 };
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 /// Service names. They are relative: the run prefix (see [`crate::iox_config`]) isolates runs.
@@ -106,123 +108,202 @@ pub type PaceService<S> = publish_subscribe::PortFactory<S, Pace, ()>;
 /// An event service.
 pub type EventService<S> = event::PortFactory<S>;
 
-fn service_name(name: &'static str) -> Result<ServiceName, ProtocolError> {
-    ServiceName::new(name).map_err(|e| ProtocolError::Service {
-        service: name,
-        detail: format!("invalid service name: {e:?}"),
-    })
+fn service_name(service: &'static str) -> Result<ServiceName, OpenError> {
+    ServiceName::new(service).map_err(|source| OpenError::Name { service, source })
 }
 
-fn service_err(service: &'static str) -> impl FnOnce(&dyn core::fmt::Debug) -> ProtocolError {
-    move |e| ProtocolError::Service {
-        service,
-        detail: format!("{e:?}"),
+fn pub_sub_err(
+    service: &'static str,
+) -> impl FnOnce(PublishSubscribeOpenOrCreateError) -> OpenError {
+    move |source| OpenError::PublishSubscribe { service, source }
+}
+
+/// The capacity and delivery settings of one publish-subscribe service.
+#[derive(Debug, Clone, Copy)]
+struct PubSub {
+    max_publishers: usize,
+    max_subscribers: usize,
+    /// Per-subscriber queue length.
+    buffer: usize,
+    /// Samples a subscriber may hold at once.
+    borrowed: usize,
+    history: usize,
+    safe_overflow: bool,
+}
+
+impl PubSub {
+    /// A "latest wins" service: history 1 (a late subscriber gets the newest value at once) and
+    /// safe overflow (a publisher never blocks).
+    fn latest_wins(
+        max_publishers: usize,
+        max_subscribers: usize,
+        buffer: usize,
+        borrowed: usize,
+    ) -> Self {
+        Self {
+            max_publishers,
+            max_subscribers,
+            buffer,
+            borrowed,
+            history: 1,
+            safe_overflow: true,
+        }
+    }
+
+    /// A value the learner broadcasts to every process, latest wins, one sample at a time.
+    fn learner_broadcast(limits: &Limits) -> Self {
+        Self::latest_wins(Limits::LEARNER_PORTS, limits.broadcast_subscribers(), 1, 1)
+    }
+
+    fn apply<
+        S: Service,
+        P: core::fmt::Debug + IceoryxSend + ?Sized,
+        H: core::fmt::Debug + ZeroCopySend,
+    >(
+        self,
+        limits: &Limits,
+        builder: PubSubBuilder<P, H, S>,
+    ) -> PubSubBuilder<P, H, S> {
+        builder
+            .max_publishers(self.max_publishers)
+            .max_subscribers(self.max_subscribers)
+            .max_nodes(limits.nodes())
+            .subscriber_max_buffer_size(self.buffer)
+            .subscriber_max_borrowed_samples(self.borrowed)
+            .history_size(self.history)
+            .enable_safe_overflow(self.safe_overflow)
     }
 }
 
-/// The settings shared by every "latest wins" service of a fixed-size payload: history 1 (a late
-/// subscriber gets the newest value at once) and safe overflow (a publisher never blocks).
-fn open_latest_wins<S: Service, T: core::fmt::Debug + ZeroCopySend>(
+/// Opens (or creates) a service of a fixed-size payload.
+fn open_fixed<S: Service, T: core::fmt::Debug + ZeroCopySend>(
     node: &Node<S>,
     limits: &Limits,
     name: &'static str,
-    max_publishers: usize,
-    max_subscribers: usize,
-    buffer: usize,
-    borrowed: usize,
-) -> Result<publish_subscribe::PortFactory<S, T, ()>, ProtocolError> {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<T>()
-        .max_publishers(max_publishers)
-        .max_subscribers(max_subscribers)
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(buffer)
-        .subscriber_max_borrowed_samples(borrowed)
-        .history_size(1)
-        .enable_safe_overflow(true)
+    settings: PubSub,
+) -> Result<publish_subscribe::PortFactory<S, T, ()>, OpenError> {
+    let builder = node
+        .service_builder(&service_name(name)?)
+        .publish_subscribe::<T>();
+    settings
+        .apply(limits, builder)
         .open_or_create()
-        .map_err(|e| service_err(name)(&e))
+        .map_err(pub_sub_err(name))
+}
+
+/// Opens (or creates) a service of `[f32]` slices with a user header `H`.
+fn open_f32_slices<S: Service, H: core::fmt::Debug + ZeroCopySend>(
+    node: &Node<S>,
+    limits: &Limits,
+    name: &'static str,
+    settings: PubSub,
+) -> Result<publish_subscribe::PortFactory<S, [f32], H>, OpenError> {
+    let builder = node
+        .service_builder(&service_name(name)?)
+        .publish_subscribe::<[f32]>()
+        .user_header::<H>();
+    settings
+        .apply(limits, builder)
+        .open_or_create()
+        .map_err(pub_sub_err(name))
+}
+
+/// The event service paired with a publish-subscribe service.
+fn open_event<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+    name: &'static str,
+    max_notifiers: usize,
+    max_listeners: usize,
+) -> Result<EventService<S>, OpenError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(max_notifiers)
+        .max_listeners(max_listeners)
+        .max_nodes(limits.nodes())
+        .open_or_create()
+        .map_err(|source| OpenError::Event {
+            service: name,
+            source,
+        })
 }
 
 /// Opens (or creates) the transitions service.
 pub fn open_transitions<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<TransitionsService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::TRANSITIONS)?)
-        .publish_subscribe::<[f32]>()
-        .user_header::<TransitionBatchHeader>()
-        .max_publishers(limits.actor_ports())
-        .max_subscribers(Limits::LEARNER_PORTS)
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(limits.transition_queue)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(0)
-        .enable_safe_overflow(false)
-        .open_or_create()
-        .map_err(|e| service_err(names::TRANSITIONS)(&e))
+) -> Result<TransitionsService<S>, OpenError> {
+    open_f32_slices(
+        node,
+        limits,
+        names::TRANSITIONS,
+        PubSub {
+            max_publishers: limits.actor_ports(),
+            max_subscribers: Limits::LEARNER_PORTS,
+            buffer: limits.transition_queue,
+            borrowed: 2,
+            history: 0,
+            safe_overflow: false,
+        },
+    )
 }
 
 /// Opens (or creates) the event service paired with the transitions service.
 pub fn open_transitions_event<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<EventService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::TRANSITIONS_EVENT)?)
-        .event()
-        .max_notifiers(limits.actor_ports())
-        .max_listeners(Limits::LEARNER_PORTS)
-        .max_nodes(limits.nodes())
-        .open_or_create()
-        .map_err(|e| service_err(names::TRANSITIONS_EVENT)(&e))
+) -> Result<EventService<S>, OpenError> {
+    open_event(
+        node,
+        limits,
+        names::TRANSITIONS_EVENT,
+        limits.actor_ports(),
+        Limits::LEARNER_PORTS,
+    )
 }
 
 /// Opens (or creates) the weights broadcast.
 pub fn open_weights<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<WeightsService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::WEIGHTS)?)
-        .publish_subscribe::<[f32]>()
-        .user_header::<WeightsHeader>()
-        .max_publishers(Limits::LEARNER_PORTS)
-        .max_subscribers(limits.broadcast_subscribers())
-        .max_nodes(limits.nodes())
-        .subscriber_max_buffer_size(1)
-        .subscriber_max_borrowed_samples(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| service_err(names::WEIGHTS)(&e))
+) -> Result<WeightsService<S>, OpenError> {
+    open_f32_slices(
+        node,
+        limits,
+        names::WEIGHTS,
+        PubSub::learner_broadcast(limits),
+    )
 }
 
 /// Opens (or creates) the event service paired with the weights broadcast.
 pub fn open_weights_event<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<EventService<S>, ProtocolError> {
-    node.service_builder(&service_name(names::WEIGHTS_EVENT)?)
-        .event()
-        .max_notifiers(Limits::LEARNER_PORTS)
-        .max_listeners(limits.broadcast_subscribers())
-        .max_nodes(limits.nodes())
-        .open_or_create()
-        .map_err(|e| service_err(names::WEIGHTS_EVENT)(&e))
+) -> Result<EventService<S>, OpenError> {
+    open_event(
+        node,
+        limits,
+        names::WEIGHTS_EVENT,
+        Limits::LEARNER_PORTS,
+        limits.broadcast_subscribers(),
+    )
 }
 
 /// Opens (or creates) the counters service.
 pub fn open_counters<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<CountersService<S>, ProtocolError> {
-    open_latest_wins::<S, Counters>(
+) -> Result<CountersService<S>, OpenError> {
+    open_fixed::<S, Counters>(
         node,
         limits,
         names::COUNTERS,
-        limits.actor_ports() + Limits::LEARNER_PORTS + 2,
-        Limits::INSPECTORS,
-        1,
-        1,
+        PubSub::latest_wins(
+            limits.actor_ports() + Limits::LEARNER_PORTS + 2,
+            Limits::INSPECTORS,
+            1,
+            1,
+        ),
     )
 }
 
@@ -230,15 +311,12 @@ pub fn open_counters<S: Service>(
 pub fn open_control<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<ControlService<S>, ProtocolError> {
-    open_latest_wins::<S, Control>(
+) -> Result<ControlService<S>, OpenError> {
+    open_fixed::<S, Control>(
         node,
         limits,
         names::CONTROL,
-        4,
-        limits.broadcast_subscribers(),
-        8,
-        2,
+        PubSub::latest_wins(4, limits.broadcast_subscribers(), 8, 2),
     )
 }
 
@@ -246,46 +324,21 @@ pub fn open_control<S: Service>(
 pub fn open_run_info<S: Service>(
     node: &Node<S>,
     limits: &Limits,
-) -> Result<RunInfoService<S>, ProtocolError> {
-    open_latest_wins::<S, RunInfo>(
+) -> Result<RunInfoService<S>, OpenError> {
+    open_fixed::<S, RunInfo>(
         node,
         limits,
         names::RUN_INFO,
-        Limits::LEARNER_PORTS,
-        limits.broadcast_subscribers(),
-        1,
-        1,
+        PubSub::learner_broadcast(limits),
     )
 }
 
 /// Opens (or creates) the acks service.
-pub fn open_acks<S: Service>(
-    node: &Node<S>,
-    limits: &Limits,
-) -> Result<AcksService<S>, ProtocolError> {
-    open_latest_wins::<S, Acks>(
-        node,
-        limits,
-        names::ACKS,
-        Limits::LEARNER_PORTS,
-        limits.broadcast_subscribers(),
-        1,
-        1,
-    )
+pub fn open_acks<S: Service>(node: &Node<S>, limits: &Limits) -> Result<AcksService<S>, OpenError> {
+    open_fixed::<S, Acks>(node, limits, names::ACKS, PubSub::learner_broadcast(limits))
 }
 
 /// Opens (or creates) the pace service.
-pub fn open_pace<S: Service>(
-    node: &Node<S>,
-    limits: &Limits,
-) -> Result<PaceService<S>, ProtocolError> {
-    open_latest_wins::<S, Pace>(
-        node,
-        limits,
-        names::PACE,
-        Limits::LEARNER_PORTS,
-        limits.broadcast_subscribers(),
-        1,
-        1,
-    )
+pub fn open_pace<S: Service>(node: &Node<S>, limits: &Limits) -> Result<PaceService<S>, OpenError> {
+    open_fixed::<S, Pace>(node, limits, names::PACE, PubSub::learner_broadcast(limits))
 }

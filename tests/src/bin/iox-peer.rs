@@ -4,8 +4,9 @@
 //! Results go to stdout as one `RESULT key=value ...` line so the caller can assert on them.
 
 use anyhow::{bail, Context, Result};
-use clap::{Parser, Subcommand};
-use navfleet_protocol::{self as proto, Ipc, Limits, RunInfo, TransitionMeta, WeightsHeader};
+use clap::{Args, Parser, Subcommand};
+use navfleet_protocol::{self as proto, Ipc, Limits, RunInfo, TransitionMeta};
+use navfleet_tests::peer_weights;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -19,17 +20,34 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// What a peer's run looks like: the values the join handshake and the batch headers compare.
+#[derive(Args, Debug, Clone, Copy)]
+struct RunShape {
+    #[arg(long, default_value_t = 20)]
+    obs_dim: u32,
+    #[arg(long, default_value_t = 5)]
+    n_actions: u32,
+    #[arg(long, default_value_t = 7)]
+    config_hash: u64,
+}
+
+impl RunShape {
+    fn expectation(&self) -> proto::JoinExpectation {
+        proto::JoinExpectation {
+            config_hash: self.config_hash,
+            obs_dim: self.obs_dim,
+            n_actions: self.n_actions,
+        }
+    }
+}
+
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Announce a run (like the learner) and receive transitions until `--done-file` exists and
     /// the queue is empty, or `--expect` transitions arrived.
     Learner {
-        #[arg(long, default_value_t = 20)]
-        obs_dim: u32,
-        #[arg(long, default_value_t = 5)]
-        n_actions: u32,
-        #[arg(long, default_value_t = 7)]
-        config_hash: u64,
+        #[command(flatten)]
+        shape: RunShape,
         /// Announce this protocol version instead of the real one (to test refusal).
         #[arg(long)]
         announce_version: Option<u32>,
@@ -53,12 +71,8 @@ enum Cmd {
     Actor {
         #[arg(long)]
         actor_id: u32,
-        #[arg(long, default_value_t = 20)]
-        obs_dim: u32,
-        #[arg(long, default_value_t = 5)]
-        n_actions: u32,
-        #[arg(long, default_value_t = 7)]
-        config_hash: u64,
+        #[command(flatten)]
+        shape: RunShape,
         #[arg(long, default_value_t = 100)]
         batches: u64,
         /// Publish for this many seconds instead of a fixed number of batches.
@@ -80,12 +94,8 @@ enum Cmd {
     },
     /// Only perform the join handshake and report the result.
     Join {
-        #[arg(long, default_value_t = 20)]
-        obs_dim: u32,
-        #[arg(long, default_value_t = 5)]
-        n_actions: u32,
-        #[arg(long, default_value_t = 7)]
-        config_hash: u64,
+        #[command(flatten)]
+        shape: RunShape,
         #[arg(long, default_value_t = 5000)]
         timeout_ms: u64,
     },
@@ -189,14 +199,30 @@ impl Verifier {
     }
 }
 
+/// Waits for the learner's announcement and checks it against `expect`, as an actor does.
+fn join(
+    node: &iceoryx2::prelude::Node<Ipc>,
+    prefix: &str,
+    limits: &Limits,
+    timeout: Duration,
+    expect: &proto::JoinExpectation,
+) -> Result<RunInfo> {
+    let info = proto::wait_for_run_info(node, prefix, limits, timeout)?;
+    proto::check_join(&info, "actor", expect)?;
+    Ok(info)
+}
+
 fn run(cli: Cli) -> Result<()> {
     let limits = Limits::default();
     let prefix = cli.prefix.as_str();
     match cli.cmd {
         Cmd::Learner {
-            obs_dim,
-            n_actions,
-            config_hash,
+            shape:
+                RunShape {
+                    obs_dim,
+                    n_actions,
+                    config_hash,
+                },
             announce_version,
             expect,
             done_file,
@@ -281,9 +307,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Actor {
             actor_id,
-            obs_dim,
-            n_actions,
-            config_hash,
+            shape,
             batches,
             seconds,
             batch_len,
@@ -294,18 +318,19 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let node = proto::create_node::<Ipc>(prefix, &format!("actor{actor_id}"))?;
             if !no_join {
-                let info =
-                    proto::wait_for_run_info(&node, prefix, &limits, Duration::from_secs(10))?;
-                proto::check_join(
-                    &info,
-                    "actor",
-                    &proto::JoinExpectation {
-                        config_hash,
-                        obs_dim,
-                        n_actions,
-                    },
+                join(
+                    &node,
+                    prefix,
+                    &limits,
+                    Duration::from_secs(10),
+                    &shape.expectation(),
                 )?;
             }
+            let RunShape {
+                obs_dim,
+                n_actions,
+                config_hash,
+            } = shape;
             let mut tx = proto::TransitionSender::new(
                 &node,
                 &limits,
@@ -359,27 +384,14 @@ fn run(cli: Cli) -> Result<()> {
                 s.produced, s.delivered, s.dropped, s.batches, s.dropped_batches, s.retries, s.unacknowledged
             );
         }
-        Cmd::Join {
-            obs_dim,
-            n_actions,
-            config_hash,
-            timeout_ms,
-        } => {
+        Cmd::Join { shape, timeout_ms } => {
             let node = proto::create_node::<Ipc>(prefix, "joiner")?;
-            let info = proto::wait_for_run_info(
+            let info = join(
                 &node,
                 prefix,
                 &limits,
                 Duration::from_millis(timeout_ms),
-            )?;
-            proto::check_join(
-                &info,
-                "actor",
-                &proto::JoinExpectation {
-                    config_hash,
-                    obs_dim,
-                    n_actions,
-                },
+                &shape.expectation(),
             )?;
             println!("RESULT joined=1 learner_pid={}", info.learner_pid);
         }
@@ -395,19 +407,7 @@ fn run(cli: Cli) -> Result<()> {
             let publisher = proto::WeightsPublisher::new(&node, &limits, n_params)?;
             let mut params = vec![0f32; n_params];
             for i in 0..count {
-                let version = first_version + i;
-                params
-                    .iter_mut()
-                    .enumerate()
-                    .for_each(|(k, p)| *p = (k as u64 ^ version) as f32);
-                publisher.publish(
-                    WeightsHeader {
-                        version,
-                        layout_hash: 42,
-                        ..Default::default()
-                    },
-                    &params,
-                )?;
+                peer_weights::publish(&publisher, &mut params, first_version + i)?;
                 if interval_ms > 0 {
                     std::thread::sleep(Duration::from_millis(interval_ms));
                 }
@@ -435,15 +435,15 @@ fn run(cli: Cli) -> Result<()> {
                 if let Some(s) = sub.latest()? {
                     let now = proto::unix_ns();
                     let h = *s.user_header();
-                    proto::check_weights(&h, s.payload().len(), 42, n_params)?;
+                    proto::check_weights(
+                        &h,
+                        s.payload().len(),
+                        peer_weights::LAYOUT_HASH,
+                        n_params,
+                    )?;
                     if h.version > last {
                         last = h.version;
-                        let p = s.payload();
-                        let ok = p
-                            .iter()
-                            .enumerate()
-                            .step_by(4099)
-                            .all(|(k, v)| *v == (k as u64 ^ h.version) as f32);
+                        let ok = peer_weights::intact(s.payload(), h.version);
                         println!(
                             "SEEN version={} latency_ns={} intact={}",
                             h.version,
