@@ -93,17 +93,14 @@ pub struct Outcome {
 /// Runs a whole training (or bench) run and returns how it ended.
 pub fn run(cfg: RunConfig, opts: &Options) -> Result<Outcome> {
     let launch = Launch::prepare(cfg, opts)?;
-    // The launcher's own ports live here rather than in the Supervisor: the protocol crate does
-    // not name their iceoryx2 types, and they must be dropped before the run's files are removed.
+    // The launcher's own ports live here rather than in the Supervisor: they must be dropped
+    // before the run's files are removed, which `Supervisor::finish` does.
     let node = proto::create_node::<Ipc>(&launch.prefix, "launcher")
         .context("creating the launcher's iceoryx2 node")?;
     let mut reader =
         CountersReader::new(&node, &launch.limits).context("subscribing to the run's counters")?;
-    let control = proto::services::open_control(&node, &launch.limits)
-        .context("opening the control service")?
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("control publisher: {e:?}"))?;
+    let mut control = proto::ControlPublisher::new(&node, &launch.limits)
+        .context("opening the control service")?;
 
     let mut sup = Supervisor::spawn(launch)?;
     let reason = loop {
@@ -127,7 +124,8 @@ pub fn run(cfg: RunConfig, opts: &Options) -> Result<Outcome> {
     // Ordered stop: actors first (they flush and wait for the learner's receipt), then the
     // learner (final checkpoint), each with a deadline after which it is killed.
     sup.stop_actors();
-    let _ = control.send_copy(stop_message());
+    // Best effort: a learner that misses it still gets SIGTERM next.
+    let _ = control.send_stop();
     sup.stop_learner();
 
     let final_counters = reader.poll().unwrap_or_default();
@@ -135,16 +133,6 @@ pub fn run(cfg: RunConfig, opts: &Options) -> Result<Outcome> {
     drop(control);
     drop(node);
     sup.finish(reason, final_counters)
-}
-
-/// The control message that tells every process of the run to stop.
-fn stop_message() -> proto::Control {
-    proto::Control {
-        protocol_version: proto::PROTOCOL_VERSION,
-        kind: proto::control::STOP,
-        seq: 1,
-        unix_ns: proto::unix_ns(),
-    }
 }
 
 /// Setup, decided before the first child starts: the checked options and binaries, the run

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use navfleet_core::config::{Algo, RunConfig};
 use navfleet_core::policy::NetworkLayout;
 use navfleet_core::signals;
-use navfleet_protocol::{self as proto, control, role, Counters, Ipc, Limits, RunInfo};
+use navfleet_protocol::{self as proto, role, Counters, Ipc, Limits, RunInfo};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -55,56 +55,29 @@ struct Ports {
     _node: iceoryx2::node::Node<Ipc>,
     weights: proto::WeightsPublisher<Ipc>,
     counters: proto::CountersPublisher<Ipc>,
-    pace: iceoryx2::port::publisher::Publisher<Ipc, proto::Pace, ()>,
-    control: iceoryx2::port::subscriber::Subscriber<Ipc, proto::Control, ()>,
+    pace: proto::PacePublisher<Ipc>,
+    control: proto::ControlSubscriber<Ipc>,
 }
 
 impl Ports {
     fn open(prefix: &str, limits: &Limits, n_params: usize) -> Result<Self> {
         let node =
             proto::create_node::<Ipc>(prefix, "learner").context("creating iceoryx2 node")?;
-        let weights = proto::WeightsPublisher::new(&node, limits, n_params)?;
-        let counters = proto::CountersPublisher::new(&node, limits)?;
-        let pace = proto::services::open_pace(&node, limits)?
-            .publisher_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("pace publisher: {e:?}"))?;
-        let control = proto::services::open_control(&node, limits)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("control subscriber: {e:?}"))?;
         Ok(Self {
+            weights: proto::WeightsPublisher::new(&node, limits, n_params)?,
+            counters: proto::CountersPublisher::new(&node, limits)?,
+            pace: proto::PacePublisher::new(&node, limits)?,
+            control: proto::ControlSubscriber::new(&node, limits)?,
             _node: node,
-            weights,
-            counters,
-            pace,
-            control,
         })
     }
 
-    /// True if the launcher sent a stop command.
-    fn stop_commanded(&self) -> Result<bool> {
-        let mut stop = false;
-        while let Some(c) = self
-            .control
-            .receive()
-            .map_err(|e| anyhow::anyhow!("control receive: {e:?}"))?
-        {
-            stop |= c.kind == control::STOP;
-        }
-        Ok(stop)
-    }
-
     fn send_pace(&self, received: u64, allowed: u64) -> Result<()> {
-        self.pace
-            .send_copy(proto::Pace {
-                protocol_version: proto::PROTOCOL_VERSION,
-                _reserved: 0,
-                env_steps_received: received,
-                env_steps_allowed: allowed,
-                unix_ns: proto::unix_ns(),
-            })
-            .map_err(|e| anyhow::anyhow!("pace send: {e:?}"))?;
+        self.pace.publish(proto::Pace {
+            env_steps_received: received,
+            env_steps_allowed: allowed,
+            ..Default::default()
+        })?;
         Ok(())
     }
 }
@@ -236,7 +209,7 @@ impl LearnerProcess {
             if signals::stop_requested() {
                 return Ok("signal");
             }
-            if self.ports.stop_commanded()? {
+            if self.ports.control.stop_requested()? {
                 signals::request_stop();
                 return Ok("stop command");
             }
