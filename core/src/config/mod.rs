@@ -4,9 +4,25 @@
 //!
 //! It lives in `navfleet-core`, not in the learner, so that the launcher validates a whole run
 //! without linking libtorch; every algorithm file of the learner names the settings it reads.
+//!
+//! - [`run`]: [`RunConfig`] and its run/actor/eval sections, loading, overrides, the hash;
+//! - [`learner`]: [`LearnerConfig`] (checkpoint, metrics) and [`ConfigError`];
+//! - [`network`], [`dqn`], [`a2c`]: the learner's network and per-algorithm sections;
+//! - [`layering`]: the one TOML layering rule every layered config uses;
+//! - [`invalid`]: [`InvalidValue`], the one "key = value: reason" error.
 
+pub mod a2c;
+pub mod dqn;
+pub mod invalid;
+pub mod layering;
 pub mod learner;
+pub mod network;
 pub mod run;
 
+pub use a2c::*;
+pub use dqn::*;
+pub use invalid::InvalidValue;
+pub use layering::layer;
 pub use learner::*;
+pub use network::*;
 pub use run::*;

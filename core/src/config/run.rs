@@ -5,7 +5,8 @@
 //! The launcher resolves and validates it once, writes the resolved TOML into the run directory,
 //! and passes that file's path to every child; children never re-derive defaults on their own.
 
-use crate::config::LearnerConfig;
+use crate::config::invalid::{ensure, nonzero, InvalidValue};
+use crate::config::{layer, LearnerConfig};
 use crate::sim::EnvConfig;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -34,16 +35,9 @@ pub enum RunConfigError {
         /// Why it was rejected.
         reason: String,
     },
-    /// A value is out of range.
-    #[error("{key} = {value}: {reason}")]
-    Invalid {
-        /// Dotted key.
-        key: String,
-        /// The value given.
-        value: String,
-        /// Why it was rejected.
-        reason: String,
-    },
+    /// A value is out of range (`actor.num_envs = 0: must be in 1..=4096`).
+    #[error(transparent)]
+    Invalid(#[from] InvalidValue),
     /// The env section is invalid.
     // Not `#[from]`: that would also make the SimError the source, and `{:#}` printed the
     // message twice ("env: X: X").
@@ -191,7 +185,6 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
-    /// The embedded default run.
     /// Loads and validates a resolved run config file (what every child process reads).
     pub fn load(path: &std::path::Path) -> Result<Self, RunConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| RunConfigError::Read {
@@ -203,6 +196,7 @@ impl RunConfig {
         Ok(cfg)
     }
 
+    /// The embedded default run ([`DEFAULT_CONFIG_TOML`] over the defaults).
     pub fn embedded_default() -> Result<Self, RunConfigError> {
         Self::from_layers(&[(
             "embedded default config".into(),
@@ -225,26 +219,26 @@ impl RunConfig {
     /// `configs/lidar/A3.toml`). Unknown keys are rejected after merging, naming the key.
     pub fn from_layers(layers: &[(String, String, Option<&str>)]) -> Result<Self, RunConfigError> {
         let mut root =
-            toml::Value::try_from(RunConfig::default()).map_err(|e| RunConfigError::Parse {
+            toml::Table::try_from(RunConfig::default()).map_err(|e| RunConfigError::Parse {
                 origin: "defaults".into(),
                 message: e.to_string(),
             })?;
         for (origin, text, section) in layers {
-            let layer: toml::Table = toml::from_str(text).map_err(|e| RunConfigError::Parse {
+            let over: toml::Table = toml::from_str(text).map_err(|e| RunConfigError::Parse {
                 origin: origin.clone(),
                 message: e.to_string(),
             })?;
             let target = match section {
                 None => &mut root,
                 Some(s) => root
-                    .as_table_mut()
-                    .and_then(|t| t.get_mut(*s))
+                    .get_mut(*s)
+                    .and_then(toml::Value::as_table_mut)
                     .ok_or_else(|| RunConfigError::Parse {
                         origin: origin.clone(),
                         message: format!("no section {s:?}"),
                     })?,
             };
-            deep_merge(target, toml::Value::Table(layer));
+            layer(target, over);
             // Parse after every layer so an error names the file that introduced it.
             let text = toml::to_string(&root).map_err(|e| RunConfigError::Parse {
                 origin: origin.clone(),
@@ -323,93 +317,49 @@ impl RunConfig {
 
     /// Checks every section; the first problem is reported with its key.
     pub fn validate(&self) -> Result<(), RunConfigError> {
-        let invalid = |key: &str, value: String, reason: &str| RunConfigError::Invalid {
-            key: key.into(),
-            value,
-            reason: reason.into(),
-        };
         let r = &self.run;
-        if r.name.is_empty()
-            || r.name.len() > 24
-            || !r
-                .name
+        let name_ok = (1..=24).contains(&r.name.len())
+            && r.name
                 .bytes()
-                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
-        {
-            return Err(invalid(
-                "run.name",
-                format!("{:?}", r.name),
-                "1..=24 characters of A-Z, a-z, 0-9, '-', '_'",
-            ));
-        }
-        if !(r.max_seconds >= 0.0 && r.max_seconds.is_finite()) {
-            return Err(invalid(
-                "run.max_seconds",
-                r.max_seconds.to_string(),
-                "must be >= 0",
-            ));
-        }
-        if !(0.0..=1.0).contains(&r.target_success) {
-            return Err(invalid(
-                "run.target_success",
-                r.target_success.to_string(),
-                "must be in [0, 1]",
-            ));
-        }
-        if !(r.target_episode_len >= 0.0 && r.target_episode_len.is_finite()) {
-            return Err(invalid(
-                "run.target_episode_len",
-                r.target_episode_len.to_string(),
-                "must be >= 0",
-            ));
-        }
-        if r.max_actors == 0 || r.max_actors > 1024 {
-            return Err(invalid(
-                "run.max_actors",
-                r.max_actors.to_string(),
-                "must be in 1..=1024",
-            ));
-        }
+                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+        ensure(
+            name_ok,
+            "run.name",
+            format!("{:?}", r.name),
+            "1..=24 characters of A-Z, a-z, 0-9, '-', '_'",
+        )?;
+        non_negative_finite("run.max_seconds", r.max_seconds)?;
+        ensure(
+            (0.0..=1.0).contains(&r.target_success),
+            "run.target_success",
+            r.target_success,
+            "must be in [0, 1]",
+        )?;
+        non_negative_finite("run.target_episode_len", r.target_episode_len)?;
+        ensure(
+            (1..=1024).contains(&r.max_actors),
+            "run.max_actors",
+            r.max_actors,
+            "must be in 1..=1024",
+        )?;
         let a = &self.actor;
-        if a.num_envs == 0 || a.num_envs > 4096 {
-            return Err(invalid(
-                "actor.num_envs",
-                a.num_envs.to_string(),
-                "must be in 1..=4096",
-            ));
-        }
-        if a.batch_len == 0 || a.batch_len > navfleet_protocol_max_batch() {
-            return Err(invalid(
-                "actor.batch_len",
-                a.batch_len.to_string(),
-                "must be in 1..=64",
-            ));
-        }
-        if a.counters_interval_ms == 0 {
-            return Err(invalid(
-                "actor.counters_interval_ms",
-                "0".into(),
-                "must be > 0",
-            ));
-        }
+        ensure(
+            (1..=4096).contains(&a.num_envs),
+            "actor.num_envs",
+            a.num_envs,
+            "must be in 1..=4096",
+        )?;
+        ensure(
+            (1..=navfleet_protocol_max_batch()).contains(&a.batch_len),
+            "actor.batch_len",
+            a.batch_len,
+            "must be in 1..=64",
+        )?;
+        nonzero("actor.counters_interval_ms", a.counters_interval_ms)?;
         let e = &self.eval;
-        if !(e.interval_s >= 0.0 && e.interval_s.is_finite()) {
-            return Err(invalid(
-                "eval.interval_s",
-                e.interval_s.to_string(),
-                "must be >= 0",
-            ));
-        }
-        if e.targets == 0 {
-            return Err(invalid("eval.targets", "0".into(), "must be > 0"));
-        }
-        if e.max_steps_per_target == 0 {
-            return Err(invalid(
-                "eval.max_steps_per_target",
-                "0".into(),
-                "must be > 0",
-            ));
-        }
+        non_negative_finite("eval.interval_s", e.interval_s)?;
+        nonzero("eval.targets", e.targets.into())?;
+        nonzero("eval.max_steps_per_target", e.max_steps_per_target.into())?;
         self.env.validate()?;
         self.learner
             .build_layout(self.env.obs_dim(), self.env.num_actions() as usize)?;
@@ -423,41 +373,16 @@ impl RunConfig {
     }
 }
 
-/// Transitions per message at most (mirrors `navfleet_protocol::MAX_BATCH`; the actor crate's
-/// library part does not depend on the protocol crate, and a test pins the two together).
+/// Transitions per message at most: `navfleet_protocol::MAX_BATCH`, repeated here because
+/// `navfleet-core` does not depend on the protocol crate (the actor crate's tests pin the two
+/// together).
 pub const fn navfleet_protocol_max_batch() -> usize {
     64
 }
 
-/// Merges `over` into `base`: tables merge key by key, everything else is replaced.
-fn deep_merge(base: &mut toml::Value, over: toml::Value) {
-    match (base, over) {
-        (toml::Value::Table(b), toml::Value::Table(o)) => {
-            for (k, v) in o {
-                match b.get_mut(&k) {
-                    // A tagged table whose `kind` changes (e.g. a rect boundary becoming a
-                    // circle) is a different variant: replace it whole, or the old variant's
-                    // keys would linger and be rejected as unknown.
-                    Some(existing)
-                        if existing.is_table() && v.is_table() && !kind_changes(existing, &v) =>
-                    {
-                        deep_merge(existing, v)
-                    }
-                    _ => {
-                        b.insert(k, v);
-                    }
-                }
-            }
-        }
-        (b, o) => *b = o,
-    }
-}
-
-fn kind_changes(a: &toml::Value, b: &toml::Value) -> bool {
-    match (a.get("kind"), b.get("kind")) {
-        (Some(x), Some(y)) => x != y,
-        _ => false,
-    }
+/// A finite number >= 0, worded as the run sections have always worded it ("must be >= 0").
+fn non_negative_finite(key: &str, v: f64) -> Result<(), InvalidValue> {
+    ensure(v >= 0.0 && v.is_finite(), key, v, "must be >= 0")
 }
 
 fn first_line(s: &str) -> String {

@@ -6,6 +6,7 @@ use super::config::{
     EnvConfig, GoalEncoding, ObstacleReadings, OnReach, RewardConfig, RobotModel, StartConfig,
 };
 use super::error::SimError;
+use crate::config::InvalidValue;
 use super::lidar::Lidar;
 use super::reward::{reward_000, reward_001, RewardInput};
 use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
@@ -170,11 +171,12 @@ impl Env {
                     .world
                     .robot_collides(self.pose.x, self.pose.y, r as f32)
                 {
-                    return Err(SimError::invalid(
+                    return Err(InvalidValue::new(
                         "robot.start",
                         format!("({x}, {y})"),
                         "the robot overlaps an obstacle at the fixed start",
-                    ));
+                    )
+                    .into());
                 }
                 Ok(())
             }

@@ -2,31 +2,29 @@
 
 use std::path::PathBuf;
 
+use crate::config::InvalidValue;
+
 /// Everything that can go wrong in `sim`. Messages carry the offending key and value.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum SimError {
-    /// A config value is out of range; `key` is the dotted TOML path (e.g. `lidar.n_nearest`).
-    #[error("{key} = {value}: {reason}")]
-    InvalidConfig {
-        /// Dotted path of the offending key.
-        key: String,
-        /// The offending value, as written.
-        value: String,
-        /// What would be valid.
-        reason: String,
-    },
+    /// A config value is out of range; the key is the dotted TOML path (e.g.
+    /// `lidar.n_nearest = 24: must be 1..=23`).
+    #[error(transparent)]
+    Invalid(#[from] InvalidValue),
     /// A TOML document did not parse or did not match the schema.
-    #[error("parsing env config{}: {source}", origin.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default())]
+    // The parser's message is part of this one (it names the unknown or mistyped key, and
+    // callers match on it), so the parser error is a plain field, not the `source()`: a source
+    // would print it a second time under `{:#}`.
+    #[error("parsing env config{}: {error}", origin.as_ref().map(|p| format!(" {}", p.display())).unwrap_or_default())]
     Toml {
         /// The file it came from, if any.
         origin: Option<PathBuf>,
-        /// The parser's message (names the unknown or mistyped key).
-        #[source]
-        source: toml::de::Error,
+        /// The parser's error (names the unknown or mistyped key).
+        error: toml::de::Error,
     },
     /// A config file could not be read.
-    #[error("reading env config {}: {source}", path.display())]
+    #[error("reading env config {}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -67,19 +65,4 @@ pub enum SimError {
     /// `Env::step` was called after the episode ended without a `reset`.
     #[error("step after the episode ended: call reset() first")]
     EpisodeOver,
-}
-
-impl SimError {
-    /// Shorthand for [`SimError::InvalidConfig`].
-    pub fn invalid(
-        key: impl Into<String>,
-        value: impl std::fmt::Display,
-        reason: impl Into<String>,
-    ) -> Self {
-        SimError::InvalidConfig {
-            key: key.into(),
-            value: value.to_string(),
-            reason: reason.into(),
-        }
-    }
 }

@@ -59,6 +59,7 @@ pub mod world;
 mod tests;
 
 pub use config::{
+    paper001_room_obstacles,
     BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig, GoalEncoding, LidarConfig,
     LidarOutput, MoversConfig, ObservationConfig, ObstacleConfig, ObstacleReadings, OnReach,
     PathMoverConfig, RandomObstaclesConfig, RewardConfig, RobotConfig, RobotModel, ShapeConfig,

@@ -3,6 +3,7 @@
 use super::config::EnvConfig;
 use super::env::{Env, EnvStats};
 use super::error::SimError;
+use crate::config::InvalidValue;
 use crate::seed::derive_seed;
 
 /// K independent envs of one config. Env i is seeded with `derive_seed(root_seed, i)`, so env i
@@ -42,7 +43,7 @@ impl VecEnv {
     /// Builds `k` envs (k >= 1) and resets them all.
     pub fn new(cfg: &EnvConfig, k: usize, root_seed: u64) -> Result<VecEnv, SimError> {
         if k == 0 {
-            return Err(SimError::invalid("num_envs", 0, "must be >= 1"));
+            return Err(InvalidValue::new("num_envs", 0, "must be >= 1").into());
         }
         let envs = (0..k)
             .map(|i| Env::new(cfg, derive_seed(root_seed, i as u64)))

@@ -1,0 +1,48 @@
+//! `[env.episode]`: episode limits, the reach rule and target sampling.
+
+use serde::{Deserialize, Serialize};
+
+/// What happens when the robot reaches the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnReach {
+    /// A new random target appears and the episode goes on (001's training, §2.4: episodes end
+    /// only on collision or time-out).
+    NewTarget,
+    /// The episode ends (terminated), as in 000.
+    End,
+}
+
+/// Episode rules.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// Truncation limit, steps (default 500, 001 §2.4).
+    pub max_steps: u32,
+    /// On reaching the target (default `new_target`).
+    pub on_reach: OnReach,
+    /// Reached when the robot centre is within this distance of the target, m (default 0.2,
+    /// 001 eq. 6; 000 uses 0.4).
+    pub reach_distance: f32,
+    /// Minimum distance from a target to any obstacle or wall, m (default 0.3 = robot radius +
+    /// 0.15, so the robot can stand on every target).
+    pub target_clearance: f32,
+    /// Minimum distance from the robot to a new target, m (default 1.0; keeps R_g from being
+    /// collected for free by a target spawned at the robot).
+    pub target_min_distance: f32,
+    /// Rejection-sampling budget per placement (default 10000).
+    pub max_sampling_attempts: u32,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            max_steps: 500,
+            on_reach: OnReach::NewTarget,
+            reach_distance: 0.2,
+            target_clearance: 0.3,
+            target_min_distance: 1.0,
+            max_sampling_attempts: 10_000,
+        }
+    }
+}

@@ -1,0 +1,94 @@
+//! `[env.lidar]`: the LiDAR's rays and how their distances become observation values.
+
+use serde::{Deserialize, Serialize};
+
+/// How ray distances become the LiDAR part of the observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LidarOutput {
+    /// 001 approach A (§2.5.1): the `n_nearest` smallest distances with their ray angles, as
+    /// pairs `(d_1, phi_1, d_2, phi_2, ...)`, nearest first, ties broken by ray index; m = 2n.
+    Nearest,
+    /// 001 approaches B/C (§2.5.2-3): one distance per ray, in ray order; m = rays.
+    Distances,
+    /// 000 (§2.1): one robot-frame point `(x_i, y_i) = d_i (cos phi_i, sin phi_i)` per ray;
+    /// a ray without return gives the point at maximum range, so m stays constant; m = 2 rays.
+    Points,
+}
+
+/// The LiDAR: ray angles and output encoding. Rays start at the robot centre, so distances are
+/// centre-to-surface, metres, capped at `max_range`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LidarConfig {
+    /// Output encoding (default `nearest`, approach A).
+    pub output: LidarOutput,
+    /// Explicit ray angles, degrees in the robot frame (001 B/C lists). When empty (default) the
+    /// rays are a fan of `num_rays` over `fov_deg`.
+    pub angles_deg: Vec<f32>,
+    /// Number of rays of the fan (default 23, approach A).
+    pub num_rays: u32,
+    /// Fan width, degrees (default 180: -90..+90 with both ends, spacing fov/(n-1) = 8.18 deg for
+    /// approach A). At 360 the rays are spaced 360/n starting at -180 (no duplicate end ray).
+    pub fov_deg: f32,
+    /// For `nearest`: how many nearest readings (n = 1..5 for A1..A5; default 1).
+    pub n_nearest: u32,
+    /// Maximum range, m (default 3.5; neither paper states it. It must exceed 001's d_col = 2 m
+    /// so the potential-field terms see every obstacle they penalise).
+    pub max_range: f32,
+}
+
+impl Default for LidarConfig {
+    fn default() -> Self {
+        Self {
+            output: LidarOutput::Nearest,
+            angles_deg: Vec::new(),
+            num_rays: 23,
+            fov_deg: 180.0,
+            n_nearest: 1,
+            max_range: 3.5,
+        }
+    }
+}
+
+impl LidarConfig {
+    /// The ray angles in degrees, robot frame, in the order the observation uses.
+    pub fn ray_angles_deg(&self) -> Vec<f32> {
+        if !self.angles_deg.is_empty() {
+            return self.angles_deg.clone();
+        }
+        let n = self.num_rays.max(1);
+        if n == 1 {
+            return vec![0.0];
+        }
+        let fov = self.fov_deg as f64;
+        if fov >= 360.0 {
+            (0..n)
+                .map(|i| (-180.0 + 360.0 * i as f64 / n as f64) as f32)
+                .collect()
+        } else {
+            (0..n)
+                .map(|i| (-fov / 2.0 + fov * i as f64 / (n - 1) as f64) as f32)
+                .collect()
+        }
+    }
+
+    /// Number of rays cast per step.
+    pub fn num_cast_rays(&self) -> usize {
+        if self.angles_deg.is_empty() {
+            self.num_rays as usize
+        } else {
+            self.angles_deg.len()
+        }
+    }
+
+    /// Length of the LiDAR part of the observation (001's m).
+    pub fn obs_len(&self) -> usize {
+        match self.output {
+            LidarOutput::Nearest => 2 * self.n_nearest as usize,
+            LidarOutput::Distances => self.num_cast_rays(),
+            LidarOutput::Points => 2 * self.num_cast_rays(),
+        }
+    }
+
+}

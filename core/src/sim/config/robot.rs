@@ -1,0 +1,132 @@
+//! `[env.robot]`: the robot's size, kinematic model, action timing and start pose.
+
+use serde::{Deserialize, Serialize};
+
+/// The robot. It is not a rapier body: its motion is integrated exactly and tested for overlap
+/// with exact shape queries (see `sim::world`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Robot disc radius, m (default 0.15; neither paper states one: 0.15 m makes the robot the
+    /// size of 001's obstacles and still leaves >= 0.6 m free paths in the room).
+    pub radius: f32,
+    /// Kinematic model and its action set. Default: 001's unicycle.
+    pub model: RobotModel,
+    /// How long each action is held, s (default 0.05: 001 §2.2).
+    pub action_dt: f32,
+    /// Integration / collision-check substeps per action (default 5: 10 ms, i.e. 5 mm of travel
+    /// for the unicycle; in worlds with movers rapier is stepped once per substep). The robot
+    /// pose is exact at every substep, so substeps only set how finely overlap is checked.
+    pub substeps: u32,
+    /// Where episodes start; also the "origin" of 001 §3.2's evaluation restarts.
+    /// Default: fixed at the world origin with a random heading.
+    pub start: StartConfig,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            radius: 0.15,
+            model: RobotModel::default(),
+            action_dt: 0.05,
+            substeps: 5,
+            start: StartConfig::default(),
+        }
+    }
+}
+
+/// Kinematic model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RobotModel {
+    /// 001 §2.1-2.2: constant forward speed, action = angular velocity (Table 2). Integrated as an
+    /// exact circular arc per substep; 001's 1 ms Euler steps (eqs. 1-3) converge to this arc.
+    Unicycle {
+        /// Forward speed, m/s (default 0.5).
+        #[serde(default = "default_unicycle_speed")]
+        speed: f32,
+        /// Angular velocity of each action, rad/s (default Table 2: -4, -2, 0, 2, 4).
+        #[serde(default = "default_angular_speeds")]
+        angular_speeds: Vec<f32>,
+    },
+    /// 000 §2.1: no orientation; actions 0..4 = up (+y), down (-y), left (-x), right (+x).
+    Holonomic {
+        /// Speed, m/s (default 2.0).
+        #[serde(default = "default_holonomic_speed")]
+        speed: f32,
+    },
+}
+
+fn default_unicycle_speed() -> f32 {
+    0.5
+}
+fn default_angular_speeds() -> Vec<f32> {
+    vec![-4.0, -2.0, 0.0, 2.0, 4.0]
+}
+fn default_holonomic_speed() -> f32 {
+    2.0
+}
+
+impl Default for RobotModel {
+    fn default() -> Self {
+        RobotModel::Unicycle {
+            speed: default_unicycle_speed(),
+            angular_speeds: default_angular_speeds(),
+        }
+    }
+}
+
+impl RobotModel {
+    /// Number of discrete actions.
+    pub fn num_actions(&self) -> u32 {
+        match self {
+            RobotModel::Unicycle { angular_speeds, .. } => angular_speeds.len() as u32,
+            RobotModel::Holonomic { .. } => 4,
+        }
+    }
+    /// Linear speed, m/s.
+    pub fn speed(&self) -> f32 {
+        match *self {
+            RobotModel::Unicycle { speed, .. } | RobotModel::Holonomic { speed } => speed,
+        }
+    }
+}
+
+/// Start pose of each episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum StartConfig {
+    /// Always the same position.
+    Fixed {
+        /// x, m (default 0).
+        #[serde(default)]
+        x: f32,
+        /// y, m (default 0).
+        #[serde(default)]
+        y: f32,
+        /// Heading, degrees; omit for a uniformly random heading each episode (default).
+        #[serde(default)]
+        heading_deg: Option<f32>,
+    },
+    /// Uniform over the free space with `clearance` to every obstacle; random heading.
+    Uniform {
+        /// Minimum distance from the start point to any obstacle or wall, m (default 0.3; must
+        /// exceed the robot radius).
+        #[serde(default = "default_clearance")]
+        clearance: f32,
+    },
+}
+
+fn default_clearance() -> f32 {
+    0.3
+}
+
+impl Default for StartConfig {
+    fn default() -> Self {
+        StartConfig::Fixed {
+            x: 0.0,
+            y: 0.0,
+            heading_deg: None,
+        }
+    }
+}

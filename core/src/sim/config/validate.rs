@@ -1,0 +1,340 @@
+//! Validation of an [`EnvConfig`]: every value is range-checked, in schema order, and the first
+//! failure names the key and the value (`lidar.n_nearest = 24: must be 1..=23`).
+
+use super::{
+    BoundaryConfig, EnvConfig, LidarOutput, RewardConfig, RobotModel, ShapeConfig, StartConfig,
+};
+use crate::config::invalid::{ensure, InvalidValue};
+use crate::sim::SimError;
+
+/// A finite value in `(0, max]`, `unit` naming the range's unit ("m", "s").
+fn in_range(key: impl Into<String>, v: f32, max: f32, unit: &str) -> Result<(), InvalidValue> {
+    ensure(
+        v.is_finite() && v > 0.0 && v <= max,
+        key,
+        v,
+        format!("must be in (0, {max}] {unit}"),
+    )
+}
+
+/// A finite value >= 0 m.
+fn non_negative_m(key: impl Into<String>, v: f32) -> Result<(), InvalidValue> {
+    ensure(v.is_finite() && v >= 0.0, key, v, "must be >= 0 m")
+}
+
+/// A finite value.
+fn finite(key: impl Into<String>, v: f32) -> Result<(), InvalidValue> {
+    ensure(v.is_finite(), key, v, "must be finite")
+}
+
+/// Every size of a shape in (0, 10] m; `key` is the shape's own key.
+fn shape(key: &str, s: &ShapeConfig) -> Result<(), InvalidValue> {
+    match *s {
+        ShapeConfig::Circle { radius } => in_range(format!("{key}.radius"), radius, 10.0, "m"),
+        ShapeConfig::Rect {
+            half_width,
+            half_height,
+        } => {
+            in_range(format!("{key}.half_width"), half_width, 10.0, "m")?;
+            in_range(format!("{key}.half_height"), half_height, 10.0, "m")
+        }
+    }
+}
+
+/// A point inside `boundary` (no margin), written as `value` in the error.
+fn inside(
+    boundary: &BoundaryConfig,
+    key: String,
+    (x, y): (f32, f32),
+    value: String,
+) -> Result<(), InvalidValue> {
+    let ok = x.is_finite() && y.is_finite() && boundary.contains(x as f64, y as f64, 0.0);
+    ensure(ok, key, value, "must lie inside the boundary")
+}
+
+impl EnvConfig {
+    /// Checks every value; the error names the key and the value.
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.validate_world()?;
+        self.validate_robot()?;
+        self.validate_lidar()?;
+        self.validate_reward()?;
+        self.validate_episode()?;
+        Ok(())
+    }
+
+    fn validate_world(&self) -> Result<(), InvalidValue> {
+        let w = &self.world;
+        match w.boundary {
+            BoundaryConfig::Rect {
+                width,
+                height,
+                wall_thickness,
+            } => {
+                for (k, v) in [
+                    ("width", width),
+                    ("height", height),
+                    ("wall_thickness", wall_thickness),
+                ] {
+                    in_range(format!("world.boundary.{k}"), v, 1000.0, "m")?;
+                }
+            }
+            BoundaryConfig::Circle { radius, segments } => {
+                in_range("world.boundary.radius", radius, 500.0, "m")?;
+                ensure(
+                    (16..=65_536).contains(&segments),
+                    "world.boundary.segments",
+                    segments,
+                    "must be 16..=65536",
+                )?;
+            }
+        }
+        for (i, o) in w.obstacles.iter().enumerate() {
+            let key = format!("world.obstacles[{i}]");
+            shape(&format!("{key}.shape"), &o.shape)?;
+            finite(format!("{key}.angle_deg"), o.angle_deg)?;
+            inside(
+                &w.boundary,
+                format!("{key}.(x, y)"),
+                (o.x, o.y),
+                format!("({}, {})", o.x, o.y),
+            )?;
+        }
+        if let Some(r) = &w.random_obstacles {
+            ensure(
+                r.count <= 10_000,
+                "world.random_obstacles.count",
+                r.count,
+                "must be <= 10000",
+            )?;
+            ensure(
+                !r.shapes.is_empty(),
+                "world.random_obstacles.shapes",
+                "[]",
+                "needs at least one shape",
+            )?;
+            for (i, s) in r.shapes.iter().enumerate() {
+                shape(&format!("world.random_obstacles.shapes[{i}]"), s)?;
+            }
+            non_negative_m("world.random_obstacles.min_gap", r.min_gap)?;
+            non_negative_m("world.random_obstacles.wall_gap", r.wall_gap)?;
+        }
+        let psteps = w.movers.physics_steps_per_action;
+        ensure(
+            psteps != 0 && self.robot.substeps.is_multiple_of(psteps),
+            "world.movers.physics_steps_per_action",
+            psteps,
+            format!(
+                "must be >= 1 and divide robot.substeps = {}",
+                self.robot.substeps
+            ),
+        )?;
+        let sub_dt = self.robot.action_dt / psteps as f32;
+        let b = &w.movers.bouncers;
+        ensure(
+            b.count <= 256,
+            "world.movers.bouncers.count",
+            b.count,
+            "must be <= 256",
+        )?;
+        shape("world.movers.bouncers.shape", &b.shape)?;
+        non_negative_m("world.movers.bouncers.start_clearance", b.start_clearance)?;
+        // No tunnelling: per physics step a mover must move less than half its smallest size.
+        let mover_speed = |key: String, speed: f32, shape: &ShapeConfig| {
+            let half = shape.min_half_size();
+            ensure(
+                speed.is_finite() && speed >= 0.0 && speed * sub_dt < half,
+                key,
+                speed,
+                format!("must be >= 0 and move less than {half} m per physics step of {sub_dt} s"),
+            )
+        };
+        mover_speed("world.movers.bouncers.speed".into(), b.speed, &b.shape)?;
+        for (i, p) in w.movers.paths.iter().enumerate() {
+            let key = format!("world.movers.paths[{i}]");
+            shape(&format!("{key}.shape"), &p.shape)?;
+            mover_speed(format!("{key}.speed"), p.speed, &p.shape)?;
+            ensure(
+                p.waypoints.len() >= 2,
+                format!("{key}.waypoints"),
+                p.waypoints.len(),
+                "needs at least 2 waypoints",
+            )?;
+            for (j, wp) in p.waypoints.iter().enumerate() {
+                inside(
+                    &w.boundary,
+                    format!("{key}.waypoints[{j}]"),
+                    (wp[0], wp[1]),
+                    format!("[{}, {}]", wp[0], wp[1]),
+                )?;
+            }
+            ensure(
+                p.phase.is_finite() && (0.0..=1.0).contains(&p.phase),
+                format!("{key}.phase"),
+                p.phase,
+                "must be in [0, 1]",
+            )?;
+        }
+        Ok(())
+    }
+
+    fn validate_robot(&self) -> Result<(), InvalidValue> {
+        let r = &self.robot;
+        in_range("robot.radius", r.radius, 5.0, "m")?;
+        in_range("robot.action_dt", r.action_dt, 10.0, "s")?;
+        ensure(
+            (1..=1000).contains(&r.substeps),
+            "robot.substeps",
+            r.substeps,
+            "must be 1..=1000",
+        )?;
+        let speed = r.model.speed();
+        // No tunnelling: the robot moves less than its radius between two overlap checks.
+        let per_sub = speed * r.action_dt / r.substeps as f32;
+        ensure(
+            speed.is_finite() && speed >= 0.0 && per_sub < r.radius,
+            "robot.model.speed",
+            speed,
+            format!(
+                "must be >= 0 and move less than robot.radius = {} m per substep (now {per_sub} m)",
+                r.radius
+            ),
+        )?;
+        if let RobotModel::Unicycle { angular_speeds, .. } = &r.model {
+            ensure(
+                (1..=256).contains(&angular_speeds.len()),
+                "robot.model.angular_speeds",
+                angular_speeds.len(),
+                "needs 1..=256 actions",
+            )?;
+            if let Some(w) = angular_speeds
+                .iter()
+                .find(|w| !w.is_finite() || w.abs() > 1000.0)
+            {
+                return Err(InvalidValue::new(
+                    "robot.model.angular_speeds",
+                    w,
+                    "must be finite, |w| <= 1000 rad/s",
+                ));
+            }
+        }
+        match r.start {
+            StartConfig::Fixed { x, y, heading_deg } => {
+                let inside = self
+                    .world
+                    .boundary
+                    .contains(x as f64, y as f64, r.radius as f64);
+                ensure(
+                    x.is_finite() && y.is_finite() && inside,
+                    "robot.start.(x, y)",
+                    format!("({x}, {y})"),
+                    "must lie inside the boundary with the robot radius to spare",
+                )?;
+                if let Some(h) = heading_deg {
+                    finite("robot.start.heading_deg", h)?;
+                }
+            }
+            StartConfig::Uniform { clearance } => ensure(
+                clearance.is_finite() && clearance > r.radius,
+                "robot.start.clearance",
+                clearance,
+                format!("must exceed robot.radius = {}", r.radius),
+            )?,
+        }
+        Ok(())
+    }
+
+    fn validate_lidar(&self) -> Result<(), InvalidValue> {
+        let l = &self.lidar;
+        in_range("lidar.max_range", l.max_range, 1000.0, "m")?;
+        if l.angles_deg.is_empty() {
+            ensure(
+                (1..=4096).contains(&l.num_rays),
+                "lidar.num_rays",
+                l.num_rays,
+                "must be 1..=4096",
+            )?;
+            in_range("lidar.fov_deg", l.fov_deg, 360.0, "degrees")?;
+        } else {
+            ensure(
+                l.angles_deg.len() <= 4096,
+                "lidar.angles_deg",
+                l.angles_deg.len(),
+                "at most 4096 rays",
+            )?;
+            if let Some(a) = l
+                .angles_deg
+                .iter()
+                .find(|a| !(a.is_finite() && a.abs() <= 180.0))
+            {
+                return Err(InvalidValue::new(
+                    "lidar.angles_deg",
+                    a,
+                    "each angle must be in [-180, 180] degrees",
+                ));
+            }
+        }
+        let rays = l.num_cast_rays() as u32;
+        ensure(
+            l.output != LidarOutput::Nearest || (1..=rays).contains(&l.n_nearest),
+            "lidar.n_nearest",
+            l.n_nearest,
+            format!("must be 1..={rays}"),
+        )
+    }
+
+    fn validate_reward(&self) -> Result<(), InvalidValue> {
+        match self.reward {
+            RewardConfig::Paper001 {
+                progress_gain,
+                reach_bonus,
+                d_col,
+                collision_reward,
+                ..
+            } => {
+                finite("reward.progress_gain", progress_gain)?;
+                finite("reward.reach_bonus", reach_bonus)?;
+                finite("reward.collision_reward", collision_reward)?;
+                ensure(
+                    d_col.is_finite() && d_col > 0.0,
+                    "reward.d_col",
+                    d_col,
+                    "must be > 0 m",
+                )
+            }
+            RewardConfig::Paper000 {
+                reach_reward,
+                distance_gain,
+                collision_reward,
+            } => {
+                finite("reward.reach_reward", reach_reward)?;
+                finite("reward.distance_gain", distance_gain)?;
+                finite("reward.collision_reward", collision_reward)
+            }
+        }
+    }
+
+    fn validate_episode(&self) -> Result<(), InvalidValue> {
+        let e = &self.episode;
+        ensure(
+            e.max_steps != 0,
+            "episode.max_steps",
+            e.max_steps,
+            "must be >= 1",
+        )?;
+        ensure(
+            e.reach_distance.is_finite() && e.reach_distance > 0.0,
+            "episode.reach_distance",
+            e.reach_distance,
+            "must be > 0 m",
+        )?;
+        non_negative_m("episode.target_clearance", e.target_clearance)?;
+        non_negative_m("episode.target_min_distance", e.target_min_distance)?;
+        ensure(
+            e.max_sampling_attempts != 0,
+            "episode.max_sampling_attempts",
+            0,
+            "must be >= 1",
+        )
+    }
+}

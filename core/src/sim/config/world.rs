@@ -1,0 +1,276 @@
+//! `[env.world]`: the arena: boundary, fixed and random obstacles, moving obstacles.
+
+use serde::{Deserialize, Serialize};
+
+use super::presets::paper001_room_obstacles;
+
+/// The arena. Every world of both papers is one of these (see `configs/worlds/`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WorldConfig {
+    /// Outer boundary (walls). Default: 7 x 7 m rectangle (001 §2.1).
+    pub boundary: BoundaryConfig,
+    /// Fixed obstacles, in the world frame. Default: this project's rendering of 001 Fig. 1
+    /// (7 circles of 0.3 m diameter, 5 squares of 0.3 m edge). Write `obstacles = []` for none:
+    /// the default is not empty.
+    pub obstacles: Vec<ObstacleConfig>,
+    /// Obstacles regenerated at random every episode (000's world, §3). Default: none.
+    pub random_obstacles: Option<RandomObstaclesConfig>,
+    /// Obstacles that move on their own (001 §3.3 dynamic world). Default: none.
+    pub movers: MoversConfig,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            boundary: BoundaryConfig::default(),
+            obstacles: paper001_room_obstacles(),
+            random_obstacles: None,
+            movers: MoversConfig::default(),
+        }
+    }
+}
+
+/// The boundary enclosing the world, centred on the origin.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum BoundaryConfig {
+    /// Axis-aligned rectangle of walls (solid cuboids outside the free area).
+    Rect {
+        /// Inner width along x, m.
+        width: f32,
+        /// Inner height along y, m.
+        height: f32,
+        /// Wall thickness, m (default 0.5). Only affects how rays and movers see the walls'
+        /// outside, which nothing reaches; kept so walls are solid shapes, not segments.
+        #[serde(default = "default_wall_thickness")]
+        wall_thickness: f32,
+    },
+    /// Circle (001 §3.3, Fig. 10), built as a closed rapier polyline of `segments` chords.
+    Circle {
+        /// Inner radius, m.
+        radius: f32,
+        /// Number of polyline segments (default 256: the chord sagitta at r = 3.5 m is 0.26 mm,
+        /// below f32 ray precision at that range).
+        #[serde(default = "default_circle_segments")]
+        segments: u32,
+    },
+}
+
+fn default_wall_thickness() -> f32 {
+    0.5
+}
+fn default_circle_segments() -> u32 {
+    256
+}
+
+impl Default for BoundaryConfig {
+    fn default() -> Self {
+        BoundaryConfig::Rect {
+            width: 7.0,
+            height: 7.0,
+            wall_thickness: default_wall_thickness(),
+        }
+    }
+}
+
+impl BoundaryConfig {
+    /// True when `(x, y)` is inside the free area with `margin` to spare.
+    pub fn contains(&self, x: f64, y: f64, margin: f64) -> bool {
+        match *self {
+            BoundaryConfig::Rect { width, height, .. } => {
+                x.abs() <= width as f64 / 2.0 - margin && y.abs() <= height as f64 / 2.0 - margin
+            }
+            BoundaryConfig::Circle { radius, .. } => {
+                (x * x + y * y).sqrt() <= radius as f64 - margin
+            }
+        }
+    }
+}
+
+/// An obstacle shape.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ShapeConfig {
+    /// A disc.
+    Circle {
+        /// Radius, m (001: 0.15 for the 0.3 m diameter obstacles).
+        radius: f32,
+    },
+    /// A rectangle (a square when both half-extents are equal).
+    Rect {
+        /// Half-extent along the body's x, m (001: 0.15 for the 0.3 m squares).
+        half_width: f32,
+        /// Half-extent along the body's y, m.
+        half_height: f32,
+    },
+}
+
+impl ShapeConfig {
+    /// Radius of the smallest circle around the shape, m.
+    pub fn bounding_radius(&self) -> f32 {
+        match *self {
+            ShapeConfig::Circle { radius } => radius,
+            ShapeConfig::Rect {
+                half_width,
+                half_height,
+            } => (half_width * half_width + half_height * half_height).sqrt(),
+        }
+    }
+
+    /// Smallest half-size (circle radius, or the smaller half-extent), m.
+    pub fn min_half_size(&self) -> f32 {
+        match *self {
+            ShapeConfig::Circle { radius } => radius,
+            ShapeConfig::Rect {
+                half_width,
+                half_height,
+            } => half_width.min(half_height),
+        }
+    }
+
+}
+
+/// One fixed obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleConfig {
+    /// Centre x, m.
+    pub x: f32,
+    /// Centre y, m.
+    pub y: f32,
+    /// Rotation, degrees counter-clockwise (default 0).
+    #[serde(default)]
+    pub angle_deg: f32,
+    /// Shape.
+    pub shape: ShapeConfig,
+}
+
+impl ObstacleConfig {
+    /// A disc obstacle.
+    pub fn circle(x: f32, y: f32, radius: f32) -> Self {
+        Self {
+            x,
+            y,
+            angle_deg: 0.0,
+            shape: ShapeConfig::Circle { radius },
+        }
+    }
+    /// A square obstacle of half-edge `half`.
+    pub fn square(x: f32, y: f32, half: f32, angle_deg: f32) -> Self {
+        Self {
+            x,
+            y,
+            angle_deg,
+            shape: ShapeConfig::Rect {
+                half_width: half,
+                half_height: half,
+            },
+        }
+    }
+}
+
+/// 000's per-episode random obstacles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RandomObstaclesConfig {
+    /// How many obstacles per episode (default 30).
+    pub count: u32,
+    /// Shapes to draw from uniformly (default one circle of radius 0.3 m, as in the 000 authors'
+    /// simulator, github EmanuelSamir/simple-2d-robot-lidar). Rotations are uniform.
+    pub shapes: Vec<ShapeConfig>,
+    /// Minimum gap between obstacle bounding circles, m (default 0: they may touch, not overlap).
+    pub min_gap: f32,
+    /// Minimum gap between an obstacle and the boundary, m (default 0).
+    pub wall_gap: f32,
+}
+
+impl Default for RandomObstaclesConfig {
+    fn default() -> Self {
+        Self {
+            count: 30,
+            shapes: vec![ShapeConfig::Circle { radius: 0.3 }],
+            min_gap: 0.0,
+            wall_gap: 0.0,
+        }
+    }
+}
+
+/// Obstacles that move by themselves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MoversConfig {
+    /// Free bouncers placed at random each episode (default count 0).
+    pub bouncers: BouncersConfig,
+    /// Movers on fixed closed paths (default none).
+    pub paths: Vec<PathMoverConfig>,
+    /// Rapier steps per action (default 1: dt = 50 ms; must divide `robot.substeps`). The robot
+    /// is still checked at every substep, against mover poses interpolated within the step (see
+    /// `World::robot_collides_moving`). One step per action is what makes the dynamic world
+    /// reach the 50k steps/s (measured 5 steps/action: ~45k, 1 step: see benchmarks.md);
+    /// at 0.25 m/s a mover moves 12.5 mm per step, far below its 0.15 m radius.
+    pub physics_steps_per_action: u32,
+}
+
+impl Default for MoversConfig {
+    fn default() -> Self {
+        Self {
+            bouncers: BouncersConfig::default(),
+            paths: Vec::new(),
+            physics_steps_per_action: 1,
+        }
+    }
+}
+
+impl MoversConfig {
+    /// Total number of movers.
+    pub fn count(&self) -> usize {
+        self.bouncers.count as usize + self.paths.len()
+    }
+}
+
+/// Bouncing movers: rapier dynamic bodies with elastic, frictionless contacts (they bounce off
+/// walls, fixed obstacles and each other; they pass through the robot, which is not a rapier body,
+/// and a robot overlap ends the episode anyway). Their speed is re-normalised to `speed` after
+/// every physics step, so the configured speed holds exactly and only directions come from
+/// physics (rapier's restitution is not perfectly energy-preserving).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BouncersConfig {
+    /// Number of bouncers (default 0).
+    pub count: u32,
+    /// Speed, m/s (default 0.25 = half the 001 robot's speed; 001 gives no value).
+    pub speed: f32,
+    /// Shape (default a circle of radius 0.15 m, the size of 001's obstacles).
+    pub shape: ShapeConfig,
+    /// Minimum distance between a bouncer's surface and the robot's surface at reset, m
+    /// (default 0.5).
+    pub start_clearance: f32,
+}
+
+impl Default for BouncersConfig {
+    fn default() -> Self {
+        Self {
+            count: 0,
+            speed: 0.25,
+            shape: ShapeConfig::Circle { radius: 0.15 },
+            start_clearance: 0.5,
+        }
+    }
+}
+
+/// A mover on a closed polyline path (kinematic position-based rapier body): it goes through
+/// `waypoints` in order at constant `speed` and loops back to the first one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathMoverConfig {
+    /// Shape.
+    pub shape: ShapeConfig,
+    /// Waypoints `[x, y]`, m, at least 2; the path is closed.
+    pub waypoints: Vec<[f32; 2]>,
+    /// Speed along the path, m/s.
+    pub speed: f32,
+    /// Where on the path each episode starts, as a fraction of its length (default 0).
+    #[serde(default)]
+    pub phase: f32,
+}
