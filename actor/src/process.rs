@@ -1,17 +1,23 @@
 //! The actor process: K vectorized worlds, batched pure-Rust inference, epsilon-greedy (DQN) or
 //! sampling (A2C), transitions out over iceoryx2, weights in whenever their version changes
 //! (never waiting for the learner), counters out about twice a second.
+//!
+//! [`run`] goes through four phases: [`Setup::new`] (config, layout, worlds; no IPC),
+//! [`Actor::join`] (the run's handshake and every port), [`Actor::run_loop`] and
+//! [`Actor::shutdown`].
 
-use anyhow::{bail, Context, Result};
-use navfleet_core::config::Algo;
-use navfleet_core::config::RunConfig;
-use navfleet_core::policy::{epsilon_greedy, sample_from_logits, sample_key, Policy};
+use anyhow::{anyhow, bail, Context, Result};
+use iceoryx2::node::Node;
+use navfleet_core::config::{apex_epsilon, Algo, RunConfig};
+use navfleet_core::policy::{
+    epsilon_greedy, sample_from_logits, sample_key, NetworkLayout, Policy,
+};
 use navfleet_core::seed::{actor_seed, derive_seed, stream, SplitMix64};
 use navfleet_core::signals;
 use navfleet_core::sim::VecEnv;
 use navfleet_protocol::{
-    self as proto, control, role, Counters, Ipc, Limits, TransitionMeta, FLAG_TERMINATED,
-    FLAG_TRUNCATED,
+    self as proto, control, role, Control, Counters, Ipc, Limits, Pace, TransitionMeta,
+    FLAG_TERMINATED, FLAG_TRUNCATED,
 };
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -30,6 +36,18 @@ pub struct ActorArgs {
     pub restart: u32,
     /// Stop after this many env steps (0 = run until told to stop). For benchmarks and tests.
     pub max_steps: u64,
+}
+
+/// Runs an actor until a stop (signal, control message, or `max_steps`).
+pub fn run(args: ActorArgs) -> Result<()> {
+    signals::install();
+    let setup = Setup::new(args)?;
+    let node =
+        proto::create_node::<Ipc>(&setup.args.prefix, &format!("actor{}", setup.args.actor_id))
+            .with_context(|| format!("{}: creating iceoryx2 node", setup.me))?;
+    let mut actor = Actor::join(setup, &node)?;
+    let stop_reason = actor.run_loop()?;
+    actor.shutdown(stop_reason)
 }
 
 /// Mean over the last `cap` values.
@@ -61,125 +79,340 @@ impl Window {
     }
 }
 
-/// Runs an actor until a stop (signal, control message, or `max_steps`).
-pub fn run(args: ActorArgs) -> Result<()> {
-    signals::install();
-    let cfg = RunConfig::load(&args.config)?;
-    let limits = Limits::with_max_actors(cfg.run.max_actors as usize);
-    let me = format!("actor {}", args.actor_id);
-    if args.actor_id >= cfg.run.max_actors {
-        bail!(
-            "{me}: actor id {} exceeds run.max_actors = {}",
-            args.actor_id,
-            cfg.run.max_actors
-        );
+/// A subscription polled without blocking: each call returns the next message, or `None`.
+type Inbox<T> = Box<dyn Fn() -> Result<Option<T>>>;
+
+/// The control service (stop commands) as an [`Inbox`].
+fn control_inbox(node: &Node<Ipc>, limits: &Limits, me: &str) -> Result<Inbox<Control>> {
+    let sub = proto::services::open_control(node, limits)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("{me}: control subscriber: {e:?}"))?;
+    let me = me.to_string();
+    Ok(Box::new(move || {
+        let sample = sub
+            .receive()
+            .map_err(|e| anyhow!("{me}: control receive: {e:?}"))?;
+        Ok(sample.map(|s| *s))
+    }))
+}
+
+/// The learner's pacing signal as an [`Inbox`].
+fn pace_inbox(node: &Node<Ipc>, limits: &Limits, me: &str) -> Result<Inbox<Pace>> {
+    let sub = proto::services::open_pace(node, limits)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("{me}: pace subscriber: {e:?}"))?;
+    let me = me.to_string();
+    Ok(Box::new(move || {
+        let sample = sub
+            .receive()
+            .map_err(|e| anyhow!("{me}: pace receive: {e:?}"))?;
+        Ok(sample.map(|s| *s))
+    }))
+}
+
+/// Everything an actor derives from its arguments and the run config before any IPC.
+struct Setup {
+    args: ActorArgs,
+    cfg: RunConfig,
+    /// "actor N", the prefix of every message.
+    me: String,
+    limits: Limits,
+    obs_dim: usize,
+    n_actions: usize,
+    layout: NetworkLayout,
+    config_hash: u64,
+    venv: VecEnv,
+    /// Exploration and action sampling.
+    rng: SplitMix64,
+}
+
+impl Setup {
+    /// Loads the run config, checks the actor id, builds the policy layout and the worlds.
+    fn new(args: ActorArgs) -> Result<Self> {
+        let cfg = RunConfig::load(&args.config)?;
+        let me = format!("actor {}", args.actor_id);
+        if args.actor_id >= cfg.run.max_actors {
+            bail!(
+                "{me}: actor id {} exceeds run.max_actors = {}",
+                args.actor_id,
+                cfg.run.max_actors
+            );
+        }
+        let obs_dim = cfg.env.obs_dim();
+        let n_actions = cfg.env.num_actions() as usize;
+        let layout = cfg
+            .learner
+            .build_layout(obs_dim, n_actions)
+            .context("building the policy layout")?;
+        let seed = actor_seed(cfg.run.seed, args.actor_id, args.restart);
+        let venv =
+            VecEnv::new(&cfg.env, cfg.actor.num_envs, seed).context("building the worlds")?;
+        Ok(Self {
+            limits: Limits::with_max_actors(cfg.run.max_actors as usize),
+            config_hash: cfg.config_hash(),
+            rng: SplitMix64::new(derive_seed(seed, stream::EXPLORATION)),
+            args,
+            cfg,
+            me,
+            obs_dim,
+            n_actions,
+            layout,
+            venv,
+        })
     }
-    let obs_dim = cfg.env.obs_dim();
-    let n_actions = cfg.env.num_actions() as usize;
-    let layout = cfg
-        .learner
-        .build_layout(obs_dim, n_actions)
-        .context("building the policy layout")?;
-    let layout_hash = layout.layout_hash();
-    let n_params = layout.n_params();
-    let config_hash = cfg.config_hash();
-    let k = cfg.actor.num_envs;
-    let seed = actor_seed(cfg.run.seed, args.actor_id, args.restart);
-    let mut venv = VecEnv::new(&cfg.env, k, seed).context("building the worlds")?;
-    let mut rng = SplitMix64::new(derive_seed(seed, stream::EXPLORATION));
+}
 
-    let node = proto::create_node::<Ipc>(&args.prefix, &format!("actor{}", args.actor_id))
-        .with_context(|| format!("{me}: creating iceoryx2 node"))?;
-    let info = proto::wait_for_run_info(
-        &node,
-        &args.prefix,
-        &limits,
-        Duration::from_millis(cfg.actor.join_timeout_ms),
-    )
-    .with_context(|| format!("{me}: joining the run"))?;
-    proto::check_join(
-        &info,
-        "actor",
-        &proto::JoinExpectation {
-            config_hash,
-            obs_dim: obs_dim as u32,
-            n_actions: n_actions as u32,
-        },
-    )
-    .with_context(|| format!("{me}: refused by the run"))?;
-    let incarnation = proto::unix_ns();
-    let mut tx = proto::TransitionSender::new(
-        &node,
-        &limits,
-        args.actor_id,
-        incarnation,
-        config_hash,
-        obs_dim,
-        cfg.actor.batch_len,
-        Duration::from_millis(cfg.actor.send_timeout_ms),
-    )
-    .with_context(|| format!("{me}: creating the transition sender"))?;
-    let weights = proto::WeightsSubscriber::new(&node, &limits)?;
-    let control_sub = proto::services::open_control(&node, &limits)?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{me}: control subscriber: {e:?}"))?;
-    let mut counters = proto::CountersPublisher::new(&node, &limits)?;
-    let pace = proto::services::open_pace(&node, &limits)?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{me}: pace subscriber: {e:?}"))?;
-    let mut pace_level = proto::Pace {
-        env_steps_allowed: u64::MAX,
-        ..Default::default()
-    };
-    let mut paused = Duration::ZERO;
+/// The actor's ports, opened once the run accepted it.
+struct Ports {
+    /// This process's start time, ns since the epoch: tells the learner a restarted actor id
+    /// from its previous incarnation.
+    incarnation: u64,
+    tx: proto::TransitionSender<Ipc>,
+    weights: proto::WeightsSubscriber<Ipc>,
+    control: Inbox<Control>,
+    counters: proto::CountersPublisher<Ipc>,
+    pace: Inbox<Pace>,
+}
 
-    let mut policy: Option<Policy> = None;
-    // None until the first weights arrive (the learner's initial weights have version 0).
-    let mut loaded: Option<u64> = None;
-    let mut version = 0u64;
-    let mut epsilon = 1.0f32;
-    let mut seqs = vec![0u64; k];
-    let mut actions = vec![0u32; k];
-    let mut logps = vec![0f32; k];
-    let mut prev_obs = venv.obs.clone();
-    let mut keys = vec![0u64; k];
-    let mut returns = Window::new(100);
-    let mut lengths = Window::new(100);
-    let mut episodes = 0u64;
-    let mut steps = 0u64;
-    let mut busy = Duration::ZERO;
-    let mut last_counters = Instant::now() - Duration::from_secs(10);
-    let counters_every = Duration::from_millis(cfg.actor.counters_interval_ms);
-    let uniform_logp = -(n_actions as f32).ln();
-    let mut stop_reason = "signal";
+/// The policy the actor acts with.
+struct Behaviour {
+    /// None until the first weights arrive (the learner's initial weights have version 0).
+    policy: Option<Policy>,
+    /// Version of the loaded weights (0 before any).
+    version: u64,
+    /// Epsilon of this actor, from the weights header.
+    epsilon: f32,
+}
 
-    let publish = |counters: &mut proto::CountersPublisher<Ipc>,
-                   tx: &proto::TransitionSender<Ipc>,
-                   steps: u64,
-                   episodes: u64,
-                   version: u64,
-                   busy: Duration,
-                   returns: &Window,
-                   lengths: &Window|
-     -> Result<()> {
-        let s = tx.stats();
-        counters.publish(Counters {
-            role: role::ACTOR,
-            id: args.actor_id,
-            pid: std::process::id(),
+/// What the actor counts and reports.
+struct Tally {
+    steps: u64,
+    episodes: u64,
+    returns: Window,
+    lengths: Window,
+    /// Time spent choosing actions and stepping the worlds.
+    busy: Duration,
+    /// Time spent waiting for the learner to catch up with its replay ratio.
+    paused: Duration,
+    last_counters: Instant,
+}
+
+/// An actor that has joined its run.
+struct Actor {
+    s: Setup,
+    ports: Ports,
+    behaviour: Behaviour,
+    tally: Tally,
+    /// The last pacing message (until one arrives: no limit).
+    pace_level: Pace,
+    /// Per-env transition sequence numbers.
+    seqs: Vec<u64>,
+    actions: Vec<u32>,
+    logps: Vec<f32>,
+    keys: Vec<u64>,
+    /// The observations the actions were chosen on.
+    prev_obs: Vec<f32>,
+}
+
+impl Actor {
+    /// Waits for the learner's announcement, checks that this actor fits the run (config hash,
+    /// observation and action sizes) and opens every port.
+    fn join(s: Setup, node: &Node<Ipc>) -> Result<Self> {
+        let me = &s.me;
+        let info = proto::wait_for_run_info(
+            node,
+            &s.args.prefix,
+            &s.limits,
+            Duration::from_millis(s.cfg.actor.join_timeout_ms),
+        )
+        .with_context(|| format!("{me}: joining the run"))?;
+        proto::check_join(
+            &info,
+            "actor",
+            &proto::JoinExpectation {
+                config_hash: s.config_hash,
+                obs_dim: s.obs_dim as u32,
+                n_actions: s.n_actions as u32,
+            },
+        )
+        .with_context(|| format!("{me}: refused by the run"))?;
+        let incarnation = proto::unix_ns();
+        let tx = proto::TransitionSender::new(
+            node,
+            &s.limits,
+            s.args.actor_id,
             incarnation,
-            env_steps: steps,
+            s.config_hash,
+            s.obs_dim,
+            s.cfg.actor.batch_len,
+            Duration::from_millis(s.cfg.actor.send_timeout_ms),
+        )
+        .with_context(|| format!("{me}: creating the transition sender"))?;
+        let ports = Ports {
+            incarnation,
+            tx,
+            weights: proto::WeightsSubscriber::new(node, &s.limits)?,
+            control: control_inbox(node, &s.limits, me)?,
+            counters: proto::CountersPublisher::new(node, &s.limits)?,
+            pace: pace_inbox(node, &s.limits, me)?,
+        };
+        let k = s.cfg.actor.num_envs;
+        Ok(Self {
+            prev_obs: s.venv.obs.clone(),
+            s,
+            ports,
+            behaviour: Behaviour {
+                policy: None,
+                version: 0,
+                epsilon: 1.0,
+            },
+            tally: Tally {
+                steps: 0,
+                episodes: 0,
+                returns: Window::new(100),
+                lengths: Window::new(100),
+                busy: Duration::ZERO,
+                paused: Duration::ZERO,
+                // In the past, so the first loop turn publishes.
+                last_counters: Instant::now() - Duration::from_secs(10),
+            },
+            pace_level: Pace {
+                env_steps_allowed: u64::MAX,
+                ..Default::default()
+            },
+            seqs: vec![0; k],
+            actions: vec![0; k],
+            logps: vec![0.0; k],
+            keys: vec![0; k],
+        })
+    }
+
+    /// Steps the worlds until a stop; returns why it stopped.
+    fn run_loop(&mut self) -> Result<&'static str> {
+        loop {
+            if let Some(reason) = self.poll_stop()? {
+                return Ok(reason);
+            }
+            self.refresh_weights()?;
+            // Once per loop turn, whether the turn steps the worlds or waits for the learner.
+            self.publish_counters_if_due()?;
+            if self.learner_is_behind()? {
+                self.wait_for_learner()?;
+                continue;
+            }
+            self.act()?;
+            self.send_transitions()?;
+        }
+    }
+
+    /// Flushes the transitions still held, publishes the final counters and prints the
+    /// summaries.
+    fn shutdown(mut self, stop_reason: &str) -> Result<()> {
+        let s = self
+            .ports
+            .tx
+            .finish(Duration::from_millis(self.s.cfg.actor.send_timeout_ms))
+            .with_context(|| format!("{}: flushing transitions", self.s.me))?;
+        self.publish_counters()?;
+        let (me, t, version) = (&self.s.me, &self.tally, self.behaviour.version);
+        eprintln!(
+            "{me}: stopped ({stop_reason}) after pausing {:.1} s for the learner: env_steps={} delivered={} dropped={} unacknowledged={} episodes={} weight_version={version}",
+            t.paused.as_secs_f64(), t.steps, s.delivered, s.dropped, s.unacknowledged, t.episodes
+        );
+        // Machine-readable summary for the launcher and tests.
+        println!(
+            "ACTOR_SUMMARY actor_id={} env_steps={} produced={} delivered={} dropped={} unacknowledged={} episodes={}",
+            self.s.args.actor_id, t.steps, s.produced, s.delivered, s.dropped, s.unacknowledged, t.episodes
+        );
+        Ok(())
+    }
+
+    /// The reason to stop now, if any: a signal, `max_steps`, or a stop command (which also
+    /// raises the process-wide stop flag).
+    fn poll_stop(&mut self) -> Result<Option<&'static str>> {
+        if signals::stop_requested() {
+            return Ok(Some("signal"));
+        }
+        let max_steps = self.s.args.max_steps;
+        if max_steps > 0 && self.tally.steps >= max_steps {
+            return Ok(Some("max_steps"));
+        }
+        let mut reason = "signal";
+        while let Some(c) = (self.ports.control)()? {
+            if c.kind == control::STOP {
+                signals::request_stop();
+                reason = "stop command";
+            }
+        }
+        Ok(signals::stop_requested().then_some(reason))
+    }
+
+    /// Loads the newest weights if their version differs from the loaded one.
+    fn refresh_weights(&mut self) -> Result<()> {
+        let Some(sample) = self.ports.weights.latest()? else {
+            return Ok(());
+        };
+        let h = *sample.user_header();
+        let b = &mut self.behaviour;
+        if b.policy.is_some() && b.version == h.version {
+            return Ok(());
+        }
+        let me = &self.s.me;
+        let layout = &self.s.layout;
+        proto::check_weights(
+            &h,
+            sample.payload().len(),
+            layout.layout_hash(),
+            layout.n_params(),
+        )
+        .with_context(|| format!("{me}: weights version {}", h.version))?;
+        b.policy = Some(
+            Policy::from_flat(layout, sample.payload())
+                .with_context(|| format!("{me}: loading weights version {}", h.version))?,
+        );
+        b.version = h.version;
+        b.epsilon = if h.apex_actors > 1 {
+            apex_epsilon(
+                h.epsilon as f64,
+                h.apex_alpha as f64,
+                self.s.args.actor_id as usize,
+                h.apex_actors as usize,
+            ) as f32
+        } else {
+            h.epsilon
+        };
+        Ok(())
+    }
+
+    fn publish_counters_if_due(&mut self) -> Result<()> {
+        let every = Duration::from_millis(self.s.cfg.actor.counters_interval_ms);
+        if self.tally.last_counters.elapsed() >= every {
+            self.publish_counters()?;
+            self.tally.last_counters = Instant::now();
+        }
+        Ok(())
+    }
+
+    fn publish_counters(&mut self) -> Result<()> {
+        let s = self.ports.tx.stats();
+        let t = &self.tally;
+        self.ports.counters.publish(Counters {
+            role: role::ACTOR,
+            id: self.s.args.actor_id,
+            pid: std::process::id(),
+            incarnation: self.ports.incarnation,
+            env_steps: t.steps,
             transitions: s.delivered,
             messages: s.batches,
             drops: s.dropped + s.unacknowledged,
-            episodes,
-            weight_version: version,
-            busy_ns: busy.as_nanos() as u64,
+            episodes: t.episodes,
+            weight_version: self.behaviour.version,
+            busy_ns: t.busy.as_nanos() as u64,
             transport_ns: s.transport_ns,
-            episode_return_avg: returns.mean(),
-            episode_len_avg: lengths.mean(),
+            episode_return_avg: t.returns.mean(),
+            episode_len_avg: t.lengths.mean(),
             eval_success: f32::NAN,
             loss: f32::NAN,
             policy_lag_min: f32::NAN,
@@ -188,110 +421,72 @@ pub fn run(args: ActorArgs) -> Result<()> {
             ..Default::default()
         })?;
         Ok(())
-    };
+    }
 
-    loop {
-        if signals::stop_requested() {
-            break;
+    /// With pacing on: reads the newest pacing messages and says whether the learner has
+    /// received all the env steps its replay ratio allows for now.
+    fn learner_is_behind(&mut self) -> Result<bool> {
+        if !self.s.cfg.actor.pace {
+            return Ok(false);
         }
-        if args.max_steps > 0 && steps >= args.max_steps {
-            stop_reason = "max_steps";
-            break;
+        while let Some(p) = (self.ports.pace)()? {
+            self.pace_level = p;
         }
-        while let Some(c) = control_sub
-            .receive()
-            .map_err(|e| anyhow::anyhow!("{me}: control receive: {e:?}"))?
-        {
-            if c.kind == control::STOP {
-                signals::request_stop();
-                stop_reason = "stop command";
-            }
-        }
-        if signals::stop_requested() {
-            break;
-        }
-        if let Some(sample) = weights.latest()? {
-            let h = *sample.user_header();
-            if loaded != Some(h.version) {
-                proto::check_weights(&h, sample.payload().len(), layout_hash, n_params)
-                    .with_context(|| format!("{me}: weights version {}", h.version))?;
-                policy = Some(
-                    Policy::from_flat(&layout, sample.payload())
-                        .with_context(|| format!("{me}: loading weights version {}", h.version))?,
-                );
-                version = h.version;
-                loaded = Some(h.version);
-                epsilon = if h.apex_actors > 1 {
-                    navfleet_core::config::apex_epsilon(
-                        h.epsilon as f64,
-                        h.apex_alpha as f64,
-                        args.actor_id as usize,
-                        h.apex_actors as usize,
-                    ) as f32
-                } else {
-                    h.epsilon
-                };
-            }
-        }
-        // Once per loop turn, whether the turn steps the worlds or waits for the learner.
-        if last_counters.elapsed() >= counters_every {
-            publish(
-                &mut counters,
-                &tx,
-                steps,
-                episodes,
-                version,
-                busy,
-                &returns,
-                &lengths,
-            )?;
-            last_counters = Instant::now();
-        }
-        if cfg.actor.pace {
-            while let Some(p) = pace
-                .receive()
-                .map_err(|e| anyhow::anyhow!("{me}: pace receive: {e:?}"))?
-            {
-                pace_level = *p;
-            }
-            if pace_level.env_steps_received >= pace_level.env_steps_allowed {
-                // The learner is behind its replay ratio: hand it what we have and wait.
-                let t = Instant::now();
-                tx.flush()?;
-                std::thread::sleep(Duration::from_micros(500));
-                paused += t.elapsed();
-                continue;
-            }
-        }
+        Ok(self.pace_level.env_steps_received >= self.pace_level.env_steps_allowed)
+    }
+
+    /// Hands the learner what we have and waits a little.
+    fn wait_for_learner(&mut self) -> Result<()> {
+        let t = Instant::now();
+        self.ports.tx.flush()?;
+        std::thread::sleep(Duration::from_micros(500));
+        self.tally.paused += t.elapsed();
+        Ok(())
+    }
+
+    /// Chooses one action per world and steps every world once.
+    fn act(&mut self) -> Result<()> {
         let t0 = Instant::now();
-        prev_obs.copy_from_slice(&venv.obs);
-        match &policy {
+        let (k, n_actions) = (self.s.cfg.actor.num_envs, self.s.n_actions);
+        let venv = &mut self.s.venv;
+        let rng = &mut self.s.rng;
+        self.prev_obs.copy_from_slice(&venv.obs);
+        match &self.behaviour.policy {
             None => {
                 // No weights yet: uniform random actions (DQN fills its replay buffer with them
                 // anyway); never wait for the learner.
-                for (a, lp) in actions.iter_mut().zip(logps.iter_mut()) {
+                let uniform_logp = -(n_actions as f32).ln();
+                for (a, lp) in self.actions.iter_mut().zip(self.logps.iter_mut()) {
                     *a = rng.below(n_actions as u64) as u32;
                     *lp = uniform_logp;
                 }
             }
             Some(p) => {
-                for (i, key) in keys.iter_mut().enumerate() {
-                    *key = sample_key(args.actor_id, i as u32, seqs[i]);
+                for (i, key) in self.keys.iter_mut().enumerate() {
+                    *key = sample_key(self.s.args.actor_id, i as u32, self.seqs[i]);
                 }
-                let out = p.forward_batch_keyed(&prev_obs, k, &keys)?;
+                let out = p.forward_batch_keyed(&self.prev_obs, k, &self.keys)?;
+                let epsilon = self.behaviour.epsilon;
                 for i in 0..k {
                     let row = &out.primary[i * n_actions..(i + 1) * n_actions];
-                    let (a, lp) = match cfg.learner.algo {
+                    let (a, lp) = match self.s.cfg.learner.algo {
                         Algo::Dqn => epsilon_greedy(row, epsilon, rng.next_f32(), rng.next_f32()),
                         Algo::A2c => sample_from_logits(row, rng.next_f32()),
                     };
-                    actions[i] = a;
-                    logps[i] = lp;
+                    self.actions[i] = a;
+                    self.logps[i] = lp;
                 }
             }
         }
-        venv.step(&actions).context("stepping the worlds")?;
-        busy += t0.elapsed();
+        venv.step(&self.actions).context("stepping the worlds")?;
+        self.tally.busy += t0.elapsed();
+        Ok(())
+    }
+
+    /// Queues the transitions of the last step (and counts the episodes it ended).
+    fn send_transitions(&mut self) -> Result<()> {
+        let venv = &self.s.venv;
+        let (k, obs_dim) = (self.s.cfg.actor.num_envs, self.s.obs_dim);
         for i in 0..k {
             let mut flags = 0;
             if venv.terminated[i] {
@@ -301,50 +496,40 @@ pub fn run(args: ActorArgs) -> Result<()> {
                 flags |= FLAG_TRUNCATED;
             }
             if flags != 0 {
-                episodes += 1;
-                returns.push(venv.final_return[i]);
-                lengths.push(venv.final_length[i] as f32);
+                self.tally.episodes += 1;
+                self.tally.returns.push(venv.final_return[i]);
+                self.tally.lengths.push(venv.final_length[i] as f32);
             }
             let meta = TransitionMeta {
-                seq: seqs[i],
-                policy_version: version,
+                seq: self.seqs[i],
+                policy_version: self.behaviour.version,
                 env_index: i as u32,
-                action: actions[i],
+                action: self.actions[i],
                 reward: venv.rewards[i],
-                behaviour_log_prob: logps[i],
+                behaviour_log_prob: self.logps[i],
                 flags,
                 _reserved: 0,
             };
-            seqs[i] += 1;
-            tx.push(
-                meta,
-                &prev_obs[i * obs_dim..(i + 1) * obs_dim],
-                &venv.next_obs[i * obs_dim..(i + 1) * obs_dim],
-            )?;
+            self.seqs[i] += 1;
+            let obs = i * obs_dim..(i + 1) * obs_dim;
+            self.ports
+                .tx
+                .push(meta, &self.prev_obs[obs.clone()], &venv.next_obs[obs])?;
         }
-        steps += k as u64;
+        self.tally.steps += k as u64;
+        Ok(())
     }
-    let s = tx
-        .finish(Duration::from_millis(cfg.actor.send_timeout_ms))
-        .with_context(|| format!("{me}: flushing transitions"))?;
-    publish(
-        &mut counters,
-        &tx,
-        steps,
-        episodes,
-        version,
-        busy,
-        &returns,
-        &lengths,
-    )?;
-    eprintln!(
-        "{me}: stopped ({stop_reason}) after pausing {:.1} s for the learner: env_steps={steps} delivered={} dropped={} unacknowledged={} episodes={episodes} weight_version={version}",
-        paused.as_secs_f64(), s.delivered, s.dropped, s.unacknowledged
-    );
-    // Machine-readable summary for the launcher and tests.
-    println!(
-        "ACTOR_SUMMARY actor_id={} env_steps={steps} produced={} delivered={} dropped={} unacknowledged={} episodes={episodes}",
-        args.actor_id, s.produced, s.delivered, s.dropped, s.unacknowledged
-    );
-    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    /// `navfleet-core` repeats the protocol's batch limit because it does not depend on the
+    /// protocol crate; the actor depends on both, so it checks they agree.
+    #[test]
+    fn core_batch_limit_is_the_protocol_one() {
+        assert_eq!(
+            navfleet_core::config::navfleet_protocol_max_batch(),
+            navfleet_protocol::MAX_BATCH
+        );
+    }
 }

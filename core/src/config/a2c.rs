@@ -97,7 +97,10 @@ impl A2cConfig {
         non_negative("learner.a2c.value_coef", self.value_coef)?;
         non_negative("learner.a2c.entropy_coef", self.entropy_coef)?;
         positive("learner.a2c.max_grad_norm", self.max_grad_norm)?;
-        nonzero("learner.a2c.max_ready_batches", self.max_ready_batches as u64)?;
+        nonzero(
+            "learner.a2c.max_ready_batches",
+            self.max_ready_batches as u64,
+        )?;
         positive("learner.a2c.rho_bar", self.rho_bar)?;
         positive("learner.a2c.c_bar", self.c_bar)
     }

@@ -47,7 +47,12 @@ pub(crate) fn ensure(
 
 /// A finite number > 0 ("must be a finite number > 0").
 pub(crate) fn positive(key: &str, v: f64) -> Result<(), InvalidValue> {
-    ensure(v.is_finite() && v > 0.0, key, v, "must be a finite number > 0")
+    ensure(
+        v.is_finite() && v > 0.0,
+        key,
+        v,
+        "must be a finite number > 0",
+    )
 }
 
 /// A finite number >= 0 ("must be finite and >= 0").

@@ -115,8 +115,14 @@ impl NetworkConfig {
             "[]",
             "needs at least one mini layer",
         )?;
-        widths("learner.network.local_notion.lidar_hidden", &ln.lidar_hidden)?;
-        widths("learner.network.local_notion.trunk_hidden", &ln.trunk_hidden)?;
+        widths(
+            "learner.network.local_notion.lidar_hidden",
+            &ln.lidar_hidden,
+        )?;
+        widths(
+            "learner.network.local_notion.trunk_hidden",
+            &ln.trunk_hidden,
+        )?;
         widths("learner.network.local_notion.head_hidden", &ln.head_hidden)
     }
 

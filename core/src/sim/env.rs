@@ -6,11 +6,11 @@ use super::config::{
     EnvConfig, GoalEncoding, ObstacleReadings, OnReach, RewardConfig, RobotModel, StartConfig,
 };
 use super::error::SimError;
-use crate::config::InvalidValue;
 use super::lidar::Lidar;
 use super::reward::{reward_000, reward_001, RewardInput};
 use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
 use super::world::{ObstacleView, World};
+use crate::config::InvalidValue;
 use crate::seed::SplitMix64;
 
 /// Result of one `Env::step`.

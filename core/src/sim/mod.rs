@@ -59,11 +59,10 @@ pub mod world;
 mod tests;
 
 pub use config::{
-    paper001_room_obstacles,
-    BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig, GoalEncoding, LidarConfig,
-    LidarOutput, MoversConfig, ObservationConfig, ObstacleConfig, ObstacleReadings, OnReach,
-    PathMoverConfig, RandomObstaclesConfig, RewardConfig, RobotConfig, RobotModel, ShapeConfig,
-    StartConfig, WorldConfig,
+    paper001_room_obstacles, BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig,
+    GoalEncoding, LidarConfig, LidarOutput, MoversConfig, ObservationConfig, ObstacleConfig,
+    ObstacleReadings, OnReach, PathMoverConfig, RandomObstaclesConfig, RewardConfig, RobotConfig,
+    RobotModel, ShapeConfig, StartConfig, WorldConfig,
 };
 pub use env::{Env, EnvStats, StepInfo};
 pub use error::SimError;

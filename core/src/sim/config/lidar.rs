@@ -90,5 +90,4 @@ impl LidarConfig {
             LidarOutput::Points => 2 * self.num_cast_rays(),
         }
     }
-
 }

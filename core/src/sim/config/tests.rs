@@ -6,7 +6,6 @@ use std::path::Path;
 use super::*;
 use crate::config::layer;
 
-
 /// Every file under `configs/` parses, validates, and (for LiDAR specs) equals the preset.
 #[test]
 fn every_config_file_parses() {
@@ -42,8 +41,7 @@ fn every_config_file_parses() {
 fn default_is_valid_and_roundtrips() {
     let cfg = EnvConfig::default();
     cfg.validate().expect("default valid");
-    let back =
-        EnvConfig::from_toml_str(&cfg.to_toml_string().expect("ser")).expect("roundtrip");
+    let back = EnvConfig::from_toml_str(&cfg.to_toml_string().expect("ser")).expect("roundtrip");
     assert_eq!(back, cfg);
     assert_eq!(cfg.obs_dim(), 4);
     assert_eq!(cfg.num_actions(), 5);

@@ -128,7 +128,6 @@ impl ShapeConfig {
             } => half_width.min(half_height),
         }
     }
-
 }
 
 /// One fixed obstacle.
