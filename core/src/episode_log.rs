@@ -1,6 +1,7 @@
 //! Finished training episodes, reconstructed by the learner from the transition stream: the
-//! last-100 means (001's saturation criterion, Fig. 3) and the episode log `episodes.jsonl`
-//! (000 Fig. 2b plots the accumulated reward of every episode).
+//! last-100 means (the LiDAR-spec study's saturation criterion, Fig. 3) and the episode log
+//! `episodes.jsonl` (the point-pairs paper, Fig. 2b, plots the accumulated reward of every
+//! episode).
 
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, VecDeque};
@@ -8,8 +9,8 @@ use std::io::{BufRead, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Episodes logged one per line before the log switches to blocks: 000 Fig. 2b spans 1000
-/// episodes, so those are kept exactly.
+/// Episodes logged one per line before the log switches to blocks: the point-pairs paper's Fig. 2b
+/// spans 1000 episodes, so those are kept exactly.
 pub const EXACT_EPISODES: u64 = 1000;
 /// Episodes per line after the first [`EXACT_EPISODES`]. A fleet finishes thousands of
 /// episodes per second; one line each would write ~100 MB in a 10-minute run.

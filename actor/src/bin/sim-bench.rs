@@ -1,11 +1,12 @@
-//! sim-bench: env steps per second of the simulation on one core (issue 3, item 9).
+//! sim-bench: env steps per second of the simulation on one core (figures in docs/benchmarks.md,
+//! "Simulation").
 //!
 //! Steps a `VecEnv` (auto-reset included, so reset cost is part of the figure) with uniformly
 //! random actions from a seeded RNG, and reports steps/s and us/step per repeat plus the median.
 //!
 //! Examples:
 //!   sim-bench --config configs/worlds/train_room.toml --config configs/lidar/A1.toml
-//!   sim-bench --suite          # the issue's three cases (+ the unseen dynamic world)
+//!   sim-bench --suite          # the cases of docs/benchmarks.md, "Simulation"
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -19,7 +20,7 @@ use navfleet_core::sim::{EnvConfig, VecEnv};
 #[command(about = "Simulation throughput: env steps/s on one core")]
 struct Args {
     /// Env config files, deep-merged in order (e.g. a world then a LiDAR spec). Default: the
-    /// built-in default (001 training room, A1).
+    /// built-in default (LiDAR-spec study training room, A1).
     #[arg(long = "config")]
     configs: Vec<PathBuf>,
     /// Run the standard cases instead: train_room+A1, dynamic_room+A3, unseen_dynamic+A3,

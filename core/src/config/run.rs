@@ -11,8 +11,9 @@ use crate::sim::EnvConfig;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// The default run (`launcher --actors 2`): 001's static training room, spec A1, DQN with
-/// Table 3's settings. Kept as a file so users can copy it; embedded so nothing else is needed.
+/// The default run (`launcher --actors 2`): the LiDAR-spec study's static training room, spec A1,
+/// DQN with Table 3's settings. Kept as a file so users can copy it; embedded so nothing else is
+/// needed.
 pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../configs/default.toml");
 
 /// A run configuration error; the message names the key and the reason.
@@ -73,15 +74,17 @@ pub struct RunSection {
     pub seed: u64,
     /// Stop after this many env steps (received by the learner). Default 0 = no limit.
     pub max_env_steps: u64,
-    /// Stop once the learner has received this many finished training episodes (counted by
-    /// the current learner incarnation; 000 Fig. 2b trains 1000). Default 0 = no limit.
+    /// Stop once the learner has received this many finished training episodes (counted by the
+    /// current learner incarnation; the point-pairs paper trains 1000 in Fig. 2b). Default 0 = no
+    /// limit.
     pub max_episodes: u64,
     /// Stop after this many seconds of wall-clock. Default 0 = no limit.
     pub max_seconds: f64,
     /// Stop once a periodic evaluation reaches this success rate in [0, 1]. Default 0 = off.
     pub target_success: f64,
-    /// Also require the mean length of the last 100 training episodes to be at least this
-    /// (001's saturation criterion, Fig. 3) before `target_success` stops the run. Default 0.
+    /// Also require the mean length of the last 100 training episodes to be at least this (the
+    /// LiDAR-spec study's saturation criterion, Fig. 3) before `target_success` stops the run.
+    /// Default 0.
     pub target_episode_len: f64,
     /// Largest number of concurrent actors the run's services accept. Default 64.
     pub max_actors: u32,
@@ -139,15 +142,16 @@ impl Default for ActorConfig {
     }
 }
 
-/// Periodic evaluation during training (001 §3.2 protocol, greedy policy).
+/// Periodic evaluation during training (LiDAR-spec study §3.2 protocol, greedy policy).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalConfig {
     /// Seconds between evaluations; 0 disables periodic evaluation. Default 10.
     pub interval_s: f64,
-    /// Targets per evaluation. Default 100 (001 §3.2).
+    /// Targets per evaluation. Default 100 (LiDAR-spec study §3.2).
     pub targets: u32,
-    /// Steps without reaching the current target before a restart. Default 600 (001 §3.2).
+    /// Steps without reaching the current target before a restart. Default 600 (LiDAR-spec study
+    /// §3.2).
     pub max_steps_per_target: u32,
     /// Do not evaluate before the learner has received this many env steps. Default 20000.
     pub min_env_steps: u64,

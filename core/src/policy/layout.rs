@@ -2,8 +2,9 @@
 //! that the learner (tch) and the actors (nalgebra) both interpret, plus its stable hash.
 //!
 //! One description drives both forward passes, so they cannot drift apart: the learner builds its
-//! tch modules from a [`NetworkLayout`] and exports one flat `f32` vector in [`NetworkLayout::tensors`]
-//! order; the actors rebuild the same network from the layout and that vector.
+//! tch modules from a [`NetworkLayout`] and exports one flat `f32` vector in
+//! [`NetworkLayout::tensors`] order; the actors rebuild the same network from the layout and that
+//! vector.
 //!
 //! Evaluation order is fixed by [`Stage`]:
 //! `Pair` (Local Notion mini layers, one per LiDAR (x, y) pair) -> flatten -> `Lidar` MLP ->
@@ -25,7 +26,7 @@ pub const LAYOUT_FORMAT: u32 = 1;
 pub enum Activation {
     /// No activation (output layers).
     Identity,
-    /// max(0, x); 001 Table 3's activation.
+    /// max(0, x); the activation of the LiDAR-spec study, Table 3.
     Relu,
     /// tanh(x).
     Tanh,
@@ -55,13 +56,14 @@ impl Activation {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NetworkKind {
-    /// MLP Q-network (001 §2.4): obs -> trunk -> Q(s, ·).
+    /// MLP Q-network (LiDAR-spec study §2.4): obs -> trunk -> Q(s, ·).
     MlpQ,
     /// Dueling Q-network (Wang et al. 2016): Q = V + A - mean(A).
     DuelingQ,
-    /// MLP actor-critic on 001's observations: obs -> trunk -> (logits, value).
+    /// MLP actor-critic on the LiDAR-spec study's observations: obs -> trunk -> (logits, value).
     MlpActorCritic,
-    /// 000's actor-critic (§2.2, Fig. 1): shuffle -> Local Notion -> MLP -> (logits, value).
+    /// The point-pairs paper's actor-critic (§2.2, Fig. 1): shuffle -> Local Notion -> MLP ->
+    /// (logits, value).
     LocalNotionActorCritic,
 }
 
@@ -87,7 +89,8 @@ impl NetworkKind {
 pub enum Stage {
     /// Local Notion mini layer: its own weights for every LiDAR pair, shape `[pairs, out, in]`.
     Pair,
-    /// Dense layers on the concatenated mini-layer outputs (000's `LocalNotion.net`).
+    /// Dense layers on the concatenated mini-layer outputs (the point-pairs paper's
+    /// `LocalNotion.net`).
     Lidar,
     /// Shared dense layers.
     Trunk,
@@ -155,16 +158,16 @@ impl LayerSpec {
     }
 }
 
-/// How LiDAR pairs are permuted before the Local Notion mini layers (000 §2.2: "previous to this
-/// step we added a shuffle layer").
+/// How LiDAR pairs are permuted before the Local Notion mini layers (point-pairs paper §2.2:
+/// "previous to this step we added a shuffle layer").
 ///
-/// Which one the paper implies: `per_sample`. 000 motivates the layer with the ordering problem
-/// of point sets (it cites PointNet, Qi et al. 2017): the network should not rely on the order of
-/// the points. A fixed permutation cannot serve that purpose: every pair has its own mini layer,
-/// so a fixed permutation only relabels which mini layer reads which pair and the function class
-/// is unchanged. Only a fresh permutation per sample forces the network to become insensitive to
-/// the order, so that is the paper's intent and the default; `fixed` and `off` exist for ablations
-/// (000's published code, `models/a2ci.py`, has no shuffle at all).
+/// Which one the paper implies: `per_sample`. The point-pairs paper motivates the layer with the
+/// ordering problem of point sets (it cites PointNet, Qi et al. 2017): the network should not rely
+/// on the order of the points. A fixed permutation cannot serve that purpose: every pair has its
+/// own mini layer, so a fixed permutation only relabels which mini layer reads which pair and the
+/// function class is unchanged. Only a fresh permutation per sample forces the network to become
+/// insensitive to the order, so that is the paper's intent and the default; `fixed` and `off` exist
+/// for ablations (the point-pairs paper's published code, `models/a2ci.py`, has no shuffle at all).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ShuffleMode {
@@ -192,7 +195,8 @@ impl ShuffleMode {
 /// Where the LiDAR pairs are in the observation and how they are shuffled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct LocalNotionSpec {
-    /// Index of the first LiDAR value in the observation; pairs are `obs[off + 2i], obs[off + 2i + 1]`.
+    /// Index of the first LiDAR value in the observation; pairs are `obs[off + 2i], obs[off + 2i +
+    /// 1]`.
     pub lidar_offset: usize,
     /// Number of (x, y) pairs `m`.
     pub n_pairs: usize,
@@ -326,8 +330,9 @@ fn dense_stack(
 
 impl NetworkLayout {
     /// MLP Q-network: `hidden` trunk layers with `act`, then a linear layer to `n_actions`
-    /// (001 §2.4: three hidden layers of 256, ReLU, five outputs). With `dueling`, the trunk is
-    /// followed by a value and an advantage stream, each `head_hidden` wide layers then linear.
+    /// (LiDAR-spec study §2.4: three hidden layers of 256, ReLU, five outputs). With `dueling`,
+    /// the trunk is followed by a value and an advantage stream, each `head_hidden` wide layers
+    /// then linear.
     pub fn mlp_q(
         obs_dim: usize,
         n_actions: usize,
@@ -384,9 +389,10 @@ impl NetworkLayout {
         )
     }
 
-    /// 000's actor-critic (§2.2, Fig. 1): per-pair mini layers (`pair_hidden`, each its own
-    /// weights per pair), their concatenated outputs through `lidar_hidden`, concatenated with the
-    /// goal inputs, through `trunk_hidden`, then policy and value heads of `head_hidden`.
+    /// The point-pairs paper's actor-critic (§2.2, Fig. 1): per-pair mini layers (`pair_hidden`,
+    /// each its own weights per pair), their concatenated outputs through `lidar_hidden`,
+    /// concatenated with the goal inputs, through `trunk_hidden`, then policy and value heads of
+    /// `head_hidden`.
     #[allow(clippy::too_many_arguments)]
     pub fn local_notion(
         obs_dim: usize,

@@ -1,5 +1,5 @@
-//! The Local Notion shuffle layer's permutations (000 §2.2), defined so that actors and learner
-//! compute bit-identical permutations.
+//! The Local Notion shuffle layer's permutations (point-pairs paper §2.2), defined so that actors
+//! and learner compute bit-identical permutations.
 //!
 //! Definition: `permutation(seed, key)` seeds `SplitMix64` with `derive_seed(seed, key)` and runs
 //! Fisher-Yates from the last index down: for `i = n-1 ..= 1`, `j = rng.below(i + 1)`, swap

@@ -1,10 +1,10 @@
-//! 001 §3.2's evaluation protocol as a library function (`evaluate`).
+//! LiDAR-spec study §3.2's evaluation protocol as a library function (`evaluate`).
 //!
 //! The protocol: a (greedy) policy drives the robot; each reached target is replaced by a new
-//! random one; on a collision, or `max_steps_per_target` steps without reaching the current
-//! target, the robot restarts from the origin (the configured start) with a new target; stop at
-//! `targets` reached targets. An "attempt" is one target the robot went for: reached, collided
-//! or timed out, so success rate = targets / attempts (001 Fig. 5a), total score = sum of all
+//! random one; on a collision, or `max_steps_per_target` steps without reaching the current target,
+//! the robot restarts from the origin (the configured start) with a new target; stop at `targets`
+//! reached targets. An "attempt" is one target the robot went for: reached, collided or timed out,
+//! so success rate = targets / attempts (LiDAR-spec study, Fig. 5a), total score = sum of all
 //! rewards (Fig. 5b, Table 5).
 
 use serde::{Deserialize, Serialize};
@@ -17,9 +17,10 @@ use super::error::SimError;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalOptions {
-    /// Reached targets to stop at (default 100, 001 §3.2).
+    /// Reached targets to stop at (default 100, LiDAR-spec study §3.2).
     pub targets: u32,
-    /// Steps without reaching the current target before a restart (default 600, 001 §3.2).
+    /// Steps without reaching the current target before a restart (default 600, LiDAR-spec study
+    /// §3.2).
     pub max_steps_per_target: u32,
     /// Record the robot's path and events (default true).
     pub record_trajectory: bool,
@@ -98,10 +99,10 @@ pub struct EvalReport {
     pub attempt_log: Vec<Attempt>,
 }
 
-/// Runs 001 §3.2's protocol with `policy` (called with the current observation, returns an
-/// action) in a fresh env seeded with `seed`. The env config's episode rules are overridden for
-/// the protocol: new target on reach, and no `max_steps` truncation (the per-target time-out
-/// replaces it). An out-of-range action from the policy is an error.
+/// Runs LiDAR-spec study §3.2's protocol with `policy` (called with the current observation,
+/// returns an action) in a fresh env seeded with `seed`. The env config's episode rules are
+/// overridden for the protocol: new target on reach, and no `max_steps` truncation (the per-target
+/// time-out replaces it). An out-of-range action from the policy is an error.
 pub fn evaluate(
     cfg: &EnvConfig,
     policy: &mut dyn FnMut(&[f32]) -> u32,

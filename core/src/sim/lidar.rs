@@ -1,5 +1,6 @@
 //! The LiDAR: ray directions, casting against the rapier world, and the three encodings
-//! (001 approach A nearest pairs, 001 B/C fixed-angle distances, 000 Cartesian points).
+//! (the LiDAR-spec study's approach A nearest pairs and B/C fixed-angle distances, the point-pairs
+//! paper's Cartesian points).
 
 use super::config::{LidarConfig, LidarOutput, ObstacleReadings};
 use super::robot::RobotPose;
@@ -113,7 +114,7 @@ impl Lidar {
         }
     }
 
-    /// The distances 001's obstacle sum runs over (see `ObstacleReadings`).
+    /// The distances the LiDAR-spec study's obstacle sum runs over (see `ObstacleReadings`).
     pub fn readings(&self, which: ObstacleReadings, out: &mut Vec<f32>) {
         out.clear();
         match (which, self.output) {

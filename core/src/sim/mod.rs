@@ -1,13 +1,14 @@
-//! The navigation worlds of papers 001 and 000 on rapier2d: config, envs, vectorised envs and
-//! 001's evaluation protocol. Imports no IPC and no tch (issue 3).
+//! The navigation worlds of both papers on rapier2d: config, envs, vectorised envs and the
+//! LiDAR-spec study's evaluation protocol. Imports no IPC and no tch, so the launcher and tools
+//! use it without the transport or libtorch.
 //!
 //! # API
 //! - [`EnvConfig`] (serde/TOML, `deny_unknown_fields`): `world`, `robot`, `lidar`,
-//!   `observation`, `reward`, `episode`. `Default` = 001's static training room, spec A1, 001
-//!   reward, unicycle, new target on reach, 500 steps. [`EnvConfig::from_toml_str`],
-//!   [`EnvConfig::from_toml_files`] (deep-merges e.g. `configs/worlds/x.toml` +
-//!   `configs/lidar/A3.toml`), [`EnvConfig::validate`] (errors name key and value),
-//!   [`LidarConfig::paper_spec`]`("B4")`.
+//!   `observation`, `reward`, `episode`. `Default` = the LiDAR-spec study's static training
+//!   room, spec A1, its reward, unicycle, new target on reach, 500 steps.
+//!   [`EnvConfig::from_toml_str`], [`EnvConfig::from_toml_files`] (layers e.g.
+//!   `configs/worlds/x.toml` + `configs/lidar/A3.toml` with [`crate::config::layer`]),
+//!   [`EnvConfig::validate`] (errors name key and value), [`LidarConfig::paper_spec`]`("B4")`.
 //! - [`Env`]: `Env::new(&cfg, seed) -> Result<Env, SimError>`, `reset() -> &[f32]`,
 //!   `step(action) -> Result<StepInfo, SimError>` (an out-of-range action is an error, not a
 //!   panic or a silent clamp), `observation()`, accessors `robot_pose()`, `target()`,
@@ -22,14 +23,17 @@
 //! - approach A (`output = "nearest"`): `(d_1, phi_1, ..., d_n, phi_n)`, distances m from the robot
 //!   centre, angles rad in the robot frame (CCW positive, 0 = ahead), nearest first;
 //! - approaches B/C (`"distances"`): one distance per listed angle, in list order;
-//! - 000 (`"points"`): `(x_1, y_1, ...)` robot-frame points, m; no return = max-range point;
-//! - goal: 001 `(distance m, bearing rad in (-pi, pi])`, or 000 `p_robot - p_goal` (m).
+//! - The point-pairs paper (`"points"`): `(x_1, y_1, ...)` robot-frame points, m; no return =
+//!   max-range point;
+//! - goal: the LiDAR-spec study's `(distance m, bearing rad in (-pi, pi])`, or the point-pairs
+//!   paper's `p_robot - p_goal` (m).
 //!
 //! # Defaults chosen here (neither paper states them)
 //! Robot radius 0.15 m; LiDAR max range 3.5 m; start (= the evaluation "origin") at the world
 //! centre with a random heading; targets uniform over the free space with 0.3 m clearance and at
-//! least 1 m from the robot; bouncer speed 0.25 m/s; 000's robot holds each action 0.05 s
-//! (0.1 m at 2 m/s) with 10 collision-check substeps. Each choice is argued at its field.
+//! least 1 m from the robot; bouncer speed 0.25 m/s; the point-pairs paper's robot holds each
+//! action 0.05 s (0.1 m at 2 m/s) with 10 collision-check substeps. Each choice is argued at its
+//! field.
 //!
 //! # Physics and collisions
 //! The robot is not a rapier body: its motion is exact (arc / straight line) and it is tested for
@@ -40,8 +44,8 @@
 //! and `docs/benchmarks.md` for why (2x throughput, same check after every physics step).
 //!
 //! # Determinism
-//! All randomness comes from [`rng::Rng`] (xoshiro256**), seeded per env by
-//! [`rng::derive_seed`]`(root, index)`. Rapier is deterministic for identical inputs (note §5)
+//! All randomness comes from [`crate::seed::SplitMix64`], seeded per env by
+//! [`crate::seed::derive_seed`]`(root, index)`. Rapier is deterministic for identical inputs
 //! and per-episode content is inserted into a clone of a pristine template, so a seed and an
 //! action sequence determine a bit-identical trajectory (tested by hash).
 

@@ -1,10 +1,12 @@
-//! Reward functions of both papers as pure functions: 001 eqs. (4)-(7) and 000 §2.1.
+//! Reward functions of both papers as pure functions: LiDAR-spec study eqs. (4)-(7) and point-pairs
+//! paper §2.1.
 
 /// Smallest distance used in 1/d (m): a LiDAR reading is centre-to-surface, so it is at least the
 /// robot radius until a collision; the floor only guards a degenerate 0 reading from giving inf.
 pub const MIN_READING: f64 = 1e-3;
 
-/// 001 eq. (7): potential-field penalty of one reading, given its previous and current distance.
+/// LiDAR-spec study eq. (7): potential-field penalty of one reading, given its previous and current
+/// distance.
 ///
 /// Both cases of the paper: approaching within d_col (difference of potentials, which is negative
 /// when the robot moves away, i.e. a small reward), and entering the d_col disc (full potential).
@@ -40,8 +42,8 @@ pub struct RewardInput<'a> {
     pub readings: &'a [f32],
 }
 
-/// 001 eq. (4): R = R_d + R_g - sum_i R_o,i (+ `collision_reward` on a collision step, 0 in the
-/// paper). R_g is paid only when reached, and `reached` is never set on a collision step.
+/// LiDAR-spec study eq. (4): R = R_d + R_g - sum_i R_o,i (+ `collision_reward` on a collision step,
+/// 0 in the paper). R_g is paid only when reached, and `reached` is never set on a collision step.
 pub fn reward_001(
     inp: &RewardInput<'_>,
     progress_gain: f64,
@@ -61,9 +63,10 @@ pub fn reward_001(
     r_d + r_g - r_o + r_c
 }
 
-/// 000 §2.1: collision -> `collision_reward` (-10); reached -> `reach_reward` (+10); otherwise
-/// `distance_gain` (K = -0.1) times the remaining distance. The paper's text swaps the reach and
-/// navigation cases (a typo); this follows the intended reading (issue 3).
+/// Point-pairs paper §2.1: collision -> `collision_reward` (-10); reached -> `reach_reward` (+10);
+/// otherwise `distance_gain` (K = -0.1) times the remaining distance. The paper's text swaps the
+/// reach and navigation cases (it pays +10 while the robot is *farther* than 0.4 m from the goal,
+/// which would reward staying away); this follows the evident intent.
 pub fn reward_000(
     inp: &RewardInput<'_>,
     reach_reward: f64,
@@ -103,7 +106,8 @@ mod tests {
 
     #[test]
     fn eq7_both_cases_and_outside() {
-        // Case 1: 1.0 -> 0.5 within d_col = 2: 0.5 [(2 - 0.5)^2 - (1 - 0.5)^2] = 0.5 (2.25 - 0.25) = 1.
+        // Case 1: 1.0 -> 0.5 within d_col = 2: 0.5 [(2 - 0.5)^2 - (1 - 0.5)^2] = 0.5 (2.25 - 0.25)
+        // = 1.
         assert!((obstacle_term(1.0, 0.5, 2.0) - 1.0).abs() < 1e-12);
         // Moving away gives the negative of the same difference.
         assert!((obstacle_term(0.5, 1.0, 2.0) + 1.0).abs() < 1e-12);

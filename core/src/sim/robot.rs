@@ -1,4 +1,5 @@
-//! Robot kinematics: 001's unicycle as an exact arc per substep, 000's holonomic point robot.
+//! Robot kinematics: the LiDAR-spec study's unicycle as an exact arc per substep, the point-pairs
+//! paper's holonomic point robot.
 
 use std::f64::consts::PI;
 
@@ -30,11 +31,12 @@ pub fn wrap_angle(a: f64) -> f64 {
     }
 }
 
-/// Unicycle motion for `dt` at forward speed `v` and angular speed `w` (001 eqs. 1-3).
+/// Unicycle motion for `dt` at forward speed `v` and angular speed `w` (LiDAR-spec study eqs. 1-3).
 ///
-/// 001 integrates with explicit 1 ms steps; with v and w constant over the action the exact
-/// solution is a circular arc, which those Euler steps converge to (position error O(dt)). The
-/// arc is exact at any substep size, so the substep count only sets the collision-check spacing.
+/// The LiDAR-spec study integrates with explicit 1 ms steps; with v and w constant over the action
+/// the exact solution is a circular arc, which those Euler steps converge to (position error
+/// O(dt)). The arc is exact at any substep size, so the substep count only sets the collision-check
+/// spacing.
 pub fn unicycle(p: RobotPose, v: f64, w: f64, dt: f64) -> RobotPose {
     let th1 = p.theta + w * dt;
     let (x, y) = if (w * dt).abs() < 1e-9 {
@@ -55,7 +57,8 @@ pub fn unicycle(p: RobotPose, v: f64, w: f64, dt: f64) -> RobotPose {
     }
 }
 
-/// 000's holonomic robot: action 0 = up (+y), 1 = down (-y), 2 = left (-x), 3 = right (+x).
+/// The point-pairs paper's holonomic robot: action 0 = up (+y), 1 = down (-y), 2 = left (-x), 3 =
+/// right (+x).
 pub fn holonomic(p: RobotPose, action: u32, speed: f64, dt: f64) -> RobotPose {
     let (dx, dy) = match action {
         0 => (0.0, 1.0),
@@ -74,7 +77,8 @@ pub fn holonomic(p: RobotPose, action: u32, speed: f64, dt: f64) -> RobotPose {
 mod tests {
     use super::*;
 
-    /// 001's scheme: Euler steps of `h`, position updated with the new heading (eqs. 1-3).
+    /// The LiDAR-spec study's scheme: Euler steps of `h`, position updated with the new heading
+    /// (eqs. 1-3).
     fn euler(start: RobotPose, w: f64, h: f64, n: usize) -> RobotPose {
         let mut e = start;
         for _ in 0..n {
@@ -95,7 +99,7 @@ mod tests {
             };
             let a = unicycle(start, 0.5, w, 0.05);
             let err = |e: RobotPose| (a.x - e.x).hypot(a.y - e.y);
-            // 001's 1 ms steps: O(h) error, about v w h T / 2 = 5e-5 m at w = 4.
+            // The LiDAR-spec study's 1 ms steps: O(h) error, about v w h T / 2 = 5e-5 m at w = 4.
             let e1 = euler(start, w, 1e-3, 50);
             let e2 = euler(start, w, 1e-4, 500);
             assert!(err(e1) < 6e-5, "w = {w}: {}", err(e1));

@@ -114,14 +114,16 @@ fn rays_match_analytic_walls_and_obstacles() {
     env.set_robot_pose(pose(0.5, 0.0, bearing - 30f64.to_radians()));
     let d = env.ranges()[5] as f64;
     assert!((d - (1.5f64.hypot(1.0) - 0.15)).abs() < 1e-4, "circle {d}");
-    // The 45-deg square at (-2, -1) seen along -x from (0, -1): its corner is at x = -2 + 0.15 sqrt 2.
+    // The 45-deg square at (-2, -1) seen along -x from (0, -1): its corner is at x = -2 + 0.15 sqrt
+    // 2.
     env.set_robot_pose(pose(0.0, -1.0, std::f64::consts::PI));
     let d = env.ranges()[0] as f64;
     assert!(
         (d - (2.0 - 0.15 * 2f64.sqrt())).abs() < 1e-4,
         "rotated square {d}"
     );
-    // Off-axis ray (heading pi + 5 deg) hitting the square's face: solve analytically in the square's frame.
+    // Off-axis ray (heading pi + 5 deg) hitting the square's face: solve analytically in the
+    // square's frame.
     let th = std::f64::consts::PI + 5f64.to_radians();
     env.set_robot_pose(pose(0.0, -1.0, th));
     let d = env.ranges()[0] as f64;
@@ -153,7 +155,8 @@ fn rays_match_analytic_circle_boundary() {
     let (px, py, th) = (1.2, -0.7, 0.4);
     env.set_robot_pose(pose(px, py, th));
     let rr = 3.5f64;
-    // The polyline is inscribed: its chords lie within R (1 - cos(pi / 256)) = 0.26 mm of the circle.
+    // The polyline is inscribed: its chords lie within R (1 - cos(pi / 256)) = 0.26 mm of the
+    // circle.
     let sagitta = rr * (1.0 - (std::f64::consts::PI / 256.0).cos());
     for (d, a) in env.ranges().iter().zip(env.ray_angles()) {
         let (ux, uy) = ((th + *a as f64).cos(), (th + *a as f64).sin());
@@ -214,7 +217,7 @@ fn points_use_max_range_without_return() {
         assert!((obs[2 * k] as f64 - 2.0 * a.cos()).abs() < 1e-5);
         assert!((obs[2 * k + 1] as f64 - 2.0 * a.sin()).abs() < 1e-5);
     }
-    // 000's goal part: p_robot - p_goal.
+    // The point-pairs paper's goal part: p_robot - p_goal.
     assert_eq!(&obs[72..], &[-1.0, -2.0]);
     // Near a wall the point is the hit, in the (world-aligned) robot frame.
     env.set_robot_pose(pose(4.0, 0.0, 0.0));
@@ -355,7 +358,7 @@ fn reward_000_through_env() {
         "{}",
         info.reward
     );
-    // Reach within 0.4 m ends the episode (000) with +10.
+    // Reach within 0.4 m ends the episode (the point-pairs paper) with +10.
     env.set_target([0.0, 0.55]);
     let info = env.step(0).expect("step");
     assert!(info.reached && info.terminated);

@@ -4,22 +4,26 @@
 //! Design (the step costs behind it are in docs/benchmarks.md, "Simulation"):
 //! - The robot is **not** a rapier body. Its pose is integrated exactly (`sim::robot`) and tested
 //!   with `QueryPipeline::intersect_shape` (an exact ball-vs-shape test), never with contact
-//!   events, which fire early because of speculative contacts (note §4).
+//!   events: rapier's speculative contacts make those fire before the shapes touch.
 //! - Worlds without movers never call `PhysicsPipeline::step`: nothing in them moves, so the
 //!   query BVH built once at construction stays valid. That is what makes the static room cheap.
-//! - Worlds with movers step rapier once per robot substep, and query only after the step (note
-//!   §7.3: poses set by the user are invisible to queries until a step).
-//! - Per-episode content (000's random obstacles, movers) is inserted into a clone of a pristine
-//!   template of the fixed world, then refreshed with `CollisionPipeline::step`, never with a
-//!   `dt = 0` physics step (0.36.1 bug, note §7.1). Cloning keeps episodes history-independent
-//!   even with dynamic bodies (note §5), so a seed fully determines an episode.
+//! - Worlds with movers step rapier `world.movers.physics_steps_per_action` times per action
+//!   (default once), and query only after a step: poses set by hand are invisible to queries
+//!   until the next step updates the BVH.
+//! - Per-episode content (the point-pairs paper's random obstacles, movers) is inserted into a
+//!   clone of a pristine template of the fixed world, then refreshed with
+//!   `CollisionPipeline::step`, never with a `dt = 0` physics step, which the rapier version in
+//!   use does not treat as a no-op. Cloning keeps episodes history-independent even with dynamic
+//!   bodies (undoing an episode by hand would leave handle allocation and contact caches
+//!   depending on earlier episodes), so a seed fully determines an episode.
 
 use rapier2d::prelude::*;
 
 use super::config::{BoundaryConfig, ShapeConfig, WorldConfig};
 use crate::seed::SplitMix64;
 
-/// Everything rapier needs for one world; all of it is `Clone` (templates, note §5).
+/// Everything rapier needs for one world; all of it is `Clone`, so a pristine template can be
+/// cloned at every reset.
 #[derive(Clone)]
 struct Phys {
     bodies: RigidBodySet,
@@ -244,8 +248,9 @@ impl World {
         );
     }
 
-    /// Starts an episode's layout: restores the fixed world and draws 000's random obstacles.
-    /// `keep_out` = (x, y, radius): a disc random obstacles must not touch (a fixed robot start).
+    /// Starts an episode's layout: restores the fixed world and draws the point-pairs paper's
+    /// random obstacles. `keep_out` = (x, y, radius): a disc random obstacles must not touch (a
+    /// fixed robot start).
     pub fn begin_episode(
         &mut self,
         rng: &mut SplitMix64,
@@ -478,7 +483,7 @@ impl World {
         self.cfg.boundary.contains(x, y, radius) && !self.overlaps_colliders(x, y, radius as f32)
     }
 
-    /// Exact overlap of a disc with any collider. This is the collision test (issue 3, item 5).
+    /// Exact overlap of a disc with any collider (a shape query, not contact events).
     pub fn overlaps_colliders(&self, x: f64, y: f64, radius: f32) -> bool {
         let p = &self.phys;
         let qp = p.broad_phase.as_query_pipeline(

@@ -6,10 +6,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OnReach {
-    /// A new random target appears and the episode goes on (001's training, §2.4: episodes end
-    /// only on collision or time-out).
+    /// A new random target appears and the episode goes on (the LiDAR-spec study's training, §2.4:
+    /// episodes end only on collision or time-out).
     NewTarget,
-    /// The episode ends (terminated), as in 000.
+    /// The episode ends (terminated), as in the point-pairs paper.
     End,
 }
 
@@ -17,12 +17,12 @@ pub enum OnReach {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EpisodeConfig {
-    /// Truncation limit, steps (default 500, 001 §2.4).
+    /// Truncation limit, steps (default 500, LiDAR-spec study §2.4).
     pub max_steps: u32,
     /// On reaching the target (default `new_target`).
     pub on_reach: OnReach,
     /// Reached when the robot centre is within this distance of the target, m (default 0.2,
-    /// 001 eq. 6; 000 uses 0.4).
+    /// LiDAR-spec study eq. 6; the point-pairs paper uses 0.4).
     pub reach_distance: f32,
     /// Minimum distance from a target to any obstacle or wall, m (default 0.3 = robot radius +
     /// 0.15, so the robot can stand on every target).

@@ -6,13 +6,15 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LidarOutput {
-    /// 001 approach A (§2.5.1): the `n_nearest` smallest distances with their ray angles, as
-    /// pairs `(d_1, phi_1, d_2, phi_2, ...)`, nearest first, ties broken by ray index; m = 2n.
+    /// LiDAR-spec study approach A (§2.5.1): the `n_nearest` smallest distances with their ray
+    /// angles, as pairs `(d_1, phi_1, d_2, phi_2, ...)`, nearest first, ties broken by ray index; m
+    /// = 2n.
     Nearest,
-    /// 001 approaches B/C (§2.5.2-3): one distance per ray, in ray order; m = rays.
+    /// LiDAR-spec study approaches B/C (§2.5.2-3): one distance per ray, in ray order; m = rays.
     Distances,
-    /// 000 (§2.1): one robot-frame point `(x_i, y_i) = d_i (cos phi_i, sin phi_i)` per ray;
-    /// a ray without return gives the point at maximum range, so m stays constant; m = 2 rays.
+    /// Point-pairs paper (§2.1): one robot-frame point `(x_i, y_i) = d_i (cos phi_i, sin phi_i)`
+    /// per ray; a ray without return gives the point at maximum range, so m stays constant; m = 2
+    /// rays.
     Points,
 }
 
@@ -23,8 +25,8 @@ pub enum LidarOutput {
 pub struct LidarConfig {
     /// Output encoding (default `nearest`, approach A).
     pub output: LidarOutput,
-    /// Explicit ray angles, degrees in the robot frame (001 B/C lists). When empty (default) the
-    /// rays are a fan of `num_rays` over `fov_deg`.
+    /// Explicit ray angles, degrees in the robot frame (LiDAR-spec study B/C lists). When empty
+    /// (default) the rays are a fan of `num_rays` over `fov_deg`.
     pub angles_deg: Vec<f32>,
     /// Number of rays of the fan (default 23, approach A).
     pub num_rays: u32,
@@ -33,8 +35,8 @@ pub struct LidarConfig {
     pub fov_deg: f32,
     /// For `nearest`: how many nearest readings (n = 1..5 for A1..A5; default 1).
     pub n_nearest: u32,
-    /// Maximum range, m (default 3.5; neither paper states it. It must exceed 001's d_col = 2 m
-    /// so the potential-field terms see every obstacle they penalise).
+    /// Maximum range, m (default 3.5; neither paper states it. It must exceed the LiDAR-spec
+    /// study's d_col = 2 m so the potential-field terms see every obstacle they penalise).
     pub max_range: f32,
 }
 
@@ -82,7 +84,7 @@ impl LidarConfig {
         }
     }
 
-    /// Length of the LiDAR part of the observation (001's m).
+    /// Length of the LiDAR part of the observation (the LiDAR-spec study's m).
     pub fn obs_len(&self) -> usize {
         match self.output {
             LidarOutput::Nearest => 2 * self.n_nearest as usize,

@@ -6,11 +6,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GoalEncoding {
-    /// 001 §2.2: `(d, alpha)`: distance robot→target (m) and the target's bearing relative to the
-    /// heading (rad, wrapped to (-pi, pi], positive = target to the left).
+    /// LiDAR-spec study §2.2: `(d, alpha)`: distance robot→target (m) and the target's bearing
+    /// relative to the heading (rad, wrapped to (-pi, pi], positive = target to the left).
     DistanceHeading,
-    /// 000 §2.1: `p_robot - p_goal` (m), world frame (the holonomic robot has no heading, so its
-    /// frame is world-aligned).
+    /// Point-pairs paper §2.1: `p_robot - p_goal` (m), world frame (the holonomic robot has no
+    /// heading, so its frame is world-aligned).
     RobotMinusGoal,
 }
 
@@ -19,7 +19,7 @@ pub enum GoalEncoding {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ObservationConfig {
-    /// Goal encoding (default `distance_heading`, 001).
+    /// Goal encoding (default `distance_heading`, the LiDAR-spec study's).
     pub goal: GoalEncoding,
 }
 

@@ -4,10 +4,11 @@
 use super::{LidarConfig, LidarOutput, ObstacleConfig};
 use crate::sim::SimError;
 
-/// 001's training room layout (§2.1, Fig. 1). The figure gives no coordinates, so this layout is
-/// ours: 12 obstacles spread over the room with at least 0.85 m between their bounding circles
-/// and 0.6 m to the walls (more than the robot's 0.3 m diameter, so free paths exist everywhere; a
-/// test checks the gaps), and none within 0.8 m of the start at the room centre.
+/// The LiDAR-spec study's training room layout (§2.1, Fig. 1). The figure gives no coordinates, so
+/// this layout is ours: 12 obstacles spread over the room with at least 0.85 m between their
+/// bounding circles and 0.6 m to the walls (more than the robot's 0.3 m diameter, so free paths
+/// exist everywhere; a test checks the gaps), and none within 0.8 m of the start at the room
+/// centre.
 pub fn paper001_room_obstacles() -> Vec<ObstacleConfig> {
     let c = |x, y| ObstacleConfig::circle(x, y, 0.15);
     let s = |x, y| ObstacleConfig::square(x, y, 0.15, 0.0);
@@ -28,8 +29,8 @@ pub fn paper001_room_obstacles() -> Vec<ObstacleConfig> {
 }
 
 impl LidarConfig {
-    /// 001's specs by label (Table 4): "A1".."A5", "B1".."B5", "C1".."C5", angle lists verbatim
-    /// from §2.5.2-3 (B4's angles are the paper's rounded 180/7 multiples).
+    /// The LiDAR-spec study's specs by label (Table 4): "A1".."A5", "B1".."B5", "C1".."C5", angle
+    /// lists verbatim from §2.5.2-3 (B4's angles are the paper's rounded 180/7 multiples).
     pub fn paper_spec(label: &str) -> Result<LidarConfig, SimError> {
         let unknown = || SimError::UnknownSpec {
             label: label.to_string(),

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Which distances enter 001's obstacle sum (eq. 4, i = 1..m).
+/// Which distances enter the LiDAR-spec study's obstacle sum (eq. 4, i = 1..m).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ObstacleReadings {
@@ -20,7 +20,7 @@ pub enum ObstacleReadings {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RewardConfig {
-    /// 001 eqs. (4)-(7): `R = R_d + R_g - sum_i R_o,i`.
+    /// LiDAR-spec study eqs. (4)-(7): `R = R_d + R_g - sum_i R_o,i`.
     Paper001 {
         /// Gain of R_d = gain (d_{t-1} - d_t) (default 20, eq. 5).
         #[serde(default = "default_progress_gain")]
@@ -34,13 +34,14 @@ pub enum RewardConfig {
         /// Which readings the obstacle sum runs over (default `observed`).
         #[serde(default = "default_readings")]
         readings: ObstacleReadings,
-        /// Extra reward added on a collision step (default 0: 001 has no collision term; a
-        /// collision only ends the episode, eq. 7 having penalised the approach).
+        /// Extra reward added on a collision step (default 0: the LiDAR-spec study has no collision
+        /// term; a collision only ends the episode, eq. 7 having penalised the approach).
         #[serde(default)]
         collision_reward: f32,
     },
-    /// 000 §2.1 (cases as in issue 3, the paper swaps them by a typo): reach -> +10; collision
-    /// -> -10; otherwise K * distance with K = -0.1.
+    /// Point-pairs paper §2.1, with its reach and navigation cases the right way round (the text
+    /// swaps them by a typo, see `sim::reward::reward_000`): reach -> +10; collision -> -10;
+    /// otherwise K * distance with K = -0.1.
     Paper000 {
         /// Reward on reaching (default 10).
         #[serde(default = "default_reach_reward_000")]

@@ -8,17 +8,18 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct RobotConfig {
     /// Robot disc radius, m (default 0.15; neither paper states one: 0.15 m makes the robot the
-    /// size of 001's obstacles and still leaves >= 0.6 m free paths in the room).
+    /// size of the LiDAR-spec study's obstacles and still leaves >= 0.6 m free paths in the room).
     pub radius: f32,
-    /// Kinematic model and its action set. Default: 001's unicycle.
+    /// Kinematic model and its action set. Default: the LiDAR-spec study's unicycle.
     pub model: RobotModel,
-    /// How long each action is held, s (default 0.05: 001 §2.2).
+    /// How long each action is held, s (default 0.05: LiDAR-spec study §2.2).
     pub action_dt: f32,
     /// Integration / collision-check substeps per action (default 5: 10 ms, i.e. 5 mm of travel
-    /// for the unicycle; in worlds with movers rapier is stepped once per substep). The robot
-    /// pose is exact at every substep, so substeps only set how finely overlap is checked.
+    /// for the unicycle; in worlds with movers rapier is stepped
+    /// `world.movers.physics_steps_per_action` times per action, which must divide this). The
+    /// robot pose is exact at every substep, so substeps only set how finely overlap is checked.
     pub substeps: u32,
-    /// Where episodes start; also the "origin" of 001 §3.2's evaluation restarts.
+    /// Where episodes start; also the "origin" of LiDAR-spec study §3.2's evaluation restarts.
     /// Default: fixed at the world origin with a random heading.
     pub start: StartConfig,
 }
@@ -39,8 +40,9 @@ impl Default for RobotConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RobotModel {
-    /// 001 §2.1-2.2: constant forward speed, action = angular velocity (Table 2). Integrated as an
-    /// exact circular arc per substep; 001's 1 ms Euler steps (eqs. 1-3) converge to this arc.
+    /// LiDAR-spec study §2.1-2.2: constant forward speed, action = angular velocity (Table 2).
+    /// Integrated as an exact circular arc per substep; the LiDAR-spec study's 1 ms Euler steps
+    /// (eqs. 1-3) converge to this arc.
     Unicycle {
         /// Forward speed, m/s (default 0.5).
         #[serde(default = "default_unicycle_speed")]
@@ -49,7 +51,8 @@ pub enum RobotModel {
         #[serde(default = "default_angular_speeds")]
         angular_speeds: Vec<f32>,
     },
-    /// 000 §2.1: no orientation; actions 0..4 = up (+y), down (-y), left (-x), right (+x).
+    /// Point-pairs paper §2.1: no orientation; actions 0..4 = up (+y), down (-y), left (-x), right
+    /// (+x).
     Holonomic {
         /// Speed, m/s (default 2.0).
         #[serde(default = "default_holonomic_speed")]

@@ -89,7 +89,7 @@ fn merge_overrides_tables_not_siblings() {
     assert_eq!(cfg.lidar.n_nearest, 3);
 }
 
-/// Angle lists of every spec, typed from 001 §2.5.1-2.5.3 and Table 4.
+/// Angle lists of every spec, typed from LiDAR-spec study §2.5.1-2.5.3 and Table 4.
 #[test]
 fn spec_angles_match_paper() {
     let step = 180.0f64 / 22.0;

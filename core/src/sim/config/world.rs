@@ -8,15 +8,16 @@ use super::presets::paper001_room_obstacles;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WorldConfig {
-    /// Outer boundary (walls). Default: 7 x 7 m rectangle (001 §2.1).
+    /// Outer boundary (walls). Default: 7 x 7 m rectangle (LiDAR-spec study §2.1).
     pub boundary: BoundaryConfig,
-    /// Fixed obstacles, in the world frame. Default: this project's rendering of 001 Fig. 1
-    /// (7 circles of 0.3 m diameter, 5 squares of 0.3 m edge). Write `obstacles = []` for none:
-    /// the default is not empty.
+    /// Fixed obstacles, in the world frame. Default: this project's rendering of the LiDAR-spec
+    /// study's Fig. 1 (7 circles of 0.3 m diameter, 5 squares of 0.3 m edge). Write `obstacles =
+    /// []` for none: the default is not empty.
     pub obstacles: Vec<ObstacleConfig>,
-    /// Obstacles regenerated at random every episode (000's world, §3). Default: none.
+    /// Obstacles regenerated at random every episode (the point-pairs paper's world, §3). Default:
+    /// none.
     pub random_obstacles: Option<RandomObstaclesConfig>,
-    /// Obstacles that move on their own (001 §3.3 dynamic world). Default: none.
+    /// Obstacles that move on their own (LiDAR-spec study §3.3 dynamic world). Default: none.
     pub movers: MoversConfig,
 }
 
@@ -46,7 +47,8 @@ pub enum BoundaryConfig {
         #[serde(default = "default_wall_thickness")]
         wall_thickness: f32,
     },
-    /// Circle (001 §3.3, Fig. 10), built as a closed rapier polyline of `segments` chords.
+    /// Circle (LiDAR-spec study §3.3, Fig. 10), built as a closed rapier polyline of `segments`
+    /// chords.
     Circle {
         /// Inner radius, m.
         radius: f32,
@@ -94,12 +96,12 @@ impl BoundaryConfig {
 pub enum ShapeConfig {
     /// A disc.
     Circle {
-        /// Radius, m (001: 0.15 for the 0.3 m diameter obstacles).
+        /// Radius, m (LiDAR-spec study: 0.15 for the 0.3 m diameter obstacles).
         radius: f32,
     },
     /// A rectangle (a square when both half-extents are equal).
     Rect {
-        /// Half-extent along the body's x, m (001: 0.15 for the 0.3 m squares).
+        /// Half-extent along the body's x, m (LiDAR-spec study: 0.15 for the 0.3 m squares).
         half_width: f32,
         /// Half-extent along the body's y, m.
         half_height: f32,
@@ -169,14 +171,15 @@ impl ObstacleConfig {
     }
 }
 
-/// 000's per-episode random obstacles.
+/// The point-pairs paper's per-episode random obstacles.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RandomObstaclesConfig {
     /// How many obstacles per episode (default 30).
     pub count: u32,
-    /// Shapes to draw from uniformly (default one circle of radius 0.3 m, as in the 000 authors'
-    /// simulator, github EmanuelSamir/simple-2d-robot-lidar). Rotations are uniform.
+    /// Shapes to draw from uniformly (default one circle of radius 0.3 m, as in the point-pairs
+    /// paper's authors' simulator, github EmanuelSamir/simple-2d-robot-lidar). Rotations are
+    /// uniform.
     pub shapes: Vec<ShapeConfig>,
     /// Minimum gap between obstacle bounding circles, m (default 0: they may touch, not overlap).
     pub min_gap: f32,
@@ -205,9 +208,9 @@ pub struct MoversConfig {
     pub paths: Vec<PathMoverConfig>,
     /// Rapier steps per action (default 1: dt = 50 ms; must divide `robot.substeps`). The robot
     /// is still checked at every substep, against mover poses interpolated within the step (see
-    /// `World::robot_collides_moving`). One step per action is what makes the dynamic world
-    /// reach the 50k steps/s (measured 5 steps/action: ~45k, 1 step: see benchmarks.md);
-    /// at 0.25 m/s a mover moves 12.5 mm per step, far below its 0.15 m radius.
+    /// `World::robot_collides_moving`). One step per action is what lifts the dynamic worlds above
+    /// 50k steps/s on one core (5 steps per action measured 35-41k: docs/benchmarks.md,
+    /// "Simulation"); at 0.25 m/s a mover moves 12.5 mm per step, far below its 0.15 m radius.
     pub physics_steps_per_action: u32,
 }
 
@@ -238,9 +241,10 @@ impl MoversConfig {
 pub struct BouncersConfig {
     /// Number of bouncers (default 0).
     pub count: u32,
-    /// Speed, m/s (default 0.25 = half the 001 robot's speed; 001 gives no value).
+    /// Speed, m/s (default 0.25 = half the LiDAR-spec study's robot speed; the study gives no
+    /// value).
     pub speed: f32,
-    /// Shape (default a circle of radius 0.15 m, the size of 001's obstacles).
+    /// Shape (default a circle of radius 0.15 m, the size of the LiDAR-spec study's obstacles).
     pub shape: ShapeConfig,
     /// Minimum distance between a bouncer's surface and the robot's surface at reset, m
     /// (default 0.5).
