@@ -82,18 +82,24 @@ impl Window {
 /// A subscription polled without blocking: each call returns the next message, or `None`.
 type Inbox<T> = Box<dyn Fn() -> Result<Option<T>>>;
 
+/// An [`Inbox`] over `receive`, naming `what` and `me` in its errors.
+fn inbox<T: 'static, E: std::fmt::Debug>(
+    what: &'static str,
+    me: &str,
+    receive: impl Fn() -> std::result::Result<Option<T>, E> + 'static,
+) -> Inbox<T> {
+    let me = me.to_string();
+    Box::new(move || receive().map_err(|e| anyhow!("{me}: {what} receive: {e:?}")))
+}
+
 /// The control service (stop commands) as an [`Inbox`].
 fn control_inbox(node: &Node<Ipc>, limits: &Limits, me: &str) -> Result<Inbox<Control>> {
     let sub = proto::services::open_control(node, limits)?
         .subscriber_builder()
         .create()
         .map_err(|e| anyhow!("{me}: control subscriber: {e:?}"))?;
-    let me = me.to_string();
-    Ok(Box::new(move || {
-        let sample = sub
-            .receive()
-            .map_err(|e| anyhow!("{me}: control receive: {e:?}"))?;
-        Ok(sample.map(|s| *s))
+    Ok(inbox("control", me, move || {
+        sub.receive().map(|s| s.map(|s| *s))
     }))
 }
 
@@ -103,12 +109,8 @@ fn pace_inbox(node: &Node<Ipc>, limits: &Limits, me: &str) -> Result<Inbox<Pace>
         .subscriber_builder()
         .create()
         .map_err(|e| anyhow!("{me}: pace subscriber: {e:?}"))?;
-    let me = me.to_string();
-    Ok(Box::new(move || {
-        let sample = sub
-            .receive()
-            .map_err(|e| anyhow!("{me}: pace receive: {e:?}"))?;
-        Ok(sample.map(|s| *s))
+    Ok(inbox("pace", me, move || {
+        sub.receive().map(|s| s.map(|s| *s))
     }))
 }
 

@@ -328,6 +328,26 @@ fn dense_stack(
     input
 }
 
+/// The policy head (`n_actions` logits) and the value head (one value), both `head_hidden` wide
+/// layers then linear, on a trunk of width `trunk`.
+fn actor_critic_heads(
+    layers: &mut Vec<LayerSpec>,
+    trunk: usize,
+    head_hidden: &[usize],
+    act: Activation,
+    n_actions: usize,
+) {
+    dense_stack(
+        layers,
+        Stage::Policy,
+        trunk,
+        head_hidden,
+        act,
+        Some(n_actions),
+    );
+    dense_stack(layers, Stage::Value, trunk, head_hidden, act, Some(1));
+}
+
 impl NetworkLayout {
     /// MLP Q-network: `hidden` trunk layers with `act`, then a linear layer to `n_actions`
     /// (LiDAR-spec study §2.4: three hidden layers of 256, ReLU, five outputs). With `dueling`,
@@ -371,15 +391,7 @@ impl NetworkLayout {
     ) -> Result<Self, LayoutError> {
         let mut layers = Vec::new();
         let t = dense_stack(&mut layers, Stage::Trunk, obs_dim, hidden, act, None);
-        dense_stack(
-            &mut layers,
-            Stage::Policy,
-            t,
-            head_hidden,
-            act,
-            Some(n_actions),
-        );
-        dense_stack(&mut layers, Stage::Value, t, head_hidden, act, Some(1));
+        actor_critic_heads(&mut layers, t, head_hidden, act, n_actions);
         Self::finish(
             NetworkKind::MlpActorCritic,
             obs_dim,
@@ -453,15 +465,7 @@ impl NetworkLayout {
             act,
             None,
         );
-        dense_stack(
-            &mut layers,
-            Stage::Policy,
-            t,
-            head_hidden,
-            act,
-            Some(n_actions),
-        );
-        dense_stack(&mut layers, Stage::Value, t, head_hidden, act, Some(1));
+        actor_critic_heads(&mut layers, t, head_hidden, act, n_actions);
         Self::finish(
             NetworkKind::LocalNotionActorCritic,
             obs_dim,

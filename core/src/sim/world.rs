@@ -277,21 +277,15 @@ impl World {
             let shape = gen.shapes[rng.below(gen.shapes.len() as u64) as usize];
             let rb = shape.bounding_radius() as f64;
             let margin = rb + gen.wall_gap as f64;
-            let mut ok = None;
-            for _ in 0..attempts {
-                let (x, y) = self.sample_in_boundary(rng, margin);
-                let angle = rng.uniform(0.0, std::f64::consts::TAU);
+            let found = self.place(rng, attempts, margin, 0.0, std::f64::consts::TAU, |x, y| {
                 let clear_of_others = placed
                     .iter()
                     .all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb + gen.min_gap as f64);
                 let clear_of_start =
                     keep_out.is_none_or(|(kx, ky, kr)| (x - kx).hypot(y - ky) >= kr + rb);
-                if clear_of_others && clear_of_start {
-                    ok = Some((x, y, angle));
-                    break;
-                }
-            }
-            let Some((x, y, angle)) = ok else {
+                clear_of_others && clear_of_start
+            });
+            let Some((x, y, angle)) = found else {
                 self.placement_failures += 1;
                 continue;
             };
@@ -310,6 +304,28 @@ impl World {
         self.refresh();
     }
 
+    /// Rejection sampling of one placement: up to `attempts` times, a point uniform over the
+    /// free area with `margin` to the boundary, then an angle uniform in `[lo, hi)` (drawn in that
+    /// order, which fixes the random stream), until `clear(x, y)` accepts the point.
+    fn place(
+        &self,
+        rng: &mut SplitMix64,
+        attempts: u32,
+        margin: f64,
+        lo: f64,
+        hi: f64,
+        clear: impl Fn(f64, f64) -> bool,
+    ) -> Option<(f64, f64, f64)> {
+        for _ in 0..attempts {
+            let (x, y) = self.sample_in_boundary(rng, margin);
+            let angle = rng.uniform(lo, hi);
+            if clear(x, y) {
+                return Some((x, y, angle));
+            }
+        }
+        None
+    }
+
     /// Inserts this episode's movers, clear of the fixed obstacles, of each other and of the robot
     /// at `robot` = (x, y, radius). Bouncers get uniform positions and directions.
     pub fn add_movers(&mut self, rng: &mut SplitMix64, robot: (f64, f64, f64), attempts: u32) {
@@ -320,22 +336,15 @@ impl World {
         let rb = b.shape.bounding_radius() as f64;
         let mut placed: Vec<(f64, f64, f64)> = Vec::new();
         for _ in 0..b.count {
-            let mut ok = None;
-            for _ in 0..attempts {
-                let (x, y) = self.sample_in_boundary(rng, rb);
-                let dir = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
-                let clear = (x - robot.0).hypot(y - robot.1)
-                    >= rb + robot.2 + b.start_clearance as f64
+            let pi = std::f64::consts::PI;
+            let found = self.place(rng, attempts, rb, -pi, pi, |x, y| {
+                (x - robot.0).hypot(y - robot.1) >= rb + robot.2 + b.start_clearance as f64
                     && placed
                         .iter()
                         .all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb)
-                    && self.is_clear(x, y, rb);
-                if clear {
-                    ok = Some((x, y, dir));
-                    break;
-                }
-            }
-            let Some((x, y, dir)) = ok else {
+                    && self.is_clear(x, y, rb)
+            });
+            let Some((x, y, dir)) = found else {
                 self.placement_failures += 1;
                 continue;
             };
