@@ -8,7 +8,7 @@ use super::world::World;
 
 /// Ray set and per-step buffers (reused; no allocation per step).
 #[derive(Debug, Clone)]
-pub struct Lidar {
+pub(crate) struct Lidar {
     output: LidarOutput,
     n_nearest: usize,
     max_range: f32,
@@ -27,7 +27,7 @@ pub struct Lidar {
 
 impl Lidar {
     /// Builds the ray set of `cfg` (validated).
-    pub fn new(cfg: &LidarConfig) -> Self {
+    pub(crate) fn new(cfg: &LidarConfig) -> Self {
         let angles: Vec<f32> = cfg
             .ray_angles_deg()
             .iter()
@@ -53,7 +53,7 @@ impl Lidar {
     }
 
     /// Casts every ray from the robot centre.
-    pub fn scan(&mut self, world: &World, pose: &RobotPose) {
+    pub(crate) fn scan(&mut self, world: &World, pose: &RobotPose) {
         let (s, c) = pose.theta.sin_cos();
         let (s, c) = (s as f32, c as f32);
         for (w, l) in self.world_dirs.iter_mut().zip(&self.local_dirs) {
@@ -96,7 +96,7 @@ impl Lidar {
     ///
     /// Units: distances m, angles rad in the robot frame, points m in the robot frame (world-
     /// aligned for the holonomic robot). No normalisation.
-    pub fn encode(&self, out: &mut [f32]) {
+    pub(crate) fn encode(&self, out: &mut [f32]) {
         match self.output {
             LidarOutput::Nearest => {
                 for (k, &i) in self.order[..self.n_nearest].iter().enumerate() {
@@ -115,7 +115,7 @@ impl Lidar {
     }
 
     /// The distances the LiDAR-spec study's obstacle sum runs over (see `ObstacleReadings`).
-    pub fn readings(&self, which: ObstacleReadings, out: &mut Vec<f32>) {
+    pub(crate) fn readings(&self, which: ObstacleReadings, out: &mut Vec<f32>) {
         out.clear();
         match (which, self.output) {
             (ObstacleReadings::Observed, LidarOutput::Nearest) => {
@@ -130,17 +130,17 @@ impl Lidar {
     }
 
     /// Last distances, one per ray, m.
-    pub fn ranges(&self) -> &[f32] {
+    pub(crate) fn ranges(&self) -> &[f32] {
         &self.ranges
     }
 
     /// Ray angles, rad, robot frame.
-    pub fn angles(&self) -> &[f32] {
+    pub(crate) fn angles(&self) -> &[f32] {
         &self.angles
     }
 
     /// World-frame end points of the last scan's rays (hit point or max-range point).
-    pub fn endpoints(&self) -> Vec<[f32; 2]> {
+    pub(crate) fn endpoints(&self) -> Vec<[f32; 2]> {
         self.world_dirs
             .iter()
             .zip(&self.ranges)

@@ -53,9 +53,9 @@ pub mod config;
 pub mod env;
 pub mod error;
 pub mod eval;
-pub mod lidar;
-pub mod reward;
-pub mod robot;
+pub(crate) mod lidar;
+pub(crate) mod reward;
+pub(crate) mod robot;
 pub mod vec_env;
 pub mod world;
 

@@ -3,7 +3,7 @@
 
 /// Smallest distance used in 1/d (m): a LiDAR reading is centre-to-surface, so it is at least the
 /// robot radius until a collision; the floor only guards a degenerate 0 reading from giving inf.
-pub const MIN_READING: f64 = 1e-3;
+pub(crate) const MIN_READING: f64 = 1e-3;
 
 /// LiDAR-spec study eq. (7): potential-field penalty of one reading, given its previous and current
 /// distance.
@@ -11,7 +11,7 @@ pub const MIN_READING: f64 = 1e-3;
 /// Both cases of the paper: approaching within d_col (difference of potentials, which is negative
 /// when the robot moves away, i.e. a small reward), and entering the d_col disc (full potential).
 /// Outside d_col the term is 0.
-pub fn obstacle_term(d_prev: f64, d_now: f64, d_col: f64) -> f64 {
+pub(crate) fn obstacle_term(d_prev: f64, d_now: f64, d_col: f64) -> f64 {
     let d_now = d_now.max(MIN_READING);
     let d_prev = d_prev.max(MIN_READING);
     if d_now > d_col {
@@ -27,7 +27,7 @@ pub fn obstacle_term(d_prev: f64, d_now: f64, d_col: f64) -> f64 {
 
 /// Inputs of one step's reward.
 #[derive(Debug, Clone, Copy)]
-pub struct RewardInput<'a> {
+pub(crate) struct RewardInput<'a> {
     /// Distance to the target before the action, m.
     pub d_goal_prev: f64,
     /// Distance to the target after the action, m.
@@ -44,7 +44,7 @@ pub struct RewardInput<'a> {
 
 /// LiDAR-spec study eq. (4): R = R_d + R_g - sum_i R_o,i (+ `collision_reward` on a collision step,
 /// 0 in the paper). R_g is paid only when reached, and `reached` is never set on a collision step.
-pub fn reward_001(
+pub(crate) fn reward_001(
     inp: &RewardInput<'_>,
     progress_gain: f64,
     reach_bonus: f64,
@@ -67,7 +67,7 @@ pub fn reward_001(
 /// otherwise `distance_gain` (K = -0.1) times the remaining distance. The paper's text swaps the
 /// reach and navigation cases (it pays +10 while the robot is *farther* than 0.4 m from the goal,
 /// which would reward staying away); this follows the evident intent.
-pub fn reward_000(
+pub(crate) fn reward_000(
     inp: &RewardInput<'_>,
     reach_reward: f64,
     distance_gain: f64,

@@ -22,7 +22,7 @@ impl RobotPose {
 }
 
 /// Wraps an angle to (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
+pub(crate) fn wrap_angle(a: f64) -> f64 {
     let w = (a + PI).rem_euclid(2.0 * PI) - PI;
     if w <= -PI {
         w + 2.0 * PI
@@ -37,7 +37,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// the exact solution is a circular arc, which those Euler steps converge to (position error
 /// O(dt)). The arc is exact at any substep size, so the substep count only sets the collision-check
 /// spacing.
-pub fn unicycle(p: RobotPose, v: f64, w: f64, dt: f64) -> RobotPose {
+pub(crate) fn unicycle(p: RobotPose, v: f64, w: f64, dt: f64) -> RobotPose {
     let th1 = p.theta + w * dt;
     let (x, y) = if (w * dt).abs() < 1e-9 {
         // Straight line (also the arc's limit for w -> 0).
@@ -59,7 +59,7 @@ pub fn unicycle(p: RobotPose, v: f64, w: f64, dt: f64) -> RobotPose {
 
 /// The point-pairs paper's holonomic robot: action 0 = up (+y), 1 = down (-y), 2 = left (-x), 3 =
 /// right (+x).
-pub fn holonomic(p: RobotPose, action: u32, speed: f64, dt: f64) -> RobotPose {
+pub(crate) fn holonomic(p: RobotPose, action: u32, speed: f64, dt: f64) -> RobotPose {
     let (dx, dy) = match action {
         0 => (0.0, 1.0),
         1 => (0.0, -1.0),

@@ -137,7 +137,7 @@ fn pose(x: f64, y: f64, angle: f64) -> Pose {
 
 impl World {
     /// Builds the fixed part of the world. `physics_dt` is the rapier step (one robot substep).
-    pub fn new(cfg: &WorldConfig, physics_dt: f32) -> Self {
+    pub(crate) fn new(cfg: &WorldConfig, physics_dt: f32) -> Self {
         let mut phys = Phys::new();
         // Boundary: solid cuboid walls for the rectangle; a closed polyline for the circle
         // (a rapier ball would be solid and overlap the robot everywhere inside it).
@@ -228,7 +228,7 @@ impl World {
     }
 
     /// True when rapier is stepped (there are movers).
-    pub fn has_movers(&self) -> bool {
+    pub(crate) fn has_movers(&self) -> bool {
         self.cfg.movers.count() > 0
     }
 
@@ -251,7 +251,7 @@ impl World {
     /// Starts an episode's layout: restores the fixed world and draws the point-pairs paper's
     /// random obstacles. `keep_out` = (x, y, radius): a disc random obstacles must not touch (a
     /// fixed robot start).
-    pub fn begin_episode(
+    pub(crate) fn begin_episode(
         &mut self,
         rng: &mut SplitMix64,
         keep_out: Option<(f64, f64, f64)>,
@@ -328,7 +328,12 @@ impl World {
 
     /// Inserts this episode's movers, clear of the fixed obstacles, of each other and of the robot
     /// at `robot` = (x, y, radius). Bouncers get uniform positions and directions.
-    pub fn add_movers(&mut self, rng: &mut SplitMix64, robot: (f64, f64, f64), attempts: u32) {
+    pub(crate) fn add_movers(
+        &mut self,
+        rng: &mut SplitMix64,
+        robot: (f64, f64, f64),
+        attempts: u32,
+    ) {
         if !self.has_movers() {
             return;
         }
@@ -420,7 +425,7 @@ impl World {
     }
 
     /// Advances the movers by one physics step (`params.dt`).
-    pub fn step_physics(&mut self) {
+    pub(crate) fn step_physics(&mut self) {
         self.time += self.params.dt as f64;
         for m in &mut self.movers {
             if let Some(rb) = self.phys.bodies.get(m.body) {
@@ -470,7 +475,7 @@ impl World {
     }
 
     /// Uniform point of the free area with `margin` to the boundary.
-    pub fn sample_in_boundary(&self, rng: &mut SplitMix64, margin: f64) -> (f64, f64) {
+    pub(crate) fn sample_in_boundary(&self, rng: &mut SplitMix64, margin: f64) -> (f64, f64) {
         match self.cfg.boundary {
             BoundaryConfig::Rect { width, height, .. } => {
                 let hx = (width as f64 / 2.0 - margin).max(0.0);
@@ -488,12 +493,12 @@ impl World {
 
     /// True when a disc of `radius` at (x, y) is inside the boundary and touches no collider
     /// (walls, obstacles, movers). Exact (parry's ball-vs-shape intersection test).
-    pub fn is_clear(&self, x: f64, y: f64, radius: f64) -> bool {
+    pub(crate) fn is_clear(&self, x: f64, y: f64, radius: f64) -> bool {
         self.cfg.boundary.contains(x, y, radius) && !self.overlaps_colliders(x, y, radius as f32)
     }
 
     /// Exact overlap of a disc with any collider (a shape query, not contact events).
-    pub fn overlaps_colliders(&self, x: f64, y: f64, radius: f32) -> bool {
+    pub(crate) fn overlaps_colliders(&self, x: f64, y: f64, radius: f32) -> bool {
         let p = &self.phys;
         let qp = p.broad_phase.as_query_pipeline(
             p.narrow_phase.query_dispatcher(),
@@ -507,7 +512,7 @@ impl World {
     }
 
     /// The robot's collision test: outside the boundary, or overlapping any collider.
-    pub fn robot_collides(&self, x: f64, y: f64, radius: f32) -> bool {
+    pub(crate) fn robot_collides(&self, x: f64, y: f64, radius: f32) -> bool {
         !self.cfg.boundary.contains(x, y, radius as f64) || self.overlaps_colliders(x, y, radius)
     }
 
@@ -520,7 +525,7 @@ impl World {
     /// that instant, and the robot can be checked every 5 mm while rapier steps once per action
     /// (`world.movers.physics_steps_per_action`). At `frac = 1` this is exactly the post-step
     /// rapier state, so the check after every physics step still holds.
-    pub fn robot_collides_moving(&self, x: f64, y: f64, radius: f32, frac: f32) -> bool {
+    pub(crate) fn robot_collides_moving(&self, x: f64, y: f64, radius: f32, frac: f32) -> bool {
         if !self.cfg.boundary.contains(x, y, radius as f64) {
             return true;
         }
@@ -553,7 +558,7 @@ impl World {
 
     /// Casts one ray per unit direction from `origin`, writing distances (m, capped at `max_range`;
     /// no return = `max_range`) into `out`. Solid casts: a ray starting inside a shape reads 0.
-    pub fn cast_rays(
+    pub(crate) fn cast_rays(
         &self,
         origin: (f32, f32),
         dirs: &[(f32, f32)],
@@ -578,12 +583,12 @@ impl World {
     }
 
     /// Fixed obstacles of this episode (configured, then random).
-    pub fn obstacles(&self) -> &[ObstacleView] {
+    pub(crate) fn obstacles(&self) -> &[ObstacleView] {
         &self.obstacles
     }
 
     /// Movers at their current poses.
-    pub fn movers(&self) -> Vec<ObstacleView> {
+    pub(crate) fn movers(&self) -> Vec<ObstacleView> {
         self.movers
             .iter()
             .filter_map(|m| {
@@ -601,7 +606,7 @@ impl World {
     }
 
     /// Mover centres and velocities (x, y, vx, vy), for NaN checks and tests.
-    pub fn mover_states(&self) -> impl Iterator<Item = [f32; 4]> + '_ {
+    pub(crate) fn mover_states(&self) -> impl Iterator<Item = [f32; 4]> + '_ {
         self.movers.iter().filter_map(|m| {
             let rb = self.phys.bodies.get(m.body)?;
             let (t, v) = (rb.translation(), rb.linvel());
@@ -615,7 +620,7 @@ impl World {
     }
 
     /// Placements (random obstacles, bouncers) that were left out because no clear spot was found.
-    pub fn placement_failures(&self) -> u64 {
+    pub(crate) fn placement_failures(&self) -> u64 {
         self.placement_failures
     }
 }
