@@ -22,6 +22,18 @@ use rapier2d::prelude::*;
 use super::config::{BoundaryConfig, ShapeConfig, WorldConfig};
 use crate::seed::SplitMix64;
 
+impl Phys {
+    /// The scene query pipeline over the current colliders, restricted by `filter`.
+    fn query_pipeline<'a>(&'a self, filter: QueryFilter<'a>) -> QueryPipeline<'a> {
+        self.broad_phase.as_query_pipeline(
+            self.narrow_phase.query_dispatcher(),
+            &self.bodies,
+            &self.colliders,
+            filter,
+        )
+    }
+}
+
 /// Everything rapier needs for one world; all of it is `Clone`, so a pristine template can be
 /// cloned at every reset.
 #[derive(Clone)]
@@ -500,12 +512,7 @@ impl World {
     /// Exact overlap of a disc with any collider (a shape query, not contact events).
     pub(crate) fn overlaps_colliders(&self, x: f64, y: f64, radius: f32) -> bool {
         let p = &self.phys;
-        let qp = p.broad_phase.as_query_pipeline(
-            p.narrow_phase.query_dispatcher(),
-            &p.bodies,
-            &p.colliders,
-            QueryFilter::default(),
-        );
+        let qp = p.query_pipeline(QueryFilter::default());
         let ball = Ball::new(radius);
         let hit = qp.intersect_shape(pose(x, y, 0.0), &ball).next().is_some();
         hit
@@ -533,12 +540,7 @@ impl World {
         let filter = QueryFilter::from(
             QueryFilterFlags::EXCLUDE_DYNAMIC | QueryFilterFlags::EXCLUDE_KINEMATIC,
         );
-        let qp = p.broad_phase.as_query_pipeline(
-            p.narrow_phase.query_dispatcher(),
-            &p.bodies,
-            &p.colliders,
-            filter,
-        );
+        let qp = p.query_pipeline(filter);
         let ball = Ball::new(radius);
         let robot = pose(x, y, 0.0);
         if qp.intersect_shape(robot, &ball).next().is_some() {
@@ -566,12 +568,7 @@ impl World {
         out: &mut [f32],
     ) {
         let p = &self.phys;
-        let qp = p.broad_phase.as_query_pipeline(
-            p.narrow_phase.query_dispatcher(),
-            &p.bodies,
-            &p.colliders,
-            QueryFilter::default(),
-        );
+        let qp = p.query_pipeline(QueryFilter::default());
         let o = Vector::new(origin.0, origin.1);
         for (d, slot) in dirs.iter().zip(out.iter_mut()) {
             let ray = Ray::new(o, Vector::new(d.0, d.1));
