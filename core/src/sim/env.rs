@@ -10,6 +10,7 @@ use super::lidar::Lidar;
 use super::reward::{reward_000, reward_001, RewardInput};
 use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
 use super::world::{ObstacleView, World};
+use crate::config::InvalidValue;
 use crate::seed::SplitMix64;
 
 /// Result of one `Env::step`.
@@ -170,11 +171,12 @@ impl Env {
                     .world
                     .robot_collides(self.pose.x, self.pose.y, r as f32)
                 {
-                    return Err(SimError::invalid(
+                    return Err(InvalidValue::new(
                         "robot.start",
                         format!("({x}, {y})"),
                         "the robot overlaps an obstacle at the fixed start",
-                    ));
+                    )
+                    .into());
                 }
                 Ok(())
             }

@@ -4,22 +4,38 @@
 //! Design (the step costs behind it are in docs/benchmarks.md, "Simulation"):
 //! - The robot is **not** a rapier body. Its pose is integrated exactly (`sim::robot`) and tested
 //!   with `QueryPipeline::intersect_shape` (an exact ball-vs-shape test), never with contact
-//!   events, which fire early because of speculative contacts (note §4).
+//!   events: rapier's speculative contacts make those fire before the shapes touch.
 //! - Worlds without movers never call `PhysicsPipeline::step`: nothing in them moves, so the
 //!   query BVH built once at construction stays valid. That is what makes the static room cheap.
-//! - Worlds with movers step rapier once per robot substep, and query only after the step (note
-//!   §7.3: poses set by the user are invisible to queries until a step).
-//! - Per-episode content (000's random obstacles, movers) is inserted into a clone of a pristine
-//!   template of the fixed world, then refreshed with `CollisionPipeline::step`, never with a
-//!   `dt = 0` physics step (0.36.1 bug, note §7.1). Cloning keeps episodes history-independent
-//!   even with dynamic bodies (note §5), so a seed fully determines an episode.
+//! - Worlds with movers step rapier `world.movers.physics_steps_per_action` times per action
+//!   (default once), and query only after a step: poses set by hand are invisible to queries
+//!   until the next step updates the BVH.
+//! - Per-episode content (the point-pairs paper's random obstacles, movers) is inserted into a
+//!   clone of a pristine template of the fixed world, then refreshed with
+//!   `CollisionPipeline::step`, never with a `dt = 0` physics step, which the rapier version in
+//!   use does not treat as a no-op. Cloning keeps episodes history-independent even with dynamic
+//!   bodies (undoing an episode by hand would leave handle allocation and contact caches
+//!   depending on earlier episodes), so a seed fully determines an episode.
 
 use rapier2d::prelude::*;
 
 use super::config::{BoundaryConfig, ShapeConfig, WorldConfig};
 use crate::seed::SplitMix64;
 
-/// Everything rapier needs for one world; all of it is `Clone` (templates, note §5).
+impl Phys {
+    /// The scene query pipeline over the current colliders, restricted by `filter`.
+    fn query_pipeline<'a>(&'a self, filter: QueryFilter<'a>) -> QueryPipeline<'a> {
+        self.broad_phase.as_query_pipeline(
+            self.narrow_phase.query_dispatcher(),
+            &self.bodies,
+            &self.colliders,
+            filter,
+        )
+    }
+}
+
+/// Everything rapier needs for one world; all of it is `Clone`, so a pristine template can be
+/// cloned at every reset.
 #[derive(Clone)]
 struct Phys {
     bodies: RigidBodySet,
@@ -133,7 +149,7 @@ fn pose(x: f64, y: f64, angle: f64) -> Pose {
 
 impl World {
     /// Builds the fixed part of the world. `physics_dt` is the rapier step (one robot substep).
-    pub fn new(cfg: &WorldConfig, physics_dt: f32) -> Self {
+    pub(crate) fn new(cfg: &WorldConfig, physics_dt: f32) -> Self {
         let mut phys = Phys::new();
         // Boundary: solid cuboid walls for the rectangle; a closed polyline for the circle
         // (a rapier ball would be solid and overlap the robot everywhere inside it).
@@ -224,7 +240,7 @@ impl World {
     }
 
     /// True when rapier is stepped (there are movers).
-    pub fn has_movers(&self) -> bool {
+    pub(crate) fn has_movers(&self) -> bool {
         self.cfg.movers.count() > 0
     }
 
@@ -244,9 +260,10 @@ impl World {
         );
     }
 
-    /// Starts an episode's layout: restores the fixed world and draws 000's random obstacles.
-    /// `keep_out` = (x, y, radius): a disc random obstacles must not touch (a fixed robot start).
-    pub fn begin_episode(
+    /// Starts an episode's layout: restores the fixed world and draws the point-pairs paper's
+    /// random obstacles. `keep_out` = (x, y, radius): a disc random obstacles must not touch (a
+    /// fixed robot start).
+    pub(crate) fn begin_episode(
         &mut self,
         rng: &mut SplitMix64,
         keep_out: Option<(f64, f64, f64)>,
@@ -272,21 +289,15 @@ impl World {
             let shape = gen.shapes[rng.below(gen.shapes.len() as u64) as usize];
             let rb = shape.bounding_radius() as f64;
             let margin = rb + gen.wall_gap as f64;
-            let mut ok = None;
-            for _ in 0..attempts {
-                let (x, y) = self.sample_in_boundary(rng, margin);
-                let angle = rng.uniform(0.0, std::f64::consts::TAU);
+            let found = self.place(rng, attempts, margin, 0.0, std::f64::consts::TAU, |x, y| {
                 let clear_of_others = placed
                     .iter()
                     .all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb + gen.min_gap as f64);
                 let clear_of_start =
                     keep_out.is_none_or(|(kx, ky, kr)| (x - kx).hypot(y - ky) >= kr + rb);
-                if clear_of_others && clear_of_start {
-                    ok = Some((x, y, angle));
-                    break;
-                }
-            }
-            let Some((x, y, angle)) = ok else {
+                clear_of_others && clear_of_start
+            });
+            let Some((x, y, angle)) = found else {
                 self.placement_failures += 1;
                 continue;
             };
@@ -305,9 +316,36 @@ impl World {
         self.refresh();
     }
 
+    /// Rejection sampling of one placement: up to `attempts` times, a point uniform over the
+    /// free area with `margin` to the boundary, then an angle uniform in `[lo, hi)` (drawn in that
+    /// order, which fixes the random stream), until `clear(x, y)` accepts the point.
+    fn place(
+        &self,
+        rng: &mut SplitMix64,
+        attempts: u32,
+        margin: f64,
+        lo: f64,
+        hi: f64,
+        clear: impl Fn(f64, f64) -> bool,
+    ) -> Option<(f64, f64, f64)> {
+        for _ in 0..attempts {
+            let (x, y) = self.sample_in_boundary(rng, margin);
+            let angle = rng.uniform(lo, hi);
+            if clear(x, y) {
+                return Some((x, y, angle));
+            }
+        }
+        None
+    }
+
     /// Inserts this episode's movers, clear of the fixed obstacles, of each other and of the robot
     /// at `robot` = (x, y, radius). Bouncers get uniform positions and directions.
-    pub fn add_movers(&mut self, rng: &mut SplitMix64, robot: (f64, f64, f64), attempts: u32) {
+    pub(crate) fn add_movers(
+        &mut self,
+        rng: &mut SplitMix64,
+        robot: (f64, f64, f64),
+        attempts: u32,
+    ) {
         if !self.has_movers() {
             return;
         }
@@ -315,22 +353,15 @@ impl World {
         let rb = b.shape.bounding_radius() as f64;
         let mut placed: Vec<(f64, f64, f64)> = Vec::new();
         for _ in 0..b.count {
-            let mut ok = None;
-            for _ in 0..attempts {
-                let (x, y) = self.sample_in_boundary(rng, rb);
-                let dir = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
-                let clear = (x - robot.0).hypot(y - robot.1)
-                    >= rb + robot.2 + b.start_clearance as f64
+            let pi = std::f64::consts::PI;
+            let found = self.place(rng, attempts, rb, -pi, pi, |x, y| {
+                (x - robot.0).hypot(y - robot.1) >= rb + robot.2 + b.start_clearance as f64
                     && placed
                         .iter()
                         .all(|&(px, py, pr)| (x - px).hypot(y - py) >= pr + rb)
-                    && self.is_clear(x, y, rb);
-                if clear {
-                    ok = Some((x, y, dir));
-                    break;
-                }
-            }
-            let Some((x, y, dir)) = ok else {
+                    && self.is_clear(x, y, rb)
+            });
+            let Some((x, y, dir)) = found else {
                 self.placement_failures += 1;
                 continue;
             };
@@ -406,7 +437,7 @@ impl World {
     }
 
     /// Advances the movers by one physics step (`params.dt`).
-    pub fn step_physics(&mut self) {
+    pub(crate) fn step_physics(&mut self) {
         self.time += self.params.dt as f64;
         for m in &mut self.movers {
             if let Some(rb) = self.phys.bodies.get(m.body) {
@@ -456,7 +487,7 @@ impl World {
     }
 
     /// Uniform point of the free area with `margin` to the boundary.
-    pub fn sample_in_boundary(&self, rng: &mut SplitMix64, margin: f64) -> (f64, f64) {
+    pub(crate) fn sample_in_boundary(&self, rng: &mut SplitMix64, margin: f64) -> (f64, f64) {
         match self.cfg.boundary {
             BoundaryConfig::Rect { width, height, .. } => {
                 let hx = (width as f64 / 2.0 - margin).max(0.0);
@@ -474,26 +505,21 @@ impl World {
 
     /// True when a disc of `radius` at (x, y) is inside the boundary and touches no collider
     /// (walls, obstacles, movers). Exact (parry's ball-vs-shape intersection test).
-    pub fn is_clear(&self, x: f64, y: f64, radius: f64) -> bool {
+    pub(crate) fn is_clear(&self, x: f64, y: f64, radius: f64) -> bool {
         self.cfg.boundary.contains(x, y, radius) && !self.overlaps_colliders(x, y, radius as f32)
     }
 
-    /// Exact overlap of a disc with any collider. This is the collision test (issue 3, item 5).
-    pub fn overlaps_colliders(&self, x: f64, y: f64, radius: f32) -> bool {
+    /// Exact overlap of a disc with any collider (a shape query, not contact events).
+    pub(crate) fn overlaps_colliders(&self, x: f64, y: f64, radius: f32) -> bool {
         let p = &self.phys;
-        let qp = p.broad_phase.as_query_pipeline(
-            p.narrow_phase.query_dispatcher(),
-            &p.bodies,
-            &p.colliders,
-            QueryFilter::default(),
-        );
+        let qp = p.query_pipeline(QueryFilter::default());
         let ball = Ball::new(radius);
         let hit = qp.intersect_shape(pose(x, y, 0.0), &ball).next().is_some();
         hit
     }
 
     /// The robot's collision test: outside the boundary, or overlapping any collider.
-    pub fn robot_collides(&self, x: f64, y: f64, radius: f32) -> bool {
+    pub(crate) fn robot_collides(&self, x: f64, y: f64, radius: f32) -> bool {
         !self.cfg.boundary.contains(x, y, radius as f64) || self.overlaps_colliders(x, y, radius)
     }
 
@@ -506,7 +532,7 @@ impl World {
     /// that instant, and the robot can be checked every 5 mm while rapier steps once per action
     /// (`world.movers.physics_steps_per_action`). At `frac = 1` this is exactly the post-step
     /// rapier state, so the check after every physics step still holds.
-    pub fn robot_collides_moving(&self, x: f64, y: f64, radius: f32, frac: f32) -> bool {
+    pub(crate) fn robot_collides_moving(&self, x: f64, y: f64, radius: f32, frac: f32) -> bool {
         if !self.cfg.boundary.contains(x, y, radius as f64) {
             return true;
         }
@@ -514,12 +540,7 @@ impl World {
         let filter = QueryFilter::from(
             QueryFilterFlags::EXCLUDE_DYNAMIC | QueryFilterFlags::EXCLUDE_KINEMATIC,
         );
-        let qp = p.broad_phase.as_query_pipeline(
-            p.narrow_phase.query_dispatcher(),
-            &p.bodies,
-            &p.colliders,
-            filter,
-        );
+        let qp = p.query_pipeline(filter);
         let ball = Ball::new(radius);
         let robot = pose(x, y, 0.0);
         if qp.intersect_shape(robot, &ball).next().is_some() {
@@ -539,7 +560,7 @@ impl World {
 
     /// Casts one ray per unit direction from `origin`, writing distances (m, capped at `max_range`;
     /// no return = `max_range`) into `out`. Solid casts: a ray starting inside a shape reads 0.
-    pub fn cast_rays(
+    pub(crate) fn cast_rays(
         &self,
         origin: (f32, f32),
         dirs: &[(f32, f32)],
@@ -547,12 +568,7 @@ impl World {
         out: &mut [f32],
     ) {
         let p = &self.phys;
-        let qp = p.broad_phase.as_query_pipeline(
-            p.narrow_phase.query_dispatcher(),
-            &p.bodies,
-            &p.colliders,
-            QueryFilter::default(),
-        );
+        let qp = p.query_pipeline(QueryFilter::default());
         let o = Vector::new(origin.0, origin.1);
         for (d, slot) in dirs.iter().zip(out.iter_mut()) {
             let ray = Ray::new(o, Vector::new(d.0, d.1));
@@ -564,12 +580,12 @@ impl World {
     }
 
     /// Fixed obstacles of this episode (configured, then random).
-    pub fn obstacles(&self) -> &[ObstacleView] {
+    pub(crate) fn obstacles(&self) -> &[ObstacleView] {
         &self.obstacles
     }
 
     /// Movers at their current poses.
-    pub fn movers(&self) -> Vec<ObstacleView> {
+    pub(crate) fn movers(&self) -> Vec<ObstacleView> {
         self.movers
             .iter()
             .filter_map(|m| {
@@ -587,7 +603,7 @@ impl World {
     }
 
     /// Mover centres and velocities (x, y, vx, vy), for NaN checks and tests.
-    pub fn mover_states(&self) -> impl Iterator<Item = [f32; 4]> + '_ {
+    pub(crate) fn mover_states(&self) -> impl Iterator<Item = [f32; 4]> + '_ {
         self.movers.iter().filter_map(|m| {
             let rb = self.phys.bodies.get(m.body)?;
             let (t, v) = (rb.translation(), rb.linvel());
@@ -601,7 +617,7 @@ impl World {
     }
 
     /// Placements (random obstacles, bouncers) that were left out because no clear spot was found.
-    pub fn placement_failures(&self) -> u64 {
+    pub(crate) fn placement_failures(&self) -> u64 {
         self.placement_failures
     }
 }
