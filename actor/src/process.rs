@@ -6,7 +6,7 @@
 //! [`Actor::join`] (the run's handshake and every port), [`Actor::run_loop`] and
 //! [`Actor::shutdown`].
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use iceoryx2::node::Node;
 use navfleet_core::config::{apex_epsilon, Algo, RunConfig};
 use navfleet_core::policy::{
@@ -16,25 +16,32 @@ use navfleet_core::seed::{actor_seed, derive_seed, stream, SplitMix64};
 use navfleet_core::signals;
 use navfleet_core::sim::VecEnv;
 use navfleet_protocol::{
-    self as proto, control, role, Control, Counters, Ipc, Limits, Pace, TransitionMeta,
-    FLAG_TERMINATED, FLAG_TRUNCATED,
+    self as proto, role, Counters, Ipc, Limits, Pace, TransitionMeta, FLAG_TERMINATED,
+    FLAG_TRUNCATED,
 };
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-/// What the launcher tells an actor.
-#[derive(Debug, Clone)]
+/// One actor process's command line: steps K worlds with the latest policy and streams
+/// transitions to the learner. Normally started by `launcher`, which passes these.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(name = "actor", version)]
 pub struct ActorArgs {
-    /// Resolved run config file.
+    /// Resolved run config (written by the launcher into the run directory).
+    #[arg(long)]
     pub config: PathBuf,
     /// iceoryx2 run prefix.
+    #[arg(long)]
     pub prefix: String,
-    /// Actor id, 0-based.
+    /// Actor id (0-based).
+    #[arg(long)]
     pub actor_id: u32,
-    /// How many times this actor id was restarted before (seeds differ per restart).
+    /// Number of earlier restarts of this actor id (seeds differ per restart).
+    #[arg(long, default_value_t = 0)]
     pub restart: u32,
-    /// Stop after this many env steps (0 = run until told to stop). For benchmarks and tests.
+    /// Stop after this many env steps (0 = until stopped). For benchmarks and tests.
+    #[arg(long, default_value_t = 0)]
     pub max_steps: u64,
 }
 
@@ -77,41 +84,6 @@ impl Window {
             self.v.iter().sum::<f32>() / self.v.len() as f32
         }
     }
-}
-
-/// A subscription polled without blocking: each call returns the next message, or `None`.
-type Inbox<T> = Box<dyn Fn() -> Result<Option<T>>>;
-
-/// An [`Inbox`] over `receive`, naming `what` and `me` in its errors.
-fn inbox<T: 'static, E: std::fmt::Debug>(
-    what: &'static str,
-    me: &str,
-    receive: impl Fn() -> std::result::Result<Option<T>, E> + 'static,
-) -> Inbox<T> {
-    let me = me.to_string();
-    Box::new(move || receive().map_err(|e| anyhow!("{me}: {what} receive: {e:?}")))
-}
-
-/// The control service (stop commands) as an [`Inbox`].
-fn control_inbox(node: &Node<Ipc>, limits: &Limits, me: &str) -> Result<Inbox<Control>> {
-    let sub = proto::services::open_control(node, limits)?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow!("{me}: control subscriber: {e:?}"))?;
-    Ok(inbox("control", me, move || {
-        sub.receive().map(|s| s.map(|s| *s))
-    }))
-}
-
-/// The learner's pacing signal as an [`Inbox`].
-fn pace_inbox(node: &Node<Ipc>, limits: &Limits, me: &str) -> Result<Inbox<Pace>> {
-    let sub = proto::services::open_pace(node, limits)?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow!("{me}: pace subscriber: {e:?}"))?;
-    Ok(inbox("pace", me, move || {
-        sub.receive().map(|s| s.map(|s| *s))
-    }))
 }
 
 /// Everything an actor derives from its arguments and the run config before any IPC.
@@ -173,9 +145,9 @@ struct Ports {
     incarnation: u64,
     tx: proto::TransitionSender<Ipc>,
     weights: proto::WeightsSubscriber<Ipc>,
-    control: Inbox<Control>,
+    control: proto::ControlSubscriber<Ipc>,
     counters: proto::CountersPublisher<Ipc>,
-    pace: Inbox<Pace>,
+    pace: proto::PaceSubscriber<Ipc>,
 }
 
 /// The policy the actor acts with.
@@ -256,9 +228,9 @@ impl Actor {
             incarnation,
             tx,
             weights: proto::WeightsSubscriber::new(node, &s.limits)?,
-            control: control_inbox(node, &s.limits, me)?,
+            control: proto::ControlSubscriber::new(node, &s.limits)?,
             counters: proto::CountersPublisher::new(node, &s.limits)?,
-            pace: pace_inbox(node, &s.limits, me)?,
+            pace: proto::PaceSubscriber::new(node, &s.limits)?,
         };
         let k = s.cfg.actor.num_envs;
         Ok(Self {
@@ -341,14 +313,11 @@ impl Actor {
         if max_steps > 0 && self.tally.steps >= max_steps {
             return Ok(Some("max_steps"));
         }
-        let mut reason = "signal";
-        while let Some(c) = (self.ports.control)()? {
-            if c.kind == control::STOP {
-                signals::request_stop();
-                reason = "stop command";
-            }
+        if self.ports.control.stop_requested()? {
+            signals::request_stop();
+            return Ok(Some("stop command"));
         }
-        Ok(signals::stop_requested().then_some(reason))
+        Ok(None)
     }
 
     /// Loads the newest weights if their version differs from the loaded one.
@@ -431,7 +400,7 @@ impl Actor {
         if !self.s.cfg.actor.pace {
             return Ok(false);
         }
-        while let Some(p) = (self.ports.pace)()? {
+        if let Some(p) = self.ports.pace.latest()? {
             self.pace_level = p;
         }
         Ok(self.pace_level.env_steps_received >= self.pace_level.env_steps_allowed)
