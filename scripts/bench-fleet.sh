@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-#! Measures the rollout fleet (issue 5): `launcher bench --actors N` for each N, REPEATS times,
-#! and prints the median total env steps/s (measured by the launcher after a 3 s warm-up).
+#! Measures the rollout fleet (results in docs/benchmarks.md): `launcher bench --actors N` for
+#! each N, REPEATS times, and prints the median total env steps/s (measured by the launcher after
+#! a 3 s warm-up).
 #! Usage: scripts/bench-fleet.sh [SECONDS=20] [REPEATS=3] [ACTOR COUNTS...=1 2 4]
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-#! 001's LiDAR-specification study (§2.5, §3): trains each spec for 180,000 env steps with the
-#! default run (001 room, DQN), evaluates it with 001's protocol on the training room and, for
-#! approach A, on the unseen static and dynamic worlds, and writes a JSON and Markdown summary.
+#! The LiDAR-spec study (§2.5, §3), rerun: trains each spec for 180,000 env steps with the
+#! default run (the study's room, DQN), evaluates it with the study's protocol on the training room
+#! and, for approach A, on the unseen static and dynamic worlds, and writes a JSON and Markdown
+#! summary.
 #! Usage: scripts/lidar-study.sh [OUT_DIR=docs/results/lidar-study] [SPEC ...]
-#! (default specs: the 13 distinct ones, A1..A5 B1..B5 C2..C5; B1 = C1 and B5 = C5, 001 §2.5.3)
+#! (default specs: the 13 distinct ones, A1..A5 B1..B5 C2..C5; B1 = C1 and B5 = C5, §2.5.3)
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 out="${1:-docs/results/lidar-study}"; shift || true

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 #! Runs `launcher --actors N` for a while and samples the resident memory of the learner and each
-#! actor and the run's shared memory in /dev/shm every INTERVAL seconds (issue 5's memory figures).
+#! actor and the run's shared memory in /dev/shm every INTERVAL seconds (the memory figures in
+#! docs/benchmarks.md).
 #! Usage: scripts/measure-memory.sh [ACTORS=2] [SECONDS=600] [INTERVAL=10] [extra launcher args...]
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."

@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-#! 000's experiment (§2-3, Fig. 2b): Local Notion A2C on Cartesian LiDAR point pairs in randomly
-#! generated worlds (configs/worlds/random_000.toml + configs/experiments/pointpairs_a2c.toml),
-#! in three runs, each evaluated with `launcher eval` and plotted with `launcher plot`:
-#!   paper-loop    000's own loop: 1 actor, 1 world, an update after every step, 1000 episodes;
+#! The point-pairs paper's experiment (§2-3, Fig. 2b): Local Notion A2C on Cartesian LiDAR point
+#! pairs in randomly generated worlds (configs/worlds/random_000.toml +
+#! configs/experiments/pointpairs_a2c.toml), in three runs, each evaluated with `launcher eval`
+#! and plotted with `launcher plot`:
+#!   paper-loop    the paper's own loop: 1 actor, 1 world, an update after every step, 1000 episodes;
 #!   fleet         2 actors x 32 worlds, segments of 5 steps, 16 per update, FLEET_SECONDS long;
-#!   fleet-sparse  as fleet, with 000's distance term K set to 0 (a stated deviation, see the report);
-#!   fleet-code-advantage  as fleet, with the terminal-step advantage of 000's published code.
+#!   fleet-sparse  as fleet, with the paper's distance term K set to 0 (a stated deviation, see
+#!                 docs/results/pointpairs-a2c.md);
+#!   fleet-code-advantage  as fleet, with the terminal-step advantage of the paper's published code.
 #! Each run writes OUT_DIR/RUN/ (figures, result.json); the table covers every run present.
 #! Usage: scripts/pointpairs-a2c.sh [OUT_DIR=docs/results/pointpairs-a2c] [RUN ...]
 set -euo pipefail

@@ -1,6 +1,6 @@
-//! Integration tests of `launcher eval`: 001's protocol on synthetic checkpoints written with the
-//! safetensors crate in the learner's naming scheme; the binary must reproduce the pure-Rust
-//! `Policy::from_flat` evaluation exactly and keep consistent counts.
+//! Integration tests of `launcher eval`: the LiDAR-spec study's protocol on synthetic checkpoints
+//! written with the safetensors crate in the learner's naming scheme; the binary must reproduce the
+//! pure-Rust `Policy::from_flat` evaluation exactly and keep consistent counts.
 
 use navfleet_core::config::RunConfig;
 use navfleet_core::policy::{NetworkLayout, Policy};
@@ -407,7 +407,8 @@ fn weights_are_read_in_the_learners_layout_a_homing_network_reaches_its_targets(
 
 #[test]
 fn actor_critic_checkpoints_evaluate_greedily_on_their_logits() {
-    // 000's Local Notion actor-critic on the points LiDAR of configs/figures/000_fig2a.toml.
+    // The point-pairs paper's Local Notion actor-critic on the points LiDAR of
+    // configs/figures/000_fig2a.toml.
     let d = TempDir::new("eval-a2c");
     let fig = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),

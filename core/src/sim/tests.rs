@@ -707,7 +707,11 @@ fn room_layout_leaves_free_paths() {
         .iter()
         .filter(|o| matches!(o.shape, ShapeConfig::Rect { half_width, half_height } if half_width == 0.15 && half_height == 0.15))
         .count();
-    assert_eq!((circles, squares), (7, 5), "001 §2.1: 7 circles, 5 squares");
+    assert_eq!(
+        (circles, squares),
+        (7, 5),
+        "LiDAR-spec study §2.1: 7 circles, 5 squares"
+    );
     for (i, a) in obs.iter().enumerate() {
         let ra = a.shape.bounding_radius();
         assert!(

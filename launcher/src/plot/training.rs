@@ -181,7 +181,7 @@ fn eval_figures(path: &Path) -> Result<Vec<RunFigure>> {
         "no rows with env_steps and success_rate in evals.jsonl",
     )?;
     let figure = LineFigure::new(
-        "Greedy evaluation (001 protocol)",
+        "Greedy evaluation (LiDAR-spec study protocol)",
         "env steps",
         "success rate",
         vec![Series::new(
@@ -227,7 +227,7 @@ fn episode_figures(path: &Path) -> Result<Vec<RunFigure>> {
         RunFigure {
             name: "episode_return_per_episode",
             figure: LineFigure::new(
-                "Accumulated reward per episode (000 Fig. 2b)",
+                "Accumulated reward per episode (point-pairs paper, Fig. 2b)",
                 "episode",
                 "accumulated reward",
                 all,
@@ -237,7 +237,7 @@ fn episode_figures(path: &Path) -> Result<Vec<RunFigure>> {
         RunFigure {
             name: "episode_return_first_1000",
             figure: LineFigure::new(
-                "Accumulated reward, first 1000 episodes (000 Fig. 2b's span)",
+                "Accumulated reward, first 1000 episodes (point-pairs paper, Fig. 2b's span)",
                 "episode",
                 "accumulated reward",
                 first,
