@@ -154,17 +154,12 @@ fn bare_dqn(a: &Args) -> f64 {
     let q = build(vs.root());
     let target = build(tvs.root());
     let mut opt = nn::Adam::default().build(&vs, 3e-4).unwrap();
-    let FixedBatch {
-        obs,
-        next,
-        act,
-        rew,
-        disc,
-    } = FixedBatch::random(a);
+    let b = FixedBatch::random(a);
     let mut one = || {
-        let qsa = q.forward(&obs).gather(1, &act, false).squeeze_dim(1);
-        let y = tch::no_grad(|| &rew + &disc * target.forward(&next).amax(1, false));
-        let loss = qsa.huber_loss(&y, Reduction::Mean, 1.0);
+        let loss = b.loss(
+            &q.forward(&b.obs),
+            &tch::no_grad(|| target.forward(&b.next)),
+        );
         opt.zero_grad();
         loss.backward();
         opt.clip_grad_norm(10.0);
@@ -195,6 +190,13 @@ impl FixedBatch {
             disc: Tensor::full([b], 0.995, (Kind::Float, cpu)),
         }
     }
+
+    /// DQN's Huber loss of `q` (`[B, A]`, with grad) against `r + discount * max_a q_next`.
+    fn loss(&self, q: &Tensor, q_next: &Tensor) -> Tensor {
+        let qsa = q.gather(1, &self.act, false).squeeze_dim(1);
+        let y = &self.rew + &self.disc * q_next.amax(1, false);
+        qsa.huber_loss(&y, Reduction::Mean, 1.0)
+    }
 }
 
 /// TchNet (flat parameters) + FlatAdam on a fixed batch: isolates the cost of our network and
@@ -212,21 +214,10 @@ fn flat_dqn(a: &Args) -> f64 {
     let mut q = TchNet::new(&layout, 1).expect("net");
     let target = TchNet::new(&layout, 2).expect("net");
     let mut adam = FlatAdam::new(q.n_params(), 3e-4, 1e-8);
-    let FixedBatch {
-        obs,
-        next,
-        act,
-        rew,
-        disc,
-    } = FixedBatch::random(a);
+    let b = FixedBatch::random(a);
     let mut one = || {
-        let qsa = q
-            .forward(&obs, &[])
-            .primary
-            .gather(1, &act, false)
-            .squeeze_dim(1);
-        let y = tch::no_grad(|| &rew + &disc * target.forward(&next, &[]).primary.amax(1, false));
-        let loss = qsa.huber_loss(&y, Reduction::Mean, 1.0);
+        let q_next = tch::no_grad(|| target.forward(&b.next, &[]).primary);
+        let loss = b.loss(&q.forward(&b.obs, &[]).primary, &q_next);
         q.params_mut().zero_grad();
         loss.backward();
         let mut g = q.params().grad();
