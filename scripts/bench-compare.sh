@@ -18,9 +18,9 @@ echo "# bench-compare: $old vs $new, $rounds rounds; $(nproc) cores; $(date -u +
 record() { printf '%s\t%s\t%s\n' "$1" "$2" "$3" | tee -a "$log"; }
 
 sim() { # build dir
-    # sim-bench prints "<case>: median N steps/s, ..." per case.
+    # sim-bench prints "<world> + <spec>: median N steps/s, ..." per case.
     "$2/sim-bench" --suite --steps 200000 --repeats 3 2>/dev/null |
-        sed -n 's/^\([^ ]*\): median \([0-9]*\) steps\/s.*/\1 \2/p' > "$work/sim.txt" || true
+        sed -n 's/^\(.*\): median \([0-9]*\) steps\/s.*/\1 \2/p' | sed 's/ + /+/' > "$work/sim.txt" || true
     while read -r name rate; do
         record "$1" "sim:$name" "$rate"
     done < "$work/sim.txt"

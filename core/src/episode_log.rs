@@ -87,9 +87,10 @@ impl Episodes {
 
 /// Error of the episode log.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum EpisodeLogError {
-    /// Reading or writing the file failed.
-    #[error("{path}: {source}")]
+    /// Reading or writing the file failed (the cause is the source, printed once by `{:#}`).
+    #[error("episode log I/O on {path}")]
     Io {
         /// The file.
         path: PathBuf,
