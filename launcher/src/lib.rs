@@ -5,6 +5,7 @@ pub mod display;
 pub(crate) mod draw;
 pub mod eval;
 pub mod plot;
+pub(crate) mod provenance;
 pub mod render;
 pub mod rundir;
 pub mod supervise;

@@ -1,6 +1,7 @@
 //! The run directory: resolved config, run record, iceoryx2 CLI config, logs, and the atomic
 //! writes that keep those files whole even if the launcher dies mid-write.
 
+use crate::provenance::{Cpu, GitState, Libtorch, Versions};
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
 use serde::{Deserialize, Serialize};
@@ -32,6 +33,19 @@ pub(crate) struct RunRecord {
     pub(crate) command: Vec<String>,
     /// Mode: "train" or "bench".
     pub(crate) mode: String,
+    /// The checkout's revision, dirty flag and `git diff HEAD` (or why unknown). Absent from
+    /// the run.json of older runs, hence the defaults.
+    #[serde(default)]
+    pub(crate) git: GitState,
+    /// navfleet, rustc and core crate versions of the build.
+    #[serde(default)]
+    pub(crate) versions: Versions,
+    /// The libtorch the build links the learner against.
+    #[serde(default)]
+    pub(crate) libtorch: Libtorch,
+    /// The machine's CPU.
+    #[serde(default)]
+    pub(crate) cpu: Cpu,
 }
 
 /// Writes `bytes` to `path` atomically: temp file in the same directory, fsync, rename, fsync of
@@ -59,13 +73,6 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         let _ = d.sync_all();
     }
     Ok(())
-}
-
-fn git(args: &[&str]) -> Option<String> {
-    let out = std::process::Command::new("git").args(args).output().ok()?;
-    out.status
-        .success()
-        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }
 
 /// The iceoryx2 prefix of a run: short, unique per launch, valid as a file-name prefix.
@@ -110,20 +117,23 @@ pub(crate) fn create(
     std::fs::create_dir_all(dir.join("config"))
         .with_context(|| format!("creating {}/config", dir.display()))?;
     let prefix = run_prefix(&cfg.run.name, &dir);
+    let git = GitState::capture(Path::new("."));
     let record = RunRecord {
         name: cfg.run.name.clone(),
         prefix: prefix.clone(),
         seed: cfg.run.seed,
         actors,
         config_hash: format!("{:016x}", cfg.config_hash()),
-        git_revision: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),
-        git_dirty: git(&["status", "--porcelain"])
-            .map(|s| !s.is_empty())
-            .unwrap_or(false),
+        git_revision: git.revision.clone(),
+        git_dirty: git.dirty,
         started_unix_s: navfleet_protocol::unix_ns() as f64 / 1e9,
         launcher_pid: std::process::id(),
         command: std::env::args().collect(),
         mode: mode.into(),
+        git,
+        versions: Versions::of_build(),
+        libtorch: Libtorch::of_build(),
+        cpu: Cpu::capture(),
     };
     write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
     write_atomic(
