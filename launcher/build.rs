@@ -90,7 +90,10 @@ fn locked_versions(lock: &str, name: &str) -> Option<String> {
 fn torch_version(header: &str) -> Option<String> {
     let num = |macro_name: &str| {
         header.lines().find_map(|l| {
-            let rest = l.trim().strip_prefix("#define ")?.strip_prefix(macro_name)?;
+            let rest = l
+                .trim()
+                .strip_prefix("#define ")?
+                .strip_prefix(macro_name)?;
             rest.trim().parse::<u32>().ok()
         })
     };

@@ -1,8 +1,12 @@
 //! Live throughput counters: rates from two snapshots of every process's [`Counters`], rendered
-//! as a refreshed block on a terminal or as one plain log line per interval otherwise.
+//! as a refreshed block on a terminal (with an `indicatif` bar and ETA per configured stop
+//! condition) or as one plain log line per interval otherwise.
 
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressFinish, ProgressStyle};
+use navfleet_core::config::RunSection;
 use navfleet_protocol::{role, Counters};
 use std::collections::BTreeMap;
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// All counters seen at one moment.
@@ -247,49 +251,349 @@ fn block(s: &Summary, elapsed_s: f64, title: &str) -> Vec<String> {
     ]
 }
 
-/// Whether stdout is a terminal (then the block is redrawn in place).
-pub(crate) fn stdout_is_tty() -> bool {
-    // SAFETY: isatty on a standard descriptor.
-    unsafe { libc::isatty(1) == 1 }
+/// Whether the live block is drawn: stdout and stderr are both terminals (the bars go to stderr,
+/// and with stdout redirected the plain lines go there, as before).
+pub(crate) fn live_block() -> bool {
+    use std::io::IsTerminal;
+    std::io::stdout().is_terminal() && std::io::stderr().is_terminal()
 }
 
-/// Prints `lines`, replacing the previous block of `prev_len` lines on a terminal.
-fn redraw(lines: &[String], prev_len: usize) {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    if prev_len > 0 {
-        let _ = write!(out, "\x1b[{prev_len}A\x1b[J");
-    }
-    for l in lines {
-        let _ = writeln!(out, "{l}");
-    }
-    let _ = out.flush();
+/// What a stop condition counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum GoalKind {
+    /// `run.max_seconds`: wall-clock seconds.
+    Seconds,
+    /// `run.max_env_steps`: env steps the learner received.
+    EnvSteps,
+    /// `run.max_episodes`: training episodes the learner saw finish.
+    Episodes,
+    /// `run.target_success`: the latest evaluation's success rate.
+    EvalSuccess,
+    /// `run.target_episode_len`: mean length of the last 100 training episodes.
+    EpisodeLen,
 }
 
-/// Where the live counters go: a block redrawn in place on a terminal, or one [`line`] per
-/// sample otherwise.
+impl GoalKind {
+    fn label(self) -> &'static str {
+        match self {
+            GoalKind::Seconds => "seconds",
+            GoalKind::EnvSteps => "env steps",
+            GoalKind::Episodes => "episodes",
+            GoalKind::EvalSuccess => "eval success",
+            GoalKind::EpisodeLen => "episode len",
+        }
+    }
+
+    /// A budget to use up (shown with an ETA), not a target to reach.
+    fn is_budget(self) -> bool {
+        matches!(
+            self,
+            GoalKind::Seconds | GoalKind::EnvSteps | GoalKind::Episodes
+        )
+    }
+
+    fn fmt(self, x: f64) -> String {
+        if !x.is_finite() {
+            return "-".into();
+        }
+        match self {
+            GoalKind::Seconds => format!("{x:.0} s"),
+            GoalKind::EnvSteps | GoalKind::Episodes => k(x),
+            GoalKind::EvalSuccess => format!("{x:.3}"),
+            GoalKind::EpisodeLen => format!("{x:.0}"),
+        }
+    }
+}
+
+/// Progress toward one configured stop condition.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Goal {
+    pub(crate) kind: GoalKind,
+    /// Where it stands (NaN: not known yet, e.g. before the first evaluation).
+    pub(crate) value: f64,
+    /// The value that stops the run.
+    pub(crate) limit: f64,
+    /// Seconds until the limit at the recent rate (budgets only; None: no rate yet).
+    pub(crate) eta_s: Option<f64>,
+}
+
+impl Goal {
+    /// How far along, in [0, 1] (0 while unknown).
+    pub(crate) fn fraction(&self) -> f64 {
+        if self.value.is_finite() && self.limit > 0.0 {
+            (self.value / self.limit).clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    }
+
+    /// `value / limit  pct%` and, for a budget, its ETA; for a target, value against target.
+    pub(crate) fn text(&self) -> String {
+        let head = format!(
+            "{} / {}  {:>3.0}%",
+            self.kind.fmt(self.value),
+            self.kind.fmt(self.limit),
+            100.0 * self.fraction()
+        );
+        if self.kind.is_budget() {
+            let eta = self.eta_s.map_or_else(|| "-".into(), duration);
+            format!("{head}  ETA {eta}")
+        } else if self.value.is_finite() {
+            let cmp = if self.value >= self.limit { ">=" } else { "<" };
+            format!("{head}  (now {cmp} target)")
+        } else if self.kind == GoalKind::EvalSuccess {
+            format!("{head}  (no evaluation yet)")
+        } else {
+            format!("{head}  (no finished episode yet)")
+        }
+    }
+}
+
+/// `s` seconds as `42 s`, `3 min 05 s` or `2 h 07 min`.
+fn duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..60 => format!("{s} s"),
+        60..3600 => format!("{} min {:02} s", s / 60, s % 60),
+        _ => format!("{} h {:02} min", s / 3600, s % 3600 / 60),
+    }
+}
+
+/// The rates the ETAs use: over about this many recent seconds.
+const RATE_WINDOW_S: f64 = 10.0;
+
+/// The rate of a cumulative count over the last [`RATE_WINDOW_S`] seconds.
+#[derive(Debug, Clone, Default)]
+struct RecentRate {
+    /// (seconds into the run, count), oldest first.
+    samples: std::collections::VecDeque<(f64, f64)>,
+}
+
+impl RecentRate {
+    /// Adds the count `v` at `t`; returns the rate per second (None until two samples span time).
+    fn push(&mut self, t: f64, v: f64) -> Option<f64> {
+        if self
+            .samples
+            .back()
+            .is_some_and(|&(lt, lv)| v < lv || t < lt)
+        {
+            // A new learner incarnation counts afresh: the old samples say nothing.
+            self.samples.clear();
+        }
+        self.samples.push_back((t, v));
+        while self.samples.len() > 2 && t - self.samples[1].0 >= RATE_WINDOW_S {
+            self.samples.pop_front();
+        }
+        let &(t0, v0) = self.samples.front()?;
+        (t > t0).then(|| (v - v0) / (t - t0))
+    }
+}
+
+/// Seconds until `value` reaches `limit` at `rate` per second.
+fn eta(value: f64, limit: f64, rate: Option<f64>) -> Option<f64> {
+    if value >= limit {
+        return Some(0.0);
+    }
+    rate.filter(|r| *r > 0.0).map(|r| (limit - value) / r)
+}
+
+/// Progress toward the run's stop conditions (those `supervise::stop_condition` checks).
+#[derive(Debug, Clone)]
+pub(crate) struct StopProgress {
+    run: RunSection,
+    env_steps: RecentRate,
+    episodes: RecentRate,
+}
+
+impl StopProgress {
+    pub(crate) fn new(run: &RunSection) -> Self {
+        Self {
+            run: run.clone(),
+            env_steps: RecentRate::default(),
+            episodes: RecentRate::default(),
+        }
+    }
+
+    /// One [`Goal`] per configured stop condition for summary `s`, taken `t` seconds into the
+    /// run, in the order they are checked.
+    pub(crate) fn update(&mut self, s: &Summary, t: f64) -> Vec<Goal> {
+        let r = &self.run;
+        let steps = s.learner_env_steps as f64;
+        let episodes = s.learner_episodes as f64;
+        let steps_rate = self.env_steps.push(t, steps);
+        let episodes_rate = self.episodes.push(t, episodes);
+        let mut goals = Vec::new();
+        if r.max_seconds > 0.0 {
+            goals.push(Goal {
+                kind: GoalKind::Seconds,
+                value: t,
+                limit: r.max_seconds,
+                eta_s: Some((r.max_seconds - t).max(0.0)),
+            });
+        }
+        if r.max_env_steps > 0 {
+            let limit = r.max_env_steps as f64;
+            goals.push(Goal {
+                kind: GoalKind::EnvSteps,
+                value: steps,
+                limit,
+                eta_s: eta(steps, limit, steps_rate),
+            });
+        }
+        if r.max_episodes > 0 {
+            let limit = r.max_episodes as f64;
+            goals.push(Goal {
+                kind: GoalKind::Episodes,
+                value: episodes,
+                limit,
+                eta_s: eta(episodes, limit, episodes_rate),
+            });
+        }
+        if r.target_success > 0.0 {
+            goals.push(Goal {
+                kind: GoalKind::EvalSuccess,
+                value: s.eval_success as f64,
+                limit: r.target_success,
+                eta_s: None,
+            });
+            if r.target_episode_len > 0.0 {
+                goals.push(Goal {
+                    kind: GoalKind::EpisodeLen,
+                    value: s.ep_len as f64,
+                    limit: r.target_episode_len,
+                    eta_s: None,
+                });
+            }
+        }
+        goals
+    }
+}
+
+/// Positions of a goal's bar: its fraction in thousandths.
+const BAR_LEN: u64 = 1000;
+
+/// The live block on a terminal: one text line per [`block`] line, a heading, and one
+/// `indicatif` bar per stop condition, redrawn in place on stderr.
+#[derive(Debug)]
+struct Live {
+    multi: MultiProgress,
+    lines: Vec<ProgressBar>,
+    goals: Vec<ProgressBar>,
+}
+
+/// The multi-progress of the live screen, if one is drawn: [`notice`] prints above it.
+static LIVE: Mutex<Option<MultiProgress>> = Mutex::new(None);
+
+/// Prints `msg` on stderr; while a live block is drawn, above it (so neither garbles the
+/// other). Messages printed while the block is up must go through here.
+pub(crate) fn notice(msg: &str) {
+    let live = LIVE.lock().ok().and_then(|l| l.clone());
+    match live {
+        Some(m) => m.suspend(|| eprintln!("{msg}")),
+        None => eprintln!("{msg}"),
+    }
+}
+
+impl Live {
+    fn new(target: ProgressDrawTarget) -> Self {
+        let multi = MultiProgress::with_draw_target(target);
+        if let Ok(mut l) = LIVE.lock() {
+            *l = Some(multi.clone());
+        }
+        Self {
+            multi,
+            lines: Vec::new(),
+            goals: Vec::new(),
+        }
+    }
+
+    fn bar(&self, template: &str) -> ProgressBar {
+        let style = ProgressStyle::with_template(template)
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("#>-");
+        // Abandon: a dropped bar stays as last drawn instead of jumping to 100%.
+        self.multi.add(
+            ProgressBar::new(BAR_LEN)
+                .with_style(style)
+                .with_finish(ProgressFinish::Abandon),
+        )
+    }
+
+    fn show(&mut self, lines: &[String], goals: &[Goal]) {
+        while self.lines.len() < lines.len() {
+            let b = self.bar("{msg}");
+            self.lines.push(b);
+        }
+        for (b, l) in self.lines.iter().zip(lines) {
+            b.set_message(l.clone());
+        }
+        while self.goals.len() < goals.len() {
+            let b = self.bar("    {prefix:<13} [{bar:30}] {msg}");
+            self.goals.push(b);
+        }
+        for (b, g) in self.goals.iter().zip(goals) {
+            b.set_prefix(g.kind.label());
+            b.set_position((g.fraction() * BAR_LEN as f64).round() as u64);
+            b.set_message(g.text());
+        }
+    }
+}
+
+impl Drop for Live {
+    fn drop(&mut self) {
+        for b in self.lines.iter().chain(&self.goals) {
+            b.abandon();
+        }
+        if let Ok(mut l) = LIVE.lock() {
+            *l = None;
+        }
+    }
+}
+
+/// Where the live counters go: a block with one progress bar per stop condition, redrawn in
+/// place on a terminal (stderr), or one [`line`] per sample on stdout otherwise.
 #[derive(Debug)]
 pub(crate) struct Screen {
-    tty: bool,
-    /// Lines of the block drawn last (0: none yet).
-    drawn: usize,
+    live: Option<Live>,
+    progress: StopProgress,
 }
 
 impl Screen {
-    /// A screen that redraws a block when `tty`, and prints lines otherwise.
-    pub(crate) fn new(tty: bool) -> Self {
-        Self { tty, drawn: 0 }
+    /// A screen that draws the live block when `live`, and prints lines otherwise; `run` holds
+    /// the stop conditions whose progress the block shows.
+    pub(crate) fn new(live: bool, run: &RunSection) -> Self {
+        Self::with_target(live.then(ProgressDrawTarget::stderr), run)
+    }
+
+    /// A screen drawing the live block on `target` (None: plain lines on stdout).
+    fn with_target(target: Option<ProgressDrawTarget>, run: &RunSection) -> Self {
+        Self {
+            live: target.map(Live::new),
+            progress: StopProgress::new(run),
+        }
     }
 
     /// Shows `s`, taken `elapsed_s` into the run, under `title`.
     pub(crate) fn show(&mut self, s: &Summary, elapsed_s: f64, title: &str) {
-        if self.tty {
-            let b = block(s, elapsed_s, title);
-            redraw(&b, self.drawn);
-            self.drawn = b.len();
-        } else {
-            println!("{}", line(s, elapsed_s));
+        let goals = self.progress.update(s, elapsed_s);
+        match &mut self.live {
+            Some(live) => {
+                let mut lines = block(s, elapsed_s, title);
+                lines.push(if goals.is_empty() {
+                    "  stop          no stop condition configured: Ctrl-C or SIGTERM stops the run"
+                        .into()
+                } else {
+                    "  stop at the first of:".into()
+                });
+                live.show(&lines, &goals);
+            }
+            None => println!("{}", line(s, elapsed_s)),
         }
+    }
+
+    /// Leaves the block as last drawn and stops drawing it, so what is printed next stays.
+    pub(crate) fn close(&mut self) {
+        self.live = None;
     }
 }
 
@@ -332,5 +636,130 @@ mod tests {
             "NaN averages stay unknown instead of becoming 0"
         );
         assert!(line(&s, 2.0).contains("env_steps/s=3.0k"));
+    }
+
+    fn run_with(f: impl FnOnce(&mut RunSection)) -> RunSection {
+        let mut r = RunSection::default();
+        f(&mut r);
+        r
+    }
+
+    #[test]
+    fn one_goal_per_configured_stop_condition_with_etas_from_the_recent_rate() {
+        let run = run_with(|r| {
+            r.max_seconds = 100.0;
+            r.max_env_steps = 10_000;
+            r.max_episodes = 50;
+            r.target_success = 0.9;
+            r.target_episode_len = 400.0;
+        });
+        let mut p = StopProgress::new(&run);
+        let mut s = Summary {
+            eval_success: f32::NAN,
+            ep_len: f32::NAN,
+            ..Default::default()
+        };
+        let first = p.update(&s, 1.0);
+        let kinds: Vec<GoalKind> = first.iter().map(|g| g.kind).collect();
+        use GoalKind::*;
+        assert_eq!(
+            kinds,
+            vec![Seconds, EnvSteps, Episodes, EvalSuccess, EpisodeLen]
+        );
+        assert_eq!(first[0].eta_s, Some(99.0));
+        assert_eq!(first[1].eta_s, None, "no rate from one sample");
+        assert!(
+            first[3].text().contains("no evaluation yet"),
+            "{}",
+            first[3].text()
+        );
+
+        // 2000 env steps and 10 episodes in 2 s: 1000 steps/s and 5 episodes/s.
+        s.learner_env_steps = 2000;
+        s.learner_episodes = 10;
+        s.eval_success = 0.5;
+        s.ep_len = 450.0;
+        let g = p.update(&s, 3.0);
+        assert_eq!(g[1].value, 2000.0);
+        assert_eq!(g[1].eta_s, Some(8.0));
+        assert_eq!(g[2].eta_s, Some(8.0));
+        assert!((g[1].fraction() - 0.2).abs() < 1e-12);
+        assert_eq!(g[1].text(), "2.0k / 10.0k   20%  ETA 8 s");
+        assert_eq!(g[0].text(), "3 s / 100 s    3%  ETA 1 min 37 s");
+        assert_eq!(g[3].eta_s, None, "targets have no ETA");
+        assert_eq!(g[3].text(), "0.500 / 0.900   56%  (now < target)");
+        assert_eq!(g[4].text(), "450 / 400  100%  (now >= target)");
+
+        let none = StopProgress::new(&RunSection::default()).update(&s, 3.0);
+        assert!(none.is_empty());
+        let ep_len_alone = run_with(|r| r.target_episode_len = 400.0);
+        assert!(
+            StopProgress::new(&ep_len_alone).update(&s, 3.0).is_empty(),
+            "target_episode_len only qualifies target_success"
+        );
+    }
+
+    #[test]
+    fn the_recent_rate_forgets_old_samples_and_a_reset_count() {
+        let mut r = RecentRate::default();
+        assert_eq!(r.push(0.0, 0.0), None);
+        assert_eq!(r.push(1.0, 100.0), Some(100.0));
+        // 100/s for 20 s, then 10/s: after 10 s more, the window holds only the slow part.
+        for t in 2..=20 {
+            r.push(t as f64, 100.0 * t as f64);
+        }
+        let mut last = None;
+        for t in 21..=40 {
+            last = r.push(t as f64, 2000.0 + 10.0 * (t - 20) as f64);
+        }
+        assert_eq!(last, Some(10.0));
+        // A new learner incarnation counts from 0 again.
+        assert_eq!(r.push(41.0, 5.0), None);
+        assert_eq!(r.push(42.0, 25.0), Some(20.0));
+        assert_eq!(eta(100.0, 100.0, None), Some(0.0));
+        assert_eq!(eta(0.0, 100.0, Some(0.0)), None);
+        assert_eq!(duration(7322.0), "2 h 02 min");
+    }
+
+    #[test]
+    fn the_live_block_draws_a_bar_per_stop_condition_on_a_terminal() {
+        let term = indicatif::InMemoryTerm::new(20, 120);
+        let run = run_with(|r| {
+            r.max_env_steps = 4000;
+            r.max_seconds = 60.0;
+        });
+        let mut screen = Screen::with_target(
+            Some(ProgressDrawTarget::term_like(Box::new(term.clone()))),
+            &run,
+        );
+        let mut s = Summary::default();
+        screen.show(&s, 1.0, "train");
+        s.learner_env_steps = 1000;
+        screen.show(&s, 2.0, "train");
+        let text = term.contents();
+        assert!(text.contains("navfleet train   t = 2 s"), "{text}");
+        assert!(text.contains("stop at the first of:"), "{text}");
+        let bar = |label: &str| {
+            text.lines()
+                .find(|l| l.trim_start().starts_with(label))
+                .unwrap_or_else(|| panic!("no {label:?} bar in:\n{text}"))
+                .to_string()
+        };
+        let steps = bar("env steps ");
+        assert!(
+            steps.contains("[#######>") && steps.contains("1.0k / 4.0k   25%  ETA 3 s"),
+            "{steps}"
+        );
+        assert!(
+            bar("seconds").contains("2 s / 60 s    3%  ETA 58 s"),
+            "{text}"
+        );
+        // Redrawn in place: one block, not one per sample.
+        assert_eq!(text.matches("navfleet train").count(), 1, "{text}");
+        screen.close();
+        assert!(
+            LIVE.lock().unwrap().is_none(),
+            "notice() prints plainly again"
+        );
     }
 }

@@ -220,10 +220,15 @@ mod tests {
         let g = GitState::capture(&dir);
         let _ = std::fs::remove_dir_all(&dir);
         // The temp dir lies outside any git checkout on our machines and CI's.
-        assert_eq!((g.revision.as_str(), g.diff.as_str()), ("unknown", "unknown"));
+        assert_eq!(
+            (g.revision.as_str(), g.diff.as_str()),
+            ("unknown", "unknown")
+        );
         assert!(!g.dirty);
         assert!(
-            g.error.as_deref().is_some_and(|e| e.contains("git rev-parse HEAD")),
+            g.error
+                .as_deref()
+                .is_some_and(|e| e.contains("git rev-parse HEAD")),
             "{g:?}"
         );
     }
@@ -246,7 +251,10 @@ mod tests {
     #[test]
     fn long_diffs_are_cut_at_a_char_boundary_with_a_note() {
         let t = truncated("ab\u{e9}cd".into(), 3);
-        assert!(t.starts_with("ab\n[navfleet: diff truncated, 2 of 6 bytes kept]"), "{t}");
+        assert!(
+            t.starts_with("ab\n[navfleet: diff truncated, 2 of 6 bytes kept]"),
+            "{t}"
+        );
         assert_eq!(truncated("short".into(), 10), "short");
     }
 

@@ -116,6 +116,8 @@ pub fn run(cfg: RunConfig, opts: &Options) -> Result<Outcome> {
         }
         std::thread::sleep(CHILD_CHECK);
     };
+    // The live block stays as last drawn; the shutdown's messages go below it.
+    sup.meter.screen.close();
     eprintln!(
         "launcher: stopping ({})",
         reason.lines().next().unwrap_or("")
@@ -362,14 +364,14 @@ impl ActorSlot {
         }
         self.consecutive_failures += 1;
         let backoff = restart_backoff(self.consecutive_failures);
-        eprintln!(
+        display::notice(&format!(
             "launcher: actor {} exited with {}; restarting in {:.1} s (restart #{}). Last lines of its stderr:\n{}",
             self.id,
             describe(&status),
             backoff.as_secs_f64(),
             self.restarts + 1,
             launch.log_tail(&format!("actor-{}.err", self.id), 5)
-        );
+        ));
         self.restart_at = Some(Instant::now() + backoff);
         true
     }
@@ -417,7 +419,7 @@ impl Supervisor {
         for id in 0..launch.actors {
             actors.push(ActorSlot::new(id, launch.spawn_actor(id, 0)?));
         }
-        let meter = Meter::new(&launch.dir, launch.mode.name())?;
+        let meter = Meter::new(&launch.dir, launch.mode.name(), &launch.cfg.run)?;
         Ok(Self {
             launch,
             learner,
@@ -607,8 +609,8 @@ struct Meter {
 }
 
 impl Meter {
-    fn new(dir: &Path, title: &'static str) -> Result<Self> {
-        let screen = Screen::new(display::stdout_is_tty());
+    fn new(dir: &Path, title: &'static str, run: &RunSection) -> Result<Self> {
+        let screen = Screen::new(display::live_block(), run);
         let start = Instant::now();
         let throughput_log = File::options()
             .create(true)
@@ -739,7 +741,7 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
     signals::install();
     let started = Instant::now();
     let mut prev: Option<CountersSnapshot> = None;
-    let mut screen = Screen::new(display::stdout_is_tty() && !once);
+    let mut screen = Screen::new(display::live_block() && !once, &cfg.run);
     let title = format!("stats {}", rec.name);
     loop {
         std::thread::sleep(interval);
