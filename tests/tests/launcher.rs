@@ -141,6 +141,50 @@ fn a_short_run_completes_with_a_checkpoint_finite_metrics_and_both_actors() {
         assert!(steps > 0.0, "actor {id} contributed nothing ({ids:?})");
     }
     assert!(navfleet_protocol::leftover_files(&prefix(&run)).is_empty());
+    assert_reproducibility_record(&run);
+}
+
+/// run.json records the git state, the core versions, libtorch and the CPU (docs/metrics.md).
+fn assert_reproducibility_record(run: &Path) {
+    let r = read_json(&run.join("run.json"));
+    let git = &r["git"];
+    // The test runs inside the repository's checkout (cargo's cwd is the package directory).
+    let rev = git["revision"].as_str().unwrap();
+    assert!(
+        rev.len() == 40 && rev.chars().all(|c| c.is_ascii_hexdigit()),
+        "{r:#}"
+    );
+    assert_eq!(r["git_revision"].as_str(), Some(rev), "old field kept");
+    let dirty = git["dirty"].as_bool().unwrap();
+    assert_eq!(r["git_dirty"].as_bool(), Some(dirty));
+    let diff = git["diff"].as_str().unwrap();
+    if dirty {
+        assert!(
+            diff.starts_with("diff --git") || !git["untracked"].as_array().unwrap().is_empty(),
+            "dirty, yet neither a diff nor an untracked file: {git:#}"
+        );
+    } else {
+        assert_eq!(diff, "clean");
+    }
+    let v = &r["versions"];
+    assert_eq!(v["navfleet"].as_str(), Some(env!("CARGO_PKG_VERSION")));
+    assert!(
+        v["rustc"].as_str().unwrap().starts_with("rustc 1."),
+        "{v:#}"
+    );
+    for (name, want) in [
+        ("iceoryx2", "0.10.0"),
+        ("rapier2d", "0.36.1"),
+        ("tch", "0.27.0"),
+    ] {
+        assert_eq!(v[name].as_str(), Some(want), "{name}: {v:#}");
+    }
+    assert!(v["nalgebra"].as_str().unwrap().starts_with("0."), "{v:#}");
+    // scripts/bootstrap-libtorch.sh assembles the libtorch tch 0.27 needs.
+    assert_eq!(r["libtorch"]["version"].as_str(), Some("2.15.0"), "{r:#}");
+    let cpu = &r["cpu"];
+    assert!(!cpu["model"].as_str().unwrap().is_empty(), "{cpu:#}");
+    assert!(cpu["logical_cores"].as_u64().unwrap() >= 1, "{cpu:#}");
 }
 
 #[test]
@@ -190,22 +234,26 @@ fn max_episodes_stops_the_run_and_every_finished_episode_is_logged() {
     );
 }
 
+/// Pids of the processes whose command line (NUL-separated) matches `f`.
+fn pids_matching(f: impl Fn(&str) -> bool) -> Vec<i32> {
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    dir.flatten()
+        .filter_map(|e| {
+            let pid = e.file_name().to_string_lossy().parse::<i32>().ok()?;
+            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+            f(&String::from_utf8_lossy(&cmd)).then_some(pid)
+        })
+        .collect()
+}
+
 fn actor_pid(run: &Path, id: u32) -> Option<i32> {
     let needle = format!("--actor-id\0{id}\0");
     let run_s = run.display().to_string();
-    for e in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let cmd = String::from_utf8_lossy(&cmd);
-        if cmd.contains(&needle) && cmd.contains(&run_s) {
-            return Some(pid);
-        }
-    }
-    None
+    pids_matching(|cmd| cmd.contains(&needle) && cmd.contains(&run_s))
+        .first()
+        .copied()
 }
 
 #[test]
@@ -303,6 +351,44 @@ fn sigint_stops_everything_in_order_with_a_final_checkpoint_and_no_leftovers() {
     assert_accounting(&run);
     let left = navfleet_protocol::leftover_files(&prefix(&run));
     assert!(left.is_empty(), "leftover shared-memory files: {left:?}");
+}
+
+#[test]
+fn a_second_signal_exits_the_launcher_at_once_with_status_1() {
+    let wd = Watchdog::new("second_signal", Duration::from_secs(240));
+    let dir = TempDir::new("second");
+    let run = dir.path().join("run");
+    let child = train(
+        &wd,
+        &run,
+        &["--actors", "1", "--set", "run.max_seconds=150"],
+    );
+    // The supervise loop runs (its handlers were installed before the children started).
+    wait_for("counters flowing", Duration::from_secs(90), || {
+        lines(&run.join("throughput.jsonl")) >= 1
+    });
+    // Two different signals, so the kernel cannot merge them into one pending signal.
+    child.signal(libc::SIGINT);
+    child.signal(libc::SIGTERM);
+    let out = child.wait_output(Duration::from_secs(60));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "the second signal must exit at once with status 1 (a graceful stop exits 0):\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        !run.join("summary.json").exists(),
+        "the ordered stop did not run to its end"
+    );
+    // The children were told by PR_SET_PDEATHSIG and stop in order on their own.
+    let run_s = run.display().to_string();
+    wait_for(
+        "the orphaned children exited",
+        Duration::from_secs(120),
+        || pids_matching(|cmd| cmd.contains(&run_s)).is_empty(),
+    );
+    navfleet_protocol::remove_run_files(&prefix(&run));
 }
 
 #[test]
