@@ -422,6 +422,12 @@ impl StopProgress {
         let episodes = s.learner_episodes as f64;
         let steps_rate = self.env_steps.push(t, steps);
         let episodes_rate = self.episodes.push(t, episodes);
+        let count = |kind, value: f64, limit: u64, rate| Goal {
+            kind,
+            value,
+            limit: limit as f64,
+            eta_s: eta(value, limit as f64, rate),
+        };
         let mut goals = Vec::new();
         if r.max_seconds > 0.0 {
             goals.push(Goal {
@@ -432,22 +438,20 @@ impl StopProgress {
             });
         }
         if r.max_env_steps > 0 {
-            let limit = r.max_env_steps as f64;
-            goals.push(Goal {
-                kind: GoalKind::EnvSteps,
-                value: steps,
-                limit,
-                eta_s: eta(steps, limit, steps_rate),
-            });
+            goals.push(count(
+                GoalKind::EnvSteps,
+                steps,
+                r.max_env_steps,
+                steps_rate,
+            ));
         }
         if r.max_episodes > 0 {
-            let limit = r.max_episodes as f64;
-            goals.push(Goal {
-                kind: GoalKind::Episodes,
-                value: episodes,
-                limit,
-                eta_s: eta(episodes, limit, episodes_rate),
-            });
+            goals.push(count(
+                GoalKind::Episodes,
+                episodes,
+                r.max_episodes,
+                episodes_rate,
+            ));
         }
         if r.target_success > 0.0 {
             goals.push(Goal {
