@@ -61,8 +61,11 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run a grid of trainings times seeds (each a child `launcher train`, optionally evaluated),
+    /// as many at once as the cores allow, resumable; writes <OUT>/sweep.json and sweep.md.
+    Sweep(navfleet_launcher::sweep::SweepArgs),
     /// Draw the LiDAR study's success rate and total score per spec (the LiDAR-spec study's
-    /// Fig. 5) from a JSON list of {"spec", "success_rate", "total_score"}.
+    /// Fig. 5) from a JSON list of {"spec", "success_rate", "total_score"} or a sweep.json.
     PlotStudy {
         /// Results file.
         file: PathBuf,
@@ -283,6 +286,7 @@ fn main() {
         Some(Cmd::Render(a)) => render(a),
         Some(Cmd::Plot { run, out }) => plot(run, out.as_deref()),
         Some(Cmd::PlotStudy { file, out }) => plot_study(file, out.as_deref()),
+        Some(Cmd::Sweep(a)) => navfleet_launcher::sweep::run(a),
     };
     match result {
         Ok(code) => std::process::exit(code),

@@ -245,7 +245,12 @@ impl Launch {
     }
 }
 
-fn spawn_child(bin: &Path, args: &[String], log_dir: &Path, log_name: &str) -> Result<Child> {
+pub(crate) fn spawn_child(
+    bin: &Path,
+    args: &[String],
+    log_dir: &Path,
+    log_name: &str,
+) -> Result<Child> {
     let open_log = |ext: &str| {
         File::options()
             .create(true)
@@ -276,20 +281,20 @@ fn spawn_child(bin: &Path, args: &[String], log_dir: &Path, log_name: &str) -> R
 }
 
 /// The last `n` lines of a log file.
-fn tail(path: &Path, n: usize) -> String {
+pub(crate) fn tail(path: &Path, n: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let lines: Vec<&str> = text.lines().collect();
     lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
-fn signal(child: &Child, sig: i32) {
+pub(crate) fn signal(child: &Child, sig: i32) {
     // SAFETY: kill(2) on our own child's pid.
     unsafe {
         libc::kill(child.id() as i32, sig);
     }
 }
 
-fn wait_until(child: &mut Child, timeout: Duration) -> Option<ExitStatus> {
+pub(crate) fn wait_until(child: &mut Child, timeout: Duration) -> Option<ExitStatus> {
     let start = Instant::now();
     loop {
         if let Ok(Some(s)) = child.try_wait() {
@@ -302,7 +307,7 @@ fn wait_until(child: &mut Child, timeout: Duration) -> Option<ExitStatus> {
     }
 }
 
-fn describe(status: &ExitStatus) -> String {
+pub(crate) fn describe(status: &ExitStatus) -> String {
     use std::os::unix::process::ExitStatusExt;
     match (status.code(), status.signal()) {
         (Some(c), _) => format!("exit code {c}"),

@@ -131,17 +131,62 @@ pub fn plot_study(results: &[(String, f64, f64)], out: &Path) -> Result<Vec<Path
     draw::save_png_svg(&StudyFigure { results }, out, (2 * (w / 2), 520))
 }
 
-/// Reads a study results file: a JSON list of `{"spec", "success_rate", "total_score"}`.
+/// Reads a study results file: a JSON list of `{"spec", "success_rate", "total_score"}`, or a
+/// `launcher sweep`'s `sweep.json` (see [`from_sweep`]).
 pub fn read_study(path: &Path) -> Result<Vec<(String, f64, f64)>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let v: Vec<StudyEntry> = serde_json::from_str(&text).with_context(|| {
+    let expected = || {
         format!(
-            "{}: expected a JSON list of {{\"spec\": \"A1\", \"success_rate\": 0.9, \"total_score\": 123.4}}",
+            "{}: expected a JSON list of {{\"spec\": \"A1\", \"success_rate\": 0.9, \"total_score\": 123.4}} or a sweep.json",
             path.display()
         )
-    })?;
+    };
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(expected)?;
+    if v.get("format")
+        .and_then(serde_json::Value::as_str)
+        .is_some_and(|f| f.starts_with("navfleet-sweep/"))
+    {
+        return from_sweep(&v).with_context(|| format!("{}: sweep results", path.display()));
+    }
+    let v: Vec<StudyEntry> = serde_json::from_value(v).with_context(expected)?;
     Ok(v.into_iter()
         .map(|e| (e.spec, e.success_rate, e.total_score))
         .collect())
+}
+
+/// The bars of a `sweep.json`: per grid point (in grid order, labelled by its values) the mean
+/// success rate and total score over its seeds in the evaluation world `train`, or the first
+/// evaluated world when the sweep did not evaluate in `train`. Points without that evaluation
+/// are left out.
+fn from_sweep(v: &serde_json::Value) -> Result<Vec<(String, f64, f64)>> {
+    let worlds: Vec<&str> = v["eval_worlds"]
+        .as_array()
+        .map(|a| a.iter().filter_map(serde_json::Value::as_str).collect())
+        .unwrap_or_default();
+    let world = worlds
+        .iter()
+        .copied()
+        .find(|w| *w == "train")
+        .or_else(|| worlds.first().copied())
+        .context("the sweep evaluated no world (run it with --eval-world train)")?;
+    let mean = |p: &serde_json::Value, metric: &str| {
+        p["metrics"][format!("{world}.{metric}")]["mean"].as_f64()
+    };
+    let out: Vec<(String, f64, f64)> = v["points"]
+        .as_array()
+        .context("no \"points\" list")?
+        .iter()
+        .filter_map(|p| {
+            Some((
+                p["label"].as_str()?.to_string(),
+                mean(p, "success_rate")?,
+                mean(p, "total_score")?,
+            ))
+        })
+        .collect();
+    if out.is_empty() {
+        bail!("no grid point has a finished evaluation in world {world}");
+    }
+    Ok(out)
 }
