@@ -16,6 +16,27 @@ use std::time::Duration;
 
 pub use crate::{read_json, TempDir};
 
+/// `--set`s of a small, fast training run: tiny network and batch, short warm-up, few envs, no
+/// periodic evaluation or target (`launcher train` and `launcher sweep` tests).
+pub const FAST_TRAIN: &[&str] = &[
+    "--set",
+    "learner.network.hidden=[32, 32]",
+    "--set",
+    "learner.dqn.batch_size=32",
+    "--set",
+    "learner.dqn.learning_starts=500",
+    "--set",
+    "learner.dqn.replay_capacity=20000",
+    "--set",
+    "actor.num_envs=4",
+    "--set",
+    "eval.interval_s=0",
+    "--set",
+    "run.target_success=0",
+    "--set",
+    "learner.metrics.interval_secs=0.5",
+];
+
 /// Runs `launcher args..` in `cwd`; kills it and panics after `timeout`.
 pub fn launcher(cwd: &Path, args: &[&str], timeout: Duration) -> Output {
     let mut cmd = Command::new(workspace_bin("launcher"));

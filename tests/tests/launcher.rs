@@ -1,30 +1,11 @@
 //! End-to-end tests of `launcher`: real learner and actor processes, a temp run directory per
 //! test (so a unique iceoryx2 prefix per run), and deadline waits plus a watchdog so a hang fails.
 
+use navfleet_tests::fixtures::FAST_TRAIN as FAST;
 use navfleet_tests::{assert_success, read_json, workspace_bin, KillOnDrop, TempDir, Watchdog};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
-
-/// A small, fast training run: tiny network and batch, short warm-up, few envs.
-const FAST: &[&str] = &[
-    "--set",
-    "learner.network.hidden=[32, 32]",
-    "--set",
-    "learner.dqn.batch_size=32",
-    "--set",
-    "learner.dqn.learning_starts=500",
-    "--set",
-    "learner.dqn.replay_capacity=20000",
-    "--set",
-    "actor.num_envs=4",
-    "--set",
-    "eval.interval_s=0",
-    "--set",
-    "run.target_success=0",
-    "--set",
-    "learner.metrics.interval_secs=0.5",
-];
 
 /// Starts `launcher train` on `run_dir` with [`FAST`] and `extra`, watched by `wd`.
 fn train(wd: &Watchdog, run_dir: &Path, extra: &[&str]) -> KillOnDrop {
