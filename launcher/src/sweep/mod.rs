@@ -344,7 +344,7 @@ fn marker(cell: &Cell) -> serde_json::Value {
 }
 
 fn read_json(path: &Path) -> Option<serde_json::Value> {
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+    summary::read_json(path).ok()
 }
 
 fn resume_state(cell: &Cell, a: &SweepArgs) -> Resume {

@@ -30,7 +30,8 @@ const EVAL_METRICS: &[(&str, &str)] = &[
     ("attempts", "attempts"),
 ];
 
-fn read_json(path: &Path) -> Result<serde_json::Value> {
+/// Reads and parses a JSON file; errors name it.
+pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
