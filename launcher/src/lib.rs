@@ -9,6 +9,7 @@ pub(crate) mod provenance;
 pub mod render;
 pub mod rundir;
 pub mod supervise;
+pub mod sweep;
 
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
