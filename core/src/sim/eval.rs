@@ -6,11 +6,14 @@
 //! reached targets. An "attempt" is one target the robot went for: reached, collided or timed out,
 //! so success rate = targets / attempts (LiDAR-spec study, Fig. 5a), total score = sum of all
 //! rewards (Fig. 5b, Table 5).
+//!
+//! `evaluate_observed` runs the same protocol and shows every state change to an observer
+//! (`launcher eval --animate` draws frames from it); `evaluate` is it with a no-op observer.
 
 use serde::{Deserialize, Serialize};
 
 use super::config::{EnvConfig, OnReach};
-use super::env::Env;
+use super::env::{Env, StepInfo};
 use super::error::SimError;
 
 /// Options of `evaluate`.
@@ -99,6 +102,26 @@ pub struct EvalReport {
     pub attempt_log: Vec<Attempt>,
 }
 
+/// What an `evaluate_observed` observer is shown, each time with the env in the state it
+/// describes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EvalEvent {
+    /// The env was built and reset: the robot at the origin with the first target.
+    Start,
+    /// One step of attempt `attempt` (0-based, in order) was taken; `end` is set on the step
+    /// that ended the attempt (a reached target has already been replaced by the next one).
+    Step {
+        /// Index of the attempt the step belongs to.
+        attempt: u32,
+        /// The env's step result.
+        info: StepInfo,
+        /// How the attempt ended, on its last step.
+        end: Option<AttemptEnd>,
+    },
+    /// After a collision, time-out or NaN reset: the robot is back at the origin with a new target.
+    Restart,
+}
+
 /// Runs LiDAR-spec study §3.2's protocol with `policy` (called with the current observation,
 /// returns an action) in a fresh env seeded with `seed`. The env config's episode rules are
 /// overridden for the protocol: new target on reach, and no `max_steps` truncation (the per-target
@@ -108,6 +131,19 @@ pub fn evaluate(
     policy: &mut dyn FnMut(&[f32]) -> u32,
     opts: &EvalOptions,
     seed: u64,
+) -> Result<EvalReport, SimError> {
+    evaluate_observed(cfg, policy, opts, seed, &mut |_, _| {})
+}
+
+/// `evaluate`, calling `observer` with the env after its creation, after every step and after
+/// every restart (see [`EvalEvent`]). The observer only reads: the report is the one `evaluate`
+/// returns for the same arguments.
+pub fn evaluate_observed(
+    cfg: &EnvConfig,
+    policy: &mut dyn FnMut(&[f32]) -> u32,
+    opts: &EvalOptions,
+    seed: u64,
+    observer: &mut dyn FnMut(&Env, EvalEvent),
 ) -> Result<EvalReport, SimError> {
     let mut cfg = cfg.clone();
     cfg.episode.on_reach = OnReach::NewTarget;
@@ -135,6 +171,7 @@ pub fn evaluate(
         }
     };
     push_pose(&mut rep, &env);
+    observer(&env, EvalEvent::Start);
     let mut reached_steps: u64 = 0;
     while rep.targets_reached < opts.targets && rep.attempts < opts.max_attempts {
         let target = env.target();
@@ -147,17 +184,27 @@ pub fn evaluate(
             steps += 1;
             score += info.reward as f64;
             push_pose(&mut rep, &env);
-            if info.nan_reset {
-                break AttemptEnd::NanReset;
-            }
-            if info.collided {
-                break AttemptEnd::Collision;
-            }
-            if info.reached {
-                break AttemptEnd::Reached;
-            }
-            if steps >= opts.max_steps_per_target {
-                break AttemptEnd::Timeout;
+            let end = if info.nan_reset {
+                Some(AttemptEnd::NanReset)
+            } else if info.collided {
+                Some(AttemptEnd::Collision)
+            } else if info.reached {
+                Some(AttemptEnd::Reached)
+            } else if steps >= opts.max_steps_per_target {
+                Some(AttemptEnd::Timeout)
+            } else {
+                None
+            };
+            observer(
+                &env,
+                EvalEvent::Step {
+                    attempt: rep.attempts,
+                    info,
+                    end,
+                },
+            );
+            if let Some(end) = end {
+                break end;
             }
         };
         rep.attempts += 1;
@@ -184,6 +231,7 @@ pub fn evaluate(
             // by the env, and the robot carries on from where it is).
             env.reset();
             push_pose(&mut rep, &env);
+            observer(&env, EvalEvent::Restart);
         }
     }
     rep.completed = rep.targets_reached >= opts.targets;

@@ -16,7 +16,8 @@
 //! - [`VecEnv`]: `VecEnv::new(&cfg, k, root_seed)`, `step(&[u32])` filling the public flat
 //!   buffers `obs`, `next_obs`, `rewards`, `terminated`, `truncated`, `reached`,
 //!   `final_return`, `final_length`; auto-reset; `obs_dim()`, `num_actions()`.
-//! - [`evaluate`]`(&cfg, &mut policy, &EvalOptions, seed) -> Result<EvalReport, SimError>`.
+//! - [`evaluate`]`(&cfg, &mut policy, &EvalOptions, seed) -> Result<EvalReport, SimError>`;
+//!   [`evaluate_observed`] also shows the env to an observer after every step ([`EvalEvent`]).
 //!
 //! # Observation (raw SI units, no normalisation)
 //! `[lidar part (m values)] ++ [goal part (2 values)]`:
@@ -70,7 +71,9 @@ pub use config::{
 };
 pub use env::{Env, EnvStats, StepInfo};
 pub use error::SimError;
-pub use eval::{evaluate, Attempt, AttemptEnd, EvalOptions, EvalReport};
+pub use eval::{
+    evaluate, evaluate_observed, Attempt, AttemptEnd, EvalEvent, EvalOptions, EvalReport,
+};
 pub use robot::RobotPose;
 pub use vec_env::VecEnv;
 pub use world::ObstacleView;

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::config::*;
 use super::env::Env;
-use super::eval::{evaluate, AttemptEnd, EvalOptions};
+use super::eval::{evaluate, evaluate_observed, AttemptEnd, EvalEvent, EvalOptions};
 use super::robot::RobotPose;
 use super::vec_env::VecEnv;
 use super::world::{ObstacleView, World};
@@ -816,4 +816,47 @@ fn evaluation_restarts_on_collision_and_timeout() {
             assert_eq!(w[1].first_point, w[0].first_point + w[0].steps as usize + 1);
         }
     }
+}
+
+#[test]
+fn an_observer_sees_every_pose_of_the_trajectory_and_changes_nothing() {
+    // Straight ahead in the room: collisions and time-outs, so restarts happen.
+    let cfg = world_cfg("train_room");
+    let opts = EvalOptions {
+        targets: 1,
+        max_steps_per_target: 40,
+        record_trajectory: true,
+        max_attempts: 6,
+    };
+    let plain = evaluate(&cfg, &mut |_| 2, &opts, 4).expect("eval");
+    let mut seen: Vec<[f32; 3]> = Vec::new();
+    let (mut starts, mut restarts, mut ends) = (0u32, 0u32, Vec::new());
+    let mut last_attempt = 0u32;
+    let observed = evaluate_observed(&cfg, &mut |_| 2, &opts, 4, &mut |env, ev| {
+        let p = env.robot_pose();
+        seen.push([p.x as f32, p.y as f32, p.theta as f32]);
+        match ev {
+            EvalEvent::Start => starts += 1,
+            EvalEvent::Restart => restarts += 1,
+            EvalEvent::Step { attempt, end, .. } => {
+                assert!(attempt >= last_attempt, "attempts in order");
+                last_attempt = attempt;
+                if let Some(e) = end {
+                    ends.push((attempt, e));
+                }
+            }
+        }
+    })
+    .expect("eval");
+    assert_eq!(observed, plain, "the observer changes nothing");
+    assert_eq!(seen, plain.trajectory, "one event per trajectory point");
+    assert_eq!(starts, 1);
+    assert_eq!(restarts, plain.attempts - plain.targets_reached);
+    let logged: Vec<(u32, AttemptEnd)> = plain
+        .attempt_log
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (i as u32, a.end))
+        .collect();
+    assert_eq!(ends, logged);
 }
