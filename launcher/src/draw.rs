@@ -1,6 +1,8 @@
 //! Shared figure plumbing for `render`, `plot`, `plot-study` and `eval --plot`: the embedded
 //! font, PNG/SVG output chosen by file extension, and drawing a world (boundary, obstacles,
-//! movers, robot with heading, LiDAR rays, targets) in metres with equal axis scales.
+//! movers, robot with heading, LiDAR rays, targets) in metres with equal axis scales. The
+//! framing (`WorldView::shown_half_extent`), outlines and colours are shared with the episode
+//! animations (`animate.rs`).
 
 use anyhow::{anyhow, bail, Context, Result};
 use navfleet_core::sim::{BoundaryConfig, Env, ObstacleView, RobotPose, ShapeConfig};
@@ -133,6 +135,31 @@ impl WorldView {
         }
     }
 
+    /// Half extents (x, y) in metres of what a `pw` x `ph` pixel plotting area centred on the
+    /// origin shows: the whole world plus a small margin, at equal x and y scales (figures and
+    /// animations frame a world alike).
+    pub(crate) fn shown_half_extent(&self, pw: f64, ph: f64) -> (f64, f64) {
+        let (hx, hy) = self.half_extent();
+        let pad = 0.05 * hx.max(hy) + 0.1;
+        let (ex, ey) = (hx + pad, hy + pad);
+        if ex / ey < pw / ph {
+            (ey * pw / ph, ey)
+        } else {
+            (ex, ex * ph / pw)
+        }
+    }
+
+    /// The boundary's outline, a closed polygon (first point not repeated), m.
+    pub(crate) fn boundary_outline(&self) -> Vec<(f64, f64)> {
+        match self.boundary {
+            BoundaryConfig::Rect { width, height, .. } => {
+                let (hw, hh) = (width as f64 / 2.0, height as f64 / 2.0);
+                vec![(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
+            }
+            BoundaryConfig::Circle { radius, .. } => circle_points(0.0, 0.0, radius as f64, 256),
+        }
+    }
+
     /// Half extents of the boundary (x, y), m.
     pub(crate) fn half_extent(&self) -> (f64, f64) {
         match self.boundary {
@@ -154,17 +181,10 @@ pub(crate) fn world_chart<'a, DB: DrawingBackend>(
     const YLAB: u32 = 50;
     const CAPTION: u32 = 20;
     let (w, h) = root.dim_in_pixel();
-    let (hx, hy) = world.half_extent();
-    let pad = 0.05 * hx.max(hy) + 0.1;
-    let (mut ex, mut ey) = (hx + pad, hy + pad);
     // Pixel size of the plotting area (approximate: the caption's height is font-dependent).
     let pw = w.saturating_sub(2 * MARGIN + YLAB).max(1) as f64;
     let ph = h.saturating_sub(2 * MARGIN + XLAB + CAPTION + 10).max(1) as f64;
-    if ex / ey < pw / ph {
-        ex = ey * pw / ph;
-    } else {
-        ey = ex * ph / pw;
-    }
+    let (ex, ey) = world.shown_half_extent(pw, ph);
     let chart = ChartBuilder::on(root)
         .caption(caption, (FAMILY, CAPTION))
         .margin(MARGIN)
@@ -191,7 +211,7 @@ pub(crate) fn world_mesh<DB: DrawingBackend>(chart: &mut MetreChart<'_, DB>) -> 
     Ok(())
 }
 
-fn circle_points(x: f64, y: f64, r: f64, n: usize) -> Vec<(f64, f64)> {
+pub(crate) fn circle_points(x: f64, y: f64, r: f64, n: usize) -> Vec<(f64, f64)> {
     (0..n)
         .map(|i| {
             let a = std::f64::consts::TAU * i as f64 / n as f64;
@@ -221,7 +241,7 @@ pub(crate) fn shape_outline(o: &ObstacleView) -> Vec<(f64, f64)> {
     }
 }
 
-fn closed(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+pub(crate) fn closed(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     if let Some(&p) = v.first() {
         v.push(p);
     }
@@ -238,6 +258,12 @@ pub(crate) const ROBOT: RGBColor = RGBColor(31, 119, 180);
 pub(crate) const TARGET: RGBColor = RGBColor(44, 160, 44);
 /// Ray colour.
 pub(crate) const RAY: RGBColor = RGBColor(214, 39, 40);
+/// Opacity of movers over the background.
+pub(crate) const MOVER_ALPHA: f64 = 0.85;
+/// Opacity of the robot's disc.
+pub(crate) const ROBOT_ALPHA: f64 = 0.8;
+/// Opacity of ray lines.
+pub(crate) const RAY_ALPHA: f64 = 0.7;
 
 /// Draws boundary, obstacles and (with `movers`) movers.
 pub(crate) fn draw_world<DB: DrawingBackend>(
@@ -245,16 +271,9 @@ pub(crate) fn draw_world<DB: DrawingBackend>(
     world: &WorldView,
     movers: bool,
 ) -> Result<()> {
-    let outline = match world.boundary {
-        BoundaryConfig::Rect { width, height, .. } => {
-            let (hw, hh) = (width as f64 / 2.0, height as f64 / 2.0);
-            vec![(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
-        }
-        BoundaryConfig::Circle { radius, .. } => circle_points(0.0, 0.0, radius as f64, 256),
-    };
     chart
         .draw_series(std::iter::once(PathElement::new(
-            closed(outline),
+            closed(world.boundary_outline()),
             BLACK.stroke_width(3),
         )))
         .map_err(de)?;
@@ -272,7 +291,7 @@ pub(crate) fn draw_world<DB: DrawingBackend>(
                 world
                     .movers
                     .iter()
-                    .map(|o| Polygon::new(shape_outline(o), MOVER.mix(0.85).filled())),
+                    .map(|o| Polygon::new(shape_outline(o), MOVER.mix(MOVER_ALPHA).filled())),
             )
             .map_err(de)?;
     }
@@ -288,7 +307,7 @@ pub(crate) fn draw_robot<DB: DrawingBackend>(
     chart
         .draw_series(std::iter::once(Polygon::new(
             circle_points(pose.x, pose.y, radius, 48),
-            ROBOT.mix(0.8).filled(),
+            ROBOT.mix(ROBOT_ALPHA).filled(),
         )))
         .map_err(de)?;
     let tip = (
@@ -316,7 +335,7 @@ pub(crate) fn draw_rays<DB: DrawingBackend>(
         .draw_series(ends.iter().map(|e| {
             PathElement::new(
                 vec![origin, (e[0] as f64, e[1] as f64)],
-                RAY.mix(0.7).stroke_width(1),
+                RAY.mix(RAY_ALPHA).stroke_width(1),
             )
         }))
         .map_err(de)?;

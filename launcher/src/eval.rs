@@ -1,13 +1,15 @@
 //! `launcher eval`: the LiDAR-spec study's evaluation protocol (§3.2) on a checkpoint, without
 //! libtorch: the checkpoint's `model.safetensors` is read with the `safetensors` crate and run by
 //! the actors' pure-Rust policy (`Policy::from_flat`), greedy, in the training world or an unseen
-//! one.
+//! one. With `--animate` the first attempts are also drawn into a GIF (`animate.rs`), from the
+//! same run of the protocol.
 
+use crate::animate::{AnimateRequest, AnimationSummary, Animator};
 use anyhow::{anyhow, bail, Context, Result};
 use navfleet_core::config::LearnerConfig;
 use navfleet_core::config::RunConfig;
 use navfleet_core::policy::{NetworkLayout, Policy};
-use navfleet_core::sim::{evaluate, EnvConfig, EvalOptions, EvalReport};
+use navfleet_core::sim::{evaluate_observed, Env, EnvConfig, EvalEvent, EvalOptions, EvalReport};
 use safetensors::tensor::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -268,12 +270,14 @@ pub(crate) fn greedy_action(policy: &Policy, obs: &[f32], step: u64) -> Result<u
     Ok(policy.greedy_action(obs, step)?)
 }
 
-/// Runs the LiDAR-spec study's protocol (§3.2) with the checkpoint's greedy policy in `env`.
+/// Runs the LiDAR-spec study's protocol (§3.2) with the checkpoint's greedy policy in `env`,
+/// showing every state to `observer` (see `evaluate_observed`).
 pub(crate) fn run_protocol(
     policy: &Policy,
     env: &EnvConfig,
     opts: &EvalOptions,
     seed: u64,
+    observer: &mut dyn FnMut(&Env, EvalEvent),
 ) -> Result<EvalReport> {
     if env.obs_dim() != policy.layout().obs_dim
         || env.num_actions() as usize != policy.layout().n_actions
@@ -298,7 +302,8 @@ pub(crate) fn run_protocol(
             }
         }
     };
-    let rep = evaluate(env, &mut act, opts, seed).context("running the evaluation")?;
+    let rep =
+        evaluate_observed(env, &mut act, opts, seed, observer).context("running the evaluation")?;
     if let Some(e) = err {
         return Err(e.context("policy forward pass"));
     }
@@ -364,6 +369,50 @@ pub struct EvalArgs {
 /// Loads, evaluates, writes `eval-<world>.json` (and with `plot` the path figures); returns the
 /// file's content and the paths written.
 pub fn eval_checkpoint(a: &EvalArgs) -> Result<(EvalFile, Vec<PathBuf>)> {
+    let (file, written, _) = eval_checkpoint_animated(a, None)?;
+    Ok((file, written))
+}
+
+/// The animation of an evaluation: `request`'s file, of the first `attempts` attempts.
+#[derive(Debug, Clone)]
+pub struct EvalAnimation {
+    /// File, frame step and size.
+    pub request: AnimateRequest,
+    /// Attempts (targets the robot goes for: reached, collided or timed out) to animate.
+    pub attempts: u32,
+}
+
+impl EvalAnimation {
+    /// Checks the flags (errors name them) against the protocol options: the animated attempts
+    /// may take up to `attempts` x `max_steps_per_target` steps.
+    pub fn validate(&self, opts: &EvalOptions) -> Result<()> {
+        if self.attempts == 0 || self.attempts > crate::animate::MAX_TARGETS {
+            bail!(
+                "--animate-targets {}: must be in 1..={}",
+                self.attempts,
+                crate::animate::MAX_TARGETS
+            );
+        }
+        let what = format!(
+            "--animate-targets {} x --max-steps-per-target {}",
+            self.attempts, opts.max_steps_per_target
+        );
+        self.request.validate(
+            self.attempts as u64 * opts.max_steps_per_target as u64,
+            &what,
+        )
+    }
+}
+
+/// [`eval_checkpoint`], with `animation` also drawing the first attempts of the same run into a
+/// GIF (its summary is returned, and its path is among the paths written).
+pub fn eval_checkpoint_animated(
+    a: &EvalArgs,
+    animation: Option<&EvalAnimation>,
+) -> Result<(EvalFile, Vec<PathBuf>, Option<AnimationSummary>)> {
+    if let Some(anim) = animation {
+        anim.validate(&a.options)?;
+    }
     let ck = load_checkpoint(&a.checkpoint, a.config.as_deref())?;
     let env = a.world.env_config(&ck.config)?;
     let policy = Policy::from_flat(&ck.layout, &ck.flat)
@@ -374,7 +423,31 @@ pub fn eval_checkpoint(a: &EvalArgs) -> Result<(EvalFile, Vec<PathBuf>)> {
             navfleet_core::seed::stream::OFFLINE_EVAL,
         )
     });
-    let report = run_protocol(&policy, &env, &a.options, seed)?;
+    let mut animator: Option<Animator> = None;
+    let mut anim_err: Option<anyhow::Error> = None;
+    let mut observe = |e: &Env, ev: EvalEvent| {
+        let Some(anim) = animation else { return };
+        let res = match ev {
+            EvalEvent::Start => Animator::new(&anim.request, e).map(|a| animator = Some(a)),
+            EvalEvent::Step { attempt, .. } if attempt < anim.attempts => {
+                animator.as_mut().map_or(Ok(()), |a| a.step(e))
+            }
+            EvalEvent::Restart => {
+                if let Some(a) = animator.as_mut() {
+                    a.restart(e);
+                }
+                Ok(())
+            }
+            EvalEvent::Step { .. } => Ok(()),
+        };
+        if let Err(err) = res {
+            anim_err.get_or_insert(err);
+        }
+    };
+    let report = run_protocol(&policy, &env, &a.options, seed, &mut observe)?;
+    if let Some(e) = anim_err {
+        return Err(e.context("drawing the animation"));
+    }
     let file = EvalFile {
         checkpoint: ck.dir.display().to_string(),
         world: a.world.label(),
@@ -395,7 +468,15 @@ pub fn eval_checkpoint(a: &EvalArgs) -> Result<(EvalFile, Vec<PathBuf>)> {
     if a.plot {
         written.extend(crate::plot::eval_path_figures(&file, &env, &out_dir)?);
     }
-    Ok((file, written))
+    let summary = match animator {
+        Some(anim) => {
+            let s = anim.finish()?;
+            written.push(s.out.clone());
+            Some(s)
+        }
+        None => None,
+    };
+    Ok((file, written, summary))
 }
 
 #[cfg(test)]
@@ -484,7 +565,7 @@ mod tests {
             ..EvalOptions::default()
         };
         assert_eq!(opts.max_steps_per_target, 600);
-        let rep = evaluate(&run.env, &mut |_| 4, &opts, 9).unwrap();
+        let rep = navfleet_core::sim::evaluate(&run.env, &mut |_| 4, &opts, 9).unwrap();
         assert_eq!(
             (
                 rep.attempts,

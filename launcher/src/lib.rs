@@ -1,6 +1,7 @@
 //! The launcher's library: resolving a run's configuration, laying out its run directory,
 //! supervising the learner and the actors, and showing (or attaching to) live counters.
 
+pub mod animate;
 pub mod display;
 pub(crate) mod draw;
 pub mod eval;

@@ -105,6 +105,18 @@ struct EvalCmd {
     /// reaches can take millions of steps).
     #[arg(long, conflicts_with = "plot")]
     no_trajectory: bool,
+    /// Also animate the first --animate-targets attempts of this evaluation into a GIF.
+    #[arg(long, value_name = "FILE.gif")]
+    animate: Option<PathBuf>,
+    /// One animation frame after every K-th action.
+    #[arg(long, value_name = "K", requires = "animate", default_value_t = navfleet_launcher::animate::DEFAULT_EVERY)]
+    animate_every: u32,
+    /// Attempts to animate (targets the robot goes for: reached, collided or timed out).
+    #[arg(long, value_name = "N", requires = "animate", default_value_t = navfleet_launcher::animate::DEFAULT_TARGETS)]
+    animate_targets: u32,
+    /// Side of the square animation frames, pixels.
+    #[arg(long, value_name = "PX", requires = "animate", default_value_t = navfleet_launcher::animate::DEFAULT_SIZE)]
+    animate_size: u32,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -115,9 +127,9 @@ struct RenderCmd {
     /// embedded) or an env fragment file (as for `launcher eval --world`).
     #[arg(long)]
     world: Option<String>,
-    /// Output file, .png or .svg.
-    #[arg(long)]
-    out: PathBuf,
+    /// Output file, .png or .svg (optional with --animate).
+    #[arg(long, required_unless_present = "animate")]
+    out: Option<PathBuf>,
     /// Env seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -130,6 +142,15 @@ struct RenderCmd {
     /// Height, pixels.
     #[arg(long, default_value_t = 800)]
     height: u32,
+    /// Animate the --steps random actions into a GIF.
+    #[arg(long, value_name = "FILE.gif")]
+    animate: Option<PathBuf>,
+    /// One animation frame after every K-th action.
+    #[arg(long, value_name = "K", requires = "animate", default_value_t = navfleet_launcher::animate::DEFAULT_EVERY)]
+    animate_every: u32,
+    /// Side of the square animation frames, pixels.
+    #[arg(long, value_name = "PX", requires = "animate", default_value_t = navfleet_launcher::animate::DEFAULT_SIZE)]
+    animate_size: u32,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -194,7 +215,8 @@ fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i
 }
 
 fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
-    use navfleet_launcher::eval::{eval_checkpoint, EvalArgs, WorldChoice};
+    use navfleet_launcher::animate::AnimateRequest;
+    use navfleet_launcher::eval::{eval_checkpoint_animated, EvalAnimation, EvalArgs, WorldChoice};
     if a.targets == 0 || a.max_steps_per_target == 0 || a.max_attempts == 0 {
         anyhow::bail!("--targets, --max-steps-per-target and --max-attempts must be > 0");
     }
@@ -212,11 +234,22 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
         out: a.out.clone(),
         plot: a.plot,
     };
-    let (file, written) = eval_checkpoint(&args)?;
+    let animation = a.animate.as_ref().map(|out| EvalAnimation {
+        request: AnimateRequest {
+            out: out.clone(),
+            every: a.animate_every,
+            size: a.animate_size,
+        },
+        attempts: a.animate_targets,
+    });
+    let (file, written, anim) = eval_checkpoint_animated(&args, animation.as_ref())?;
     for p in &written {
         eprintln!("launcher: wrote {}", p.display());
     }
     println!("{}", file.summary());
+    if let Some(s) = anim {
+        println!("{}", s.line());
+    }
     Ok(0)
 }
 
@@ -231,8 +264,19 @@ fn render(a: &RenderCmd) -> anyhow::Result<i32> {
         steps: a.steps,
         size: (a.width, a.height),
     };
-    render(&cfg, &opts, &a.out)?;
-    println!("RENDER out={}", a.out.display());
+    if let Some(gif) = &a.animate {
+        let req = navfleet_launcher::animate::AnimateRequest {
+            out: gif.clone(),
+            every: a.animate_every,
+            size: a.animate_size,
+        };
+        let s = navfleet_launcher::render::animate_random(&cfg, &opts, &req)?;
+        println!("{}", s.line());
+    }
+    if let Some(out) = &a.out {
+        render(&cfg, &opts, out)?;
+        println!("RENDER out={}", out.display());
+    }
     Ok(0)
 }
 

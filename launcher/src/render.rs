@@ -1,9 +1,11 @@
 //! `launcher render`: one picture of a configured world (the LiDAR-spec study's Fig. 1, the
 //! point-pairs paper's Fig. 2a): boundary, obstacles, movers, the robot with its heading, its
-//! LiDAR rays and the target.
+//! LiDAR rays and the target; with `--animate`, the same random actions as a GIF
+//! (`animate_random`).
 
+use crate::animate::{AnimateRequest, AnimationSummary, Animator};
 use crate::draw::{self, Figure, WorldView};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use navfleet_core::config::RunConfig;
 use navfleet_core::sim::{Env, RobotPose};
 use plotters::coord::Shift;
@@ -90,15 +92,7 @@ impl Figure for WorldSnapshot {
 pub fn render(cfg: &RunConfig, opts: &RenderOptions, out: &Path) -> Result<WorldSnapshot> {
     draw::format_of(out)?;
     let mut env = Env::new(&cfg.env, opts.seed).context("building the env")?;
-    let mut rng = navfleet_core::seed::SplitMix64::new(opts.seed ^ 0x5EED_0F4E);
-    let n = env.num_actions() as u64;
-    for _ in 0..opts.steps {
-        let a = (rng.next_u64() % n) as u32;
-        let info = env.step(a).context("stepping the env")?;
-        if info.terminated || info.truncated {
-            env.reset();
-        }
-    }
+    random_walk(&mut env, opts, |_, _| Ok(()))?;
     let caption = format!(
         "{}: {} rays, seed {}, step {}",
         cfg.run.name,
@@ -109,4 +103,50 @@ pub fn render(cfg: &RunConfig, opts: &RenderOptions, out: &Path) -> Result<World
     let snap = WorldSnapshot::of(&env, caption);
     draw::save(&snap, out, opts.size)?;
     Ok(snap)
+}
+
+/// Takes `opts.steps` random actions (seeded with `opts.seed ^ 0x5EED_0F4E`) in `env`, resetting
+/// an episode that ends; calls `after(env, reset)` after every action, and again with `reset`
+/// true after every reset.
+fn random_walk(
+    env: &mut Env,
+    opts: &RenderOptions,
+    mut after: impl FnMut(&Env, bool) -> Result<()>,
+) -> Result<()> {
+    let mut rng = navfleet_core::seed::SplitMix64::new(opts.seed ^ 0x5EED_0F4E);
+    let n = env.num_actions() as u64;
+    for _ in 0..opts.steps {
+        let a = (rng.next_u64() % n) as u32;
+        let info = env.step(a).context("stepping the env")?;
+        after(env, false)?;
+        if info.terminated || info.truncated {
+            env.reset();
+            after(env, true)?;
+        }
+    }
+    Ok(())
+}
+
+/// Builds the run's env, resets it with `opts.seed` and animates `opts.steps` random actions
+/// (the ones [`render`] takes; movers move, ended episodes restart) into `req.out`.
+pub fn animate_random(
+    cfg: &RunConfig,
+    opts: &RenderOptions,
+    req: &AnimateRequest,
+) -> Result<AnimationSummary> {
+    if opts.steps == 0 {
+        bail!("--animate needs --steps > 0 (the random actions to animate)");
+    }
+    req.validate(opts.steps as u64, &format!("--steps {}", opts.steps))?;
+    let mut env = Env::new(&cfg.env, opts.seed).context("building the env")?;
+    let mut anim = Animator::new(req, &env)?;
+    random_walk(&mut env, opts, |e, reset| {
+        if reset {
+            anim.restart(e);
+            Ok(())
+        } else {
+            anim.step(e)
+        }
+    })?;
+    anim.finish()
 }
