@@ -8,7 +8,8 @@
 //! `bitmap_gif`, which quantises every anti-aliased frame into a palette of its own. Framing,
 //! outlines and colours are the static figures' (`draw.rs`), so a frame looks like
 //! `launcher render`'s picture without axes. Each frame after the first stores only the rectangle
-//! that changed (the rest is kept from the previous frame), which keeps files small.
+//! that changed, with the unchanged pixels in it transparent (the previous frame shows through),
+//! which keeps files small.
 
 use crate::draw::{self, WorldView};
 use anyhow::{bail, Context, Result};
@@ -133,6 +134,8 @@ mod ink {
     pub(super) const RAY_HIT: u8 = 6;
     pub(super) const RAY: u8 = 7;
     pub(super) const PATH: u8 = 8;
+    /// Never drawn: a frame's pixels that did not change (the previous frame shows through).
+    pub(super) const UNCHANGED: u8 = 15;
 }
 
 /// Opacity of the path line over the background.
@@ -442,7 +445,7 @@ impl Animator {
     }
 
     /// Writes the pending frame with `delay`: the first in full, later ones as the rectangle that
-    /// changed since the frame before (kept underneath; an unchanged frame is one pixel).
+    /// changed since the frame before, drawn over it (an unchanged frame is one clear pixel).
     fn flush(&mut self, delay: u16) -> Result<()> {
         let Some(px) = self.pending.take() else {
             return Ok(());
@@ -453,10 +456,21 @@ impl Animator {
         } else {
             changed_rect(&self.shown, &px, w).unwrap_or((0, 0, 1, 1))
         };
+        // Inside the rectangle too, unchanged pixels are transparent: long runs of one index,
+        // which LZW packs far better than the redrawn scene.
+        let first = self.written == 0;
         let sub: Vec<u8> = (y..y + fh)
-            .flat_map(|r| px[r * w + x..r * w + x + fw].iter().copied())
+            .flat_map(|r| r * w + x..r * w + x + fw)
+            .map(|i| {
+                if !first && px[i] == self.shown[i] {
+                    ink::UNCHANGED
+                } else {
+                    px[i]
+                }
+            })
             .collect();
-        let mut f = gif::Frame::from_indexed_pixels(fw as u16, fh as u16, sub, None);
+        let transparent = (!first).then_some(ink::UNCHANGED);
+        let mut f = gif::Frame::from_indexed_pixels(fw as u16, fh as u16, sub, transparent);
         f.left = x as u16;
         f.top = y as u16;
         f.delay = delay;
@@ -573,6 +587,46 @@ mod tests {
         // Off-canvas drawing is clipped, not a panic.
         cv.line((-100.0, -100.0), (100.0, 100.0), 3, 1);
         cv.fill_polygon(&[(-50.0, -50.0), (50.0, -50.0), (0.0, 50.0)], 2);
+    }
+
+    #[test]
+    fn the_file_shows_exactly_the_frames_drawn() {
+        // Movers and random actions; every frame decoded and composited (sub-rectangles,
+        // transparency) equals the canvas drawn for it.
+        let mut run = RunConfig::embedded_default().unwrap();
+        run.env.world =
+            navfleet_core::sim::EnvConfig::from_toml_str(crate::eval::UNSEEN_DYNAMIC_TOML)
+                .unwrap()
+                .world;
+        let d = navfleet_tests::TempDir::new("anim-unit");
+        let out = d.path().join("a.gif");
+        let r = AnimateRequest {
+            out: out.clone(),
+            every: 3,
+            size: 96,
+        };
+        let mut env = Env::new(&run.env, 2).unwrap();
+        let mut anim = Animator::new(&r, &env).unwrap();
+        let mut drawn = vec![anim.canvas.px.clone()];
+        let mut rng = navfleet_core::seed::SplitMix64::new(5);
+        for _ in 0..40 {
+            let info = env.step((rng.next_u64() % 5) as u32).unwrap();
+            let before = anim.frames;
+            anim.step(&env).unwrap();
+            if anim.frames > before {
+                drawn.push(anim.canvas.px.clone());
+            }
+            if info.terminated || info.truncated {
+                env.reset();
+                anim.restart(&env);
+            }
+        }
+        let s = anim.finish().unwrap();
+        assert_eq!((s.frames, s.steps), (1 + 40 / 3, 40));
+        let g = navfleet_tests::fixtures::decode_gif(&out);
+        assert_eq!(g.screens, drawn);
+        assert_eq!(*g.delays.last().unwrap(), LAST_FRAME_DELAY_CS);
+        assert_eq!(s.bytes, std::fs::metadata(&out).unwrap().len());
     }
 
     #[test]

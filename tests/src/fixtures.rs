@@ -1,5 +1,5 @@
 //! Fixtures of the launcher's integration tests: running the built `launcher` binary under a
-//! deadline (killed and reported on a hang), PNG and SVG checks, and a synthetic run directory
+//! deadline (killed and reported on a hang), PNG, GIF and SVG checks, and a synthetic run directory
 //! with a checkpoint written by the `safetensors` crate in the learner's naming scheme.
 //!
 //! `use navfleet_tests::fixtures::*;` brings these and [`TempDir`] into a test file.
@@ -44,6 +44,70 @@ pub fn decode_png(p: &Path) -> (u32, u32, usize) {
     (img.width(), img.height(), inked)
 }
 
+/// A decoded GIF: screen size, every frame composited onto the screen as a viewer shows it
+/// (palette indices; sub-rectangles drawn over the previous frame, transparent pixels skipped),
+/// frame delays (centiseconds) and the loop setting.
+#[derive(Debug)]
+pub struct DecodedGif {
+    /// Screen width, pixels.
+    pub width: u16,
+    /// Screen height, pixels.
+    pub height: u16,
+    /// The screen after each frame, row-major palette indices.
+    pub screens: Vec<Vec<u8>>,
+    /// Each frame's delay, centiseconds.
+    pub delays: Vec<u16>,
+    /// Loop setting.
+    pub repeat: gif::Repeat,
+}
+
+/// Decodes every frame of a GIF with the `gif` crate; panics naming the file and the frame.
+pub fn decode_gif(p: &Path) -> DecodedGif {
+    let file = std::fs::File::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::Indexed);
+    let mut d = opts
+        .read_info(std::io::BufReader::new(file))
+        .unwrap_or_else(|e| panic!("{} does not decode: {e}", p.display()));
+    let (w, h) = (d.width(), d.height());
+    let mut screen = vec![0u8; w as usize * h as usize];
+    let (mut screens, mut delays) = (Vec::new(), Vec::new());
+    while let Some(f) = d
+        .read_next_frame()
+        .unwrap_or_else(|e| panic!("{}: frame {}: {e}", p.display(), screens.len()))
+    {
+        assert!(
+            f.left as usize + f.width as usize <= w as usize
+                && f.top as usize + f.height as usize <= h as usize,
+            "frame {} outside the screen",
+            screens.len()
+        );
+        assert!(
+            f.dispose == gif::DisposalMethod::Keep || f.dispose == gif::DisposalMethod::Any,
+            "frame {} disposes {:?}",
+            screens.len(),
+            f.dispose
+        );
+        for y in 0..f.height as usize {
+            let row = &f.buffer[y * f.width as usize..(y + 1) * f.width as usize];
+            let at = (f.top as usize + y) * w as usize + f.left as usize;
+            for (dst, &v) in screen[at..at + f.width as usize].iter_mut().zip(row) {
+                if Some(v) != f.transparent {
+                    *dst = v;
+                }
+            }
+        }
+        screens.push(screen.clone());
+        delays.push(f.delay);
+    }
+    DecodedGif {
+        width: w,
+        height: h,
+        repeat: d.repeat(),
+        screens,
+        delays,
+    }
+}
 /// Checks an SVG file is non-empty and looks like SVG.
 pub fn check_svg(p: &Path) {
     let s = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
