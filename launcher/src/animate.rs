@@ -8,8 +8,7 @@
 //! `bitmap_gif`, which quantises every anti-aliased frame into a palette of its own. Framing,
 //! outlines and colours are the static figures' (`draw.rs`), so a frame looks like
 //! `launcher render`'s picture without axes. Each frame after the first stores only the rectangle
-//! that changed, with the unchanged pixels in it transparent (the previous frame shows through),
-//! which keeps files small.
+//! that changed since the previous one, drawn over it.
 
 use crate::draw::{self, WorldView};
 use anyhow::{bail, Context, Result};
@@ -134,8 +133,6 @@ mod ink {
     pub(super) const RAY_HIT: u8 = 6;
     pub(super) const RAY: u8 = 7;
     pub(super) const PATH: u8 = 8;
-    /// Never drawn: a frame's pixels that did not change (the previous frame shows through).
-    pub(super) const UNCHANGED: u8 = 15;
 }
 
 /// Opacity of the path line over the background.
@@ -305,7 +302,7 @@ fn draw_state(cv: &mut Canvas, env: &Env, path: &[(f64, f64)]) {
     }
     for (e, &r) in ends.iter().zip(env.ranges()) {
         if r < max - 1e-4 {
-            cv.disc_px((e[0] as f64, e[1] as f64), 1.5 * lw as f64, ink::RAY_HIT);
+            cv.disc_px((e[0] as f64, e[1] as f64), 2.0 * lw as f64, ink::RAY_HIT);
         }
     }
     let t = env.target();
@@ -445,7 +442,7 @@ impl Animator {
     }
 
     /// Writes the pending frame with `delay`: the first in full, later ones as the rectangle that
-    /// changed since the frame before, drawn over it (an unchanged frame is one clear pixel).
+    /// changed since the frame before, drawn over it (an unchanged frame is one pixel).
     fn flush(&mut self, delay: u16) -> Result<()> {
         let Some(px) = self.pending.take() else {
             return Ok(());
@@ -456,21 +453,12 @@ impl Animator {
         } else {
             changed_rect(&self.shown, &px, w).unwrap_or((0, 0, 1, 1))
         };
-        // Inside the rectangle too, unchanged pixels are transparent: long runs of one index,
-        // which LZW packs far better than the redrawn scene.
-        let first = self.written == 0;
+        // Not with the unchanged pixels inside the rectangle made transparent: on the white
+        // background that doubles the ink LZW must encode (measured: files 15% larger).
         let sub: Vec<u8> = (y..y + fh)
-            .flat_map(|r| r * w + x..r * w + x + fw)
-            .map(|i| {
-                if !first && px[i] == self.shown[i] {
-                    ink::UNCHANGED
-                } else {
-                    px[i]
-                }
-            })
+            .flat_map(|r| px[r * w + x..r * w + x + fw].iter().copied())
             .collect();
-        let transparent = (!first).then_some(ink::UNCHANGED);
-        let mut f = gif::Frame::from_indexed_pixels(fw as u16, fh as u16, sub, transparent);
+        let mut f = gif::Frame::from_indexed_pixels(fw as u16, fh as u16, sub, None);
         f.left = x as u16;
         f.top = y as u16;
         f.delay = delay;
