@@ -264,6 +264,9 @@ fn render(a: &RenderCmd) -> anyhow::Result<i32> {
         steps: a.steps,
         size: (a.width, a.height),
     };
+    if let Some(out) = &a.out {
+        navfleet_launcher::render::check_output(out)?;
+    }
     if let Some(gif) = &a.animate {
         let req = navfleet_launcher::animate::AnimateRequest {
             out: gif.clone(),

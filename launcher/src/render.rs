@@ -105,6 +105,11 @@ pub fn render(cfg: &RunConfig, opts: &RenderOptions, out: &Path) -> Result<World
     Ok(snap)
 }
 
+/// Checks that `out` names a picture format [`render`] writes (`.png` or `.svg`).
+pub fn check_output(out: &Path) -> Result<()> {
+    draw::format_of(out).map(|_| ())
+}
+
 /// Takes `opts.steps` random actions (seeded with `opts.seed ^ 0x5EED_0F4E`) in `env`, resetting
 /// an episode that ends; calls `after(env, reset)` after every action, and again with `reset`
 /// true after every reset.

@@ -148,103 +148,51 @@ fn eval_animates_the_first_attempts_and_leaves_the_results_unchanged() {
 #[test]
 fn bad_animation_flags_fail_with_the_usage_code_naming_the_flag() {
     let d = TempDir::new("anim-bad");
-    let cases: &[(&[&str], &str)] = &[
+    // (command line, what the error must name)
+    let cases = [
         (
-            &[
-                "render",
-                "--steps",
-                "5",
-                "--animate",
-                "a.gif",
-                "--animate-size",
-                "0",
-            ],
+            "render --steps 5 --animate a.gif --animate-size 0",
             "--animate-size 0",
         ),
         (
-            &[
-                "render",
-                "--steps",
-                "5",
-                "--animate",
-                "a.gif",
-                "--animate-size",
-                "100000",
-            ],
+            "render --steps 5 --animate a.gif --animate-size 100000",
             "--animate-size 100000",
         ),
         (
-            &[
-                "render",
-                "--steps",
-                "5",
-                "--animate",
-                "a.gif",
-                "--animate-every",
-                "0",
-            ],
+            "render --steps 5 --animate a.gif --animate-every 0",
             "--animate-every 0",
         ),
-        (&["render", "--steps", "5", "--animate", "a.png"], ".gif"),
-        (&["render", "--animate", "a.gif"], "--steps"),
+        ("render --steps 5 --animate a.png", ".gif"),
+        ("render --animate a.gif", "--steps"),
         (
-            &[
-                "render",
-                "--steps",
-                "1000000",
-                "--animate",
-                "a.gif",
-                "--animate-every",
-                "1",
-            ],
+            "render --steps 1000000 --animate a.gif --animate-every 1",
             "--animate-every 1",
         ),
+        ("render --out w.png --animate-every 3", "--animate"),
         (
-            &["render", "--out", "w.png", "--animate-every", "3"],
-            "--animate",
+            "render --steps 5 --animate a.gif --out w.jpg",
+            ".png or .svg",
         ),
         (
-            &[
-                "eval",
-                "--checkpoint",
-                ".",
-                "--animate",
-                "a.gif",
-                "--animate-targets",
-                "0",
-            ],
+            "eval --checkpoint . --animate a.gif --animate-targets 0",
             "--animate-targets 0",
         ),
         (
-            &[
-                "eval",
-                "--checkpoint",
-                ".",
-                "--animate",
-                "a.gif",
-                "--animate-targets",
-                "100",
-            ],
+            "eval --checkpoint . --animate a.gif --animate-targets 100",
             "--animate-targets 100",
         ),
         (
-            &[
-                "eval",
-                "--checkpoint",
-                ".",
-                "--animate",
-                "a.gif",
-                "--animate-size",
-                "9",
-            ],
+            "eval --checkpoint . --animate a.gif --animate-size 9",
             "--animate-size 9",
         ),
     ];
-    for (args, needle) in cases {
-        let o = launcher(d.path(), args, T);
+    for (line, needle) in cases {
+        let args: Vec<&str> = line.split_whitespace().collect();
+        let o = launcher(d.path(), &args, T);
         let e = fails(&o);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
         assert!(e.contains(needle), "{args:?}: {needle:?} not in {e}");
     }
-    assert!(!d.path().join("a.gif").exists() && !d.path().join("w.png").exists());
+    // Nothing was written.
+    assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
 }
