@@ -241,7 +241,7 @@ pub(crate) fn shape_outline(o: &ObstacleView) -> Vec<(f64, f64)> {
     }
 }
 
-pub(crate) fn closed(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+fn closed(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     if let Some(&p) = v.first() {
         v.push(p);
     }
