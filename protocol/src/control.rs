@@ -3,7 +3,7 @@
 //! here too), the launcher's [`ControlPublisher`] and the [`ControlSubscriber`] that learner and
 //! actors poll once per loop turn.
 //!
-//! ```ignore
+//! ```text
 //! // launcher, when the run should end
 //! let mut control = ControlPublisher::new(&node, &limits)?;
 //! control.send_stop()?;

@@ -3,7 +3,7 @@
 //! launcher and `launcher stats` read the latest record of every live process with a
 //! [`CountersReader`].
 //!
-//! ```ignore
+//! ```text
 //! let mut counters = CountersPublisher::new(&node, &limits)?;
 //! counters.publish(Counters { role: role::ACTOR, id, env_steps, ..Default::default() })?;
 //! let mut reader = CountersReader::new(&node, &limits)?;

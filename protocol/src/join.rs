@@ -2,7 +2,7 @@
 //! for the announcement ([`wait_for_run_info`]) and refuses to run on any mismatch
 //! ([`check_join`]), naming both values.
 //!
-//! ```ignore
+//! ```text
 //! // learner
 //! let announcer = RunAnnouncer::new(&node, &limits, info)?;
 //! loop { /* ... */ announcer.tick(); }

@@ -2,7 +2,7 @@
 //! how many env steps it has received and how many it wants at most ([`Pace`]); an actor pauses
 //! (after flushing) while the first reaches the second, so the configured replay ratio holds.
 //!
-//! ```ignore
+//! ```text
 //! // learner, whenever the allowance changes and every ~20 ms
 //! let pace = PacePublisher::new(&node, &limits)?;
 //! pace.publish(Pace { env_steps_received, env_steps_allowed, ..Default::default() })?;

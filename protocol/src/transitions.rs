@@ -3,7 +3,7 @@
 //! [`TransitionReceiver`] validates batches, counts refusals and gaps, and publishes the receipts
 //! (acks) that let a sender know before exiting that everything it delivered was taken.
 //!
-//! ```ignore
+//! ```text
 //! // actor
 //! let mut tx = TransitionSender::new(&node, &limits, id, incarnation, hash, obs_dim, 64, timeout)?;
 //! tx.push(meta, &obs, &next_obs)?;            // flushes on its own when a batch is full

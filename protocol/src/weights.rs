@@ -2,7 +2,7 @@
 //! [`WeightsPublisher`], an actor's [`WeightsSubscriber`], and [`check_weights`], which an actor
 //! runs on every new version before loading it.
 //!
-//! ```ignore
+//! ```text
 //! // learner
 //! let weights = WeightsPublisher::new(&node, &limits, n_params)?;
 //! weights.publish(WeightsHeader { version, layout_hash, ..Default::default() }, &flat)?;
