@@ -8,6 +8,7 @@ pub mod plot;
 pub mod render;
 pub mod rundir;
 pub mod supervise;
+pub mod tensorboard;
 
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;

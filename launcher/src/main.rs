@@ -61,6 +61,15 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// (Re)write <RUN>/tb/ (TensorBoard event files) from a finished run's JSON lines; a running
+    /// launcher writes it live.
+    Tb {
+        /// Run directory, or run name (the newest `<runs-root>/<name>-*`).
+        run: String,
+        /// Where run directories live.
+        #[arg(long, default_value = "runs")]
+        runs_root: PathBuf,
+    },
     /// Draw the LiDAR study's success rate and total score per spec (the LiDAR-spec study's
     /// Fig. 5) from a JSON list of {"spec", "success_rate", "total_score"}.
     PlotStudy {
@@ -252,6 +261,13 @@ fn plot(run: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<
     Ok(0)
 }
 
+fn tb(run: &str, runs_root: &std::path::Path) -> anyhow::Result<i32> {
+    let dir = rundir::find(run, runs_root)?;
+    let w = navfleet_launcher::tensorboard::mirror::rewrite(&dir)?;
+    println!("TB file={} scalars={}", w.path.display(), w.points);
+    Ok(0)
+}
+
 fn plot_study(file: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<i32> {
     let results = navfleet_launcher::plot::read_study(file)?;
     let stem = out
@@ -282,6 +298,7 @@ fn main() {
         Some(Cmd::Eval(a)) => eval(a),
         Some(Cmd::Render(a)) => render(a),
         Some(Cmd::Plot { run, out }) => plot(run, out.as_deref()),
+        Some(Cmd::Tb { run, runs_root }) => tb(run, runs_root),
         Some(Cmd::PlotStudy { file, out }) => plot_study(file, out.as_deref()),
     };
     match result {

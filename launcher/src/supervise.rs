@@ -14,6 +14,7 @@
 
 use crate::display::{self, CountersSnapshot, Screen, Summary};
 use crate::rundir::{self, write_atomic};
+use crate::tensorboard::mirror::Mirror;
 use anyhow::{Context, Result};
 use navfleet_core::config::{RunConfig, RunSection};
 use navfleet_core::signals;
@@ -406,12 +407,15 @@ struct Supervisor {
     learner: Child,
     actors: Vec<ActorSlot>,
     meter: Meter,
+    /// Mirrors the run's JSON lines into `tb/` (TensorBoard).
+    tb: Mirror,
     failed: bool,
 }
 
 impl Supervisor {
     /// Spawn/join: the learner first, then the actors (they join once it announces the run).
     fn spawn(launch: Launch) -> Result<Self> {
+        let tb = Mirror::start(&launch.dir)?;
         let learner = launch.spawn_learner()?;
         let mut actors = Vec::new();
         for id in 0..launch.actors {
@@ -423,6 +427,7 @@ impl Supervisor {
             learner,
             actors,
             meter,
+            tb,
             failed: false,
         })
     }
@@ -454,14 +459,15 @@ impl Supervisor {
         Ok(someone_died)
     }
 
-    /// Once per [`COUNTERS_INTERVAL`]: samples, shows and logs the counters; returns the stop
-    /// condition they meet, if any.
+    /// Once per [`COUNTERS_INTERVAL`]: samples, shows and logs the counters (and mirrors the
+    /// logs into tb/); returns the stop condition they meet, if any.
     fn sample_counters(&mut self, reader: &mut CountersReader<Ipc>) -> Result<Option<String>> {
         if !self.meter.due() {
             return Ok(None);
         }
         let counters = reader.poll().context("reading the run's counters")?;
         let (s, t) = self.meter.sample(counters);
+        self.tb.tick();
         Ok(stop_condition(&self.launch.cfg.run, &s, t))
     }
 
@@ -509,6 +515,7 @@ impl Supervisor {
     /// after the children stopped.
     fn finish(self, reason: String, final_counters: Vec<Counters>) -> Result<Outcome> {
         let final_summary = self.meter.summarize_final(final_counters);
+        self.tb.finish(self.failed);
         let removed = remove_run_files(&self.launch.prefix);
         let (env_steps_per_s, updates_per_s) = self.meter.mean_rates();
         let last = &self.meter.last;
