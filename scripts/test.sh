@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-#! Sets up everything a fresh machine lacks (libtorch), builds every binary, and runs the whole
-#! test suite. This is the README's test command; .ci/run calls it.
+#! Sets up everything a fresh machine lacks (libtorch, a Python venv with tensorboard), builds
+#! every binary, and runs the whole test suite. This is the README's test command; .ci/run calls it.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/bootstrap-libtorch.sh
+# The TensorBoard tests read event files back with the real `tensorboard` package from this venv.
+NAVFLEET_TEST_PYTHON="$(bash scripts/bootstrap-pyenv.sh)"
+export NAVFLEET_TEST_PYTHON
 # Multi-process tests spawn the workspace's binaries (learner, actor, launcher), so build them all
 # first; `cargo test` alone only builds binaries of packages with integration tests.
 cargo build --workspace --bins --locked
