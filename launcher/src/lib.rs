@@ -11,6 +11,7 @@ pub mod render;
 pub mod rundir;
 pub mod supervise;
 pub mod sweep;
+pub mod tensorboard;
 
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
