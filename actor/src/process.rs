@@ -503,4 +503,13 @@ mod tests {
             navfleet_protocol::MAX_BATCH
         );
     }
+
+    /// `run.max_actors` is bounded by what one receipt (acks) record carries.
+    #[test]
+    fn core_actor_limit_is_the_receipt_capacity() {
+        assert_eq!(
+            navfleet_core::config::MAX_ACTORS as usize,
+            navfleet_protocol::MAX_ACKS
+        );
+    }
 }

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::invalid::{non_negative, nonzero, positive, unit, InvalidValue};
+use super::invalid::{count, non_negative, positive, unit, InvalidValue};
 
 /// How A2C treats the step that ends an episode in a terminal state (collision or reach).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -19,6 +19,18 @@ pub enum TerminalAdvantage {
     Reward,
 }
 
+/// Largest `learner.a2c.n_steps`: segments of more than 1000 steps hold one env's data for that
+/// long before any update, and the batch is T x B transitions.
+pub const MAX_N_STEPS: u64 = 1000;
+
+/// Largest `learner.a2c.batch_segments`: 4096 segments, the most envs one actor has
+/// (`actor.num_envs`).
+pub const MAX_BATCH_SEGMENTS: u64 = 4096;
+
+/// Largest `learner.a2c.max_ready_batches`: 1024 batches waiting is far staler data than
+/// on-policy training can use.
+pub const MAX_READY_BATCHES: u64 = 1024;
+
 /// A2C hyperparameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -29,9 +41,11 @@ pub struct A2cConfig {
     pub adam_eps: f64,
     /// Discount factor per env step, in [0, 1]. Default 0.999.
     pub gamma: f64,
-    /// Segment length T, env steps per segment (the n of n-step returns). Default 5.
+    /// Segment length T, env steps per segment (the n of n-step returns), 1..=[`MAX_N_STEPS`].
+    /// Default 5.
     pub n_steps: usize,
-    /// Segments per update B, segments (the update batch is [T, B]). Default 16.
+    /// Segments per update B, segments (the update batch is [T, B]), 1..=[`MAX_BATCH_SEGMENTS`].
+    /// Default 16.
     pub batch_segments: usize,
     /// Value-loss coefficient (dimensionless weight in the total loss). Default 0.5.
     pub value_coef: f64,
@@ -41,7 +55,8 @@ pub struct A2cConfig {
     pub max_grad_norm: f64,
     /// Complete segments kept waiting, in batches of `batch_segments`: at most
     /// `max_ready_batches * batch_segments` segments; beyond that the oldest are dropped (and
-    /// counted), because on-policy data loses value with age. Default 8.
+    /// counted), because on-policy data loses value with age. 1..=[`MAX_READY_BATCHES`]. Default
+    /// 8.
     pub max_ready_batches: usize,
     /// V-trace off-policy correction (IMPALA, Espeholt et al. 2018). Default false.
     pub vtrace: bool,
@@ -92,15 +107,14 @@ impl A2cConfig {
         positive("learner.a2c.lr", self.lr)?;
         positive("learner.a2c.adam_eps", self.adam_eps)?;
         unit("learner.a2c.gamma", self.gamma)?;
-        nonzero("learner.a2c.n_steps", self.n_steps as u64)?;
-        nonzero("learner.a2c.batch_segments", self.batch_segments as u64)?;
+        count("learner.a2c.n_steps", self.n_steps as u64, 1, MAX_N_STEPS)?;
+        let b = self.batch_segments as u64;
+        count("learner.a2c.batch_segments", b, 1, MAX_BATCH_SEGMENTS)?;
         non_negative("learner.a2c.value_coef", self.value_coef)?;
         non_negative("learner.a2c.entropy_coef", self.entropy_coef)?;
         positive("learner.a2c.max_grad_norm", self.max_grad_norm)?;
-        nonzero(
-            "learner.a2c.max_ready_batches",
-            self.max_ready_batches as u64,
-        )?;
+        let r = self.max_ready_batches as u64;
+        count("learner.a2c.max_ready_batches", r, 1, MAX_READY_BATCHES)?;
         positive("learner.a2c.rho_bar", self.rho_bar)?;
         positive("learner.a2c.c_bar", self.c_bar)
     }

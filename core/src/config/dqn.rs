@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::invalid::{ensure, non_negative, nonzero, positive, unit, InvalidValue};
+use super::invalid::{count, ensure, non_negative, nonzero, positive, unit, InvalidValue};
 
 /// Unit of the target-network update interval.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -114,6 +114,23 @@ pub fn apex_epsilon(eps: f64, alpha: f64, i: usize, n: usize) -> f64 {
     eps.powf(1.0 + alpha * i as f64 / (n - 1) as f64)
 }
 
+/// Largest `learner.dqn.batch_size`: 65,536 transitions is a gradient step of several seconds on
+/// the 2-core machines; larger batches only make sense on hardware this does not target.
+pub const MAX_BATCH_SIZE: u64 = 65_536;
+
+/// Largest `learner.dqn.replay_capacity`: 2^31 transitions (the replay indexes its arrays with
+/// `capacity * obs_dim`, which must stay far inside `usize`, and 2^31 transitions are already over
+/// 100 GB at any obs_dim). The memory check at start is usually the tighter bound.
+pub const MAX_REPLAY_CAPACITY: u64 = 1 << 31;
+
+/// Largest `learner.dqn.n_step`: returns over more than 1000 steps are longer than any episode
+/// the envs allow by default and the n-step window is kept per env.
+pub const MAX_N_STEP: u64 = 1000;
+
+/// Largest numeric `learner.dqn.replay_ratio`: 1000 updates per env step; above that, use
+/// `"max"`.
+pub const MAX_REPLAY_RATIO: f64 = 1000.0;
+
 /// DQN hyperparameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -124,7 +141,8 @@ pub struct DqnConfig {
     pub adam_eps: f64,
     /// Discount factor per env step, in [0, 1]. Default 0.995.
     pub gamma: f64,
-    /// Minibatch size, transitions. Default 256.
+    /// Minibatch size, transitions, 1..=[`MAX_BATCH_SIZE`] and at most `replay_capacity`.
+    /// Default 256.
     pub batch_size: usize,
     /// Target network hard-update interval, in `target_update_unit`s. Default 512.
     pub target_update_interval: u64,
@@ -134,16 +152,19 @@ pub struct DqnConfig {
     pub huber_delta: f64,
     /// Global gradient L2-norm clip. Default 10.0.
     pub max_grad_norm: f64,
-    /// Replay capacity, transitions. Default 1,000,000.
+    /// Replay capacity, transitions, 1..=[`MAX_REPLAY_CAPACITY`], and the buffer (`8 * obs_dim +
+    /// 20` bytes per transition) must fit in the machine's available memory at start. Default
+    /// 1,000,000.
     pub replay_capacity: usize,
     /// Env steps to collect before the first update. Default 10,000.
     pub learning_starts: u64,
-    /// Updates per received env step, or `"max"`. Default 0.25. An upper bound: a slower CPU
+    /// Updates per received env step (finite, in (0, [`MAX_REPLAY_RATIO`]]), or `"max"`. Default
+    /// 0.25. An upper bound: a slower CPU
     /// simply falls behind.
     pub replay_ratio: ReplayRatio,
     /// Double DQN target (van Hasselt et al. 2016). Default false.
     pub double_dqn: bool,
-    /// n of the n-step returns, env steps. Default 1.
+    /// n of the n-step returns, env steps, 1..=[`MAX_N_STEP`]. Default 1.
     pub n_step: usize,
     /// Exploration schedule published with the weights. Default [`EpsilonConfig::default`].
     pub epsilon: EpsilonConfig,
@@ -187,14 +208,20 @@ impl DqnConfig {
         positive("learner.dqn.lr", self.lr)?;
         positive("learner.dqn.adam_eps", self.adam_eps)?;
         unit("learner.dqn.gamma", self.gamma)?;
-        nonzero("learner.dqn.batch_size", self.batch_size as u64)?;
+        count(
+            "learner.dqn.batch_size",
+            self.batch_size as u64,
+            1,
+            MAX_BATCH_SIZE,
+        )?;
         nonzero(
             "learner.dqn.target_update_interval",
             self.target_update_interval,
         )?;
         positive("learner.dqn.huber_delta", self.huber_delta)?;
         positive("learner.dqn.max_grad_norm", self.max_grad_norm)?;
-        nonzero("learner.dqn.replay_capacity", self.replay_capacity as u64)?;
+        let cap = self.replay_capacity as u64;
+        count("learner.dqn.replay_capacity", cap, 1, MAX_REPLAY_CAPACITY)?;
         ensure(
             self.batch_size <= self.replay_capacity,
             "learner.dqn.batch_size",
@@ -202,15 +229,14 @@ impl DqnConfig {
             "must not exceed dqn.replay_capacity",
         )?;
         if let ReplayRatio::Ratio(r) = self.replay_ratio {
-            positive("learner.dqn.replay_ratio", r)?;
+            ensure(
+                r.is_finite() && r > 0.0 && r <= MAX_REPLAY_RATIO,
+                "learner.dqn.replay_ratio",
+                r,
+                format!("must be in (0, {MAX_REPLAY_RATIO}] or \"max\""),
+            )?;
         }
-        nonzero("learner.dqn.n_step", self.n_step as u64)?;
-        ensure(
-            self.n_step <= 1000,
-            "learner.dqn.n_step",
-            self.n_step,
-            "must be <= 1000",
-        )?;
+        count("learner.dqn.n_step", self.n_step as u64, 1, MAX_N_STEP)?;
         let e = &self.epsilon;
         unit("learner.dqn.epsilon.start", e.start)?;
         unit("learner.dqn.epsilon.end", e.end)?;

@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::invalid::{nonzero, positive, InvalidValue};
+use super::invalid::{count, seconds, InvalidValue};
 use super::{A2cConfig, DqnConfig, NetworkConfig};
 use crate::policy::{LayoutError, NetworkLayout};
 
@@ -41,13 +41,29 @@ pub enum Algo {
     A2c,
 }
 
+/// Largest `learner.torch_threads`: libtorch's intra-op pool is not meant to exceed the cores of
+/// one machine, and 1024 is far beyond any machine this runs on.
+pub const MAX_TORCH_THREADS: u64 = 1024;
+
+/// Largest `learner.publish_every_updates`: 1,000,000 updates is longer than any run, so a larger
+/// value could only mean the actors never get new weights.
+pub const MAX_PUBLISH_EVERY: u64 = 1_000_000;
+
+/// Largest `learner.max_staged`: 2^26 staged transitions (about 4 GB at obs_dim 8) are minutes of
+/// any number of actors; beyond that the staging queue itself would exhaust memory.
+pub const MAX_STAGED: u64 = 1 << 26;
+
+/// Largest `learner.checkpoint.keep_last`: each checkpoint may hold a whole replay buffer, so a
+/// thousand of them is already far more disk than a run should take.
+pub const MAX_KEEP_LAST: u64 = 1000;
+
 /// Checkpointing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CheckpointConfig {
-    /// Seconds between checkpoints. Default 600.
+    /// Seconds between checkpoints, in (0, [`crate::config::MAX_SECONDS`]]. Default 600.
     pub interval_secs: f64,
-    /// Checkpoints kept (older ones are deleted). Default 3.
+    /// Checkpoints kept (older ones are deleted), 1..=[`MAX_KEEP_LAST`]. Default 3.
     pub keep_last: usize,
     /// Also save the DQN replay buffer, so a resumed run does not start empty. Default true.
     pub include_replay: bool,
@@ -67,7 +83,8 @@ impl Default for CheckpointConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MetricsConfig {
-    /// Seconds between JSON lines in `metrics.jsonl`. Default 5.
+    /// Seconds between JSON lines in `metrics.jsonl`, in (0, [`crate::config::MAX_SECONDS`]].
+    /// Default 5.
     pub interval_secs: f64,
 }
 
@@ -86,12 +103,12 @@ pub struct LearnerConfig {
     /// Root seed of parameter init, replay sampling and shuffles. Default 0.
     pub seed: u64,
     /// libtorch intra-op threads (`tch::set_num_threads`). Default 1: the machines have 2 cores
-    /// and the ingest/IPC thread needs the other one.
+    /// and the ingest/IPC thread needs the other one. 1..=[`MAX_TORCH_THREADS`].
     pub torch_threads: usize,
-    /// Publish weights every this many updates. Default 10.
+    /// Publish weights every this many updates, 1..=[`MAX_PUBLISH_EVERY`]. Default 10.
     pub publish_every_updates: u64,
     /// Staged transitions not yet drained into replay/segments beyond which new ones are dropped
-    /// (and counted). Default 262,144 (about 2 s of two actors).
+    /// (and counted), 1..=[`MAX_STAGED`]. Default 262,144 (about 2 s of two actors).
     pub max_staged: usize,
     /// Network shapes.
     pub network: NetworkConfig,
@@ -126,22 +143,24 @@ impl LearnerConfig {
     /// Checks every value that does not depend on the environment; the first offending key wins
     /// (in order: process settings, network, algorithm fit, dqn, a2c, checkpoint, metrics).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        nonzero("learner.torch_threads", self.torch_threads as u64)?;
-        nonzero("learner.publish_every_updates", self.publish_every_updates)?;
-        nonzero("learner.max_staged", self.max_staged as u64)?;
+        let t = self.torch_threads as u64;
+        count("learner.torch_threads", t, 1, MAX_TORCH_THREADS)?;
+        let p = self.publish_every_updates;
+        count("learner.publish_every_updates", p, 1, MAX_PUBLISH_EVERY)?;
+        count("learner.max_staged", self.max_staged as u64, 1, MAX_STAGED)?;
         self.network.validate()?;
         self.network.validate_for(self.algo)?;
         self.dqn.validate()?;
         self.a2c.validate()?;
-        positive(
-            "learner.checkpoint.interval_secs",
-            self.checkpoint.interval_secs,
-        )?;
-        nonzero(
+        let c = &self.checkpoint;
+        seconds("learner.checkpoint.interval_secs", c.interval_secs)?;
+        count(
             "learner.checkpoint.keep_last",
-            self.checkpoint.keep_last as u64,
+            c.keep_last as u64,
+            1,
+            MAX_KEEP_LAST,
         )?;
-        positive("learner.metrics.interval_secs", self.metrics.interval_secs)?;
+        seconds("learner.metrics.interval_secs", self.metrics.interval_secs)?;
         Ok(())
     }
 
@@ -181,7 +200,7 @@ mod tests {
         c.dqn.batch_size = 0;
         assert_eq!(
             c.validate().unwrap_err().to_string(),
-            "learner.dqn.batch_size = 0: must be > 0"
+            "learner.dqn.batch_size = 0: must be in 1..=65536"
         );
         let mut c = LearnerConfig::default();
         c.a2c.gamma = 1.5;

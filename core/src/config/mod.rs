@@ -21,7 +21,7 @@ pub mod run;
 
 pub use a2c::*;
 pub use dqn::*;
-pub use invalid::InvalidValue;
+pub use invalid::{mem_available, InvalidValue, MAX_MS, MAX_SECONDS};
 pub use layering::layer;
 pub use learner::*;
 pub use network::*;

@@ -24,7 +24,8 @@ pub enum Encoder {
 pub struct NetworkConfig {
     /// Encoder type. Default `mlp`.
     pub encoder: Encoder,
-    /// Hidden layer widths of the MLP trunk, units. Default `[256, 256, 256]`.
+    /// Hidden layer widths of the MLP trunk, units: at most [`MAX_LAYERS`] layers of
+    /// 1..=[`MAX_WIDTH`] units (and the network must fit in memory). Default `[256, 256, 256]`.
     pub hidden: Vec<usize>,
     /// Hidden widths of each head before its output layer, units. Default `[]` (output layer
     /// directly on the trunk).
@@ -93,12 +94,26 @@ impl Default for LocalNotionConfig {
     }
 }
 
+/// Widest hidden layer of any `learner.network.*` list, units: 16,384 x 16,384 is already 268 M
+/// parameters (over 6 GB with the learner's copies); wider layers cannot train on these machines.
+pub const MAX_WIDTH: usize = 16_384;
+
+/// Most hidden layers in one `learner.network.*` list: 64 layers is far deeper than a plain MLP
+/// trains without normalization.
+pub const MAX_LAYERS: usize = 64;
+
 fn widths(key: &str, v: &[usize]) -> Result<(), InvalidValue> {
     ensure(
-        !v.contains(&0),
+        v.len() <= MAX_LAYERS,
         key,
         format!("{v:?}"),
-        "layer widths must be > 0",
+        format!("at most {MAX_LAYERS} layers"),
+    )?;
+    ensure(
+        v.iter().all(|w| (1..=MAX_WIDTH).contains(w)),
+        key,
+        format!("{v:?}"),
+        format!("layer widths must be in 1..={MAX_WIDTH}"),
     )
 }
 

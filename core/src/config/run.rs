@@ -5,7 +5,9 @@
 //! The launcher resolves and validates it once, writes the resolved TOML into the run directory,
 //! and passes that file's path to every child; children never re-derive defaults on their own.
 
-use crate::config::invalid::{ensure, nonzero, InvalidValue};
+use crate::config::invalid::{
+    count, ensure, fits_memory, mem_available, millis, seconds_or_off, InvalidValue,
+};
 use crate::config::{layer, LearnerConfig};
 use crate::sim::EnvConfig;
 use serde::{Deserialize, Serialize};
@@ -78,7 +80,8 @@ pub struct RunSection {
     /// current learner incarnation; the point-pairs paper trains 1000 in Fig. 2b). Default 0 = no
     /// limit.
     pub max_episodes: u64,
-    /// Stop after this many seconds of wall-clock. Default 0 = no limit.
+    /// Stop after this many seconds of wall-clock, at most [`crate::config::MAX_SECONDS`] (one
+    /// year). Default 0 = no limit.
     pub max_seconds: f64,
     /// Stop once a periodic evaluation reaches this success rate in [0, 1]. Default 0 = off.
     pub target_success: f64,
@@ -86,9 +89,24 @@ pub struct RunSection {
     /// LiDAR-spec study's saturation criterion, Fig. 3) before `target_success` stops the run.
     /// Default 0.
     pub target_episode_len: f64,
-    /// Largest number of concurrent actors the run's services accept. Default 64.
+    /// Largest number of concurrent actors the run's services accept, 1..=[`MAX_ACTORS`].
+    /// Default 64.
     pub max_actors: u32,
 }
+
+/// Largest `run.max_actors`: `navfleet_protocol::MAX_ACKS`, the entries of one receipt (acks)
+/// record. An actor beyond it would never see its delivered batches acknowledged and would report
+/// them as dropped. Repeated here because `navfleet-core` does not depend on the protocol crate;
+/// the protocol crate's tests pin the two together.
+pub const MAX_ACTORS: u32 = 160;
+
+/// Largest `actor.num_envs`: 4096 worlds already take over a second per vectorized step on the
+/// 2-core machines, and the batched forward pass is sized by it.
+pub const MAX_NUM_ENVS: usize = 4096;
+
+/// Largest `eval.targets`, `eval.max_steps_per_target` and `eval.max_attempts`: 1,000,000 keeps
+/// one evaluation's step count (targets x steps) within u64 and a trajectory log within memory.
+pub const MAX_EVAL_COUNT: u32 = 1_000_000;
 
 impl Default for RunSection {
     fn default() -> Self {
@@ -113,15 +131,17 @@ pub struct ActorConfig {
     /// that the batched forward pass amortises its per-call cost, small enough that a batch of
     /// transitions leaves the actor within a few ms (see docs/benchmarks.md).
     pub num_envs: usize,
-    /// Transitions per message, 1..=64. Default 64.
+    /// Transitions per message, 1..=64 (`navfleet_protocol::MAX_BATCH`, the message's fixed
+    /// array). Default 64.
     pub batch_len: usize,
     /// A batch that finds the learner's queue full is retried this long before it counts as
-    /// dropped, ms. Default 2000.
+    /// dropped, ms, 0..=[`crate::config::MAX_MS`] (0: dropped at once). Default 2000.
     pub send_timeout_ms: u64,
-    /// Counters publication interval, ms. Default 500.
+    /// Counters publication interval, ms, 1..=[`crate::config::MAX_MS`]. Default 500.
     pub counters_interval_ms: u64,
-    /// How long a starting actor waits for the learner's announcement, ms. Default 60000
-    /// (the learner loads libtorch first).
+    /// How long a starting actor waits for the learner's announcement, ms,
+    /// 1..=[`crate::config::MAX_MS`] (0 would make every actor fail to join). Default 60000 (the
+    /// learner loads libtorch first).
     pub join_timeout_ms: u64,
     /// Follow the learner's pacing signal (pause while the learner is behind its replay ratio).
     /// Default true: with 2 cores shared by actors and learner, unpaced actors take the CPU the
@@ -146,17 +166,19 @@ impl Default for ActorConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalConfig {
-    /// Seconds between evaluations; 0 disables periodic evaluation. Default 10.
+    /// Seconds between evaluations, at most [`crate::config::MAX_SECONDS`]; 0 disables periodic
+    /// evaluation. Default 10.
     pub interval_s: f64,
-    /// Targets per evaluation. Default 100 (LiDAR-spec study §3.2).
+    /// Targets per evaluation, 1..=[`MAX_EVAL_COUNT`]. Default 100 (LiDAR-spec study §3.2).
     pub targets: u32,
-    /// Steps without reaching the current target before a restart. Default 600 (LiDAR-spec study
-    /// §3.2).
+    /// Steps without reaching the current target before a restart, 1..=[`MAX_EVAL_COUNT`].
+    /// Default 600 (LiDAR-spec study §3.2).
     pub max_steps_per_target: u32,
     /// Do not evaluate before the learner has received this many env steps. Default 20000.
     pub min_env_steps: u64,
     /// Give up an evaluation after this many attempts (success is then targets / attempts
-    /// below 100%), so a poor early policy cannot stall evaluation for minutes. Default 300.
+    /// below 100%), so a poor early policy cannot stall evaluation for minutes,
+    /// 1..=[`MAX_EVAL_COUNT`]. Default 300.
     pub max_attempts: u32,
 }
 
@@ -248,9 +270,17 @@ impl RunConfig {
                 origin: origin.clone(),
                 message: e.to_string(),
             })?;
-            toml::from_str::<RunConfig>(&text).map_err(|e| RunConfigError::Parse {
-                origin: origin.clone(),
-                message: first_line(&e.to_string()),
+            toml::from_str::<RunConfig>(&text).map_err(|e: toml::de::Error| {
+                // The merged document's line numbers mean nothing to the user: name the key.
+                let at = e
+                    .span()
+                    .and_then(|s| key_at(&text, s.start))
+                    .map(|k| format!("{k}: "))
+                    .unwrap_or_default();
+                RunConfigError::Parse {
+                    origin: origin.clone(),
+                    message: format!("{at}{}", first_line(e.message())),
+                }
             })?;
         }
         let text = toml::to_string(&root).map_err(|e| RunConfigError::Parse {
@@ -310,10 +340,19 @@ impl RunConfig {
                 .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         }
         let text = toml::to_string(&root).map_err(|e| bad(e.to_string()))?;
-        *self = toml::from_str(&text).map_err(|e| {
+        // The error of the re-serialized document would quote a line of a document the user never
+        // saw; name the user's key and value and keep only the parser's message.
+        *self = toml::from_str(&text).map_err(|e: toml::de::Error| {
+            let inner = e
+                .span()
+                .and_then(|s| key_at(&text, s.start))
+                .filter(|k| k != key)
+                .map(|k| format!(" (at {k})"))
+                .unwrap_or_default();
             bad(format!(
-                "unknown key or wrong type for {key}: {}",
-                first_line(&e.to_string())
+                "{key} = {}: unknown key or wrong type{inner}: {}",
+                raw.trim(),
+                first_line(e.message())
             ))
         })?;
         Ok(())
@@ -332,7 +371,7 @@ impl RunConfig {
             format!("{:?}", r.name),
             "1..=24 characters of A-Z, a-z, 0-9, '-', '_'",
         )?;
-        non_negative_finite("run.max_seconds", r.max_seconds)?;
+        seconds_or_off("run.max_seconds", r.max_seconds)?;
         ensure(
             (0.0..=1.0).contains(&r.target_success),
             "run.target_success",
@@ -341,32 +380,76 @@ impl RunConfig {
         )?;
         non_negative_finite("run.target_episode_len", r.target_episode_len)?;
         ensure(
-            (1..=1024).contains(&r.max_actors),
+            (1..=MAX_ACTORS).contains(&r.max_actors),
             "run.max_actors",
             r.max_actors,
-            "must be in 1..=1024",
+            format!("must be in 1..={MAX_ACTORS} (the entries of one receipt record)"),
         )?;
         let a = &self.actor;
-        ensure(
-            (1..=4096).contains(&a.num_envs),
-            "actor.num_envs",
-            a.num_envs,
-            "must be in 1..=4096",
-        )?;
+        count("actor.num_envs", a.num_envs as u64, 1, MAX_NUM_ENVS as u64)?;
         ensure(
             (1..=navfleet_protocol_max_batch()).contains(&a.batch_len),
             "actor.batch_len",
             a.batch_len,
             "must be in 1..=64",
         )?;
-        nonzero("actor.counters_interval_ms", a.counters_interval_ms)?;
+        millis("actor.send_timeout_ms", a.send_timeout_ms, 0)?;
+        millis("actor.counters_interval_ms", a.counters_interval_ms, 1)?;
+        millis("actor.join_timeout_ms", a.join_timeout_ms, 1)?;
         let e = &self.eval;
-        non_negative_finite("eval.interval_s", e.interval_s)?;
-        nonzero("eval.targets", e.targets.into())?;
-        nonzero("eval.max_steps_per_target", e.max_steps_per_target.into())?;
+        seconds_or_off("eval.interval_s", e.interval_s)?;
+        let max = MAX_EVAL_COUNT.into();
+        count("eval.targets", e.targets.into(), 1, max)?;
+        count(
+            "eval.max_steps_per_target",
+            e.max_steps_per_target.into(),
+            1,
+            max,
+        )?;
+        count("eval.max_attempts", e.max_attempts.into(), 1, max)?;
         self.env.validate()?;
-        self.learner
+        let layout = self
+            .learner
             .build_layout(self.env.obs_dim(), self.env.num_actions() as usize)?;
+        self.check_memory(layout.n_params(), mem_available())?;
+        Ok(())
+    }
+
+    /// Checks that the learner's big allocations fit in `available` bytes (the machine's
+    /// `MemAvailable`; `None` = unknown, not checked): the DQN replay buffer, `capacity * (8 *
+    /// obs_dim + 20)` bytes (see the learner's `replay` module), and the network,
+    /// `n_params * 4` bytes times [`NETWORK_COPIES`]. The error names the key that asks for the
+    /// memory, the bytes needed and the bytes available.
+    pub fn check_memory(
+        &self,
+        n_params: usize,
+        available: Option<u64>,
+    ) -> Result<(), InvalidValue> {
+        let net = self.learner.network.hidden.clone();
+        let net_bytes = n_params as u128 * 4 * NETWORK_COPIES;
+        let net_value = format!("{net:?}");
+        fits_memory(
+            "learner.network.hidden",
+            &net_value,
+            net_bytes,
+            available,
+            &format!("the network ({n_params} parameters x 4 bytes x {NETWORK_COPIES} copies)"),
+        )?;
+        if self.learner.algo == crate::config::Algo::Dqn {
+            let cap = self.learner.dqn.replay_capacity;
+            let per = 8 * self.env.obs_dim() as u128 + 20;
+            fits_memory(
+                "learner.dqn.replay_capacity",
+                cap,
+                cap as u128 * per + net_bytes,
+                available,
+                &format!(
+                    "the replay buffer ({cap} x {per} bytes at obs_dim {}) plus the network \
+                     ({net_bytes} bytes)",
+                    self.env.obs_dim()
+                ),
+            )?;
+        }
         Ok(())
     }
 
@@ -384,9 +467,37 @@ pub const fn navfleet_protocol_max_batch() -> usize {
     64
 }
 
+/// Copies of the flat parameter vector the learner holds at once: the online network, its
+/// gradients, Adam's two moments, the DQN target network (or A2C's rollout copy) and the published
+/// weights.
+pub const NETWORK_COPIES: u128 = 6;
+
 /// A finite number >= 0, worded as the run sections have always worded it ("must be >= 0").
 fn non_negative_finite(key: &str, v: f64) -> Result<(), InvalidValue> {
     ensure(v >= 0.0 && v.is_finite(), key, v, "must be >= 0")
+}
+
+/// The dotted key of the line holding byte `offset` of a TOML document as `toml::to_string`
+/// writes it (`[a.b]` / `[[a.b]]` headers, then `key = value` lines), e.g. `learner.dqn.lr`.
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let before = text.get(..offset.min(text.len()))?;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    let header = before[..line_start].lines().rev().find_map(|l| {
+        let l = l.trim();
+        l.starts_with('[')
+            .then(|| l.trim_matches(|c| c == '[' || c == ']').to_string())
+    });
+    let leaf = line
+        .split_once('=')
+        .map(|(k, _)| k.trim().trim_matches('"').to_string())
+        .filter(|k| !k.is_empty() && !line.starts_with('['));
+    match (header, leaf) {
+        (Some(h), Some(k)) => Some(format!("{h}.{k}")),
+        (None, Some(k)) => Some(k),
+        (Some(h), None) => Some(h),
+        (None, None) => None,
+    }
 }
 
 fn first_line(s: &str) -> String {
@@ -486,6 +597,146 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("run.target_success = 1.5"));
+    }
+
+    #[test]
+    fn set_errors_name_the_users_key_and_value_not_an_internal_line() {
+        let mut c = RunConfig::default();
+        let err = c
+            .apply_overrides(&["actor.num_envs=\"many\"".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("actor.num_envs = \"many\""), "{err}");
+        assert!(!err.contains("line"), "{err}");
+        let err = c
+            .apply_overrides(&["learner.dqn.batchsize=3".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("learner.dqn.batchsize = 3"), "{err}");
+        assert!(!err.contains("line"), "{err}");
+        let err = RunConfig::from_layers(&[(
+            "f.toml".into(),
+            "[learner.dqn]\nlr = \"fast\"\n".into(),
+            None,
+        )])
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("f.toml") && err.contains("learner.dqn.lr"),
+            "{err}"
+        );
+        assert!(!err.contains("line"), "{err}");
+    }
+
+    #[test]
+    fn every_bounded_key_rejects_values_past_its_maximum() {
+        let cases: Vec<(&str, &str)> = vec![
+            ("run.max_actors=161", "run.max_actors = 161"),
+            ("run.max_seconds=1e20", "run.max_seconds = "),
+            ("run.max_seconds=nan", "run.max_seconds = NaN"),
+            ("actor.num_envs=4097", "actor.num_envs = 4097"),
+            ("actor.join_timeout_ms=0", "actor.join_timeout_ms = 0"),
+            (
+                "actor.send_timeout_ms=18446744073709551615",
+                "actor.send_timeout_ms",
+            ),
+            (
+                "actor.counters_interval_ms=0",
+                "actor.counters_interval_ms = 0",
+            ),
+            ("eval.interval_s=inf", "eval.interval_s = inf"),
+            ("eval.max_attempts=0", "eval.max_attempts = 0"),
+            (
+                "learner.checkpoint.interval_secs=1e20",
+                "learner.checkpoint.interval_secs",
+            ),
+            (
+                "learner.metrics.interval_secs=-1",
+                "learner.metrics.interval_secs = -1",
+            ),
+            (
+                "learner.checkpoint.keep_last=100000",
+                "learner.checkpoint.keep_last",
+            ),
+            (
+                "learner.torch_threads=100000",
+                "learner.torch_threads = 100000",
+            ),
+            ("learner.max_staged=1000000000", "learner.max_staged"),
+            (
+                "learner.dqn.batch_size=100000",
+                "learner.dqn.batch_size = 100000",
+            ),
+            (
+                "learner.dqn.replay_capacity=4000000000",
+                "learner.dqn.replay_capacity",
+            ),
+            ("learner.dqn.replay_ratio=1e9", "learner.dqn.replay_ratio"),
+            (
+                "learner.network.hidden=[100000,100000]",
+                "learner.network.hidden",
+            ),
+            (
+                "learner.network.head_hidden=[0]",
+                "learner.network.head_hidden",
+            ),
+            ("learner.a2c.n_steps=100000", "learner.a2c.n_steps = 100000"),
+            (
+                "env.episode.max_steps=5000000000",
+                "env.episode.max_steps = 5000000000",
+            ),
+            ("env.lidar.num_rays=5000", "lidar.num_rays = 5000"),
+        ];
+        for (set, want) in cases {
+            let mut c = RunConfig::embedded_default().unwrap();
+            let err = c
+                .apply_overrides(&[set.to_string()])
+                .map_err(|e| e.to_string())
+                .and_then(|()| c.validate().map_err(|e| e.to_string()))
+                .unwrap_err();
+            assert!(err.contains(want), "{set}: {err}");
+        }
+        let mut c = RunConfig::embedded_default().unwrap();
+        c.apply_overrides(&["learner.network.hidden=[31]".into()])
+            .unwrap();
+        c.run.max_actors = MAX_ACTORS;
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn memory_check_names_the_key_and_both_byte_counts() {
+        let c = RunConfig::embedded_default().unwrap();
+        let layout = c
+            .learner
+            .build_layout(c.env.obs_dim(), c.env.num_actions() as usize)
+            .unwrap();
+        let n = layout.n_params();
+        let net = n as u128 * 4 * NETWORK_COPIES;
+        let replay = 1_000_000u128 * (8 * 4 + 20);
+        // Exactly enough passes; a byte less fails on the replay, naming needed and available.
+        c.check_memory(n, Some((net + replay) as u64)).unwrap();
+        let e = c
+            .check_memory(n, Some((net + replay - 1) as u64))
+            .unwrap_err();
+        assert_eq!(e.key, "learner.dqn.replay_capacity");
+        assert_eq!(e.value, "1000000");
+        assert!(
+            e.reason.contains(&format!("needs {} bytes", net + replay)),
+            "{e}"
+        );
+        assert!(
+            e.reason
+                .contains(&format!("only {} bytes", net + replay - 1)),
+            "{e}"
+        );
+        // Too little for the network alone names the network.
+        let e = c.check_memory(n, Some(1000)).unwrap_err();
+        assert_eq!(e.key, "learner.network.hidden");
+        // Unknown memory is not checked; A2C has no replay.
+        c.check_memory(n, None).unwrap();
+        let mut a = c.clone();
+        a.learner.algo = crate::config::Algo::A2c;
+        a.check_memory(n, Some(net as u64)).unwrap();
     }
 
     #[test]

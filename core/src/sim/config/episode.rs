@@ -13,11 +13,16 @@ pub enum OnReach {
     End,
 }
 
+/// Largest `episode.max_sampling_attempts`: 10,000,000 rejection samples per placement already
+/// take seconds; a larger budget would hide an infeasible room behind a reset that never ends.
+pub const MAX_SAMPLING_ATTEMPTS: u32 = 10_000_000;
+
 /// Episode rules.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EpisodeConfig {
-    /// Truncation limit, steps (default 500, LiDAR-spec study §2.4).
+    /// Truncation limit, steps, 1..=u32::MAX (the type is the bound: evaluation itself runs with
+    /// u32::MAX as "no limit"; default 500, LiDAR-spec study §2.4).
     pub max_steps: u32,
     /// On reaching the target (default `new_target`).
     pub on_reach: OnReach,
@@ -30,7 +35,7 @@ pub struct EpisodeConfig {
     /// Minimum distance from the robot to a new target, m (default 1.0; keeps R_g from being
     /// collected for free by a target spawned at the robot).
     pub target_min_distance: f32,
-    /// Rejection-sampling budget per placement (default 10000).
+    /// Rejection-sampling budget per placement, 1..=[`MAX_SAMPLING_ATTEMPTS`] (default 10000).
     pub max_sampling_attempts: u32,
 }
 

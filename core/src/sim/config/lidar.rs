@@ -18,6 +18,10 @@ pub enum LidarOutput {
     Points,
 }
 
+/// Most rays of one LiDAR (`lidar.num_rays`, `lidar.angles_deg`): 4096 casts per step per env
+/// already dominate a step, and the observation (up to 2 values per ray) sizes the network input.
+pub const MAX_RAYS: u32 = 4096;
+
 /// The LiDAR: ray angles and output encoding. Rays start at the robot centre, so distances are
 /// centre-to-surface, metres, capped at `max_range`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,7 +32,7 @@ pub struct LidarConfig {
     /// Explicit ray angles, degrees in the robot frame (LiDAR-spec study B/C lists). When empty
     /// (default) the rays are a fan of `num_rays` over `fov_deg`.
     pub angles_deg: Vec<f32>,
-    /// Number of rays of the fan (default 23, approach A).
+    /// Number of rays of the fan, 1..=[`MAX_RAYS`] (default 23, approach A).
     pub num_rays: u32,
     /// Fan width, degrees (default 180: -90..+90 with both ends, spacing fov/(n-1) = 8.18 deg for
     /// approach A). At 360 the rays are spaced 360/n starting at -180 (no duplicate end ray).

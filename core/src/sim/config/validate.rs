@@ -1,6 +1,9 @@
 //! Validation of an [`EnvConfig`]: every value is range-checked, in schema order, and the first
 //! failure names the key and the value (`lidar.n_nearest = 24: must be 1..=23`).
 
+use super::episode::MAX_SAMPLING_ATTEMPTS;
+use super::lidar::MAX_RAYS;
+use super::world::{MAX_MOVERS, MAX_OBSTACLES, MAX_WAYPOINTS};
 use super::{
     BoundaryConfig, EnvConfig, LidarOutput, RewardConfig, RobotModel, ShapeConfig, StartConfig,
 };
@@ -89,6 +92,12 @@ impl EnvConfig {
                 )?;
             }
         }
+        ensure(
+            w.obstacles.len() <= MAX_OBSTACLES,
+            "world.obstacles",
+            w.obstacles.len(),
+            format!("at most {MAX_OBSTACLES} obstacles"),
+        )?;
         for (i, o) in w.obstacles.iter().enumerate() {
             let key = format!("world.obstacles[{i}]");
             shape(&format!("{key}.shape"), &o.shape)?;
@@ -102,10 +111,10 @@ impl EnvConfig {
         }
         if let Some(r) = &w.random_obstacles {
             ensure(
-                r.count <= 10_000,
+                r.count as usize <= MAX_OBSTACLES,
                 "world.random_obstacles.count",
                 r.count,
-                "must be <= 10000",
+                format!("must be <= {MAX_OBSTACLES}"),
             )?;
             ensure(
                 !r.shapes.is_empty(),
@@ -132,10 +141,16 @@ impl EnvConfig {
         let sub_dt = self.robot.action_dt / psteps as f32;
         let b = &w.movers.bouncers;
         ensure(
-            b.count <= 256,
+            b.count as usize <= MAX_MOVERS,
             "world.movers.bouncers.count",
             b.count,
-            "must be <= 256",
+            format!("must be <= {MAX_MOVERS}"),
+        )?;
+        ensure(
+            w.movers.paths.len() <= MAX_MOVERS,
+            "world.movers.paths",
+            w.movers.paths.len(),
+            format!("at most {MAX_MOVERS} path movers"),
         )?;
         shape("world.movers.bouncers.shape", &b.shape)?;
         non_negative_m("world.movers.bouncers.start_clearance", b.start_clearance)?;
@@ -155,10 +170,10 @@ impl EnvConfig {
             shape(&format!("{key}.shape"), &p.shape)?;
             mover_speed(format!("{key}.speed"), p.speed, &p.shape)?;
             ensure(
-                p.waypoints.len() >= 2,
+                (2..=MAX_WAYPOINTS).contains(&p.waypoints.len()),
                 format!("{key}.waypoints"),
                 p.waypoints.len(),
-                "needs at least 2 waypoints",
+                format!("needs 2..={MAX_WAYPOINTS} waypoints"),
             )?;
             for (j, wp) in p.waypoints.iter().enumerate() {
                 inside(
@@ -249,18 +264,18 @@ impl EnvConfig {
         in_range("lidar.max_range", l.max_range, 1000.0, "m")?;
         if l.angles_deg.is_empty() {
             ensure(
-                (1..=4096).contains(&l.num_rays),
+                (1..=MAX_RAYS).contains(&l.num_rays),
                 "lidar.num_rays",
                 l.num_rays,
-                "must be 1..=4096",
+                format!("must be 1..={MAX_RAYS}"),
             )?;
             in_range("lidar.fov_deg", l.fov_deg, 360.0, "degrees")?;
         } else {
             ensure(
-                l.angles_deg.len() <= 4096,
+                l.angles_deg.len() <= MAX_RAYS as usize,
                 "lidar.angles_deg",
                 l.angles_deg.len(),
-                "at most 4096 rays",
+                format!("at most {MAX_RAYS} rays"),
             )?;
             if let Some(a) = l
                 .angles_deg
@@ -331,10 +346,10 @@ impl EnvConfig {
         non_negative_m("episode.target_clearance", e.target_clearance)?;
         non_negative_m("episode.target_min_distance", e.target_min_distance)?;
         ensure(
-            e.max_sampling_attempts != 0,
+            (1..=MAX_SAMPLING_ATTEMPTS).contains(&e.max_sampling_attempts),
             "episode.max_sampling_attempts",
-            0,
-            "must be >= 1",
+            e.max_sampling_attempts,
+            format!("must be 1..={MAX_SAMPLING_ATTEMPTS}"),
         )
     }
 }

@@ -5,6 +5,18 @@ use serde::{Deserialize, Serialize};
 use super::presets::paper001_room_obstacles;
 
 /// The arena. Every world of both papers is one of these (see `configs/worlds/`).
+/// Most obstacles of `world.obstacles` and of `world.random_obstacles.count`: 10,000 colliders
+/// already make every LiDAR cast and every reset's placement slow, and a random placement of more
+/// rarely succeeds in a room of at most 1000 m.
+pub const MAX_OBSTACLES: usize = 10_000;
+
+/// Most bouncers (`world.movers.bouncers.count`) and most path movers (`world.movers.paths`):
+/// every mover is a rapier body stepped and swept against the robot at every substep.
+pub const MAX_MOVERS: usize = 256;
+
+/// Most waypoints of one path mover: 10,000 points is a finer polyline than any room needs.
+pub const MAX_WAYPOINTS: usize = 10_000;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WorldConfig {
@@ -12,7 +24,7 @@ pub struct WorldConfig {
     pub boundary: BoundaryConfig,
     /// Fixed obstacles, in the world frame. Default: this project's rendering of the LiDAR-spec
     /// study's Fig. 1 (7 circles of 0.3 m diameter, 5 squares of 0.3 m edge). Write `obstacles =
-    /// []` for none: the default is not empty.
+    /// []` for none: the default is not empty. At most [`MAX_OBSTACLES`].
     pub obstacles: Vec<ObstacleConfig>,
     /// Obstacles regenerated at random every episode (the point-pairs paper's world, §3). Default:
     /// none.
@@ -175,7 +187,7 @@ impl ObstacleConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RandomObstaclesConfig {
-    /// How many obstacles per episode (default 30).
+    /// How many obstacles per episode, at most [`MAX_OBSTACLES`] (default 30).
     pub count: u32,
     /// Shapes to draw from uniformly (default one circle of radius 0.3 m, as in the point-pairs
     /// paper's authors' simulator, github EmanuelSamir/simple-2d-robot-lidar). Rotations are
@@ -204,7 +216,7 @@ impl Default for RandomObstaclesConfig {
 pub struct MoversConfig {
     /// Free bouncers placed at random each episode (default count 0).
     pub bouncers: BouncersConfig,
-    /// Movers on fixed closed paths (default none).
+    /// Movers on fixed closed paths, at most [`MAX_MOVERS`] (default none).
     pub paths: Vec<PathMoverConfig>,
     /// Rapier steps per action (default 1: dt = 50 ms; must divide `robot.substeps`). The robot
     /// is still checked at every substep, against mover poses interpolated within the step (see
@@ -239,7 +251,7 @@ impl MoversConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BouncersConfig {
-    /// Number of bouncers (default 0).
+    /// Number of bouncers, at most [`MAX_MOVERS`] (default 0).
     pub count: u32,
     /// Speed, m/s (default 0.25 = half the LiDAR-spec study's robot speed; the study gives no
     /// value).
@@ -269,7 +281,7 @@ impl Default for BouncersConfig {
 pub struct PathMoverConfig {
     /// Shape.
     pub shape: ShapeConfig,
-    /// Waypoints `[x, y]`, m, at least 2; the path is closed.
+    /// Waypoints `[x, y]`, m, 2..=[`MAX_WAYPOINTS`]; the path is closed.
     pub waypoints: Vec<[f32; 2]>,
     /// Speed along the path, m/s.
     pub speed: f32,
