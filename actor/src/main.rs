@@ -6,7 +6,7 @@ use navfleet_actor::process::{run, ActorArgs};
 
 fn main() {
     if let Err(e) = run(ActorArgs::parse()) {
-        eprintln!("actor: error: {e:#}");
+        navfleet_core::elog!("actor: error: {e:#}");
         std::process::exit(1);
     }
 }

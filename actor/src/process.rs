@@ -291,12 +291,12 @@ impl Actor {
             .with_context(|| format!("{}: flushing transitions", self.s.me))?;
         self.publish_counters()?;
         let (me, t, version) = (&self.s.me, &self.tally, self.behaviour.version);
-        eprintln!(
+        navfleet_core::elog!(
             "{me}: stopped ({stop_reason}) after pausing {:.1} s for the learner: env_steps={} delivered={} dropped={} unacknowledged={} episodes={} weight_version={version}",
             t.paused.as_secs_f64(), t.steps, s.delivered, s.dropped, s.unacknowledged, t.episodes
         );
         // Machine-readable summary for the launcher and tests.
-        println!(
+        navfleet_core::out!(
             "ACTOR_SUMMARY actor_id={} env_steps={} produced={} delivered={} dropped={} unacknowledged={} episodes={}",
             self.s.args.actor_id, t.steps, s.produced, s.delivered, s.dropped, s.unacknowledged, t.episodes
         );

@@ -41,7 +41,7 @@ pub fn install() {
             if let Err(e) = register(sig) {
                 // Registration fails only for signals signal-hook forbids (SIGKILL, SIGSTOP...),
                 // never for these two; say so rather than run without a graceful stop.
-                eprintln!("navfleet: cannot handle signal {sig}: {e}; it will kill the process");
+                crate::elog!("navfleet: cannot handle signal {sig}: {e}; it will kill the process");
             }
         }
     });

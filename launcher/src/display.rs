@@ -493,9 +493,9 @@ static LIVE: Mutex<Option<MultiProgress>> = Mutex::new(None);
 pub(crate) fn notice(msg: &str) {
     let live = LIVE.lock().ok().and_then(|l| l.clone());
     match live {
-        Some(m) => m.suspend(|| eprintln!("{msg}")),
-        None => eprintln!("{msg}"),
-    }
+        Some(m) => m.suspend(|| navfleet_core::elog!("{msg}")),
+        None => navfleet_core::elog!("{msg}"),
+    };
 }
 
 impl Live {
@@ -591,7 +591,10 @@ impl Screen {
                 });
                 live.show(&lines, &goals);
             }
-            None => println!("{}", line(s, elapsed_s)),
+            // Stdout gone (e.g. `| head` exited): the line is dropped and the run goes on.
+            None => {
+                navfleet_core::out!("{}", line(s, elapsed_s));
+            }
         }
     }
 

@@ -6,7 +6,6 @@ use clap::{Args, Parser, Subcommand};
 use navfleet_launcher::supervise::{self, Mode, Options};
 use navfleet_launcher::{resolve_config, rundir, ConfigArgs};
 use std::path::PathBuf;
-use std::time::Duration;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -203,18 +202,21 @@ fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i
         resume: args.resume,
     };
     let out = supervise::run(cfg, &opts)?;
-    eprintln!(
+    navfleet_core::elog!(
         "launcher: run {} ended: {}",
         out.run_dir.display(),
         out.reason
     );
     if mode == Mode::Bench {
-        println!(
+        navfleet_core::out!(
             "BENCH actors={} env_steps_per_s={:.0} received={} drops={}",
-            args.actors, out.env_steps_per_s, out.last.received, out.last.drops
+            args.actors,
+            out.env_steps_per_s,
+            out.last.received,
+            out.last.drops
         );
     } else {
-        println!(
+        navfleet_core::out!(
             "TRAIN run_dir={} env_steps_per_s={:.0} updates_per_s={:.0} eval_success={} ep_len={}",
             out.run_dir.display(),
             out.env_steps_per_s,
@@ -256,11 +258,11 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
     });
     let (file, written, anim) = eval_checkpoint_animated(&args, animation.as_ref())?;
     for p in &written {
-        eprintln!("launcher: wrote {}", p.display());
+        navfleet_core::elog!("launcher: wrote {}", p.display());
     }
-    println!("{}", file.summary());
+    navfleet_core::out!("{}", file.summary());
     if let Some(s) = anim {
-        println!("{}", s.line());
+        navfleet_core::out!("{}", s.line());
     }
     Ok(0)
 }
@@ -286,11 +288,11 @@ fn render(a: &RenderCmd) -> anyhow::Result<i32> {
             size: a.animate_size,
         };
         let s = navfleet_launcher::render::animate_random(&cfg, &opts, &req)?;
-        println!("{}", s.line());
+        navfleet_core::out!("{}", s.line());
     }
     if let Some(out) = &a.out {
         render(&cfg, &opts, out)?;
-        println!("RENDER out={}", out.display());
+        navfleet_core::out!("RENDER out={}", out.display());
     }
     Ok(0)
 }
@@ -298,12 +300,12 @@ fn render(a: &RenderCmd) -> anyhow::Result<i32> {
 fn plot(run: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<i32> {
     let o = navfleet_launcher::plot::plot_run(run, out)?;
     for n in &o.notes {
-        eprintln!("launcher: {n}");
+        navfleet_core::elog!("launcher: {n}");
     }
     for p in &o.written {
-        eprintln!("launcher: wrote {}", p.display());
+        navfleet_core::elog!("launcher: wrote {}", p.display());
     }
-    println!(
+    navfleet_core::out!(
         "PLOT figures={} skipped={}",
         o.written.len() / 2,
         o.notes.len()
@@ -314,7 +316,7 @@ fn plot(run: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<
 fn tb(run: &str, runs_root: &std::path::Path) -> anyhow::Result<i32> {
     let dir = rundir::find(run, runs_root)?;
     let w = navfleet_launcher::tensorboard::mirror::rewrite(&dir)?;
-    println!("TB file={} scalars={}", w.path.display(), w.points);
+    navfleet_core::out!("TB file={} scalars={}", w.path.display(), w.points);
     Ok(0)
 }
 
@@ -325,9 +327,9 @@ fn plot_study(file: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::
         .unwrap_or_else(|| file.with_extension(""));
     let written = navfleet_launcher::plot::plot_study(&results, &stem)?;
     for p in &written {
-        eprintln!("launcher: wrote {}", p.display());
+        navfleet_core::elog!("launcher: wrote {}", p.display());
     }
-    println!("PLOT-STUDY specs={} out={}", results.len(), stem.display());
+    navfleet_core::out!("PLOT-STUDY specs={} out={}", results.len(), stem.display());
     Ok(0)
 }
 
@@ -343,7 +345,13 @@ fn main() {
             interval,
             runs_root,
         }) => rundir::find(run, runs_root)
-            .and_then(|d| supervise::stats(&d, *once, Duration::from_secs_f64(interval.max(0.1))))
+            .and_then(|d| {
+                supervise::stats(
+                    &d,
+                    *once,
+                    navfleet_core::log::saturating_secs(interval.max(0.1)),
+                )
+            })
             .map(|_| 0),
         Some(Cmd::Eval(a)) => eval(a),
         Some(Cmd::Render(a)) => render(a),
@@ -355,7 +363,7 @@ fn main() {
     match result {
         Ok(code) => std::process::exit(code),
         Err(e) => {
-            eprintln!("launcher: error: {e:#}");
+            navfleet_core::elog!("launcher: error: {e:#}");
             std::process::exit(2);
         }
     }

@@ -92,8 +92,23 @@ pub struct Outcome {
 }
 
 /// Runs a whole training (or bench) run and returns how it ended.
+///
+/// Errors never skip the cleanup: one in the supervise loop (e.g. a full disk while restarting
+/// an actor) ends the run through the ordered stop as a failure, and one before or after it still
+/// removes the run's iceoryx2 files.
 pub fn run(cfg: RunConfig, opts: &Options) -> Result<Outcome> {
     let launch = Launch::prepare(cfg, opts)?;
+    let prefix = launch.prefix.clone();
+    let result = run_prepared(launch);
+    if result.is_err() {
+        // Every port of this process is dropped by now; the children are stopped.
+        remove_run_files(&prefix);
+    }
+    result
+}
+
+/// [`run`] after the setup.
+fn run_prepared(launch: Launch) -> Result<Outcome> {
     // The launcher's own ports live here rather than in the Supervisor: they must be dropped
     // before the run's files are removed, which `Supervisor::finish` does.
     let node = proto::create_node::<Ipc>(&launch.prefix, "launcher")
@@ -108,18 +123,30 @@ pub fn run(cfg: RunConfig, opts: &Options) -> Result<Outcome> {
         if let Some(reason) = sup.interruption() {
             break reason;
         }
-        if sup.tend_actors()? {
+        match sup.tend_actors() {
             // Frees the dead process's ports at once (and unblocks anyone waiting on it).
-            let _ = node.try_cleanup_dead_nodes();
+            Ok(true) => {
+                let _ = node.try_cleanup_dead_nodes();
+            }
+            Ok(false) => {}
+            Err(e) => {
+                sup.failed = true;
+                break format!("error: {e:#}");
+            }
         }
-        if let Some(reason) = sup.sample_counters(&mut reader)? {
-            break reason;
+        match sup.sample_counters(&mut reader) {
+            Ok(Some(reason)) => break reason,
+            Ok(None) => {}
+            Err(e) => {
+                sup.failed = true;
+                break format!("error: {e:#}");
+            }
         }
         std::thread::sleep(CHILD_CHECK);
     };
     // The live block stays as last drawn; the shutdown's messages go below it.
     sup.meter.screen.close();
-    eprintln!(
+    navfleet_core::elog!(
         "launcher: stopping ({})",
         reason.lines().next().unwrap_or("")
     );
@@ -186,7 +213,7 @@ impl Launch {
             opts.actors,
             opts.mode.name(),
         )?;
-        eprintln!(
+        navfleet_core::elog!(
             "launcher: run {} ({} actors, mode {}), prefix {}; inspect with `launcher stats {}`",
             dir.display(),
             opts.actors,
@@ -397,7 +424,7 @@ impl ActorSlot {
     fn wait_stopped(&mut self) {
         let Some(c) = &mut self.child else { return };
         if wait_until(c, ACTOR_STOP_DEADLINE).is_none() {
-            eprintln!(
+            navfleet_core::elog!(
                 "launcher: actor {} did not stop within {} s; killing it",
                 self.id,
                 ACTOR_STOP_DEADLINE.as_secs()
@@ -421,14 +448,31 @@ struct Supervisor {
 
 impl Supervisor {
     /// Spawn/join: the learner first, then the actors (they join once it announces the run).
+    /// On an error, the children already started are killed and reaped before it is returned.
     fn spawn(launch: Launch) -> Result<Self> {
         let tb = Mirror::start(&launch.dir)?;
-        let learner = launch.spawn_learner()?;
+        let mut learner = launch.spawn_learner()?;
         let mut actors = Vec::new();
-        for id in 0..launch.actors {
-            actors.push(ActorSlot::new(id, launch.spawn_actor(id, 0)?));
-        }
-        let meter = Meter::new(&launch.dir, launch.mode.name(), &launch.cfg.run)?;
+        let started = (0..launch.actors)
+            .try_for_each(|id| {
+                actors.push(ActorSlot::new(id, launch.spawn_actor(id, 0)?));
+                Ok(())
+            })
+            .and_then(|()| Meter::new(&launch.dir, launch.mode.name(), &launch.cfg.run));
+        let meter = match started {
+            Ok(m) => m,
+            Err(e) => {
+                for c in actors
+                    .iter_mut()
+                    .filter_map(|s| s.child.as_mut())
+                    .chain([&mut learner])
+                {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                }
+                return Err(e);
+            }
+        };
         Ok(Self {
             launch,
             learner,
@@ -498,7 +542,7 @@ impl Supervisor {
         match wait_until(&mut self.learner, LEARNER_STOP_DEADLINE) {
             Some(st) if !st.success() => {
                 self.failed = true;
-                eprintln!(
+                navfleet_core::elog!(
                     "launcher: the learner failed while stopping ({}):\n{}",
                     describe(&st),
                     self.launch.log_tail("learner.err", 20)
@@ -507,7 +551,7 @@ impl Supervisor {
             Some(_) => {}
             None => {
                 self.failed = true;
-                eprintln!(
+                navfleet_core::elog!(
                     "launcher: the learner did not stop within {} s; killing it",
                     LEARNER_STOP_DEADLINE.as_secs()
                 );
@@ -547,10 +591,17 @@ impl Supervisor {
             },
             "iceoryx2_files_removed": removed,
         });
+        let summary_path = self.launch.dir.join("summary.json");
         write_atomic(
-            &self.launch.dir.join("summary.json"),
+            &summary_path,
             serde_json::to_string_pretty(&summary)?.as_bytes(),
-        )?;
+        )
+        .with_context(|| {
+            format!(
+                "writing {} (the run ended: {reason})",
+                summary_path.display()
+            )
+        })?;
         Ok(Outcome {
             run_dir: self.launch.dir,
             reason,
@@ -568,7 +619,7 @@ fn remove_run_files(prefix: &str) -> usize {
     let removed = proto::remove_run_files(prefix);
     let left = proto::leftover_files(prefix);
     if !left.is_empty() {
-        eprintln!("launcher: warning: iceoryx2 files of the run left behind: {left:?}");
+        navfleet_core::elog!("launcher: warning: iceoryx2 files of the run left behind: {left:?}");
     }
     removed
 }

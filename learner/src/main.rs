@@ -6,7 +6,7 @@ use navfleet_learner::process::{run, LearnerArgs};
 
 fn main() {
     if let Err(e) = run(LearnerArgs::parse()) {
-        eprintln!("learner: error: {e:#}");
+        navfleet_core::elog!("learner: error: {e:#}");
         std::process::exit(1);
     }
 }

@@ -87,7 +87,7 @@ impl MetricsWriter {
         Ok(Self {
             path,
             out: BufWriter::new(f),
-            interval: Duration::from_secs_f64(interval_secs),
+            interval: navfleet_core::log::saturating_secs(interval_secs),
             last: Instant::now(),
         })
     }

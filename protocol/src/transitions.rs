@@ -237,7 +237,7 @@ impl<S: Service> TransitionSender<S> {
             self.stats.dropped += len as u64;
             self.stats.dropped_batches += 1;
         }
-        self.header.batch_seq += 1;
+        self.header.batch_seq = next_batch_seq(self.header.batch_seq);
         self.header.len = 0;
         self.obs.clear();
         self.next_obs.clear();
@@ -334,6 +334,23 @@ impl<'a> BatchView<'a> {
             &self.obs[i * d..(i + 1) * d],
             &self.next_obs[i * d..(i + 1) * d],
         )
+    }
+}
+
+/// The `batch_seq` after `seq`: wraps from `u64::MAX` to 0 (sender and receiver agree on it).
+fn next_batch_seq(seq: u64) -> u64 {
+    seq.wrapping_add(1)
+}
+
+/// Batches missing between the `expected` sequence number and the `got` one, modulo 2^64: a
+/// forward jump of less than 2^63 is a gap of that many batches (across the wrap at `u64::MAX`
+/// too); anything else is an old or repeated batch, no gap.
+fn batch_seq_gap(expected: u64, got: u64) -> u64 {
+    let ahead = got.wrapping_sub(expected);
+    if ahead < 1 << 63 {
+        ahead
+    } else {
+        0
     }
 }
 
@@ -452,10 +469,8 @@ impl<S: Service> TransitionReceiver<S> {
                 Ok(()) => {
                     let key = (header.actor_id, header.incarnation);
                     let expected = self.next_seq.get(&key).copied().unwrap_or(0);
-                    if header.batch_seq > expected {
-                        self.stats.missing_batches += header.batch_seq - expected;
-                    }
-                    self.next_seq.insert(key, header.batch_seq + 1);
+                    self.stats.missing_batches += batch_seq_gap(expected, header.batch_seq);
+                    self.next_seq.insert(key, next_batch_seq(header.batch_seq));
                     let n = header.len as usize * header.obs_dim as usize;
                     let payload = sample.payload();
                     f(BatchView {
@@ -550,5 +565,34 @@ impl<S: Service> TransitionReceiver<S> {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn batch_seq_wraps_at_u64_max_without_a_gap_or_a_panic() {
+        // The sender's sequence across the wrap, received in order: no gap anywhere.
+        let mut seq = u64::MAX - 2;
+        let mut expected = seq;
+        for _ in 0..6 {
+            assert_eq!(batch_seq_gap(expected, seq), 0, "at {seq}");
+            expected = next_batch_seq(seq);
+            seq = next_batch_seq(seq);
+        }
+        assert_eq!(seq, 3);
+    }
+
+    #[test]
+    fn a_gap_across_the_wrap_counts_the_missing_batches() {
+        // Expected MAX - 1, got 1: MAX - 1, MAX and 0 are missing.
+        assert_eq!(batch_seq_gap(u64::MAX - 1, 1), 3);
+        assert_eq!(batch_seq_gap(5, 9), 4);
+        // Old or repeated batches are no gap, on either side of the wrap.
+        assert_eq!(batch_seq_gap(9, 5), 0);
+        assert_eq!(batch_seq_gap(1, u64::MAX), 0);
+        assert_eq!(batch_seq_gap(7, 7), 0);
     }
 }

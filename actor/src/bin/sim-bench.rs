@@ -47,7 +47,7 @@ struct Args {
 fn main() {
     let args = Args::parse();
     if let Err(e) = run(&args) {
-        eprintln!("sim-bench: {e:#}");
+        navfleet_core::elog!("sim-bench: {e:#}");
         std::process::exit(1);
     }
 }
@@ -84,9 +84,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
             .with_context(|| format!("loading {:?}", args.configs))?;
         vec![(format!("{:?}", args.configs), cfg)]
     };
-    println!(
+    navfleet_core::out!(
         "steps/repeat = {}, repeats = {}, envs = {}, seed = {}",
-        args.steps, args.repeats, args.envs, args.seed
+        args.steps,
+        args.repeats,
+        args.envs,
+        args.seed
     );
     for (name, cfg) in cases {
         bench(&name, &cfg, args)?;
@@ -128,7 +131,7 @@ fn bench(name: &str, cfg: &EnvConfig, args: &Args) -> anyhow::Result<()> {
         let steps = (iters * args.envs as u64) as f64;
         let rate = steps / secs;
         total_eps += eps;
-        println!(
+        navfleet_core::out!(
             "  {name}: repeat {r}: {:>9.0} steps/s  {:>6.2} us/step  ({eps} episodes, checksum {checksum:.1})",
             rate,
             1e6 / rate
@@ -138,7 +141,7 @@ fn bench(name: &str, cfg: &EnvConfig, args: &Args) -> anyhow::Result<()> {
     rates.sort_by(f64::total_cmp);
     let median = rates[rates.len() / 2];
     let stats = venv.stats();
-    println!(
+    navfleet_core::out!(
         "{name}: median {:.0} steps/s, {:.2} us/step (min {:.0}, max {:.0}); obs_dim {}, mean episode length {:.0} steps, nan resets {}, sampling failures {}",
         median,
         1e6 / median,

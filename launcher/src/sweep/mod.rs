@@ -443,7 +443,7 @@ fn train_progress(cell: &Cell) -> (f64, String) {
 /// Prints a line beside the bars, or plainly to stderr when they are hidden.
 fn say(multi: &MultiProgress, line: &str) {
     if multi.is_hidden() {
-        eprintln!("{line}");
+        navfleet_core::elog!("{line}");
     } else {
         let _ = multi.println(line);
     }
@@ -868,7 +868,7 @@ impl Runner<'_> {
                     }
                 })
                 .collect();
-            eprintln!(
+            navfleet_core::elog!(
                 "sweep: {}/{} cells finished ({} failed); running: {}",
                 self.finished(),
                 self.total(),
@@ -909,7 +909,7 @@ pub fn run(args: &SweepArgs) -> Result<i32> {
         overall.set_style(st.progress_chars("=> "));
     }
     overall.set_message("0 failed");
-    eprintln!(
+    navfleet_core::elog!(
         "sweep: {} cells ({} grid points x {} seeds), {} at once, in {}",
         plan.cells.len(),
         plan.points.len(),
@@ -969,8 +969,8 @@ pub fn run(args: &SweepArgs) -> Result<i32> {
     }
     r.overall.finish_and_clear();
     let table = r.write_results(!interrupted && r.finished() == n)?;
-    println!("{table}");
-    println!(
+    navfleet_core::out!("{table}");
+    navfleet_core::out!(
         "SWEEP dir={} cells={} done={} failed={} ran={} skipped={} parallel={}",
         args.out.display(),
         n,

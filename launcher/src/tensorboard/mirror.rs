@@ -327,7 +327,7 @@ impl Mirror {
     fn warn(&mut self, r: Result<()>) {
         if let Err(e) = r {
             if !self.warned {
-                eprintln!("launcher: tensorboard: {e:#} (the JSON lines are unaffected; `launcher tb RUN` rewrites tb/ later; further such errors are not shown)");
+                navfleet_core::elog!("launcher: tensorboard: {e:#} (the JSON lines are unaffected; `launcher tb RUN` rewrites tb/ later; further such errors are not shown)");
                 self.warned = true;
             }
         }

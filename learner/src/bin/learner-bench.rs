@@ -335,7 +335,7 @@ fn learner_case(
         let mut last = Instant::now();
         while done < n {
             if last.elapsed() > Duration::from_secs(10) {
-                eprintln!("no update possible for 10 s (no data); stopping this case");
+                navfleet_core::elog!("no update possible for 10 s (no data); stopping this case");
                 break;
             }
             let td = Instant::now();
@@ -360,7 +360,7 @@ fn learner_case(
     let total = t0.elapsed().as_secs_f64();
     let ups = n as f64 / total;
     if std::env::var_os("LEARNER_BENCH_VERBOSE").is_some() {
-        eprintln!(
+        navfleet_core::elog!(
             "  drain took {:.1}% of the timed loop",
             100.0 * drain_time.as_secs_f64() / total
         );
@@ -376,11 +376,16 @@ fn main() {
     let a = Args::parse();
     let all = a.cases.iter().any(|c| c == "all");
     let want = |c: &str| all || a.cases.iter().any(|x| x == c);
-    println!(
+    navfleet_core::out!(
         "learner-bench: obs_dim {} actions {} DQN batch {} hidden {:?}; A2C T=5 B=16; \
          ingest {} transitions/s; median of {} repeats (cases interleaved within each repeat, \
          ratios are medians of per-repeat ratios)",
-        a.obs_dim, a.n_actions, a.batch, a.hidden, a.ingest_rate, a.repeats
+        a.obs_dim,
+        a.n_actions,
+        a.batch,
+        a.hidden,
+        a.ingest_rate,
+        a.repeats
     );
     for &th in &a.threads {
         tch::set_num_threads(th as i32);
@@ -503,7 +508,7 @@ fn main() {
                 let ratios: Vec<f64> = ups[k].iter().zip(&ups[base]).map(|(x, y)| x / y).collect();
                 line += &format!(" | {:.1}% of '{}'", 100.0 * median(ratios), names[base]);
             }
-            println!("{line}");
+            navfleet_core::out!("{line}");
         }
     }
 }

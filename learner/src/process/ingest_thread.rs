@@ -164,7 +164,7 @@ impl IngestThread {
             self.episode_log.maybe_flush()?;
             self.publish_stats(&s, &episodes);
             if let Some(r) = ports.rx.take_last_refusal() {
-                eprintln!("learner: {r}");
+                navfleet_core::elog!("learner: {r}");
             }
             if last_tick.elapsed() >= Duration::from_millis(20) {
                 ports.announcer.tick();

@@ -132,7 +132,7 @@ impl LearnerProcess {
             .with_context(|| format!("creating {}", ckpt_dir.display()))?;
         let learner = match crate::latest_checkpoint(&ckpt_dir) {
             Ok(path) if args.resume => {
-                eprintln!("learner: resuming from {}", path.display());
+                navfleet_core::elog!("learner: resuming from {}", path.display());
                 Learner::resume(cfg.learner.clone(), obs_dim, n_actions, &path)
                     .with_context(|| format!("resuming from {}", path.display()))?
             }
@@ -315,7 +315,8 @@ impl LearnerProcess {
     }
 
     fn checkpoint_if_due(&mut self) -> Result<()> {
-        let every = Duration::from_secs_f64(self.cfg.learner.checkpoint.interval_secs.max(1.0));
+        let every =
+            navfleet_core::log::saturating_secs(self.cfg.learner.checkpoint.interval_secs.max(1.0));
         if self.timers.checkpoint.elapsed() < every {
             return Ok(());
         }
@@ -388,11 +389,11 @@ impl LearnerProcess {
             self.metrics
                 .write(&self.learner.metrics())
                 .context("writing final metrics")?;
-            eprintln!("learner: final checkpoint {}", path.display());
+            navfleet_core::elog!("learner: final checkpoint {}", path.display());
         }
         let p = self.learner.progress();
         let st = &self.stats;
-        println!(
+        navfleet_core::out!(
             "LEARNER_SUMMARY reason={reason:?} received={} refused={} missing_batches={} env_steps={} updates={} version={} eval_success={}",
             st.received(),
             st.refused.load(Ordering::Relaxed),

@@ -93,8 +93,12 @@ impl PeriodicEval {
                 });
                 append_line(&self.path, &line.to_string())?;
             }
-            Some(Ok(Err(e))) => eprintln!("learner: evaluation failed: {e:#}"),
-            _ => eprintln!("learner: evaluation thread panicked"),
+            Some(Ok(Err(e))) => {
+                navfleet_core::elog!("learner: evaluation failed: {e:#}");
+            }
+            _ => {
+                navfleet_core::elog!("learner: evaluation thread panicked");
+            }
         }
         Ok(())
     }
