@@ -187,6 +187,12 @@ fn a_full_disk_ends_in_a_clear_error_without_panics_or_leftovers() {
         !stdout.contains("panicked"),
         "the launcher panicked:\n{stdout}"
     );
+    // A child's panic message cannot reach its log on a full disk; its exit status (101, Rust's
+    // panic status) still reaches the launcher's report.
+    assert!(
+        !stderr.contains("exit code 101"),
+        "a child panicked (exit code 101):\n{stderr}"
+    );
     let prefix = announced_prefix(&stderr);
     let run = std::fs::read_dir(&root)
         .expect("runs root")
@@ -208,6 +214,13 @@ fn a_full_disk_ends_in_a_clear_error_without_panics_or_leftovers() {
         "the run neither failed nor recorded its failure ({}):\n{stderr}",
         o.status
     );
+    let tmp_files: Vec<_> = std::fs::read_dir(&run)
+        .expect("run dir")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(tmp_files.is_empty(), "temporary files left: {tmp_files:?}");
     assert_no_leftovers(&prefix);
 }
 
