@@ -17,6 +17,38 @@ use std::time::{Duration, Instant};
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
+/// A [`unique_prefix`] that removes every shared-memory file of its run when dropped, for tests
+/// that drive peers directly instead of through the launcher (whose own cleanup does this).
+/// Declare it before the children that use it, so they are gone when it drops.
+#[derive(Debug)]
+pub struct TestPrefix(String);
+
+impl TestPrefix {
+    /// A fresh prefix tagged with `tag`.
+    pub fn new(tag: &str) -> Self {
+        Self(unique_prefix(tag))
+    }
+}
+
+impl std::ops::Deref for TestPrefix {
+    type Target = str;
+    fn deref(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for TestPrefix {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl Drop for TestPrefix {
+    fn drop(&mut self) {
+        navfleet_protocol::remove_run_files(&self.0);
+    }
+}
+
 /// A run prefix unique to this process and call, short enough for iceoryx2 file names.
 pub fn unique_prefix(tag: &str) -> String {
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);

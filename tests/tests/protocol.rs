@@ -1,7 +1,7 @@
 //! Multi-process tests of the iceoryx2 protocol: real `iox-peer` processes, a unique run prefix
 //! and temp dir per test, deadline waits and a watchdog so a hang fails instead of blocking CI.
 
-use navfleet_tests::{assert_success, parse_kv, unique_prefix, KillOnDrop, TempDir, Watchdog};
+use navfleet_tests::{assert_success, parse_kv, KillOnDrop, TempDir, TestPrefix, Watchdog};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -88,7 +88,7 @@ fn exchange(
 fn several_publishers_deliver_every_transition_exactly_once() {
     let wd = Watchdog::new("several_publishers", Duration::from_secs(120));
     let dir = TempDir::new("exactly-once");
-    let prefix = unique_prefix("once");
+    let prefix = TestPrefix::new("once");
     let (l, actors) = exchange(
         &wd,
         &prefix,
@@ -127,7 +127,7 @@ fn several_publishers_deliver_every_transition_exactly_once() {
 fn a_slow_learner_causes_counted_drops_never_silent_loss() {
     let wd = Watchdog::new("slow_learner", Duration::from_secs(120));
     let dir = TempDir::new("drops");
-    let prefix = unique_prefix("drops");
+    let prefix = TestPrefix::new("drops");
     let (l, actors) = exchange(
         &wd,
         &prefix,
@@ -162,7 +162,7 @@ fn a_slow_learner_causes_counted_drops_never_silent_loss() {
 fn a_late_subscriber_gets_the_latest_weights_at_once() {
     let wd = Watchdog::new("late_weights", Duration::from_secs(60));
     let dir = TempDir::new("weights");
-    let prefix = unique_prefix("weights");
+    let prefix = TestPrefix::new("weights");
     let published = dir.path().join("published");
     let mut publisher = spawn(
         &wd,
@@ -220,7 +220,7 @@ fn assert_join_refused(
     mismatch: &str,
 ) {
     let wd = Watchdog::new(tag, Duration::from_secs(60));
-    let prefix = unique_prefix(tag);
+    let prefix = TestPrefix::new(tag);
     let dir = TempDir::new(tag);
     let done = dir.path().join("done");
     let done_s = done.to_string_lossy().to_string();
@@ -274,7 +274,7 @@ fn a_peer_with_another_observation_size_is_refused_by_name() {
 fn the_learner_refuses_and_counts_batches_of_another_protocol_version() {
     let wd = Watchdog::new("learner_refuses", Duration::from_secs(60));
     let dir = TempDir::new("refuse");
-    let prefix = unique_prefix("refuse");
+    let prefix = TestPrefix::new("refuse");
     let (l, actors) = exchange(
         &wd,
         &prefix,
@@ -293,8 +293,8 @@ fn the_learner_refuses_and_counts_batches_of_another_protocol_version() {
 fn two_prefixes_never_see_each_other() {
     let wd = Watchdog::new("isolation", Duration::from_secs(120));
     let dir = TempDir::new("iso");
-    let a = unique_prefix("isoA");
-    let b = unique_prefix("isoB");
+    let a = TestPrefix::new("isoA");
+    let b = TestPrefix::new("isoB");
     // A joiner on prefix B finds no learner while a learner runs on prefix A.
     let done_a = dir.path().join("doneA");
     let learner_a = spawn(
@@ -343,7 +343,7 @@ fn two_prefixes_never_see_each_other() {
 fn a_sigkilled_process_leaves_nothing_that_blocks_the_next_run() {
     let wd = Watchdog::new("sigkill", Duration::from_secs(120));
     let dir = TempDir::new("kill");
-    let prefix = unique_prefix("kill");
+    let prefix = TestPrefix::new("kill");
     let ready = dir.path().join("ready");
     let mut holder = spawn(
         &wd,
