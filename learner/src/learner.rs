@@ -72,6 +72,7 @@ struct Window {
     start: Instant,
     updates_at_start: u64,
     env_steps_at_start: u64,
+    samples_trained_at_start: u64,
     n: u64,
     loss: f64,
     grad_norm: f64,
@@ -84,6 +85,7 @@ impl Window {
             start: Instant::now(),
             updates_at_start: p.updates,
             env_steps_at_start: p.env_steps,
+            samples_trained_at_start: p.samples_trained,
             n: 0,
             loss: 0.0,
             grad_norm: 0.0,
@@ -266,10 +268,6 @@ impl Learner {
         let dt = w.start.elapsed().as_secs_f64().max(1e-9);
         let mean = |s: f64| (w.n > 0).then(|| s / w.n as f64);
         let du = p.updates - w.updates_at_start;
-        let samples_per_update = match self.cfg.algo {
-            Algo::Dqn => self.cfg.dqn.batch_size,
-            Algo::A2c => self.cfg.a2c.n_steps * self.cfg.a2c.batch_segments,
-        } as f64;
         let ic = self.ingest.counters();
         let lag = &w.lag;
         let mut r = MetricsRecord {
@@ -280,7 +278,8 @@ impl Learner {
             env_steps: p.env_steps,
             updates_per_s: du as f64 / dt,
             samples_per_s: (p.env_steps - w.env_steps_at_start) as f64 / dt,
-            trained_samples_per_s: du as f64 * samples_per_update / dt,
+            // Each update adds its batch size to `samples_trained` (UpdateSummary::samples).
+            trained_samples_per_s: (p.samples_trained - w.samples_trained_at_start) as f64 / dt,
             loss: mean(w.loss),
             grad_norm: mean(w.grad_norm),
             policy_lag_min: (lag.n > 0).then_some(lag.min),
