@@ -148,11 +148,6 @@ impl Learner {
         &self.layout
     }
 
-    /// The algorithm being trained.
-    pub fn algorithm(&self) -> &dyn Algorithm {
-        self.algo.as_ref()
-    }
-
     /// Progress counters (updates, version, env steps, optimizer step, replay RNG state, ...):
     /// exactly what a checkpoint stores.
     pub fn progress(&self) -> TrainingProgress {
