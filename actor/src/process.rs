@@ -148,6 +148,14 @@ struct Ports {
     control: proto::ControlSubscriber<Ipc>,
     counters: proto::CountersPublisher<Ipc>,
     pace: proto::PaceSubscriber<Ipc>,
+    /// The learner's announcements: a restarted learner is noticed here.
+    run_info: proto::RunInfoWatcher<Ipc>,
+    /// The learner the actor sends to (from its announcement).
+    learner: proto::RunInfo,
+    /// When the announcements were last checked.
+    last_run_info_check: Instant,
+    /// Learner incarnations this actor has sent to (1 + the restarts it followed).
+    learners_seen: u64,
 }
 
 /// The policy the actor acts with.
@@ -213,7 +221,7 @@ impl Actor {
         )
         .with_context(|| format!("{me}: refused by the run"))?;
         let incarnation = proto::unix_ns();
-        let tx = proto::TransitionSender::new(
+        let mut tx = proto::TransitionSender::new(
             node,
             &s.limits,
             s.args.actor_id,
@@ -224,6 +232,7 @@ impl Actor {
             Duration::from_millis(s.cfg.actor.send_timeout_ms),
         )
         .with_context(|| format!("{me}: creating the transition sender"))?;
+        tx.address_learner(info.incarnation)?;
         let ports = Ports {
             incarnation,
             tx,
@@ -231,6 +240,10 @@ impl Actor {
             control: proto::ControlSubscriber::new(node, &s.limits)?,
             counters: proto::CountersPublisher::new(node, &s.limits)?,
             pace: proto::PaceSubscriber::new(node, &s.limits)?,
+            run_info: proto::RunInfoWatcher::new(node, &s.limits)?,
+            learner: info,
+            last_run_info_check: Instant::now(),
+            learners_seen: 1,
         };
         let k = s.cfg.actor.num_envs;
         Ok(Self {
@@ -272,6 +285,12 @@ impl Actor {
             self.refresh_weights()?;
             // Once per loop turn, whether the turn steps the worlds or waits for the learner.
             self.publish_counters_if_due()?;
+            if self.follow_learner()? {
+                // The learner is gone: keep the worlds as they are until its successor
+                // announces itself (the launcher restarts it, or stops the run).
+                self.wait_for_learner()?;
+                continue;
+            }
             if self.learner_is_behind()? {
                 self.wait_for_learner()?;
                 continue;
@@ -292,13 +311,13 @@ impl Actor {
         self.publish_counters()?;
         let (me, t, version) = (&self.s.me, &self.tally, self.behaviour.version);
         navfleet_core::elog!(
-            "{me}: stopped ({stop_reason}) after pausing {:.1} s for the learner: env_steps={} delivered={} dropped={} unacknowledged={} episodes={} weight_version={version}",
-            t.paused.as_secs_f64(), t.steps, s.delivered, s.dropped, s.unacknowledged, t.episodes
+            "{me}: stopped ({stop_reason}) after pausing {:.1} s for the learner: env_steps={} delivered={} dropped={} lost={} unacknowledged={} episodes={} weight_version={version}",
+            t.paused.as_secs_f64(), t.steps, s.delivered, s.dropped, s.lost, s.unacknowledged, t.episodes
         );
         // Machine-readable summary for the launcher and tests.
         navfleet_core::out!(
-            "ACTOR_SUMMARY actor_id={} env_steps={} produced={} delivered={} dropped={} unacknowledged={} episodes={}",
-            self.s.args.actor_id, t.steps, s.produced, s.delivered, s.dropped, s.unacknowledged, t.episodes
+            "ACTOR_SUMMARY actor_id={} env_steps={} produced={} delivered={} dropped={} lost={} unacknowledged={} acknowledged={} acknowledged_by_last_learner={} learner_restarts_seen={} episodes={}",
+            self.s.args.actor_id, t.steps, s.produced, s.delivered, s.dropped, s.lost, s.unacknowledged, s.acknowledged, s.acknowledged_by_current, self.ports.learners_seen - 1, t.episodes
         );
         Ok(())
     }
@@ -360,6 +379,9 @@ impl Actor {
     fn publish_counters_if_due(&mut self) -> Result<()> {
         let every = Duration::from_millis(self.s.cfg.actor.counters_interval_ms);
         if self.tally.last_counters.elapsed() >= every {
+            // Keeps the current learner's receipt fresh: if that learner dies, what it had
+            // acknowledged is known to within one counters interval.
+            self.ports.tx.acknowledged()?;
             self.publish_counters()?;
             self.tally.last_counters = Instant::now();
         }
@@ -377,7 +399,7 @@ impl Actor {
             env_steps: t.steps,
             transitions: s.delivered,
             messages: s.batches,
-            drops: s.dropped + s.unacknowledged,
+            drops: s.dropped + s.unacknowledged + s.lost,
             episodes: t.episodes,
             weight_version: self.behaviour.version,
             busy_ns: t.busy.as_nanos() as u64,
@@ -392,6 +414,45 @@ impl Actor {
             ..Default::default()
         })?;
         Ok(())
+    }
+
+    /// Every 100 ms: readdresses the transitions to a restarted learner once it announces itself
+    /// (what its predecessor never acknowledged is counted lost) and checks that the learner
+    /// still lives. Returns true while no learner is alive to send to.
+    fn follow_learner(&mut self) -> Result<bool> {
+        let p = &mut self.ports;
+        if p.last_run_info_check.elapsed() < Duration::from_millis(100) {
+            return Ok(false);
+        }
+        p.last_run_info_check = Instant::now();
+        if let Some(info) = p.run_info.latest()? {
+            if info.incarnation != p.learner.incarnation {
+                let me = &self.s.me;
+                proto::check_join(
+                    &info,
+                    "actor",
+                    &proto::JoinExpectation {
+                        config_hash: self.s.config_hash,
+                        obs_dim: self.s.obs_dim as u32,
+                        n_actions: self.s.n_actions as u32,
+                    },
+                )
+                .with_context(|| format!("{me}: refused by the restarted learner"))?;
+                let lost = p.tx.address_learner(info.incarnation)?;
+                navfleet_core::elog!(
+                    "{me}: the learner restarted (pid {} -> {}); {lost} transitions it had not acknowledged are counted lost",
+                    p.learner.learner_pid, info.learner_pid
+                );
+                p.learner = info;
+                p.learners_seen += 1;
+                // The restarted learner paces afresh.
+                self.pace_level = Pace {
+                    env_steps_allowed: u64::MAX,
+                    ..Default::default()
+                };
+            }
+        }
+        Ok(!pid_alive(self.ports.learner.learner_pid))
     }
 
     /// With pacing on: reads the newest pacing messages and says whether the learner has
@@ -490,6 +551,17 @@ impl Actor {
         self.tally.steps += k as u64;
         Ok(())
     }
+}
+
+/// Whether process `pid` exists (a zombie still does, until its parent reaps it).
+fn pid_alive(pid: u32) -> bool {
+    if pid == 0 {
+        // A peer that did not say (test tools): assume it lives.
+        return true;
+    }
+    // SAFETY: kill(2) with signal 0 only checks for the process; it sends nothing.
+    let r = unsafe { libc::kill(pid as i32, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ pub mod plot;
 pub(crate) mod provenance;
 pub mod render;
 pub mod rundir;
+pub(crate) mod slot;
 pub mod supervise;
 pub mod sweep;
 pub mod tensorboard;

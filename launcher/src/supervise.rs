@@ -14,6 +14,7 @@
 
 use crate::display::{self, CountersSnapshot, Screen, Summary};
 use crate::rundir::{self, write_atomic};
+use crate::slot::{Role, Slot, Tended};
 use crate::tensorboard::mirror::Mirror;
 use anyhow::{Context, Result};
 use navfleet_core::config::{RunConfig, RunSection};
@@ -31,8 +32,6 @@ const CHILD_CHECK: Duration = Duration::from_millis(100);
 const COUNTERS_INTERVAL: Duration = Duration::from_secs(1);
 /// Samples taken before this many seconds (the warm-up) stay out of the run's mean rates.
 const WARM_UP_S: f64 = 3.0;
-/// An actor that ran at least this long before it died starts its backoff afresh.
-const HEALTHY_RUN: Duration = Duration::from_secs(60);
 /// How long a SIGTERMed actor may take to flush before it is killed.
 const ACTOR_STOP_DEADLINE: Duration = Duration::from_secs(20);
 /// How long a SIGTERMed learner may take to write its final checkpoint before it is killed.
@@ -123,12 +122,16 @@ fn run_prepared(launch: Launch) -> Result<Outcome> {
         if let Some(reason) = sup.interruption() {
             break reason;
         }
-        match sup.tend_actors() {
+        match sup.tend_children() {
             // Frees the dead process's ports at once (and unblocks anyone waiting on it).
-            Ok(true) => {
+            Ok(Ok(true)) => {
                 let _ = node.try_cleanup_dead_nodes();
             }
-            Ok(false) => {}
+            Ok(Ok(false)) => {}
+            Ok(Err(why)) => {
+                sup.failed = true;
+                break why;
+            }
             Err(e) => {
                 sup.failed = true;
                 break format!("error: {e:#}");
@@ -245,13 +248,27 @@ impl Launch {
         ]
     }
 
-    fn spawn_learner(&self) -> Result<Child> {
+    /// Starts the learner; `restart` counts its earlier processes. The first one resumes only
+    /// with `--resume`; a restarted one resumes from the run's latest usable checkpoint if there
+    /// is one (a learner that died before its first checkpoint starts afresh, and says so).
+    fn spawn_learner(&self, restart: u32) -> Result<Child> {
         let mut args = self.common_args();
         args.extend(["--run-dir".into(), self.dir.display().to_string()]);
         if self.mode == Mode::Bench {
             args.push("--consume-only".into());
         }
-        if self.resume {
+        let resume = if restart == 0 {
+            self.resume
+        } else {
+            let has = has_checkpoint(&self.dir.join("checkpoints"));
+            if !has && self.mode == Mode::Train {
+                display::notice(
+                    "launcher: the learner had written no checkpoint yet; its replacement starts afresh",
+                );
+            }
+            has
+        };
+        if resume {
             args.push("--resume".into());
         }
         spawn_child(&self.learner_bin, &args, &self.logs, "learner")
@@ -310,6 +327,25 @@ pub(crate) fn spawn_child(
         .with_context(|| format!("starting {}", bin.display()))
 }
 
+/// Appends one line to a JSON-lines file.
+fn append_line(path: &Path, line: &str) -> Result<()> {
+    use std::io::Write;
+    let mut f = File::options()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    writeln!(f, "{line}").with_context(|| format!("writing {}", path.display()))
+}
+
+/// Whether `dir` holds a checkpoint directory (`ckpt-*`).
+fn has_checkpoint(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|d| {
+        d.flatten()
+            .any(|e| e.file_name().to_string_lossy().starts_with("ckpt-") && e.path().is_dir())
+    })
+}
+
 /// The last `n` lines of a log file.
 pub(crate) fn tail(path: &Path, n: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
@@ -346,100 +382,11 @@ pub(crate) fn describe(status: &ExitStatus) -> String {
     }
 }
 
-/// How long to wait before restarting an actor that failed `consecutive_failures` times in a
-/// row: 0.5 s, doubling, at most 30 s.
-fn restart_backoff(consecutive_failures: u32) -> Duration {
-    let doublings = consecutive_failures.saturating_sub(1).min(6);
-    Duration::from_millis((500u64 << doublings).min(30_000))
-}
-
-/// One actor id: its current process (none while it waits for a restart) and its restart state.
-struct ActorSlot {
-    id: u32,
-    child: Option<Child>,
-    restarts: u32,
-    started: Instant,
-    restart_at: Option<Instant>,
-    consecutive_failures: u32,
-}
-
-impl ActorSlot {
-    fn new(id: u32, child: Child) -> Self {
-        Self {
-            id,
-            child: Some(child),
-            restarts: 0,
-            started: Instant::now(),
-            restart_at: None,
-            consecutive_failures: 0,
-        }
-    }
-
-    /// Reaps a running actor that exited, or restarts a dead one whose backoff is over; true
-    /// when it found the actor dead.
-    fn tend(&mut self, launch: &Launch) -> Result<bool> {
-        if self.child.is_some() {
-            Ok(self.reap(launch))
-        } else {
-            self.restart_if_due(launch)?;
-            Ok(false)
-        }
-    }
-
-    /// If the actor exited: reports it and schedules its restart after the backoff.
-    fn reap(&mut self, launch: &Launch) -> bool {
-        let Some(Ok(Some(status))) = self.child.as_mut().map(Child::try_wait) else {
-            return false;
-        };
-        self.child = None;
-        if self.started.elapsed() > HEALTHY_RUN {
-            self.consecutive_failures = 0;
-        }
-        self.consecutive_failures += 1;
-        let backoff = restart_backoff(self.consecutive_failures);
-        display::notice(&format!(
-            "launcher: actor {} exited with {}; restarting in {:.1} s (restart #{}). Last lines of its stderr:\n{}",
-            self.id,
-            describe(&status),
-            backoff.as_secs_f64(),
-            self.restarts + 1,
-            launch.log_tail(&format!("actor-{}.err", self.id), 5)
-        ));
-        self.restart_at = Some(Instant::now() + backoff);
-        true
-    }
-
-    fn restart_if_due(&mut self, launch: &Launch) -> Result<()> {
-        if self.restart_at.is_none_or(|t| Instant::now() < t) {
-            return Ok(());
-        }
-        self.restarts += 1;
-        self.child = Some(launch.spawn_actor(self.id, self.restarts)?);
-        self.started = Instant::now();
-        self.restart_at = None;
-        Ok(())
-    }
-
-    /// Waits for a SIGTERMed actor to exit; kills it after the deadline.
-    fn wait_stopped(&mut self) {
-        let Some(c) = &mut self.child else { return };
-        if wait_until(c, ACTOR_STOP_DEADLINE).is_none() {
-            navfleet_core::elog!(
-                "launcher: actor {} did not stop within {} s; killing it",
-                self.id,
-                ACTOR_STOP_DEADLINE.as_secs()
-            );
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
 /// The running launch: its children, the sampled counters, and whether it has failed.
 struct Supervisor {
     launch: Launch,
-    learner: Child,
-    actors: Vec<ActorSlot>,
+    learner: Slot,
+    actors: Vec<Slot>,
     meter: Meter,
     /// Mirrors the run's JSON lines into `tb/` (TensorBoard).
     tb: Mirror,
@@ -451,11 +398,11 @@ impl Supervisor {
     /// On an error, the children already started are killed and reaped before it is returned.
     fn spawn(launch: Launch) -> Result<Self> {
         let tb = Mirror::start(&launch.dir)?;
-        let mut learner = launch.spawn_learner()?;
+        let mut learner = Slot::new(Role::Learner, launch.spawn_learner(0)?);
         let mut actors = Vec::new();
         let started = (0..launch.actors)
             .try_for_each(|id| {
-                actors.push(ActorSlot::new(id, launch.spawn_actor(id, 0)?));
+                actors.push(Slot::new(Role::Actor(id), launch.spawn_actor(id, 0)?));
                 Ok(())
             })
             .and_then(|()| Meter::new(&launch.dir, launch.mode.name(), &launch.cfg.run));
@@ -464,8 +411,8 @@ impl Supervisor {
             Err(e) => {
                 for c in actors
                     .iter_mut()
-                    .filter_map(|s| s.child.as_mut())
                     .chain([&mut learner])
+                    .filter_map(|s| s.child.as_mut())
                 {
                     let _ = c.kill();
                     let _ = c.wait();
@@ -483,31 +430,38 @@ impl Supervisor {
         })
     }
 
-    /// Why the run must end regardless of its counters, if it must: a stop signal, or the
-    /// learner exited (a failure).
+    /// Why the run must end regardless of its counters, if it must: a stop signal.
     fn interruption(&mut self) -> Option<String> {
-        if signals::stop_requested() {
-            return Some(format!("signal {}", signals::last_signal()));
-        }
-        let Ok(Some(status)) = self.learner.try_wait() else {
-            return None;
-        };
-        self.failed = true;
-        Some(format!(
-            "the learner exited unexpectedly with {}; last lines of {}:\n{}",
-            describe(&status),
-            self.launch.logs.join("learner.err").display(),
-            self.launch.log_tail("learner.err", 20)
-        ))
+        signals::stop_requested().then(|| format!("signal {}", signals::last_signal()))
     }
 
-    /// Reaps exited actors and restarts those whose backoff is over; true if one had died.
-    fn tend_actors(&mut self) -> Result<bool> {
+    /// Reaps exited children, kills hung ones (no new counters record within
+    /// `supervise.heartbeat_timeout_s`), and restarts those whose backoff is over: the learner
+    /// from its latest checkpoint, actors with the next restart number. Returns whether one
+    /// died, or why the run must fail (a budget used up).
+    fn tend_children(&mut self) -> Result<Result<bool, String>> {
+        let sv = &self.launch.cfg.supervise;
+        let launch = &self.launch;
+        let log_tail = |name: &str| launch.log_tail(name, 20);
         let mut someone_died = false;
-        for s in &mut self.actors {
-            someone_died |= s.tend(&self.launch)?;
+        let slots = std::iter::once(&mut self.learner).chain(self.actors.iter_mut());
+        for s in slots {
+            let role = s.role;
+            let tended = s.tend(sv, log_tail, |restart| match role {
+                Role::Learner => launch.spawn_learner(restart),
+                Role::Actor(id) => launch.spawn_actor(id, restart),
+            })?;
+            if let Some(line) = s.obituary.take() {
+                append_line(&launch.dir.join("incarnations.jsonl"), &line.to_string())
+                    .context("writing incarnations.jsonl")?;
+            }
+            match tended {
+                Tended::Quiet | Tended::Restarted => {}
+                Tended::Died => someone_died = true,
+                Tended::GiveUp(why) => return Ok(Err(why)),
+            }
         }
-        Ok(someone_died)
+        Ok(Ok(someone_died))
     }
 
     /// Once per [`COUNTERS_INTERVAL`]: samples, shows and logs the counters (and mirrors the
@@ -517,6 +471,9 @@ impl Supervisor {
             return Ok(None);
         }
         let counters = reader.poll().context("reading the run's counters")?;
+        for slot in std::iter::once(&mut self.learner).chain(self.actors.iter_mut()) {
+            slot.observe(&counters);
+        }
         let (s, t) = self.meter.sample(counters);
         self.tb.tick();
         Ok(stop_condition(&self.launch.cfg.run, &s, t))
@@ -528,18 +485,33 @@ impl Supervisor {
             signal(c, libc::SIGTERM);
         }
         for s in &mut self.actors {
-            s.wait_stopped();
+            let Some(c) = &mut s.child else { continue };
+            if wait_until(c, ACTOR_STOP_DEADLINE).is_none() {
+                navfleet_core::elog!(
+                    "launcher: {} did not stop within {} s; killing it",
+                    s.role.name(),
+                    ACTOR_STOP_DEADLINE.as_secs()
+                );
+                let _ = c.kill();
+                let _ = c.wait();
+            }
         }
     }
 
     /// SIGTERMs a learner that is still running and waits for its final checkpoint; a failure
     /// or a kill after the deadline marks the run failed.
     fn stop_learner(&mut self) {
+        // A learner that waits for its restart has nothing to write.
+        let Some(learner) = self.learner.child.as_mut() else {
+            return;
+        };
         if self.failed {
+            let _ = learner.kill();
+            let _ = learner.wait();
             return;
         }
-        signal(&self.learner, libc::SIGTERM);
-        match wait_until(&mut self.learner, LEARNER_STOP_DEADLINE) {
+        signal(learner, libc::SIGTERM);
+        match wait_until(learner, LEARNER_STOP_DEADLINE) {
             Some(st) if !st.success() => {
                 self.failed = true;
                 navfleet_core::elog!(
@@ -555,8 +527,8 @@ impl Supervisor {
                     "launcher: the learner did not stop within {} s; killing it",
                     LEARNER_STOP_DEADLINE.as_secs()
                 );
-                let _ = self.learner.kill();
-                let _ = self.learner.wait();
+                let _ = learner.kill();
+                let _ = learner.wait();
             }
         }
     }
@@ -578,6 +550,11 @@ impl Supervisor {
             "actors": self.launch.actors,
             "mode": self.launch.mode.name(),
             "actor_restarts": self.actors.iter().map(|s| s.restarts).collect::<Vec<_>>(),
+            "learner_restarts": self.learner.restarts,
+            "hung_kills": {
+                "learner": self.learner.hung_kills,
+                "actors": self.actors.iter().map(|s| s.hung_kills).collect::<Vec<_>>(),
+            },
             "env_steps_per_s_mean": env_steps_per_s,
             "updates_per_s_mean": updates_per_s,
             "actor_summaries": collect_tagged(logs, "ACTOR_SUMMARY"),
@@ -837,15 +814,6 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn restart_backoff_doubles_from_half_a_second_up_to_30_s() {
-        let ms: Vec<u128> = (1..=9).map(|n| restart_backoff(n).as_millis()).collect();
-        assert_eq!(
-            ms,
-            vec![500, 1000, 2000, 4000, 8000, 16000, 30000, 30000, 30000]
-        );
-    }
 
     #[test]
     fn tagged_lines_become_objects_with_numbers() {

@@ -29,8 +29,10 @@ use thiserror::Error;
 use crate::algo::TrainingProgress;
 use crate::replay::ReplayBuffer;
 
-/// Checkpoint format version (metadata key `navfleet.format`).
-pub const CHECKPOINT_FORMAT: u32 = 1;
+/// Checkpoint format version (metadata key `navfleet.format`). Format 2 added the
+/// `navfleet.checksum` metadata key (format-1 checkpoints of earlier revisions are refused by
+/// name: without a checksum a flipped bit in a weight would go unnoticed).
+pub const CHECKPOINT_FORMAT: u32 = 2;
 /// Replay file magic.
 pub const REPLAY_MAGIC: [u8; 8] = *b"NFREPLAY";
 /// Replay file format version.
@@ -96,6 +98,54 @@ pub enum CheckpointError {
         /// Directory searched.
         path: PathBuf,
     },
+    /// The stored checksum does not match the file's contents (a flipped bit, a torn copy).
+    #[error("{path}: checksum mismatch: stored {stored:#018x}, contents hash to {actual:#018x}")]
+    Checksum {
+        /// File.
+        path: PathBuf,
+        /// Checksum in the metadata.
+        stored: u64,
+        /// Checksum of what was read.
+        actual: u64,
+    },
+}
+
+/// FNV-1a over the metadata JSON and every tensor (by name, in name order): what
+/// `navfleet.checksum` holds.
+fn model_checksum<'a>(meta_json: &str, tensors: impl Iterator<Item = (&'a str, &'a [u8])>) -> u64 {
+    let mut t: Vec<(&str, &[u8])> = tensors.collect();
+    t.sort_by(|a, b| a.0.cmp(b.0));
+    let mut buf = Vec::with_capacity(meta_json.len() + t.iter().map(|x| x.0.len() + x.1.len() + 1).sum::<usize>());
+    buf.extend_from_slice(meta_json.as_bytes());
+    for (name, bytes) in t {
+        buf.extend_from_slice(name.as_bytes());
+        buf.push(0);
+        buf.extend_from_slice(bytes);
+    }
+    fnv1a64(&buf)
+}
+
+/// Removes what an interrupted [`write_checkpoint`] left under `dir` (`.tmp-*` directories of
+/// a checkpoint being written, `.old-*` of one being replaced); returns what it removed. Only
+/// one learner writes a run's checkpoints at a time (the launcher holds the run directory), so
+/// anything of that kind is stale when a learner starts.
+pub fn remove_stale_temps(dir: &Path) -> Result<Vec<PathBuf>, CheckpointError> {
+    let mut removed = Vec::new();
+    let entries = match fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(removed),
+        Err(e) => return Err(io(dir)(e)),
+    };
+    for e in entries {
+        let e = e.map_err(io(dir))?;
+        let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with(".tmp-ckpt-") || name.starts_with(".old-ckpt-") {
+            let p = e.path();
+            fs::remove_dir_all(&p).map_err(io(&p))?;
+            removed.push(p);
+        }
+    }
+    Ok(removed)
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
@@ -256,8 +306,16 @@ pub fn write_checkpoint(
         path: tmp.clone(),
         reason: format!("metadata does not serialise: {e}"),
     })?;
+    let checksum = model_checksum(
+        &meta_json,
+        data.tensors
+            .iter()
+            .zip(&bytes)
+            .map(|((n, _, _), b)| (n.as_str(), b.as_slice())),
+    );
     let mut info = HashMap::new();
     info.insert("navfleet.format".to_string(), CHECKPOINT_FORMAT.to_string());
+    info.insert("navfleet.checksum".to_string(), format!("{checksum:016x}"));
     info.insert("navfleet.meta".to_string(), meta_json);
     let model = safetensors::tensor::serialize(views, Some(info)).map_err(|e| {
         CheckpointError::Safetensors {
@@ -270,11 +328,19 @@ pub fn write_checkpoint(
         write_synced(&tmp.join("replay.bin"), &encode_replay(r))?;
     }
     sync_dir(&tmp)?;
-    if final_path.exists() {
-        fs::remove_dir_all(&final_path).map_err(io(&final_path))?;
+    // A checkpoint of the same version and env steps (no progress since the last one) is
+    // moved aside, not deleted, before the new one takes its name: a kill at any point leaves
+    // a complete checkpoint under the final name or under `.old-*` next to it.
+    let old = dir.join(format!(".old-{name}-{}", std::process::id()));
+    let replacing = final_path.exists();
+    if replacing {
+        fs::rename(&final_path, &old).map_err(io(&final_path))?;
     }
     fs::rename(&tmp, &final_path).map_err(io(&final_path))?;
     sync_dir(dir)?;
+    if replacing {
+        fs::remove_dir_all(&old).map_err(io(&old))?;
+    }
     let all = list_checkpoints(dir)?;
     if all.len() > keep_last {
         for old in &all[..all.len() - keep_last] {
@@ -358,8 +424,27 @@ pub fn read_checkpoint(path: &Path) -> Result<CheckpointData, CheckpointError> {
         });
     }
     let st = SafeTensors::deserialize(&bytes).map_err(st_err)?;
+    let stored = info
+        .get("navfleet.checksum")
+        .and_then(|c| u64::from_str_radix(c, 16).ok())
+        .ok_or_else(|| CheckpointError::Foreign {
+            path: model_path.clone(),
+            reason: "metadata key 'navfleet.checksum' missing or not hexadecimal".into(),
+        })?;
+    let views = st.tensors();
+    let actual = model_checksum(
+        &info["navfleet.meta"],
+        views.iter().map(|(n, v)| (n.as_str(), v.data())),
+    );
+    if actual != stored {
+        return Err(CheckpointError::Checksum {
+            path: model_path.clone(),
+            stored,
+            actual,
+        });
+    }
     let mut tensors = Vec::new();
-    for (name, view) in st.tensors() {
+    for (name, view) in views {
         if view.dtype() != Dtype::F32 {
             return Err(CheckpointError::Foreign {
                 path: model_path.clone(),

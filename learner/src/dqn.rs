@@ -291,6 +291,9 @@ impl Algorithm for Dqn {
                     self.cfg.replay_capacity
                 )));
             }
+            if let Err(reason) = saved.check_values(self.online.layout().n_actions) {
+                return Err(r.mismatch(format!("replay contents: {reason}")));
+            }
             self.replay = saved.clone();
         }
         self.replay.set_rng_state(p.replay_rng);

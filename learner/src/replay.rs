@@ -138,6 +138,31 @@ impl ReplayBuffer {
         Ok(())
     }
 
+    /// Checks the stored transitions (the first `len`) the way ingest checks arriving ones:
+    /// actions below `n_actions`, finite observations and rewards, discounts in [0, 1]. A replay
+    /// file that passes its checksum can still come from another run or a hand-made file.
+    pub fn check_values(&self, n_actions: usize) -> Result<(), String> {
+        let n = self.len;
+        if let Some(i) = self.action[..n].iter().position(|&a| a as usize >= n_actions) {
+            return Err(format!(
+                "entry {i} has action {}, the network has {n_actions}",
+                self.action[i]
+            ));
+        }
+        let d = self.obs_dim;
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        if !finite(&self.obs[..n * d]) || !finite(&self.next_obs[..n * d]) {
+            return Err("non-finite observation values".into());
+        }
+        if !finite(&self.reward[..n]) {
+            return Err("non-finite rewards".into());
+        }
+        if let Some(i) = self.discount[..n].iter().position(|x| !(0.0..=1.0).contains(x)) {
+            return Err(format!("entry {i} has discount {} outside [0, 1]", self.discount[i]));
+        }
+        Ok(())
+    }
+
     /// Appends one (n-step) transition.
     pub fn push(
         &mut self,

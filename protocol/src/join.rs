@@ -105,6 +105,26 @@ pub fn wait_for_run_info<S: Service>(
     }
 }
 
+/// Watches the run's announcement after joining: a learner restarted by the launcher announces
+/// a new [`RunInfo::incarnation`], and the actors readdress their batches to it.
+#[derive(Debug)]
+pub struct RunInfoWatcher<S: Service> {
+    subscriber: iceoryx2::port::subscriber::Subscriber<S, RunInfo, ()>,
+}
+
+impl<S: Service> RunInfoWatcher<S> {
+    /// Subscribes to the run's announcements (the newest one arrives as history).
+    pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
+        let subscriber = subscriber(&services::open_run_info(node, limits)?, names::RUN_INFO)?;
+        Ok(Self { subscriber })
+    }
+
+    /// The newest announcement received since the last call, if any.
+    pub fn latest(&self) -> Result<Option<RunInfo>, crate::error::PollError> {
+        drain_latest(&self.subscriber, names::RUN_INFO, |s| **s)
+    }
+}
+
 /// The learner's side of the handshake: publishes its [`RunInfo`] and keeps it visible to
 /// processes that join later.
 #[derive(Debug)]

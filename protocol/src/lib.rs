@@ -36,7 +36,7 @@ pub use isolation::{
     create_node, iox2_cli_config_toml, iox_config, leftover_files, remove_run_files,
     validate_prefix, MAX_PREFIX_LEN,
 };
-pub use join::{check_join, wait_for_run_info, JoinExpectation, RunAnnouncer};
+pub use join::{check_join, wait_for_run_info, JoinExpectation, RunAnnouncer, RunInfoWatcher};
 pub use pace::{PacePublisher, PaceSubscriber};
 pub use payload::*;
 pub use ports::unix_ns;
@@ -48,7 +48,7 @@ pub use weights::{check_weights, WeightsPublisher, WeightsSubscriber};
 
 /// Version of the wire protocol. Bump it (and the `.vN` suffix of the changed type names) on
 /// every layout or semantics change; peers of different versions refuse each other by name.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Process-wide iceoryx2 service flavour used by navfleet processes: ports are used from the
 /// thread that created them, so the cheaper single-threaded variant suffices.

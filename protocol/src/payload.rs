@@ -62,7 +62,7 @@ impl TransitionMeta {
 /// successor is the true `s_{t+1}` even at an episode end (the final observation, not the reset
 /// one), so nothing is lost at episode boundaries and truncations can bootstrap.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("navfleet.TransitionBatchHeader.v1")]
+#[type_name("navfleet.TransitionBatchHeader.v2")]
 #[repr(C)]
 pub struct TransitionBatchHeader {
     /// [`crate::PROTOCOL_VERSION`] of the sender.
@@ -77,6 +77,10 @@ pub struct TransitionBatchHeader {
     /// Incarnation of the actor process (restarts get a new one), so a restarted actor's
     /// `batch_seq` starting again at 0 is not mistaken for a duplicate.
     pub incarnation: u64,
+    /// Incarnation of the learner the batch is meant for (its [`RunInfo::incarnation`]): a
+    /// restarted learner refuses batches addressed to its predecessor, so the actor can count
+    /// them as lost with that learner instead of them being acknowledged twice or never.
+    pub learner_incarnation: u64,
     /// Observation length in f32 values.
     pub obs_dim: u32,
     /// Number of valid entries in `meta` (1..=MAX_BATCH).
@@ -93,6 +97,7 @@ impl Default for TransitionBatchHeader {
             config_hash: 0,
             batch_seq: 0,
             incarnation: 0,
+            learner_incarnation: 0,
             obs_dim: 0,
             len: 0,
             meta: [TransitionMeta::default(); MAX_BATCH],
@@ -223,13 +228,16 @@ pub struct AckEntry {
 /// a publisher that is gone before the subscriber attached to it; without the receipt, the last
 /// batches of a short-lived actor could vanish uncounted.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("navfleet.Acks.v1")]
+#[type_name("navfleet.Acks.v2")]
 #[repr(C)]
 pub struct Acks {
     /// [`crate::PROTOCOL_VERSION`].
     pub protocol_version: u32,
     /// Valid entries in `entries`.
     pub len: u32,
+    /// Incarnation of the learner that wrote the receipt: counts of an earlier learner say
+    /// nothing about what the current one has received.
+    pub learner_incarnation: u64,
     /// Entries, most recently active first.
     pub entries: [AckEntry; MAX_ACKS],
 }
@@ -239,6 +247,7 @@ impl Default for Acks {
         Self {
             protocol_version: 0,
             len: 0,
+            learner_incarnation: 0,
             entries: [AckEntry::default(); MAX_ACKS],
         }
     }
@@ -325,12 +334,16 @@ mod tests {
         assert_eq!(size_of::<TransitionMeta>(), 8 + 8 + 4 * 6);
         assert_eq!(
             size_of::<TransitionBatchHeader>(),
-            4 + 4 + 8 + 8 + 8 + 4 + 4 + MAX_BATCH * size_of::<TransitionMeta>()
+            4 + 4 + 8 + 8 + 8 + 8 + 4 + 4 + MAX_BATCH * size_of::<TransitionMeta>()
         );
         assert_eq!(size_of::<WeightsHeader>(), 4 + 4 + 8 * 5 + 4 + 4);
         assert_eq!(size_of::<Counters>(), 4 * 4 + 8 * 14 + 4 * 8);
         assert_eq!(size_of::<Control>(), 4 + 4 + 8 + 8);
         assert_eq!(size_of::<RunInfo>(), 4 + 4 + 8 + 4 + 4 + 8 + 8 + 8);
+        assert_eq!(
+            size_of::<Acks>(),
+            4 + 4 + 8 + MAX_ACKS * size_of::<AckEntry>()
+        );
         assert!(align_of::<TransitionBatchHeader>() <= 8);
     }
 
@@ -344,7 +357,7 @@ mod tests {
         assert_eq!(name::<TransitionMeta>(), "navfleet.TransitionMeta.v1");
         assert_eq!(
             name::<TransitionBatchHeader>(),
-            "navfleet.TransitionBatchHeader.v1"
+            "navfleet.TransitionBatchHeader.v2"
         );
         assert_eq!(name::<WeightsHeader>(), "navfleet.WeightsHeader.v1");
         assert_eq!(name::<Counters>(), "navfleet.Counters.v1");

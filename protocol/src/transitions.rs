@@ -6,10 +6,11 @@
 //! ```text
 //! // actor
 //! let mut tx = TransitionSender::new(&node, &limits, id, incarnation, hash, obs_dim, 64, timeout)?;
+//! tx.address_learner(run_info.incarnation)?; // again when a restarted learner announces itself
 //! tx.push(meta, &obs, &next_obs)?;            // flushes on its own when a batch is full
 //! let stats = tx.finish(Duration::from_secs(10))?; // flush, then wait for the receipt
 //! // learner
-//! let mut rx = TransitionReceiver::new(&node, &limits, hash, obs_dim)?;
+//! let mut rx = TransitionReceiver::new(&node, &limits, hash, obs_dim, my_incarnation)?;
 //! rx.wait(Duration::from_millis(10))?;
 //! rx.drain(|batch| replay.extend(batch))?;
 //! ```
@@ -50,6 +51,15 @@ pub struct SenderStats {
     /// Delivered transitions the learner had not acknowledged when [`TransitionSender::finish`]
     /// gave up waiting (possibly lost with the queue); part of `delivered`.
     pub unacknowledged: u64,
+    /// Delivered transitions that a learner incarnation never acknowledged before it was
+    /// replaced (it crashed or was restarted with their batches in its queue): lost with it,
+    /// counted here, part of `delivered`. So `delivered = acknowledged + lost + in flight`.
+    pub lost: u64,
+    /// Delivered transitions acknowledged by any learner incarnation (as of the latest
+    /// receipts; exact after [`TransitionSender::finish`]).
+    pub acknowledged: u64,
+    /// The part of `acknowledged` that the current learner incarnation acknowledged.
+    pub acknowledged_by_current: u64,
 }
 
 /// Sends transitions in batches of up to [`MAX_BATCH`] and accounts for every one of them.
@@ -70,6 +80,12 @@ pub struct TransitionSender<S: Service> {
     send_timeout: Duration,
     stats: SenderStats,
     acks: Subscriber<S, Acks, ()>,
+    /// Transitions delivered to the current learner incarnation (`header.learner_incarnation`).
+    delivered_current: u64,
+    /// The current learner's latest receipt for this sender.
+    acked_current: u64,
+    /// What earlier learner incarnations acknowledged.
+    acked_before: u64,
 }
 
 impl<S: Service> TransitionSender<S> {
@@ -128,19 +144,55 @@ impl<S: Service> TransitionSender<S> {
             send_timeout,
             stats: SenderStats::default(),
             acks,
+            delivered_current: 0,
+            acked_current: 0,
+            acked_before: 0,
         })
     }
 
-    /// How many of this sender's transitions the learner has acknowledged (latest receipt).
-    pub fn acknowledged(&self) -> Result<Option<u64>, PollError> {
+    /// Addresses every later batch to learner incarnation `learner_incarnation` (from its
+    /// [`crate::RunInfo`]). Call once after joining, and again when a restarted learner
+    /// announces itself: what the previous learner was delivered but never acknowledged is
+    /// counted in [`SenderStats::lost`]; the return value is that amount.
+    pub fn address_learner(&mut self, learner_incarnation: u64) -> Result<u64, PollError> {
+        if learner_incarnation == self.header.learner_incarnation {
+            return Ok(0);
+        }
+        self.acknowledged()?;
+        let lost = self.delivered_current.saturating_sub(self.acked_current);
+        self.stats.lost += lost;
+        self.acked_before += self.acked_current;
+        self.delivered_current = 0;
+        self.acked_current = 0;
+        self.header.learner_incarnation = learner_incarnation;
+        Ok(lost)
+    }
+
+    /// The learner incarnation batches are addressed to (0 before [`Self::address_learner`]).
+    pub fn learner_incarnation(&self) -> u64 {
+        self.header.learner_incarnation
+    }
+
+    /// Reads the newest receipts and returns how many of this sender's transitions the current
+    /// learner incarnation has acknowledged. Receipts of other learner incarnations are ignored.
+    pub fn acknowledged(&mut self) -> Result<u64, PollError> {
         let (id, inc) = (self.header.actor_id, self.header.incarnation);
-        drain_latest(&self.acks, names::ACKS, |a| {
-            a.entries[..(a.len as usize).min(MAX_ACKS)]
-                .iter()
-                .find(|e| e.actor_id == id && e.incarnation == inc)
-                .map(|e| e.transitions)
-                .unwrap_or(0)
-        })
+        let learner = self.header.learner_incarnation;
+        let latest = drain_latest(&self.acks, names::ACKS, |a| {
+            (a.learner_incarnation == learner).then(|| {
+                a.entries[..(a.len as usize).min(MAX_ACKS)]
+                    .iter()
+                    .find(|e| e.actor_id == id && e.incarnation == inc)
+                    .map(|e| e.transitions)
+                    .unwrap_or(0)
+            })
+        })?;
+        if let Some(Some(n)) = latest {
+            self.acked_current = self.acked_current.max(n);
+        }
+        self.stats.acknowledged = self.acked_before + self.acked_current;
+        self.stats.acknowledged_by_current = self.acked_current;
+        Ok(self.acked_current)
     }
 
     /// Flushes, then waits up to `timeout` until the learner has acknowledged every delivered
@@ -149,17 +201,14 @@ impl<S: Service> TransitionSender<S> {
     pub fn finish(&mut self, timeout: Duration) -> Result<SenderStats, ProtocolError> {
         self.flush()?;
         let start = Instant::now();
-        let mut acked = 0;
         loop {
-            if let Some(a) = self.acknowledged()? {
-                acked = a;
-            }
-            if acked >= self.stats.delivered || start.elapsed() >= timeout {
+            let acked = self.acknowledged()?;
+            if acked >= self.delivered_current || start.elapsed() >= timeout {
                 break;
             }
             std::thread::sleep(Duration::from_millis(1));
         }
-        self.stats.unacknowledged = self.stats.delivered.saturating_sub(acked);
+        self.stats.unacknowledged = self.delivered_current.saturating_sub(self.acked_current);
         Ok(self.stats)
     }
 
@@ -230,6 +279,7 @@ impl<S: Service> TransitionSender<S> {
         };
         if delivered {
             self.stats.delivered += len as u64;
+            self.delivered_current += len as u64;
             self.stats.batches += 1;
             // A lost wake-up only delays the learner until its wait times out.
             let _ = self.notifier.notify();
@@ -368,6 +418,9 @@ pub struct ReceiverStats {
     /// Batches missing according to per-actor `batch_seq` gaps (dropped by the actor, which
     /// counts their transitions).
     pub missing_batches: u64,
+    /// Transitions in batches addressed to an earlier learner incarnation (sent just before an
+    /// actor noticed the restart): refused, not acknowledged, so their actor counts them lost.
+    pub stale: u64,
 }
 
 /// Receives and validates transition batches from all actors.
@@ -377,6 +430,7 @@ pub struct TransitionReceiver<S: Service> {
     listener: Listener<S>,
     config_hash: u64,
     obs_dim: u32,
+    learner_incarnation: u64,
     next_seq: HashMap<(u32, u64), u64>,
     stats: ReceiverStats,
     last_refusal: Option<String>,
@@ -389,12 +443,14 @@ pub struct TransitionReceiver<S: Service> {
 }
 
 impl<S: Service> TransitionReceiver<S> {
-    /// Subscribes to the transitions of a run with `config_hash` and `obs_dim`.
+    /// Subscribes to the transitions of a run with `config_hash` and `obs_dim`, for the learner
+    /// incarnation `learner_incarnation` (the one it announces in its [`crate::RunInfo`]).
     pub fn new(
         node: &Node<S>,
         limits: &Limits,
         config_hash: u64,
         obs_dim: u32,
+        learner_incarnation: u64,
     ) -> Result<Self, PortError> {
         let subscriber = services::open_transitions(node, limits)?
             .subscriber_builder()
@@ -422,6 +478,7 @@ impl<S: Service> TransitionReceiver<S> {
             listener,
             config_hash,
             obs_dim,
+            learner_incarnation,
             next_seq: HashMap::new(),
             stats: ReceiverStats::default(),
             last_refusal: None,
@@ -457,6 +514,17 @@ impl<S: Service> TransitionReceiver<S> {
                 .map_err(PollError::receive(names::TRANSITIONS))?;
             let Some(sample) = sample else { break };
             let header = sample.user_header();
+            if header.learner_incarnation != self.learner_incarnation {
+                let n = header.len.min(MAX_BATCH as u32) as u64;
+                self.stats.stale += n;
+                self.stats.refused_batches += 1;
+                self.stats.refused += n;
+                self.last_refusal = Some(format!(
+                    "refused batch from actor {} (incarnation {}): addressed to learner incarnation {}, this learner is {}",
+                    header.actor_id, header.incarnation, header.learner_incarnation, self.learner_incarnation
+                ));
+                continue;
+            }
             self.activity += 1;
             let entry = self
                 .received
@@ -505,6 +573,7 @@ impl<S: Service> TransitionReceiver<S> {
         entries.sort_by_key(|(_, (_, tick))| std::cmp::Reverse(*tick));
         let mut acks = Acks {
             protocol_version: PROTOCOL_VERSION,
+            learner_incarnation: self.learner_incarnation,
             ..Default::default()
         };
         for (slot, ((actor_id, incarnation), (transitions, _))) in

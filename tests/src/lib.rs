@@ -5,9 +5,11 @@
 //! - [`fixtures`]: the launcher's integration-test fixtures (running `launcher`, images,
 //!   synthetic checkpoints).
 //! - [`peer_weights`]: the synthetic weights `iox-peer` and `transport-bench` exchange.
+//! - [`runs`]: driving whole `launcher train` runs (processes, files, checkpoints).
 
 pub mod fixtures;
 pub mod peer_weights;
+pub mod runs;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};

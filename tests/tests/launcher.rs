@@ -2,48 +2,15 @@
 //! test (so a unique iceoryx2 prefix per run), and deadline waits plus a watchdog so a hang fails.
 
 use navfleet_tests::fixtures::FAST_TRAIN as FAST;
+use navfleet_tests::runs::{actor_pid, checkpoints, lines, pids_matching, prefix, sum, wait_for};
 use navfleet_tests::{assert_success, read_json, workspace_bin, KillOnDrop, TempDir, Watchdog};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Starts `launcher train` on `run_dir` with [`FAST`] and `extra`, watched by `wd`.
 fn train(wd: &Watchdog, run_dir: &Path, extra: &[&str]) -> KillOnDrop {
-    let mut c = Command::new(workspace_bin("launcher"));
-    c.arg("train")
-        .arg("--run-dir")
-        .arg(run_dir)
-        .args(FAST)
-        .args(extra);
-    let child = KillOnDrop::spawn("launcher", &mut c);
-    wd.watch(&child);
-    child
-}
-
-fn sum(v: &serde_json::Value, key: &str) -> f64 {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|a| a[key].as_f64().unwrap())
-        .sum()
-}
-
-fn checkpoints(run: &Path) -> Vec<PathBuf> {
-    std::fs::read_dir(run.join("checkpoints"))
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.path())
-                .filter(|p| p.join("model.safetensors").exists())
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
-fn prefix(run: &Path) -> String {
-    read_json(&run.join("run.json"))["prefix"]
-        .as_str()
-        .unwrap()
-        .to_string()
+    navfleet_tests::runs::train(wd, run_dir, FAST, extra)
 }
 
 /// Every transition the actors produced was received by the learner or counted as dropped.
@@ -62,23 +29,6 @@ fn assert_accounting(run: &Path) -> serde_json::Value {
     );
     assert_eq!(unacked, 0.0, "{s:#}");
     s
-}
-
-fn wait_for(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !f() {
-        assert!(
-            start.elapsed() < timeout,
-            "watchdog: {what} did not happen within {timeout:?}"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
-fn lines(path: &Path) -> usize {
-    std::fs::read_to_string(path)
-        .map(|t| t.lines().count())
-        .unwrap_or(0)
 }
 
 #[test]
@@ -215,28 +165,6 @@ fn max_episodes_stops_the_run_and_every_finished_episode_is_logged() {
     );
 }
 
-/// Pids of the processes whose command line (NUL-separated) matches `f`.
-fn pids_matching(f: impl Fn(&str) -> bool) -> Vec<i32> {
-    let Ok(dir) = std::fs::read_dir("/proc") else {
-        return Vec::new();
-    };
-    dir.flatten()
-        .filter_map(|e| {
-            let pid = e.file_name().to_string_lossy().parse::<i32>().ok()?;
-            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
-            f(&String::from_utf8_lossy(&cmd)).then_some(pid)
-        })
-        .collect()
-}
-
-fn actor_pid(run: &Path, id: u32) -> Option<i32> {
-    let needle = format!("--actor-id\0{id}\0");
-    let run_s = run.display().to_string();
-    pids_matching(|cmd| cmd.contains(&needle) && cmd.contains(&run_s))
-        .first()
-        .copied()
-}
-
 #[test]
 fn a_sigkilled_actor_is_restarted_and_the_run_completes() {
     let wd = Watchdog::new("sigkill_actor", Duration::from_secs(240));
@@ -297,7 +225,17 @@ fn sigint_stops_everything_in_order_with_a_final_checkpoint_and_no_leftovers() {
     let child = train(
         &wd,
         &run,
-        &["--actors", "2", "--set", "run.max_seconds=150"],
+        &[
+            "--actors",
+            "2",
+            "--set",
+            "run.max_seconds=150",
+            // Neither a periodic nor a new-best checkpoint: the only one must be the final one.
+            "--set",
+            "learner.checkpoint.interval_secs=600",
+            "--set",
+            "eval.interval_s=0",
+        ],
     );
     wait_for("training started", Duration::from_secs(90), || {
         lines(&run.join("metrics.jsonl")) >= 2

@@ -61,7 +61,9 @@ pub const MAX_KEEP_LAST: u64 = 1000;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CheckpointConfig {
-    /// Seconds between checkpoints, in (0, [`crate::config::MAX_SECONDS`]]. Default 600.
+    /// Seconds between checkpoints, in (0, [`crate::config::MAX_SECONDS`]]. Default 30, so a
+    /// learner the launcher restarts after a crash loses at most about 30 s of training (the
+    /// learner also checkpoints after every evaluation that sets a new best success rate).
     pub interval_secs: f64,
     /// Checkpoints kept (older ones are deleted), 1..=[`MAX_KEEP_LAST`]. Default 3.
     pub keep_last: usize,
@@ -72,7 +74,7 @@ pub struct CheckpointConfig {
 impl Default for CheckpointConfig {
     fn default() -> Self {
         Self {
-            interval_secs: 600.0,
+            interval_secs: 30.0,
             keep_last: 3,
             include_replay: true,
         }

@@ -194,6 +194,49 @@ impl Default for EvalConfig {
     }
 }
 
+/// How the launcher supervises its children (`[supervise]`): restarts, their budgets, and the
+/// heartbeat watchdog.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SuperviseConfig {
+    /// A child whose counters record has not changed for this many seconds is taken as hung:
+    /// killed and restarted (the learner from its latest checkpoint). 0 = no watchdog; else in
+    /// [1, [`crate::config::MAX_SECONDS`]]. Default 30 (above the longest checkpoint write of
+    /// a default run by two orders of magnitude).
+    pub heartbeat_timeout_s: f64,
+    /// Seconds a freshly started child may take before its first counters record (setup:
+    /// libtorch start-up, resuming a checkpoint with a large replay buffer), in
+    /// [1, [`crate::config::MAX_SECONDS`]]. Default 120.
+    pub startup_timeout_s: f64,
+    /// Learner restarts the run allows (each resumes from the latest usable checkpoint); one
+    /// more failure fails the run. In 0..=1000; default 5.
+    pub learner_restarts: u32,
+    /// Restarts allowed per actor id over the run, in 0..=1,000,000; default 1000.
+    pub actor_restarts: u32,
+    /// Failures in a row without progress (a process that exits or hangs before it published
+    /// progress: an actor that delivered no transition, a learner that made no update since its
+    /// start) that fail the run, whatever budget is left: a child that cannot start must not
+    /// restart forever. In 1..=1000; default 5.
+    pub failures_in_a_row: u32,
+}
+
+/// Largest `supervise.learner_restarts`.
+pub const MAX_LEARNER_RESTARTS: u64 = 1000;
+/// Largest `supervise.actor_restarts`.
+pub const MAX_ACTOR_RESTARTS: u64 = 1_000_000;
+
+impl Default for SuperviseConfig {
+    fn default() -> Self {
+        Self {
+            heartbeat_timeout_s: 30.0,
+            startup_timeout_s: 120.0,
+            learner_restarts: 5,
+            actor_restarts: 1000,
+            failures_in_a_row: 5,
+        }
+    }
+}
+
 /// A whole run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
@@ -208,6 +251,8 @@ pub struct RunConfig {
     pub learner: LearnerConfig,
     /// Periodic evaluation.
     pub eval: EvalConfig,
+    /// Supervision of the run's processes by the launcher.
+    pub supervise: SuperviseConfig,
 }
 
 impl RunConfig {
@@ -407,6 +452,52 @@ impl RunConfig {
             max,
         )?;
         count("eval.max_attempts", e.max_attempts.into(), 1, max)?;
+        let sv = &self.supervise;
+        if sv.heartbeat_timeout_s != 0.0 {
+            ensure(
+                sv.heartbeat_timeout_s >= 1.0,
+                "supervise.heartbeat_timeout_s",
+                sv.heartbeat_timeout_s,
+                "must be 0 (off) or at least 1 s",
+            )?;
+        }
+        seconds_or_off("supervise.heartbeat_timeout_s", sv.heartbeat_timeout_s)?;
+        // An actor publishes its counters between world steps and after each send attempt, so
+        // a silence of one counters interval plus one send timeout is normal.
+        let quiet_ms = self.actor.counters_interval_ms + self.actor.send_timeout_ms;
+        ensure(
+            sv.heartbeat_timeout_s == 0.0 || sv.heartbeat_timeout_s * 1000.0 >= 2.0 * quiet_ms as f64,
+            "supervise.heartbeat_timeout_s",
+            sv.heartbeat_timeout_s,
+            format!(
+                "must be 0 (off) or at least twice actor.counters_interval_ms + actor.send_timeout_ms ({quiet_ms} ms)"
+            ),
+        )?;
+        ensure(
+            sv.startup_timeout_s >= 1.0,
+            "supervise.startup_timeout_s",
+            sv.startup_timeout_s,
+            "must be at least 1 s",
+        )?;
+        seconds_or_off("supervise.startup_timeout_s", sv.startup_timeout_s)?;
+        count(
+            "supervise.learner_restarts",
+            sv.learner_restarts.into(),
+            0,
+            MAX_LEARNER_RESTARTS,
+        )?;
+        count(
+            "supervise.actor_restarts",
+            sv.actor_restarts.into(),
+            0,
+            MAX_ACTOR_RESTARTS,
+        )?;
+        count(
+            "supervise.failures_in_a_row",
+            sv.failures_in_a_row.into(),
+            1,
+            1000,
+        )?;
         self.env.validate()?;
         let layout = self
             .learner

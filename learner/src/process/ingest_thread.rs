@@ -103,6 +103,7 @@ impl IngestThread {
             &self.limits,
             self.info.config_hash,
             self.info.obs_dim,
+            self.info.incarnation,
         )
         .context("subscribing to transitions")?;
         // Announce only once the subscriber exists, so actors' first batches have a receiver.

@@ -50,6 +50,53 @@ pub fn run(args: LearnerArgs) -> Result<()> {
     p.shutdown(reason)
 }
 
+/// Resumes from the newest checkpoint under `dir` that loads; a corrupt or unusable one is
+/// reported and the next older one tried. No checkpoint at all is an error naming `dir`.
+fn resume_newest_good(
+    cfg: &RunConfig,
+    obs_dim: usize,
+    n_actions: usize,
+    dir: &std::path::Path,
+) -> Result<Learner> {
+    let all = crate::checkpoint::list_checkpoints(dir)?;
+    if all.is_empty() {
+        anyhow::bail!(
+            "--resume: no checkpoint in {} (nothing to resume from)",
+            dir.display()
+        );
+    }
+    let mut failures = Vec::new();
+    for path in all.iter().rev() {
+        match Learner::resume(cfg.learner.clone(), obs_dim, n_actions, path) {
+            Ok(l) => {
+                if failures.is_empty() {
+                    navfleet_core::elog!("learner: resuming from {}", path.display());
+                } else {
+                    navfleet_core::elog!(
+                        "learner: resuming from {}, the newest usable checkpoint ({} newer one(s) unusable)",
+                        path.display(),
+                        failures.len()
+                    );
+                }
+                return Ok(l);
+            }
+            Err(e) => {
+                navfleet_core::elog!(
+                    "learner: checkpoint {} is unusable, falling back to the previous one: {:#}",
+                    path.display(),
+                    anyhow::Error::from(e)
+                );
+                failures.push(path.display().to_string());
+            }
+        }
+    }
+    anyhow::bail!(
+        "--resume: none of the {} checkpoints in {} is usable (see the reasons above)",
+        all.len(),
+        dir.display()
+    )
+}
+
 /// Ports of the learner's main thread.
 struct Ports {
     _node: iceoryx2::node::Node<Ipc>,
@@ -130,14 +177,17 @@ impl LearnerProcess {
         let ckpt_dir = args.run_dir.join("checkpoints");
         std::fs::create_dir_all(&ckpt_dir)
             .with_context(|| format!("creating {}", ckpt_dir.display()))?;
-        let learner = match crate::latest_checkpoint(&ckpt_dir) {
-            Ok(path) if args.resume => {
-                navfleet_core::elog!("learner: resuming from {}", path.display());
-                Learner::resume(cfg.learner.clone(), obs_dim, n_actions, &path)
-                    .with_context(|| format!("resuming from {}", path.display()))?
-            }
-            _ => Learner::new(cfg.learner.clone(), obs_dim, n_actions)
-                .context("building the learner")?,
+        for stale in crate::checkpoint::remove_stale_temps(&ckpt_dir)? {
+            navfleet_core::elog!(
+                "learner: removed {} (left by an interrupted checkpoint write)",
+                stale.display()
+            );
+        }
+        let learner = if args.resume {
+            resume_newest_good(&cfg, obs_dim, n_actions, &ckpt_dir)?
+        } else {
+            Learner::new(cfg.learner.clone(), obs_dim, n_actions)
+                .context("building the learner")?
         };
         let layout = learner.layout().clone();
         let info = RunInfo {
@@ -291,11 +341,15 @@ impl LearnerProcess {
     /// Collects a finished evaluation and starts the next one when due.
     fn evaluate(&mut self) -> Result<()> {
         let p = self.learner.progress();
-        self.eval.poll(EvalStamp {
+        let new_best = self.eval.poll(EvalStamp {
             time_s: self.timers.start.elapsed().as_secs_f64(),
             env_steps: p.env_steps,
             version: self.version,
         })?;
+        if new_best {
+            // A restart should not lose the best policy found so far.
+            self.save_checkpoint()?;
+        }
         self.eval
             .maybe_start(&self.cfg, &self.layout, &self.weights, p.env_steps)
     }
@@ -320,6 +374,10 @@ impl LearnerProcess {
         if self.timers.checkpoint.elapsed() < every {
             return Ok(());
         }
+        self.save_checkpoint()
+    }
+
+    fn save_checkpoint(&mut self) -> Result<()> {
         self.learner
             .save_checkpoint(&self.args.run_dir.join("checkpoints"))
             .context("writing a checkpoint")?;

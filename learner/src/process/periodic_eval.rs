@@ -20,6 +20,8 @@ pub(crate) struct PeriodicEval {
     done: u64,
     /// Success rate of the latest finished evaluation (NaN before the first).
     pub(crate) success: f32,
+    /// Best success rate so far in this learner incarnation (0 before the first, so an evaluation that reaches no target is no new best).
+    best: f64,
 }
 
 /// Where the learner was when an evaluation finished (for its `evals.jsonl` line).
@@ -38,6 +40,7 @@ impl PeriodicEval {
             last_start: Instant::now(),
             done: 0,
             success: f32::NAN,
+            best: 0.0,
         }
     }
 
@@ -70,15 +73,21 @@ impl PeriodicEval {
         Ok(())
     }
 
-    /// Collects a finished evaluation, if any, and appends its line to `evals.jsonl`.
-    pub(crate) fn poll(&mut self, at: EvalStamp) -> Result<()> {
+    /// Collects a finished evaluation, if any, and appends its line to `evals.jsonl`. True when
+    /// it set a new best success rate (the learner then checkpoints).
+    pub(crate) fn poll(&mut self, at: EvalStamp) -> Result<bool> {
         if !self.running.as_ref().is_some_and(|t| t.is_finished()) {
-            return Ok(());
+            return Ok(false);
         }
+        let mut new_best = false;
         match self.running.take().map(|t| t.join()) {
             Some(Ok(Ok(r))) => {
                 self.success = r.success_rate as f32;
                 self.done += 1;
+                if r.success_rate > self.best {
+                    self.best = r.success_rate;
+                    new_best = true;
+                }
                 let line = serde_json::json!({
                     "time_s": at.time_s,
                     "env_steps": at.env_steps,
@@ -100,7 +109,7 @@ impl PeriodicEval {
                 navfleet_core::elog!("learner: evaluation thread panicked");
             }
         }
-        Ok(())
+        Ok(new_best)
     }
 }
 

@@ -231,7 +231,7 @@ fn run(cli: Cli) -> Result<()> {
             timeout_s,
         } => {
             let node = proto::create_node::<Ipc>(prefix, "learner").context("creating node")?;
-            let mut rx = proto::TransitionReceiver::new(&node, &limits, config_hash, obs_dim)
+            let mut rx = proto::TransitionReceiver::new(&node, &limits, config_hash, obs_dim, 0)
                 .context("subscribing to transitions")?;
             let info = RunInfo {
                 protocol_version: announce_version.unwrap_or(proto::PROTOCOL_VERSION),
@@ -317,15 +317,19 @@ fn run(cli: Cli) -> Result<()> {
             no_join,
         } => {
             let node = proto::create_node::<Ipc>(prefix, &format!("actor{actor_id}"))?;
-            if !no_join {
+            // Without the handshake the batches are addressed to learner incarnation 0.
+            let learner_incarnation = if no_join {
+                0
+            } else {
                 join(
                     &node,
                     prefix,
                     &limits,
                     Duration::from_secs(10),
                     &shape.expectation(),
-                )?;
-            }
+                )?
+                .incarnation
+            };
             let RunShape {
                 obs_dim,
                 n_actions,
@@ -341,6 +345,7 @@ fn run(cli: Cli) -> Result<()> {
                 batch_len,
                 Duration::from_millis(send_timeout_ms),
             )?;
+            tx.address_learner(learner_incarnation)?;
             if let Some(v) = header_version {
                 tx.override_protocol_version(v);
             }
@@ -469,7 +474,7 @@ fn run(cli: Cli) -> Result<()> {
             ready_file,
         } => {
             let node = proto::create_node::<Ipc>(prefix, "holder")?;
-            let _rx = proto::TransitionReceiver::new(&node, &limits, 7, obs_dim as u32)?;
+            let _rx = proto::TransitionReceiver::new(&node, &limits, 7, obs_dim as u32, 0)?;
             let mut tx = proto::TransitionSender::new(
                 &node,
                 &limits,

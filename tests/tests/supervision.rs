@@ -1,0 +1,213 @@
+//! Supervision end to end: a killed learner is restarted from its checkpoint and the actors
+//! follow it with every transition accounted for; hung (SIGSTOPped) processes are detected by
+//! the heartbeat watchdog, killed and restarted.
+
+use navfleet_tests::fixtures::FAST_TRAIN;
+use navfleet_tests::runs::{
+    actor_pid, checkpoint_env_steps, checkpoints, learner_pid, prefix, send_signal, sum, train,
+    wait_for,
+};
+use navfleet_tests::{assert_success, read_json, TempDir, Watchdog};
+use std::path::Path;
+use std::time::Duration;
+
+/// For every actor: produced = delivered + dropped, and delivered = acknowledged (by some
+/// learner incarnation) + lost (with a learner that died) + unacknowledged; the last learner's
+/// receipts add up to what it says it received.
+fn assert_accounting_across_learners(run: &Path) -> serde_json::Value {
+    let s = read_json(&run.join("summary.json"));
+    let actors = s["actor_summaries"].as_array().unwrap().clone();
+    assert!(!actors.is_empty(), "{s:#}");
+    for a in &actors {
+        let f = |k: &str| a[k].as_f64().unwrap_or_else(|| panic!("{k} missing in {a}"));
+        assert_eq!(f("produced"), f("delivered") + f("dropped"), "{a}");
+        assert_eq!(
+            f("delivered"),
+            f("acknowledged") + f("lost") + f("unacknowledged"),
+            "{a}"
+        );
+        assert_eq!(f("unacknowledged"), 0.0, "{a}");
+    }
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    assert_eq!(
+        sum(&s["actor_summaries"], "acknowledged_by_last_learner"),
+        received,
+        "{s:#}"
+    );
+    s
+}
+
+#[test]
+fn a_sigkilled_learner_is_resumed_from_its_checkpoint_and_the_actors_follow_it() {
+    let wd = Watchdog::new("sigkill_learner", Duration::from_secs(300));
+    let dir = TempDir::new("kill-learner");
+    let run = dir.path().join("run");
+    let child = train(
+        &wd,
+        &run,
+        FAST_TRAIN,
+        &[
+            "--actors",
+            "2",
+            // A time budget: the run must outlive the kill and the restart.
+            "--set",
+            "run.max_seconds=30",
+            "--set",
+            "learner.checkpoint.interval_secs=1",
+        ],
+    );
+    let mut pid = None;
+    wait_for(
+        "the learner running with a checkpoint past its warm-up",
+        Duration::from_secs(120),
+        || {
+            pid = learner_pid(&run);
+            pid.is_some()
+                && checkpoints(&run)
+                    .last()
+                    .is_some_and(|c| checkpoint_env_steps(c) > 1000)
+        },
+    );
+    let before = checkpoints(&run);
+    send_signal(pid.unwrap(), libc::SIGKILL);
+    let out = child.wait_output(Duration::from_secs(240));
+    let stderr = assert_success(&out, "launcher");
+    let stderr = format!("{stderr}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        stderr.contains("learner exited with signal 9; restarting it from its latest usable checkpoint"),
+        "{stderr}"
+    );
+    let s = assert_accounting_across_learners(&run);
+    assert_eq!(s["learner_restarts"], 1, "{s:#}");
+    assert_eq!(s["failed"], false, "{s:#}");
+    assert_eq!(s["reason"], "run.max_seconds = 30 reached", "{s:#}");
+    // The replacement resumed (it did not start from scratch) and trained on.
+    let learner_err = std::fs::read_to_string(run.join("logs/learner.err")).unwrap();
+    assert!(learner_err.contains("learner: resuming from"), "{learner_err}");
+    let resumed_from = before.iter().map(|c| checkpoint_env_steps(c)).max().unwrap();
+    let final_steps = s["learner_summary"][0]["env_steps"].as_f64().unwrap() as u64;
+    assert!(final_steps > resumed_from, "{final_steps} <= {resumed_from}");
+    // Both actors noticed the new learner and readdressed their transitions to it.
+    for a in s["actor_summaries"].as_array().unwrap() {
+        assert_eq!(a["learner_restarts_seen"], 1.0, "{a}");
+    }
+    assert!(navfleet_protocol::leftover_files(&prefix(&run)).is_empty());
+}
+
+#[test]
+fn hung_learner_and_actor_are_killed_by_the_watchdog_and_restarted() {
+    let wd = Watchdog::new("sigstop", Duration::from_secs(300));
+    let dir = TempDir::new("hang");
+    let run = dir.path().join("run");
+    let child = train(
+        &wd,
+        &run,
+        FAST_TRAIN,
+        &[
+            "--actors",
+            "2",
+            "--set",
+            "run.max_seconds=40",
+            "--set",
+            "learner.checkpoint.interval_secs=1",
+            // The smallest heartbeat timeout the default actor settings allow.
+            "--set",
+            "supervise.heartbeat_timeout_s=5",
+        ],
+    );
+    let (mut learner, mut actor) = (None, None);
+    wait_for(
+        "the learner and actor 1 running, with a checkpoint",
+        Duration::from_secs(120),
+        || {
+            learner = learner_pid(&run);
+            actor = actor_pid(&run, 1);
+            learner.is_some() && actor.is_some() && !checkpoints(&run).is_empty()
+        },
+    );
+    // Alive but silent: only the missing heartbeat can tell.
+    send_signal(learner.unwrap(), libc::SIGSTOP);
+    send_signal(actor.unwrap(), libc::SIGSTOP);
+    let out = child.wait_output(Duration::from_secs(240));
+    let stdout = assert_success(&out, "launcher");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("learner was hung (no new counters record for"),
+        "{stdout}{stderr}"
+    );
+    assert!(
+        stderr.contains("actor 1 was hung (no new counters record for"),
+        "{stderr}"
+    );
+    let s = read_json(&run.join("summary.json"));
+    assert_eq!(s["failed"], false, "{s:#}");
+    assert_eq!(s["hung_kills"]["learner"], 1, "{s:#}");
+    assert_eq!(s["hung_kills"]["actors"][1], 1, "{s:#}");
+    assert_eq!(s["learner_restarts"], 1, "{s:#}");
+    assert!(s["actor_restarts"][1].as_u64().unwrap() >= 1, "{s:#}");
+    // The killed actor printed no summary; the others reconcile with the last learner.
+    for a in s["actor_summaries"].as_array().unwrap() {
+        let f = |k: &str| a[k].as_f64().unwrap();
+        assert_eq!(f("produced"), f("delivered") + f("dropped"), "{a}");
+        assert_eq!(
+            f("delivered"),
+            f("acknowledged") + f("lost") + f("unacknowledged"),
+            "{a}"
+        );
+    }
+    assert!(navfleet_protocol::leftover_files(&prefix(&run)).is_empty());
+}
+
+#[test]
+fn a_learner_that_cannot_start_fails_the_run_after_its_failures_in_a_row() {
+    let wd = Watchdog::new("crashloop", Duration::from_secs(240));
+    let dir = TempDir::new("crashloop");
+    let run = dir.path().join("run");
+    std::fs::create_dir_all(run.join("checkpoints/ckpt-000000000001-000000000000001"))
+        .unwrap();
+    // A checkpoint directory with garbage in it: every restart of the learner fails to resume.
+    std::fs::write(
+        run.join("checkpoints/ckpt-000000000001-000000000000001/model.safetensors"),
+        b"not a checkpoint",
+    )
+    .unwrap();
+    let child = train(
+        &wd,
+        &run,
+        FAST_TRAIN,
+        &[
+            "--actors",
+            "1",
+            "--set",
+            "run.max_seconds=120",
+            "--set",
+            "supervise.failures_in_a_row=2",
+            // The learner dies right after its start: no checkpoint of its own is written.
+            "--set",
+            "learner.checkpoint.interval_secs=600",
+        ],
+    );
+    // Let the first learner start, then kill it: its replacement must resume, cannot, and the
+    // run fails after two failures in a row without progress.
+    let mut pid = None;
+    wait_for("the learner running", Duration::from_secs(120), || {
+        pid = learner_pid(&run);
+        pid.is_some()
+    });
+    send_signal(pid.unwrap(), libc::SIGKILL);
+    let out = child.wait_output(Duration::from_secs(200));
+    assert_ne!(out.status.code(), Some(0), "the run must fail");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("supervise.failures_in_a_row = 2"),
+        "{stderr}"
+    );
+    let learner_err = std::fs::read_to_string(run.join("logs/learner.err")).unwrap();
+    assert!(
+        learner_err.contains("is unusable, falling back to the previous one"),
+        "{learner_err}"
+    );
+    let s = read_json(&run.join("summary.json"));
+    assert_eq!(s["failed"], true, "{s:#}");
+    assert!(navfleet_protocol::leftover_files(&prefix(&run)).is_empty());
+}
