@@ -158,6 +158,9 @@ struct Behaviour {
     version: u64,
     /// Epsilon of this actor, from the weights header.
     epsilon: f32,
+    /// Publication time of the loaded weights (tells a resumed learner's older version from
+    /// a stale message).
+    published_unix_ns: u64,
 }
 
 /// What the actor counts and reports.
@@ -171,6 +174,10 @@ struct Tally {
     /// Time spent waiting for the learner to catch up with its replay ratio.
     paused: Duration,
     last_counters: Instant,
+    /// Weight publications refused (the actor kept its previous weights).
+    weights_refused: u64,
+    /// When a refusal was last reported on stderr, and refusals not reported since.
+    weights_refused_line: (Option<Instant>, u64),
 }
 
 /// An actor that has joined its run.
@@ -241,6 +248,7 @@ impl Actor {
                 policy: None,
                 version: 0,
                 epsilon: 1.0,
+                published_unix_ns: 0,
             },
             tally: Tally {
                 steps: 0,
@@ -251,6 +259,8 @@ impl Actor {
                 paused: Duration::ZERO,
                 // In the past, so the first loop turn publishes.
                 last_counters: Instant::now() - Duration::from_secs(10),
+                weights_refused: 0,
+                weights_refused_line: (None, 0),
             },
             pace_level: Pace {
                 env_steps_allowed: u64::MAX,
@@ -297,8 +307,8 @@ impl Actor {
         );
         // Machine-readable summary for the launcher and tests.
         navfleet_core::out!(
-            "ACTOR_SUMMARY actor_id={} env_steps={} produced={} delivered={} dropped={} unacknowledged={} episodes={}",
-            self.s.args.actor_id, t.steps, s.produced, s.delivered, s.dropped, s.unacknowledged, t.episodes
+            "ACTOR_SUMMARY actor_id={} env_steps={} produced={} delivered={} dropped={} unacknowledged={} episodes={} weights_refused={}",
+            self.s.args.actor_id, t.steps, s.produced, s.delivered, s.dropped, s.unacknowledged, t.episodes, t.weights_refused
         );
         Ok(())
     }
@@ -320,30 +330,51 @@ impl Actor {
         Ok(None)
     }
 
-    /// Loads the newest weights if their version differs from the loaded one.
+    /// Loads the newest weights if their version differs from the loaded one. Unusable weights
+    /// (wrong layout or length, non-finite values, epsilon outside [0, 1], an older version
+    /// than the loaded one) are refused: the actor keeps acting with what it has, counts the
+    /// refusal (`weights_refused` in its counters) and says so on stderr at most once a second.
     fn refresh_weights(&mut self) -> Result<()> {
         let Some(sample) = self.ports.weights.latest()? else {
             return Ok(());
         };
         let h = *sample.user_header();
-        let b = &mut self.behaviour;
+        let b = &self.behaviour;
         if b.policy.is_some() && b.version == h.version {
             return Ok(());
         }
-        let me = &self.s.me;
+        match self.load_weights(&h, sample.payload()) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                self.refused_weights(&e);
+                Ok(())
+            }
+        }
+    }
+
+    fn load_weights(&mut self, h: &proto::WeightsHeader, payload: &[f32]) -> Result<()> {
         let layout = &self.s.layout;
-        proto::check_weights(
-            &h,
-            sample.payload().len(),
-            layout.layout_hash(),
-            layout.n_params(),
-        )
-        .with_context(|| format!("{me}: weights version {}", h.version))?;
-        b.policy = Some(
-            Policy::from_flat(layout, sample.payload())
-                .with_context(|| format!("{me}: loading weights version {}", h.version))?,
-        );
+        let b = &mut self.behaviour;
+        // An older version is a stale message unless it was published later than the loaded
+        // weights: then the learner was resumed from an older checkpoint, and its weights are
+        // the run's weights now.
+        if b.policy.is_some()
+            && h.version < b.version
+            && h.published_unix_ns <= b.published_unix_ns
+        {
+            bail!(
+                "weights version {} is older than the loaded version {}",
+                h.version,
+                b.version
+            );
+        }
+        proto::check_weights(h, payload.len(), layout.layout_hash(), layout.n_params())
+            .with_context(|| format!("weights version {}", h.version))?;
+        let policy = Policy::from_flat(layout, payload)
+            .with_context(|| format!("loading weights version {}", h.version))?;
+        b.policy = Some(policy);
         b.version = h.version;
+        b.published_unix_ns = h.published_unix_ns;
         b.epsilon = if h.apex_actors > 1 {
             apex_epsilon(
                 h.epsilon as f64,
@@ -355,6 +386,28 @@ impl Actor {
             h.epsilon
         };
         Ok(())
+    }
+
+    fn refused_weights(&mut self, e: &anyhow::Error) {
+        let t = &mut self.tally;
+        t.weights_refused += 1;
+        let (last, unreported) = &mut t.weights_refused_line;
+        *unreported += 1;
+        if last.is_none_or(|l| l.elapsed() >= Duration::from_secs(1)) {
+            let version = self.behaviour.version;
+            let keeps = if self.behaviour.policy.is_some() {
+                format!("keeps acting with version {version}")
+            } else {
+                "keeps acting uniformly at random".into()
+            };
+            navfleet_core::elog!(
+                "{}: refused weights ({unreported} since the last report, {} in all): {e:#}; {keeps}",
+                self.s.me,
+                t.weights_refused
+            );
+            *last = Some(Instant::now());
+            *unreported = 0;
+        }
     }
 
     fn publish_counters_if_due(&mut self) -> Result<()> {
@@ -389,6 +442,7 @@ impl Actor {
             policy_lag_min: f32::NAN,
             policy_lag_mean: f32::NAN,
             policy_lag_max: f32::NAN,
+            weights_refused: t.weights_refused,
             ..Default::default()
         })?;
         Ok(())

@@ -41,17 +41,55 @@ pub struct EpisodeBlock {
     pub time_s: f64,
 }
 
+/// Incarnations of one actor id whose running episodes are kept: the current one and its
+/// predecessor (whose last batches may still be queued when the restart's first ones arrive).
+pub const LIVE_INCARNATIONS: usize = 2;
+
 /// Running sums per env and the last 100 finished episodes.
+///
+/// Bounded: the learner feeds only validated records (actor id below `run.max_actors`, env index
+/// below `actor.num_envs`), and per actor id only the [`LIVE_INCARNATIONS`] newest incarnations
+/// are held: a newer one evicts the oldest one's running episodes (they can never finish), and
+/// a record of an incarnation older than both is not tracked ([`Self::stale`]).
 #[derive(Debug, Default)]
 pub struct Episodes {
     running: HashMap<EpisodeKey, (u32, f64)>,
+    /// Per actor id, its live incarnations, newest first.
+    live: HashMap<u32, Vec<u64>>,
     finished: VecDeque<(u32, f64)>,
     total: u64,
+    stale: u64,
 }
 
 impl Episodes {
-    /// Adds one transition's reward to its episode; returns `(length, return)` when `done`.
+    /// Whether `key`'s incarnation is live for its actor id (after admitting it, which may
+    /// evict the oldest live incarnation).
+    fn admit(&mut self, (actor, incarnation, _): EpisodeKey) -> bool {
+        let live = self.live.entry(actor).or_default();
+        if live.contains(&incarnation) {
+            return true;
+        }
+        if live.len() >= LIVE_INCARNATIONS {
+            let oldest = live[live.len() - 1];
+            if incarnation < oldest {
+                return false;
+            }
+            live.pop();
+            self.running
+                .retain(|&(a, inc, _), _| !(a == actor && inc == oldest));
+        }
+        live.push(incarnation);
+        live.sort_unstable_by(|a, b| b.cmp(a));
+        true
+    }
+
+    /// Adds one (validated) transition's reward to its episode; returns `(length, return)` when
+    /// `done`.
     pub fn record(&mut self, key: EpisodeKey, reward: f32, done: bool) -> Option<(u32, f64)> {
+        if !self.admit(key) {
+            self.stale += 1;
+            return None;
+        }
         let e = self.running.entry(key).or_insert((0, 0.0));
         e.0 += 1;
         e.1 += reward as f64;
@@ -82,6 +120,16 @@ impl Episodes {
     /// Episodes finished since this learner started.
     pub fn total(&self) -> u64 {
         self.total
+    }
+
+    /// Records not tracked because their incarnation was older than the live ones.
+    pub fn stale(&self) -> u64 {
+        self.stale
+    }
+
+    /// Running episodes held (bounded by actors x [`LIVE_INCARNATIONS`] x envs).
+    pub fn running(&self) -> usize {
+        self.running.len()
     }
 }
 
@@ -227,6 +275,27 @@ pub fn read_episode_log(path: &Path) -> Result<Vec<EpisodeBlock>, EpisodeLogErro
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_new_incarnation_evicts_the_oldest_and_state_stays_bounded() {
+        let mut e = Episodes::default();
+        // Actor 0 restarts 50 times, each incarnation leaving 4 envs mid-episode.
+        for inc in 1..=50u64 {
+            for env in 0..4 {
+                assert_eq!(e.record((0, inc, env), 1.0, false), None);
+            }
+            assert!(e.running() <= LIVE_INCARNATIONS * 4, "at incarnation {inc}");
+        }
+        assert_eq!(e.running(), LIVE_INCARNATIONS * 4);
+        // The predecessor's late batch still counts; an older one is stale, not tracked.
+        assert_eq!(e.record((0, 49, 0), 1.0, true), Some((2, 2.0)));
+        assert_eq!(e.record((0, 3, 0), 1.0, true), None);
+        assert_eq!(e.stale(), 1);
+        assert_eq!(e.running(), LIVE_INCARNATIONS * 4);
+        // Another actor id has its own incarnations.
+        assert_eq!(e.record((1, 1, 0), 5.0, true), Some((1, 5.0)));
+        assert_eq!(e.total(), 2);
+    }
 
     #[test]
     fn episodes_are_reconstructed_per_env_and_counted() {

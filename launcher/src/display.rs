@@ -73,6 +73,14 @@ pub struct Summary {
     pub have_learner: bool,
     /// Live actor processes (records younger than 3 s).
     pub live_actors: usize,
+    /// Records the learner refused in validation (out-of-range or non-finite fields).
+    pub refused_invalid: u64,
+    /// Updates the learner's loss guard skipped.
+    pub skipped_updates: u64,
+    /// The learner's rollbacks to its last good weights.
+    pub rollbacks: u64,
+    /// Weight publications the actors refused (all incarnations seen).
+    pub weights_refused: u64,
 }
 
 fn mean(v: impl Iterator<Item = f32>) -> f32 {
@@ -120,6 +128,7 @@ pub(crate) fn summarize(prev: Option<&CountersSnapshot>, cur: &CountersSnapshot)
                 s.env_per_s += r;
                 s.actor_env_steps += c.env_steps;
                 s.drops += c.drops;
+                s.weights_refused += c.weights_refused;
                 if now_ns.saturating_sub(c.unix_ns) < 3_000_000_000 {
                     live_actor_records.push(*c);
                 }
@@ -140,6 +149,9 @@ pub(crate) fn summarize(prev: Option<&CountersSnapshot>, cur: &CountersSnapshot)
                 s.loss = c.loss;
                 s.learner_env_steps = c.env_steps;
                 s.learner_episodes = c.episodes;
+                s.refused_invalid = c.refused_invalid;
+                s.skipped_updates = c.skipped_updates;
+                s.rollbacks = c.rollbacks;
             }
             _ => {}
         }
@@ -183,6 +195,21 @@ fn f(x: f32, digits: usize) -> String {
     }
 }
 
+/// The numerical guards' counts that are non-zero (` invalid=3 skipped=12 ...`), or nothing:
+/// a healthy run's line stays as it was.
+fn guard_suffix(s: &Summary) -> String {
+    [
+        ("invalid", s.refused_invalid),
+        ("skipped", s.skipped_updates),
+        ("rollbacks", s.rollbacks),
+        ("weights_refused", s.weights_refused),
+    ]
+    .iter()
+    .filter(|(_, n)| *n > 0)
+    .map(|(name, n)| format!(" {name}={n}"))
+    .collect()
+}
+
 /// One plain log line (for logs and non-terminal stdout).
 fn line(s: &Summary, elapsed_s: f64) -> String {
     let per: Vec<String> = s
@@ -206,7 +233,7 @@ fn line(s: &Summary, elapsed_s: f64) -> String {
         f(s.ep_len, 0),
         f(s.eval_success, 3),
         f(s.loss, 4),
-    )
+    ) + &guard_suffix(s)
 }
 
 /// A multi-line block for a terminal.
@@ -227,11 +254,15 @@ fn block(s: &Summary, elapsed_s: f64, title: &str) -> Vec<String> {
             per.join(", ")
         ),
         format!(
-            "  learner       recv {}/s   updates {:.0}/s   replay {}   weights v{}",
+            "  learner       recv {}/s   updates {:.0}/s   replay {}   weights v{}{}",
             k(s.recv_per_s),
             s.updates_per_s,
             k(s.replay as f64),
-            s.version
+            s.version,
+            match guard_suffix(s) {
+                g if g.is_empty() => g,
+                g => format!("   guard:{g}"),
+            }
         ),
         format!(
             "  transport     received {}   drops {}   refused {}   policy lag mean {} max {}",
@@ -643,6 +674,27 @@ mod tests {
             "NaN averages stay unknown instead of becoming 0"
         );
         assert!(line(&s, 2.0).contains("env_steps/s=3.0k"));
+        assert!(!line(&s, 2.0).contains("skipped"), "no guard counts when all are 0");
+    }
+
+    #[test]
+    fn guard_counts_show_only_when_non_zero() {
+        let learner = Counters {
+            role: role::LEARNER,
+            incarnation: 1,
+            skipped_updates: 12,
+            rollbacks: 4,
+            ..Default::default()
+        };
+        let a = Counters {
+            weights_refused: 2,
+            ..actor(0, 10)
+        };
+        let s = summarize(None, &CountersSnapshot::now(vec![learner, a]));
+        let l = line(&s, 1.0);
+        assert!(l.ends_with(" skipped=12 rollbacks=4 weights_refused=2"), "{l}");
+        assert!(!l.contains("invalid="), "{l}");
+        assert!(block(&s, 1.0, "train")[2].ends_with("   guard: skipped=12 rollbacks=4 weights_refused=2"));
     }
 
     fn run_with(f: impl FnOnce(&mut RunSection)) -> RunSection {

@@ -16,7 +16,8 @@
 //!    bootstrap values, including the true final observation of time-limit truncations),
 //!    compute V-trace targets on the host ([`crate::returns::vtrace_targets`]; without V-trace
 //!    they are the n-step returns and advantages of A2C) and minimise
-//!    `L = -mean(adv * log pi(a|s)) + value_coef * mean((vs - V(s))^2) - entropy_coef * mean(H)`.
+//!    `L = -mean(adv * log pi(a|s)) + value_coef * mean((vs - V(s))^2) - entropy_coef * mean(H)`;
+//!    a non-finite or exploding `L` skips the update (`guard.rs`).
 //! 5. **Pacing**: on-policy, so the actors are asked for more only while no batch is waiting,
 //!    which keeps the policy lag small.
 
@@ -32,6 +33,7 @@ use crate::algo::{
     Algorithm, LagWindow, StateReader, StateWriter, TrainingProgress, UpdateSummary,
 };
 use crate::checkpoint::CheckpointError;
+use crate::guard::{check_loss, SkipReason};
 use crate::ingest::TransitionRef;
 use crate::metrics::MetricsRecord;
 use crate::net::{to_vec_f32, NetError, TchNet};
@@ -143,9 +145,9 @@ impl A2c {
         self.segments.ready() >= self.cfg.batch_segments
     }
 
-    /// One update on the B oldest ready segments; `None` if not enough are ready.
-    /// Also returns the behaviour versions of every step trained on.
-    pub fn update_batch(&mut self) -> Option<(A2cStats, &[u64])> {
+    /// One update on the B oldest ready segments; `None` if not enough are ready. A loss that
+    /// fails the guard (`max_loss`, [`check_loss`]) skips the backward pass and the Adam step.
+    pub fn update_batch(&mut self, max_loss: f64) -> Option<A2cUpdate<'_>> {
         let (t, b) = (self.cfg.n_steps, self.cfg.batch_segments);
         if self.segments.ready() < b {
             return None;
@@ -225,14 +227,21 @@ impl A2c {
         let ent = entropy.mean(Kind::Float);
         let loss = &policy_loss + self.cfg.value_coef * &value_loss - self.cfg.entropy_coef * &ent;
 
-        // 6. Backprop, clip the global gradient norm, Adam step.
+        // 6. The guard: a non-finite or exploding loss changes nothing (issue 11); the batch's
+        //    segments are consumed either way (on-policy data is not worth keeping).
+        let loss_value = loss.double_value(&[]);
+        if let Err(reason) = check_loss(loss_value, max_loss) {
+            return Some(Err((reason, loss_value)));
+        }
+
+        // 7. Backprop, clip the global gradient norm, Adam step.
         self.net.params_mut().zero_grad();
         loss.backward();
         let mut grad = self.net.params().grad();
         let grad_norm = clip_grad_norm(&mut grad, self.cfg.max_grad_norm);
         self.adam.step(self.net.params_mut(), &grad);
         let stats = A2cStats {
-            loss: loss.double_value(&[]),
+            loss: loss_value,
             policy_loss: policy_loss.double_value(&[]),
             value_loss: value_loss.double_value(&[]),
             entropy: ent.double_value(&[]),
@@ -240,9 +249,13 @@ impl A2c {
             grad_norm,
             mean_rho,
         };
-        Some((stats, &self.batch.versions))
+        Some(Ok((stats, &self.batch.versions)))
     }
 }
+
+/// What one [`A2c::update_batch`] did: statistics and behaviour versions of the trained steps,
+/// or the guard's reason for skipping and the loss.
+pub type A2cUpdate<'a> = Result<(A2cStats, &'a [u64]), (SkipReason, f64)>;
 
 impl Algorithm for A2c {
     fn name(&self) -> &'static str {
@@ -257,9 +270,25 @@ impl Algorithm for A2c {
         (self.segments.ready() / self.cfg.batch_segments) as u64
     }
 
-    fn update(&mut self, p: &TrainingProgress, lag: &mut LagWindow) -> Option<UpdateSummary> {
+    fn update(
+        &mut self,
+        p: &TrainingProgress,
+        lag: &mut LagWindow,
+        max_loss: f64,
+    ) -> Option<UpdateSummary> {
         let version = p.version;
-        let (s, versions) = self.update_batch()?;
+        let (s, versions) = match self.update_batch(max_loss)? {
+            Ok(x) => x,
+            Err((reason, loss)) => {
+                return Some(UpdateSummary {
+                    loss,
+                    grad_norm: f64::NAN,
+                    samples: 0,
+                    target_synced: false,
+                    skipped: Some(reason),
+                })
+            }
+        };
         // On-policy lag is measured at training time: how stale the acting weights were.
         for &v in versions {
             lag.record(version.saturating_sub(v));
@@ -276,6 +305,7 @@ impl Algorithm for A2c {
             grad_norm: s.grad_norm,
             samples: (self.cfg.n_steps * self.cfg.batch_segments) as u64,
             target_synced: false,
+            skipped: None,
         })
     }
 

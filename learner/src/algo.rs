@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::adam::FlatAdam;
 use crate::checkpoint::{CheckpointData, CheckpointError};
+use crate::guard::SkipReason;
 use crate::ingest::TransitionRef;
 use crate::metrics::MetricsRecord;
 use crate::net::{to_vec_f32, TchNet};
@@ -49,6 +50,9 @@ pub struct UpdateSummary {
     pub samples: u64,
     /// Whether the update was followed by a target-network sync.
     pub target_synced: bool,
+    /// `Some` if the loss failed the guard ([`crate::guard::check_loss`]): no backward pass and
+    /// no optimizer step ran, so weights and optimizer state are unchanged.
+    pub skipped: Option<SkipReason>,
 }
 
 /// Policy lag (learner version minus acting version) over a metrics window.
@@ -99,7 +103,15 @@ pub trait Algorithm: std::fmt::Debug + Send {
 
     /// One update if the data allows it, ignoring the schedule (benchmarks and tests call it
     /// directly). `p` is the progress before this update; this update is number `p.updates + 1`.
-    fn update(&mut self, p: &TrainingProgress, lag: &mut LagWindow) -> Option<UpdateSummary>;
+    /// The loss is computed and checked against `max_loss` ([`crate::guard::check_loss`])
+    /// before the backward pass; a loss that fails returns a summary with `skipped` set and
+    /// changes nothing but the data consumed.
+    fn update(
+        &mut self,
+        p: &TrainingProgress,
+        lag: &mut LagWindow,
+        max_loss: f64,
+    ) -> Option<UpdateSummary>;
 
     /// The most env steps the learner wants to have received right now (the pacing level the
     /// actors follow), given what it has received and slack for batches in flight.

@@ -15,7 +15,8 @@
 //!    `y = R + discount * max_a' Q_target(s', a')` (Double DQN:
 //!    `Q_target(s', argmax_a' Q(s', a'))`) where `R` is the (n-step) discounted reward and
 //!    `discount = gamma^n`, or 0 at a terminal; Huber loss between `Q(s, a)` and `y` (SB3's
-//!    `smooth_l1_loss`); backprop; clip the global gradient norm; Adam step.
+//!    `smooth_l1_loss`); a non-finite or exploding loss skips the update (`guard.rs`); backprop;
+//!    clip the global gradient norm; Adam step.
 //! 5. **Target sync**: the target network is hard-copied every `target_update_interval` env
 //!    steps (SB3 semantics) or updates.
 //! 6. **Pacing**: the actors are asked for just enough env steps for the next update at the
@@ -33,6 +34,7 @@ use crate::algo::{
     Algorithm, LagWindow, StateReader, StateWriter, TrainingProgress, UpdateSummary,
 };
 use crate::checkpoint::CheckpointError;
+use crate::guard::{check_loss, SkipReason};
 use crate::ingest::TransitionRef;
 use crate::metrics::MetricsRecord;
 use crate::net::{NetError, TchNet};
@@ -135,24 +137,29 @@ impl Dqn {
         (loss, q_sa)
     }
 
-    /// One gradient step on a fresh minibatch; the caller ensures replay is non-empty.
-    fn gradient_step(&mut self) -> DqnStats {
+    /// One gradient step on a fresh minibatch; the caller ensures replay is non-empty. A loss
+    /// that fails the guard (`max_loss`, [`check_loss`]) skips the backward pass and the Adam
+    /// step: the error carries the loss.
+    fn gradient_step(&mut self, max_loss: f64) -> Result<DqnStats, (SkipReason, f64)> {
         // 1. A uniform minibatch from replay.
         self.replay.sample_into(&mut self.batch);
         let b = &self.batch;
         // 2. Huber loss between Q(s, a) and the (Double) DQN target.
         let (loss, q_sa) = self.loss(&b.obs, &b.action, &b.reward, &b.discount, &b.next_obs);
-        // 3. Backprop, clip the global gradient norm, Adam step.
+        // 3. The guard: a non-finite or exploding loss changes nothing (issue 11).
+        let loss_value = loss.double_value(&[]);
+        check_loss(loss_value, max_loss).map_err(|r| (r, loss_value))?;
+        // 4. Backprop, clip the global gradient norm, Adam step.
         self.online.params_mut().zero_grad();
         loss.backward();
         let mut grad = self.online.params().grad();
         let grad_norm = clip_grad_norm(&mut grad, self.cfg.max_grad_norm);
         self.adam.step(self.online.params_mut(), &grad);
-        DqnStats {
-            loss: loss.double_value(&[]),
+        Ok(DqnStats {
+            loss: loss_value,
             mean_q: q_sa.detach().mean(Kind::Float).double_value(&[]),
             grad_norm,
-        }
+        })
     }
 
     /// Hard-copies the online weights into the target network if the interval has passed;
@@ -207,11 +214,27 @@ impl Algorithm for Dqn {
         }
     }
 
-    fn update(&mut self, p: &TrainingProgress, _lag: &mut LagWindow) -> Option<UpdateSummary> {
+    fn update(
+        &mut self,
+        p: &TrainingProgress,
+        _lag: &mut LagWindow,
+        max_loss: f64,
+    ) -> Option<UpdateSummary> {
         if self.replay.is_empty() {
             return None;
         }
-        let s = self.gradient_step();
+        let s = match self.gradient_step(max_loss) {
+            Ok(s) => s,
+            Err((reason, loss)) => {
+                return Some(UpdateSummary {
+                    loss,
+                    grad_norm: f64::NAN,
+                    samples: 0,
+                    target_synced: false,
+                    skipped: Some(reason),
+                })
+            }
+        };
         self.window_q.0 += s.mean_q;
         self.window_q.1 += 1;
         let target_synced = self.maybe_sync_target(p.env_steps, p.updates + 1);
@@ -220,6 +243,7 @@ impl Algorithm for Dqn {
             grad_norm: s.grad_norm,
             samples: self.cfg.batch_size as u64,
             target_synced,
+            skipped: None,
         })
     }
 

@@ -40,47 +40,119 @@ pub struct TransitionRef<'a> {
     pub behaviour_log_prob: f32,
 }
 
+/// Why a record was refused at ingest; every refusal is counted under one reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RefusalReason {
+    /// `actor_id` is not below `run.max_actors`.
+    ActorId,
+    /// `env_index` is not below the actor's `actor.num_envs`.
+    EnvIndex,
+    /// `obs` or `next_obs` does not have `obs_dim` values.
+    ObsWidth,
+    /// An observation value is non-finite or above `learner.guard.max_abs_value`.
+    Obs,
+    /// A successor-observation value is non-finite or above the bound.
+    NextObs,
+    /// The reward is non-finite or above the bound.
+    Reward,
+    /// The action is not below the run's action count.
+    Action,
+    /// The behaviour log-probability is non-finite, above the bound, or above 0 (a probability
+    /// is at most 1; [`LOG_PROB_TOLERANCE`] allows for rounding).
+    LogProb,
+    /// Flags other than `terminated` and `truncated`, or both at once (they exclude each other).
+    Flags,
+}
+
+impl RefusalReason {
+    /// Every reason, in the order metrics list them.
+    pub const ALL: [RefusalReason; 9] = [
+        Self::ActorId,
+        Self::EnvIndex,
+        Self::ObsWidth,
+        Self::Obs,
+        Self::NextObs,
+        Self::Reward,
+        Self::Action,
+        Self::LogProb,
+        Self::Flags,
+    ];
+
+    /// The reason's name in metrics, summaries and messages (the field it is about).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ActorId => "actor_id",
+            Self::EnvIndex => "env_index",
+            Self::ObsWidth => "obs_width",
+            Self::Obs => "obs",
+            Self::NextObs => "next_obs",
+            Self::Reward => "reward",
+            Self::Action => "action",
+            Self::LogProb => "log_prob",
+            Self::Flags => "flags",
+        }
+    }
+
+    fn index(self) -> usize {
+        Self::ALL.iter().position(|r| *r == self).unwrap_or(0)
+    }
+}
+
+/// How far above 0 a behaviour log-probability may be from rounding (`ln(1 - eps + eps / A)`
+/// in f32 can come out a few ulps above 0).
+pub const LOG_PROB_TOLERANCE: f32 = 1e-4;
+
+/// What the run allows in an ingested record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IngestBounds {
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Number of actions.
+    pub n_actions: usize,
+    /// `run.max_actors`: actor ids are below it.
+    pub max_actors: u32,
+    /// `actor.num_envs`: env indices are below it.
+    pub num_envs: u32,
+    /// `learner.guard.max_abs_value`: the largest |value| of observations, rewards and
+    /// log-probabilities.
+    pub max_abs_value: f32,
+}
+
+impl IngestBounds {
+    /// The learner's own dimensions with the guard's magnitude bound; actor ids and env
+    /// indices unrestricted until [`crate::Learner::restrict_ingest`].
+    pub fn for_learner(
+        obs_dim: usize,
+        n_actions: usize,
+        guard: &navfleet_core::config::GuardConfig,
+    ) -> Self {
+        Self {
+            obs_dim,
+            n_actions,
+            max_actors: u32::MAX,
+            num_envs: u32::MAX,
+            max_abs_value: guard.max_abs_value as f32,
+        }
+    }
+}
+
 /// A record that cannot be ingested.
 #[derive(Debug, Error, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum IngestError {
-    /// `obs` or `next_obs` has the wrong width.
-    #[error("actor {actor_id} env {env_index}: {field} has {found} values, obs_dim is {expected}")]
-    ObsDim {
-        /// Actor.
-        actor_id: u32,
-        /// Env.
-        env_index: u32,
-        /// `obs` or `next_obs`.
-        field: &'static str,
-        /// Width given.
-        found: usize,
-        /// Width expected.
-        expected: usize,
-    },
-    /// Action outside `0..n_actions`.
-    #[error("actor {actor_id} env {env_index}: action {action} out of range 0..{n_actions}")]
-    Action {
-        /// Actor.
-        actor_id: u32,
-        /// Env.
-        env_index: u32,
-        /// Action given.
-        action: u32,
-        /// Number of actions.
-        n_actions: usize,
-    },
-    /// NaN or infinity in the record.
-    #[error("actor {actor_id} env {env_index} seq {seq}: non-finite {field}")]
-    NonFinite {
+    /// A field breaks the run's bounds.
+    #[error("actor {actor_id} env {env_index} seq {seq}: refused ({}): {detail}", reason.name())]
+    Invalid {
         /// Actor.
         actor_id: u32,
         /// Env.
         env_index: u32,
         /// Sequence number.
         seq: u64,
-        /// Which field.
-        field: &'static str,
+        /// Which rule.
+        reason: RefusalReason,
+        /// The offending value and the bound.
+        detail: String,
     },
     /// The staging buffer is full (the learner is not draining); the record was dropped.
     #[error("staging buffer full ({capacity} records): transition dropped")]
@@ -88,6 +160,74 @@ pub enum IngestError {
         /// The limit.
         capacity: usize,
     },
+}
+
+impl IngestError {
+    /// The refusal reason, `None` for a full buffer.
+    pub fn reason(&self) -> Option<RefusalReason> {
+        match self {
+            Self::Invalid { reason, .. } => Some(*reason),
+            Self::Full { .. } => None,
+        }
+    }
+}
+
+/// Refusal counts per reason (cumulative).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RefusalCounts(pub [u64; RefusalReason::ALL.len()]);
+
+impl RefusalCounts {
+    /// All refusals.
+    pub fn total(&self) -> u64 {
+        self.0.iter().sum()
+    }
+
+    /// Refusals for `r`.
+    pub fn get(&self, r: RefusalReason) -> u64 {
+        self.0[r.index()]
+    }
+
+    /// Every reason's name and count, in [`RefusalReason::ALL`] order (metrics.jsonl).
+    pub fn by_name(&self) -> std::collections::BTreeMap<&'static str, u64> {
+        RefusalReason::ALL
+            .iter()
+            .map(|r| (r.name(), self.get(*r)))
+            .collect()
+    }
+
+    /// The non-zero counts as `name=count` joined by commas, or "none" (summary lines).
+    pub fn breakdown(&self) -> String {
+        let parts: Vec<String> = RefusalReason::ALL
+            .iter()
+            .filter(|r| self.get(**r) > 0)
+            .map(|r| format!("{}={}", r.name(), self.get(*r)))
+            .collect();
+        if parts.is_empty() {
+            "none".into()
+        } else {
+            parts.join(",")
+        }
+    }
+}
+
+/// Thread-safe refusal counters, one per reason.
+#[derive(Debug, Default)]
+pub struct Refusals([AtomicU64; RefusalReason::ALL.len()]);
+
+impl Refusals {
+    /// Counts `n` refusals for `r`.
+    pub fn count(&self, r: RefusalReason, n: u64) {
+        self.0[r.index()].fetch_add(n, Ordering::Relaxed);
+    }
+
+    /// The counts so far.
+    pub fn snapshot(&self) -> RefusalCounts {
+        let mut c = RefusalCounts::default();
+        for (dst, src) in c.0.iter_mut().zip(&self.0) {
+            *dst = src.load(Ordering::Relaxed);
+        }
+        c
+    }
 }
 
 /// Metadata of one staged record.
@@ -187,12 +327,11 @@ impl Staged {
 #[derive(Debug)]
 struct Shared {
     fill: Mutex<Staged>,
-    obs_dim: usize,
-    n_actions: usize,
+    bounds: IngestBounds,
     max_staged: usize,
     accepted: AtomicU64,
     dropped_full: AtomicU64,
-    rejected_invalid: AtomicU64,
+    refused: Arc<Refusals>,
 }
 
 /// Cloneable, `Send` handle for ingest threads.
@@ -208,83 +347,122 @@ pub struct IngestCounters {
     pub accepted: u64,
     /// Records dropped because the staging buffer was full.
     pub dropped_full: u64,
-    /// Records rejected as invalid (wrong width, bad action, non-finite).
-    pub rejected_invalid: u64,
+    /// Records refused, per reason (see [`validate`]).
+    pub refused: RefusalCounts,
 }
 
-/// Checks one record against the learner's dimensions.
-pub fn validate(
-    t: &TransitionRef<'_>,
-    obs_dim: usize,
-    n_actions: usize,
-) -> Result<(), IngestError> {
+/// `Ok` if every value is finite and at most `max` in magnitude (NaN fails `<=`).
+fn in_range(values: &[f32], max: f32) -> Result<(), (usize, f32)> {
+    match values.iter().position(|v| !(v.abs() <= max)) {
+        None => Ok(()),
+        Some(i) => Err((i, values[i])),
+    }
+}
+
+/// Checks one record against the run: actor id and env index in range, both observations
+/// `obs_dim` wide with every value finite and within `max_abs_value`, the reward likewise, the
+/// action below `n_actions`, the behaviour log-probability finite, within the bound and <= 0,
+/// `terminated` and `truncated` not both set. The first broken rule is the reason.
+pub fn validate(t: &TransitionRef<'_>, b: &IngestBounds) -> Result<(), IngestError> {
+    let refuse = |reason, detail: String| IngestError::Invalid {
+        actor_id: t.actor_id,
+        env_index: t.env_index,
+        seq: t.seq,
+        reason,
+        detail,
+    };
+    if t.actor_id >= b.max_actors {
+        return Err(refuse(
+            RefusalReason::ActorId,
+            format!("actor_id {} not below run.max_actors = {}", t.actor_id, b.max_actors),
+        ));
+    }
+    if t.env_index >= b.num_envs {
+        return Err(refuse(
+            RefusalReason::EnvIndex,
+            format!("env_index {} not below actor.num_envs = {}", t.env_index, b.num_envs),
+        ));
+    }
     for (field, s) in [("obs", t.obs), ("next_obs", t.next_obs)] {
-        if s.len() != obs_dim {
-            return Err(IngestError::ObsDim {
-                actor_id: t.actor_id,
-                env_index: t.env_index,
-                field,
-                found: s.len(),
-                expected: obs_dim,
-            });
-        }
-        if !s.iter().all(|v| v.is_finite()) {
-            return Err(IngestError::NonFinite {
-                actor_id: t.actor_id,
-                env_index: t.env_index,
-                seq: t.seq,
-                field,
-            });
+        if s.len() != b.obs_dim {
+            return Err(refuse(
+                RefusalReason::ObsWidth,
+                format!("{field} has {} values, obs_dim is {}", s.len(), b.obs_dim),
+            ));
         }
     }
-    if t.action as usize >= n_actions {
-        return Err(IngestError::Action {
-            actor_id: t.actor_id,
-            env_index: t.env_index,
-            action: t.action,
-            n_actions,
-        });
+    let max = b.max_abs_value;
+    for (reason, field, s) in [
+        (RefusalReason::Obs, "obs", t.obs),
+        (RefusalReason::NextObs, "next_obs", t.next_obs),
+    ] {
+        if let Err((i, v)) = in_range(s, max) {
+            return Err(refuse(
+                reason,
+                format!("{field}[{i}] = {v} (must be finite, |v| <= learner.guard.max_abs_value = {max})"),
+            ));
+        }
     }
-    if !t.reward.is_finite() {
-        return Err(IngestError::NonFinite {
-            actor_id: t.actor_id,
-            env_index: t.env_index,
-            seq: t.seq,
-            field: "reward",
-        });
+    if in_range(&[t.reward], max).is_err() {
+        return Err(refuse(
+            RefusalReason::Reward,
+            format!("reward {} (must be finite, |v| <= learner.guard.max_abs_value = {max})", t.reward),
+        ));
     }
-    if t.behaviour_log_prob.is_nan() {
-        return Err(IngestError::NonFinite {
-            actor_id: t.actor_id,
-            env_index: t.env_index,
-            seq: t.seq,
-            field: "behaviour_log_prob",
-        });
+    if t.action as usize >= b.n_actions {
+        return Err(refuse(
+            RefusalReason::Action,
+            format!("action {} not below {} actions", t.action, b.n_actions),
+        ));
+    }
+    let lp = t.behaviour_log_prob;
+    if !(lp.abs() <= max && lp <= LOG_PROB_TOLERANCE) {
+        return Err(refuse(
+            RefusalReason::LogProb,
+            format!("behaviour_log_prob {lp} (must be finite, <= 0 and >= -{max})"),
+        ));
+    }
+    if t.terminated && t.truncated {
+        return Err(refuse(
+            RefusalReason::Flags,
+            "terminated and truncated both set".into(),
+        ));
     }
     Ok(())
 }
 
 impl IngestHandle {
-    /// A new queue.
-    pub fn new(obs_dim: usize, n_actions: usize, max_staged: usize) -> Self {
+    /// A new queue for records within `bounds`.
+    pub fn new(bounds: IngestBounds, max_staged: usize) -> Self {
         Self {
             shared: Arc::new(Shared {
-                fill: Mutex::new(Staged::new(obs_dim)),
-                obs_dim,
-                n_actions,
+                fill: Mutex::new(Staged::new(bounds.obs_dim)),
+                bounds,
                 max_staged,
                 accepted: AtomicU64::new(0),
                 dropped_full: AtomicU64::new(0),
-                rejected_invalid: AtomicU64::new(0),
+                refused: Arc::new(Refusals::default()),
             }),
         }
+    }
+
+    /// The bounds records are validated against.
+    pub fn bounds(&self) -> IngestBounds {
+        self.shared.bounds
+    }
+
+    /// The refusal counters (the ingest thread counts header-level refusals into them too).
+    pub fn refusals(&self) -> Arc<Refusals> {
+        self.shared.refused.clone()
     }
 
     /// Validates and stages one record (lock held only for the copy).
     pub fn push(&self, t: &TransitionRef<'_>) -> Result<(), IngestError> {
         let s = &self.shared;
-        if let Err(e) = validate(t, s.obs_dim, s.n_actions) {
-            s.rejected_invalid.fetch_add(1, Ordering::Relaxed);
+        if let Err(e) = validate(t, &s.bounds) {
+            if let Some(r) = e.reason() {
+                s.refused.count(r, 1);
+            }
             return Err(e);
         }
         // A poisoned lock only means another pusher panicked mid-copy of a plain Vec push;
@@ -304,16 +482,34 @@ impl IngestHandle {
     }
 
     /// Validates and stages many records under one lock acquisition (an IPC batch). Invalid
-    /// records are skipped and counted; records beyond `max_staged` are dropped and counted.
-    /// Returns how many were staged.
+    /// records are skipped and counted per reason; records beyond `max_staged` are dropped and
+    /// counted. Returns how many were staged.
     pub fn push_many<'a>(&self, records: impl IntoIterator<Item = TransitionRef<'a>>) -> usize {
         let s = &self.shared;
+        let valid = records.into_iter().filter(|t| match validate(t, &s.bounds) {
+            Ok(()) => true,
+            Err(e) => {
+                if let Some(r) = e.reason() {
+                    s.refused.count(r, 1);
+                }
+                false
+            }
+        });
+        self.stage_validated(valid)
+    }
+
+    /// Stages records that already passed [`validate`] against [`Self::bounds`] (the ingest
+    /// thread validates before its episode bookkeeping), under one lock acquisition; records
+    /// beyond `max_staged` are dropped and counted. Returns how many were staged.
+    pub fn stage_validated<'a>(
+        &self,
+        records: impl IntoIterator<Item = TransitionRef<'a>>,
+    ) -> usize {
+        let s = &self.shared;
         let mut fill = s.fill.lock().unwrap_or_else(|p| p.into_inner());
-        let (mut ok, mut bad, mut full) = (0u64, 0u64, 0u64);
+        let (mut ok, mut full) = (0u64, 0u64);
         for t in records {
-            if validate(&t, s.obs_dim, s.n_actions).is_err() {
-                bad += 1;
-            } else if fill.len() >= s.max_staged {
+            if fill.len() >= s.max_staged {
                 full += 1;
             } else {
                 fill.push(&t);
@@ -322,7 +518,6 @@ impl IngestHandle {
         }
         drop(fill);
         s.accepted.fetch_add(ok, Ordering::Relaxed);
-        s.rejected_invalid.fetch_add(bad, Ordering::Relaxed);
         s.dropped_full.fetch_add(full, Ordering::Relaxed);
         ok as usize
     }
@@ -346,19 +541,29 @@ impl IngestHandle {
         IngestCounters {
             accepted: s.accepted.load(Ordering::Relaxed),
             dropped_full: s.dropped_full.load(Ordering::Relaxed),
-            rejected_invalid: s.rejected_invalid.load(Ordering::Relaxed),
+            refused: s.refused.snapshot(),
         }
     }
 
     /// Observation width.
     pub fn obs_dim(&self) -> usize {
-        self.shared.obs_dim
+        self.shared.bounds.obs_dim
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn bounds(obs_dim: usize) -> IngestBounds {
+        IngestBounds {
+            obs_dim,
+            n_actions: 3,
+            max_actors: 4,
+            num_envs: 8,
+            max_abs_value: 1e6,
+        }
+    }
 
     fn rec(actor: u32, seq: u64, obs: &[f32]) -> TransitionRef<'_> {
         TransitionRef {
@@ -378,7 +583,7 @@ mod tests {
 
     #[test]
     fn concurrent_pushes_arrive_once_and_in_order() {
-        let h = IngestHandle::new(2, 3, 1 << 20);
+        let h = IngestHandle::new(bounds(2), 1 << 20);
         let producers: Vec<_> = (0..2u32)
             .map(|a| {
                 let h = h.clone();
@@ -411,25 +616,83 @@ mod tests {
         assert_eq!(h.counters().accepted, 10_000);
     }
 
+    /// Every refusal reason, one record each, refused by `push` and counted under its reason
+    /// (and only there); values at the bound pass.
     #[test]
-    fn invalid_and_overflow_are_counted() {
-        let h = IngestHandle::new(2, 3, 1);
-        assert!(matches!(
-            h.push(&rec(0, 0, &[1.0])),
-            Err(IngestError::ObsDim { .. })
-        ));
-        assert!(matches!(
-            h.push(&rec(0, 0, &[f32::NAN, 0.0])),
-            Err(IngestError::NonFinite { .. })
-        ));
+    fn each_refusal_reason_is_refused_and_counted() {
+        type Edit = fn(&mut TransitionRef<'static>);
+        const OK: [f32; 2] = [0.5, -0.5];
+        const NAN: [f32; 2] = [0.5, f32::NAN];
+        const NEAR_MAX: [f32; 2] = [f32::MAX, 0.0];
+        const TOO_BIG: [f32; 2] = [0.0, -1.5e6];
+        const NARROW: [f32; 1] = [0.0];
+        let cases: [(Edit, RefusalReason); 16] = [
+            (|t| t.actor_id = 4, RefusalReason::ActorId),
+            (|t| t.actor_id = u32::MAX, RefusalReason::ActorId),
+            (|t| t.env_index = 8, RefusalReason::EnvIndex),
+            (|t| t.obs = &NARROW, RefusalReason::ObsWidth),
+            (|t| t.next_obs = &NARROW, RefusalReason::ObsWidth),
+            (|t| t.obs = &NAN, RefusalReason::Obs),
+            (|t| t.obs = &NEAR_MAX, RefusalReason::Obs),
+            (|t| t.next_obs = &TOO_BIG, RefusalReason::NextObs),
+            (|t| t.reward = f32::INFINITY, RefusalReason::Reward),
+            (|t| t.reward = -3.0e38, RefusalReason::Reward),
+            (|t| t.action = 3, RefusalReason::Action),
+            (|t| t.behaviour_log_prob = f32::NEG_INFINITY, RefusalReason::LogProb),
+            (|t| t.behaviour_log_prob = f32::NAN, RefusalReason::LogProb),
+            (|t| t.behaviour_log_prob = 0.5, RefusalReason::LogProb),
+            (|t| t.behaviour_log_prob = -f32::MAX, RefusalReason::LogProb),
+            (
+                |t| {
+                    t.terminated = true;
+                    t.truncated = true
+                },
+                RefusalReason::Flags,
+            ),
+        ];
+        let h = IngestHandle::new(bounds(2), 1 << 10);
+        let mut want = RefusalCounts::default();
+        for (i, (edit, reason)) in cases.iter().enumerate() {
+            let mut t = rec(0, i as u64, &OK);
+            edit(&mut t);
+            let e = h.push(&t).unwrap_err();
+            assert_eq!(e.reason(), Some(*reason), "case {i}: {e}");
+            assert!(e.to_string().contains(reason.name()), "case {i}: {e}");
+            want.0[reason.index()] += 1;
+            assert_eq!(h.counters().refused, want, "case {i}");
+        }
+        assert_eq!(h.counters().accepted, 0);
+        // At the bounds: accepted.
+        const AT_BOUND: [f32; 2] = [1e6, -1e6];
+        let mut t = rec(3, 0, &AT_BOUND);
+        t.env_index = 7;
+        t.action = 2;
+        t.reward = -1e6;
+        t.behaviour_log_prob = 1e-5;
+        t.truncated = true;
+        h.push(&t).unwrap();
+        assert_eq!(h.counters().accepted, 1);
+        assert_eq!(h.counters().refused.total(), cases.len() as u64);
+        assert!(h.counters().refused.breakdown().starts_with("actor_id=2,env_index=1,"));
+        // push_many counts the same way.
+        let h = IngestHandle::new(bounds(2), 1 << 10);
+        let mut bad = rec(0, 1, &OK);
+        bad.action = 9;
+        assert_eq!(h.push_many([rec(0, 0, &OK), bad, rec(0, 2, &OK)]), 2);
+        assert_eq!(h.counters().refused.get(RefusalReason::Action), 1);
+    }
+
+    #[test]
+    fn overflow_is_counted_apart_from_refusals() {
+        let h = IngestHandle::new(bounds(2), 1);
         h.push(&rec(0, 0, &[0.0, 0.0])).unwrap();
         assert!(matches!(
             h.push(&rec(0, 1, &[0.0, 0.0])),
             Err(IngestError::Full { capacity: 1 })
         ));
         let c = h.counters();
-        assert_eq!((c.accepted, c.dropped_full, c.rejected_invalid), (1, 1, 2));
-        let h = IngestHandle::new(2, 3, 2);
+        assert_eq!((c.accepted, c.dropped_full, c.refused.total()), (1, 1, 0));
+        let h = IngestHandle::new(bounds(2), 2);
         let recs = [
             rec(0, 0, &[0.0, 0.0]),
             rec(0, 1, &[1.0]),
@@ -438,6 +701,6 @@ mod tests {
         ];
         assert_eq!(h.push_many(recs), 2);
         let c = h.counters();
-        assert_eq!((c.accepted, c.dropped_full, c.rejected_invalid), (2, 1, 1));
+        assert_eq!((c.accepted, c.dropped_full, c.refused.total()), (2, 1, 1));
     }
 }

@@ -9,7 +9,7 @@
 //! let h = l.ingest_handle();                                  // give to the ingest thread
 //! loop {
 //!     l.step();                                               // drain staging + <= 1 update
-//!     if l.publish_due() { let hdr = l.export_weights(&mut buf); /* send hdr + buf */ }
+//!     if l.publish_due() { let hdr = l.export_weights(&mut buf)?; /* send hdr + buf */ }
 //!     if metrics.due() { metrics.write(&l.metrics())?; }
 //!     if ckpt_timer_due { l.save_checkpoint(&dir)?; }
 //! }
@@ -18,7 +18,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use navfleet_core::config::{Algo, ConfigError, LearnerConfig};
+use navfleet_core::config::{Algo, ConfigError, GuardConfig, LearnerConfig};
 use navfleet_core::policy::NetworkLayout;
 use navfleet_core::seed::{derive_seed, stream};
 use thiserror::Error;
@@ -32,7 +32,8 @@ use crate::checkpoint::{
     CHECKPOINT_FORMAT,
 };
 use crate::dqn::Dqn;
-use crate::ingest::{validate, IngestError, IngestHandle, Staged, TransitionRef};
+use crate::guard::{check_weights, BadWeight, GuardCounters, SkipReason};
+use crate::ingest::{validate, IngestBounds, IngestError, IngestHandle, Staged, TransitionRef};
 use crate::metrics::MetricsRecord;
 use crate::net::{NetError, TchNet};
 
@@ -49,6 +50,20 @@ pub enum LearnerError {
     /// Checkpoint failure.
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    /// The weights to resume from, or the initial ones, fail the guard (non-finite or above
+    /// `learner.guard.max_abs_weight`).
+    #[error("{what}: {bad} (limit learner.guard.max_abs_weight = {limit})")]
+    UnusableWeights {
+        /// Which weights ("checkpoint DIR", "initial weights").
+        what: String,
+        /// The first offending value.
+        bad: BadWeight,
+        /// The bound.
+        limit: f64,
+    },
+    /// Every good snapshot failed too, so there are no weights the learner may publish.
+    #[error("no publishable weights: {0}")]
+    NoGoodWeights(String),
 }
 
 /// What [`Learner::export_weights`] returns alongside the flat weights (the learner's view; the
@@ -94,6 +109,29 @@ impl Window {
     }
 }
 
+/// The numerical guard's state (see `guard.rs` for the policy).
+#[derive(Debug)]
+struct Guard {
+    cfg: GuardConfig,
+    counters: GuardCounters,
+    /// The last good state: networks and optimizer (no replay), weights checked.
+    snapshot: Option<CheckpointData>,
+    /// Applied updates since the snapshot was taken.
+    applied_since_snapshot: u64,
+    /// Set when `max_rollbacks` is reached: training has stopped, with this reason.
+    gave_up: Option<String>,
+    /// Guard events (skips, rollbacks, refused exports) not yet reported: the latest message
+    /// and how many events it stands for.
+    pending_event: Option<(String, u64)>,
+}
+
+impl Guard {
+    fn event(&mut self, msg: String) {
+        let n = self.pending_event.take().map_or(0, |(_, n)| n);
+        self.pending_event = Some((msg, n + 1));
+    }
+}
+
 /// The learner.
 #[derive(Debug)]
 pub struct Learner {
@@ -106,6 +144,22 @@ pub struct Learner {
     last_publish_version: Option<u64>,
     window: Window,
     started: Instant,
+    guard: Guard,
+}
+
+/// Checks the weights tensors of a state (networks, not optimizer moments: Adam's second moment
+/// is a squared gradient and may legitimately be large) against `max_abs`, and every tensor
+/// for finiteness.
+fn check_state(data: &CheckpointData, max_abs: f32) -> Result<(), (String, BadWeight)> {
+    for (name, _, values) in &data.tensors {
+        let limit = if name.starts_with("optim/") {
+            f32::MAX
+        } else {
+            max_abs
+        };
+        check_weights(values, limit).map_err(|b| (name.clone(), b))?;
+    }
+    Ok(())
 }
 
 impl Learner {
@@ -125,8 +179,11 @@ impl Learner {
             Algo::A2c => Box::new(A2c::new(&cfg.a2c, &layout, init_seed)?),
         };
         let progress = TrainingProgress::default();
-        Ok(Self {
-            ingest: IngestHandle::new(obs_dim, n_actions, cfg.max_staged),
+        let mut l = Self {
+            ingest: IngestHandle::new(
+                IngestBounds::for_learner(obs_dim, n_actions, &cfg.guard),
+                cfg.max_staged,
+            ),
             spare: Staged::new(obs_dim),
             layout,
             algo,
@@ -134,8 +191,129 @@ impl Learner {
             progress,
             last_publish_version: None,
             started: Instant::now(),
+            guard: Guard {
+                cfg: cfg.guard.clone(),
+                counters: GuardCounters::default(),
+                snapshot: None,
+                applied_since_snapshot: 0,
+                gave_up: None,
+                pending_event: None,
+            },
             cfg,
-        })
+        };
+        l.take_initial_snapshot("initial weights")?;
+        Ok(l)
+    }
+
+    /// Restricts ingest to the run's actors and worlds: `actor_id < max_actors` and
+    /// `env_index < num_envs` (the learner process calls this before handing out ingest
+    /// handles; without it only the learner's own dimensions are checked).
+    pub fn restrict_ingest(&mut self, max_actors: u32, num_envs: u32) {
+        let mut b = self.ingest.bounds();
+        b.max_actors = max_actors;
+        b.num_envs = num_envs;
+        self.ingest = IngestHandle::new(b, self.cfg.max_staged);
+    }
+
+    /// The snapshot of the state just built or resumed, which must pass the weights check.
+    fn take_initial_snapshot(&mut self, what: &str) -> Result<(), LearnerError> {
+        let data = self.snapshot_data();
+        let limit = self.guard.cfg.max_abs_weight;
+        check_state(&data, limit as f32).map_err(|(name, bad)| LearnerError::UnusableWeights {
+            what: format!("{what}, tensor {name}"),
+            bad,
+            limit,
+        })?;
+        self.guard.snapshot = Some(data);
+        self.guard.applied_since_snapshot = 0;
+        Ok(())
+    }
+
+    /// The networks and optimizer state, without the replay buffer.
+    fn snapshot_data(&self) -> CheckpointData {
+        let mut w = StateWriter::default();
+        self.algo.save(&mut w);
+        self.state_data(w)
+    }
+
+    /// Restores the last good snapshot (networks, target, optimizer moments and step; replay,
+    /// counters and the weight version stay), counts it and reports why. Gives up training
+    /// once `max_rollbacks` is reached.
+    fn rollback(&mut self, why: String) {
+        self.guard.counters.rollbacks += 1;
+        self.guard.counters.skips_in_a_row = 0;
+        self.guard.applied_since_snapshot = 0;
+        let Some(mut snap) = self.guard.snapshot.take() else {
+            self.guard.gave_up = Some(format!(
+                "{why}, and there is no good snapshot to roll back to"
+            ));
+            return;
+        };
+        // Counters continue; only the optimizer's step count belongs to the restored moments.
+        let mut p = self.progress;
+        self.algo.record_progress(&mut p);
+        snap.meta.progress = TrainingProgress {
+            adam_step: snap.meta.progress.adam_step,
+            ..p
+        };
+        let restored = self.algo.restore(&StateReader {
+            data: &snap,
+            path: Path::new("(in-memory snapshot)"),
+        });
+        self.guard.snapshot = Some(snap);
+        let g = &mut self.guard;
+        if let Err(e) = restored {
+            g.gave_up = Some(format!("{why}; rolling back failed: {e}"));
+            return;
+        }
+        let n = g.counters.rollbacks;
+        if g.cfg.max_rollbacks > 0 && n >= g.cfg.max_rollbacks {
+            g.gave_up = Some(format!(
+                "training diverged: {n} rollbacks (learner.guard.max_rollbacks = {}), the last after {why}; lower the learning rate",
+                g.cfg.max_rollbacks
+            ));
+        }
+        g.event(format!(
+            "learner: {why}: rolled back to the last good weights (rollback {n}, version {})",
+            self.progress.version
+        ));
+    }
+
+    /// Test hook: overwrites every weight (online and target, not the optimizer) with `value`,
+    /// as a diverged update would.
+    #[cfg(test)]
+    pub(crate) fn poison_weights(&mut self, value: f32) {
+        let mut w = StateWriter::default();
+        self.algo.save(&mut w);
+        for (name, _, values) in &mut w.tensors {
+            if !name.starts_with("optim/") {
+                values.fill(value);
+            }
+        }
+        let mut data = self.state_data(w);
+        data.meta.progress = self.progress();
+        let reader = StateReader {
+            data: &data,
+            path: Path::new("(test)"),
+        };
+        self.algo.restore(&reader).expect("same layout");
+    }
+
+    /// The guard's counters (skipped updates, rollbacks, refused exports).
+    pub fn guard_counters(&self) -> GuardCounters {
+        self.guard.counters
+    }
+
+    /// `Some(reason)` once the guard gave up (`learner.guard.max_rollbacks` rollbacks): no
+    /// further update is applied, and the process should stop with this error.
+    pub fn diverged(&self) -> Option<&str> {
+        self.guard.gave_up.as_deref()
+    }
+
+    /// The latest guard event not yet reported (a stderr line) and how many events happened
+    /// since the last call, taken.
+    pub fn take_guard_event(&mut self) -> Option<(String, u64)> {
+        self.guard.pending_event.take()
     }
 
     /// The configuration.
@@ -185,7 +363,7 @@ impl Learner {
         for i in 0..n {
             let t = self.spare.get(i);
             // Records were validated at push; re-check cheaply in debug builds only.
-            debug_assert!(validate(&t, self.layout.obs_dim, self.layout.n_actions).is_ok());
+            debug_assert!(validate(&t, &self.ingest.bounds()).is_ok());
             self.algo.ingest(&t, version, &mut self.window.lag);
         }
         self.progress.env_steps += n as u64;
@@ -193,8 +371,11 @@ impl Learner {
         n
     }
 
-    /// Number of updates the algorithm's schedule allows now.
+    /// Number of updates the algorithm's schedule allows now (none once the guard gave up).
     pub fn updates_due(&self) -> u64 {
+        if self.guard.gave_up.is_some() {
+            return 0;
+        }
         self.algo.updates_due(&self.progress)
     }
 
@@ -207,9 +388,33 @@ impl Learner {
         self.update_now()
     }
 
-    /// Performs one update if data allows, ignoring the schedule (benchmarks, tests).
+    /// Performs one update if data allows, ignoring the schedule (benchmarks, tests). A
+    /// skipped update (the loss failed the guard) is returned with `skipped` set and does not
+    /// count as an update; `skips_before_rollback` of them in a row roll back to the last good
+    /// snapshot.
     pub fn update_now(&mut self) -> Option<UpdateSummary> {
-        let s = self.algo.update(&self.progress, &mut self.window.lag)?;
+        if self.guard.gave_up.is_some() {
+            return None;
+        }
+        // A snapshot candidate is the state *before* an update whose loss passes the guard: a
+        // passing loss shows the network computes sane values in that state.
+        let candidate = (self.guard.applied_since_snapshot >= self.guard.cfg.snapshot_every_updates)
+            .then(|| self.snapshot_data());
+        let max_loss = self.guard.cfg.max_loss;
+        let s = self.algo.update(&self.progress, &mut self.window.lag, max_loss)?;
+        if let Some(reason) = s.skipped {
+            self.skipped(reason, s.loss);
+            return Some(s);
+        }
+        let g = &mut self.guard;
+        g.counters.skips_in_a_row = 0;
+        g.applied_since_snapshot += 1;
+        if let Some(c) = candidate {
+            if check_state(&c, g.cfg.max_abs_weight as f32).is_ok() {
+                g.snapshot = Some(c);
+                g.applied_since_snapshot = 1;
+            }
+        }
         self.window.n += 1;
         self.window.loss += s.loss;
         self.window.grad_norm += s.grad_norm;
@@ -217,6 +422,24 @@ impl Learner {
         self.progress.version += 1;
         self.progress.samples_trained += s.samples;
         Some(s)
+    }
+
+    fn skipped(&mut self, reason: SkipReason, loss: f64) {
+        let g = &mut self.guard;
+        match reason {
+            SkipReason::NonFinite => g.counters.skipped_nonfinite += 1,
+            SkipReason::Exploding => g.counters.skipped_exploding += 1,
+        }
+        g.counters.skips_in_a_row += 1;
+        let why = format!(
+            "{} skipped updates in a row ({reason} {loss:e}, learner.guard.max_loss = {:e})",
+            g.counters.skips_in_a_row, g.cfg.max_loss
+        );
+        if g.counters.skips_in_a_row >= g.cfg.skips_before_rollback {
+            self.rollback(why);
+        } else {
+            g.event(format!("learner: update skipped: {why}"));
+        }
     }
 
     /// The most env steps the learner wants received right now (the pacing level), with
@@ -244,16 +467,34 @@ impl Learner {
         }
     }
 
-    /// Copies the current weights into `out` and returns what to publish with them.
-    pub fn export_weights(&mut self, out: &mut Vec<f32>) -> ExportedWeights {
+    /// Copies the current weights into `out` and returns what to publish with them. Weights
+    /// that fail the guard (non-finite, or above `learner.guard.max_abs_weight`) are never
+    /// exported: the learner rolls back to the last good snapshot and exports that (counted in
+    /// [`GuardCounters::refused_exports`]); the error means even the snapshot failed, and `out`
+    /// must not be published.
+    pub fn export_weights(&mut self, out: &mut Vec<f32>) -> Result<ExportedWeights, LearnerError> {
         self.net().export_into(out);
+        let limit = self.guard.cfg.max_abs_weight as f32;
+        if let Err(bad) = check_weights(out, limit) {
+            self.guard.counters.refused_exports += 1;
+            self.rollback(format!(
+                "weights of version {} not published ({bad})",
+                self.progress.version
+            ));
+            self.net().export_into(out);
+            if let Err(bad) = check_weights(out, limit) {
+                return Err(LearnerError::NoGoodWeights(format!(
+                    "after a rollback, {bad}"
+                )));
+            }
+        }
         self.last_publish_version = Some(self.progress.version);
-        ExportedWeights {
+        Ok(ExportedWeights {
             version: self.progress.version,
             layout_hash: self.layout.layout_hash(),
             epsilon: self.epsilon() as f32,
             n_params: out.len(),
-        }
+        })
     }
 
     /// Ends the metrics window and returns its record.
@@ -283,7 +524,13 @@ impl Learner {
             target_syncs: p.target_syncs,
             staged: self.ingest.staged() as u64,
             dropped_full: ic.dropped_full,
-            rejected_invalid: ic.rejected_invalid,
+            rejected_invalid: ic.refused.total(),
+            rejected_by_reason: ic.refused.by_name(),
+            skipped_updates: self.guard.counters.skipped(),
+            skipped_nonfinite: self.guard.counters.skipped_nonfinite,
+            skipped_exploding: self.guard.counters.skipped_exploding,
+            rollbacks: self.guard.counters.rollbacks,
+            refused_exports: self.guard.counters.refused_exports,
             ..Default::default()
         };
         self.algo.take_metrics(&p, &mut r);
@@ -297,6 +544,10 @@ impl Learner {
             ..Default::default()
         };
         self.algo.save(&mut w);
+        self.state_data(w)
+    }
+
+    fn state_data(&self, w: StateWriter) -> CheckpointData {
         CheckpointData {
             meta: CheckpointMeta {
                 format: CHECKPOINT_FORMAT,
@@ -312,9 +563,28 @@ impl Learner {
 
     /// Writes a checkpoint under `dir` (atomically; keeps `checkpoint.keep_last`). Drains
     /// staging first so the saved counters include every received transition.
-    pub fn save_checkpoint(&mut self, dir: &Path) -> Result<PathBuf, CheckpointError> {
+    /// A state that fails the guard (weights non-finite or above `max_abs_weight`, optimizer
+    /// moments non-finite) is never written: the learner rolls back to the last good snapshot
+    /// and writes that.
+    pub fn save_checkpoint(&mut self, dir: &Path) -> Result<PathBuf, LearnerError> {
         self.drain();
-        write_checkpoint(dir, &self.checkpoint_data(), self.cfg.checkpoint.keep_last)
+        let limit = self.guard.cfg.max_abs_weight as f32;
+        let mut data = self.checkpoint_data();
+        if let Err((name, bad)) = check_state(&data, limit) {
+            self.guard.counters.refused_exports += 1;
+            self.rollback(format!("checkpoint not written as is (tensor {name}: {bad})"));
+            data = self.checkpoint_data();
+            if let Err((name, bad)) = check_state(&data, limit) {
+                return Err(LearnerError::NoGoodWeights(format!(
+                    "after a rollback, tensor {name}: {bad}"
+                )));
+            }
+        }
+        Ok(write_checkpoint(
+            dir,
+            &data,
+            self.cfg.checkpoint.keep_last,
+        )?)
     }
 
     /// Builds a learner from `cfg` and restores the checkpoint directory `path` (see
@@ -342,6 +612,7 @@ impl Learner {
         l.algo.restore(&reader)?;
         l.progress = data.meta.progress;
         l.window = Window::new(&l.progress);
+        l.take_initial_snapshot(&format!("checkpoint {}", path.display()))?;
         Ok(l)
     }
 }

@@ -10,6 +10,7 @@ pub mod adam;
 pub mod algo;
 pub mod checkpoint;
 pub mod dqn;
+pub mod guard;
 pub mod ingest;
 pub mod learner;
 pub mod metrics;

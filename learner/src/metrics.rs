@@ -61,8 +61,22 @@ pub struct MetricsRecord {
     pub staged: u64,
     /// Total records dropped because staging was full.
     pub dropped_full: u64,
-    /// Total records rejected as invalid.
+    /// Total records refused at ingest (validation, every reason).
     pub rejected_invalid: u64,
+    /// Records refused at ingest per reason (`actor_id`, `env_index`, `obs_width`, `obs`,
+    /// `next_obs`, `reward`, `action`, `log_prob`, `flags`), totals.
+    pub rejected_by_reason: std::collections::BTreeMap<&'static str, u64>,
+    /// Updates skipped by the loss guard (non-finite or exploding loss), total.
+    pub skipped_updates: u64,
+    /// Of those, non-finite losses.
+    pub skipped_nonfinite: u64,
+    /// Of those, losses above `learner.guard.max_loss`.
+    pub skipped_exploding: u64,
+    /// Rollbacks to the last good snapshot, total.
+    pub rollbacks: u64,
+    /// Weight exports and checkpoints whose state failed the weights check (never written as
+    /// is), total.
+    pub refused_exports: u64,
     /// Total sequence gaps (DQN n-step streams) or cut partial segments (A2C).
     pub seq_gaps: u64,
     /// A2C: total ready segments dropped because the learner fell behind.

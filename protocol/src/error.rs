@@ -252,6 +252,18 @@ pub enum MismatchError {
         /// This process's value.
         ours: String,
     },
+    /// The peer sent a value outside the range this process accepts.
+    #[error("{what} out of range: {peer} sent {value}, must be {range}")]
+    OutOfRange {
+        /// Which value ("epsilon", ...).
+        what: &'static str,
+        /// Who the peer is.
+        peer: String,
+        /// The value sent.
+        value: String,
+        /// The accepted range.
+        range: &'static str,
+    },
 }
 
 /// Waiting for the learner's run announcement failed.

@@ -48,7 +48,7 @@ pub use weights::{check_weights, WeightsPublisher, WeightsSubscriber};
 
 /// Version of the wire protocol. Bump it (and the `.vN` suffix of the changed type names) on
 /// every layout or semantics change; peers of different versions refuse each other by name.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Process-wide iceoryx2 service flavour used by navfleet processes: ports are used from the
 /// thread that created them, so the cheaper single-threaded variant suffices.

@@ -142,7 +142,7 @@ pub mod role {
 /// inspector (`launcher stats`) sees the latest record of every live process at once.
 /// All counters are cumulative since the process started; rates are derived by readers.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("navfleet.Counters.v1")]
+#[type_name("navfleet.Counters.v2")]
 #[repr(C)]
 pub struct Counters {
     /// [`crate::PROTOCOL_VERSION`].
@@ -198,6 +198,17 @@ pub struct Counters {
     pub loss: f32,
     /// Explicit padding.
     pub _reserved: u32,
+    // v2 (issue 11, numerical guards): appended so the fields above keep their offsets.
+    /// Learner: transitions refused by record validation (out-of-range or non-finite fields,
+    /// per reason in `metrics.jsonl`); not part of `refused`, which counts transport refusals.
+    pub refused_invalid: u64,
+    /// Learner: updates skipped by the loss guard (non-finite or exploding loss).
+    pub skipped_updates: u64,
+    /// Learner: rollbacks to the last good weights.
+    pub rollbacks: u64,
+    /// Actor: weight publications it refused (non-finite values, wrong length or layout,
+    /// epsilon outside [0, 1], an older version); it kept acting with the previous weights.
+    pub weights_refused: u64,
 }
 
 /// Largest number of (actor, incarnation) entries in one [`Acks`] record.
@@ -328,7 +339,7 @@ mod tests {
             4 + 4 + 8 + 8 + 8 + 4 + 4 + MAX_BATCH * size_of::<TransitionMeta>()
         );
         assert_eq!(size_of::<WeightsHeader>(), 4 + 4 + 8 * 5 + 4 + 4);
-        assert_eq!(size_of::<Counters>(), 4 * 4 + 8 * 14 + 4 * 8);
+        assert_eq!(size_of::<Counters>(), 4 * 4 + 8 * 14 + 4 * 8 + 8 * 4);
         assert_eq!(size_of::<Control>(), 4 + 4 + 8 + 8);
         assert_eq!(size_of::<RunInfo>(), 4 + 4 + 8 + 4 + 4 + 8 + 8 + 8);
         assert!(align_of::<TransitionBatchHeader>() <= 8);
@@ -347,7 +358,7 @@ mod tests {
             "navfleet.TransitionBatchHeader.v1"
         );
         assert_eq!(name::<WeightsHeader>(), "navfleet.WeightsHeader.v1");
-        assert_eq!(name::<Counters>(), "navfleet.Counters.v1");
+        assert_eq!(name::<Counters>(), "navfleet.Counters.v2");
         assert_eq!(name::<Control>(), "navfleet.Control.v1");
         assert_eq!(name::<RunInfo>(), "navfleet.RunInfo");
     }

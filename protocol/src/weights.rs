@@ -136,7 +136,10 @@ impl<S: Service> WeightsSubscriber<S> {
     }
 }
 
-/// Checks received weights against the layout an actor was built for.
+/// Checks received weights against the layout an actor was built for: protocol version, layout
+/// hash, parameter count, and the exploration settings (`epsilon` in [0, 1], `apex_alpha`
+/// finite and >= 0). The values themselves are checked where they are loaded (non-finite
+/// weights are refused by the actor's policy).
 pub fn check_weights(
     header: &WeightsHeader,
     n_values: usize,
@@ -172,5 +175,51 @@ pub fn check_weights(
             n_params.to_string(),
         ));
     }
+    let out_of_range = |what, value: f32, range| MismatchError::OutOfRange {
+        what,
+        peer: "learner (weights)".into(),
+        value: value.to_string(),
+        range,
+    };
+    if !(0.0..=1.0).contains(&header.epsilon) {
+        return Err(out_of_range("epsilon", header.epsilon, "in [0, 1]"));
+    }
+    if !(header.apex_alpha.is_finite() && header.apex_alpha >= 0.0) {
+        return Err(out_of_range(
+            "apex_alpha",
+            header.apex_alpha,
+            "finite and >= 0",
+        ));
+    }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_headers_outside_the_run_are_refused_by_name() {
+        let ok = WeightsHeader {
+            protocol_version: PROTOCOL_VERSION,
+            layout_hash: 7,
+            n_params: 3,
+            epsilon: 0.5,
+            ..Default::default()
+        };
+        check_weights(&ok, 3, 7, 3).unwrap();
+        let cases: [(WeightsHeader, usize, &str); 7] = [
+            (WeightsHeader { protocol_version: 0, ..ok }, 3, "protocol version"),
+            (WeightsHeader { layout_hash: 8, ..ok }, 3, "network layout hash"),
+            (WeightsHeader { n_params: 4, ..ok }, 3, "parameter count"),
+            (ok, 2, "parameter count"),
+            (WeightsHeader { epsilon: 1.5, ..ok }, 3, "epsilon out of range"),
+            (WeightsHeader { epsilon: f32::NAN, ..ok }, 3, "epsilon out of range"),
+            (WeightsHeader { apex_alpha: f32::INFINITY, ..ok }, 3, "apex_alpha"),
+        ];
+        for (h, n, want) in cases {
+            let e = check_weights(&h, n, 7, 3).unwrap_err().to_string();
+            assert!(e.contains(want), "{e:?} should name {want:?}");
+        }
+    }
 }

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::invalid::{count, seconds, InvalidValue};
-use super::{A2cConfig, DqnConfig, NetworkConfig};
+use super::{A2cConfig, DqnConfig, GuardConfig, NetworkConfig};
 use crate::policy::{LayoutError, NetworkLayout};
 
 /// A bad `[learner]` section.
@@ -120,6 +120,8 @@ pub struct LearnerConfig {
     pub checkpoint: CheckpointConfig,
     /// Metrics section.
     pub metrics: MetricsConfig,
+    /// Numerical guards (ingest bounds, loss guard, rollback, publishable weights).
+    pub guard: GuardConfig,
 }
 
 impl Default for LearnerConfig {
@@ -135,13 +137,14 @@ impl Default for LearnerConfig {
             a2c: A2cConfig::default(),
             checkpoint: CheckpointConfig::default(),
             metrics: MetricsConfig::default(),
+            guard: GuardConfig::default(),
         }
     }
 }
 
 impl LearnerConfig {
     /// Checks every value that does not depend on the environment; the first offending key wins
-    /// (in order: process settings, network, algorithm fit, dqn, a2c, checkpoint, metrics).
+    /// (in order: process settings, network, algorithm fit, dqn, a2c, checkpoint, metrics, guard).
     pub fn validate(&self) -> Result<(), ConfigError> {
         let t = self.torch_threads as u64;
         count("learner.torch_threads", t, 1, MAX_TORCH_THREADS)?;
@@ -161,6 +164,7 @@ impl LearnerConfig {
             MAX_KEEP_LAST,
         )?;
         seconds("learner.metrics.interval_secs", self.metrics.interval_secs)?;
+        self.guard.validate()?;
         Ok(())
     }
 

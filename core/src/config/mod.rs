@@ -8,11 +8,13 @@
 //! - [`run`]: [`RunConfig`] and its run/actor/eval sections, loading, overrides, the hash;
 //! - [`learner`]: [`LearnerConfig`] (checkpoint, metrics) and [`ConfigError`];
 //! - [`network`], [`dqn`], [`a2c`]: the learner's network and per-algorithm sections;
+//! - [`guard`]: [`GuardConfig`], the learner's numerical guards;
 //! - [`layering`]: the one TOML layering rule every layered config uses;
 //! - [`invalid`]: [`InvalidValue`], the one "key = value: reason" error.
 
 pub mod a2c;
 pub mod dqn;
+pub mod guard;
 pub mod invalid;
 pub mod layering;
 pub mod learner;
@@ -21,6 +23,7 @@ pub mod run;
 
 pub use a2c::*;
 pub use dqn::*;
+pub use guard::*;
 pub use invalid::{mem_available, InvalidValue, MAX_MS, MAX_SECONDS};
 pub use layering::layer;
 pub use learner::*;

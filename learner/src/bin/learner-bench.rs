@@ -13,6 +13,7 @@ use navfleet_core::config::{Algo, Encoder, LearnerConfig, ReplayRatio, Unlimited
 use navfleet_core::policy::{Activation, NetworkLayout};
 use navfleet_core::seed::SplitMix64;
 use navfleet_learner::adam::{clip_grad_norm, FlatAdam};
+use navfleet_learner::guard::check_weights;
 use navfleet_learner::net::TchNet;
 use navfleet_learner::{IngestHandle, Learner, TransitionRef};
 use tch::nn::{self, Module, OptimizerConfig};
@@ -53,9 +54,41 @@ struct Args {
     #[arg(long, default_value_t = 1)]
     ingest_period_ms: u64,
     /// Cases to run (comma list of: bare, flat, dqn, dqn-ingest, dqn-publish, a2c, a2c-ingest,
-    /// a2c-ln, a2c-ln-ingest), or "all".
+    /// a2c-ln, a2c-ln-ingest, guard), or "all".
     #[arg(long, value_delimiter = ',', default_values_t = vec!["all".to_string()])]
     cases: Vec<String>,
+}
+
+/// The numerical guard's weights check (finite, |w| <= max_abs_weight) on the DQN network's
+/// exported weights: what every weight publication and checkpoint pays on top of the export.
+fn guard_check_cost(a: &Args) {
+    let mut l = Learner::new(dqn_cfg(a, 1), a.obs_dim, a.n_actions).expect("learner");
+    let limit = l.config().guard.max_abs_weight as f32;
+    let mut buf = Vec::new();
+    l.export_weights(&mut buf).expect("finite initial weights");
+    let per_call_us = |f: &mut dyn FnMut()| {
+        median(
+            (0..a.repeats.max(1))
+                .map(|_| {
+                    let t = Instant::now();
+                    for _ in 0..200 {
+                        f();
+                    }
+                    t.elapsed().as_secs_f64() * 1e6 / 200.0
+                })
+                .collect(),
+        )
+    };
+    let n = buf.len();
+    let check = per_call_us(&mut || {
+        assert!(check_weights(std::hint::black_box(&buf), limit).is_ok());
+    });
+    let export = per_call_us(&mut || {
+        l.export_weights(&mut buf).expect("finite weights");
+    });
+    navfleet_core::out!(
+        "guard: weights check of {n} params: {check:.1} us per export (export including the check: {export:.1} us)"
+    );
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -387,6 +420,9 @@ fn main() {
         a.ingest_rate,
         a.repeats
     );
+    if want("guard") {
+        guard_check_cost(&a);
+    }
     for &th in &a.threads {
         tch::set_num_threads(th as i32);
         let mut cases: Vec<(&str, Option<&str>, Runner<'_>)> = Vec::new();

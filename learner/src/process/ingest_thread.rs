@@ -1,7 +1,8 @@
 //! The learner's ingest thread: receives transition batches over iceoryx2, announces the run
-//! (the join handshake) once its subscriber exists, rebuilds finished training episodes for the
-//! episode log and the episode-length stop condition, and stages the records for the update
-//! thread, leaving batches in iceoryx2's queues (backpressure) while staging is full.
+//! (the join handshake) once its subscriber exists, validates every record against the run
+//! (refusals counted per reason), rebuilds finished training episodes from the valid records for
+//! the episode log and the episode-length stop condition, and stages them for the update thread,
+//! leaving batches in iceoryx2's queues (backpressure) while staging is full.
 
 use anyhow::{Context, Result};
 use navfleet_core::episode_log::{EpisodeLog, Episodes};
@@ -10,7 +11,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
-use crate::ingest::{IngestHandle, TransitionRef};
+use crate::ingest::{validate, IngestBounds, IngestHandle, RefusalReason, Refusals, TransitionRef};
 
 /// Counters the ingest thread shares with the update thread.
 #[derive(Debug)]
@@ -72,6 +73,39 @@ pub(crate) struct IngestThread {
     pub(crate) stats: Arc<IngestStats>,
     pub(crate) stop: Arc<AtomicBool>,
     pub(crate) episode_log: EpisodeLog,
+    /// What a record must satisfy (the run's actors, worlds, dimensions and magnitudes).
+    pub(crate) bounds: IngestBounds,
+    /// Where refusals are counted per reason (shared with the staging handle).
+    pub(crate) refusals: Arc<Refusals>,
+}
+
+/// The latest validation refusal not yet printed, and how many refusals since the last line.
+#[derive(Debug, Default)]
+struct RefusalLog {
+    latest: Option<String>,
+    since: u64,
+    last_line: Option<Instant>,
+}
+
+impl RefusalLog {
+    fn note(&mut self, msg: impl FnOnce() -> String, n: u64) {
+        if self.latest.is_none() {
+            self.latest = Some(msg());
+        }
+        self.since += n;
+    }
+
+    /// At most one stderr line per second: a hostile or broken peer cannot flood the log.
+    fn maybe_print(&mut self) {
+        if self.since == 0 || self.last_line.is_some_and(|t| t.elapsed() < Duration::from_secs(1)) {
+            return;
+        }
+        if let Some(msg) = self.latest.take() {
+            navfleet_core::elog!("learner: {} record(s) refused, e.g. {msg}", self.since);
+        }
+        self.since = 0;
+        self.last_line = Some(Instant::now());
+    }
 }
 
 /// Ports of the ingest thread.
@@ -131,6 +165,8 @@ impl IngestThread {
         let mut draining_after_stop = 0;
         let mut episodes = Episodes::default();
         let mut finished = Vec::new();
+        let mut refusal_log = RefusalLog::default();
+        let mut valid = Vec::with_capacity(proto::MAX_BATCH);
         loop {
             if self.stop.load(Ordering::Relaxed) {
                 // Keep receiving briefly after a stop so actors finishing in order are
@@ -151,12 +187,17 @@ impl IngestThread {
                     continue;
                 }
             }
-            let n = Self::receive(
-                &mut ports.rx,
-                self.handle.as_ref(),
-                &mut episodes,
-                &mut finished,
-            )?;
+            let n = Receive {
+                bounds: &self.bounds,
+                refusals: &self.refusals,
+                handle: self.handle.as_ref(),
+                episodes: &mut episodes,
+                finished: &mut finished,
+                log: &mut refusal_log,
+                valid: &mut valid,
+            }
+            .drain(&mut ports.rx)?;
+            refusal_log.maybe_print();
             let s = ports.rx.stats();
             for (len, ret) in finished.drain(..) {
                 self.episode_log.push(len, ret, s.transitions)?;
@@ -178,44 +219,6 @@ impl IngestThread {
         Ok(())
     }
 
-    /// Drains what has arrived: episode bookkeeping for every record, then one staging lock
-    /// per IPC batch (invalid records are counted by the handle).
-    fn receive(
-        rx: &mut proto::TransitionReceiver<Ipc>,
-        handle: Option<&IngestHandle>,
-        episodes: &mut Episodes,
-        finished: &mut Vec<(u32, f64)>,
-    ) -> Result<u64> {
-        let n = rx.drain(|b| {
-            for i in 0..b.len() {
-                let (m, _, _) = b.get(i);
-                let key = (b.header.actor_id, b.header.incarnation, m.env_index);
-                if let Some(ep) = episodes.record(key, m.reward, m.terminated() || m.truncated()) {
-                    finished.push(ep);
-                }
-            }
-            if let Some(h) = handle {
-                h.push_many((0..b.len()).map(|i| {
-                    let (m, obs, next_obs) = b.get(i);
-                    TransitionRef {
-                        actor_id: b.header.actor_id,
-                        env_index: m.env_index,
-                        seq: m.seq,
-                        policy_version: m.policy_version,
-                        obs,
-                        action: m.action,
-                        reward: m.reward,
-                        terminated: m.terminated(),
-                        truncated: m.truncated(),
-                        next_obs,
-                        behaviour_log_prob: m.behaviour_log_prob,
-                    }
-                }));
-            }
-        })?;
-        Ok(n)
-    }
-
     fn publish_stats(&self, s: &proto::ReceiverStats, episodes: &Episodes) {
         let st = &self.stats;
         st.episodes.store(episodes.total(), Ordering::Relaxed);
@@ -228,5 +231,97 @@ impl IngestThread {
         st.refused.store(s.refused, Ordering::Relaxed);
         st.missing_batches
             .store(s.missing_batches, Ordering::Relaxed);
+    }
+}
+
+/// What one drain of the transition queue works with.
+struct Receive<'a> {
+    bounds: &'a IngestBounds,
+    refusals: &'a Refusals,
+    handle: Option<&'a IngestHandle>,
+    episodes: &'a mut Episodes,
+    finished: &'a mut Vec<(u32, f64)>,
+    log: &'a mut RefusalLog,
+    /// Indices of the valid records of the current batch (reused).
+    valid: &'a mut Vec<usize>,
+}
+
+/// Record `i` of a batch as the learner's borrowed transition.
+fn record<'b>(b: &proto::BatchView<'b>, i: usize) -> TransitionRef<'b> {
+    let (m, obs, next_obs) = b.get(i);
+    TransitionRef {
+        actor_id: b.header.actor_id,
+        env_index: m.env_index,
+        seq: m.seq,
+        policy_version: m.policy_version,
+        obs,
+        action: m.action,
+        reward: m.reward,
+        terminated: m.terminated(),
+        truncated: m.truncated(),
+        next_obs,
+        behaviour_log_prob: m.behaviour_log_prob,
+    }
+}
+
+impl Receive<'_> {
+    /// Drains what has arrived: every record validated (refusals counted per reason), episode
+    /// bookkeeping for the valid ones only, keyed by their validated (actor, incarnation, env),
+    /// then one staging lock per IPC batch.
+    fn drain(self, rx: &mut proto::TransitionReceiver<Ipc>) -> Result<u64> {
+        let Receive {
+            bounds,
+            refusals,
+            handle,
+            episodes,
+            finished,
+            log,
+            valid,
+        } = self;
+        let n = rx.drain(|b| {
+            let h = b.header;
+            if h.actor_id >= bounds.max_actors {
+                refusals.count(RefusalReason::ActorId, b.len() as u64);
+                log.note(
+                    || {
+                        format!(
+                            "batch of actor {} (incarnation {}): actor_id not below run.max_actors = {}",
+                            h.actor_id, h.incarnation, bounds.max_actors
+                        )
+                    },
+                    b.len() as u64,
+                );
+                return;
+            }
+            valid.clear();
+            for i in 0..b.len() {
+                let flags = b.header.meta[i].flags;
+                if flags & !(proto::FLAG_TERMINATED | proto::FLAG_TRUNCATED) != 0 {
+                    refusals.count(RefusalReason::Flags, 1);
+                    log.note(
+                        || format!("actor {} (incarnation {}): unknown flags {flags:#x}", h.actor_id, h.incarnation),
+                        1,
+                    );
+                    continue;
+                }
+                let t = record(&b, i);
+                if let Err(e) = validate(&t, bounds) {
+                    if let Some(r) = e.reason() {
+                        refusals.count(r, 1);
+                    }
+                    log.note(|| format!("{e} (incarnation {})", h.incarnation), 1);
+                    continue;
+                }
+                let key = (h.actor_id, h.incarnation, t.env_index);
+                if let Some(ep) = episodes.record(key, t.reward, t.terminated || t.truncated) {
+                    finished.push(ep);
+                }
+                valid.push(i);
+            }
+            if let Some(handle) = handle {
+                handle.stage_validated(valid.iter().map(|&i| record(&b, i)));
+            }
+        })?;
+        Ok(n)
     }
 }

@@ -47,7 +47,13 @@ pub fn run(args: LearnerArgs) -> Result<()> {
     let mut p = LearnerProcess::setup(args)?;
     p.join()?;
     let reason = p.train_loop()?;
-    p.shutdown(reason)
+    let diverged = p.learner.diverged().map(str::to_owned);
+    p.shutdown(reason)?;
+    match diverged {
+        // The final checkpoint (of the last good weights) is written; the run still failed.
+        Some(why) => anyhow::bail!("{why}"),
+        None => Ok(()),
+    }
 }
 
 /// Ports of the learner's main thread.
@@ -89,6 +95,8 @@ struct Timers {
     checkpoint: Instant,
     counters: Instant,
     weights_tick: Instant,
+    /// When a guard event was last printed.
+    guard_line: Instant,
     /// When the pace level was last sent, and the level.
     pace: (Instant, u64),
 }
@@ -130,7 +138,7 @@ impl LearnerProcess {
         let ckpt_dir = args.run_dir.join("checkpoints");
         std::fs::create_dir_all(&ckpt_dir)
             .with_context(|| format!("creating {}", ckpt_dir.display()))?;
-        let learner = match crate::latest_checkpoint(&ckpt_dir) {
+        let mut learner = match crate::latest_checkpoint(&ckpt_dir) {
             Ok(path) if args.resume => {
                 navfleet_core::elog!("learner: resuming from {}", path.display());
                 Learner::resume(cfg.learner.clone(), obs_dim, n_actions, &path)
@@ -139,6 +147,7 @@ impl LearnerProcess {
             _ => Learner::new(cfg.learner.clone(), obs_dim, n_actions)
                 .context("building the learner")?,
         };
+        learner.restrict_ingest(cfg.run.max_actors, cfg.actor.num_envs as u32);
         let layout = learner.layout().clone();
         let info = RunInfo {
             protocol_version: proto::PROTOCOL_VERSION,
@@ -163,6 +172,7 @@ impl LearnerProcess {
                 checkpoint: now,
                 counters: now - Duration::from_secs(10),
                 weights_tick: now,
+                guard_line: now - Duration::from_secs(10),
                 pace: (now, u64::MAX - 1),
             },
             live: LiveStats {
@@ -197,6 +207,8 @@ impl LearnerProcess {
             stats: self.stats.clone(),
             stop: self.stop_ingest.clone(),
             episode_log,
+            bounds: self.learner.ingest_handle().bounds(),
+            refusals: self.learner.ingest_handle().refusals(),
         };
         self.ingest = Some(thread.spawn()?);
         self.publish_weights()
@@ -214,6 +226,9 @@ impl LearnerProcess {
                 return Ok("stop command");
             }
             let did_work = training && self.train_step()?;
+            if self.learner.diverged().is_some() {
+                return Ok("diverged");
+            }
             self.publish_pace()?;
             if self.timers.weights_tick.elapsed() >= Duration::from_millis(50) {
                 self.ports.weights.tick();
@@ -236,17 +251,37 @@ impl LearnerProcess {
         let t0 = Instant::now();
         let update = self.learner.step();
         self.live.busy += t0.elapsed();
-        if let Some(s) = update {
+        if let Some(s) = update.filter(|s| s.skipped.is_none()) {
             self.live.last_loss = s.loss as f32;
         }
         if self.learner.publish_due() {
             self.publish_weights()?;
         }
+        self.report_guard_events();
         Ok(update.is_some())
     }
 
+    /// The guard's latest event (skip, rollback, refused export) on stderr, at most once a
+    /// second with the number of events it stands for.
+    fn report_guard_events(&mut self) {
+        if self.timers.guard_line.elapsed() < Duration::from_secs(1) {
+            return;
+        }
+        if let Some((msg, n)) = self.learner.take_guard_event() {
+            if n > 1 {
+                navfleet_core::elog!("{msg} (and {} more guard events)", n - 1);
+            } else {
+                navfleet_core::elog!("{msg}");
+            }
+            self.timers.guard_line = Instant::now();
+        }
+    }
+
     fn publish_weights(&mut self) -> Result<()> {
-        let h = self.learner.export_weights(&mut self.weights);
+        let h = self
+            .learner
+            .export_weights(&mut self.weights)
+            .context("exporting weights")?;
         let apex = self.cfg.learner.dqn.epsilon.apex_alpha;
         self.ports.weights.publish(
             proto::WeightsHeader {
@@ -333,6 +368,7 @@ impl LearnerProcess {
             return Ok(());
         }
         let p = self.learner.progress();
+        let g = self.learner.guard_counters();
         let st = &self.stats;
         let (len_avg, return_avg) = st.episode_means();
         self.ports.counters.publish(Counters {
@@ -364,6 +400,9 @@ impl LearnerProcess {
             policy_lag_max: self.live.lag.2,
             eval_success: self.eval.success,
             loss: self.live.last_loss,
+            refused_invalid: self.learner.ingest_handle().counters().refused.total(),
+            skipped_updates: g.skipped(),
+            rollbacks: g.rollbacks,
             ..Default::default()
         })?;
         self.timers.counters = Instant::now();
@@ -391,10 +430,13 @@ impl LearnerProcess {
                 .context("writing final metrics")?;
             navfleet_core::elog!("learner: final checkpoint {}", path.display());
         }
+        self.report_guard_events();
         let p = self.learner.progress();
         let st = &self.stats;
+        let g = self.learner.guard_counters();
+        let invalid = self.learner.ingest_handle().counters().refused;
         navfleet_core::out!(
-            "LEARNER_SUMMARY reason={reason:?} received={} refused={} missing_batches={} env_steps={} updates={} version={} eval_success={}",
+            "LEARNER_SUMMARY reason={reason:?} received={} refused={} missing_batches={} env_steps={} updates={} version={} eval_success={} refused_invalid={} refused_by_reason={} skipped_updates={} skipped_nonfinite={} skipped_exploding={} rollbacks={} refused_exports={}",
             st.received(),
             st.refused.load(Ordering::Relaxed),
             st.missing_batches.load(Ordering::Relaxed),
@@ -402,6 +444,13 @@ impl LearnerProcess {
             p.updates,
             self.version,
             self.eval.success,
+            invalid.total(),
+            invalid.breakdown(),
+            g.skipped(),
+            g.skipped_nonfinite,
+            g.skipped_exploding,
+            g.rollbacks,
+            g.refused_exports,
         );
         Ok(())
     }

@@ -90,8 +90,8 @@ fn roundtrip(algo: Algo) {
     assert_eq!(outputs(&r), outputs(&l));
     let (mut wa, mut wb) = (Vec::new(), Vec::new());
     assert_eq!(
-        r.export_weights(&mut wa).version,
-        l.export_weights(&mut wb).version
+        r.export_weights(&mut wa).unwrap().version,
+        l.export_weights(&mut wb).unwrap().version
     );
     assert_eq!(wa, wb);
     // DQN resumed training continues exactly: same data, same next update, same weights.

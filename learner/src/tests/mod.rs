@@ -3,6 +3,7 @@
 mod checkpoint;
 mod dqn_loss;
 mod forward_equality;
+mod guard;
 mod returns;
 mod toy;
 

@@ -39,7 +39,7 @@ fn train(mut l: Learner, steps: usize, max_updates: u64) -> Learner {
         .collect();
     let mut rng = SplitMix64::new(42);
     let mut buf = Vec::new();
-    let mut hdr = l.export_weights(&mut buf);
+    let mut hdr = l.export_weights(&mut buf).unwrap();
     let mut policy = Policy::from_flat(l.layout(), &buf).unwrap();
     for _ in 0..steps {
         for (e, env) in envs.iter_mut().enumerate() {
@@ -86,7 +86,7 @@ fn train(mut l: Learner, steps: usize, max_updates: u64) -> Learner {
         }
         while l.step().is_some() {}
         if l.publish_due() {
-            hdr = l.export_weights(&mut buf);
+            hdr = l.export_weights(&mut buf).unwrap();
             policy = Policy::from_flat(l.layout(), &buf).unwrap();
         }
         if l.progress().updates >= max_updates {
@@ -98,7 +98,7 @@ fn train(mut l: Learner, steps: usize, max_updates: u64) -> Learner {
 
 fn greedy_is_right_everywhere(l: &mut Learner) -> Vec<usize> {
     let mut buf = Vec::new();
-    l.export_weights(&mut buf);
+    l.export_weights(&mut buf).unwrap();
     let p = Policy::from_flat(l.layout(), &buf).unwrap();
     (0..L - 1)
         .filter(|&s| {

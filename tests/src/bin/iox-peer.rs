@@ -115,6 +115,18 @@ enum Cmd {
         /// Create this file once every publication was sent.
         #[arg(long)]
         published_file: Option<PathBuf>,
+        /// Layout hash in the headers (a real actor's layout hash, to feed a real actor).
+        #[arg(long, default_value_t = peer_weights::LAYOUT_HASH)]
+        layout_hash: u64,
+        /// Spoil every publication after the first (`nan`, `inf`, `epsilon`, `layout`): the
+        /// unusable weights an actor must refuse while it keeps running.
+        #[arg(long)]
+        poison: Option<String>,
+        /// After the first publication wait until an actor reports it acts with it, and after
+        /// each spoiled one until the actor reports one more refusal (its `Counters`), so every
+        /// publication is seen (latest wins) and the test needs no timing.
+        #[arg(long)]
+        wait_for_actor: bool,
     },
     /// Receive weights; print a `SEEN version=.. latency_ns=..` line per new version; exit when
     /// `--until-version` was seen.
@@ -402,12 +414,56 @@ fn run(cli: Cli) -> Result<()> {
             linger_ms,
             first_version,
             published_file,
+            layout_hash,
+            poison,
+            wait_for_actor,
         } => {
             let node = proto::create_node::<Ipc>(prefix, "wpub")?;
             let publisher = proto::WeightsPublisher::new(&node, &limits, n_params)?;
+            let mut counters = proto::CountersReader::new(&node, &limits)?;
             let mut params = vec![0f32; n_params];
             for i in 0..count {
-                peer_weights::publish(&publisher, &mut params, first_version + i)?;
+                let version = first_version + i;
+                let mut header = proto::WeightsHeader {
+                    version,
+                    layout_hash,
+                    epsilon: 0.1,
+                    ..Default::default()
+                };
+                params
+                    .iter_mut()
+                    .enumerate()
+                    .for_each(|(k, p)| *p = peer_weights::value(k, version));
+                if i > 0 {
+                    match poison.as_deref() {
+                        None => {}
+                        Some("nan") => params[n_params / 2] = f32::NAN,
+                        Some("inf") => params[n_params - 1] = f32::NEG_INFINITY,
+                        Some("epsilon") => header.epsilon = 2.0,
+                        Some("layout") => header.layout_hash ^= 1,
+                        Some(other) => bail!("--poison {other}: must be nan, inf, epsilon or layout"),
+                    }
+                }
+                publisher.publish(header, &params)?;
+                if wait_for_actor {
+                    let until = Instant::now() + Duration::from_secs(30);
+                    // The first publication is loaded; each spoiled one adds a refusal.
+                    let done = |c: &proto::Counters| {
+                        c.role == proto::role::ACTOR
+                            && if i == 0 {
+                                c.weight_version == version
+                            } else {
+                                c.weights_refused >= i
+                            }
+                    };
+                    while !counters.poll()?.iter().any(done) {
+                        if Instant::now() > until {
+                            bail!("no actor reported weights version {version} within 30 s");
+                        }
+                        publisher.tick();
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                }
                 if interval_ms > 0 {
                     std::thread::sleep(Duration::from_millis(interval_ms));
                 }
