@@ -358,9 +358,7 @@ impl Actor {
         // An older version is a stale message unless it was published later than the loaded
         // weights: then the learner was resumed from an older checkpoint, and its weights are
         // the run's weights now.
-        if b.policy.is_some()
-            && h.version < b.version
-            && h.published_unix_ns <= b.published_unix_ns
+        if b.policy.is_some() && h.version < b.version && h.published_unix_ns <= b.published_unix_ns
         {
             bail!(
                 "weights version {} is older than the loaded version {}",

@@ -674,7 +674,10 @@ mod tests {
             "NaN averages stay unknown instead of becoming 0"
         );
         assert!(line(&s, 2.0).contains("env_steps/s=3.0k"));
-        assert!(!line(&s, 2.0).contains("skipped"), "no guard counts when all are 0");
+        assert!(
+            !line(&s, 2.0).contains("skipped"),
+            "no guard counts when all are 0"
+        );
     }
 
     #[test]
@@ -692,9 +695,13 @@ mod tests {
         };
         let s = summarize(None, &CountersSnapshot::now(vec![learner, a]));
         let l = line(&s, 1.0);
-        assert!(l.ends_with(" skipped=12 rollbacks=4 weights_refused=2"), "{l}");
+        assert!(
+            l.ends_with(" skipped=12 rollbacks=4 weights_refused=2"),
+            "{l}"
+        );
         assert!(!l.contains("invalid="), "{l}");
-        assert!(block(&s, 1.0, "train")[2].ends_with("   guard: skipped=12 rollbacks=4 weights_refused=2"));
+        assert!(block(&s, 1.0, "train")[2]
+            .ends_with("   guard: skipped=12 rollbacks=4 weights_refused=2"));
     }
 
     fn run_with(f: impl FnOnce(&mut RunSection)) -> RunSection {

@@ -64,34 +64,42 @@ impl fmt::Display for BadWeight {
 }
 
 /// `Ok` if every value of `flat` is finite and at most `max_abs` in magnitude. One pass over
-/// the parameters (measured in `docs/benchmarks.md`: microseconds for the default network).
+/// the parameters: about 56 us for the default network's 136,197 (docs/benchmarks.md), beside
+/// the export's copy.
 pub fn check_weights(flat: &[f32], max_abs: f32) -> Result<(), BadWeight> {
-    // `!(|v| <= max)` is also true for NaN; a branch-free fold first keeps the common case a
-    // vectorisable pass, the position is searched only when something is wrong.
-    let worst = flat.iter().fold(0.0f32, |m, v| {
-        let a = v.abs();
-        if a <= m {
-            m
-        } else {
-            // NaN compares false, so force it to the top.
-            if a.is_nan() {
-                f32::INFINITY
-            } else {
-                a
-            }
-        }
-    });
-    if worst <= max_abs {
+    if all_within(flat, max_abs) {
         return Ok(());
     }
-    let index = flat
-        .iter()
-        .position(|v| !(v.abs() <= max_abs))
-        .unwrap_or(0);
+    // Something is wrong: find the first offender (`!(|v| <= max)` is also true for NaN).
+    let index = flat.iter().position(|v| !(v.abs() <= max_abs)).unwrap_or(0);
     Err(BadWeight {
         index,
         value: flat.get(index).copied().unwrap_or(f32::NAN),
     })
+}
+
+/// The fast path of [`check_weights`], written so the compiler vectorises it: 16 independent
+/// lanes, `v * 0.0` is 0 for every finite `v` and NaN for NaN and infinities, and the largest
+/// |v| per lane (a NaN never wins `a > m`, the probe catches it).
+fn all_within(flat: &[f32], max_abs: f32) -> bool {
+    const LANES: usize = 16;
+    let mut probe = [0.0f32; LANES];
+    let mut largest = [0.0f32; LANES];
+    let chunks = flat.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for i in 0..LANES {
+            probe[i] += c[i] * 0.0;
+            let a = c[i].abs();
+            largest[i] = if a > largest[i] { a } else { largest[i] };
+        }
+    }
+    for &v in rest {
+        probe[0] += v * 0.0;
+        let a = v.abs();
+        largest[0] = if a > largest[0] { a } else { largest[0] };
+    }
+    probe.iter().all(|p| *p == 0.0) && largest.iter().all(|m| *m <= max_abs)
 }
 
 /// Cumulative guard counters (this learner incarnation).
@@ -145,5 +153,19 @@ mod tests {
         w[900] = f32::MAX;
         assert!(check_weights(&w, 1e6).is_err());
         assert_eq!(check_weights(&[], 1e6), Ok(()));
+        // Every position (lanes and the remainder after the last full chunk of 16) is seen.
+        for n in [1, 15, 16, 17, 1000] {
+            for i in 0..n {
+                for bad in [f32::NAN, f32::NEG_INFINITY, 1.5e6] {
+                    let mut w = vec![-1e6f32; n];
+                    w[i] = bad;
+                    assert_eq!(
+                        check_weights(&w, 1e6).map_err(|e| e.index),
+                        Err(i),
+                        "{n} {i} {bad}"
+                    );
+                }
+            }
+        }
     }
 }

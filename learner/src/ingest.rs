@@ -374,13 +374,19 @@ pub fn validate(t: &TransitionRef<'_>, b: &IngestBounds) -> Result<(), IngestErr
     if t.actor_id >= b.max_actors {
         return Err(refuse(
             RefusalReason::ActorId,
-            format!("actor_id {} not below run.max_actors = {}", t.actor_id, b.max_actors),
+            format!(
+                "actor_id {} not below run.max_actors = {}",
+                t.actor_id, b.max_actors
+            ),
         ));
     }
     if t.env_index >= b.num_envs {
         return Err(refuse(
             RefusalReason::EnvIndex,
-            format!("env_index {} not below actor.num_envs = {}", t.env_index, b.num_envs),
+            format!(
+                "env_index {} not below actor.num_envs = {}",
+                t.env_index, b.num_envs
+            ),
         ));
     }
     for (field, s) in [("obs", t.obs), ("next_obs", t.next_obs)] {
@@ -406,7 +412,10 @@ pub fn validate(t: &TransitionRef<'_>, b: &IngestBounds) -> Result<(), IngestErr
     if in_range(&[t.reward], max).is_err() {
         return Err(refuse(
             RefusalReason::Reward,
-            format!("reward {} (must be finite, |v| <= learner.guard.max_abs_value = {max})", t.reward),
+            format!(
+                "reward {} (must be finite, |v| <= learner.guard.max_abs_value = {max})",
+                t.reward
+            ),
         ));
     }
     if t.action as usize >= b.n_actions {
@@ -486,15 +495,17 @@ impl IngestHandle {
     /// counted. Returns how many were staged.
     pub fn push_many<'a>(&self, records: impl IntoIterator<Item = TransitionRef<'a>>) -> usize {
         let s = &self.shared;
-        let valid = records.into_iter().filter(|t| match validate(t, &s.bounds) {
-            Ok(()) => true,
-            Err(e) => {
-                if let Some(r) = e.reason() {
-                    s.refused.count(r, 1);
+        let valid = records
+            .into_iter()
+            .filter(|t| match validate(t, &s.bounds) {
+                Ok(()) => true,
+                Err(e) => {
+                    if let Some(r) = e.reason() {
+                        s.refused.count(r, 1);
+                    }
+                    false
                 }
-                false
-            }
-        });
+            });
         self.stage_validated(valid)
     }
 
@@ -638,7 +649,10 @@ mod tests {
             (|t| t.reward = f32::INFINITY, RefusalReason::Reward),
             (|t| t.reward = -3.0e38, RefusalReason::Reward),
             (|t| t.action = 3, RefusalReason::Action),
-            (|t| t.behaviour_log_prob = f32::NEG_INFINITY, RefusalReason::LogProb),
+            (
+                |t| t.behaviour_log_prob = f32::NEG_INFINITY,
+                RefusalReason::LogProb,
+            ),
             (|t| t.behaviour_log_prob = f32::NAN, RefusalReason::LogProb),
             (|t| t.behaviour_log_prob = 0.5, RefusalReason::LogProb),
             (|t| t.behaviour_log_prob = -f32::MAX, RefusalReason::LogProb),
@@ -673,7 +687,11 @@ mod tests {
         h.push(&t).unwrap();
         assert_eq!(h.counters().accepted, 1);
         assert_eq!(h.counters().refused.total(), cases.len() as u64);
-        assert!(h.counters().refused.breakdown().starts_with("actor_id=2,env_index=1,"));
+        assert!(h
+            .counters()
+            .refused
+            .breakdown()
+            .starts_with("actor_id=2,env_index=1,"));
         // push_many counts the same way.
         let h = IngestHandle::new(bounds(2), 1 << 10);
         let mut bad = rec(0, 1, &OK);

@@ -398,10 +398,13 @@ impl Learner {
         }
         // A snapshot candidate is the state *before* an update whose loss passes the guard: a
         // passing loss shows the network computes sane values in that state.
-        let candidate = (self.guard.applied_since_snapshot >= self.guard.cfg.snapshot_every_updates)
+        let candidate = (self.guard.applied_since_snapshot
+            >= self.guard.cfg.snapshot_every_updates)
             .then(|| self.snapshot_data());
         let max_loss = self.guard.cfg.max_loss;
-        let s = self.algo.update(&self.progress, &mut self.window.lag, max_loss)?;
+        let s = self
+            .algo
+            .update(&self.progress, &mut self.window.lag, max_loss)?;
         if let Some(reason) = s.skipped {
             self.skipped(reason, s.loss);
             return Some(s);
@@ -572,7 +575,9 @@ impl Learner {
         let mut data = self.checkpoint_data();
         if let Err((name, bad)) = check_state(&data, limit) {
             self.guard.counters.refused_exports += 1;
-            self.rollback(format!("checkpoint not written as is (tensor {name}: {bad})"));
+            self.rollback(format!(
+                "checkpoint not written as is (tensor {name}: {bad})"
+            ));
             data = self.checkpoint_data();
             if let Err((name, bad)) = check_state(&data, limit) {
                 return Err(LearnerError::NoGoodWeights(format!(
@@ -580,11 +585,7 @@ impl Learner {
                 )));
             }
         }
-        Ok(write_checkpoint(
-            dir,
-            &data,
-            self.cfg.checkpoint.keep_last,
-        )?)
+        Ok(write_checkpoint(dir, &data, self.cfg.checkpoint.keep_last)?)
     }
 
     /// Builds a learner from `cfg` and restores the checkpoint directory `path` (see

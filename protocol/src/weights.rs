@@ -209,13 +209,45 @@ mod tests {
         };
         check_weights(&ok, 3, 7, 3).unwrap();
         let cases: [(WeightsHeader, usize, &str); 7] = [
-            (WeightsHeader { protocol_version: 0, ..ok }, 3, "protocol version"),
-            (WeightsHeader { layout_hash: 8, ..ok }, 3, "network layout hash"),
+            (
+                WeightsHeader {
+                    protocol_version: 0,
+                    ..ok
+                },
+                3,
+                "protocol version",
+            ),
+            (
+                WeightsHeader {
+                    layout_hash: 8,
+                    ..ok
+                },
+                3,
+                "network layout hash",
+            ),
             (WeightsHeader { n_params: 4, ..ok }, 3, "parameter count"),
             (ok, 2, "parameter count"),
-            (WeightsHeader { epsilon: 1.5, ..ok }, 3, "epsilon out of range"),
-            (WeightsHeader { epsilon: f32::NAN, ..ok }, 3, "epsilon out of range"),
-            (WeightsHeader { apex_alpha: f32::INFINITY, ..ok }, 3, "apex_alpha"),
+            (
+                WeightsHeader { epsilon: 1.5, ..ok },
+                3,
+                "epsilon out of range",
+            ),
+            (
+                WeightsHeader {
+                    epsilon: f32::NAN,
+                    ..ok
+                },
+                3,
+                "epsilon out of range",
+            ),
+            (
+                WeightsHeader {
+                    apex_alpha: f32::INFINITY,
+                    ..ok
+                },
+                3,
+                "apex_alpha",
+            ),
         ];
         for (h, n, want) in cases {
             let e = check_weights(&h, n, 7, 3).unwrap_err().to_string();

@@ -112,7 +112,10 @@ fn a_nan_inducing_learning_rate_is_guarded_and_the_run_ends_normally() {
     for line in metrics.lines() {
         let v: serde_json::Value = serde_json::from_str(line).unwrap();
         if let Some(loss) = v["loss"].as_f64() {
-            assert!(loss <= 1e10, "an applied update's loss above max_loss: {line}");
+            assert!(
+                loss <= 1e10,
+                "an applied update's loss above max_loss: {line}"
+            );
         }
     }
     let learner_err = std::fs::read_to_string(run.join("logs/learner.err")).unwrap_or_default();
@@ -134,7 +137,10 @@ fn a_nan_inducing_learning_rate_with_the_default_rollback_budget_fails_cleanly()
     assert!(err.contains("training diverged: 100 rollbacks"), "{err}");
     assert!(err.contains("learner.guard.max_rollbacks"), "{err}");
     let ckpts = checkpoints(&run);
-    assert!(!ckpts.is_empty(), "no final checkpoint of the last good weights");
+    assert!(
+        !ckpts.is_empty(),
+        "no final checkpoint of the last good weights"
+    );
     for c in &ckpts {
         assert_finite_checkpoint(c);
     }
@@ -216,7 +222,10 @@ fn an_actor_given_unusable_weights_keeps_running_with_its_previous_ones() {
         assert!(summary["env_steps"].parse::<u64>().unwrap() > 0);
         let stderr = String::from_utf8_lossy(&a.stderr);
         assert!(stderr.contains("refused weights"), "{poison}: {stderr}");
-        assert!(stderr.contains("keeps acting with version 1"), "{poison}: {stderr}");
+        assert!(
+            stderr.contains("keeps acting with version 1"),
+            "{poison}: {stderr}"
+        );
         assert!(stderr.contains("weight_version=1"), "{poison}: {stderr}");
         std::fs::write(&done, b"").unwrap();
         assert_success(&learner.wait_output(WAIT), "learner peer");

@@ -106,7 +106,10 @@ mod tests {
             (|g| g.max_loss = f64::NAN, "learner.guard.max_loss = NaN"),
             (|g| g.max_loss = 0.0, "learner.guard.max_loss = 0"),
             (|g| g.max_abs_value = 1e31, "learner.guard.max_abs_value"),
-            (|g| g.max_abs_weight = -1.0, "learner.guard.max_abs_weight = -1"),
+            (
+                |g| g.max_abs_weight = -1.0,
+                "learner.guard.max_abs_weight = -1",
+            ),
             (
                 |g| g.skips_before_rollback = 0,
                 "learner.guard.skips_before_rollback = 0",

@@ -97,7 +97,11 @@ impl RefusalLog {
 
     /// At most one stderr line per second: a hostile or broken peer cannot flood the log.
     fn maybe_print(&mut self) {
-        if self.since == 0 || self.last_line.is_some_and(|t| t.elapsed() < Duration::from_secs(1)) {
+        if self.since == 0
+            || self
+                .last_line
+                .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
+        {
             return;
         }
         if let Some(msg) = self.latest.take() {

@@ -81,7 +81,12 @@ fn train_and_export(l: &mut Learner, rounds: usize) -> u64 {
             }
             if l.publish_due() {
                 let h = l.export_weights(&mut buf).unwrap();
-                assert_eq!(check_weights(&buf, limit), Ok(()), "export of version {}", h.version);
+                assert_eq!(
+                    check_weights(&buf, limit),
+                    Ok(()),
+                    "export of version {}",
+                    h.version
+                );
             }
         }
     }
@@ -107,7 +112,10 @@ fn a_huge_learning_rate_is_skipped_and_rolled_back_for_both_algorithms() {
         l.save_checkpoint(&dir).unwrap();
         let data = read_checkpoint(&latest_checkpoint(&dir).unwrap()).unwrap();
         for (name, _, v) in &data.tensors {
-            assert!(v.iter().all(|x| x.is_finite()), "{algo:?}: {name} not finite");
+            assert!(
+                v.iter().all(|x| x.is_finite()),
+                "{algo:?}: {name} not finite"
+            );
         }
         let _ = std::fs::remove_dir_all(&dir);
         assert!(l.take_guard_event().is_some());
@@ -144,7 +152,10 @@ fn skips_in_a_row_roll_back_and_max_rollbacks_gives_up() {
     while let Some(s) = l.update_now() {
         assert!(s.skipped.is_some());
         n += 1;
-        assert!(n <= 6, "the guard must give up after 3 rollbacks of 2 skips");
+        assert!(
+            n <= 6,
+            "the guard must give up after 3 rollbacks of 2 skips"
+        );
     }
     assert_eq!(n, 6);
     let g = l.guard_counters();
@@ -182,7 +193,10 @@ fn poisoned_weights_are_never_exported_or_checkpointed() {
             data.tensor(&w0.name),
             Some(&good[w0.offset..w0.offset + w0.len])
         );
-        assert!(data.tensors.iter().all(|(_, _, v)| v.iter().all(|x| x.is_finite())));
+        assert!(data
+            .tensors
+            .iter()
+            .all(|(_, _, v)| v.iter().all(|x| x.is_finite())));
         assert_eq!(l.guard_counters().refused_exports, 2);
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -441,7 +441,9 @@ fn run(cli: Cli) -> Result<()> {
                         Some("inf") => params[n_params - 1] = f32::NEG_INFINITY,
                         Some("epsilon") => header.epsilon = 2.0,
                         Some("layout") => header.layout_hash ^= 1,
-                        Some(other) => bail!("--poison {other}: must be nan, inf, epsilon or layout"),
+                        Some(other) => {
+                            bail!("--poison {other}: must be nan, inf, epsilon or layout")
+                        }
                     }
                 }
                 publisher.publish(header, &params)?;
