@@ -2,6 +2,7 @@
 //! supervising the learner and the actors, and showing (or attaching to) live counters.
 
 pub mod animate;
+pub mod clean;
 pub mod display;
 pub(crate) mod draw;
 pub mod eval;

@@ -72,6 +72,13 @@ enum Cmd {
         #[arg(long, default_value = "runs")]
         runs_root: PathBuf,
     },
+    /// List the iceoryx2 shared-memory files of every navfleet run and remove those of dead runs
+    /// (never a live one's: see README, "Leftovers").
+    Clean {
+        /// Only list what would be removed.
+        #[arg(long)]
+        dry_run: bool,
+    },
     /// Draw the LiDAR study's success rate and total score per spec (the LiDAR-spec study's
     /// Fig. 5) from a JSON list of {"spec", "success_rate", "total_score"} or a sweep.json.
     PlotStudy {
@@ -177,8 +184,10 @@ struct TrainArgs {
     /// Use exactly this run directory.
     #[arg(long)]
     run_dir: Option<PathBuf>,
-    /// Resume the learner from the run directory's latest checkpoint (with --run-dir).
-    #[arg(long)]
+    /// Resume the run in --run-dir from its latest checkpoint, with the config in its
+    /// config.toml (only --set of the stop conditions run.max_env_steps, run.max_episodes,
+    /// run.max_seconds, run.target_success and run.target_episode_len may change it).
+    #[arg(long, requires = "run_dir")]
     resume: bool,
 }
 
@@ -192,7 +201,17 @@ fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i
     if let Some(s) = seconds {
         config.sets.push(format!("run.max_seconds={s}"));
     }
-    let cfg = resolve_config(&config)?;
+    let cfg = match (&args.run_dir, args.resume) {
+        (Some(dir), true) => {
+            if mode == Mode::Bench {
+                anyhow::bail!(
+                    "--resume continues a training run; `launcher bench` always starts a new one"
+                );
+            }
+            rundir::resume_config(dir, &config)?
+        }
+        _ => resolve_config(&config)?,
+    };
     let opts = Options {
         actors: args.actors,
         mode,
@@ -359,6 +378,7 @@ fn main() {
         Some(Cmd::Tb { run, runs_root }) => tb(run, runs_root),
         Some(Cmd::PlotStudy { file, out }) => plot_study(file, out.as_deref()),
         Some(Cmd::Sweep(a)) => navfleet_launcher::sweep::run(a),
+        Some(Cmd::Clean { dry_run }) => navfleet_launcher::clean::run(*dry_run),
     };
     match result {
         Ok(code) => std::process::exit(code),

@@ -1,12 +1,34 @@
 //! The run directory: resolved config, run record, iceoryx2 CLI config, logs, and the atomic
-//! writes that keep those files whole even if the launcher dies mid-write.
+//! writes that keep those files whole even if the launcher dies mid-write; its lifecycle (the
+//! exclusive lock a launcher holds on it, refusing reuse without `--resume`, and what
+//! `--resume` takes from it).
+//!
+//! Rules (README "Run directories"): a launcher locks `<dir>/.lock` (flock, holding its pid) for
+//! the whole run, so a second launcher on the directory is refused naming the holder; a directory
+//! that already holds a run (`run.json`) is only reused by `--resume`, which takes the config
+//! from `<dir>/config.toml`, lets `--set` change only the stop conditions
+//! ([`RESUME_OVERRIDABLE`]), refuses `--config`/`--env`, and needs a `ckpt-*` checkpoint.
+//! Commands that only read a run (`stats`, `eval`, `tb`, `plot`) take no lock.
 
 use crate::provenance::{Cpu, GitState, Libtorch, Versions};
+use crate::ConfigArgs;
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
+use navfleet_protocol::leftovers::RunClaim;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
+use std::fs::{File, TryLockError};
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
+
+/// The `--set` keys a resumed run may change: its stop conditions. Any other override that
+/// changes the config hash is refused, naming the key.
+pub const RESUME_OVERRIDABLE: &[&str] = &[
+    "run.max_env_steps",
+    "run.max_episodes",
+    "run.max_seconds",
+    "run.target_success",
+    "run.target_episode_len",
+];
 
 /// `run.json`: what another terminal needs to attach, and what reproduces the run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -46,6 +68,33 @@ pub(crate) struct RunRecord {
     /// The machine's CPU.
     #[serde(default)]
     pub(crate) cpu: Cpu,
+    /// Every launch of the run in order: the first, then one per `--resume`. The top-level
+    /// `prefix`, `launcher_pid`, `started_unix_s`, `command`, `actors` and `config_hash` are the
+    /// latest launch's (what `launcher stats` attaches to); `git` and the versions are the
+    /// first's. Absent from the run.json of older runs.
+    #[serde(default)]
+    pub(crate) launches: Vec<LaunchRecord>,
+}
+
+/// One launch of a run (`run.json`'s `launches`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct LaunchRecord {
+    /// The launch's iceoryx2 prefix (fresh per launch).
+    pub(crate) prefix: String,
+    /// The launcher's pid.
+    pub(crate) launcher_pid: u32,
+    /// Launch time, s since the Unix epoch.
+    pub(crate) started_unix_s: f64,
+    /// The command line.
+    pub(crate) command: Vec<String>,
+    /// Number of actors.
+    pub(crate) actors: u32,
+    /// Whether it resumed from a checkpoint.
+    pub(crate) resumed: bool,
+    /// Hash of the config it ran (differs from the first only by `--set` stop conditions).
+    pub(crate) config_hash: String,
+    /// `git rev-parse HEAD` of the checkout this launch ran from.
+    pub(crate) git_revision: String,
 }
 
 /// Writes `bytes` to `path` atomically: temp file in the same directory, fsync, rename, fsync of
@@ -99,48 +148,169 @@ fn run_prefix(name: &str, dir: &Path) -> String {
     format!("nf_{short}_{:08x}_", h as u32)
 }
 
-/// Creates the run directory and writes config.toml, run.json and config/iceoryx2.toml.
-pub(crate) fn create(
-    cfg: &RunConfig,
-    runs_root: &Path,
-    explicit: Option<&Path>,
-    actors: u32,
-    mode: &str,
-) -> Result<(PathBuf, RunRecord)> {
-    let dir = match explicit {
+/// The exclusive lock of a run directory (`<dir>/.lock`, holding the launcher's pid), held by
+/// the launcher for the whole run; the kernel releases it when the launcher dies.
+#[derive(Debug)]
+pub(crate) struct DirLock {
+    _file: File,
+}
+
+/// Locks `dir` for this launcher, or refuses naming the directory and the holder's pid.
+pub(crate) fn lock(dir: &Path) -> Result<DirLock> {
+    let path = dir.join(".lock");
+    let mut file = File::options()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .with_context(|| format!("opening the run directory lock {}", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(TryLockError::WouldBlock) => {
+            let mut pid = String::new();
+            let _ = file.read_to_string(&mut pid);
+            anyhow::bail!(
+                "run directory {} is in use by another launcher (pid {}, which holds {}); wait for it to end or use another --run-dir",
+                dir.display(),
+                pid.trim(),
+                path.display()
+            );
+        }
+        Err(TryLockError::Error(e)) => {
+            return Err(e).with_context(|| format!("locking {}", path.display()))
+        }
+    }
+    file.set_len(0)
+        .and_then(|()| writeln!(file, "{}", std::process::id()))
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(DirLock { _file: file })
+}
+
+/// A run directory a launcher opened: its path and record, and the locks held while it runs
+/// (the directory's lock and the claim that marks its iceoryx2 prefix alive for `launcher
+/// clean`).
+#[derive(Debug)]
+pub(crate) struct OpenedRun {
+    pub(crate) dir: PathBuf,
+    pub(crate) record: RunRecord,
+    pub(crate) guards: (DirLock, RunClaim),
+}
+
+/// What a launch is: its config, where, how many actors, which mode, and whether it resumes.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LaunchSpec<'a> {
+    pub(crate) cfg: &'a RunConfig,
+    pub(crate) runs_root: &'a Path,
+    pub(crate) explicit: Option<&'a Path>,
+    pub(crate) actors: u32,
+    pub(crate) mode: &'a str,
+    pub(crate) resume: bool,
+}
+
+/// Opens the run directory of a launch: creates it (a new run) or reopens it (`--resume`), locks
+/// it, claims a fresh iceoryx2 prefix, and writes config.toml, run.json and config/iceoryx2.toml.
+/// A directory that already holds a run is refused without `--resume`, and one that does not is
+/// refused with it.
+pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
+    let dir = match spec.explicit {
         Some(d) => d.to_path_buf(),
+        None if spec.resume => anyhow::bail!("--resume needs --run-dir DIR"),
         None => {
             let secs = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map(|d| d.as_secs())
                 .unwrap_or(0);
-            runs_root.join(format!("{}-{}-{}", cfg.run.name, secs, std::process::id()))
+            spec.runs_root.join(format!(
+                "{}-{}-{}",
+                spec.cfg.run.name,
+                secs,
+                std::process::id()
+            ))
         }
     };
+    if spec.resume {
+        check_resumable(&dir)?;
+    }
     std::fs::create_dir_all(dir.join("logs"))
         .with_context(|| format!("creating {}", dir.display()))?;
+    let dir_lock = lock(&dir)?;
+    let previous = if spec.resume {
+        // Checked again under the lock: the directory's last launcher may have just ended.
+        check_resumable(&dir)?;
+        let (rec, _) = load(&dir)?;
+        Some(rec)
+    } else {
+        if dir.join("run.json").exists() {
+            anyhow::bail!(
+                "run directory {} already holds a run ({}); continue it with `--resume --run-dir {}`, or choose a new --run-dir",
+                dir.display(),
+                dir.join("run.json").display(),
+                dir.display()
+            );
+        }
+        None
+    };
     std::fs::create_dir_all(dir.join("config"))
         .with_context(|| format!("creating {}/config", dir.display()))?;
-    let prefix = run_prefix(&cfg.run.name, &dir);
+    let prefix = run_prefix(&spec.cfg.run.name, &dir);
+    let claim = RunClaim::acquire(&prefix)
+        .with_context(|| format!("claiming the iceoryx2 prefix of run {}", dir.display()))?;
     let git = GitState::capture(Path::new("."));
-    let record = RunRecord {
-        name: cfg.run.name.clone(),
+    let launch = LaunchRecord {
         prefix: prefix.clone(),
-        seed: cfg.run.seed,
-        actors,
-        config_hash: format!("{:016x}", cfg.config_hash()),
-        git_revision: git.revision.clone(),
-        git_dirty: git.dirty,
-        started_unix_s: navfleet_protocol::unix_ns() as f64 / 1e9,
         launcher_pid: std::process::id(),
+        started_unix_s: navfleet_protocol::unix_ns() as f64 / 1e9,
         command: std::env::args().collect(),
-        mode: mode.into(),
-        git,
-        versions: Versions::of_build(),
-        libtorch: Libtorch::of_build(),
-        cpu: Cpu::capture(),
+        actors: spec.actors,
+        resumed: spec.resume,
+        config_hash: format!("{:016x}", spec.cfg.config_hash()),
+        git_revision: git.revision.clone(),
     };
-    write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+    let record = match previous {
+        Some(mut rec) => {
+            if rec.launches.is_empty() {
+                // A run.json of an older build: its first launch from the top-level fields.
+                rec.launches.push(LaunchRecord {
+                    prefix: rec.prefix.clone(),
+                    launcher_pid: rec.launcher_pid,
+                    started_unix_s: rec.started_unix_s,
+                    command: rec.command.clone(),
+                    actors: rec.actors,
+                    resumed: false,
+                    config_hash: rec.config_hash.clone(),
+                    git_revision: rec.git_revision.clone(),
+                });
+            }
+            rec.prefix = prefix.clone();
+            rec.launcher_pid = launch.launcher_pid;
+            rec.started_unix_s = launch.started_unix_s;
+            rec.command = launch.command.clone();
+            rec.actors = spec.actors;
+            rec.config_hash = launch.config_hash.clone();
+            rec.launches.push(launch);
+            rec
+        }
+        None => RunRecord {
+            name: spec.cfg.run.name.clone(),
+            prefix: prefix.clone(),
+            seed: spec.cfg.run.seed,
+            actors: spec.actors,
+            config_hash: launch.config_hash.clone(),
+            git_revision: git.revision.clone(),
+            git_dirty: git.dirty,
+            started_unix_s: launch.started_unix_s,
+            launcher_pid: launch.launcher_pid,
+            command: launch.command.clone(),
+            mode: spec.mode.into(),
+            git,
+            versions: Versions::of_build(),
+            libtorch: Libtorch::of_build(),
+            cpu: Cpu::capture(),
+            launches: vec![launch],
+        },
+    };
+    write_atomic(&dir.join("config.toml"), spec.cfg.to_toml().as_bytes())?;
     write_atomic(
         &dir.join("run.json"),
         serde_json::to_string_pretty(&record)?.as_bytes(),
@@ -149,7 +319,76 @@ pub(crate) fn create(
         &dir.join("config").join("iceoryx2.toml"),
         navfleet_protocol::iox2_cli_config_toml(&prefix).as_bytes(),
     )?;
-    Ok((dir, record))
+    Ok(OpenedRun {
+        dir,
+        record,
+        guards: (dir_lock, claim),
+    })
+}
+
+/// Whether `dir` can be resumed: it exists, holds a run (`run.json`) and has a checkpoint (a
+/// `ckpt-*` directory in `checkpoints/`); the error names the directory otherwise.
+pub(crate) fn check_resumable(dir: &Path) -> Result<()> {
+    if !dir.is_dir() {
+        anyhow::bail!("--resume: run directory {} does not exist", dir.display());
+    }
+    if !dir.join("run.json").is_file() {
+        anyhow::bail!(
+            "--resume: {} holds no run (no run.json); start a new run there without --resume",
+            dir.display()
+        );
+    }
+    let ckpts = dir.join("checkpoints");
+    let has_checkpoint = std::fs::read_dir(&ckpts)
+        .map(|entries| {
+            entries
+                .flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with("ckpt-") && e.path().is_dir())
+        })
+        .unwrap_or(false);
+    if !has_checkpoint {
+        anyhow::bail!(
+            "--resume: run directory {} has no checkpoint to resume from (no ckpt-* directory in {}); start a new run in a new directory instead",
+            dir.display(),
+            ckpts.display()
+        );
+    }
+    Ok(())
+}
+
+/// The configuration of a resumed run: `<dir>/config.toml`, with `--set` overrides of the stop
+/// conditions ([`RESUME_OVERRIDABLE`]) only. `--config` and `--env` are refused, and so is any
+/// other `--set` that would change the config hash, naming the key (one that sets a key to its
+/// current value changes nothing and passes).
+pub fn resume_config(dir: &Path, args: &ConfigArgs) -> Result<RunConfig> {
+    check_resumable(dir)?;
+    let path = dir.join("config.toml");
+    if let Some(f) = args.configs.first().or(args.envs.first()) {
+        anyhow::bail!(
+            "--resume takes the configuration from {}; {} would replace it (with --resume only --set of the stop conditions {} is allowed)",
+            path.display(),
+            f.display(),
+            RESUME_OVERRIDABLE.join(", ")
+        );
+    }
+    let mut cfg =
+        RunConfig::load(&path).with_context(|| format!("--resume: {}", path.display()))?;
+    for a in &args.sets {
+        let mut next = cfg.clone();
+        next.apply_overrides(std::slice::from_ref(a))?;
+        let key = a.split_once('=').map_or(a.as_str(), |(k, _)| k.trim());
+        if next.config_hash() != cfg.config_hash() && !RESUME_OVERRIDABLE.contains(&key) {
+            anyhow::bail!(
+                "--set {a}: {key} cannot change when resuming {} (the run keeps the configuration in {}); only the stop conditions {} can",
+                dir.display(),
+                path.display(),
+                RESUME_OVERRIDABLE.join(", ")
+            );
+        }
+        cfg = next;
+    }
+    cfg.validate()?;
+    Ok(cfg)
 }
 
 /// Finds a run directory from a path or a run name (the newest `<runs_root>/<name>-*`).

@@ -178,6 +178,8 @@ struct Launch {
     logs: PathBuf,
     prefix: String,
     limits: proto::Limits,
+    /// The run directory's lock and the prefix's claim, held until the run is over.
+    _guards: (rundir::DirLock, navfleet_protocol::leftovers::RunClaim),
 }
 
 impl Launch {
@@ -206,13 +208,19 @@ impl Launch {
             }
         }
         signals::install();
-        let (dir, record) = rundir::create(
-            &cfg,
-            &opts.runs_root,
-            opts.run_dir.as_deref(),
-            opts.actors,
-            opts.mode.name(),
-        )?;
+        crate::clean::warn_about_leftovers();
+        let rundir::OpenedRun {
+            dir,
+            record,
+            guards,
+        } = rundir::open(rundir::LaunchSpec {
+            cfg: &cfg,
+            runs_root: &opts.runs_root,
+            explicit: opts.run_dir.as_deref(),
+            actors: opts.actors,
+            mode: opts.mode.name(),
+            resume: opts.resume,
+        })?;
         navfleet_core::elog!(
             "launcher: run {} ({} actors, mode {}), prefix {}; inspect with `launcher stats {}`",
             dir.display(),
@@ -232,6 +240,7 @@ impl Launch {
             logs: dir.join("logs"),
             dir,
             prefix: record.prefix,
+            _guards: guards,
         })
     }
 

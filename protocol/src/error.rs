@@ -33,6 +33,31 @@ pub struct PrefixError {
     pub source: Option<SemanticStringError>,
 }
 
+/// The per-user iceoryx2 root directory (`crate::root`) is unusable.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum RootError {
+    /// Creating or inspecting it failed.
+    #[error("{action} the iceoryx2 root directory {}", path.display())]
+    Io {
+        /// The root.
+        path: std::path::PathBuf,
+        /// What was being done ("creating", "inspecting", ...).
+        action: &'static str,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// It exists but another user could steer it.
+    #[error("refusing the iceoryx2 root directory {}: {reason}; remove it or fix its owner and mode (it must be this user's, mode 0700)", path.display())]
+    Unsafe {
+        /// The root.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+}
+
 /// Creating the iceoryx2 node of a process failed.
 #[derive(Debug, Error)]
 #[non_exhaustive]
@@ -40,6 +65,9 @@ pub enum NodeError {
     /// The run prefix is invalid.
     #[error(transparent)]
     Prefix(#[from] PrefixError),
+    /// The per-user iceoryx2 root is unusable.
+    #[error(transparent)]
+    Root(#[from] RootError),
     /// The node name is not a valid iceoryx2 node name.
     #[error("invalid iceoryx2 node name {name:?}")]
     Name {

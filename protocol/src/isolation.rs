@@ -4,9 +4,9 @@
 //! Every process of a run creates its node with [`create_node`] and the run's prefix; two runs
 //! with different prefixes never see each other's services.
 
-use crate::error::{NodeError, PrefixError};
+use crate::error::{NodeError, PrefixError, RootError};
 use iceoryx2::prelude::*;
-use std::path::{Path as StdPath, PathBuf};
+use std::path::PathBuf;
 
 /// Longest accepted run prefix: iceoryx2 file names are limited to 255 bytes and carry the
 /// prefix plus a service hash and suffixes.
@@ -36,8 +36,9 @@ pub fn validate_prefix(prefix: &str) -> Result<(), PrefixError> {
 
 /// The iceoryx2 configuration of a run: built-in defaults (never a config file from the working
 /// directory or home, which would make behaviour depend on where a process starts) with the
-/// run's prefix on every shared-memory and file resource.
-pub fn iox_config(prefix: &str) -> Result<Config, PrefixError> {
+/// run's prefix on every shared-memory and file resource, and the per-user root
+/// ([`crate::root::ensure_root`], created 0700 if missing) instead of the shared `/tmp/iceoryx2`.
+pub fn iox_config(prefix: &str) -> Result<Config, NodeError> {
     validate_prefix(prefix)?;
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| PrefixError {
@@ -49,13 +50,23 @@ pub fn iox_config(prefix: &str) -> Result<Config, PrefixError> {
         },
         source: Some(e),
     })?;
+    let root = crate::root::ensure_root()?;
+    let path = crate::leftovers::root_path(&root).map_err(|reason| RootError::Unsafe {
+        path: root.clone(),
+        reason: format!("not usable as an iceoryx2 path: {reason}"),
+    })?;
+    config.global.set_root_path(&path);
     Ok(config)
 }
 
 /// The `config/iceoryx2.toml` text that lets the official `iox2` CLI, started in the directory
-/// holding `config/`, see this run's services (`iox2` has no `--prefix` flag).
+/// holding `config/`, see this run's services (`iox2` has no `--prefix` flag): the run's prefix
+/// and the per-user root its nodes use.
 pub fn iox2_cli_config_toml(prefix: &str) -> String {
-    format!("# Written by navfleet: run `iox2 service list` from the directory above config/.\n[global]\nprefix = \"{prefix}\"\n")
+    format!(
+        "# Written by navfleet: run `iox2 service list` from the directory above config/.\n[global]\nprefix = \"{prefix}\"\nroot-path = \"{}/\"\n",
+        crate::root::iox_root().display()
+    )
 }
 
 /// Creates a node for this run. Signal handling is left to the process (iceoryx2 would otherwise
@@ -79,51 +90,30 @@ pub fn create_node<S: Service>(prefix: &str, name: &str) -> Result<Node<S>, Node
         })
 }
 
-/// Files that iceoryx2 resources of `prefix` occupy in `/dev/shm` and under the iceoryx2 root
-/// (`/tmp/iceoryx2`). After a clean shutdown of a run (and after dead-node cleanup) this is empty
-/// except for the 16-byte `*.global_mgmt` marker, which iceoryx2 keeps by design.
+/// Files that iceoryx2 resources of `prefix` occupy in `/dev/shm` and under the iceoryx2 roots
+/// (the per-user root and the legacy `/tmp/iceoryx2`). After a clean shutdown of a run (and after
+/// dead-node cleanup) this is empty except for the 16-byte `*.global_mgmt` marker, which
+/// iceoryx2 keeps by design.
 pub fn leftover_files(prefix: &str) -> Vec<PathBuf> {
-    fn walk(dir: &StdPath, prefix: &str, out: &mut Vec<PathBuf>) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for entry in entries.flatten() {
-            let path = entry.path();
-            let name = entry.file_name();
-            let name = name.to_string_lossy();
-            if path.is_dir() {
-                walk(&path, prefix, out);
-            } else if name.starts_with(prefix) && !name.ends_with(".global_mgmt") {
-                out.push(path);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(StdPath::new("/dev/shm"), prefix, &mut out);
-    walk(StdPath::new("/tmp/iceoryx2"), prefix, &mut out);
-    out.sort();
-    out
+    crate::leftovers::run_files(prefix)
+        .into_iter()
+        .filter(|p| {
+            !p.file_name()
+                .is_some_and(|n| n.to_string_lossy().ends_with(".global_mgmt"))
+        })
+        .collect()
 }
 
-/// Removes every leftover file of `prefix`, including the `global_mgmt` marker. Only safe when no
-/// process of the run is alive (the launcher calls it after all children have exited).
+/// Removes every file of `prefix`, including the `global_mgmt` marker, and the node directories
+/// left empty. Only safe when no process of the run is alive (the launcher calls it after all
+/// children have exited; `launcher clean` uses [`crate::leftovers::remove_dead`], which checks).
 pub fn remove_run_files(prefix: &str) -> usize {
-    let mut removed = 0;
-    let mut files = leftover_files(prefix);
-    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(prefix) {
-                files.push(e.path());
-            }
-        }
-    }
-    files.sort();
-    files.dedup();
-    for f in files {
-        if std::fs::remove_file(&f).is_ok() {
-            removed += 1;
-        }
-    }
+    let files = crate::leftovers::run_files(prefix);
+    let removed = files
+        .iter()
+        .filter(|f| std::fs::remove_file(f).is_ok())
+        .count();
+    crate::leftovers::remove_empty_node_dirs(&files);
     removed
 }
 
@@ -150,5 +140,8 @@ mod tests {
     fn the_config_carries_the_prefix() {
         let c = iox_config("nf_run").unwrap();
         assert_eq!(c.global.prefix.as_bytes(), b"nf_run");
+        let root = format!("{}/", crate::root::iox_root().display());
+        assert_eq!(c.global.root_path().as_bytes(), root.as_bytes());
+        assert!(iox2_cli_config_toml("nf_run").contains(&format!("root-path = \"{root}\"")));
     }
 }

@@ -1,12 +1,15 @@
 //! navfleet's wire protocol: zero-copy payloads, service names and settings, and ports with
 //! navfleet semantics, shared by every process of a run (learner, actors, launcher, tools).
 //!
-//! This crate is a leaf (iceoryx2, serde and thiserror only) so that every process, test and
+//! This crate is a leaf (iceoryx2, serde, thiserror and libc only) so that every process, test and
 //! benchmark agrees on one definition of what crosses process boundaries.
 //!
 //! - [`payload`]: the `#[repr(C)]` message types.
 //! - [`services`]: one opener per service with identical limits in all processes.
 //! - [`isolation`]: the run prefix, per-run iceoryx2 config, node creation, leftover files.
+//! - [`root`]: the per-user iceoryx2 root directory (owner-only, checked).
+//! - [`leftovers`]: which runs' files are left, which runs are dead, removing theirs; the
+//!   launcher's run claim.
 //! - [`join`]: the join handshake (run announcement, waiting for it, checking it).
 //! - [`transitions`]: lossless-or-counted transition transport with receipts.
 //! - [`weights`], [`counters`], [`pace`], [`control`]: one port pair per remaining channel.
@@ -19,9 +22,11 @@ pub mod counters;
 pub mod error;
 pub mod isolation;
 pub mod join;
+pub mod leftovers;
 pub mod pace;
 pub mod payload;
 mod ports;
+pub mod root;
 pub mod services;
 pub mod transitions;
 pub mod weights;
@@ -30,7 +35,7 @@ pub use control::{ControlPublisher, ControlSubscriber};
 pub use counters::{CountersPublisher, CountersReader};
 pub use error::{
     JoinError, MismatchError, NodeError, OpenError, PollError, PortError, PrefixError,
-    ProtocolError, PublishError, ShapeError,
+    ProtocolError, PublishError, RootError, ShapeError,
 };
 pub use isolation::{
     create_node, iox2_cli_config_toml, iox_config, leftover_files, remove_run_files,
