@@ -43,11 +43,16 @@ pub struct ActorArgs {
     /// Stop after this many env steps (0 = until stopped). For benchmarks and tests.
     #[arg(long, default_value_t = 0)]
     pub max_steps: u64,
+    /// Inherited pipe holding the run's secret (the launcher passes it; required).
+    #[arg(long)]
+    pub secret_fd: Option<i32>,
 }
 
 /// Runs an actor until a stop (signal, control message, or `max_steps`).
 pub fn run(args: ActorArgs) -> Result<()> {
     signals::install();
+    let me = format!("actor {}", args.actor_id);
+    proto::auth::install(proto::auth::read_secret_fd(args.secret_fd, &me)?)?;
     let setup = Setup::new(args)?;
     let node =
         proto::create_node::<Ipc>(&setup.args.prefix, &format!("actor{}", setup.args.actor_id))
@@ -297,8 +302,9 @@ impl Actor {
         );
         // Machine-readable summary for the launcher and tests.
         navfleet_core::out!(
-            "ACTOR_SUMMARY actor_id={} env_steps={} produced={} delivered={} dropped={} unacknowledged={} episodes={}",
-            self.s.args.actor_id, t.steps, s.produced, s.delivered, s.dropped, s.unacknowledged, t.episodes
+            "ACTOR_SUMMARY actor_id={} env_steps={} produced={} delivered={} dropped={} unacknowledged={} episodes={} {}",
+            self.s.args.actor_id, t.steps, s.produced, s.delivered, s.dropped, s.unacknowledged, t.episodes,
+            proto::auth::refusals().key_values()
         );
         Ok(())
     }

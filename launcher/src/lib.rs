@@ -9,9 +9,11 @@ pub mod plot;
 pub(crate) mod provenance;
 pub mod render;
 pub mod rundir;
+pub(crate) mod secret;
 pub mod supervise;
 pub mod sweep;
 pub mod tensorboard;
+pub(crate) mod trusted;
 
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;

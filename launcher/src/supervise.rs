@@ -14,6 +14,8 @@
 
 use crate::display::{self, CountersSnapshot, Screen, Summary};
 use crate::rundir::{self, write_atomic};
+use crate::secret::RunSecret;
+use crate::trusted::ChildCounters;
 use crate::tensorboard::mirror::Mirror;
 use anyhow::{Context, Result};
 use navfleet_core::config::{RunConfig, RunSection};
@@ -178,6 +180,8 @@ struct Launch {
     logs: PathBuf,
     prefix: String,
     limits: proto::Limits,
+    /// The run's secret, handed to each child through a pipe (never a file, argv or env).
+    secret: RunSecret,
 }
 
 impl Launch {
@@ -222,6 +226,7 @@ impl Launch {
             dir.display()
         );
         Ok(Self {
+            secret: RunSecret::generate()?,
             limits: proto::Limits::with_max_actors(cfg.run.max_actors as usize),
             cfg,
             actors: opts.actors,
@@ -254,7 +259,7 @@ impl Launch {
         if self.resume {
             args.push("--resume".into());
         }
-        spawn_child(&self.learner_bin, &args, &self.logs, "learner")
+        spawn_child_with(&self.learner_bin, &args, &self.logs, "learner", Some(&self.secret))
     }
 
     /// Starts actor `id`; `restart` counts its earlier incarnations.
@@ -266,7 +271,8 @@ impl Launch {
             "--restart".into(),
             restart.to_string(),
         ]);
-        spawn_child(&self.actor_bin, &args, &self.logs, &format!("actor-{id}"))
+        let name = format!("actor-{id}");
+        spawn_child_with(&self.actor_bin, &args, &self.logs, &name, Some(&self.secret))
     }
 
     /// The last `n` lines of a child's log file (e.g. `learner.err`).
@@ -280,6 +286,17 @@ pub(crate) fn spawn_child(
     args: &[String],
     log_dir: &Path,
     log_name: &str,
+) -> Result<Child> {
+    spawn_child_with(bin, args, log_dir, log_name, None)
+}
+
+/// [`spawn_child`], handing the child the run's `secret` (`--secret-fd`) when given.
+fn spawn_child_with(
+    bin: &Path,
+    args: &[String],
+    log_dir: &Path,
+    log_name: &str,
+    secret: Option<&RunSecret>,
 ) -> Result<Child> {
     let open_log = |ext: &str| {
         File::options()
@@ -298,6 +315,9 @@ pub(crate) fn spawn_child(
         // Own process group: a terminal's Ctrl-C reaches only the launcher, which then stops
         // the children in order.
         .process_group(0);
+    if let Some(secret) = secret {
+        secret.hand_to(&mut cmd)?;
+    }
     // SAFETY: prctl is async-signal-safe; it makes the kernel SIGTERM the child if the launcher
     // dies, so no orphaned actor or learner outlives a killed launcher.
     unsafe {
@@ -444,6 +464,8 @@ struct Supervisor {
     /// Mirrors the run's JSON lines into `tb/` (TensorBoard).
     tb: Mirror,
     failed: bool,
+    /// Only the counters of these children count (display, logs, stop conditions).
+    children: ChildCounters,
 }
 
 impl Supervisor {
@@ -480,6 +502,7 @@ impl Supervisor {
             meter,
             tb,
             failed: false,
+            children: ChildCounters::default(),
         })
     }
 
@@ -517,9 +540,22 @@ impl Supervisor {
             return Ok(None);
         }
         let counters = reader.poll().context("reading the run's counters")?;
+        let counters = self.trusted(counters);
         let (s, t) = self.meter.sample(counters);
         self.tb.tick();
         Ok(stop_condition(&self.launch.cfg.run, &s, t))
+    }
+
+    /// The records of `counters` from this launcher's children (learner and current actors).
+    fn trusted(&mut self, counters: Vec<Counters>) -> Vec<Counters> {
+        self.children
+            .spawned(self.learner.id(), proto::role::LEARNER, 0);
+        for s in &self.actors {
+            if let Some(c) = &s.child {
+                self.children.spawned(c.id(), proto::role::ACTOR, s.id);
+            }
+        }
+        self.children.filter(counters)
     }
 
     /// SIGTERMs every running actor, then waits for each (killing it after the deadline).
@@ -564,7 +600,8 @@ impl Supervisor {
     /// Cleanup, once every iceoryx2 port of the launcher is dropped: removes the run's files,
     /// writes `summary.json` and returns the outcome. `final_counters` is the last poll, taken
     /// after the children stopped.
-    fn finish(self, reason: String, final_counters: Vec<Counters>) -> Result<Outcome> {
+    fn finish(mut self, reason: String, final_counters: Vec<Counters>) -> Result<Outcome> {
+        let final_counters = self.children.filter(final_counters);
         let final_summary = self.meter.summarize_final(final_counters);
         self.tb.finish(self.failed);
         let removed = remove_run_files(&self.launch.prefix);
@@ -590,6 +627,14 @@ impl Supervisor {
                 "version": last.version.max(final_summary.version),
             },
             "iceoryx2_files_removed": removed,
+            // Forgeries the launcher itself refused (ARCHITECTURE.md, "Trust boundary"); the
+            // children's refusals are in their summaries (mac_refused_*).
+            "launcher_refused": {
+                "mac": proto::auth::refusals().per_channel.iter().zip(proto::Channel::ALL)
+                    .map(|(n, c)| (c.short().to_string(), serde_json::json!(n)))
+                    .collect::<serde_json::Map<_, _>>(),
+                "counters_not_from_children": self.children.refused(),
+            },
         });
         let summary_path = self.launch.dir.join("summary.json");
         write_atomic(
@@ -799,8 +844,10 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
     let limits = proto::Limits::with_max_actors(cfg.run.max_actors as usize);
     let node =
         proto::create_node::<Ipc>(&rec.prefix, "stats").context("creating an iceoryx2 node")?;
-    let mut reader =
-        CountersReader::new(&node, &limits).context("subscribing to the run's counters")?;
+    // `stats` was not started by the run's launcher, so it has no secret: it reads the counters
+    // unverified, for display only (it decides nothing).
+    let mut reader = CountersReader::new_unverified(&node, &limits)
+        .context("subscribing to the run's counters")?;
     signals::install();
     let started = Instant::now();
     let mut prev: Option<CountersSnapshot> = None;

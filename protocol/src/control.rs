@@ -14,9 +14,10 @@
 
 pub use crate::payload::control::*;
 
+use crate::auth::{self, RunKey};
 use crate::error::{PollError, PortError, PublishError};
 use crate::payload::Control;
-use crate::ports::{publisher, subscriber, unix_ns};
+use crate::ports::{publisher, send_signed, subscriber, unix_ns};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::publisher::Publisher;
@@ -29,27 +30,33 @@ use iceoryx2::prelude::*;
 pub struct ControlPublisher<S: Service> {
     publisher: Publisher<S, Control, ()>,
     seq: u64,
+    key: &'static RunKey,
 }
 
 impl<S: Service> ControlPublisher<S> {
     /// Creates the publisher.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
+        let key = auth::key()?;
         let publisher = publisher(&services::open_control(node, limits)?, names::CONTROL)?;
-        Ok(Self { publisher, seq: 0 })
+        Ok(Self {
+            publisher,
+            seq: 0,
+            key,
+        })
     }
 
     /// Sends a command of `kind` (one of [`crate::payload::control`]) with the next sequence
     /// number, which it returns. Never blocks on subscribers (safe overflow).
     pub fn send(&mut self, kind: u32) -> Result<u64, PublishError> {
         self.seq += 1;
-        self.publisher
-            .send_copy(Control {
-                protocol_version: PROTOCOL_VERSION,
-                kind,
-                seq: self.seq,
-                unix_ns: unix_ns(),
-            })
-            .map_err(PublishError::send(names::CONTROL))?;
+        let c = Control {
+            protocol_version: PROTOCOL_VERSION,
+            kind,
+            seq: self.seq,
+            unix_ns: unix_ns(),
+            ..Default::default()
+        };
+        send_signed(&self.publisher, names::CONTROL, self.key, c)?;
         Ok(self.seq)
     }
 
@@ -59,26 +66,48 @@ impl<S: Service> ControlPublisher<S> {
     }
 }
 
-/// A learner's or actor's view of the launcher's commands.
+/// A learner's or actor's view of the launcher's commands. Commands without the run's MAC are
+/// refused and counted ([`auth::refusals`]); so is a replay of a sequence number already seen.
 #[derive(Debug)]
 pub struct ControlSubscriber<S: Service> {
     subscriber: Subscriber<S, Control, ()>,
+    key: &'static RunKey,
+    last_seq: std::cell::Cell<u64>,
 }
 
 impl<S: Service> ControlSubscriber<S> {
     /// Subscribes to the launcher's commands.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
+        let key = auth::key()?;
         let subscriber = subscriber(&services::open_control(node, limits)?, names::CONTROL)?;
-        Ok(Self { subscriber })
+        Ok(Self {
+            subscriber,
+            key,
+            last_seq: std::cell::Cell::new(0),
+        })
     }
 
-    /// The next pending command, or `None` when none is pending. Never waits.
+    /// The next pending authentic command, or `None` when none is pending. Never waits.
     pub fn receive(&self) -> Result<Option<Control>, PollError> {
-        Ok(self
+        while let Some(s) = self
             .subscriber
             .receive()
             .map_err(PollError::receive(names::CONTROL))?
-            .map(|s| *s))
+        {
+            let c = *s;
+            drop(s);
+            if !auth::accept(self.key, &c, &[]) {
+                continue;
+            }
+            if c.seq <= self.last_seq.get() {
+                // A replayed (authentic, old) command: acted on once already.
+                auth::count_refusal(auth::Channel::Control);
+                continue;
+            }
+            self.last_seq.set(c.seq);
+            return Ok(Some(c));
+        }
+        Ok(None)
     }
 
     /// Takes every pending command and returns whether one of them was [`STOP`]. Never waits.
@@ -98,6 +127,7 @@ mod tests {
 
     #[test]
     fn commands_are_numbered_and_a_stop_is_seen_once() {
+        auth::install_test_key();
         let limits = Limits::default();
         let node = crate::create_node::<Local>("nfunit_control", "t").unwrap();
         let sub = ControlSubscriber::new(&node, &limits).unwrap();
@@ -110,5 +140,31 @@ mod tests {
         assert_eq!(first.protocol_version, PROTOCOL_VERSION);
         assert!(sub.stop_requested().unwrap());
         assert!(!sub.stop_requested().unwrap());
+    }
+
+    #[test]
+    fn a_forged_or_replayed_stop_is_refused_and_counted() {
+        auth::install_test_key();
+        let limits = Limits::default();
+        let node = crate::create_node::<Local>("nfunit_controlf", "t").unwrap();
+        let sub = ControlSubscriber::new(&node, &limits).unwrap();
+        let mut genuine = ControlPublisher::new(&node, &limits).unwrap();
+        genuine.send(0).unwrap();
+        assert_eq!(sub.receive().unwrap().map(|c| c.seq), Some(1));
+        drop(genuine);
+        let raw =
+            publisher(&services::open_control(&node, &limits).unwrap(), names::CONTROL).unwrap();
+        let before = auth::refusals().of(auth::Channel::Control);
+        let mut stop = Control {
+            protocol_version: PROTOCOL_VERSION,
+            kind: STOP,
+            seq: 1,
+            ..Default::default()
+        };
+        raw.send_copy(stop).unwrap(); // no MAC
+        auth::key().unwrap().sign(&mut stop, &[]);
+        raw.send_copy(stop).unwrap(); // authentic, but sequence 1 was seen: a replay
+        assert!(!sub.stop_requested().unwrap());
+        assert_eq!(auth::refusals().of(auth::Channel::Control), before + 2);
     }
 }

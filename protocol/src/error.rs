@@ -19,6 +19,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateE
 use iceoryx2::service::service_name::ServiceNameError;
 use thiserror::Error;
 
+pub use crate::auth::AuthError;
+
 /// The run prefix is not usable as an iceoryx2 file-name prefix.
 #[derive(Debug, Error)]
 #[error("invalid run prefix {prefix:?}: {reason}")]
@@ -100,6 +102,9 @@ pub enum OpenError {
 #[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum PortError {
+    /// The process has no run secret to sign or verify with.
+    #[error(transparent)]
+    Auth(#[from] AuthError),
     /// The port's service could not be opened.
     #[error(transparent)]
     Open(#[from] OpenError),
@@ -272,6 +277,16 @@ pub enum JoinError {
         /// How long we waited.
         waited_ms: u64,
     },
+    /// Announcements arrived, but none carried a MAC made with this process's secret.
+    #[error("run prefix {prefix:?}: refused {refused} run announcement(s) in {waited_ms} ms: bad MAC (this process does not hold the run's secret, or the announcer does not)")]
+    Unauthenticated {
+        /// The run prefix.
+        prefix: String,
+        /// Announcements refused.
+        refused: u64,
+        /// How long we waited.
+        waited_ms: u64,
+    },
 }
 
 /// A message handed to a port does not have the shape the port was created for.
@@ -340,6 +355,9 @@ pub enum ProtocolError {
     /// See [`ShapeError`].
     #[error(transparent)]
     Shape(#[from] ShapeError),
+    /// See [`AuthError`].
+    #[error(transparent)]
+    Auth(#[from] AuthError),
 }
 
 #[cfg(test)]

@@ -11,9 +11,10 @@
 //! check_join(&info, "actor", &JoinExpectation { config_hash, obs_dim, n_actions })?;
 //! ```
 
-use crate::error::{JoinError, MismatchError, PortError, ProtocolError, PublishError};
+use crate::auth::{self, Channel};
+use crate::error::{JoinError, MismatchError, PortError, ProtocolError};
 use crate::payload::RunInfo;
-use crate::ports::{drain_latest, publisher, subscriber};
+use crate::ports::{drain_latest_valid, publisher, send_signed, subscriber};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::publisher::Publisher;
@@ -81,24 +82,35 @@ pub fn check_join(
 }
 
 /// Waits until the learner's [`RunInfo`] is visible (it is published with history 1), up to
-/// `timeout`. Polls every 2 ms: joining happens once per process start.
+/// `timeout`. Polls every 2 ms: joining happens once per process start. Announcements without the
+/// run's MAC are refused and counted; if only such arrived, the error says so.
 pub fn wait_for_run_info<S: Service>(
     node: &Node<S>,
     prefix: &str,
     limits: &Limits,
     timeout: Duration,
 ) -> Result<RunInfo, JoinError> {
+    let key = auth::key().map_err(PortError::from)?;
     let service = services::open_run_info(node, limits).map_err(PortError::from)?;
     let subscriber = subscriber(&service, names::RUN_INFO)?;
+    let refused_before = auth::refusals().of(Channel::RunInfo);
     let start = Instant::now();
     loop {
-        if let Some(info) = drain_latest(&subscriber, names::RUN_INFO, |s| **s)? {
+        if let Some(info) = drain_latest_valid(&subscriber, names::RUN_INFO, key)? {
             return Ok(info);
         }
         if start.elapsed() >= timeout {
-            return Err(JoinError::NoLearner {
-                prefix: prefix.to_string(),
-                waited_ms: timeout.as_millis() as u64,
+            let waited_ms = timeout.as_millis() as u64;
+            let prefix = prefix.to_string();
+            let refused = auth::refusals().of(Channel::RunInfo) - refused_before;
+            return Err(if refused > 0 {
+                JoinError::Unauthenticated {
+                    prefix,
+                    refused,
+                    waited_ms,
+                }
+            } else {
+                JoinError::NoLearner { prefix, waited_ms }
             });
         }
         std::thread::sleep(Duration::from_millis(2));
@@ -113,13 +125,22 @@ pub struct RunAnnouncer<S: Service> {
     info: RunInfo,
 }
 
+/// The run announcement's publisher, for [`RunAnnouncer`].
+fn announce<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+    info: RunInfo,
+) -> Result<Publisher<S, RunInfo, ()>, ProtocolError> {
+    let key = auth::key().map_err(PortError::from)?;
+    let publisher = publisher(&services::open_run_info(node, limits)?, names::RUN_INFO)?;
+    send_signed(&publisher, names::RUN_INFO, key, info)?;
+    Ok(publisher)
+}
+
 impl<S: Service> RunAnnouncer<S> {
-    /// Publishes `info` (history 1).
+    /// Publishes `info` (history 1), signed with the run's secret.
     pub fn new(node: &Node<S>, limits: &Limits, info: RunInfo) -> Result<Self, ProtocolError> {
-        let publisher = publisher(&services::open_run_info(node, limits)?, names::RUN_INFO)?;
-        publisher
-            .send_copy(info)
-            .map_err(PublishError::send(names::RUN_INFO))?;
+        let publisher = announce(node, limits, info)?;
         Ok(Self { publisher, info })
     }
     /// The announced info.

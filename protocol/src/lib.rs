@@ -1,10 +1,12 @@
 //! navfleet's wire protocol: zero-copy payloads, service names and settings, and ports with
 //! navfleet semantics, shared by every process of a run (learner, actors, launcher, tools).
 //!
-//! This crate is a leaf (iceoryx2, serde and thiserror only) so that every process, test and
-//! benchmark agrees on one definition of what crosses process boundaries.
+//! This crate is a leaf (iceoryx2, serde, thiserror, blake3 and libc only) so that every process,
+//! test and benchmark agrees on one definition of what crosses process boundaries.
 //!
 //! - [`payload`]: the `#[repr(C)]` message types.
+//! - [`auth`]: the run's secret (handed over an inherited pipe) and the keyed MAC every message
+//!   carries; every port signs and verifies with the key the process [`auth::install`]ed.
 //! - [`services`]: one opener per service with identical limits in all processes.
 //! - [`isolation`]: the run prefix, per-run iceoryx2 config, node creation, leftover files.
 //! - [`join`]: the join handshake (run announcement, waiting for it, checking it).
@@ -14,6 +16,7 @@
 //!
 //! Everything a process uses is re-exported here (`navfleet_protocol::create_node`, ...).
 
+pub mod auth;
 pub mod control;
 pub mod counters;
 pub mod error;
@@ -26,10 +29,11 @@ pub mod services;
 pub mod transitions;
 pub mod weights;
 
+pub use auth::{Channel, MacRefusals, RunKey};
 pub use control::{ControlPublisher, ControlSubscriber};
 pub use counters::{CountersPublisher, CountersReader};
 pub use error::{
-    JoinError, MismatchError, NodeError, OpenError, PollError, PortError, PrefixError,
+    AuthError, JoinError, MismatchError, NodeError, OpenError, PollError, PortError, PrefixError,
     ProtocolError, PublishError, ShapeError,
 };
 pub use isolation::{
@@ -48,7 +52,8 @@ pub use weights::{check_weights, WeightsPublisher, WeightsSubscriber};
 
 /// Version of the wire protocol. Bump it (and the `.vN` suffix of the changed type names) on
 /// every layout or semantics change; peers of different versions refuse each other by name.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// Version 2: every message kind carries a keyed MAC ([`auth`]).
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Process-wide iceoryx2 service flavour used by navfleet processes: ports are used from the
 /// thread that created them, so the cheaper single-threaded variant suffices.

@@ -4,7 +4,12 @@
 //! an explicit `#[type_name]` that names its layout version, and holds no heap types. A layout change
 //! must change the type name *and* bump [`crate::PROTOCOL_VERSION`], so an old peer gets a clear
 //! refusal instead of misreading bytes.
+//!
+//! Every message kind starts with `mac`, the keyed MAC of everything after it (and of the slice
+//! payload, for transitions and weights) under the run's secret ([`crate::auth`]). It is the
+//! first field so that fields appended at the end of a struct never move it.
 
+use crate::auth::Mac;
 use iceoryx2::prelude::*;
 
 /// Largest number of transitions in one [`TransitionBatchHeader`]. Batching amortises the per-message
@@ -62,9 +67,11 @@ impl TransitionMeta {
 /// successor is the true `s_{t+1}` even at an episode end (the final observation, not the reset
 /// one), so nothing is lost at episode boundaries and truncations can bootstrap.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("navfleet.TransitionBatchHeader.v1")]
+#[type_name("navfleet.TransitionBatchHeader.v2")]
 #[repr(C)]
 pub struct TransitionBatchHeader {
+    /// Keyed MAC of the rest of the header and of the slice payload ([`crate::auth`]).
+    pub mac: Mac,
     /// [`crate::PROTOCOL_VERSION`] of the sender.
     pub protocol_version: u32,
     /// Actor id (0-based) that produced the batch.
@@ -88,6 +95,7 @@ pub struct TransitionBatchHeader {
 impl Default for TransitionBatchHeader {
     fn default() -> Self {
         Self {
+            mac: Mac::default(),
             protocol_version: 0,
             actor_id: 0,
             config_hash: 0,
@@ -102,9 +110,11 @@ impl Default for TransitionBatchHeader {
 
 /// User header of the weights broadcast; the `[f32]` payload is the flat parameter vector.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("navfleet.WeightsHeader.v1")]
+#[type_name("navfleet.WeightsHeader.v2")]
 #[repr(C)]
 pub struct WeightsHeader {
+    /// Keyed MAC of the rest of the header and of the parameters ([`crate::auth`]).
+    pub mac: Mac,
     /// [`crate::PROTOCOL_VERSION`] of the learner.
     pub protocol_version: u32,
     /// Number of actors the epsilon schedule is spread over (Ape-X); 0 = same epsilon for all.
@@ -142,9 +152,14 @@ pub mod role {
 /// inspector (`launcher stats`) sees the latest record of every live process at once.
 /// All counters are cumulative since the process started; rates are derived by readers.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("navfleet.Counters.v1")]
+#[type_name("navfleet.Counters.v2")]
 #[repr(C)]
 pub struct Counters {
+    /// Keyed MAC of the rest of the record ([`crate::auth`]).
+    pub mac: Mac,
+    /// Messages this process refused for a missing or bad MAC, over every service it reads
+    /// (filled in by [`crate::CountersPublisher`]; per service in [`crate::auth::refusals`]).
+    pub mac_refused: u64,
     /// [`crate::PROTOCOL_VERSION`].
     pub protocol_version: u32,
     /// One of [`role`].
@@ -223,9 +238,11 @@ pub struct AckEntry {
 /// a publisher that is gone before the subscriber attached to it; without the receipt, the last
 /// batches of a short-lived actor could vanish uncounted.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("navfleet.Acks.v1")]
+#[type_name("navfleet.Acks.v2")]
 #[repr(C)]
 pub struct Acks {
+    /// Keyed MAC of the rest of the record ([`crate::auth`]).
+    pub mac: Mac,
     /// [`crate::PROTOCOL_VERSION`].
     pub protocol_version: u32,
     /// Valid entries in `entries`.
@@ -237,6 +254,7 @@ pub struct Acks {
 impl Default for Acks {
     fn default() -> Self {
         Self {
+            mac: Mac::default(),
             protocol_version: 0,
             len: 0,
             entries: [AckEntry::default(); MAX_ACKS],
@@ -249,9 +267,11 @@ impl Default for Acks {
 /// sides (like a sample-to-insert rate limiter) instead of actors flooding a learner that cannot
 /// keep up. `u64::MAX` = no limit.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("navfleet.Pace.v1")]
+#[type_name("navfleet.Pace.v2")]
 #[repr(C)]
 pub struct Pace {
+    /// Keyed MAC of the rest of the record ([`crate::auth`]).
+    pub mac: Mac,
     /// [`crate::PROTOCOL_VERSION`].
     pub protocol_version: u32,
     /// Explicit padding.
@@ -272,9 +292,11 @@ pub mod control {
 
 /// A control message from the launcher to every process of the run.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("navfleet.Control.v1")]
+#[type_name("navfleet.Control.v2")]
 #[repr(C)]
 pub struct Control {
+    /// Keyed MAC of the rest of the record ([`crate::auth`]).
+    pub mac: Mac,
     /// [`crate::PROTOCOL_VERSION`].
     pub protocol_version: u32,
     /// One of [`control`].
@@ -289,13 +311,16 @@ pub struct Control {
 /// transition subscriber is attached. Joining processes compare it with their own values and
 /// refuse to run on a mismatch.
 ///
-/// This struct's layout is frozen across protocol versions (its type name carries no version), so
-/// that a peer of *any* version can read it and report "protocol version mismatch: learner has X,
-/// actor has Y" instead of failing with an opaque type error.
+/// This struct's layout is frozen across protocol versions from version 2 on (its type name
+/// carries no version), so that a peer of any later version can read it and report "protocol
+/// version mismatch: learner has X, actor has Y" instead of failing with an opaque type error.
+/// Version 2 added the leading `mac`; a version-1 peer gets iceoryx2's incompatible-type error.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[type_name("navfleet.RunInfo")]
 #[repr(C)]
 pub struct RunInfo {
+    /// Keyed MAC of the rest of the record ([`crate::auth`]).
+    pub mac: Mac,
     /// [`crate::PROTOCOL_VERSION`] of the learner.
     pub protocol_version: u32,
     /// Observation length in f32 values.
@@ -322,15 +347,19 @@ mod tests {
     #[test]
     fn layouts_have_no_implicit_padding() {
         // repr(C) sizes equal the sum of field sizes: nothing uninitialised crosses processes.
+        // `M` is the leading MAC every message kind carries.
+        const M: usize = crate::auth::MAC_LEN;
         assert_eq!(size_of::<TransitionMeta>(), 8 + 8 + 4 * 6);
         assert_eq!(
             size_of::<TransitionBatchHeader>(),
-            4 + 4 + 8 + 8 + 8 + 4 + 4 + MAX_BATCH * size_of::<TransitionMeta>()
+            M + 4 + 4 + 8 + 8 + 8 + 4 + 4 + MAX_BATCH * size_of::<TransitionMeta>()
         );
-        assert_eq!(size_of::<WeightsHeader>(), 4 + 4 + 8 * 5 + 4 + 4);
-        assert_eq!(size_of::<Counters>(), 4 * 4 + 8 * 14 + 4 * 8);
-        assert_eq!(size_of::<Control>(), 4 + 4 + 8 + 8);
-        assert_eq!(size_of::<RunInfo>(), 4 + 4 + 8 + 4 + 4 + 8 + 8 + 8);
+        assert_eq!(size_of::<WeightsHeader>(), M + 4 + 4 + 8 * 5 + 4 + 4);
+        assert_eq!(size_of::<Counters>(), M + 8 + 4 * 4 + 8 * 14 + 4 * 8);
+        assert_eq!(size_of::<Control>(), M + 4 + 4 + 8 + 8);
+        assert_eq!(size_of::<Pace>(), M + 4 + 4 + 8 + 8 + 8);
+        assert_eq!(size_of::<Acks>(), M + 4 + 4 + MAX_ACKS * size_of::<AckEntry>());
+        assert_eq!(size_of::<RunInfo>(), M + 4 + 4 + 8 + 4 + 4 + 8 + 8 + 8);
         assert!(align_of::<TransitionBatchHeader>() <= 8);
     }
 
@@ -344,11 +373,13 @@ mod tests {
         assert_eq!(name::<TransitionMeta>(), "navfleet.TransitionMeta.v1");
         assert_eq!(
             name::<TransitionBatchHeader>(),
-            "navfleet.TransitionBatchHeader.v1"
+            "navfleet.TransitionBatchHeader.v2"
         );
-        assert_eq!(name::<WeightsHeader>(), "navfleet.WeightsHeader.v1");
-        assert_eq!(name::<Counters>(), "navfleet.Counters.v1");
-        assert_eq!(name::<Control>(), "navfleet.Control.v1");
+        assert_eq!(name::<WeightsHeader>(), "navfleet.WeightsHeader.v2");
+        assert_eq!(name::<Counters>(), "navfleet.Counters.v2");
+        assert_eq!(name::<Control>(), "navfleet.Control.v2");
+        assert_eq!(name::<Pace>(), "navfleet.Pace.v2");
+        assert_eq!(name::<Acks>(), "navfleet.Acks.v2");
         assert_eq!(name::<RunInfo>(), "navfleet.RunInfo");
     }
 

@@ -1,12 +1,12 @@
 //! Building blocks shared by the port modules: the wall clock that stamps messages, ports with
-//! iceoryx2's default settings on a fixed-size service, and draining a subscriber of a "latest
-//! wins" service down to its newest sample.
+//! iceoryx2's default settings on a fixed-size service, signing and sending a record, and draining
+//! a subscriber of a "latest wins" service down to its newest sample that passes the MAC.
 
-use crate::error::{PollError, PortError};
+use crate::auth::{self, RunKey, Signed};
+use crate::error::{PollError, PortError, PublishError};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::sample::Sample;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -18,19 +18,36 @@ pub fn unix_ns() -> u64 {
         .unwrap_or(0)
 }
 
-/// Receives every pending sample of `subscriber` (on `service`), reading each with `read` and
-/// dropping it before the next is received (so a borrow limit of 1 suffices); returns what was
-/// read from the newest, or `None` when nothing was pending.
-pub(crate) fn drain_latest<S: Service, T: core::fmt::Debug + ZeroCopySend, R>(
+/// Receives every pending sample of `subscriber` (on `service`), refusing (and counting) those
+/// whose MAC does not verify under `key`; returns a copy of the newest one that does.
+pub(crate) fn drain_latest_valid<S: Service, T: core::fmt::Debug + ZeroCopySend + Signed>(
     subscriber: &Subscriber<S, T, ()>,
     service: &'static str,
-    mut read: impl FnMut(&Sample<S, T, ()>) -> R,
-) -> Result<Option<R>, PollError> {
+    key: &RunKey,
+) -> Result<Option<T>, PollError> {
     let mut latest = None;
     while let Some(sample) = subscriber.receive().map_err(PollError::receive(service))? {
-        latest = Some(read(&sample));
+        let record: T = *sample;
+        drop(sample);
+        if auth::accept(key, &record, &[]) {
+            latest = Some(record);
+        }
     }
     Ok(latest)
+}
+
+/// Signs `record` with `key` and sends a copy of it.
+pub(crate) fn send_signed<S: Service, T: core::fmt::Debug + ZeroCopySend + Signed>(
+    publisher: &Publisher<S, T, ()>,
+    service: &'static str,
+    key: &RunKey,
+    mut record: T,
+) -> Result<(), PublishError> {
+    key.sign(&mut record, &[]);
+    publisher
+        .send_copy(record)
+        .map(|_| ())
+        .map_err(PublishError::send(service))
 }
 
 /// A publisher with default settings on the fixed-size service `service` (named `name`).

@@ -87,6 +87,13 @@ impl Limits {
     }
     /// Slots for the learner-side ports (learner, a restarted learner, a tap or benchmark).
     pub const LEARNER_PORTS: usize = 4;
+    /// Publisher slots of the learner-only services (weights, pace, run_info, acks): the
+    /// learner and one restarted learner whose dead predecessor still holds its slot until
+    /// dead-node cleanup. Anyone else gets iceoryx2's `ExceedsMaxSupportedPublishers` once both
+    /// are taken (and its messages fail the MAC before that).
+    pub const LEARNER_PUBLISHERS: usize = 2;
+    /// Publisher slots of the launcher-only service (control): one launcher per run.
+    pub const LAUNCHER_PUBLISHERS: usize = 1;
     /// Slots for inspectors of counters (launcher, `launcher stats`, `iox2`).
     pub const INSPECTORS: usize = 8;
 }
@@ -150,9 +157,15 @@ impl PubSub {
         }
     }
 
-    /// A value the learner broadcasts to every process, latest wins, one sample at a time.
+    /// A value the learner broadcasts to every process, latest wins, one sample at a time (two
+    /// may be borrowed: a subscriber holds the newest valid one while it checks the next).
     fn learner_broadcast(limits: &Limits) -> Self {
-        Self::latest_wins(Limits::LEARNER_PORTS, limits.broadcast_subscribers(), 1, 1)
+        Self::latest_wins(
+            Limits::LEARNER_PUBLISHERS,
+            limits.broadcast_subscribers(),
+            1,
+            2,
+        )
     }
 
     fn apply<
@@ -316,7 +329,12 @@ pub fn open_control<S: Service>(
         node,
         limits,
         names::CONTROL,
-        PubSub::latest_wins(4, limits.broadcast_subscribers(), 8, 2),
+        PubSub::latest_wins(
+            Limits::LAUNCHER_PUBLISHERS,
+            limits.broadcast_subscribers(),
+            8,
+            2,
+        ),
     )
 }
 

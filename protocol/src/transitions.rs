@@ -3,6 +3,10 @@
 //! [`TransitionReceiver`] validates batches, counts refusals and gaps, and publishes the receipts
 //! (acks) that let a sender know before exiting that everything it delivered was taken.
 //!
+//! Every batch carries the MAC of its header and observations, receipts the MAC of the whole
+//! record ([`crate::auth`]); the receiver refuses a batch without the run's MAC before reading any
+//! of its fields, and an authentic batch whose `batch_seq` is behind its sender's (a replay).
+//!
 //! ```text
 //! // actor
 //! let mut tx = TransitionSender::new(&node, &limits, id, incarnation, hash, obs_dim, 64, timeout)?;
@@ -14,9 +18,10 @@
 //! rx.drain(|batch| replay.extend(batch))?;
 //! ```
 
+use crate::auth::{self, RunKey};
 use crate::error::{PollError, PortError, ProtocolError, PublishError, ShapeError};
 use crate::payload::{AckEntry, Acks, TransitionBatchHeader, TransitionMeta, MAX_ACKS, MAX_BATCH};
-use crate::ports::{drain_latest, subscriber};
+use crate::ports::{drain_latest_valid, send_signed, subscriber};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::listener::Listener;
@@ -70,6 +75,7 @@ pub struct TransitionSender<S: Service> {
     send_timeout: Duration,
     stats: SenderStats,
     acks: Subscriber<S, Acks, ()>,
+    key: &'static RunKey,
 }
 
 impl<S: Service> TransitionSender<S> {
@@ -96,6 +102,7 @@ impl<S: Service> TransitionSender<S> {
         if obs_dim == 0 {
             return Err(ShapeError::ZeroObsDim.into());
         }
+        let key = auth::key().map_err(PortError::from)?;
         let publisher = services::open_transitions(node, limits)?
             .publisher_builder()
             .initial_max_slice_len(2 * MAX_BATCH * obs_dim)
@@ -128,19 +135,22 @@ impl<S: Service> TransitionSender<S> {
             send_timeout,
             stats: SenderStats::default(),
             acks,
+            key,
         })
     }
 
     /// How many of this sender's transitions the learner has acknowledged (latest receipt).
     pub fn acknowledged(&self) -> Result<Option<u64>, PollError> {
         let (id, inc) = (self.header.actor_id, self.header.incarnation);
-        drain_latest(&self.acks, names::ACKS, |a| {
-            a.entries[..(a.len as usize).min(MAX_ACKS)]
-                .iter()
-                .find(|e| e.actor_id == id && e.incarnation == inc)
-                .map(|e| e.transitions)
-                .unwrap_or(0)
-        })
+        Ok(
+            drain_latest_valid(&self.acks, names::ACKS, self.key)?.map(|a| {
+                a.entries[..(a.len as usize).min(MAX_ACKS)]
+                    .iter()
+                    .find(|e| e.actor_id == id && e.incarnation == inc)
+                    .map(|e| e.transitions)
+                    .unwrap_or(0)
+            }),
+        )
     }
 
     /// Flushes, then waits up to `timeout` until the learner has acknowledged every delivered
@@ -215,6 +225,16 @@ impl<S: Service> TransitionSender<S> {
             return Ok(true);
         }
         let start = Instant::now();
+        // Signed once per batch, from the local copies (retries resend the same bytes).
+        let n = len * self.obs_dim;
+        self.header.mac = self.key.mac(
+            auth::Channel::Transitions,
+            &[
+                auth_body(&self.header),
+                f32_bytes(&self.obs[..n]),
+                f32_bytes(&self.next_obs[..n]),
+            ],
+        );
         let mut backoff = Backoff::default();
         let delivered = loop {
             match self.try_send() {
@@ -306,6 +326,23 @@ impl Backoff {
     }
 }
 
+/// The signed bytes of a batch header (after its MAC), as [`RunKey::sign`] hashes them.
+fn auth_body(h: &TransitionBatchHeader) -> &[u8] {
+    // SAFETY: TransitionBatchHeader is repr(C) without padding and starts with its MAC (the
+    // layout tests of payload.rs and auth.rs).
+    unsafe {
+        std::slice::from_raw_parts(
+            (h as *const TransitionBatchHeader as *const u8).add(auth::MAC_LEN),
+            std::mem::size_of::<TransitionBatchHeader>() - auth::MAC_LEN,
+        )
+    }
+}
+
+fn f32_bytes(v: &[f32]) -> &[u8] {
+    // SAFETY: f32 values are plain bytes; same length in bytes.
+    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, std::mem::size_of_val(v)) }
+}
+
 /// One validated batch: its header and its two observation blocks.
 #[derive(Debug, Clone, Copy)]
 pub struct BatchView<'a> {
@@ -342,6 +379,12 @@ fn next_batch_seq(seq: u64) -> u64 {
     seq.wrapping_add(1)
 }
 
+/// Whether `got` is behind `expected` (modulo 2^64, as [`batch_seq_gap`] reads it): a batch of
+/// this sender that was already received, sent again.
+fn is_replay(expected: u64, got: u64) -> bool {
+    got.wrapping_sub(expected) >= 1 << 63
+}
+
 /// Batches missing between the `expected` sequence number and the `got` one, modulo 2^64: a
 /// forward jump of less than 2^63 is a gap of that many batches (across the wrap at `u64::MAX`
 /// too); anything else is an old or repeated batch, no gap.
@@ -365,6 +408,11 @@ pub struct ReceiverStats {
     pub refused_batches: u64,
     /// Transitions in refused batches.
     pub refused: u64,
+    /// Batches among `refused_batches` without the run's MAC (forged, or from another run).
+    pub refused_mac: u64,
+    /// Batches among `refused_batches` that were authentic but replayed (a `batch_seq` behind
+    /// their sender's).
+    pub refused_replay: u64,
     /// Batches missing according to per-actor `batch_seq` gaps (dropped by the actor, which
     /// counts their transitions).
     pub missing_batches: u64,
@@ -386,6 +434,7 @@ pub struct TransitionReceiver<S: Service> {
     activity: u64,
     acks_dirty: bool,
     last_ack: Instant,
+    key: &'static RunKey,
 }
 
 impl<S: Service> TransitionReceiver<S> {
@@ -396,6 +445,7 @@ impl<S: Service> TransitionReceiver<S> {
         config_hash: u64,
         obs_dim: u32,
     ) -> Result<Self, PortError> {
+        let key = auth::key()?;
         let subscriber = services::open_transitions(node, limits)?
             .subscriber_builder()
             .buffer_size(limits.transition_queue)
@@ -425,6 +475,7 @@ impl<S: Service> TransitionReceiver<S> {
             next_seq: HashMap::new(),
             stats: ReceiverStats::default(),
             last_refusal: None,
+            key,
         })
     }
 
@@ -457,6 +508,17 @@ impl<S: Service> TransitionReceiver<S> {
                 .map_err(PollError::receive(names::TRANSITIONS))?;
             let Some(sample) = sample else { break };
             let header = sample.user_header();
+            if !auth::accept(self.key, header, sample.payload()) {
+                // Nothing of a forged header is trusted: no receipt, no sequence state.
+                self.stats.refused_batches += 1;
+                self.stats.refused_mac += 1;
+                self.stats.refused += header.len.min(MAX_BATCH as u32) as u64;
+                self.last_refusal = Some(format!(
+                    "refused a batch claiming to be from actor {} (incarnation {}): no valid MAC (not signed with this run's secret)",
+                    header.actor_id, header.incarnation
+                ));
+                continue;
+            }
             self.activity += 1;
             let entry = self
                 .received
@@ -465,10 +527,23 @@ impl<S: Service> TransitionReceiver<S> {
             entry.0 += (header.len as u64).min(MAX_BATCH as u64);
             entry.1 = self.activity;
             self.acks_dirty = true;
-            match self.validate(header, sample.payload().len()) {
+            let key = (header.actor_id, header.incarnation);
+            let expected = self.next_seq.get(&key).copied();
+            let checked = self
+                .validate(header, sample.payload().len())
+                .and_then(|()| match expected {
+                    Some(e) if is_replay(e, header.batch_seq) => {
+                        self.stats.refused_replay += 1;
+                        Err(format!(
+                            "refused batch {} from actor {} (incarnation {}): a replay (expected batch {e} or later)",
+                            header.batch_seq, header.actor_id, header.incarnation
+                        ))
+                    }
+                    _ => Ok(()),
+                });
+            match checked {
                 Ok(()) => {
-                    let key = (header.actor_id, header.incarnation);
-                    let expected = self.next_seq.get(&key).copied().unwrap_or(0);
+                    let expected = expected.unwrap_or(0);
                     self.stats.missing_batches += batch_seq_gap(expected, header.batch_seq);
                     self.next_seq.insert(key, next_batch_seq(header.batch_seq));
                     let n = header.len as usize * header.obs_dim as usize;
@@ -507,6 +582,7 @@ impl<S: Service> TransitionReceiver<S> {
             protocol_version: PROTOCOL_VERSION,
             ..Default::default()
         };
+        let key = self.key;
         for (slot, ((actor_id, incarnation), (transitions, _))) in
             acks.entries.iter_mut().zip(entries.iter())
         {
@@ -523,10 +599,9 @@ impl<S: Service> TransitionReceiver<S> {
             let keep: std::collections::HashSet<(u32, u64)> =
                 entries.iter().take(MAX_ACKS).map(|(k, _)| **k).collect();
             self.received.retain(|k, _| keep.contains(k));
+            self.next_seq.retain(|k, _| keep.contains(k));
         }
-        self.acks_publisher
-            .send_copy(acks)
-            .map_err(PublishError::send(names::ACKS))?;
+        send_signed(&self.acks_publisher, names::ACKS, key, acks)?;
         self.acks_dirty = false;
         self.last_ack = Instant::now();
         Ok(())
@@ -594,5 +669,14 @@ mod tests {
         assert_eq!(batch_seq_gap(9, 5), 0);
         assert_eq!(batch_seq_gap(1, u64::MAX), 0);
         assert_eq!(batch_seq_gap(7, 7), 0);
+    }
+
+    #[test]
+    fn an_older_batch_seq_is_a_replay_on_either_side_of_the_wrap() {
+        assert!(is_replay(9, 5));
+        assert!(is_replay(1, u64::MAX));
+        assert!(!is_replay(7, 7));
+        assert!(!is_replay(u64::MAX, 0));
+        assert!(!is_replay(5, 9));
     }
 }

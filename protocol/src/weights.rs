@@ -1,6 +1,7 @@
 //! The weights broadcast, learner -> actors (lossy, latest wins, history 1): the learner's
 //! [`WeightsPublisher`], an actor's [`WeightsSubscriber`], and [`check_weights`], which an actor
-//! runs on every new version before loading it.
+//! runs on every new version before loading it. The MAC covers the header and every parameter,
+//! so an intruder can neither forge weights nor put its own parameters under a genuine header.
 //!
 //! ```text
 //! // learner
@@ -14,6 +15,7 @@
 //! }
 //! ```
 
+use crate::auth::{self, RunKey};
 use crate::error::{MismatchError, PollError, PortError, ProtocolError, PublishError, ShapeError};
 use crate::payload::WeightsHeader;
 use crate::ports::unix_ns;
@@ -34,11 +36,13 @@ pub struct WeightsPublisher<S: Service> {
     publisher: Publisher<S, [f32], WeightsHeader>,
     notifier: Notifier<S>,
     n_params: usize,
+    key: &'static RunKey,
 }
 
 impl<S: Service> WeightsPublisher<S> {
     /// Creates the publisher for `n_params` parameters.
     pub fn new(node: &Node<S>, limits: &Limits, n_params: usize) -> Result<Self, PortError> {
+        let key = auth::key()?;
         let publisher = services::open_weights(node, limits)?
             .publisher_builder()
             .initial_max_slice_len(n_params.max(1))
@@ -54,11 +58,13 @@ impl<S: Service> WeightsPublisher<S> {
             publisher,
             notifier,
             n_params,
+            key,
         })
     }
 
-    /// Publishes `params` with `header` (its `protocol_version`, `n_params` and
-    /// `published_unix_ns` are filled in here). Never blocks on subscribers (safe overflow).
+    /// Publishes `params` with `header` (its `protocol_version`, `n_params`,
+    /// `published_unix_ns` and MAC are filled in here). Never blocks on subscribers (safe
+    /// overflow).
     pub fn publish(&self, mut header: WeightsHeader, params: &[f32]) -> Result<(), ProtocolError> {
         if params.len() != self.n_params {
             return Err(ShapeError::ParamCount {
@@ -75,6 +81,7 @@ impl<S: Service> WeightsPublisher<S> {
             .map_err(PublishError::loan(names::WEIGHTS))?;
         header.protocol_version = PROTOCOL_VERSION;
         header.n_params = params.len() as u64;
+        self.key.sign(&mut header, params);
         *sample.user_header_mut() = header;
         let sample = sample.write_from_slice(params);
         sample.send().map_err(PublishError::send(names::WEIGHTS))?;
@@ -94,11 +101,13 @@ impl<S: Service> WeightsPublisher<S> {
 pub struct WeightsSubscriber<S: Service> {
     subscriber: Subscriber<S, [f32], WeightsHeader>,
     listener: Listener<S>,
+    key: &'static RunKey,
 }
 
 impl<S: Service> WeightsSubscriber<S> {
     /// Subscribes to the weights broadcast.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
+        let key = auth::key()?;
         let subscriber = services::open_weights(node, limits)?
             .subscriber_builder()
             .buffer_size(1)
@@ -111,10 +120,12 @@ impl<S: Service> WeightsSubscriber<S> {
         Ok(Self {
             subscriber,
             listener,
+            key,
         })
     }
 
-    /// Returns the newest weights if any arrived since the last call, without waiting.
+    /// Returns the newest weights with the run's MAC if any arrived since the last call, without
+    /// waiting; others are refused and counted ([`auth::refusals`]).
     pub fn latest(&self) -> Result<Option<Sample<S, [f32], WeightsHeader>>, PollError> {
         let mut latest = None;
         while let Some(s) = self
@@ -122,7 +133,10 @@ impl<S: Service> WeightsSubscriber<S> {
             .receive()
             .map_err(PollError::receive(names::WEIGHTS))?
         {
-            latest = Some(s);
+            // The service lets a subscriber borrow two samples: the newest valid one and this.
+            if auth::accept(self.key, s.user_header(), s.payload()) {
+                latest = Some(s);
+            }
         }
         Ok(latest)
     }

@@ -17,6 +17,18 @@ use std::time::{Duration, Instant};
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
+/// The MAC key of `iox-peer` processes started without `--secret-fd` (and of `transport-bench`):
+/// fixed, so the peers of one test understand each other; never a run's secret, so a run started
+/// by `launcher` refuses every message made with it.
+pub const PEER_KEY: [u8; 32] = [0x17; 32];
+
+/// Hands `key` to the child `cmd` starts through an inherited pipe (adds `--secret-fd N`), as
+/// the launcher does for its learner and actors: how a test starts a `learner`, `actor` or
+/// `iox-peer` by hand inside a run whose secret it chose.
+pub fn give_secret(cmd: &mut Command, key: &navfleet_protocol::RunKey) {
+    navfleet_protocol::auth::hand_secret(cmd, key).expect("creating the secret pipe");
+}
+
 /// A [`unique_prefix`] that removes every shared-memory file of its run when dropped, for tests
 /// that drive peers directly instead of through the launcher (whose own cleanup does this).
 /// Declare it before the children that use it, so they are gone when it drops.

@@ -39,11 +39,15 @@ pub struct LearnerArgs {
     /// Consume and count transitions without training (the `launcher bench` fleet measurement).
     #[arg(long)]
     pub consume_only: bool,
+    /// Inherited pipe holding the run's secret (the launcher passes it; required).
+    #[arg(long)]
+    pub secret_fd: Option<i32>,
 }
 
 /// Runs the learner until a stop (signal or the launcher's stop command).
 pub fn run(args: LearnerArgs) -> Result<()> {
     signals::install();
+    proto::auth::install(proto::auth::read_secret_fd(args.secret_fd, "learner")?)?;
     let mut p = LearnerProcess::setup(args)?;
     p.join()?;
     let reason = p.train_loop()?;
@@ -149,6 +153,7 @@ impl LearnerProcess {
             layout_hash: layout.layout_hash(),
             n_params: layout.n_params() as u64,
             incarnation: proto::unix_ns(),
+            ..Default::default()
         };
         let ports = Ports::open(&args.prefix, &limits, layout.n_params())?;
         let metrics = MetricsWriter::open(&args.run_dir, cfg.learner.metrics.interval_secs)
@@ -394,7 +399,7 @@ impl LearnerProcess {
         let p = self.learner.progress();
         let st = &self.stats;
         navfleet_core::out!(
-            "LEARNER_SUMMARY reason={reason:?} received={} refused={} missing_batches={} env_steps={} updates={} version={} eval_success={}",
+            "LEARNER_SUMMARY reason={reason:?} received={} refused={} missing_batches={} env_steps={} updates={} version={} eval_success={} {}",
             st.received(),
             st.refused.load(Ordering::Relaxed),
             st.missing_batches.load(Ordering::Relaxed),
@@ -402,6 +407,7 @@ impl LearnerProcess {
             p.updates,
             self.version,
             self.eval.success,
+            proto::auth::refusals().key_values(),
         );
         Ok(())
     }

@@ -1,5 +1,10 @@
 //! A small process speaking navfleet's protocol, spawned by the multi-process tests and the
-//! transport benchmark: publishes or receives transitions, weights and run announcements.
+//! transport benchmark: publishes or receives transitions, weights and run announcements, and
+//! (`forge`) plays the hostile peer that tries to steer or pollute a live run.
+//!
+//! Its MAC key is the run secret passed with `--secret-fd` (see `navfleet_tests::give_secret`),
+//! else [`navfleet_tests::PEER_KEY`]: peers of one test without `--secret-fd` understand each
+//! other, and a real run (whose launcher draws its own secret) refuses all of them.
 //!
 //! Results go to stdout as one `RESULT key=value ...` line so the caller can assert on them.
 
@@ -16,6 +21,9 @@ struct Cli {
     /// iceoryx2 run prefix.
     #[arg(long)]
     prefix: String,
+    /// Inherited pipe holding the run's secret (default: the peers' built-in test key).
+    #[arg(long, global = true)]
+    secret_fd: Option<i32>,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -129,6 +137,29 @@ enum Cmd {
         #[arg(long)]
         ready_file: Option<PathBuf>,
     },
+    /// The hostile peer: every `--interval-ms`, sends one forged message of each kind in
+    /// `--kinds`, alternately with an all-zero MAC and one under this peer's own key, until
+    /// `--stop-file` exists or `--seconds` passed. A port the run refuses (iceoryx2's publisher
+    /// limit) is reported as `port_refused_<kind>=1` with the error on stderr.
+    Forge {
+        #[command(flatten)]
+        shape: RunShape,
+        /// Comma-separated: transitions, counters, control, pace, weights, run-info, acks.
+        #[arg(long, value_delimiter = ',', default_value = "transitions,counters,control,pace,weights,run-info,acks")]
+        kinds: Vec<String>,
+        #[arg(long, default_value_t = 20)]
+        interval_ms: u64,
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        #[arg(long)]
+        stop_file: Option<PathBuf>,
+        /// Create this file once every port is open (or refused).
+        #[arg(long)]
+        ready_file: Option<PathBuf>,
+        /// Wait (up to 60 s) for a run announcement, verified or not, before forging.
+        #[arg(long)]
+        wait_for_run: bool,
+    },
     /// Open every service with ports and then sleep (to be SIGKILLed by a test).
     Hold {
         #[arg(long, default_value_t = 20)]
@@ -140,6 +171,14 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    let key = match cli.secret_fd {
+        Some(_) => proto::auth::read_secret_fd(cli.secret_fd, "iox-peer"),
+        None => Ok(proto::RunKey::from_bytes(navfleet_tests::PEER_KEY)),
+    };
+    if let Err(e) = key.map_err(anyhow::Error::from).and_then(|k| Ok(proto::auth::install(k)?)) {
+        eprintln!("iox-peer: error: {e:#}");
+        std::process::exit(2);
+    }
     if let Err(e) = run(cli) {
         eprintln!("iox-peer: error: {e:#}");
         std::process::exit(2);
@@ -464,6 +503,32 @@ fn run(cli: Cli) -> Result<()> {
             }
             println!("RESULT last_version={last}");
         }
+        Cmd::Forge {
+            shape,
+            kinds,
+            interval_ms,
+            seconds,
+            stop_file,
+            ready_file,
+            wait_for_run,
+        } => {
+            let node = proto::create_node::<Ipc>(prefix, "forger")?;
+            if wait_for_run {
+                forge::wait_for_run(&node, &limits)?;
+            }
+            let mut f = forge::Forger::open(&node, &limits, shape, &kinds)?;
+            touch(&ready_file)?;
+            let start = Instant::now();
+            let mut round = 0u64;
+            while start.elapsed().as_secs_f64() < seconds
+                && !stop_file.as_ref().is_some_and(|p| p.exists())
+            {
+                f.round(round)?;
+                round += 1;
+                std::thread::sleep(Duration::from_millis(interval_ms));
+            }
+            println!("RESULT rounds={round} {}", f.report());
+        }
         Cmd::Hold {
             obs_dim,
             ready_file,
@@ -495,4 +560,275 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The hostile peer's raw ports: iceoryx2 publishers on the run's services, used directly (not
+/// through navfleet's signing ports), so every message's MAC is whatever the forger puts there.
+mod forge {
+    use super::RunShape;
+    use anyhow::{bail, Result};
+    use iceoryx2::port::publisher::Publisher;
+    use iceoryx2::prelude::*;
+    use navfleet_protocol::services as svc;
+    use navfleet_protocol::{self as proto, auth, Ipc, Limits, RunKey, TransitionBatchHeader};
+    use std::collections::BTreeMap;
+    use std::time::{Duration, Instant};
+
+    /// Waits for any run announcement (the learner is up), without verifying it.
+    pub fn wait_for_run(node: &Node<Ipc>, limits: &Limits) -> Result<()> {
+        let sub = svc::open_run_info(node, limits)?.subscriber_builder().create()?;
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(60) {
+            if sub.receive()?.is_some() {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        bail!("no run announcement within 60 s")
+    }
+
+    type Fixed<T> = Option<Publisher<Ipc, T, ()>>;
+    type Slices<H> = Option<Publisher<Ipc, [f32], H>>;
+
+    pub struct Forger {
+        shape: RunShape,
+        /// This peer's own key: "wrong" for any real run.
+        wrong: RunKey,
+        transitions: Slices<TransitionBatchHeader>,
+        weights: Slices<proto::WeightsHeader>,
+        counters: Fixed<proto::Counters>,
+        control: Fixed<proto::Control>,
+        pace: Fixed<proto::Pace>,
+        run_info: Fixed<proto::RunInfo>,
+        acks: Fixed<proto::Acks>,
+        sent: BTreeMap<&'static str, u64>,
+        port_refused: BTreeMap<&'static str, u64>,
+    }
+
+    const N_PARAMS: usize = 256;
+
+    /// A port, or None with the refusal recorded (the run admits no further publisher).
+    fn port<P>(
+        name: &'static str,
+        wanted: &[String],
+        refused: &mut BTreeMap<&'static str, u64>,
+        open: impl FnOnce() -> Result<P>,
+    ) -> Option<P> {
+        if !wanted.iter().any(|k| k == name) {
+            return None;
+        }
+        match open() {
+            Ok(p) => Some(p),
+            Err(e) => {
+                eprintln!("iox-peer forge: {name}: {e:#}");
+                refused.insert(name, 1);
+                None
+            }
+        }
+    }
+
+    impl Forger {
+        pub fn open(
+            node: &Node<Ipc>,
+            limits: &Limits,
+            shape: RunShape,
+            kinds: &[String],
+        ) -> Result<Self> {
+            for k in kinds {
+                if ![
+                    "transitions",
+                    "counters",
+                    "control",
+                    "pace",
+                    "weights",
+                    "run-info",
+                    "acks",
+                ]
+                .contains(&k.as_str())
+                {
+                    bail!("--kinds: unknown kind {k:?}");
+                }
+            }
+            let mut refused = BTreeMap::new();
+            let r = &mut refused;
+            let d = 2 * proto::MAX_BATCH * shape.obs_dim as usize;
+            let transitions = port("transitions", kinds, r, || {
+                Ok(svc::open_transitions(node, limits)?
+                    .publisher_builder()
+                    .initial_max_slice_len(d)
+                    .create()?)
+            });
+            let weights = port("weights", kinds, r, || {
+                Ok(svc::open_weights(node, limits)?
+                    .publisher_builder()
+                    .initial_max_slice_len(N_PARAMS)
+                    .create()?)
+            });
+            let counters = port("counters", kinds, r, || {
+                Ok(svc::open_counters(node, limits)?.publisher_builder().create()?)
+            });
+            let control = port("control", kinds, r, || {
+                Ok(svc::open_control(node, limits)?.publisher_builder().create()?)
+            });
+            let pace = port("pace", kinds, r, || {
+                Ok(svc::open_pace(node, limits)?.publisher_builder().create()?)
+            });
+            let run_info = port("run-info", kinds, r, || {
+                Ok(svc::open_run_info(node, limits)?.publisher_builder().create()?)
+            });
+            let acks = port("acks", kinds, r, || {
+                Ok(svc::open_acks(node, limits)?.publisher_builder().create()?)
+            });
+            Ok(Self {
+                shape,
+                wrong: RunKey::from_bytes([0xee; auth::SECRET_LEN]),
+                transitions,
+                weights,
+                counters,
+                control,
+                pace,
+                run_info,
+                acks,
+                sent: BTreeMap::new(),
+                port_refused: refused,
+            })
+        }
+
+        /// `RESULT` fields: messages sent and ports refused, per kind.
+        pub fn report(&self) -> String {
+            let sent = self.sent.iter().map(|(k, n)| format!("sent_{k}={n}"));
+            let refused = self
+                .port_refused
+                .iter()
+                .map(|(k, n)| format!("port_refused_{k}={n}"));
+            sent.chain(refused).collect::<Vec<_>>().join(" ")
+        }
+
+        /// Zero MAC on even rounds, this peer's own key on odd ones.
+        fn seal<T: auth::Signed>(&self, round: u64, mut t: T, payload: &[f32]) -> T {
+            if round % 2 == 1 {
+                self.wrong.sign(&mut t, payload);
+            }
+            t
+        }
+
+        fn fixed<T: core::fmt::Debug + ZeroCopySend + auth::Signed>(
+            &self,
+            p: &Fixed<T>,
+            round: u64,
+            t: T,
+        ) -> Result<bool> {
+            let Some(p) = p else { return Ok(false) };
+            p.send_copy(self.seal(round, t, &[]))?;
+            Ok(true)
+        }
+
+        pub fn round(&mut self, round: u64) -> Result<()> {
+            let v = proto::PROTOCOL_VERSION;
+            let now = proto::unix_ns();
+            let mut sent: Vec<&'static str> = Vec::new();
+            // The measured attack: a learner record with a huge incarnation that claims the
+            // target is reached.
+            let c = proto::Counters {
+                protocol_version: v,
+                role: proto::role::LEARNER,
+                pid: std::process::id(),
+                incarnation: u64::MAX - round,
+                heartbeat: round + 1,
+                unix_ns: now,
+                eval_success: 1.0,
+                episode_len_avg: 1e6,
+                episode_return_avg: 1e6,
+                ..Default::default()
+            };
+            if self.fixed(&self.counters, round, c)? {
+                sent.push("counters");
+            }
+            let stop = proto::Control {
+                protocol_version: v,
+                kind: proto::control::STOP,
+                seq: u64::MAX - round,
+                unix_ns: now,
+                ..Default::default()
+            };
+            if self.fixed(&self.control, round, stop)? {
+                sent.push("control");
+            }
+            // Pause every actor forever.
+            let pace = proto::Pace {
+                protocol_version: v,
+                env_steps_received: u64::MAX,
+                env_steps_allowed: 0,
+                unix_ns: now,
+                ..Default::default()
+            };
+            if self.fixed(&self.pace, round, pace)? {
+                sent.push("pace");
+            }
+            let info = proto::RunInfo {
+                protocol_version: v,
+                obs_dim: self.shape.obs_dim + 1,
+                config_hash: self.shape.config_hash ^ 1,
+                n_actions: self.shape.n_actions,
+                learner_pid: std::process::id(),
+                incarnation: u64::MAX,
+                ..Default::default()
+            };
+            if self.fixed(&self.run_info, round, info)? {
+                sent.push("run-info");
+            }
+            let mut acks = proto::Acks {
+                protocol_version: v,
+                len: 1,
+                ..Default::default()
+            };
+            acks.entries[0].transitions = u64::MAX;
+            if self.fixed(&self.acks, round, acks)? {
+                sent.push("acks");
+            }
+            if let Some(p) = &self.weights {
+                let params = vec![f32::NAN; N_PARAMS];
+                let h = proto::WeightsHeader {
+                    protocol_version: v,
+                    version: u64::MAX - round,
+                    n_params: N_PARAMS as u64,
+                    epsilon: 0.0,
+                    published_unix_ns: now,
+                    ..Default::default()
+                };
+                let mut s = p.loan_slice_uninit(N_PARAMS)?;
+                *s.user_header_mut() = self.seal(round, h, &params);
+                s.write_from_slice(&params).send()?;
+                sent.push("weights");
+            }
+            if let Some(p) = &self.transitions {
+                let len = proto::MAX_BATCH;
+                let n = 2 * len * self.shape.obs_dim as usize;
+                let obs = vec![1e30f32; n];
+                let mut h = TransitionBatchHeader {
+                    protocol_version: v,
+                    actor_id: 0,
+                    config_hash: self.shape.config_hash,
+                    batch_seq: round,
+                    incarnation: 1,
+                    obs_dim: self.shape.obs_dim,
+                    len: len as u32,
+                    ..Default::default()
+                };
+                for (i, m) in h.meta.iter_mut().enumerate() {
+                    m.env_index = i as u32;
+                    m.reward = 1e30;
+                }
+                let mut s = p.loan_slice_uninit(n)?;
+                *s.user_header_mut() = self.seal(round, h, &obs);
+                // Sent whether or not a subscriber has room: a forger does not care.
+                let _ = s.write_from_slice(&obs).send();
+                sent.push("transitions");
+            }
+            for k in sent {
+                *self.sent.entry(k).or_default() += 1;
+            }
+            Ok(())
+        }
+    }
 }

@@ -1,6 +1,7 @@
 //! Transport benchmark: aggregate transitions/s from 1, 2 and 4 publisher processes to one
-//! subscriber process, and the latency from publishing a 1 MB weight vector until 2 and 8
-//! subscriber processes have received it. Spawns `iox-peer` processes from its own directory.
+//! subscriber process, the latency from publishing a 1 MB weight vector until 2 and 8
+//! subscriber processes have received it, and the cost of the keyed MAC (sign and verify) of one
+//! transition batch and one weight vector. Spawns `iox-peer` processes from its own directory.
 //!
 //! `cargo build --release -p navfleet-tests --bins && target/release/transport-bench`
 
@@ -47,6 +48,12 @@ struct Cli {
     /// Skip the latency part.
     #[arg(long)]
     skip_latency: bool,
+    /// Skip the MAC cost part.
+    #[arg(long)]
+    skip_mac: bool,
+    /// MAC computations per repeat of the MAC cost part.
+    #[arg(long, default_value_t = 20_000)]
+    mac_iterations: u32,
 }
 
 fn peer_path() -> Result<PathBuf> {
@@ -216,8 +223,70 @@ fn latency(cli: &Cli, peer: &PathBuf, subscribers: usize) -> Result<(f64, f64, f
     Ok((med, p90, med_any))
 }
 
+/// Median ns per sign and per verify of `record` with `payload`, over `cli.repeats` repeats.
+fn mac_cost<T: proto::auth::Signed>(
+    cli: &Cli,
+    iterations: u32,
+    mut record: T,
+    payload: &[f32],
+) -> (f64, f64) {
+    let key = proto::RunKey::from_bytes([0x33; 32]);
+    let (mut sign, mut verify) = (Vec::new(), Vec::new());
+    for _ in 0..cli.repeats {
+        let t = Instant::now();
+        for i in 0..iterations {
+            record = std::hint::black_box(record);
+            key.sign(&mut record, std::hint::black_box(payload));
+            std::hint::black_box(i);
+        }
+        sign.push(t.elapsed().as_nanos() as f64 / iterations as f64);
+        let t = Instant::now();
+        let mut ok = 0u32;
+        for _ in 0..iterations {
+            ok += key.verify(std::hint::black_box(&record), payload) as u32;
+        }
+        verify.push(t.elapsed().as_nanos() as f64 / iterations as f64);
+        assert_eq!(ok, iterations, "a signed record must verify");
+    }
+    (median(&mut sign), median(&mut verify))
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    proto::auth::install(proto::RunKey::from_bytes(navfleet_tests::PEER_KEY))?;
+    if !cli.skip_mac {
+        let n = cli.batch_len * cli.obs_dim as usize;
+        let header = proto::TransitionBatchHeader {
+            len: cli.batch_len as u32,
+            obs_dim: cli.obs_dim,
+            ..Default::default()
+        };
+        let obs = vec![0.25f32; 2 * n];
+        let header_bytes = std::mem::size_of::<proto::TransitionBatchHeader>();
+        println!(
+            "## keyed MAC (blake3, 16 B tag), median of {} repeats of {} each",
+            cli.repeats, cli.mac_iterations
+        );
+        let (s, v) = mac_cost(&cli, cli.mac_iterations, header, &obs);
+        println!(
+            "transition batch of {} ({header_bytes} B header + {} B observations): sign={s:.0} ns verify={v:.0} ns per batch ({:.1} ns per transition)",
+            cli.batch_len,
+            8 * n,
+            v / cli.batch_len as f64
+        );
+        let params = vec![0.5f32; cli.n_params];
+        // About 2.7 GB/s: a 1 MiB vector takes ~0.4 ms, so fewer iterations.
+        let iterations = (cli.mac_iterations / 1000).max(5);
+        let (s, v) = mac_cost(&cli, iterations, proto::WeightsHeader::default(), &params);
+        println!(
+            "weights of {} f32: sign={:.1} us verify={:.1} us",
+            cli.n_params,
+            s / 1e3,
+            v / 1e3
+        );
+        let (s, v) = mac_cost(&cli, cli.mac_iterations, proto::Counters::default(), &[]);
+        println!("counters record: sign={s:.0} ns verify={v:.0} ns");
+    }
     let peer = peer_path()?;
     println!(
         "# navfleet transport benchmark ({} cores)",
