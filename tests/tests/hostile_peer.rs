@@ -7,7 +7,6 @@
 //! accepted). The run must end on its own stop condition with every forgery refused and counted,
 //! and the run's secret must be nowhere a reader of files or `/proc` finds it.
 
-use iceoryx2::prelude::*;
 use navfleet_core::config::RunConfig;
 use navfleet_protocol::{self as proto, Counters, Ipc, Limits, RunKey};
 use navfleet_tests::fixtures::FAST_TRAIN;
