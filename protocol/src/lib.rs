@@ -1,10 +1,12 @@
 //! navfleet's wire protocol: zero-copy payloads, service names and settings, and ports with
 //! navfleet semantics, shared by every process of a run (learner, actors, launcher, tools).
 //!
-//! This crate is a leaf (iceoryx2, serde, thiserror and libc only) so that every process, test and
-//! benchmark agrees on one definition of what crosses process boundaries.
+//! This crate is a leaf (iceoryx2, serde, thiserror, blake3 and libc only) so that every process,
+//! test and benchmark agrees on one definition of what crosses process boundaries.
 //!
 //! - [`payload`]: the `#[repr(C)]` message types.
+//! - [`auth`]: the run's secret (handed over an inherited pipe) and the keyed MAC every message
+//!   carries; every port signs and verifies with the key the process [`auth::install`]ed.
 //! - [`services`]: one opener per service with identical limits in all processes.
 //! - [`isolation`]: the run prefix, per-run iceoryx2 config, node creation, leftover files.
 //! - [`root`]: the per-user iceoryx2 root directory (owner-only, checked).
@@ -17,6 +19,7 @@
 //!
 //! Everything a process uses is re-exported here (`navfleet_protocol::create_node`, ...).
 
+pub mod auth;
 pub mod control;
 pub mod counters;
 pub mod error;
@@ -31,10 +34,11 @@ pub mod services;
 pub mod transitions;
 pub mod weights;
 
+pub use auth::{Channel, MacRefusals, RunKey};
 pub use control::{ControlPublisher, ControlSubscriber};
 pub use counters::{CountersPublisher, CountersReader};
 pub use error::{
-    JoinError, MismatchError, NodeError, OpenError, PollError, PortError, PrefixError,
+    AuthError, JoinError, MismatchError, NodeError, OpenError, PollError, PortError, PrefixError,
     ProtocolError, PublishError, RootError, ShapeError,
 };
 pub use isolation::{
@@ -53,6 +57,8 @@ pub use weights::{check_weights, WeightsPublisher, WeightsSubscriber};
 
 /// Version of the wire protocol. Bump it (and the `.vN` suffix of the changed type names) on
 /// every layout or semantics change; peers of different versions refuse each other by name.
+/// Version 2: every message kind carries a keyed MAC ([`auth`]); batch headers and receipts name
+/// the learner incarnation they belong to.
 pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Process-wide iceoryx2 service flavour used by navfleet processes: ports are used from the
