@@ -34,7 +34,8 @@ pub struct GuardConfig {
     pub skips_before_rollback: u64,
     /// A good snapshot (networks and optimizer state, in memory) is taken every this many
     /// applied updates, from a state whose loss passed the guard, 1..=[`MAX_GUARD_COUNT`].
-    /// Default 100 (about 4 MB copied every 100 updates for the default network).
+    /// Default 100 (online, target and Adam's two moments: about 2 MB copied every 100 updates
+    /// for the default network).
     pub snapshot_every_updates: u64,
     /// Largest |weight| the learner publishes or checkpoints; weights beyond it (or
     /// non-finite) are never published: the learner rolls back and publishes the snapshot.
@@ -102,7 +103,8 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_bad_values_name_the_key() {
         GuardConfig::default().validate().unwrap();
-        let cases: [(fn(&mut GuardConfig), &str); 6] = [
+        type Edit = fn(&mut GuardConfig);
+        let cases: [(Edit, &str); 6] = [
             (|g| g.max_loss = f64::NAN, "learner.guard.max_loss = NaN"),
             (|g| g.max_loss = 0.0, "learner.guard.max_loss = 0"),
             (|g| g.max_abs_value = 1e31, "learner.guard.max_abs_value"),
