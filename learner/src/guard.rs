@@ -70,8 +70,11 @@ pub fn check_weights(flat: &[f32], max_abs: f32) -> Result<(), BadWeight> {
     if all_within(flat, max_abs) {
         return Ok(());
     }
-    // Something is wrong: find the first offender (`!(|v| <= max)` is also true for NaN).
-    let index = flat.iter().position(|v| !(v.abs() <= max_abs)).unwrap_or(0);
+    // Something is wrong: find the first offender.
+    let index = flat
+        .iter()
+        .position(|v| !(v.is_finite() && v.abs() <= max_abs))
+        .unwrap_or(0);
     Err(BadWeight {
         index,
         value: flat.get(index).copied().unwrap_or(f32::NAN),

@@ -351,9 +351,12 @@ pub struct IngestCounters {
     pub refused: RefusalCounts,
 }
 
-/// `Ok` if every value is finite and at most `max` in magnitude (NaN fails `<=`).
+/// `Ok` if every value is finite and at most `max` in magnitude.
 fn in_range(values: &[f32], max: f32) -> Result<(), (usize, f32)> {
-    match values.iter().position(|v| !(v.abs() <= max)) {
+    match values
+        .iter()
+        .position(|v| !(v.is_finite() && v.abs() <= max))
+    {
         None => Ok(()),
         Some(i) => Err((i, values[i])),
     }

@@ -198,6 +198,22 @@ fn corpus(dir: &Path) -> Vec<Case> {
             "eval.interval_s=-inf",
             &["eval.interval_s = -inf"],
         ),
+        // The numerical guards' own bounds.
+        set(
+            "NaN loss bound",
+            "learner.guard.max_loss=nan",
+            &["learner.guard.max_loss = NaN"],
+        ),
+        set(
+            "weight bound beyond 1e30",
+            "learner.guard.max_abs_weight=1e31",
+            &["learner.guard.max_abs_weight", "1e30"],
+        ),
+        set(
+            "rollback after zero skips",
+            "learner.guard.skips_before_rollback=0",
+            &["learner.guard.skips_before_rollback = 0"],
+        ),
         set(
             "NaN metrics interval",
             "learner.metrics.interval_secs=nan",
