@@ -87,10 +87,9 @@ fn leftover_warning(dead: &[RunLeftovers]) -> Option<String> {
     let bytes: u64 = dead.iter().map(|l| l.bytes).sum();
     let prefixes: Vec<&str> = dead.iter().map(|l| l.prefix.as_str()).collect();
     Some(format!(
-        "launcher: warning: {} dead run(s) left {files} iceoryx2 file(s) ({bytes} bytes) in {} and {}: {}; remove them with `launcher clean` (`launcher clean --dry-run` lists them)",
+        "launcher: warning: {} dead run(s) left {files} iceoryx2 file(s) ({bytes} bytes) in {} and the iceoryx2 root directories: {}; remove them with `launcher clean` (`launcher clean --dry-run` lists them)",
         dead.len(),
         leftovers::SHM_DIR,
-        navfleet_protocol::root::iox_root().display(),
         prefixes.join(", ")
     ))
 }

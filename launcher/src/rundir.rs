@@ -239,6 +239,7 @@ pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
         // Checked again under the lock: the directory's last launcher may have just ended.
         check_resumable(&dir)?;
         let (rec, _) = load(&dir)?;
+        retire_previous_launch(&dir, &rec.prefix)?;
         Some(rec)
     } else {
         if dir.join("run.json").exists() {
@@ -324,6 +325,35 @@ pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
         record,
         guards: (dir_lock, claim),
     })
+}
+
+/// Before a resume: refuses while processes of the run's previous launch still run (a learner
+/// of a killed launcher may still be writing its final checkpoint), and removes what that
+/// launch left in shared memory once they are all gone.
+fn retire_previous_launch(dir: &Path, prefix: &str) -> Result<()> {
+    use navfleet_protocol::leftovers::{self, Liveness};
+    if navfleet_protocol::validate_prefix(prefix).is_err() {
+        return Ok(());
+    }
+    if let Liveness::Alive(why) = leftovers::liveness(prefix) {
+        anyhow::bail!(
+            "run directory {}: processes of its previous launch (prefix {prefix}) are still running ({why}); wait for them to exit, then resume",
+            dir.display()
+        );
+    }
+    let (files, bytes) = leftovers::remove_dead(prefix).with_context(|| {
+        format!(
+            "removing the files of the previous launch of {}",
+            dir.display()
+        )
+    })?;
+    if files > 0 {
+        navfleet_core::elog!(
+            "launcher: removed {files} iceoryx2 file(s) ({bytes} bytes) the previous launch of {} (prefix {prefix}) left behind",
+            dir.display()
+        );
+    }
+    Ok(())
 }
 
 /// Whether `dir` can be resumed: it exists, holds a run (`run.json`) and has a checkpoint (a
@@ -432,4 +462,80 @@ pub(crate) fn load(dir: &Path) -> Result<(RunRecord, RunConfig)> {
         .with_context(|| format!("reading {}/config.toml", dir.display()))?;
     let cfg = RunConfig::from_toml_str(&text, "config.toml")?;
     Ok((rec, cfg))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A resumable run directory (run.json, config.toml, one checkpoint directory) in a fresh
+    /// temp dir.
+    fn resumable(tag: &str) -> (navfleet_tests::TempDir, PathBuf, RunConfig) {
+        let tmp = navfleet_tests::TempDir::new(tag);
+        let dir = tmp.path().join("run");
+        std::fs::create_dir_all(dir.join("checkpoints/ckpt-000000000001-000000000000100")).unwrap();
+        std::fs::write(dir.join("run.json"), "{}").unwrap();
+        let cfg = RunConfig::embedded_default().unwrap();
+        std::fs::write(dir.join("config.toml"), cfg.to_toml()).unwrap();
+        (tmp, dir, cfg)
+    }
+
+    fn sets(v: &[&str]) -> ConfigArgs {
+        ConfigArgs {
+            sets: v.iter().map(|s| s.to_string()).collect(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn resume_takes_the_stored_config_and_lets_only_stop_conditions_change() {
+        let (_tmp, dir, stored) = resumable("resume-cfg");
+        let same = resume_config(&dir, &sets(&[])).unwrap();
+        assert_eq!(same.config_hash(), stored.config_hash());
+        // Repeating a stored value changes nothing and passes.
+        let lr = format!("learner.dqn.lr={}", stored.learner.dqn.lr);
+        let repeated = resume_config(&dir, &sets(&[&lr])).unwrap();
+        assert_eq!(repeated.config_hash(), stored.config_hash());
+        let longer = resume_config(&dir, &sets(&["run.max_seconds=900"])).unwrap();
+        assert_eq!(longer.run.max_seconds, 900.0);
+        assert_eq!(longer.learner, stored.learner);
+        for key in RESUME_OVERRIDABLE {
+            let value = if key.ends_with("success") { "0.5" } else { "7" };
+            resume_config(&dir, &sets(&[&format!("{key}={value}")]))
+                .unwrap_or_else(|e| panic!("{key}: {e:#}"));
+        }
+        let e = format!(
+            "{:#}",
+            resume_config(&dir, &sets(&["run.max_seconds=900", "learner.dqn.lr=0.5"])).unwrap_err()
+        );
+        assert!(
+            e.contains("learner.dqn.lr cannot change when resuming"),
+            "{e}"
+        );
+        let e = format!(
+            "{:#}",
+            resume_config(&dir, &sets(&["run.seed=99"])).unwrap_err()
+        );
+        assert!(e.contains("run.seed cannot change"), "{e}");
+        let with_file = ConfigArgs {
+            envs: vec![PathBuf::from("configs/lidar/A3.toml")],
+            ..Default::default()
+        };
+        let e = format!("{:#}", resume_config(&dir, &with_file).unwrap_err());
+        assert!(e.contains("configs/lidar/A3.toml would replace it"), "{e}");
+    }
+
+    #[test]
+    fn a_directory_is_locked_once_and_the_refusal_names_it_and_the_holder() {
+        let tmp = navfleet_tests::TempDir::new("dirlock");
+        let held = lock(tmp.path()).unwrap();
+        let e = format!("{:#}", lock(tmp.path()).unwrap_err());
+        assert!(
+            e.contains(&tmp.path().display().to_string())
+                && e.contains(&format!("pid {}", std::process::id())),
+            "{e}"
+        );
+        drop(held);
+        lock(tmp.path()).unwrap();
+    }
 }
