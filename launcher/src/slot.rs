@@ -309,7 +309,10 @@ mod tests {
     }
 
     fn sleeper() -> Child {
-        std::process::Command::new("sleep").arg("30").spawn().unwrap()
+        std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .unwrap()
     }
 
     fn exiter(code: i32) -> Child {

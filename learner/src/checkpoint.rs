@@ -115,7 +115,9 @@ pub enum CheckpointError {
 fn model_checksum<'a>(meta_json: &str, tensors: impl Iterator<Item = (&'a str, &'a [u8])>) -> u64 {
     let mut t: Vec<(&str, &[u8])> = tensors.collect();
     t.sort_by(|a, b| a.0.cmp(b.0));
-    let mut buf = Vec::with_capacity(meta_json.len() + t.iter().map(|x| x.0.len() + x.1.len() + 1).sum::<usize>());
+    let mut buf = Vec::with_capacity(
+        meta_json.len() + t.iter().map(|x| x.0.len() + x.1.len() + 1).sum::<usize>(),
+    );
     buf.extend_from_slice(meta_json.as_bytes());
     for (name, bytes) in t {
         buf.extend_from_slice(name.as_bytes());

@@ -143,7 +143,10 @@ impl ReplayBuffer {
     /// file that passes its checksum can still come from another run or a hand-made file.
     pub fn check_values(&self, n_actions: usize) -> Result<(), String> {
         let n = self.len;
-        if let Some(i) = self.action[..n].iter().position(|&a| a as usize >= n_actions) {
+        if let Some(i) = self.action[..n]
+            .iter()
+            .position(|&a| a as usize >= n_actions)
+        {
             return Err(format!(
                 "entry {i} has action {}, the network has {n_actions}",
                 self.action[i]
@@ -157,10 +160,23 @@ impl ReplayBuffer {
         if !finite(&self.reward[..n]) {
             return Err("non-finite rewards".into());
         }
-        if let Some(i) = self.discount[..n].iter().position(|x| !(0.0..=1.0).contains(x)) {
-            return Err(format!("entry {i} has discount {} outside [0, 1]", self.discount[i]));
+        if let Some(i) = self.discount[..n]
+            .iter()
+            .position(|x| !(0.0..=1.0).contains(x))
+        {
+            return Err(format!(
+                "entry {i} has discount {} outside [0, 1]",
+                self.discount[i]
+            ));
         }
         Ok(())
+    }
+
+    /// Sets the first stored action to `a` (tests of the resume checks build a bad replay file
+    /// with a valid checksum this way).
+    #[cfg(test)]
+    pub(crate) fn corrupt_first_action_for_tests(&mut self, a: u32) {
+        self.action[0] = a;
     }
 
     /// Appends one (n-step) transition.

@@ -25,15 +25,21 @@ pub fn sum(v: &serde_json::Value, key: &str) -> f64 {
     v.as_array()
         .unwrap()
         .iter()
-        .map(|a| a[key].as_f64().unwrap_or_else(|| panic!("no number {key} in {a}")))
+        .map(|a| {
+            a[key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("no number {key} in {a}"))
+        })
         .sum()
 }
 
-/// The complete checkpoint directories of a run, oldest first.
+/// The complete checkpoint directories of a run (`ckpt-*`, not the `.tmp-*` of one being
+/// written), oldest first.
 pub fn checkpoints(run: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(run.join("checkpoints"))
         .map(|d| {
             d.flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with("ckpt-"))
                 .map(|e| e.path())
                 .filter(|p| p.join("model.safetensors").exists())
                 .collect()

@@ -255,7 +255,7 @@ fn a_peer_with_another_protocol_version_is_refused_by_name() {
         &["--announce-version", "999"],
         &[],
         "protocol version",
-        "has 999, this actor has 1",
+        &format!("has 999, this actor has {}", navfleet_protocol::PROTOCOL_VERSION),
     );
 }
 

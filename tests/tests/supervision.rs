@@ -19,7 +19,10 @@ fn assert_accounting_across_learners(run: &Path) -> serde_json::Value {
     let actors = s["actor_summaries"].as_array().unwrap().clone();
     assert!(!actors.is_empty(), "{s:#}");
     for a in &actors {
-        let f = |k: &str| a[k].as_f64().unwrap_or_else(|| panic!("{k} missing in {a}"));
+        let f = |k: &str| {
+            a[k].as_f64()
+                .unwrap_or_else(|| panic!("{k} missing in {a}"))
+        };
         assert_eq!(f("produced"), f("delivered") + f("dropped"), "{a}");
         assert_eq!(
             f("delivered"),
@@ -74,7 +77,9 @@ fn a_sigkilled_learner_is_resumed_from_its_checkpoint_and_the_actors_follow_it()
     let stderr = assert_success(&out, "launcher");
     let stderr = format!("{stderr}{}", String::from_utf8_lossy(&out.stderr));
     assert!(
-        stderr.contains("learner exited with signal 9; restarting it from its latest usable checkpoint"),
+        stderr.contains(
+            "learner exited with signal 9; restarting it from its latest usable checkpoint"
+        ),
         "{stderr}"
     );
     let s = assert_accounting_across_learners(&run);
@@ -83,10 +88,20 @@ fn a_sigkilled_learner_is_resumed_from_its_checkpoint_and_the_actors_follow_it()
     assert_eq!(s["reason"], "run.max_seconds = 30 reached", "{s:#}");
     // The replacement resumed (it did not start from scratch) and trained on.
     let learner_err = std::fs::read_to_string(run.join("logs/learner.err")).unwrap();
-    assert!(learner_err.contains("learner: resuming from"), "{learner_err}");
-    let resumed_from = before.iter().map(|c| checkpoint_env_steps(c)).max().unwrap();
+    assert!(
+        learner_err.contains("learner: resuming from"),
+        "{learner_err}"
+    );
+    let resumed_from = before
+        .iter()
+        .map(|c| checkpoint_env_steps(c))
+        .max()
+        .unwrap();
     let final_steps = s["learner_summary"][0]["env_steps"].as_f64().unwrap() as u64;
-    assert!(final_steps > resumed_from, "{final_steps} <= {resumed_from}");
+    assert!(
+        final_steps > resumed_from,
+        "{final_steps} <= {resumed_from}"
+    );
     // Both actors noticed the new learner and readdressed their transitions to it.
     for a in s["actor_summaries"].as_array().unwrap() {
         assert_eq!(a["learner_restarts_seen"], 1.0, "{a}");
@@ -163,8 +178,7 @@ fn a_learner_that_cannot_start_fails_the_run_after_its_failures_in_a_row() {
     let wd = Watchdog::new("crashloop", Duration::from_secs(240));
     let dir = TempDir::new("crashloop");
     let run = dir.path().join("run");
-    std::fs::create_dir_all(run.join("checkpoints/ckpt-000000000001-000000000000001"))
-        .unwrap();
+    std::fs::create_dir_all(run.join("checkpoints/ckpt-000000000001-000000000000001")).unwrap();
     // A checkpoint directory with garbage in it: every restart of the learner fails to resume.
     std::fs::write(
         run.join("checkpoints/ckpt-000000000001-000000000000001/model.safetensors"),

@@ -186,8 +186,7 @@ impl LearnerProcess {
         let learner = if args.resume {
             resume_newest_good(&cfg, obs_dim, n_actions, &ckpt_dir)?
         } else {
-            Learner::new(cfg.learner.clone(), obs_dim, n_actions)
-                .context("building the learner")?
+            Learner::new(cfg.learner.clone(), obs_dim, n_actions).context("building the learner")?
         };
         let layout = learner.layout().clone();
         let info = RunInfo {

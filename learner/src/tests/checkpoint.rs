@@ -182,3 +182,62 @@ fn corrupted_checkpoints_are_rejected_with_clear_errors() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_flipped_bit_in_a_weight_fails_the_checksum() {
+    let dir = tmpdir("bitflip");
+    let mut l = Learner::new(small_cfg(Algo::Dqn), OBS, ACT).unwrap();
+    let path = l.save_checkpoint(&dir).unwrap();
+    let model = path.join("model.safetensors");
+    let mut bytes = std::fs::read(&model).unwrap();
+    // The last bytes are tensor data (the JSON header comes first).
+    let k = bytes.len() - 3;
+    bytes[k] ^= 0x10;
+    std::fs::write(&model, &bytes).unwrap();
+    let e = read_checkpoint(&path).unwrap_err();
+    assert!(matches!(e, CheckpointError::Checksum { .. }), "{e}");
+    assert!(e.to_string().contains("model.safetensors"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_replay_with_an_out_of_range_action_is_refused_on_resume() {
+    let dir = tmpdir("replay-action");
+    let l = Learner::new(small_cfg(Algo::Dqn), OBS, ACT).unwrap();
+    feed(&l, &mut SplitMix64::new(5), 16, 0);
+    let mut l = l;
+    let path = l.save_checkpoint(&dir).unwrap();
+    // A replay file with a valid checksum whose first action exceeds the network's outputs.
+    let replay_path = path.join("replay.bin");
+    let mut replay =
+        crate::checkpoint::decode_replay(&replay_path, &std::fs::read(&replay_path).unwrap())
+            .unwrap();
+    replay.corrupt_first_action_for_tests(ACT as u32 + 4);
+    std::fs::write(&replay_path, crate::checkpoint::encode_replay(&replay)).unwrap();
+    let e = Learner::resume(small_cfg(Algo::Dqn), OBS, ACT, &path).unwrap_err();
+    assert!(e.to_string().contains("action 7"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn leftovers_of_interrupted_writes_are_removed_and_a_same_name_rewrite_keeps_one() {
+    let dir = tmpdir("stale");
+    let mut l = Learner::new(small_cfg(Algo::Dqn), OBS, ACT).unwrap();
+    let first = l.save_checkpoint(&dir).unwrap();
+    // Same version and env steps: the new checkpoint replaces the old one under its name.
+    let second = l.save_checkpoint(&dir).unwrap();
+    assert_eq!(first, second);
+    assert_eq!(list_checkpoints(&dir).unwrap(), vec![second.clone()]);
+    read_checkpoint(&second).unwrap();
+    std::fs::create_dir_all(dir.join(".tmp-ckpt-000000000009-000000000000009-123")).unwrap();
+    std::fs::create_dir_all(dir.join(".old-ckpt-000000000001-000000000000001-123")).unwrap();
+    let removed = crate::checkpoint::remove_stale_temps(&dir).unwrap();
+    assert_eq!(removed.len(), 2, "{removed:?}");
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
