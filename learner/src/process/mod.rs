@@ -198,8 +198,7 @@ impl LearnerProcess {
         let mut learner = if args.resume {
             resume_newest_good(&cfg, obs_dim, n_actions, &ckpt_dir)?
         } else {
-            Learner::new(cfg.learner.clone(), obs_dim, n_actions)
-                .context("building the learner")?
+            Learner::new(cfg.learner.clone(), obs_dim, n_actions).context("building the learner")?
         };
         learner.restrict_ingest(cfg.run.max_actors, cfg.actor.num_envs as u32);
         let layout = learner.layout().clone();
