@@ -215,7 +215,7 @@ fn a_checkpoint_with_non_finite_weights_is_refused_at_resume() {
         .iter_mut()
         .find(|t| !t.0.starts_with("optim/") && !t.0.starts_with("target/"))
         .unwrap();
-    t.2[3] = f32::NAN;
+    t.2[0] = f32::NAN;
     let name = t.0.clone();
     std::fs::remove_dir_all(&dir).unwrap();
     let path = write_checkpoint(&dir, &data, 3).unwrap();
