@@ -187,11 +187,11 @@ impl RefusalCounts {
         self.0[r.index()]
     }
 
-    /// Every reason's name and count, in [`RefusalReason::ALL`] order (metrics.jsonl).
-    pub fn by_name(&self) -> std::collections::BTreeMap<&'static str, u64> {
+    /// Every reason's count under `rejected_<name>` (the fields of metrics.jsonl).
+    pub fn by_name(&self) -> std::collections::BTreeMap<String, u64> {
         RefusalReason::ALL
             .iter()
-            .map(|r| (r.name(), self.get(*r)))
+            .map(|r| (format!("rejected_{}", r.name()), self.get(*r)))
             .collect()
     }
 

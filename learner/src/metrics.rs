@@ -63,9 +63,11 @@ pub struct MetricsRecord {
     pub dropped_full: u64,
     /// Total records refused at ingest (validation, every reason).
     pub rejected_invalid: u64,
-    /// Records refused at ingest per reason (`actor_id`, `env_index`, `obs_width`, `obs`,
-    /// `next_obs`, `reward`, `action`, `log_prob`, `flags`), totals.
-    pub rejected_by_reason: std::collections::BTreeMap<&'static str, u64>,
+    /// Records refused at ingest per reason, totals, as flat fields `rejected_<reason>`
+    /// (`actor_id`, `env_index`, `obs_width`, `obs`, `next_obs`, `reward`, `action`, `log_prob`,
+    /// `flags`), so every one is a plain number (and a TensorBoard scalar).
+    #[serde(flatten)]
+    pub rejected_by_reason: std::collections::BTreeMap<String, u64>,
     /// Updates skipped by the loss guard (non-finite or exploding loss), total.
     pub skipped_updates: u64,
     /// Of those, non-finite losses.
