@@ -2,10 +2,11 @@
 //! with backoff and budgets, and the heartbeat watchdog that kills a child whose counters stop.
 //!
 //! A *failure without progress* is an exit (or a hang) of a process that never published a
-//! counters record showing a transition (an actor that delivered none, a learner that received
-//! none). `supervise.failures_in_a_row` of those in a row fail the run, whatever restart budget
-//! is left, so a child that cannot start never restarts forever; a failure after progress
-//! starts the backoff afresh.
+//! counters record: an actor that never joined the run, a learner that never finished its setup
+//! (both publish from their main loop only). Delivered transitions are no measure: a healthy
+//! actor paused by the learner's pacing delivers none for a while. `supervise.failures_in_a_row`
+//! of those in a row fail the run, whatever restart budget is left, so a child that cannot start
+//! never restarts forever; a failure after progress starts the backoff afresh.
 
 use crate::display;
 use navfleet_core::config::SuperviseConfig;
@@ -99,7 +100,7 @@ pub(crate) struct Slot {
     failures_in_a_row: u32,
     /// The last heartbeat seen in this process's counters, and when it changed.
     heartbeat: Option<(u64, Instant)>,
-    /// Whether this process has shown progress in its counters.
+    /// Whether this process has published a counters record (it got through its setup).
     progressed: bool,
     /// The running process's latest counters record.
     last_record: Option<Counters>,
@@ -143,9 +144,7 @@ impl Slot {
         if self.heartbeat.is_none_or(|(h, _)| h != c.heartbeat) {
             self.heartbeat = Some((c.heartbeat, Instant::now()));
         }
-        if c.transitions > 0 {
-            self.progressed = true;
-        }
+        self.progressed = true;
         self.last_record = Some(*c);
     }
 

@@ -255,7 +255,10 @@ fn a_peer_with_another_protocol_version_is_refused_by_name() {
         &["--announce-version", "999"],
         &[],
         "protocol version",
-        &format!("has 999, this actor has {}", navfleet_protocol::PROTOCOL_VERSION),
+        &format!(
+            "has 999, this actor has {}",
+            navfleet_protocol::PROTOCOL_VERSION
+        ),
     );
 }
 

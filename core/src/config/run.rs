@@ -213,9 +213,9 @@ pub struct SuperviseConfig {
     pub learner_restarts: u32,
     /// Restarts allowed per actor id over the run, in 0..=1,000,000; default 1000.
     pub actor_restarts: u32,
-    /// Failures in a row without progress (a process that exits or hangs before it published
-    /// progress: an actor that delivered no transition, a learner that made no update since its
-    /// start) that fail the run, whatever budget is left: a child that cannot start must not
+    /// Failures in a row without progress (a process that exits or hangs before its first
+    /// counters record: an actor that never joined the run, a learner that never finished its
+    /// setup) that fail the run, whatever budget is left: a child that cannot start must not
     /// restart forever. In 1..=1000; default 5.
     pub failures_in_a_row: u32,
 }
