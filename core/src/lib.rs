@@ -15,3 +15,8 @@ pub mod policy;
 pub mod seed;
 pub mod signals;
 pub mod sim;
+
+/// Exit status of a learner whose training diverged (`learner.guard.max_rollbacks` used up):
+/// the launcher fails the run instead of restarting it, since a learner resumed from its last
+/// checkpoint would diverge the same way.
+pub const EXIT_DIVERGED: i32 = 3;

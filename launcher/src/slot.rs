@@ -254,6 +254,15 @@ impl Slot {
                 d.as_secs_f64()
             ),
         };
+        if let (Role::Learner, Death::Exited(status)) = (self.role, death) {
+            if status.code() == Some(navfleet_core::EXIT_DIVERGED) {
+                return Err(format!(
+                    "the learner's training diverged (exit code {}); a learner resumed from its last checkpoint would diverge again, so it is not restarted. Last lines of its stderr:\n{}",
+                    navfleet_core::EXIT_DIVERGED,
+                    log_tail("learner.err")
+                ));
+            }
+        }
         if self.progressed {
             self.failures_in_a_row = 0;
         }

@@ -7,6 +7,13 @@ use navfleet_learner::process::{run, LearnerArgs};
 fn main() {
     if let Err(e) = run(LearnerArgs::parse()) {
         navfleet_core::elog!("learner: error: {e:#}");
-        std::process::exit(1);
+        let diverged = e
+            .downcast_ref::<navfleet_learner::process::Diverged>()
+            .is_some();
+        std::process::exit(if diverged {
+            navfleet_core::EXIT_DIVERGED
+        } else {
+            1
+        });
     }
 }

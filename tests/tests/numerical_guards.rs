@@ -31,17 +31,12 @@ fn launcher(wd: &Watchdog, run: &Path, extra: &[&str]) -> KillOnDrop {
     child
 }
 
+/// The `model.safetensors` of every complete checkpoint of the run.
 fn checkpoints(run: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(run.join("checkpoints"))
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.path().join("model.safetensors"))
-                .filter(|p| p.exists())
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
+    navfleet_tests::runs::checkpoints(run)
+        .into_iter()
+        .map(|c| c.join("model.safetensors"))
+        .collect()
 }
 
 /// Every f32 of every tensor of the safetensors file at `path` is finite.
@@ -136,6 +131,10 @@ fn a_nan_inducing_learning_rate_with_the_default_rollback_budget_fails_cleanly()
     let err = fails(&out);
     assert!(err.contains("training diverged: 100 rollbacks"), "{err}");
     assert!(err.contains("learner.guard.max_rollbacks"), "{err}");
+    // A diverged learner is not restarted into the same divergence.
+    assert!(err.contains("it is not restarted"), "{err}");
+    let s = read_json(&run.join("summary.json"));
+    assert_eq!(s["learner_restarts"], 0, "{s:#}");
     let ckpts = checkpoints(&run);
     assert!(
         !ckpts.is_empty(),

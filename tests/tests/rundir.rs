@@ -6,6 +6,7 @@
 
 use navfleet_protocol::leftovers;
 use navfleet_tests::fixtures::{fails, launcher, ok, FAST_TRAIN as FAST};
+use navfleet_tests::runs::{lines, prefix, wait_for};
 use navfleet_tests::{read_json, workspace_bin, KillOnDrop, TempDir, Watchdog};
 use std::collections::BTreeMap;
 use std::os::unix::fs::MetadataExt;
@@ -18,34 +19,9 @@ const QUICK: Duration = Duration::from_secs(60);
 
 /// Starts `launcher train --actors 1` on `run_dir` with [`FAST`] and `extra`, watched by `wd`.
 fn train(wd: &Watchdog, run_dir: &Path, extra: &[&str]) -> KillOnDrop {
-    let mut c = Command::new(workspace_bin("launcher"));
-    c.arg("train")
-        .arg("--actors")
-        .arg("1")
-        .arg("--run-dir")
-        .arg(run_dir)
-        .args(FAST)
-        .args(extra);
-    let child = KillOnDrop::spawn("launcher", &mut c);
-    wd.watch(&child);
-    child
-}
-
-fn wait_for(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !f() {
-        assert!(
-            start.elapsed() < timeout,
-            "watchdog: {what} did not happen within {timeout:?}"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
-fn lines(path: &Path) -> usize {
-    std::fs::read_to_string(path)
-        .map(|t| t.lines().count())
-        .unwrap_or(0)
+    let mut args = vec!["--actors", "1"];
+    args.extend_from_slice(extra);
+    navfleet_tests::runs::train(wd, run_dir, FAST, &args)
 }
 
 /// Waits until the run in `run` is training and counting (its prefix is in run.json).
@@ -54,13 +30,6 @@ fn wait_live(run: &Path) -> String {
         lines(&run.join("throughput.jsonl")) >= 2
     });
     prefix(run)
-}
-
-fn prefix(run: &Path) -> String {
-    read_json(&run.join("run.json"))["prefix"]
-        .as_str()
-        .unwrap()
-        .to_string()
 }
 
 /// Files in /dev/shm whose name starts with `prefix`.

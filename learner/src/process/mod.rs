@@ -55,10 +55,16 @@ pub fn run(args: LearnerArgs) -> Result<()> {
     p.shutdown(reason)?;
     match diverged {
         // The final checkpoint (of the last good weights) is written; the run still failed.
-        Some(why) => anyhow::bail!("{why}"),
+        Some(why) => Err(Diverged(why).into()),
         None => Ok(()),
     }
 }
+
+/// Training diverged: `main` exits with [`navfleet_core::EXIT_DIVERGED`] so the launcher does
+/// not restart the learner into the same divergence.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct Diverged(pub String);
 
 /// Resumes from the newest checkpoint under `dir` that loads; a corrupt or unusable one is
 /// reported and the next older one tried. No checkpoint at all is an error naming `dir`.
