@@ -483,8 +483,8 @@ impl Actor {
             return Ok(false);
         }
         p.last_run_info_check = Instant::now();
-        if let Some(info) = p.run_info.latest()? {
-            if info.incarnation != p.learner.incarnation {
+        if let Some(info) = p.run_info.newer_than(p.learner.incarnation)? {
+            {
                 let me = &self.s.me;
                 proto::check_join(
                     &info,
@@ -510,7 +510,7 @@ impl Actor {
                 };
             }
         }
-        Ok(!pid_alive(self.ports.learner.learner_pid))
+        Ok(!proto::process_alive(self.ports.learner.learner_pid))
     }
 
     /// With pacing on: reads the newest pacing messages and says whether the learner has
@@ -609,17 +609,6 @@ impl Actor {
         self.tally.steps += k as u64;
         Ok(())
     }
-}
-
-/// Whether process `pid` exists (a zombie still does, until its parent reaps it).
-fn pid_alive(pid: u32) -> bool {
-    if pid == 0 {
-        // A peer that did not say (test tools): assume it lives.
-        return true;
-    }
-    // SAFETY: kill(2) with signal 0 only checks for the process; it sends nothing.
-    let r = unsafe { libc::kill(pid as i32, 0) };
-    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
 }
 
 #[cfg(test)]

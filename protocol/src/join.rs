@@ -96,7 +96,7 @@ pub fn wait_for_run_info<S: Service>(
     let refused_before = auth::refusals().of(Channel::RunInfo);
     let start = Instant::now();
     loop {
-        if let Some(info) = drain_latest_valid(&subscriber, names::RUN_INFO, key)? {
+        if let Some(info) = newest_live(&subscriber, key)? {
             return Ok(info);
         }
         if start.elapsed() >= timeout {
@@ -117,6 +117,42 @@ pub fn wait_for_run_info<S: Service>(
     }
 }
 
+/// The announcement of the newest live learner among those received (valid MAC, learner pid
+/// alive, highest incarnation). A learner that was killed can leave its announcement behind
+/// for a moment (until iceoryx2's dead-node cleanup has removed its port): without this rule a
+/// process that joins then would address a dead learner.
+fn newest_live<S: Service>(
+    subscriber: &iceoryx2::port::subscriber::Subscriber<S, RunInfo, ()>,
+    key: &crate::auth::RunKey,
+) -> Result<Option<RunInfo>, crate::error::PollError> {
+    let mut newest: Option<RunInfo> = None;
+    while let Some(sample) = subscriber
+        .receive()
+        .map_err(crate::error::PollError::receive(names::RUN_INFO))?
+    {
+        let info: RunInfo = *sample;
+        drop(sample);
+        if auth::accept(key, &info, &[])
+            && process_alive(info.learner_pid)
+            && newest.is_none_or(|n| info.incarnation > n.incarnation)
+        {
+            newest = Some(info);
+        }
+    }
+    Ok(newest)
+}
+
+/// Whether process `pid` exists (a zombie does, until its parent reaps it). Pid 0 (a test peer
+/// that does not say) counts as alive.
+pub fn process_alive(pid: u32) -> bool {
+    if pid == 0 {
+        return true;
+    }
+    // SAFETY: kill(2) with signal 0 only checks for the process; it sends nothing.
+    let r = unsafe { libc::kill(pid as i32, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
 /// Watches the run's announcement after joining: a learner restarted by the launcher announces
 /// a new [`RunInfo::incarnation`], and the actors readdress their batches to it.
 #[derive(Debug)]
@@ -133,10 +169,11 @@ impl<S: Service> RunInfoWatcher<S> {
         Ok(Self { subscriber, key })
     }
 
-    /// The newest announcement with the run's MAC received since the last call, if any
-    /// (others are refused and counted).
-    pub fn latest(&self) -> Result<Option<RunInfo>, crate::error::PollError> {
-        drain_latest_valid(&self.subscriber, names::RUN_INFO, self.key)
+    /// A live learner's announcement newer than `current` (its incarnation) received since the
+    /// last call, if any: announcements without the run's MAC are refused and counted, and
+    /// older or dead learners' ones ignored (see [`newest_live`]).
+    pub fn newer_than(&self, current: u64) -> Result<Option<RunInfo>, crate::error::PollError> {
+        Ok(newest_live(&self.subscriber, self.key)?.filter(|i| i.incarnation > current))
     }
 }
 

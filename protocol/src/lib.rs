@@ -45,7 +45,9 @@ pub use isolation::{
     create_node, iox2_cli_config_toml, iox_config, leftover_files, remove_run_files,
     validate_prefix, MAX_PREFIX_LEN,
 };
-pub use join::{check_join, wait_for_run_info, JoinExpectation, RunAnnouncer, RunInfoWatcher};
+pub use join::{
+    check_join, process_alive, wait_for_run_info, JoinExpectation, RunAnnouncer, RunInfoWatcher,
+};
 pub use pace::{PacePublisher, PaceSubscriber};
 pub use payload::*;
 pub use ports::unix_ns;
