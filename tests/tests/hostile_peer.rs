@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 const WAIT: Duration = Duration::from_secs(240);
 /// The run's budget: its one legitimate stop condition.
-const MAX_ENV_STEPS: u64 = 30_000;
+const MAX_ENV_STEPS: u64 = 150_000;
 
 fn wait_for(what: &str, launcher: &mut KillOnDrop, mut ready: impl FnMut() -> bool) {
     let start = Instant::now();
@@ -132,10 +132,15 @@ fn assert_secret_not_exposed(run: &Path, prefix: &str, learner: u32, actor: u32)
             .iter()
             .position(|a| a == "--secret-fd")
             .unwrap_or_else(|| panic!("pid {pid} got no --secret-fd: {args:?}"));
+        // Closed after reading: the number may be reused by a later file, but not by a pipe
+        // (neither process creates one).
         let fd = &args[at + 1];
+        let target = std::fs::read_link(format!("/proc/{pid}/fd/{fd}"));
         assert!(
-            !Path::new(&format!("/proc/{pid}/fd/{fd}")).exists(),
-            "pid {pid} kept its secret fd {fd} open"
+            !target
+                .as_ref()
+                .is_ok_and(|t| t.to_string_lossy().starts_with("pipe:")),
+            "pid {pid} kept its secret pipe {fd} open: {target:?}"
         );
         places.push((format!("/proc/{pid}/cmdline"), cmdline));
         places.push((
@@ -249,10 +254,19 @@ fn forgeries_during_a_live_run_are_refused_and_counted_and_the_run_ends_on_its_o
     wd.watch(&intruder);
 
     // The secret, meanwhile: a reader of the files or of /proc does not find it.
-    let kids = children(launcher.pid());
     let comm = |pid: u32| std::fs::read_to_string(format!("/proc/{pid}/comm")).unwrap_or_default();
-    let learner = *kids.iter().find(|p| comm(**p).trim() == "learner").expect("learner pid");
-    let actor_pid = *kids.iter().find(|p| comm(**p).trim() == "actor").expect("actor pid");
+    let launcher_pid = launcher.pid();
+    let child = |name: &str| {
+        children(launcher_pid)
+            .into_iter()
+            .find(|p| comm(*p).trim() == name)
+    };
+    let (mut learner, mut actor_pid) = (None, None);
+    wait_for("the learner and actor processes", &mut launcher, || {
+        (learner, actor_pid) = (child("learner"), child("actor"));
+        learner.is_some() && actor_pid.is_some()
+    });
+    let (learner, actor_pid) = (learner.unwrap(), actor_pid.unwrap());
     assert_secret_not_exposed(&run, &prefix, learner, actor_pid);
 
     let intruder_out = intruder.wait_output(WAIT);
