@@ -15,8 +15,8 @@
 use crate::display::{self, CountersSnapshot, Screen, Summary};
 use crate::rundir::{self, write_atomic};
 use crate::secret::RunSecret;
-use crate::trusted::ChildCounters;
 use crate::tensorboard::mirror::Mirror;
+use crate::trusted::ChildCounters;
 use anyhow::{Context, Result};
 use navfleet_core::config::{RunConfig, RunSection};
 use navfleet_core::signals;
@@ -259,7 +259,13 @@ impl Launch {
         if self.resume {
             args.push("--resume".into());
         }
-        spawn_child_with(&self.learner_bin, &args, &self.logs, "learner", Some(&self.secret))
+        spawn_child_with(
+            &self.learner_bin,
+            &args,
+            &self.logs,
+            "learner",
+            Some(&self.secret),
+        )
     }
 
     /// Starts actor `id`; `restart` counts its earlier incarnations.
@@ -272,7 +278,13 @@ impl Launch {
             restart.to_string(),
         ]);
         let name = format!("actor-{id}");
-        spawn_child_with(&self.actor_bin, &args, &self.logs, &name, Some(&self.secret))
+        spawn_child_with(
+            &self.actor_bin,
+            &args,
+            &self.logs,
+            &name,
+            Some(&self.secret),
+        )
     }
 
     /// The last `n` lines of a child's log file (e.g. `learner.err`).

@@ -34,7 +34,8 @@ impl ChildCounters {
     }
 
     fn accept(&mut self, c: &Counters) -> bool {
-        let ok = self.spawned.get(&c.pid) == Some(&(c.role, if c.role == role::ACTOR { c.id } else { 0 }))
+        let ok = self.spawned.get(&c.pid)
+            == Some(&(c.role, if c.role == role::ACTOR { c.id } else { 0 }))
             && *self.incarnation.entry(c.pid).or_insert(c.incarnation) == c.incarnation;
         if !ok {
             self.refused.insert((c.role, c.id, c.incarnation, c.pid));

@@ -13,7 +13,9 @@
 //! its leading `mac` field and, for transitions and weights, the slice payload; truncated to
 //! [`MAC_LEN`] bytes and compared in constant time.
 
-use crate::payload::{Acks, Control, Counters, Pace, RunInfo, TransitionBatchHeader, WeightsHeader};
+use crate::payload::{
+    Acks, Control, Counters, Pace, RunInfo, TransitionBatchHeader, WeightsHeader,
+};
 use std::fs::File;
 use std::io::{Read, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
@@ -52,7 +54,10 @@ impl RunKey {
     /// apart without revealing either.
     pub fn fingerprint(&self) -> String {
         let h = blake3::keyed_hash(&self.0, b"navfleet run-key fingerprint");
-        h.as_bytes()[..8].iter().map(|b| format!("{b:02x}")).collect()
+        h.as_bytes()[..8]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
     }
 
     /// The MAC of `parts` (concatenated) in the domain of `channel`.
@@ -237,7 +242,9 @@ pub enum AuthError {
     #[error("no run secret installed in this process (navfleet_protocol::auth::install)")]
     NotInstalled,
     /// A second, different secret was installed.
-    #[error("this process already holds another run's secret (fingerprint {installed}, not {offered})")]
+    #[error(
+        "this process already holds another run's secret (fingerprint {installed}, not {offered})"
+    )]
     Conflict {
         /// Fingerprint of the installed key.
         installed: String,
@@ -480,7 +487,10 @@ mod tests {
                 unsafe {
                     *(&mut t as *mut TransitionBatchHeader as *mut u8).add(byte) ^= 1 << bit;
                 }
-                assert!(!k.verify(&t, &obs), "flipping bit {bit} of byte {byte} went unnoticed");
+                assert!(
+                    !k.verify(&t, &obs),
+                    "flipping bit {bit} of byte {byte} went unnoticed"
+                );
             }
         }
         // The same content on another channel is another MAC (domain separation).
@@ -494,7 +504,10 @@ mod tests {
     fn the_debug_form_shows_a_fingerprint_not_the_key() {
         let k = key(0xab);
         let d = format!("{k:?}");
-        assert!(!d.contains("ab, ab") && !d.contains("abab") && !d.contains("171"), "{d}");
+        assert!(
+            !d.contains("ab, ab") && !d.contains("abab") && !d.contains("171"),
+            "{d}"
+        );
         assert_eq!(k.fingerprint().len(), 16);
         assert_ne!(k.fingerprint(), key(0xac).fingerprint());
     }
@@ -526,9 +539,14 @@ mod tests {
         let e = read_secret_fd(None, "actor 3").unwrap_err().to_string();
         assert!(e.starts_with("actor 3: no --secret-fd"), "{e}");
         let e = read_secret_fd(Some(987), "x").unwrap_err().to_string();
-        assert_eq!(e, "--secret-fd 987: not an open file descriptor of this process");
+        assert_eq!(
+            e,
+            "--secret-fd 987: not an open file descriptor of this process"
+        );
         let f = File::open("/dev/null").unwrap();
-        let e = read_secret_fd(Some(f.as_raw_fd()), "x").unwrap_err().to_string();
+        let e = read_secret_fd(Some(f.as_raw_fd()), "x")
+            .unwrap_err()
+            .to_string();
         assert!(e.ends_with("not a pipe"), "{e}");
         drop(f);
         // A pipe with too few bytes.
@@ -540,7 +558,10 @@ mod tests {
         w.write_all(b"short").unwrap();
         drop(w);
         let e = read_secret_fd(Some(fds[0]), "x").unwrap_err().to_string();
-        assert!(e.ends_with("the pipe held 5 bytes, a run's secret has 32"), "{e}");
+        assert!(
+            e.ends_with("the pipe held 5 bytes, a run's secret has 32"),
+            "{e}"
+        );
     }
 
     #[test]

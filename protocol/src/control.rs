@@ -152,8 +152,11 @@ mod tests {
         genuine.send(0).unwrap();
         assert_eq!(sub.receive().unwrap().map(|c| c.seq), Some(1));
         drop(genuine);
-        let raw =
-            publisher(&services::open_control(&node, &limits).unwrap(), names::CONTROL).unwrap();
+        let raw = publisher(
+            &services::open_control(&node, &limits).unwrap(),
+            names::CONTROL,
+        )
+        .unwrap();
         let before = auth::refusals().of(auth::Channel::Control);
         let mut stop = Control {
             protocol_version: PROTOCOL_VERSION,

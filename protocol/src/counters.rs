@@ -110,7 +110,11 @@ impl<S: Service> CountersReader<S> {
                 if !auth::accept(key, &c, &[]) {
                     continue;
                 }
-                if self.latest.get(&k).is_some_and(|l| c.heartbeat <= l.heartbeat) {
+                if self
+                    .latest
+                    .get(&k)
+                    .is_some_and(|l| c.heartbeat <= l.heartbeat)
+                {
                     auth::count_refusal(auth::Channel::Counters);
                     continue;
                 }

@@ -358,7 +358,10 @@ mod tests {
         assert_eq!(size_of::<Counters>(), M + 8 + 4 * 4 + 8 * 14 + 4 * 8);
         assert_eq!(size_of::<Control>(), M + 4 + 4 + 8 + 8);
         assert_eq!(size_of::<Pace>(), M + 4 + 4 + 8 + 8 + 8);
-        assert_eq!(size_of::<Acks>(), M + 4 + 4 + MAX_ACKS * size_of::<AckEntry>());
+        assert_eq!(
+            size_of::<Acks>(),
+            M + 4 + 4 + MAX_ACKS * size_of::<AckEntry>()
+        );
         assert_eq!(size_of::<RunInfo>(), M + 4 + 4 + 8 + 4 + 4 + 8 + 8 + 8);
         assert!(align_of::<TransitionBatchHeader>() <= 8);
     }

@@ -46,9 +46,16 @@ fn num(v: &serde_json::Value, k: &str) -> u64 {
 /// The pids of `parent`'s children.
 fn children(parent: u32) -> Vec<u32> {
     let mut out = Vec::new();
-    for t in std::fs::read_dir(format!("/proc/{parent}/task")).into_iter().flatten().flatten() {
+    for t in std::fs::read_dir(format!("/proc/{parent}/task"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
         let text = std::fs::read_to_string(t.path().join("children")).unwrap_or_default();
-        out.extend(text.split_whitespace().filter_map(|p| p.parse::<u32>().ok()));
+        out.extend(
+            text.split_whitespace()
+                .filter_map(|p| p.parse::<u32>().ok()),
+        );
     }
     out
 }
@@ -120,7 +127,10 @@ fn assert_secret_not_exposed(run: &Path, prefix: &str, learner: u32, actor: u32)
         places.push((name.into(), std::fs::read(run.join(name)).expect(name)));
     }
     for e in std::fs::read_dir(run.join("logs")).expect("logs").flatten() {
-        places.push((e.path().display().to_string(), std::fs::read(e.path()).unwrap()));
+        places.push((
+            e.path().display().to_string(),
+            std::fs::read(e.path()).unwrap(),
+        ));
     }
     for pid in [learner, actor] {
         let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).expect("cmdline");
@@ -149,7 +159,11 @@ fn assert_secret_not_exposed(run: &Path, prefix: &str, learner: u32, actor: u32)
         ));
     }
     for (place, bytes) in &places {
-        assert_eq!(secrets_in(bytes, &record), 0, "the run's secret is in {place}");
+        assert_eq!(
+            secrets_in(bytes, &record),
+            0,
+            "the run's secret is in {place}"
+        );
     }
 }
 
@@ -159,13 +173,7 @@ fn forgeries_during_a_live_run_are_refused_and_counted_and_the_run_ends_on_its_o
     let dir = TempDir::new("hostile");
     let run = dir.path().join("run");
     let steps = format!("run.max_env_steps={MAX_ENV_STEPS}");
-    let mut args = vec![
-        "train",
-        "--actors",
-        "1",
-        "--run-dir",
-        run.to_str().unwrap(),
-    ];
+    let mut args = vec!["train", "--actors", "1", "--run-dir", run.to_str().unwrap()];
     args.extend_from_slice(FAST_TRAIN);
     // A target the forged counters claim to meet (no evaluation runs, so only a forgery could),
     // the step budget that should end the run, and a time limit as a backstop.
@@ -228,7 +236,13 @@ fn forgeries_during_a_live_run_are_refused_and_counted_and_the_run_ends_on_its_o
     let forger = KillOnDrop::spawn("forger", &mut peer(&prefix, &forge));
     wd.watch(&forger);
     wait_for("the forger's ports", &mut launcher, || ready.exists());
-    let mut second = vec!["forge", "--seconds", "0", "--kinds", "weights,pace,run-info,acks,control"];
+    let mut second = vec![
+        "forge",
+        "--seconds",
+        "0",
+        "--kinds",
+        "weights,pace,run-info,acks,control",
+    ];
     second.extend_from_slice(&shape);
     let out = KillOnDrop::spawn("second forger", &mut peer(&prefix, &second)).wait_output(WAIT);
     let kv = parse_kv(&out.stdout, "RESULT");
@@ -270,7 +284,10 @@ fn forgeries_during_a_live_run_are_refused_and_counted_and_the_run_ends_on_its_o
     assert_secret_not_exposed(&run, &prefix, learner, actor_pid);
 
     let intruder_out = intruder.wait_output(WAIT);
-    let intr = parse_kv(&assert_success(&intruder_out, "intruder").into_bytes(), "RESULT");
+    let intr = parse_kv(
+        &assert_success(&intruder_out, "intruder").into_bytes(),
+        "RESULT",
+    );
     let out = launcher.wait_output(WAIT);
     let launcher_out = assert_success(&out, "launcher");
     std::fs::write(&stop, b"").unwrap();
@@ -291,8 +308,17 @@ fn forgeries_during_a_live_run_are_refused_and_counted_and_the_run_ends_on_its_o
     assert!(num(&summary["last_counters"], "learner_received") >= MAX_ENV_STEPS);
 
     // Each forgery was sent, and refused and counted where it landed.
-    for k in ["transitions", "counters", "pace", "weights", "run-info", "acks"] {
-        let sent: u64 = f.get(&format!("sent_{k}")).map_or(0, |v| v.parse().unwrap());
+    for k in [
+        "transitions",
+        "counters",
+        "pace",
+        "weights",
+        "run-info",
+        "acks",
+    ] {
+        let sent: u64 = f
+            .get(&format!("sent_{k}"))
+            .map_or(0, |v| v.parse().unwrap());
         assert!(sent > 0, "the forger sent no {k}: {f:?}");
     }
     assert_eq!(
@@ -311,7 +337,10 @@ fn forgeries_during_a_live_run_are_refused_and_counted_and_the_run_ends_on_its_o
     // Every synthetic transition the intruder got into the queue was refused, none accepted.
     let delivered: u64 = intr["delivered"].parse().unwrap();
     assert!(delivered > 0, "the intruder delivered nothing: {intr:?}");
-    assert!(num(l, "refused") >= delivered, "learner: {l}, intruder: {intr:?}");
+    assert!(
+        num(l, "refused") >= delivered,
+        "learner: {l}, intruder: {intr:?}"
+    );
     let a = &summary["actor_summaries"][0];
     assert!(num(a, "mac_refused_weights") > 0, "actor: {a}");
     assert!(num(a, "mac_refused_pace") > 0, "actor: {a}");

@@ -145,7 +145,11 @@ enum Cmd {
         #[command(flatten)]
         shape: RunShape,
         /// Comma-separated: transitions, counters, control, pace, weights, run-info, acks.
-        #[arg(long, value_delimiter = ',', default_value = "transitions,counters,control,pace,weights,run-info,acks")]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "transitions,counters,control,pace,weights,run-info,acks"
+        )]
         kinds: Vec<String>,
         #[arg(long, default_value_t = 20)]
         interval_ms: u64,
@@ -175,7 +179,10 @@ fn main() {
         Some(_) => proto::auth::read_secret_fd(cli.secret_fd, "iox-peer"),
         None => Ok(proto::RunKey::from_bytes(navfleet_tests::PEER_KEY)),
     };
-    if let Err(e) = key.map_err(anyhow::Error::from).and_then(|k| Ok(proto::auth::install(k)?)) {
+    if let Err(e) = key
+        .map_err(anyhow::Error::from)
+        .and_then(|k| Ok(proto::auth::install(k)?))
+    {
         eprintln!("iox-peer: error: {e:#}");
         std::process::exit(2);
     }
@@ -576,7 +583,9 @@ mod forge {
 
     /// Waits for any run announcement (the learner is up), without verifying it.
     pub fn wait_for_run(node: &Node<Ipc>, limits: &Limits) -> Result<()> {
-        let sub = svc::open_run_info(node, limits)?.subscriber_builder().create()?;
+        let sub = svc::open_run_info(node, limits)?
+            .subscriber_builder()
+            .create()?;
         let start = Instant::now();
         while start.elapsed() < Duration::from_secs(60) {
             if sub.receive()?.is_some() {
@@ -665,16 +674,22 @@ mod forge {
                     .create()?)
             });
             let counters = port("counters", kinds, r, || {
-                Ok(svc::open_counters(node, limits)?.publisher_builder().create()?)
+                Ok(svc::open_counters(node, limits)?
+                    .publisher_builder()
+                    .create()?)
             });
             let control = port("control", kinds, r, || {
-                Ok(svc::open_control(node, limits)?.publisher_builder().create()?)
+                Ok(svc::open_control(node, limits)?
+                    .publisher_builder()
+                    .create()?)
             });
             let pace = port("pace", kinds, r, || {
                 Ok(svc::open_pace(node, limits)?.publisher_builder().create()?)
             });
             let run_info = port("run-info", kinds, r, || {
-                Ok(svc::open_run_info(node, limits)?.publisher_builder().create()?)
+                Ok(svc::open_run_info(node, limits)?
+                    .publisher_builder()
+                    .create()?)
             });
             let acks = port("acks", kinds, r, || {
                 Ok(svc::open_acks(node, limits)?.publisher_builder().create()?)
