@@ -428,6 +428,9 @@ pub struct TransitionReceiver<S: Service> {
     next_seq: HashMap<(u32, u64), u64>,
     stats: ReceiverStats,
     last_refusal: Option<String>,
+    /// Refusals since the last reported one, and when that was reported.
+    unreported: u64,
+    last_report: Option<Instant>,
     acks_publisher: Publisher<S, Acks, ()>,
     /// (actor, incarnation) -> (transitions received, last activity tick).
     received: HashMap<(u32, u64), (u64, u64)>,
@@ -475,6 +478,8 @@ impl<S: Service> TransitionReceiver<S> {
             next_seq: HashMap::new(),
             stats: ReceiverStats::default(),
             last_refusal: None,
+            unreported: 0,
+            last_report: None,
             key,
         })
     }
@@ -485,8 +490,24 @@ impl<S: Service> TransitionReceiver<S> {
     }
 
     /// The reason for the most recent refusal (names the actor and both values), taken.
+    ///
+    /// At most one per second is handed out (a flood of forged batches must not flood the log
+    /// and fill the disk); it says how many more were refused since the previous one.
     pub fn take_last_refusal(&mut self) -> Option<String> {
-        self.last_refusal.take()
+        if self
+            .last_report
+            .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
+        {
+            return None;
+        }
+        let reason = self.last_refusal.take()?;
+        self.last_report = Some(Instant::now());
+        let more = std::mem::take(&mut self.unreported);
+        Some(if more > 0 {
+            format!("{reason} (and {more} more refused since the last report)")
+        } else {
+            reason
+        })
     }
 
     /// Blocks until an actor signals a new batch or `timeout` passes.
@@ -513,6 +534,7 @@ impl<S: Service> TransitionReceiver<S> {
                 self.stats.refused_batches += 1;
                 self.stats.refused_mac += 1;
                 self.stats.refused += header.len.min(MAX_BATCH as u32) as u64;
+                self.unreported += self.last_refusal.is_some() as u64;
                 self.last_refusal = Some(format!(
                     "refused a batch claiming to be from actor {} (incarnation {}): no valid MAC (not signed with this run's secret)",
                     header.actor_id, header.incarnation
@@ -560,6 +582,7 @@ impl<S: Service> TransitionReceiver<S> {
                 Err(reason) => {
                     self.stats.refused_batches += 1;
                     self.stats.refused += header.len.min(MAX_BATCH as u32) as u64;
+                    self.unreported += self.last_refusal.is_some() as u64;
                     self.last_refusal = Some(reason);
                 }
             }

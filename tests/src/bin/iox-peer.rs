@@ -721,7 +721,7 @@ mod forge {
 
         /// Zero MAC on even rounds, this peer's own key on odd ones.
         fn seal<T: auth::Signed>(&self, round: u64, mut t: T, payload: &[f32]) -> T {
-            if round % 2 == 1 {
+            if !round.is_multiple_of(2) {
                 self.wrong.sign(&mut t, payload);
             }
             t
