@@ -39,9 +39,9 @@ pids_of() {
   local want="$1" p exe
   for p in /proc/[0-9]*; do
     [[ -r "$p/cmdline" ]] || continue
-    exe=$(tr '\0' '\n' <"$p/cmdline" 2>/dev/null | head -n 1) || continue
+    exe=$(tr '\0' '\n' 2>/dev/null <"$p/cmdline" | head -n 1) || continue
     [[ "$exe" == */"$want" ]] || continue
-    grep -qaF -- "$run" "$p/cmdline" 2>/dev/null && echo "${p#/proc/}"
+    grep -qaF -- "$run" 2>/dev/null <"$p/cmdline" && echo "${p#/proc/}"
   done
 }
 rss_kb() { awk '/^VmRSS:/ {print $2}' "/proc/$1/status" 2>/dev/null || echo 0; }

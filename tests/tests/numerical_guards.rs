@@ -189,6 +189,11 @@ fn an_actor_given_unusable_weights_keeps_running_with_its_previous_ones() {
             .arg("--config")
             .arg(&config)
             .args(["--prefix", &prefix, "--actor-id", "0"]);
+        // The peers without --secret-fd sign with the test key; the actor gets the same one.
+        navfleet_tests::give_secret(
+            &mut actor,
+            &navfleet_protocol::RunKey::from_bytes(navfleet_tests::PEER_KEY),
+        );
         let actor = KillOnDrop::spawn("actor", &mut actor);
         wd.watch(&actor);
         // One good version, then three spoiled ones, each waited for in the actor's counters.
