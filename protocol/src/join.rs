@@ -14,7 +14,7 @@
 use crate::auth::{self, Channel};
 use crate::error::{JoinError, MismatchError, PortError, ProtocolError};
 use crate::payload::RunInfo;
-use crate::ports::{drain_latest_valid, publisher, send_signed, subscriber};
+use crate::ports::{publisher, send_signed, subscriber};
 use crate::services::{self, names, Limits};
 use crate::PROTOCOL_VERSION;
 use iceoryx2::port::publisher::Publisher;
