@@ -7,12 +7,11 @@
 use navfleet_protocol::leftovers;
 use navfleet_tests::fixtures::{fails, launcher, ok, FAST_TRAIN as FAST};
 use navfleet_tests::runs::{lines, prefix, wait_for};
-use navfleet_tests::{read_json, workspace_bin, KillOnDrop, TempDir, Watchdog};
+use navfleet_tests::{read_json, KillOnDrop, TempDir, Watchdog};
 use std::collections::BTreeMap;
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// A deadline for single launcher commands that start no run.
 const QUICK: Duration = Duration::from_secs(60);
