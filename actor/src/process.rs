@@ -364,6 +364,11 @@ impl Actor {
             return Ok(());
         };
         let h = *sample.user_header();
+        if h.published_unix_ns < self.ports.learner.incarnation {
+            // Published before the followed learner started: a dead learner's weights, which
+            // iceoryx2 can still deliver as history to a restarted actor. Not a fault: ignored.
+            return Ok(());
+        }
         let b = &self.behaviour;
         if b.policy.is_some() && b.version == h.version {
             return Ok(());
@@ -520,7 +525,11 @@ impl Actor {
             return Ok(false);
         }
         if let Some(p) = self.ports.pace.latest()? {
-            self.pace_level = p;
+            // A pacing message sent before the followed learner started is a dead learner's
+            // (iceoryx2 can still deliver its history to a restarted actor): ignored.
+            if p.unix_ns >= self.ports.learner.incarnation {
+                self.pace_level = p;
+            }
         }
         Ok(self.pace_level.env_steps_received >= self.pace_level.env_steps_allowed)
     }
