@@ -279,15 +279,7 @@ impl Algorithm for A2c {
         let version = p.version;
         let (s, versions) = match self.update_batch(max_loss)? {
             Ok(x) => x,
-            Err((reason, loss)) => {
-                return Some(UpdateSummary {
-                    loss,
-                    grad_norm: f64::NAN,
-                    samples: 0,
-                    target_synced: false,
-                    skipped: Some(reason),
-                })
-            }
+            Err((reason, loss)) => return Some(UpdateSummary::skipped(reason, loss)),
         };
         // On-policy lag is measured at training time: how stale the acting weights were.
         for &v in versions {

@@ -55,6 +55,20 @@ pub struct UpdateSummary {
     pub skipped: Option<SkipReason>,
 }
 
+impl UpdateSummary {
+    /// The summary of an update the loss guard skipped (`reason`, at loss `loss`): nothing
+    /// trained, no target sync.
+    pub fn skipped(reason: SkipReason, loss: f64) -> Self {
+        Self {
+            loss,
+            grad_norm: f64::NAN,
+            samples: 0,
+            target_synced: false,
+            skipped: Some(reason),
+        }
+    }
+}
+
 /// Policy lag (learner version minus acting version) over a metrics window.
 #[derive(Debug, Clone, Copy)]
 pub struct LagWindow {

@@ -225,15 +225,7 @@ impl Algorithm for Dqn {
         }
         let s = match self.gradient_step(max_loss) {
             Ok(s) => s,
-            Err((reason, loss)) => {
-                return Some(UpdateSummary {
-                    loss,
-                    grad_norm: f64::NAN,
-                    samples: 0,
-                    target_synced: false,
-                    skipped: Some(reason),
-                })
-            }
+            Err((reason, loss)) => return Some(UpdateSummary::skipped(reason, loss)),
         };
         self.window_q.0 += s.mean_q;
         self.window_q.1 += 1;
