@@ -11,3 +11,10 @@ export NAVFLEET_TEST_PYTHON
 # first; `cargo test` alone only builds binaries of packages with integration tests.
 cargo build --workspace --bins --locked
 cargo test --workspace --locked "$@"
+# The Python package (python/): maturin, gymnasium and pytest in the same venv, an editable debug
+# build of the extension (it shares target/debug with the build above), then its tests, which
+# spawn the binaries built above.
+bash scripts/bootstrap-pydev.sh "$NAVFLEET_TEST_PYTHON"
+VIRTUAL_ENV="$(dirname "$(dirname "$NAVFLEET_TEST_PYTHON")")" \
+    "$(dirname "$NAVFLEET_TEST_PYTHON")/maturin" develop --quiet -m python/Cargo.toml
+(cd python && "$NAVFLEET_TEST_PYTHON" -m pytest -q tests)

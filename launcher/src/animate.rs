@@ -334,6 +334,25 @@ fn draw_state(cv: &mut Canvas, env: &Env, path: &[(f64, f64)]) {
     cv.line((pose.x, pose.y), tip, lw + 1, ink::BLACK);
 }
 
+/// One frame of `env` as RGB bytes (row-major, `height` rows of `width` x 3), drawn exactly like
+/// an animation frame (no path): what the Python package's `render()` returns. Errors name a
+/// size outside 16..=4096.
+pub fn frame_rgb(env: &Env, width: u32, height: u32) -> Result<Vec<u8>> {
+    for (name, v) in [("width", width), ("height", height)] {
+        if !(16..=4096).contains(&v) {
+            bail!("render {name} {v} is outside 16..=4096 pixels");
+        }
+    }
+    let mut cv = Canvas::new(&WorldView::of(env), width, height);
+    draw_state(&mut cv, env, &[]);
+    let pal = palette();
+    let mut rgb = Vec::with_capacity(cv.px.len() * 3);
+    for &i in &cv.px {
+        rgb.extend_from_slice(&pal[i as usize * 3..i as usize * 3 + 3]);
+    }
+    Ok(rgb)
+}
+
 /// The smallest rectangle (x, y, w, h) holding every pixel where `a` and `b` differ, or `None`.
 fn changed_rect(a: &[u8], b: &[u8], w: usize) -> Option<(usize, usize, usize, usize)> {
     let rows: Vec<usize> = (0..a.len() / w)

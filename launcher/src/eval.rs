@@ -264,6 +264,44 @@ pub(crate) fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<Load
     })
 }
 
+/// A checkpoint opened for tools outside this crate (the Python package): its directory, run
+/// config, layout, flat weights and the env steps it had trained on.
+#[derive(Debug, Clone)]
+pub struct OpenedCheckpoint {
+    /// The checkpoint directory.
+    pub dir: PathBuf,
+    /// The run config (learner section from the checkpoint's metadata when it has one).
+    pub config: RunConfig,
+    /// The policy layout.
+    pub layout: NetworkLayout,
+    /// Flat weights in `layout.tensors()` order.
+    pub flat: Vec<f32>,
+    /// Env steps the checkpoint had trained on, if its metadata says.
+    pub env_steps: Option<u64>,
+    /// Weight version, if its metadata says.
+    pub version: Option<u64>,
+}
+
+/// Opens a checkpoint or run directory exactly as `launcher eval` does (same checks, same
+/// errors).
+pub fn open_checkpoint(path: &Path, config: Option<&Path>) -> Result<OpenedCheckpoint> {
+    let ck = load_checkpoint(path, config)?;
+    let counter = |k: &str| {
+        ck.meta
+            .as_ref()
+            .and_then(|m| m.counters.get(k))
+            .and_then(|v| v.as_u64())
+    };
+    Ok(OpenedCheckpoint {
+        env_steps: counter("env_steps"),
+        version: counter("version"),
+        dir: ck.dir,
+        config: ck.config,
+        layout: ck.layout,
+        flat: ck.flat,
+    })
+}
+
 /// The greedy action of `policy`: argmax of Q-values, or of the logits for actor-critics (the
 /// shuffle key is the step index, which only matters for `per_sample` shuffling).
 pub(crate) fn greedy_action(policy: &Policy, obs: &[f32], step: u64) -> Result<u32> {

@@ -451,6 +451,13 @@ pub fn find(run: &str, runs_root: &Path) -> Result<PathBuf> {
     })
 }
 
+/// What a tool outside this crate needs to attach to a run (the Python package's `Run`): the
+/// run's iceoryx2 prefix and its resolved config, read from `run.json` and `config.toml`.
+pub fn attach_info(dir: &Path) -> Result<(String, RunConfig)> {
+    let (rec, cfg) = load(dir)?;
+    Ok((rec.prefix, cfg))
+}
+
 /// Reads run.json and config.toml of a run directory.
 pub(crate) fn load(dir: &Path) -> Result<(RunRecord, RunConfig)> {
     let rec: RunRecord = serde_json::from_str(

@@ -14,7 +14,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Parser;
 use navfleet_core::seed::SplitMix64;
-use navfleet_core::sim::{EnvConfig, VecEnv};
+use navfleet_core::sim::{Env, EnvConfig, VecEnv};
 
 #[derive(Debug, Parser)]
 #[command(about = "Simulation throughput: env steps/s on one core")]
@@ -42,6 +42,11 @@ struct Args {
     /// Root seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Instead of timing: write the trajectory of one `Env::new(cfg, seed)` under seeded random
+    /// actions as JSON lines to FILE (`--steps` steps, reset after every episode end): the
+    /// reference the Python package's determinism test replays step by step.
+    #[arg(long, value_name = "FILE")]
+    trace: Option<PathBuf>,
 }
 
 fn main() {
@@ -84,6 +89,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
             .with_context(|| format!("loading {:?}", args.configs))?;
         vec![(format!("{:?}", args.configs), cfg)]
     };
+    if let Some(path) = &args.trace {
+        let [(_, cfg)] = cases.as_slice() else {
+            anyhow::bail!("--trace takes one env (--config files), not --suite");
+        };
+        return trace(cfg, args.seed, args.steps, path);
+    }
     navfleet_core::out!(
         "steps/repeat = {}, repeats = {}, envs = {}, seed = {}",
         args.steps,
@@ -94,6 +105,46 @@ fn run(args: &Args) -> anyhow::Result<()> {
     for (name, cfg) in cases {
         bench(&name, &cfg, args)?;
     }
+    Ok(())
+}
+
+/// `--trace`: one env, seeded random actions, one JSON line per step (first line: the initial
+/// observation). f32 values print in their shortest round-trip form, so a reader that parses
+/// them back to f32 compares bit for bit.
+fn trace(cfg: &EnvConfig, seed: u64, steps: u64, path: &std::path::Path) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut env = Env::new(cfg, seed).context("building the env")?;
+    let mut rng = SplitMix64::new(seed ^ 0x7ACE);
+    let n = u64::from(env.num_actions());
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    let obs = |o: &[f32]| {
+        o.iter()
+            .map(|v| format!("{v:?}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    writeln!(w, "{{\"obs\":[{}]}}", obs(env.observation()))?;
+    for _ in 0..steps {
+        let a = rng.below(n) as u32;
+        let info = env.step(a)?;
+        let mut line = format!(
+            "{{\"action\":{a},\"obs\":[{}],\"reward\":{:?},\"terminated\":{},\"truncated\":{},\"reached\":{}",
+            obs(env.observation()),
+            info.reward,
+            info.terminated,
+            info.truncated,
+            info.reached
+        );
+        if info.terminated || info.truncated {
+            line.push_str(&format!(",\"reset_obs\":[{}]", obs(env.reset())));
+        }
+        line.push('}');
+        writeln!(w, "{line}")?;
+    }
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 

@@ -1,0 +1,104 @@
+//! `evaluate`: the LiDAR-spec study's evaluation protocol (§3.2, `navfleet_core::sim::evaluate`)
+//! driven by any Python callable, returning the report `launcher eval` writes.
+
+use crate::spec::EnvSpec;
+use navfleet_core::seed::{derive_seed, stream};
+use navfleet_core::sim::{self, EvalOptions};
+use numpy::PyArray1;
+use pyo3::prelude::*;
+
+/// Runs the protocol with `policy(obs) -> action` (obs a float32 array; any int-like action) in
+/// a fresh env of `spec`. `seed` defaults to the one `launcher eval` derives from the run's seed.
+/// Returns the report as JSON text (the fields of `launcher eval`'s eval-<world>.json, with
+/// `checkpoint` null). An exception raised by `policy`, or a result that is not an action in
+/// range, ends the evaluation and is raised from here.
+#[pyfunction]
+#[pyo3(signature = (spec, policy, targets=100, max_steps_per_target=600, max_attempts=10_000, seed=None, record_trajectory=false))]
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate(
+    py: Python<'_>,
+    spec: &EnvSpec,
+    policy: Bound<'_, PyAny>,
+    targets: u32,
+    max_steps_per_target: u32,
+    max_attempts: u32,
+    seed: Option<u64>,
+    record_trajectory: bool,
+) -> PyResult<String> {
+    let opts = EvalOptions {
+        targets,
+        max_steps_per_target,
+        record_trajectory,
+        max_attempts,
+    };
+    for (name, v) in [
+        ("targets", targets),
+        ("max_steps_per_target", max_steps_per_target),
+        ("max_attempts", max_attempts),
+    ] {
+        if v == 0 {
+            return Err(crate::value_error(format!("{name} must be >= 1, got 0")));
+        }
+    }
+    let seed = seed.unwrap_or_else(|| derive_seed(spec.cfg.run.seed, stream::OFFLINE_EVAL));
+    let n = spec.env().num_actions();
+    let mut err: Option<PyErr> = None;
+    let mut act = |obs: &[f32]| -> u32 {
+        if err.is_some() {
+            return u32::MAX;
+        }
+        let r = policy
+            .call1((PyArray1::from_slice(py, obs),))
+            .and_then(|a| a.extract::<i64>());
+        match r {
+            Ok(a) if a >= 0 && a < i64::from(n) => a as u32,
+            Ok(a) => {
+                err = Some(crate::value_error(format!(
+                    "the policy returned action {a}: this env has actions 0..{n}"
+                )));
+                u32::MAX
+            }
+            Err(e) => {
+                err = Some(e);
+                u32::MAX
+            }
+        }
+    };
+    let res = sim::evaluate(spec.env(), &mut act, &opts, seed);
+    if let Some(e) = err {
+        return Err(e);
+    }
+    let report = res.map_err(crate::value_error)?;
+    let out = EvalOut {
+        checkpoint: None,
+        world: spec_label(spec),
+        seed,
+        options: &opts,
+        env_steps: None,
+        report: &report,
+    };
+    // Serialized directly (no `to_value` or text round trip, which would change f32 digits or
+    // the last bit of f64 scores): the same bytes `launcher eval` writes for the same report.
+    serde_json::to_string(&out).map_err(crate::value_error)
+}
+
+/// The layout of `launcher eval`'s eval-<world>.json (`navfleet_launcher::eval::EvalFile`).
+#[derive(serde::Serialize)]
+struct EvalOut<'a> {
+    checkpoint: Option<&'a str>,
+    world: String,
+    seed: u64,
+    options: &'a EvalOptions,
+    env_steps: Option<u64>,
+    #[serde(flatten)]
+    report: &'a navfleet_core::sim::EvalReport,
+}
+
+fn spec_label(spec: &EnvSpec) -> String {
+    let l = spec.label_str();
+    if l.is_empty() {
+        "train".into()
+    } else {
+        l.to_string()
+    }
+}
