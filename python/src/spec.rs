@@ -122,12 +122,14 @@ fn apply_fragment(
 
 /// Resolves the layers (see the module docs) into a validated run config.
 pub(crate) fn resolve_config(
+    base: Option<&RunConfig>,
     config: Option<&Path>,
     world: Option<&str>,
     lidar: Option<&str>,
     sets: &[String],
 ) -> anyhow::Result<(RunConfig, String)> {
     let mut cfg = match config {
+        _ if base.is_some() => base.cloned().unwrap_or_default(),
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| anyhow::anyhow!("config={:?}: {e}", p.display().to_string()))?;
@@ -303,18 +305,32 @@ impl EnvSpec {
     }
 }
 
-/// Resolves `config` (path or None for the embedded default), `world` and `lidar` (preset names
-/// or fragment files) and `set` overrides into an [`EnvSpec`]; errors name the key or value.
+/// Resolves `config` (a path, an [`EnvSpec`] to start from, or None for the embedded default),
+/// `world` and `lidar` (preset names or fragment files) and `set` overrides into an
+/// [`EnvSpec`]; errors name the key or value.
 #[pyfunction]
 #[pyo3(signature = (config=None, world=None, lidar=None, set=Vec::new()))]
 pub fn resolve(
-    config: Option<PathBuf>,
+    config: Option<&Bound<'_, PyAny>>,
     world: Option<String>,
     lidar: Option<String>,
     set: Vec<String>,
 ) -> PyResult<EnvSpec> {
-    let (cfg, label) = resolve_config(config.as_deref(), world.as_deref(), lidar.as_deref(), &set)
-        .map_err(crate::anyhow_error)?;
+    let (base, path): (Option<RunConfig>, Option<PathBuf>) = match config {
+        None => (None, None),
+        Some(c) => match c.cast::<EnvSpec>() {
+            Ok(s) => (Some(s.get().cfg.clone()), None),
+            Err(_) => (None, Some(c.extract::<PathBuf>()?)),
+        },
+    };
+    let (cfg, label) = resolve_config(
+        base.as_ref(),
+        path.as_deref(),
+        world.as_deref(),
+        lidar.as_deref(),
+        &set,
+    )
+    .map_err(crate::anyhow_error)?;
     Ok(EnvSpec::new(cfg, label))
 }
 

@@ -114,3 +114,12 @@ def test_out_of_range_action_is_an_error_not_a_clamp():
 def test_step_before_reset_is_an_error():
     with pytest.raises(RuntimeError, match="reset"):
         navfleet.make().step(0)
+
+
+def test_a_spec_can_be_the_base_of_another():
+    base = navfleet.spec(world="train_room", lidar="B4", set=["env.episode.max_steps=77"])
+    moved = navfleet.spec(config=base, world="unseen_static")
+    # The LiDAR and the step limit stay, the world changes.
+    assert moved.obs_dim == base.obs_dim == 9 and moved.max_steps == 77
+    assert "unseen_static" in moved.label
+    assert navfleet.make(config=base).observation_space.shape == (9,)

@@ -44,14 +44,15 @@ __all__ = [
 
 
 def spec(
-    config: Optional[PathLike] = None,
+    config: Union[PathLike, EnvSpec, None] = None,
     world: Optional[str] = None,
     lidar: Optional[str] = None,
     set: Sequence[str] = (),
 ) -> EnvSpec:
     """Resolves a run config, world and LiDAR spec into an EnvSpec.
 
-    config: a run config TOML file (default: the embedded default that `launcher train` uses).
+    config: a run config TOML file (default: the embedded default that `launcher train` uses),
+        or an EnvSpec to start from (e.g. `Policy.spec()`, a checkpoint's own config).
     world: a preset (see `world_presets()`: train_room, dynamic_room, random_000, unseen_static,
         ...) or an env fragment file; it replaces the config's [env.world] table and layers its
         robot/reward/episode tables.
@@ -63,7 +64,7 @@ def spec(
     if isinstance(set, str):
         set = [set]
     return _native.resolve(
-        None if config is None else str(config),
+        config if config is None or isinstance(config, EnvSpec) else str(config),
         world,
         lidar,
         [str(s) for s in set],
