@@ -117,9 +117,10 @@ def test_step_before_reset_is_an_error():
 
 
 def test_a_spec_can_be_the_base_of_another():
-    base = navfleet.spec(world="train_room", lidar="B4", set=["env.episode.max_steps=77"])
+    base = navfleet.spec(world="train_room", lidar="B4", set=["env.lidar.max_range=3.0"])
     moved = navfleet.spec(config=base, world="unseen_static")
-    # The LiDAR and the step limit stay, the world changes.
-    assert moved.obs_dim == base.obs_dim == 9 and moved.max_steps == 77
+    # The LiDAR (and its override) stays, the world changes.
+    assert moved.obs_dim == base.obs_dim == 9
+    assert moved.bounds()[1][0] == base.bounds()[1][0] == 3.0
     assert "unseen_static" in moved.label
     assert navfleet.make(config=base).observation_space.shape == (9,)
