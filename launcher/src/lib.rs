@@ -6,6 +6,7 @@ pub mod clean;
 pub mod display;
 pub(crate) mod draw;
 pub mod eval;
+pub mod export;
 pub mod plot;
 pub(crate) mod provenance;
 pub mod render;

@@ -50,6 +50,9 @@ enum Cmd {
     /// Evaluate a checkpoint with the LiDAR-spec study's protocol (greedy, no libtorch) and write
     /// eval-<world>.json.
     Eval(EvalCmd),
+    /// Write a checkpoint's policy as a model file for deployment (ONNX: named inputs/outputs,
+    /// the observation layout in its metadata), no libtorch.
+    Export(ExportCmd),
     /// Draw a configured world (robot, LiDAR rays, obstacles, target) into a PNG or SVG file.
     Render(RenderCmd),
     /// Draw a run directory's training curves (PNG + SVG) into <RUN>/plots or --out.
@@ -135,6 +138,22 @@ struct EvalCmd {
     /// Side of the square animation frames, pixels.
     #[arg(long, value_name = "PX", requires = "animate", default_value_t = navfleet_launcher::animate::DEFAULT_SIZE)]
     animate_size: u32,
+}
+
+#[derive(Args, Debug, Clone)]
+struct ExportCmd {
+    /// Checkpoint directory (with model.safetensors), or a run directory (its newest checkpoint).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Model format: onnx (the only one for now).
+    #[arg(long, default_value = "onnx")]
+    format: String,
+    /// Output file, e.g. policy.onnx (written atomically; its directory is created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Run config (default: config.toml of the checkpoint's run directory).
+    #[arg(long)]
+    config: Option<PathBuf>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -286,6 +305,25 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
     Ok(0)
 }
 
+fn export(a: &ExportCmd) -> anyhow::Result<i32> {
+    use navfleet_launcher::export::{export, ExportArgs, ExportFormat};
+    let args = ExportArgs {
+        checkpoint: a.checkpoint.clone(),
+        config: a.config.clone(),
+        format: ExportFormat::parse(&a.format)?,
+        out: a.out.clone(),
+    };
+    let s = export(&args).with_context(|| {
+        format!(
+            "exporting {} to {}",
+            a.checkpoint.display(),
+            a.out.display()
+        )
+    })?;
+    navfleet_core::out!("{}", s.line());
+    Ok(0)
+}
+
 fn render(a: &RenderCmd) -> anyhow::Result<i32> {
     use navfleet_launcher::render::{render, RenderOptions};
     let mut cfg = resolve_config(&a.config)?;
@@ -373,6 +411,7 @@ fn main() {
             })
             .map(|_| 0),
         Some(Cmd::Eval(a)) => eval(a),
+        Some(Cmd::Export(a)) => export(a),
         Some(Cmd::Render(a)) => render(a),
         Some(Cmd::Plot { run, out }) => plot(run, out.as_deref()),
         Some(Cmd::Tb { run, runs_root }) => tb(run, runs_root),
