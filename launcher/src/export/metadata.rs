@@ -12,6 +12,14 @@ use navfleet_core::sim::{EnvConfig, GoalEncoding, LidarOutput, RobotModel};
 use serde::Serialize;
 use serde_json::json;
 
+/// The serde (snake_case) name of a unit enum value: `mlp_q`, `a2c`, `points`, ...
+pub(crate) fn serde_name<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
 /// One observation element: its index, a short name, its unit and what it means.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub(crate) struct ObsElement {
@@ -54,7 +62,7 @@ pub(crate) fn observation_layout(env: &EnvConfig) -> Vec<ObsElement> {
                     "m",
                     None,
                     format!(
-                        "LiDAR approach A: distance of the {k}. nearest of the {} ray returns, from the robot centre, {range} (ties broken by ray index)",
+                        "LiDAR approach A: the {k}-th smallest of the {} ray distances (k = 1: the nearest), from the robot centre, {range} (ties broken by ray index)",
                         angles.len()
                     ),
                 );
@@ -63,7 +71,7 @@ pub(crate) fn observation_layout(env: &EnvConfig) -> Vec<ObsElement> {
                     "rad",
                     None,
                     format!(
-                        "angle of the ray of d_{k} in the robot frame (CCW positive, 0 = ahead); one of the ray angles in navfleet.lidar"
+                        "angle of the ray of d_{k} in the robot frame (CCW positive, 0 = ahead): one of navfleet.lidar's ray_angles_deg, in rad"
                     ),
                 );
             }
@@ -131,6 +139,18 @@ pub(crate) fn observation_layout(env: &EnvConfig) -> Vec<ObsElement> {
     v
 }
 
+/// `navfleet.lidar`: the LiDAR of the checkpoint's env (a struct, not `json!`, so the f32
+/// angles print as f32: `-81.81818`, not `-81.81818389892578`).
+#[derive(Debug, Serialize)]
+struct LidarSummary {
+    output: LidarOutput,
+    num_rays: usize,
+    ray_angles_deg: Vec<f32>,
+    n_nearest: u32,
+    max_range_m: f32,
+    obs_len: usize,
+}
+
 /// One line per action index: what the robot does for `robot.action_dt`.
 pub(crate) fn action_meanings(env: &EnvConfig) -> Vec<String> {
     let dt = env.robot.action_dt;
@@ -171,8 +191,8 @@ pub(crate) struct Provenance {
 pub(crate) fn pair_order_doc(n_pairs: usize, lidar_offset: usize, shuffle_seed: u64) -> String {
     format!(
         "Input pair_order (int64, [batch, {n_pairs}]): pair slot j (the j-th Local Notion mini \
-layer) reads sensor pair k = pair_order[b, j], i.e. obs[b, {lidar_offset} + 2k] and \
-obs[b, {lidar_offset} + 2k + 1]. Every row must be a permutation of 0..{last}. The network was \
+layer) reads sensor pair k = pair_order[b, j], i.e. obs[b, {first}] and \
+obs[b, {second}]. Every row must be a permutation of 0..{last}. The network was \
 trained with a fresh uniformly random permutation per sample (shuffle = per_sample, the \
 point-pairs paper's shuffle layer), so every permutation is in its training distribution: at \
 deployment the identity order (0, 1, ..., {last} in every row) is valid, and so is a fresh \
@@ -185,6 +205,16 @@ mix64(key + 0x9E3779B97F4A7C15)); start from p = identity; for i = {last} down t
 p[j]. The key is sample_key(actor, env, seq) = mix64(actor << 32 | env) ^ seq in training and \
 the 1-based step index in `launcher eval`.",
         last = n_pairs.saturating_sub(1),
+        first = if lidar_offset == 0 {
+            "2k".to_string()
+        } else {
+            format!("{lidar_offset} + 2k")
+        },
+        second = if lidar_offset == 0 {
+            "2k + 1".to_string()
+        } else {
+            format!("{lidar_offset} + 2k + 1")
+        },
     )
 }
 
@@ -195,10 +225,7 @@ pub(crate) fn metadata_props(
     from: &Provenance,
 ) -> Vec<(String, String)> {
     let obs = observation_layout(env);
-    let kind = serde_json::to_value(layout.kind)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default();
+    let kind = serde_name(&layout.kind);
     let opt = |v: Option<u64>| v.map_or_else(|| "unknown".to_string(), |n| n.to_string());
     let mut m: Vec<(String, String)> = vec![
         ("navfleet.version".into(), env!("CARGO_PKG_VERSION").into()),
@@ -222,8 +249,8 @@ unnormalised: the LiDAR part ({} values, output = {}), then the goal part (2 val
 navfleet.observation_layout lists every element.",
                 obs.len(),
                 env.lidar.obs_len(),
-                json!(env.lidar.output).as_str().unwrap_or_default(),
-                json!(env.observation.goal).as_str().unwrap_or_default(),
+                serde_name(&env.lidar.output),
+                serde_name(&env.observation.goal),
             ),
         ),
         (
@@ -232,22 +259,19 @@ navfleet.observation_layout lists every element.",
         ),
         (
             "navfleet.lidar".into(),
-            json!({
-                "output": env.lidar.output,
-                "num_rays": env.lidar.num_cast_rays(),
-                "ray_angles_deg": env.lidar.ray_angles_deg(),
-                "n_nearest": env.lidar.n_nearest,
-                "max_range_m": env.lidar.max_range,
-                "obs_len": env.lidar.obs_len(),
+            serde_json::to_string(&LidarSummary {
+                output: env.lidar.output,
+                num_rays: env.lidar.num_cast_rays(),
+                ray_angles_deg: env.lidar.ray_angles_deg(),
+                n_nearest: env.lidar.n_nearest,
+                max_range_m: env.lidar.max_range,
+                obs_len: env.lidar.obs_len(),
             })
-            .to_string(),
+            .unwrap_or_default(),
         ),
         (
             "navfleet.goal_encoding".into(),
-            json!(env.observation.goal)
-                .as_str()
-                .unwrap_or_default()
-                .to_string(),
+            serde_name(&env.observation.goal),
         ),
         (
             "navfleet.actions".into(),

@@ -6,14 +6,15 @@
 //! - `metadata.rs`: the observation layout, actions, outputs and provenance written into the
 //!   model's `metadata_props`.
 //!
-//! Per-sample Local Notion shuffles become a second input, `pair_order` (see
-//! [`metadata::pair_order_doc`] for what it means and how to draw it). Decision: it is a
-//! *required* input, not one with a default. A default would be an initializer of fixed shape
-//! (`[1, pairs]`) under a `[batch, pairs]` input, which shape checkers reject or runtimes treat
-//! as non-constant (onnxruntime then skips constant folding), and it would hide that the network
-//! expects a permutation. The identity order is valid at deployment (the network was trained on
-//! every order), and the metadata says so and gives the exact algorithm for navfleet's own
-//! orders.
+//! Per-sample Local Notion shuffles become a second input, `pair_order` (`metadata.rs`,
+//! `pair_order_doc`, says what it means and how to draw it). Decision: a *required* input, not
+//! one with a default. ONNX's only default is an initializer under the input's name, of one fixed
+//! shape (`[1, pairs]`, which the graph would have to broadcast over the batch), and onnxruntime
+//! treats such overridable initializers as non-constant; more to the point, a silent default would
+//! hide that the network reads its pairs in a given order. The identity order is valid at
+//! deployment (the network was trained on uniformly random orders), and the metadata says so and
+//! gives the exact algorithm of navfleet's own orders, which tests/python/check_onnx.py follows.
+//! `fixed` bakes its one permutation into the graph; `off` needs none.
 
 pub(crate) mod metadata;
 pub mod onnx;
@@ -115,10 +116,7 @@ pub fn export(a: &ExportArgs) -> Result<ExportSummary> {
             .unwrap_or_default(),
         version: counter("version"),
         env_steps: counter("env_steps"),
-        algo: serde_json::to_value(ck.config.learner.algo)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_string))
-            .unwrap_or_default(),
+        algo: metadata::serde_name(&ck.config.learner.algo),
     };
     let info = onnx::ModelInfo {
         metadata: metadata::metadata_props(&ck.layout, &ck.config.env, &from),
@@ -146,12 +144,7 @@ see metadata_props navfleet.* for the observation layout, actions and outputs.",
     Ok(ExportSummary {
         out: a.out.clone(),
         checkpoint: ck.dir.clone(),
-        kind: graph
-            .name
-            .as_deref()
-            .unwrap_or_default()
-            .trim_start_matches("navfleet_")
-            .to_string(),
+        kind: metadata::serde_name(&ck.layout.kind),
         bytes: bytes.len(),
         params: ck.flat.len(),
         inputs: names(&graph.input),

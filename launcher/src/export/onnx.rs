@@ -464,10 +464,7 @@ pub(crate) fn policy_model(
             ]
         }
     };
-    let kind = serde_json::to_value(layout.kind)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default();
+    let kind = super::metadata::serde_name(&layout.kind);
     let graph = GraphProto {
         name: Some(format!("navfleet_{kind}")),
         node: b.nodes,
