@@ -1,6 +1,7 @@
 //! `launcher export`: writes a checkpoint's policy as a standalone model file for deployment
 //! (`--format onnx`, the only format for now), loaded exactly as `launcher eval` loads it
-//! (checkpoint or run directory, newest checkpoint), without libtorch.
+//! (`eval.rs`'s `load_checkpoint` through `open_checkpoint`: checkpoint or run directory, newest
+//! checkpoint), without libtorch.
 //!
 //! - `onnx.rs`: the graph, the same math as `core/src/policy/forward.rs`;
 //! - `metadata.rs`: the observation layout, actions, outputs and provenance written into the
@@ -19,7 +20,7 @@
 pub(crate) mod metadata;
 pub mod onnx;
 
-use crate::eval::load_checkpoint;
+use crate::eval::open_checkpoint;
 use anyhow::{bail, Context, Result};
 use navfleet_core::policy::Policy;
 use std::path::{Path, PathBuf};
@@ -97,25 +98,19 @@ impl ExportSummary {
 /// output's directory, then a rename), so `out` is never a half-written file.
 pub fn export(a: &ExportArgs) -> Result<ExportSummary> {
     let start = Instant::now();
-    let ck = load_checkpoint(&a.checkpoint, a.config.as_deref())?;
+    let ck = open_checkpoint(&a.checkpoint, a.config.as_deref())?;
     // The reference forward pass accepts these weights (finite, matching the layout), so the
     // exported graph computes what the actors compute.
     Policy::from_flat(&ck.layout, &ck.flat)
         .with_context(|| format!("building the policy from {}", ck.dir.display()))?;
-    let counter = |k: &str| {
-        ck.meta
-            .as_ref()
-            .and_then(|m| m.counters.get(k))
-            .and_then(|v| v.as_u64())
-    };
     let from = metadata::Provenance {
         checkpoint: ck
             .dir
             .file_name()
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_default(),
-        version: counter("version"),
-        env_steps: counter("env_steps"),
+        version: ck.version,
+        env_steps: ck.env_steps,
         algo: metadata::serde_name(&ck.config.learner.algo),
     };
     let info = onnx::ModelInfo {
