@@ -157,3 +157,23 @@ def test_run_on_a_directory_that_is_not_a_run(tmp_path):
         navfleet.Run(tmp_path)
     with pytest.raises(ValueError):
         navfleet.Policy.load(str(tmp_path))
+
+
+def test_onnx_export_matches_the_rust_forward_pass(trained, launcher_cmd, tmp_path):
+    # Installed by scripts/bootstrap-pyenv.sh; a missing module fails the test (no skip).
+    import onnxruntime as ort
+
+    run_dir, _ = trained
+    out = tmp_path / "policy.onnx"
+    code, _, err = Watchdog(launcher_cmd("export", "--checkpoint", run_dir, "--format", "onnx",
+                                         "--out", out), timeout=120).wait()
+    assert code == 0, err
+    pol = navfleet.Policy.load(str(run_dir))
+    sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    assert [i.name for i in sess.get_inputs()] == ["obs"]
+    assert [o.name for o in sess.get_outputs()] == ["q_values"]
+    meta = sess.get_modelmeta().custom_metadata_map
+    assert any(k.startswith("navfleet.") for k in meta)
+    obs = np.random.default_rng(3).uniform(-4, 4, size=(1000, pol.obs_dim)).astype(np.float32)
+    (onnx_q,) = sess.run(["q_values"], {"obs": obs})
+    np.testing.assert_allclose(onnx_q, pol.forward(obs)["q_values"], rtol=0, atol=1e-5)
