@@ -174,6 +174,13 @@ def test_onnx_export_matches_the_rust_forward_pass(trained, launcher_cmd, tmp_pa
     assert [o.name for o in sess.get_outputs()] == ["q_values"]
     meta = sess.get_modelmeta().custom_metadata_map
     assert any(k.startswith("navfleet.") for k in meta)
-    obs = np.random.default_rng(3).uniform(-4, 4, size=(1000, pol.obs_dim)).astype(np.float32)
+    lo, hi = pol.spec().bounds()
+    obs = np.random.default_rng(3).uniform(lo, hi, size=(1000, pol.obs_dim)).astype(np.float32)
     (onnx_q,) = sess.run(["q_values"], {"obs": obs})
-    np.testing.assert_allclose(onnx_q, pol.forward(obs)["q_values"], rtol=0, atol=1e-5)
+    rust_q = pol.forward(obs)["q_values"]
+    # Within 1e-5, relative to the value where |q| > 1: a trained Q-network's values reach ~100
+    # here, where one f32 ulp is 7.6e-6 and two summation orders differ by a few ulps (measured
+    # 2.3e-5 absolute, 2.7e-7 relative). tests/tests/export.rs checks 1e-5 absolute on
+    # initialisation-scale networks of every kind.
+    np.testing.assert_allclose(onnx_q, rust_q, rtol=1e-5, atol=1e-5)
+    assert np.abs(onnx_q - rust_q).max() / max(1.0, np.abs(rust_q).max()) < 1e-6
