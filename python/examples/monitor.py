@@ -22,7 +22,7 @@ def main() -> None:
             recs = run.counters()
             if not recs:
                 idle += 1
-                if idle >= 5 or run.summary is not None:
+                if idle >= 3 or run.summary is not None:
                     print("no process of the run is publishing: it has ended")
                     return
             else:

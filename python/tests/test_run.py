@@ -58,8 +58,11 @@ def trained(tmp_path_factory, request):
             live["child_status"] = os.waitstatus_to_exitcode(status)
             time.sleep(1.2)
             live["after_fork"] = run.counters()
-        code, out, err = w.wait()
-        assert code == 0, f"launcher failed ({code}):\n{err[-3000:]}"
+            code, out, err = w.wait()
+            assert code == 0, f"launcher failed ({code}):\n{err[-3000:]}"
+            # The same reader after every process has exited: no stale records.
+            time.sleep(3.5)
+            live["after_end"] = run.counters()
     finally:
         w.kill()
     return run_dir, live
@@ -74,6 +77,11 @@ def test_live_counters_show_the_learner_and_the_actor(trained):
     assert actor["env_steps"] > 0 and actor["pid"] > 0 and actor["heartbeat"] >= 1
     for k in ("transitions", "drops", "weight_version", "updates", "unix_s"):
         assert k in actor
+
+
+def test_a_reader_attached_during_the_run_sees_nothing_after_it(trained):
+    _, live = trained
+    assert live["after_end"] == []
 
 
 def test_a_fork_child_is_refused_and_the_parent_keeps_reading(trained):

@@ -131,20 +131,26 @@ class Run:
         return self.policy().weights()
 
     # -- live counters ---------------------------------------------------------------------
-    def counters(self, wait: float = 1.5) -> list[dict]:
+    def counters(self, wait: float = 1.5, max_age: float = 3.0) -> list[dict]:
         """The latest counters record of every live process of the run (role, id, pid,
         env_steps, transitions, updates, weight_version, ...). Processes publish about once a
-        second; a reader that just attached waits up to `wait` seconds for the first records.
-        Empty for a finished run."""
+        second; records older than `max_age` seconds are left out (their process has stopped
+        publishing: exited or hung). A reader that just attached waits up to `wait` seconds
+        for the first records. Empty for a finished run."""
+
+        def fresh(recs: list[dict]) -> list[dict]:
+            now = time.time()
+            return [c for c in recs if now - c["unix_s"] <= max_age]
+
         if self._counters is None:
             self._counters = _native.RunCounters(str(self.dir))
             deadline = time.monotonic() + wait
-            recs = self._counters.poll()
+            recs = fresh(self._counters.poll())
             while not recs and time.monotonic() < deadline:
                 time.sleep(0.05)
-                recs = self._counters.poll()
+                recs = fresh(self._counters.poll())
             return recs
-        return self._counters.poll()
+        return fresh(self._counters.poll())
 
     def close(self) -> None:
         """Releases the iceoryx2 reader (also done on garbage collection)."""
