@@ -3,7 +3,7 @@
     python python/examples/monitor.py runs/default-20261217-101500
 
 Counters are read over iceoryx2 through navfleet's protocol crate (unverified: display only).
-Stops when the run ends or on Ctrl-C.
+Stops when the run ends (no process has published for 5 polls) or on Ctrl-C.
 """
 
 import sys
@@ -15,14 +15,23 @@ import navfleet
 def main() -> None:
     if len(sys.argv) != 2:
         sys.exit(f"usage: {sys.argv[0]} RUN_DIR")
-    with navfleet.Run(sys.argv[1]) as run:
+    try:
+        watch(sys.argv[1])
+    except KeyboardInterrupt:
+        pass
+
+
+def watch(run_dir: str) -> None:
+    with navfleet.Run(run_dir) as run:
         prev = {}
         idle = 0
         while True:
             recs = run.counters()
             if not recs:
+                # A run that is still starting has no records yet either (and a resumed run
+                # keeps its previous launch's summary.json): wait 5 polls before calling it over.
                 idle += 1
-                if idle >= 3 or run.summary is not None:
+                if idle >= 5:
                     print("no process of the run is publishing: it has ended")
                     return
             else:
@@ -41,10 +50,7 @@ def main() -> None:
                       f"{c['env_steps']:>11,}  weights v{c['weight_version']:<7} {rate}")
                 prev[key] = c
             print(f"-- {time.strftime('%H:%M:%S', time.localtime(now))}")
-            try:
-                time.sleep(1.0)
-            except KeyboardInterrupt:
-                return
+            time.sleep(1.0)
 
 
 if __name__ == "__main__":

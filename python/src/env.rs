@@ -170,6 +170,10 @@ type VecStep<'py> = (
     Bound<'py, PyArray1<u32>>,
 );
 
+/// Most envs of one `VecEnv` (the actors' `actor.num_envs` allows far fewer): a bound, so a
+/// typo cannot build envs until memory runs out.
+const MAX_ENVS: usize = 65_536;
+
 /// K worlds stepped by one call, auto-resetting ended episodes.
 #[pyclass(module = "navfleet._native")]
 #[derive(Debug)]
@@ -188,6 +192,11 @@ impl VecEnv {
     /// `num_envs` worlds of `spec`; env i is seeded with `derive_seed(seed, i)`.
     #[new]
     fn new(spec: &EnvSpec, num_envs: usize, seed: u64) -> PyResult<Self> {
+        if num_envs > MAX_ENVS {
+            return Err(PyValueError::new_err(format!(
+                "num_envs={num_envs}: at most {MAX_ENVS} envs in one VecEnv"
+            )));
+        }
         let inner = sim::VecEnv::new(spec.env(), num_envs, seed).map_err(crate::value_error)?;
         Ok(Self {
             inner,

@@ -43,9 +43,19 @@ pub fn evaluate(
     let seed = seed.unwrap_or_else(|| derive_seed(spec.cfg.run.seed, stream::OFFLINE_EVAL));
     let n = spec.env().num_actions();
     let mut err: Option<PyErr> = None;
+    let mut steps = 0u64;
     let mut act = |obs: &[f32]| -> u32 {
         if err.is_some() {
             return u32::MAX;
+        }
+        // A native policy (`Policy.act`) runs no Python bytecode, so Ctrl-C would wait for the
+        // whole protocol: check for signals now and then.
+        steps += 1;
+        if steps.is_multiple_of(1024) {
+            if let Err(e) = py.check_signals() {
+                err = Some(e);
+                return u32::MAX;
+            }
         }
         let r = policy
             .call1((PyArray1::from_slice(py, obs),))

@@ -16,10 +16,13 @@ use pyo3::types::PyDict;
 use std::mem::ManuallyDrop;
 use std::path::PathBuf;
 
-type Ipc = ipc::Service;
+/// The thread-safe flavour of iceoryx2's IPC service: the reader's ports may then be used and
+/// dropped from any Python thread (a plain `ipc::Service` port is `Rc`-based and would need
+/// `unsendable`, whose wrong-thread check panics).
+type Ipc = ipc_threadsafe::Service;
 
 /// A run's counters reader (see the module docs).
-#[pyclass(unsendable, module = "navfleet._native")]
+#[pyclass(module = "navfleet._native")]
 pub struct RunCounters {
     // Field order: the reader's ports go before the node that owns them.
     reader: Option<ManuallyDrop<CountersReader<Ipc>>>,

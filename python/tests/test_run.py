@@ -5,6 +5,8 @@ policy giving exactly `launcher eval`'s report."""
 
 import json
 import os
+import signal
+import threading
 import time
 
 import numpy as np
@@ -43,21 +45,41 @@ def trained(tmp_path_factory, request):
                 time.sleep(0.2)
             live["records"] = recs
             # A fork child must be refused, and its exit must not tear down the parent's reader.
+            beat = max(c["heartbeat"] for c in recs if c["role"] == "learner")
             pid = os.fork()
             if pid == 0:
-                code = 1
+                code = 3
                 try:
-                    run.counters()
-                except RuntimeError as e:
-                    code = 0 if "fork child" in str(e) else 2
-                # What a child's normal exit does to the reader (its Drop): must leak the
-                # inherited iceoryx2 ports, never delete the parent's resources.
-                run.close()
-                os._exit(code)
-            _, status = os.waitpid(pid, 0)
+                    try:
+                        run.counters()
+                        code = 1
+                    except RuntimeError as e:
+                        code = 0 if "fork child" in str(e) else 2
+                    # What a child's normal exit does to the reader (its Drop): must leak the
+                    # inherited iceoryx2 ports, never delete the parent's resources.
+                    run.close()
+                except BaseException:
+                    code = 4
+                finally:
+                    os._exit(code)
+            child_deadline = time.monotonic() + 30
+            while True:
+                done, status = os.waitpid(pid, os.WNOHANG)
+                if done:
+                    break
+                if time.monotonic() > child_deadline:
+                    os.kill(pid, signal.SIGKILL)
+                    os.waitpid(pid, 0)
+                    pytest.fail("the fork child did not exit within 30 s")
+                time.sleep(0.05)
             live["child_status"] = os.waitstatus_to_exitcode(status)
-            time.sleep(1.2)
-            live["after_fork"] = run.counters()
+            # The parent's reader still receives *new* records (a cached one would not do).
+            newer, until = [], time.monotonic() + 10
+            while not newer and time.monotonic() < until:
+                newer = [c for c in run.counters()
+                         if c["role"] == "learner" and c["heartbeat"] > beat]
+                time.sleep(0.1)
+            live["after_fork"] = newer
             code, out, err = w.wait()
             assert code == 0, f"launcher failed ({code}):\n{err[-3000:]}"
             # The same reader after every process has exited: no stale records.
@@ -87,7 +109,25 @@ def test_a_reader_attached_during_the_run_sees_nothing_after_it(trained):
 def test_a_fork_child_is_refused_and_the_parent_keeps_reading(trained):
     _, live = trained
     assert live["child_status"] == 0
-    assert any(c["role"] == "learner" for c in live["after_fork"])
+    assert live["after_fork"], "no new learner record reached the parent after the fork"
+
+
+def test_a_run_reader_works_from_another_thread(trained):
+    run_dir, _ = trained
+    run = navfleet.Run(run_dir)
+    out = {}
+
+    def other():
+        try:
+            out["recs"] = run.counters(wait=0.2)
+        except BaseException as e:  # a PanicException would be a BaseException
+            out["err"] = e
+
+    t = threading.Thread(target=other)
+    t.start()
+    t.join(30)
+    assert "err" not in out, out.get("err")
+    run.close()  # from the main thread
 
 
 def test_logs_and_summary_of_the_finished_run(trained):

@@ -79,7 +79,7 @@ def test_bad_actions_are_errors():
         v.step(np.array([0, 1]))
     with pytest.raises(ValueError, match="action 9"):
         v.step(np.array([0, 9, 1]))
-    with pytest.raises(ValueError, match="num_envs=0"):
+    with pytest.raises(ValueError, match="num_envs=0: must be"):
         navfleet.make_vec(num_envs=0)
 
 
@@ -106,3 +106,27 @@ def test_record_episode_statistics_accepts_same_step_autoreset():
             seen.append(info["episode"]["l"][info["_episode"]])
     # Every env ends its first episode by step 10 (collision or the limit).
     assert seen and all(1 <= n <= 10 for l in seen for n in l)
+
+
+def test_partial_reset_and_float_actions_are_refused():
+    v = navfleet.make_vec(num_envs=3)
+    v.reset(seed=0)
+    with pytest.raises(ValueError, match="reset_mask"):
+        v.reset(options={"reset_mask": np.array([True, False, True])})
+    with pytest.raises(TypeError, match="integers"):
+        v.step(np.array([0.9, 1.0, 2.0]))
+    with pytest.raises(ValueError, match="at most 65536"):
+        navfleet.make_vec(num_envs=10**6)
+
+
+def test_final_info_follows_sync_vector_env():
+    v = navfleet.make_vec(num_envs=4, set=["env.episode.max_steps=5"])
+    v.reset(seed=2)
+    for _ in range(5):
+        _, _, term, trunc, info = v.step(np.zeros(4, dtype=np.int64))
+    done = term | trunc
+    assert done.any()
+    np.testing.assert_array_equal(info["_final_info"], done)
+    fi = info["final_info"]
+    np.testing.assert_array_equal(fi["_episode_length"], done)
+    assert all(fi["episode_length"][done] >= 1)

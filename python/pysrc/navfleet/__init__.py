@@ -14,6 +14,7 @@ Everything runs in navfleet's Rust crates (the `_native` extension); no PyTorch 
 from __future__ import annotations
 
 import json
+import os
 from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
@@ -25,7 +26,7 @@ from .run import Run
 
 __version__ = _native.__version__
 
-PathLike = Union[str, "os.PathLike[str]"]
+PathLike = Union[str, os.PathLike]
 
 __all__ = [
     "EnvSpec",

@@ -32,8 +32,9 @@ class NavfleetEnv(gymnasium.Env):
     Observation: raw SI units, layout in `observation_names`. Actions: Discrete(n) (the robot's
     angular speeds, or the holonomic robot's directions). terminated = collision (or a reach with
     `on_reach = "end"`); truncated = `episode.max_steps`. info: `reached`, `collided`,
-    `nan_reset` of the step, `episode_steps`, `episode_return`, and the env's lifetime counters
-    `targets_reached` and `collisions`.
+    `nan_reset` of the step, `episode_steps`, `episode_return`, and the counters
+    `targets_reached` and `collisions` since the env was last built (`reset(seed=...)` builds a
+    new one).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -95,17 +96,20 @@ class NavfleetVecEnv(VectorEnv):
 
     `step` returns obs (K, d) float32, rewards (K,) float32, terminated/truncated (K,) bool and
     info with `final_obs` (object array, the last observation where an episode ended, else None)
-    and its mask `_final_obs`, `reached` (K,), and `final_return` / `final_length` (K,: return and
+    and its mask `_final_obs`, `reached` (K,), `final_return` / `final_length` (K,: return and
     length of the episodes that ended; NaN / 0 elsewhere) with masks `_final_return` /
-    `_final_length`. gymnasium's RecordEpisodeStatistics works on top (it adds "episode").
+    `_final_length`, and, as SyncVectorEnv gives them, `final_info` / `_final_info` (the ended
+    episodes' last-step `reached`, `episode_return`, `episode_length`). gymnasium's
+    RecordEpisodeStatistics works on top (it adds "episode"). `reset(options={"reset_mask": ...})`
+    is refused: ended envs reset themselves.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"]}
 
     def __init__(self, spec: "_native.EnvSpec", num_envs: int = 64,
                  render_mode: Optional[str] = None, render_size: tuple[int, int] = (400, 400)):
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs={num_envs}: must be >= 1")
+        if not 1 <= int(num_envs) <= 65_536:  # the Rust VecEnv's bound (python/src/env.rs)
+            raise ValueError(f"num_envs={num_envs}: must be in 1..=65536 (at most 65536)")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r}: navfleet renders only 'rgb_array'")
         self.spec_ = spec
@@ -119,6 +123,9 @@ class NavfleetVecEnv(VectorEnv):
         self._env: Optional[_native.VecEnv] = None
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        if options and "reset_mask" in options:
+            raise ValueError("options['reset_mask']: navfleet's VecEnv resets all envs or none; "
+                             "ended envs are reset automatically (SAME_STEP)")
         super().reset(seed=seed)
         if seed is not None or self._env is None:
             s = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63 - 1))
@@ -132,7 +139,10 @@ class NavfleetVecEnv(VectorEnv):
     def step(self, actions):
         if self._env is None:
             raise RuntimeError("call reset() before step()")
-        a = np.ascontiguousarray(actions, dtype=np.int64).reshape(-1)
+        a = np.asarray(actions)
+        if not np.issubdtype(a.dtype, np.integer):
+            raise TypeError(f"actions must be integers, got an array of {a.dtype}")
+        a = np.ascontiguousarray(a, dtype=np.int64).reshape(-1)
         obs, rew, term, trunc, final_obs, reached, fret, flen = self._env.step(a)
         done = term | trunc
         info: dict[str, Any] = {"reached": reached, "_reached": np.ones(self.num_envs, bool)}
@@ -147,6 +157,11 @@ class NavfleetVecEnv(VectorEnv):
             info["_final_return"] = done
             info["final_length"] = flen
             info["_final_length"] = done
+            # As SyncVectorEnv (SAME_STEP): the ended episodes' last-step info.
+            info["final_info"] = {"reached": reached, "_reached": done,
+                                  "episode_return": fret, "_episode_return": done,
+                                  "episode_length": flen, "_episode_length": done}
+            info["_final_info"] = done
         return obs, rew, term, trunc, info
 
     def render(self):

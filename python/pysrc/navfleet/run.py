@@ -43,7 +43,7 @@ def _read_jsonl(path: Path) -> list[dict]:
             continue
         try:
             out.append(json.loads(line))
-        except json.JSONDecodeError:
+        except ValueError:  # JSONDecodeError, or UnicodeDecodeError mid-character
             # Only the unterminated last line of a file being written can be partial.
             if not data.endswith(line):
                 raise
