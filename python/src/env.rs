@@ -101,11 +101,7 @@ impl Env {
         width: u32,
         height: u32,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        let rgb = navfleet_launcher::animate::frame_rgb(&self.inner, width, height)
-            .map_err(crate::anyhow_error)?;
-        let a = numpy::ndarray::Array3::from_shape_vec((height as usize, width as usize, 3), rgb)
-            .map_err(crate::value_error)?;
-        Ok(a.into_pyarray(py))
+        frame(py, &self.inner, width, height)
     }
 
     /// Observation length.
@@ -144,6 +140,20 @@ impl Env {
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         stats_dict(py, self.inner.stats())
     }
+}
+
+/// `env` drawn as an (height, width, 3) uint8 array (`Env.render`, `VecEnv.render`).
+fn frame<'py>(
+    py: Python<'py>,
+    env: &sim::Env,
+    width: u32,
+    height: u32,
+) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    let rgb =
+        navfleet_launcher::animate::frame_rgb(env, width, height).map_err(crate::anyhow_error)?;
+    let a = numpy::ndarray::Array3::from_shape_vec((height as usize, width as usize, 3), rgb)
+        .map_err(crate::value_error)?;
+    Ok(a.into_pyarray(py))
 }
 
 fn stats_dict(py: Python<'_>, s: sim::EnvStats) -> PyResult<Bound<'_, PyDict>> {
@@ -296,11 +306,7 @@ impl VecEnv {
                 self.inner.len()
             ))
         })?;
-        let rgb = navfleet_launcher::animate::frame_rgb(env, width, height)
-            .map_err(crate::anyhow_error)?;
-        let a = numpy::ndarray::Array3::from_shape_vec((height as usize, width as usize, 3), rgb)
-            .map_err(crate::value_error)?;
-        Ok(a.into_pyarray(py))
+        frame(py, env, width, height)
     }
 
     /// Counters summed over all envs (see `Env.stats`).
