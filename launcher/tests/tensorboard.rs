@@ -17,23 +17,10 @@ const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 
 /// The venv's interpreter, checked to import tensorboard; panics saying how to get one.
 fn python() -> PathBuf {
-    let how =
-        "run scripts/test.sh, which creates the venv (scripts/bootstrap-pyenv.sh) and sets it, \
-               or `export NAVFLEET_TEST_PYTHON=$(scripts/bootstrap-pyenv.sh)`";
-    let p = std::env::var_os("NAVFLEET_TEST_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| panic!("NAVFLEET_TEST_PYTHON is not set: {how}"));
-    let o = Command::new(&p)
-        .args(["-c", "import tensorboard; print(tensorboard.__version__)"])
-        .output()
-        .unwrap_or_else(|e| panic!("NAVFLEET_TEST_PYTHON={}: {e}; {how}", p.display()));
-    assert!(
-        o.status.success(),
-        "NAVFLEET_TEST_PYTHON={} cannot import tensorboard: {}; {how}",
-        p.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    p
+    navfleet_tests::test_python(
+        "import tensorboard; print(tensorboard.__version__)",
+        "tensorboard",
+    )
 }
 
 /// Runs tests/python/check_tb.py on a run directory; returns its `check_tb: OK` line.

@@ -24,6 +24,29 @@ static COUNTER: AtomicU32 = AtomicU32::new(0);
 /// by `launcher` refuses every message made with it.
 pub const PEER_KEY: [u8; 32] = [0x17; 32];
 
+/// The tests' Python interpreter (`NAVFLEET_TEST_PYTHON`: the venv scripts/bootstrap-pyenv.sh
+/// creates), checked to run `probe` (e.g. `import onnx, onnxruntime`); panics saying it cannot
+/// import `what`, and how to get the venv. Never a silent skip.
+pub fn test_python(probe: &str, what: &str) -> PathBuf {
+    let how =
+        "run scripts/test.sh, which creates the venv (scripts/bootstrap-pyenv.sh) and sets it, \
+               or `export NAVFLEET_TEST_PYTHON=$(scripts/bootstrap-pyenv.sh)`";
+    let p = std::env::var_os("NAVFLEET_TEST_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("NAVFLEET_TEST_PYTHON is not set: {how}"));
+    let o = Command::new(&p)
+        .args(["-c", probe])
+        .output()
+        .unwrap_or_else(|e| panic!("NAVFLEET_TEST_PYTHON={}: {e}; {how}", p.display()));
+    assert!(
+        o.status.success(),
+        "NAVFLEET_TEST_PYTHON={} cannot import {what}: {}; {how}",
+        p.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    p
+}
+
 /// Hands `key` to the child `cmd` starts through an inherited pipe (adds `--secret-fd N`), as
 /// the launcher does for its learner and actors: how a test starts a `learner`, `actor` or
 /// `iox-peer` by hand inside a run whose secret it chose.

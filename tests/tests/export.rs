@@ -28,23 +28,7 @@ const TOL: f32 = 1e-5;
 
 /// The venv's interpreter, checked to import onnx and onnxruntime; panics saying how to get one.
 fn python() -> PathBuf {
-    let how =
-        "run scripts/test.sh, which creates the venv (scripts/bootstrap-pyenv.sh) and sets it, \
-               or `export NAVFLEET_TEST_PYTHON=$(scripts/bootstrap-pyenv.sh)`";
-    let p = std::env::var_os("NAVFLEET_TEST_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| panic!("NAVFLEET_TEST_PYTHON is not set: {how}"));
-    let o = Command::new(&p)
-        .args(["-c", "import onnx, onnxruntime"])
-        .output()
-        .unwrap_or_else(|e| panic!("NAVFLEET_TEST_PYTHON={}: {e}; {how}", p.display()));
-    assert!(
-        o.status.success(),
-        "NAVFLEET_TEST_PYTHON={} cannot import onnx and onnxruntime: {}; {how}",
-        p.display(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    p
+    navfleet_tests::test_python("import onnx, onnxruntime", "onnx and onnxruntime")
 }
 
 fn layout_of(c: &RunConfig) -> NetworkLayout {
