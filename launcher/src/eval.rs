@@ -351,8 +351,9 @@ pub(crate) fn run_protocol(
 /// What `eval-<world>.json` holds: the run context, then the `EvalReport` fields.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvalFile {
-    /// Checkpoint directory evaluated.
-    pub(crate) checkpoint: String,
+    /// Checkpoint directory evaluated (null for a policy that is not a checkpoint: the Python
+    /// package's `navfleet.evaluate` with any callable).
+    pub(crate) checkpoint: Option<String>,
     /// World label.
     pub(crate) world: String,
     /// Env seed of the evaluation.
@@ -367,6 +368,26 @@ pub struct EvalFile {
 }
 
 impl EvalFile {
+    /// The file of `report`, for evaluations outside `launcher eval` (the Python package), so
+    /// both write the same layout.
+    pub fn new(
+        checkpoint: Option<String>,
+        world: String,
+        seed: u64,
+        options: EvalOptions,
+        env_steps: Option<u64>,
+        report: EvalReport,
+    ) -> Self {
+        Self {
+            checkpoint,
+            world,
+            seed,
+            options,
+            env_steps,
+            report,
+        }
+    }
+
     /// The one-line summary printed by `launcher eval`.
     pub fn summary(&self) -> String {
         let r = &self.report;
@@ -487,7 +508,7 @@ pub fn eval_checkpoint_animated(
         return Err(e.context("drawing the animation"));
     }
     let file = EvalFile {
-        checkpoint: ck.dir.display().to_string(),
+        checkpoint: Some(ck.dir.display().to_string()),
         world: a.world.label(),
         seed,
         options: a.options.clone(),

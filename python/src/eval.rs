@@ -4,6 +4,7 @@
 use crate::spec::EnvSpec;
 use navfleet_core::seed::{derive_seed, stream};
 use navfleet_core::sim::{self, EvalOptions};
+use navfleet_launcher::eval::EvalFile;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 
@@ -79,29 +80,10 @@ pub fn evaluate(
         return Err(e);
     }
     let report = res.map_err(crate::value_error)?;
-    let out = EvalOut {
-        checkpoint: None,
-        world: spec_label(spec),
-        seed,
-        options: &opts,
-        env_steps: None,
-        report: &report,
-    };
+    let out = EvalFile::new(None, spec_label(spec), seed, opts, None, report);
     // Serialized directly (no `to_value` or text round trip, which would change f32 digits or
-    // the last bit of f64 scores): the same bytes `launcher eval` writes for the same report.
+    // the last bit of f64 scores): the same layout and bytes `launcher eval` writes.
     serde_json::to_string(&out).map_err(crate::value_error)
-}
-
-/// The layout of `launcher eval`'s eval-<world>.json (`navfleet_launcher::eval::EvalFile`).
-#[derive(serde::Serialize)]
-struct EvalOut<'a> {
-    checkpoint: Option<&'a str>,
-    world: String,
-    seed: u64,
-    options: &'a EvalOptions,
-    env_steps: Option<u64>,
-    #[serde(flatten)]
-    report: &'a navfleet_core::sim::EvalReport,
 }
 
 fn spec_label(spec: &EnvSpec) -> String {
