@@ -7,6 +7,7 @@
 //! Examples:
 //!   sim-bench --config configs/worlds/train_room.toml --config configs/lidar/A1.toml
 //!   sim-bench --suite          # the cases of docs/benchmarks.md, "Simulation"
+//!   sim-bench --suite --caster both   # the LiDAR's two ray casters, repeats interleaved
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -14,7 +15,22 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Parser;
 use navfleet_core::seed::SplitMix64;
+use navfleet_core::sim::config::Caster;
 use navfleet_core::sim::{Env, EnvConfig, VecEnv};
+
+/// `--caster`: which ray caster(s) to time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum CasterArg {
+    /// The config's own (`lidar.caster`, default `shapes`).
+    Config,
+    /// The primitive-shape caster.
+    Shapes,
+    /// rapier's query pipeline.
+    Rapier,
+    /// Both, each repeat timing shapes then rapier on twin VecEnvs (same seeds), so the ratio is
+    /// taken under the same load.
+    Both,
+}
 
 #[derive(Debug, Parser)]
 #[command(about = "Simulation throughput: env steps/s on one core")]
@@ -47,6 +63,9 @@ struct Args {
     /// reference the Python package's determinism test replays step by step.
     #[arg(long, value_name = "FILE")]
     trace: Option<PathBuf>,
+    /// Which LiDAR ray caster to time (overrides `lidar.caster`).
+    #[arg(long, value_enum, default_value_t = CasterArg::Config)]
+    caster: CasterArg,
 }
 
 fn main() {
@@ -149,59 +168,108 @@ fn trace(cfg: &EnvConfig, seed: u64, steps: u64, path: &std::path::Path) -> anyh
 }
 
 fn bench(name: &str, cfg: &EnvConfig, args: &Args) -> anyhow::Result<()> {
-    let mut venv = VecEnv::new(cfg, args.envs, args.seed).context("building the VecEnv")?;
-    let mut rng = SplitMix64::new(args.seed ^ 0x5EED);
-    let n_actions = venv.num_actions() as u64;
-    let mut actions = vec![0u32; args.envs];
+    let casters: Vec<Option<Caster>> = match args.caster {
+        CasterArg::Config => vec![None],
+        CasterArg::Shapes => vec![Some(Caster::Shapes)],
+        CasterArg::Rapier => vec![Some(Caster::Rapier)],
+        CasterArg::Both => vec![Some(Caster::Shapes), Some(Caster::Rapier)],
+    };
+    let mut cases = Vec::with_capacity(casters.len());
+    for caster in casters {
+        let mut cfg = cfg.clone();
+        let label = match caster {
+            Some(c) => {
+                cfg.lidar.caster = c;
+                format!("{name} [{c:?}]")
+            }
+            None => name.to_string(),
+        };
+        let venv = VecEnv::new(&cfg, args.envs, args.seed).context("building the VecEnv")?;
+        let rng = SplitMix64::new(args.seed ^ 0x5EED);
+        cases.push(Case {
+            label,
+            venv,
+            rng,
+            rates: Vec::with_capacity(args.repeats),
+            episodes: 0,
+        });
+    }
     let iters = (args.steps / args.envs as u64).max(1);
-    let mut one_round = |venv: &mut VecEnv, iters: u64| -> anyhow::Result<(f64, u64, f64)> {
+    // Warm-up: caches, first episodes.
+    for c in &mut cases {
+        c.round((iters / 10).max(1))?;
+    }
+    for r in 0..args.repeats {
+        for c in &mut cases {
+            let (secs, eps, checksum) = c.round(iters)?;
+            let steps = (iters * args.envs as u64) as f64;
+            let rate = steps / secs;
+            c.episodes += eps;
+            navfleet_core::out!(
+                "  {}: repeat {r}: {:>9.0} steps/s  {:>6.2} us/step  ({eps} episodes, checksum {checksum:.1})",
+                c.label,
+                rate,
+                1e6 / rate
+            );
+            c.rates.push(rate);
+        }
+    }
+    let mut medians = Vec::new();
+    for c in &mut cases {
+        c.rates.sort_by(f64::total_cmp);
+        let median = c.rates[c.rates.len() / 2];
+        medians.push(median);
+        let stats = c.venv.stats();
+        navfleet_core::out!(
+            "{}: median {:.0} steps/s, {:.2} us/step (min {:.0}, max {:.0}); obs_dim {}, mean episode length {:.0} steps, nan resets {}, sampling failures {}",
+            c.label,
+            median,
+            1e6 / median,
+            c.rates[0],
+            c.rates[c.rates.len() - 1],
+            c.venv.obs_dim(),
+            (iters * args.envs as u64 * args.repeats as u64) as f64 / c.episodes.max(1) as f64,
+            stats.nan_resets,
+            stats.sampling_failures,
+        );
+    }
+    if let [shapes, rapier] = medians[..] {
+        navfleet_core::out!("{name}: shapes / rapier = {:.2}x", shapes / rapier);
+    }
+    Ok(())
+}
+
+/// One timed configuration: its VecEnv, action stream and results so far.
+struct Case {
+    label: String,
+    venv: VecEnv,
+    rng: SplitMix64,
+    rates: Vec<f64>,
+    episodes: u64,
+}
+
+impl Case {
+    /// Steps `iters` rounds of random actions: (seconds, episodes ended, reward checksum).
+    fn round(&mut self, iters: u64) -> anyhow::Result<(f64, u64, f64)> {
+        let n_actions = self.venv.num_actions() as u64;
+        let mut actions = vec![0u32; self.venv.rewards.len()];
         let mut episodes = 0u64;
         let mut checksum = 0.0f64;
         let t0 = Instant::now();
         for _ in 0..iters {
             for a in actions.iter_mut() {
-                *a = rng.below(n_actions) as u32;
+                *a = self.rng.below(n_actions) as u32;
             }
-            venv.step(&actions)?;
-            episodes += venv
+            self.venv.step(&actions)?;
+            episodes += self
+                .venv
                 .terminated
                 .iter()
-                .zip(&venv.truncated)
+                .zip(&self.venv.truncated)
                 .filter(|(a, b)| **a || **b)
                 .count() as u64;
-            checksum += venv.rewards[0] as f64;
+            checksum += self.venv.rewards[0] as f64;
         }
         Ok((t0.elapsed().as_secs_f64(), episodes, checksum))
-    };
-    // Warm-up: caches, first episodes.
-    one_round(&mut venv, (iters / 10).max(1))?;
-    let mut rates = Vec::with_capacity(args.repeats);
-    let mut total_eps = 0;
-    for r in 0..args.repeats {
-        let (secs, eps, checksum) = one_round(&mut venv, iters)?;
-        let steps = (iters * args.envs as u64) as f64;
-        let rate = steps / secs;
-        total_eps += eps;
-        navfleet_core::out!(
-            "  {name}: repeat {r}: {:>9.0} steps/s  {:>6.2} us/step  ({eps} episodes, checksum {checksum:.1})",
-            rate,
-            1e6 / rate
-        );
-        rates.push(rate);
     }
-    rates.sort_by(f64::total_cmp);
-    let median = rates[rates.len() / 2];
-    let stats = venv.stats();
-    navfleet_core::out!(
-        "{name}: median {:.0} steps/s, {:.2} us/step (min {:.0}, max {:.0}); obs_dim {}, mean episode length {:.0} steps, nan resets {}, sampling failures {}",
-        median,
-        1e6 / median,
-        rates[0],
-        rates[rates.len() - 1],
-        venv.obs_dim(),
-        (iters * args.envs as u64 * args.repeats as u64) as f64 / total_eps.max(1) as f64,
-        stats.nan_resets,
-        stats.sampling_failures,
-    );
-    Ok(())
 }

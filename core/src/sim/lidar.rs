@@ -2,7 +2,7 @@
 //! (the LiDAR-spec study's approach A nearest pairs and B/C fixed-angle distances, the point-pairs
 //! paper's Cartesian points).
 
-use super::config::{LidarConfig, LidarOutput, ObstacleReadings};
+use super::config::{Caster, LidarConfig, LidarOutput, ObstacleReadings};
 use super::robot::RobotPose;
 use super::world::World;
 
@@ -12,11 +12,15 @@ pub(crate) struct Lidar {
     output: LidarOutput,
     n_nearest: usize,
     max_range: f32,
+    caster: Caster,
     /// Ray angles in the robot frame, rad.
     angles: Vec<f32>,
     /// (cos, sin) of each ray angle, so a step costs one sin/cos of the heading.
     local_dirs: Vec<(f32, f32)>,
-    world_dirs: Vec<(f32, f32)>,
+    /// World-frame unit directions of the last scan, as separate x and y arrays (the caster
+    /// vectorises over them).
+    dir_x: Vec<f32>,
+    dir_y: Vec<f32>,
     /// Last distances, one per ray, m.
     ranges: Vec<f32>,
     /// Ray indices, nearest first (approach A); scratch reused each step.
@@ -42,9 +46,11 @@ impl Lidar {
             output: cfg.output,
             n_nearest: cfg.n_nearest as usize,
             max_range: cfg.max_range,
+            caster: cfg.caster,
             angles,
             local_dirs,
-            world_dirs: vec![(1.0, 0.0); n],
+            dir_x: vec![1.0; n],
+            dir_y: vec![0.0; n],
             ranges: vec![cfg.max_range; n],
             order: (0..n as u32).collect(),
             origin: (0.0, 0.0),
@@ -56,18 +62,25 @@ impl Lidar {
     pub(crate) fn scan(&mut self, world: &World, pose: &RobotPose) {
         let (s, c) = pose.theta.sin_cos();
         let (s, c) = (s as f32, c as f32);
-        for (w, l) in self.world_dirs.iter_mut().zip(&self.local_dirs) {
+        for ((wx, wy), l) in self
+            .dir_x
+            .iter_mut()
+            .zip(&mut self.dir_y)
+            .zip(&self.local_dirs)
+        {
             // Rotate the local direction by the heading; renormalise against f32 drift so that
             // the time of impact stays a distance in metres.
             let (x, y) = (c * l.0 - s * l.1, s * l.0 + c * l.1);
             let n = (x * x + y * y).sqrt();
-            *w = (x / n, y / n);
+            (*wx, *wy) = (x / n, y / n);
         }
         self.origin = (pose.x as f32, pose.y as f32);
         self.heading = pose.theta as f32;
         world.cast_rays(
+            self.caster,
             self.origin,
-            &self.world_dirs,
+            &self.dir_x,
+            &self.dir_y,
             self.max_range,
             &mut self.ranges,
         );
@@ -141,10 +154,11 @@ impl Lidar {
 
     /// World-frame end points of the last scan's rays (hit point or max-range point).
     pub(crate) fn endpoints(&self) -> Vec<[f32; 2]> {
-        self.world_dirs
+        self.dir_x
             .iter()
+            .zip(&self.dir_y)
             .zip(&self.ranges)
-            .map(|(d, r)| [self.origin.0 + r * d.0, self.origin.1 + r * d.1])
+            .map(|((x, y), r)| [self.origin.0 + r * x, self.origin.1 + r * y])
             .collect()
     }
 }

@@ -50,6 +50,7 @@
 //! and per-episode content is inserted into a clone of a pristine template, so a seed and an
 //! action sequence determine a bit-identical trajectory (tested by hash).
 
+pub mod caster;
 pub mod config;
 pub mod env;
 pub mod error;

@@ -170,6 +170,231 @@ fn rays_match_analytic_circle_boundary() {
     }
 }
 
+/// Exact reading of one ray (f64 arithmetic from the same f32 inputs) against the env's current
+/// shapes: boundary, fixed obstacles, movers. Returns the distance capped at `max_range` and
+/// whether the ray passes within `eps` m of a point where the reading jumps (tangent to a disc, a
+/// rectangle's or the boundary polygon's corner): there either side is a correct reading.
+fn exact_ray(env: &Env, o: (f32, f32), u: (f32, f32), max_range: f32, eps: f64) -> (f64, bool) {
+    let (ox, oy) = (o.0 as f64, o.1 as f64);
+    let (ux, uy) = (u.0 as f64, u.1 as f64);
+    let uu = ux * ux + uy * uy;
+    let un = uu.sqrt();
+    let mut best = max_range as f64;
+    let mut jumpy = false;
+    // Distance from point p to the ray's line, and whether p lies ahead of the origin.
+    let line_dist = |px: f64, py: f64| {
+        let (wx, wy) = (px - ox, py - oy);
+        ((wx * uy - wy * ux).abs() / un, wx * ux + wy * uy > 0.0)
+    };
+    let disc = |cx: f64, cy: f64, r: f64, best: &mut f64, jumpy: &mut bool| {
+        let (wx, wy) = (cx - ox, cy - oy);
+        let c = wx * wx + wy * wy - r * r;
+        if c <= 0.0 {
+            *best = 0.0;
+            return;
+        }
+        let (d, ahead) = line_dist(cx, cy);
+        *jumpy |= ahead && (d - r).abs() < eps;
+        let b = wx * ux + wy * uy;
+        let dd = b * b - uu * c;
+        if dd >= 0.0 && b > 0.0 {
+            *best = best.min((b - dd.sqrt()) / uu);
+        }
+    };
+    let rect =
+        |cx: f64, cy: f64, angle: f64, hx: f64, hy: f64, best: &mut f64, jumpy: &mut bool| {
+            let (s, c) = (angle as f32).sin_cos();
+            let (s, c) = (s as f64, c as f64);
+            for (kx, ky) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                let (lx, ly) = (kx * hx, ky * hy);
+                let (d, ahead) = line_dist(cx + c * lx - s * ly, cy + s * lx + c * ly);
+                *jumpy |= ahead && d < eps;
+            }
+            let (px, py) = (ox - cx, oy - cy);
+            let (lx, ly) = (c * px + s * py, -s * px + c * py);
+            if lx.abs() <= hx && ly.abs() <= hy {
+                *best = 0.0;
+                return;
+            }
+            let (vx, vy) = (c * ux + s * uy, -s * ux + c * uy);
+            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+            for (p, v, h) in [(lx, vx, hx), (ly, vy, hy)] {
+                if v == 0.0 {
+                    if p.abs() > h {
+                        return;
+                    }
+                } else {
+                    let (a, b) = ((-h - p) / v, (h - p) / v);
+                    lo = lo.max(a.min(b));
+                    hi = hi.min(a.max(b));
+                }
+            }
+            if lo <= hi && lo >= 0.0 {
+                *best = best.min(lo);
+            }
+        };
+    for ob in env.obstacles().iter().chain(&env.movers()) {
+        match ob.shape {
+            ShapeConfig::Circle { radius } => disc(
+                ob.x as f64,
+                ob.y as f64,
+                radius as f64,
+                &mut best,
+                &mut jumpy,
+            ),
+            ShapeConfig::Rect {
+                half_width,
+                half_height,
+            } => rect(
+                ob.x as f64,
+                ob.y as f64,
+                ob.angle as f64,
+                half_width as f64,
+                half_height as f64,
+                &mut best,
+                &mut jumpy,
+            ),
+        }
+    }
+    match *env.world().boundary() {
+        BoundaryConfig::Rect {
+            width,
+            height,
+            wall_thickness: t,
+        } => {
+            let (hw, hh) = (width / 2.0, height / 2.0);
+            for (x, y, hx, hy) in [
+                (0.0, hh + t / 2.0, hw + t, t / 2.0),
+                (0.0, -hh - t / 2.0, hw + t, t / 2.0),
+                (hw + t / 2.0, 0.0, t / 2.0, hh + t),
+                (-hw - t / 2.0, 0.0, t / 2.0, hh + t),
+            ] {
+                let f = |v: f32| v as f64;
+                rect(f(x), f(y), 0.0, f(hx), f(hy), &mut best, &mut jumpy);
+            }
+        }
+        BoundaryConfig::Circle { radius, segments } => {
+            let n = segments as usize;
+            let vertex = |i: usize| {
+                let a = std::f64::consts::TAU * (i % n) as f64 / n as f64;
+                (
+                    (radius as f64 * a.cos()) as f32 as f64,
+                    (radius as f64 * a.sin()) as f32 as f64,
+                )
+            };
+            for i in 0..n {
+                let (a, b) = (vertex(i), vertex(i + 1));
+                let (d, ahead) = line_dist(a.0, a.1);
+                jumpy |= ahead && d < eps;
+                let e = (b.0 - a.0, b.1 - a.1);
+                let den = ux * e.1 - uy * e.0;
+                if den == 0.0 {
+                    continue;
+                }
+                let w = (a.0 - ox, a.1 - oy);
+                let t = (w.0 * e.1 - w.1 * e.0) / den;
+                let sg = (w.0 * uy - w.1 * ux) / den;
+                if t >= 0.0 && (0.0..=1.0).contains(&sg) {
+                    best = best.min(t);
+                }
+            }
+        }
+    }
+    (best.min(max_range as f64), jumpy)
+}
+
+/// The default caster (`sim::caster`) against exact f64 geometry and against rapier's
+/// `QueryPipeline`, on every configured world: from the robot's poses along random-action
+/// episodes (movers moving, random obstacles redrawn every episode) and from random points of the
+/// world's bounding square (some inside obstacles, some beyond the boundary), 360 rays each, at
+/// the worlds' range and at a range that reaches every wall.
+///
+/// Asserted: every reading of the default caster is within `caster::TOLERANCE_M` of the exact
+/// one (rays within 1 um of a tangent or corner, where the exact reading itself jumps, excepted
+/// and counted), the special readings (solid 0 inside a shape, `max_range` without a return) are
+/// covered, and rapier agrees with the exact reading on 99.9% of rays (so the reference itself is
+/// checked). rapier's f32 error on grazing rays is reported, not asserted.
+#[test]
+fn caster_matches_exact_geometry_and_rapier() {
+    use super::caster::TOLERANCE_M;
+    let tol = TOLERANCE_M as f64;
+    let (mut worst_shapes, mut worst_rapier, mut worst_vs) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut compared, mut zeros, mut misses, mut jumps) = (0u64, 0u64, 0u64, 0u64);
+    let (mut rapier_off, mut vs_off) = (0u64, 0u64);
+    for name in WORLDS {
+        let cfg = world_cfg(name);
+        let mut env = Env::new(&cfg, 11).expect("env");
+        let mut rng = SplitMix64::new(0xCA57);
+        let n_rays = 360;
+        let (mut dx, mut dy) = (vec![0.0f32; n_rays], vec![0.0f32; n_rays]);
+        let (mut a, mut b) = (vec![0.0f32; n_rays], vec![0.0f32; n_rays]);
+        for _ in 0..200 {
+            let action = rng.below(u64::from(env.num_actions())) as u32;
+            let info = env.step(action).expect("step");
+            if info.terminated || info.truncated {
+                env.reset();
+            }
+            let p = env.robot_pose();
+            let origins = [
+                (p.x as f32, p.y as f32),
+                (rng.uniform(-4.0, 4.0) as f32, rng.uniform(-4.0, 4.0) as f32),
+            ];
+            for origin in origins {
+                let turn = rng.uniform(0.0, std::f64::consts::TAU);
+                for (i, (x, y)) in dx.iter_mut().zip(dy.iter_mut()).enumerate() {
+                    let ang = turn + std::f64::consts::TAU * i as f64 / n_rays as f64;
+                    (*x, *y) = (ang.cos() as f32, ang.sin() as f32);
+                }
+                for max_range in [cfg.lidar.max_range, 20.0] {
+                    let w = env.world();
+                    w.cast_rays(Caster::Shapes, origin, &dx, &dy, max_range, &mut a);
+                    w.cast_rays(Caster::Rapier, origin, &dx, &dy, max_range, &mut b);
+                    for i in 0..n_rays {
+                        let (exact, jumpy) =
+                            exact_ray(&env, origin, (dx[i], dy[i]), max_range, 1e-6);
+                        let ds = (a[i] as f64 - exact).abs();
+                        let dr = (b[i] as f64 - exact).abs();
+                        let dv = (a[i] as f64 - b[i] as f64).abs();
+                        compared += 1;
+                        if jumpy {
+                            jumps += 1;
+                            continue;
+                        }
+                        assert!(
+                            ds <= tol,
+                            "{name}: origin {origin:?}, direction ({}, {}), range {max_range}: \
+                             shapes {} vs exact {exact} (rapier {})",
+                            dx[i],
+                            dy[i],
+                            a[i],
+                            b[i]
+                        );
+                        worst_shapes = worst_shapes.max(ds);
+                        worst_rapier = worst_rapier.max(dr);
+                        worst_vs = worst_vs.max(dv);
+                        rapier_off += u64::from(dr > tol);
+                        vs_off += u64::from(dv > tol);
+                        zeros += u64::from(exact == 0.0);
+                        misses += u64::from(exact == max_range as f64);
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "caster: {compared} rays; largest difference from exact: shapes {worst_shapes:.2e} m, \
+         rapier {worst_rapier:.2e} m; shapes vs rapier {worst_vs:.2e} m; rays beyond \
+         {tol:e} m: rapier {rapier_off}, shapes vs rapier {vs_off}; {jumps} within 1 um of a \
+         jump; {zeros} solid zeros, {misses} without return"
+    );
+    assert!(zeros > 0, "no ray started inside a shape");
+    assert!(misses > 0, "no ray without a return");
+    assert!(
+        rapier_off * 1000 <= compared,
+        "the exact reference disagrees with rapier on {rapier_off} of {compared} rays"
+    );
+}
+
 #[test]
 fn nearest_pairs_are_the_n_smallest() {
     let mut cfg = world_cfg("train_room");

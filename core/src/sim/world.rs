@@ -1,5 +1,6 @@
 //! The rapier2d world of one env: boundary and obstacles as rapier colliders, movers as rapier
-//! bodies, LiDAR ray casts through rapier's `QueryPipeline`, and exact robot-overlap queries.
+//! bodies, exact robot-overlap queries, and LiDAR ray casts (by default against the same shapes
+//! mirrored as primitives in `sim::caster`, or through rapier's `QueryPipeline`).
 //!
 //! Design (the step costs behind it are in docs/benchmarks.md, "Simulation"):
 //! - The robot is **not** a rapier body. Its pose is integrated exactly (`sim::robot`) and tested
@@ -19,7 +20,8 @@
 
 use rapier2d::prelude::*;
 
-use super::config::{BoundaryConfig, ShapeConfig, WorldConfig};
+use super::caster::Scene;
+use super::config::{BoundaryConfig, Caster, ShapeConfig, WorldConfig};
 use crate::seed::SplitMix64;
 
 impl Phys {
@@ -121,6 +123,9 @@ pub struct World {
     time: f64,
     /// Placements that exhausted their attempt budget (obstacles or movers left out).
     placement_failures: u64,
+    /// The boundary and this episode's fixed obstacles as primitive shapes, for the default
+    /// ray caster (`sim::caster`); rebuilt whenever the fixed colliders change.
+    scene: Scene,
 }
 
 impl std::fmt::Debug for World {
@@ -143,6 +148,27 @@ fn shape_of(s: &ShapeConfig) -> SharedShape {
     }
 }
 
+/// The rectangular boundary's four solid walls outside the free area: (x, y, half-width,
+/// half-height) of each.
+fn rect_walls(width: f32, height: f32, t: f32) -> [(f32, f32, f32, f32); 4] {
+    let (hw, hh) = (width / 2.0, height / 2.0);
+    [
+        (0.0, hh + t / 2.0, hw + t, t / 2.0),
+        (0.0, -hh - t / 2.0, hw + t, t / 2.0),
+        (hw + t / 2.0, 0.0, t / 2.0, hh + t),
+        (-hw - t / 2.0, 0.0, t / 2.0, hh + t),
+    ]
+}
+
+/// Vertex `i` (mod `n`) of the circular boundary's inscribed polygon of `n` chords.
+fn circle_vertex(radius: f32, n: usize, i: usize) -> Vector {
+    let a = std::f64::consts::TAU * (i % n) as f64 / n as f64;
+    Vector::new(
+        (radius as f64 * a.cos()) as f32,
+        (radius as f64 * a.sin()) as f32,
+    )
+}
+
 fn pose(x: f64, y: f64, angle: f64) -> Pose {
     Pose::new(Vector::new(x as f32, y as f32), angle as f32)
 }
@@ -159,14 +185,7 @@ impl World {
                 height,
                 wall_thickness: t,
             } => {
-                let (hw, hh) = (width / 2.0, height / 2.0);
-                let walls = [
-                    (0.0, hh + t / 2.0, hw + t, t / 2.0),
-                    (0.0, -hh - t / 2.0, hw + t, t / 2.0),
-                    (hw + t / 2.0, 0.0, t / 2.0, hh + t),
-                    (-hw - t / 2.0, 0.0, t / 2.0, hh + t),
-                ];
-                for (x, y, hx, hy) in walls {
+                for (x, y, hx, hy) in rect_walls(width, height, t) {
                     phys.colliders
                         .insert(ColliderBuilder::cuboid(hx, hy).translation(Vector::new(x, y)));
                 }
@@ -178,13 +197,7 @@ impl World {
                 // world (measured: rays were 27% of the unseen dynamic world's step).
                 const ARC_SEGMENTS: usize = 8;
                 let n = segments as usize;
-                let vertex = |i: usize| {
-                    let a = std::f64::consts::TAU * (i % n) as f64 / n as f64;
-                    Vector::new(
-                        (radius as f64 * a.cos()) as f32,
-                        (radius as f64 * a.sin()) as f32,
-                    )
-                };
+                let vertex = |i: usize| circle_vertex(radius, n, i);
                 let mut start = 0;
                 while start < n {
                     let end = (start + ARC_SEGMENTS).min(n);
@@ -226,12 +239,49 @@ impl World {
             movers: Vec::new(),
             time: 0.0,
             placement_failures: 0,
+            scene: Scene::new(),
         };
+        world.rebuild_scene();
         world.refresh();
         if world.per_episode() {
             world.template = Some(world.phys.clone());
         }
         world
+    }
+
+    /// Rebuilds the caster's scene from the boundary and `obstacles`, with the very f32 poses and
+    /// vertices the rapier colliders were built from.
+    fn rebuild_scene(&mut self) {
+        let scene = &mut self.scene;
+        scene.clear();
+        match self.cfg.boundary {
+            BoundaryConfig::Rect {
+                width,
+                height,
+                wall_thickness: t,
+            } => {
+                for (x, y, hx, hy) in rect_walls(width, height, t) {
+                    let shape = ShapeConfig::Rect {
+                        half_width: hx,
+                        half_height: hy,
+                    };
+                    scene.push(&shape, x, y, 0.0);
+                }
+            }
+            BoundaryConfig::Circle { radius, segments } => {
+                let n = segments as usize;
+                let verts = (0..=n)
+                    .map(|i| {
+                        let v = circle_vertex(radius, n, i);
+                        (v.x, v.y)
+                    })
+                    .collect();
+                scene.set_polygon(verts, radius);
+            }
+        }
+        for o in &self.obstacles {
+            scene.push(&o.shape, o.x, o.y, o.angle);
+        }
     }
 
     /// True when episodes insert content (so reset clones the template).
@@ -275,7 +325,10 @@ impl World {
             return;
         };
         self.phys = template.clone();
-        self.obstacles.truncate(self.n_config_obstacles);
+        if self.obstacles.len() != self.n_config_obstacles {
+            self.obstacles.truncate(self.n_config_obstacles);
+            self.rebuild_scene();
+        }
         let Some(gen) = self.cfg.random_obstacles.clone() else {
             return;
         };
@@ -313,6 +366,7 @@ impl World {
                 moving: false,
             });
         }
+        self.rebuild_scene();
         self.refresh();
     }
 
@@ -558,24 +612,39 @@ impl World {
         })
     }
 
-    /// Casts one ray per unit direction from `origin`, writing distances (m, capped at `max_range`;
-    /// no return = `max_range`) into `out`. Solid casts: a ray starting inside a shape reads 0.
+    /// Casts one ray per unit direction (`dx[i]`, `dy[i]`) from `origin`, writing distances (m,
+    /// capped at `max_range`; no return = `max_range`) into `out`, with the chosen caster. Solid
+    /// casts: a ray starting inside a shape reads 0.
     pub(crate) fn cast_rays(
         &self,
+        caster: Caster,
         origin: (f32, f32),
-        dirs: &[(f32, f32)],
+        dx: &[f32],
+        dy: &[f32],
         max_range: f32,
         out: &mut [f32],
     ) {
-        let p = &self.phys;
-        let qp = p.query_pipeline(QueryFilter::default());
-        let o = Vector::new(origin.0, origin.1);
-        for (d, slot) in dirs.iter().zip(out.iter_mut()) {
-            let ray = Ray::new(o, Vector::new(d.0, d.1));
-            *slot = qp
-                .cast_ray(&ray, max_range, true)
-                .map(|(_, toi)| toi.min(max_range))
-                .unwrap_or(max_range);
+        match caster {
+            Caster::Shapes => {
+                let movers = self.movers.iter().filter_map(|m| {
+                    let rb = self.phys.bodies.get(m.body)?;
+                    let (t, r) = (rb.translation(), rb.rotation());
+                    Some((m.shape, t.x, t.y, r.re, r.im))
+                });
+                self.scene.cast(origin, dx, dy, max_range, movers, out);
+            }
+            Caster::Rapier => {
+                let p = &self.phys;
+                let qp = p.query_pipeline(QueryFilter::default());
+                let o = Vector::new(origin.0, origin.1);
+                for ((x, y), slot) in dx.iter().zip(dy).zip(out.iter_mut()) {
+                    let ray = Ray::new(o, Vector::new(*x, *y));
+                    *slot = qp
+                        .cast_ray(&ray, max_range, true)
+                        .map(|(_, toi)| toi.min(max_range))
+                        .unwrap_or(max_range);
+                }
+            }
         }
     }
 

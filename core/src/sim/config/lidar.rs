@@ -18,6 +18,19 @@ pub enum LidarOutput {
     Points,
 }
 
+/// Which ray caster computes the LiDAR's distances. Both give the same readings within 0.1 mm
+/// (`sim::caster::TOLERANCE_M`, checked against every world in `configs/worlds` by the tests).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Caster {
+    /// Exact casts against the world's primitive shapes, vectorised over the rays of a scan
+    /// (`sim::caster`; default, several times faster, docs/benchmarks.md "Simulation").
+    #[default]
+    Shapes,
+    /// rapier's `QueryPipeline::cast_ray`, one ray at a time: the reference.
+    Rapier,
+}
+
 /// Most rays of one LiDAR (`lidar.num_rays`, `lidar.angles_deg`): 4096 casts per step per env
 /// already dominate a step, and the observation (up to 2 values per ray) sizes the network input.
 pub const MAX_RAYS: u32 = 4096;
@@ -42,6 +55,8 @@ pub struct LidarConfig {
     /// Maximum range, m (default 3.5; neither paper states it. It must exceed the LiDAR-spec
     /// study's d_col = 2 m so the potential-field terms see every obstacle they penalise).
     pub max_range: f32,
+    /// Ray caster (default `shapes`; `rapier` is the reference implementation).
+    pub caster: Caster,
 }
 
 impl Default for LidarConfig {
@@ -53,6 +68,7 @@ impl Default for LidarConfig {
             fov_deg: 180.0,
             n_nearest: 1,
             max_range: 3.5,
+            caster: Caster::Shapes,
         }
     }
 }

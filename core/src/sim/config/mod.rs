@@ -30,7 +30,7 @@ pub mod world;
 mod tests;
 
 pub use episode::{EpisodeConfig, OnReach};
-pub use lidar::{LidarConfig, LidarOutput};
+pub use lidar::{Caster, LidarConfig, LidarOutput};
 pub use observation::{GoalEncoding, ObservationConfig};
 pub use presets::paper001_room_obstacles;
 pub use reward::{ObstacleReadings, RewardConfig};
