@@ -83,6 +83,13 @@ pub struct MetricsRecord {
     pub seq_gaps: u64,
     /// A2C: total ready segments dropped because the learner fell behind.
     pub segments_dropped: u64,
+    /// Where the learner process's time went in the window (learner process only): `time_<phase>`
+    /// as fractions of the window's wall time on the main thread (`drain`, `update`, `weights`,
+    /// `eval`, `metrics`, `checkpoint`, `ipc`, `idle`), and `cpu_main`, `cpu_ingest`,
+    /// `cpu_other` as cores busy (CPU seconds per wall second) of the main thread, the ingest
+    /// thread and every other thread.
+    #[serde(flatten)]
+    pub time: std::collections::BTreeMap<String, f64>,
 }
 
 /// Appends [`MetricsRecord`]s to `metrics.jsonl` at a fixed interval.

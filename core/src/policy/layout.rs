@@ -167,7 +167,9 @@ impl LayerSpec {
 /// own mini layer, so a fixed permutation only relabels which mini layer reads which pair and the
 /// function class is unchanged. Only a fresh permutation per sample forces the network to become
 /// insensitive to the order, so that is the paper's intent and the default; `fixed` and `off` exist
-/// for ablations (the point-pairs paper's published code, `models/a2ci.py`, has no shuffle at all).
+/// for ablations. (The point-pairs author's published code has no shuffle layer in the network,
+/// `models/a2ci.py`, but its environment shuffles the pairs of the observation at every step,
+/// which is the per-sample permutation done before the network instead of inside it.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ShuffleMode {

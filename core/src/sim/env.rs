@@ -3,7 +3,8 @@
 use std::f64::consts::PI;
 
 use super::config::{
-    EnvConfig, GoalEncoding, ObstacleReadings, OnReach, RewardConfig, RobotModel, StartConfig,
+    EnvConfig, GoalEncoding, ObstacleReadings, OnReach, ProgressAcrossTargets, RewardConfig,
+    RobotModel, StartConfig,
 };
 use super::error::SimError;
 use super::lidar::Lidar;
@@ -351,7 +352,16 @@ impl Env {
             {
                 self.sampling_failures += 1;
             }
-            self.d_prev = self.goal_distance();
+            // R_d's previous distance: the new target's (`reset`) or the old one's at the reach
+            // (`carry`, so the next step pays back the new target's distance). A new episode
+            // always restarts it (`reset()`).
+            self.d_prev = match self.cfg.reward {
+                RewardConfig::Paper001 {
+                    progress_across_targets: ProgressAcrossTargets::Carry,
+                    ..
+                } => d_now,
+                _ => self.goal_distance(),
+            };
         } else {
             self.d_prev = d_now;
         }

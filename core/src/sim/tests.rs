@@ -569,6 +569,61 @@ fn env_rewards_match_hand_computation() {
     );
 }
 
+/// `reward.progress_across_targets`: after a reach, `reset` measures the next step's progress from
+/// the new target's distance, `carry` from the old target's distance at the reach (so that step
+/// pays back 20 x the new target's distance). The reach step itself pays the same in both.
+#[test]
+fn progress_across_targets_reset_and_carry() {
+    for mode in [ProgressAcrossTargets::Reset, ProgressAcrossTargets::Carry] {
+        let mut cfg = empty_room(20.0, 20.0);
+        cfg.episode.target_min_distance = 0.0;
+        if let RewardConfig::Paper001 {
+            progress_across_targets,
+            ..
+        } = &mut cfg.reward
+        {
+            *progress_across_targets = mode;
+        }
+        let mut env = Env::new(&cfg, 8).expect("env");
+        let p = env.robot_pose();
+        env.set_target([p.x + 0.21, p.y]);
+        let info = env.step(2).expect("step");
+        assert!(info.reached && !info.terminated, "{mode:?}");
+        assert!(
+            (info.reward - 200.5).abs() < 1e-3,
+            "{mode:?}: {}",
+            info.reward
+        );
+        let at_reach = env.robot_pose();
+        let d_reach = (p.x + 0.21 - at_reach.x).hypot(p.y - at_reach.y);
+        let t = env.target();
+        let d_new = (t[0] - at_reach.x).hypot(t[1] - at_reach.y);
+        assert!(
+            d_new > 0.5,
+            "{mode:?}: new target too close for the test ({d_new} m)"
+        );
+        let info = env.step(2).expect("step");
+        let after = env.robot_pose();
+        let d1 = (t[0] - after.x).hypot(t[1] - after.y);
+        let expect = match mode {
+            ProgressAcrossTargets::Reset => 20.0 * (d_new - d1),
+            ProgressAcrossTargets::Carry => 20.0 * (d_reach - d1),
+        };
+        assert!(
+            (info.reward as f64 - expect).abs() < 1e-3,
+            "{mode:?}: reward {} vs {expect}",
+            info.reward
+        );
+        // The step after that is ordinary progress toward the new target in both modes.
+        let info = env.step(2).expect("step");
+        let d2 = (t[0] - env.robot_pose().x).hypot(t[1] - env.robot_pose().y);
+        assert!(
+            (info.reward as f64 - 20.0 * (d1 - d2)).abs() < 1e-3,
+            "{mode:?}"
+        );
+    }
+}
+
 #[test]
 fn reward_000_through_env() {
     let mut cfg = world_cfg("random_000");

@@ -53,8 +53,9 @@ struct Args {
     /// transitions due since the last burst, then sleeps.
     #[arg(long, default_value_t = 1)]
     ingest_period_ms: u64,
-    /// Cases to run (comma list of: bare, flat, dqn, dqn-ingest, dqn-publish, a2c, a2c-ingest,
-    /// a2c-ln, a2c-ln-ingest, guard), or "all".
+    /// Cases to run (comma list of: bare, bf16-mixed, bf16, flat, dqn, dqn-ingest, dqn-publish,
+    /// a2c, a2c-ingest, a2c-ln, a2c-ln-ingest, guard), or "all". A ratio needs its base case in
+    /// the list too (bf16 cases: bare).
     #[arg(long, value_delimiter = ',', default_values_t = vec!["all".to_string()])]
     cases: Vec<String>,
 }
@@ -193,6 +194,92 @@ fn bare_dqn(a: &Args) -> f64 {
             &q.forward(&b.obs),
             &tch::no_grad(|| target.forward(&b.next)),
         );
+        opt.zero_grad();
+        loss.backward();
+        opt.clip_grad_norm(10.0);
+        opt.step();
+        let _ = loss.double_value(&[]);
+    };
+    time_updates(a.updates, &mut one)
+}
+
+/// The bare loop's layers as plain `nn::Linear`s (weights and biases reachable for casting).
+fn linears(p: nn::Path, a: &Args) -> Vec<nn::Linear> {
+    let mut dims: Vec<i64> = vec![a.obs_dim as i64];
+    dims.extend(a.hidden.iter().map(|&h| h as i64));
+    dims.push(a.n_actions as i64);
+    dims.windows(2)
+        .enumerate()
+        .map(|(k, d)| nn::linear(&p / k, d[0], d[1], Default::default()))
+        .collect()
+}
+
+/// Forward through `layers` (ReLU between them) with every matmul in `kind`: weights, biases and
+/// input are cast to it (a cast that autograd differentiates back to the fp32 parameters), the
+/// output is cast back to fp32 for the loss.
+fn forward_as(layers: &[nn::Linear], x: &Tensor, kind: Kind) -> Tensor {
+    let mut h = x.to_kind(kind);
+    for (k, l) in layers.iter().enumerate() {
+        let w = l.ws.to_kind(kind).tr();
+        h = match &l.bs {
+            // bias + h @ w^T in one op, as torch's own linear.
+            Some(b) => b.to_kind(kind).addmm(&h, &w),
+            None => h.matmul(&w),
+        };
+        if k + 1 < layers.len() {
+            h = h.relu();
+        }
+    }
+    h.to_kind(Kind::Float)
+}
+
+/// The bare loop in bfloat16 (issue 14): `mixed` keeps fp32 master weights, fp32 Adam and an fp32
+/// loss, with the forward and backward matmuls in bf16 (autocast's recipe); otherwise everything
+/// (weights, activations, gradients, Adam's moments) is bf16, the fastest it can be. On CPUs with
+/// AVX-512 BF16 or AMX, oneDNN runs bf16 matmuls natively; elsewhere they are converted.
+fn bare_dqn_bf16(a: &Args, mixed: bool) -> f64 {
+    let mut vs = nn::VarStore::new(tch::Device::Cpu);
+    let mut tvs = nn::VarStore::new(tch::Device::Cpu);
+    let q = linears(vs.root(), a);
+    let target = linears(tvs.root(), a);
+    let bf = Kind::BFloat16;
+    let b = FixedBatch::random(a);
+    if mixed {
+        let mut opt = nn::Adam::default().build(&vs, 3e-4).unwrap();
+        let mut one = || {
+            let q_next = tch::no_grad(|| forward_as(&target, &b.next, bf));
+            let loss = b.loss(&forward_as(&q, &b.obs, bf), &q_next);
+            opt.zero_grad();
+            loss.backward();
+            opt.clip_grad_norm(10.0);
+            opt.step();
+            let _ = loss.double_value(&[]);
+        };
+        return time_updates(a.updates, &mut one);
+    }
+    vs.bfloat16();
+    tvs.bfloat16();
+    let mut opt = nn::Adam::default().build(&vs, 3e-4).unwrap();
+    let b = FixedBatch {
+        obs: b.obs.to_kind(bf),
+        next: b.next.to_kind(bf),
+        act: b.act,
+        rew: b.rew.to_kind(bf),
+        disc: b.disc.to_kind(bf),
+    };
+    let fwd = |ls: &[nn::Linear], x: &Tensor| {
+        let mut h = x.shallow_clone();
+        for (k, l) in ls.iter().enumerate() {
+            h = l.forward(&h);
+            if k + 1 < ls.len() {
+                h = h.relu();
+            }
+        }
+        h
+    };
+    let mut one = || {
+        let q_next = tch::no_grad(|| fwd(&target, &b.next));
+        let loss = b.loss(&fwd(&q, &b.obs), &q_next);
         opt.zero_grad();
         loss.backward();
         opt.clip_grad_norm(10.0);
@@ -427,11 +514,22 @@ fn main() {
         tch::set_num_threads(th as i32);
         let mut cases: Vec<(&str, Option<&str>, Runner<'_>)> = Vec::new();
         let ar = &a;
+        const BARE: &str = "bare tch DQN loop (nn::Linear + nn::Adam), fixed batch";
         if want("bare") {
+            cases.push((BARE, None, Box::new(move || (bare_dqn(ar), 0.0))));
+        }
+        if want("bf16-mixed") {
             cases.push((
-                "bare tch DQN loop (nn::Linear + nn::Adam), fixed batch",
-                None,
-                Box::new(move || (bare_dqn(ar), 0.0)),
+                "bare loop, bf16 matmuls, fp32 master weights",
+                Some(BARE),
+                Box::new(move || (bare_dqn_bf16(ar, true), 0.0)),
+            ));
+        }
+        if want("bf16") {
+            cases.push((
+                "bare loop, all bf16 (weights, grads, Adam)",
+                Some(BARE),
+                Box::new(move || (bare_dqn_bf16(ar, false), 0.0)),
             ));
         }
         if want("flat") {

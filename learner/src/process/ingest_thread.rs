@@ -28,6 +28,8 @@ pub(crate) struct IngestStats {
     episode_return_avg: AtomicU32,
     /// Training episodes finished (this incarnation).
     pub(crate) episodes: AtomicU64,
+    /// The ingest thread's own CPU time, ns (updated every 20 ms; `phases.rs`).
+    pub(crate) cpu_ns: AtomicU64,
 }
 
 impl Default for IngestStats {
@@ -41,6 +43,7 @@ impl Default for IngestStats {
             episode_len_avg: AtomicU32::new(f32::NAN.to_bits()),
             episode_return_avg: AtomicU32::new(f32::NAN.to_bits()),
             episodes: AtomicU64::new(0),
+            cpu_ns: AtomicU64::new(0),
         }
     }
 }
@@ -214,6 +217,9 @@ impl IngestThread {
             }
             if last_tick.elapsed() >= Duration::from_millis(20) {
                 ports.announcer.tick();
+                self.stats
+                    .cpu_ns
+                    .store(super::phases::thread_cpu_ns(), Ordering::Relaxed);
                 last_tick = Instant::now();
             }
             if n == 0 {

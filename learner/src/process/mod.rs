@@ -4,6 +4,7 @@
 
 mod ingest_thread;
 mod periodic_eval;
+mod phases;
 
 use anyhow::{Context, Result};
 use navfleet_core::config::{Algo, RunConfig};
@@ -11,7 +12,7 @@ use navfleet_core::policy::NetworkLayout;
 use navfleet_core::signals;
 use navfleet_protocol::{self as proto, role, Counters, Ipc, Limits, RunInfo};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -19,6 +20,7 @@ use std::time::{Duration, Instant};
 use crate::{Learner, MetricsWriter};
 use ingest_thread::{IngestStats, IngestThread};
 use periodic_eval::{EvalStamp, PeriodicEval};
+use phases::{Phase, PhaseClock};
 
 /// The learner process's command line. Normally started by `launcher`, which passes these.
 #[derive(Debug, Clone, clap::Parser)]
@@ -183,6 +185,7 @@ struct LearnerProcess {
     version: u64,
     timers: Timers,
     live: LiveStats,
+    phases: PhaseClock,
 }
 
 impl LearnerProcess {
@@ -240,6 +243,7 @@ impl LearnerProcess {
                 lag: (f32::NAN, f32::NAN, f32::NAN),
                 busy: Duration::ZERO,
             },
+            phases: PhaseClock::new(&AtomicU64::new(0)),
             stats: Arc::new(IngestStats::default()),
             stop_ingest: Arc::new(AtomicBool::new(false)),
             ingest: None,
@@ -277,7 +281,9 @@ impl LearnerProcess {
     /// The training loop; returns why it stopped.
     fn train_loop(&mut self) -> Result<&'static str> {
         let training = !self.args.consume_only;
+        self.phases = PhaseClock::new(&self.stats.cpu_ns);
         loop {
+            let t = Instant::now();
             if signals::stop_requested() {
                 return Ok("signal");
             }
@@ -285,37 +291,54 @@ impl LearnerProcess {
                 signals::request_stop();
                 return Ok("stop command");
             }
+            self.phases.add(Phase::Ipc, t);
             let did_work = training && self.train_step()?;
             if self.learner.diverged().is_some() {
                 return Ok("diverged");
             }
+            let t = Instant::now();
             self.publish_pace()?;
             if self.timers.weights_tick.elapsed() >= Duration::from_millis(50) {
                 self.ports.weights.tick();
                 self.timers.weights_tick = Instant::now();
             }
+            let mut t = self.phases.add(Phase::Ipc, t);
             if training {
                 self.evaluate()?;
+                t = self.phases.add(Phase::Eval, t);
                 self.write_metrics()?;
+                t = self.phases.add(Phase::Metrics, t);
                 self.checkpoint_if_due()?;
+                t = self.phases.add(Phase::Checkpoint, t);
             }
             self.publish_counters()?;
+            let t = self.phases.add(Phase::Ipc, t);
             if !did_work {
                 std::thread::sleep(Duration::from_micros(200));
+                self.phases.add(Phase::Idle, t);
             }
         }
     }
 
     /// At most one update, and the new weights when they are due. True if it updated.
     fn train_step(&mut self) -> Result<bool> {
+        // `Learner::step`, in its two parts, each timed.
         let t0 = Instant::now();
-        let update = self.learner.step();
-        self.live.busy += t0.elapsed();
+        self.learner.drain();
+        let t1 = self.phases.add(Phase::Drain, t0);
+        let update = if self.learner.updates_due() > 0 {
+            self.learner.update_now()
+        } else {
+            None
+        };
+        let t2 = self.phases.add(Phase::Update, t1);
+        self.live.busy += t2 - t0;
         if let Some(s) = update.filter(|s| s.skipped.is_none()) {
             self.live.last_loss = s.loss as f32;
         }
         if self.learner.publish_due() {
             self.publish_weights()?;
+            self.phases.add(Phase::Weights, t2);
         }
         self.report_guard_events();
         Ok(update.is_some())
@@ -403,7 +426,8 @@ impl LearnerProcess {
         if !self.metrics.due() {
             return Ok(());
         }
-        let m = self.learner.metrics();
+        let mut m = self.learner.metrics();
+        m.time = self.phases.take(&self.stats.cpu_ns);
         let nan_if_none = |v: Option<f64>| v.map_or(f32::NAN, |v| v as f32);
         self.live.lag = (
             nan_if_none(m.policy_lag_min.map(|v| v as f64)),

@@ -15,7 +15,7 @@ use std::time::Instant;
 #[derive(Debug)]
 pub(crate) struct PeriodicEval {
     path: PathBuf,
-    running: Option<JoinHandle<Result<EvalReport>>>,
+    running: Option<JoinHandle<Result<EvalRun>>>,
     last_start: Instant,
     done: u64,
     /// Success rate of the latest finished evaluation (NaN before the first).
@@ -81,7 +81,8 @@ impl PeriodicEval {
         }
         let mut new_best = false;
         match self.running.take().map(|t| t.join()) {
-            Some(Ok(Ok(r))) => {
+            Some(Ok(Ok(run))) => {
+                let r = &run.report;
                 self.success = r.success_rate as f32;
                 self.done += 1;
                 if r.success_rate > self.best {
@@ -99,6 +100,9 @@ impl PeriodicEval {
                     "collisions": r.collisions,
                     "timeouts": r.timeouts,
                     "steps_per_target": r.steps_per_target,
+                    "steps": run.steps,
+                    "cpu_s": run.cpu_s,
+                    "wall_s": run.wall_s,
                 });
                 append_line(&self.path, &line.to_string())?;
             }
@@ -119,7 +123,7 @@ fn run_eval(
     layout: &NetworkLayout,
     weights: &[f32],
     seed: u64,
-) -> Result<EvalReport> {
+) -> Result<EvalRun> {
     let policy = Policy::from_flat(layout, weights)?;
     let opts = EvalOptions {
         targets: cfg.eval.targets,
@@ -140,11 +144,29 @@ fn run_eval(
             }
         }
     };
+    let (cpu0, t0) = (super::phases::thread_cpu_ns(), Instant::now());
     let report = evaluate(&cfg.env, &mut act, &opts, seed)?;
     if let Some(e) = failure {
         return Err(e.into());
     }
-    Ok(report)
+    Ok(EvalRun {
+        report,
+        cpu_s: super::phases::thread_cpu_ns().saturating_sub(cpu0) as f64 / 1e9,
+        wall_s: t0.elapsed().as_secs_f64(),
+        steps: step,
+    })
+}
+
+/// A finished evaluation and what it cost its thread.
+#[derive(Debug)]
+struct EvalRun {
+    report: EvalReport,
+    /// CPU seconds of the evaluation thread.
+    cpu_s: f64,
+    /// Wall seconds from start to finish.
+    wall_s: f64,
+    /// Env steps (policy forward passes) taken.
+    steps: u64,
 }
 
 fn append_line(path: &Path, line: &str) -> Result<()> {

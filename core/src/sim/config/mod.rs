@@ -33,7 +33,7 @@ pub use episode::{EpisodeConfig, OnReach};
 pub use lidar::{Caster, LidarConfig, LidarOutput};
 pub use observation::{GoalEncoding, ObservationConfig};
 pub use presets::paper001_room_obstacles;
-pub use reward::{ObstacleReadings, RewardConfig};
+pub use reward::{ObstacleReadings, ProgressAcrossTargets, RewardConfig};
 pub use robot::{RobotConfig, RobotModel, StartConfig};
 pub use world::{
     BouncersConfig, BoundaryConfig, MoversConfig, ObstacleConfig, PathMoverConfig,

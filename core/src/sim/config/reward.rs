@@ -16,6 +16,23 @@ pub enum ObstacleReadings {
     AllRays,
 }
 
+/// What R_d's previous distance is on the step after a target is reached and a new one drawn
+/// (`episode.on_reach = "new_target"`). The LiDAR-spec study does not say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProgressAcrossTargets {
+    /// d_{t-1} restarts at the new target's distance, so R_d only ever measures progress toward
+    /// the current target and each reach nets about R_g + gain x (new target's distance - reach
+    /// distance) over its approach. Default (navfleet's reading of eq. 5).
+    #[default]
+    Reset,
+    /// d_{t-1} stays the old target's distance at the reach: the step after a reach pays back
+    /// gain x the new target's distance, so over an episode R_d telescopes to gain x (first
+    /// distance - last distance) and each target nets about R_g (the reading that would explain
+    /// Table 5's ~200 points per target; issue 13).
+    Carry,
+}
+
 /// Reward function.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -38,6 +55,9 @@ pub enum RewardConfig {
         /// term; a collision only ends the episode, eq. 7 having penalised the approach).
         #[serde(default)]
         collision_reward: f32,
+        /// R_d across a change of target (default `reset`).
+        #[serde(default)]
+        progress_across_targets: ProgressAcrossTargets,
     },
     /// Point-pairs paper §2.1, with its reach and navigation cases the right way round (the text
     /// swaps them by a typo, see `sim::reward::reward_000`): reach -> +10; collision -> -10;
@@ -85,6 +105,7 @@ impl Default for RewardConfig {
             d_col: default_d_col(),
             readings: default_readings(),
             collision_reward: 0.0,
+            progress_across_targets: ProgressAcrossTargets::Reset,
         }
     }
 }
