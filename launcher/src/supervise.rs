@@ -509,13 +509,18 @@ impl Supervisor {
     }
 
     /// Once per [`COUNTERS_INTERVAL`]: samples, shows and logs the counters (and mirrors the
-    /// logs into tb/); returns the stop condition they meet, if any.
+    /// logs into tb/); returns the stop condition they meet, if any. Between samples, every
+    /// loop turn ([`CHILD_CHECK`]) still checks the stop conditions on fresh counters, so a run
+    /// stops within about 0.35 s (the learner publishes every 250 ms) of meeting its target
+    /// instead of up to a second later (issue 14: time to solve).
     fn sample_counters(&mut self, reader: &mut CountersReader<Ipc>) -> Result<Option<String>> {
-        if !self.meter.due() {
-            return Ok(None);
-        }
         let counters = reader.poll().context("reading the run's counters")?;
         let counters = self.trusted(counters);
+        if !self.meter.due() {
+            let s = self.meter.summarize_final(counters);
+            let t = self.meter.start.elapsed().as_secs_f64();
+            return Ok(stop_condition(&self.launch.cfg.run, &s, t));
+        }
         for slot in std::iter::once(&mut self.learner).chain(self.actors.iter_mut()) {
             slot.observe(&counters);
         }
@@ -761,7 +766,8 @@ impl Meter {
         (s, t)
     }
 
-    /// The summary of the last poll, with rates against the last sample.
+    /// The summary of `counters`, with rates against the last sample (the final summary, and
+    /// the stop checks between samples).
     fn summarize_final(&self, counters: Vec<Counters>) -> Summary {
         display::summarize(self.prev.as_ref(), &CountersSnapshot::now(counters))
     }
