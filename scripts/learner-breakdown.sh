@@ -12,10 +12,14 @@ runs="${1:-3}"
 shift || true
 out="$(mktemp -d /tmp/nf-breakdown.XXXX)"
 echo "runs in $out"
-# learner-bench's standalone Learner DQN at the default run's shapes (A1: obs 4, 5 actions).
+# learner-bench's standalone Learner DQN at the default run's shapes (A1: obs 4, 5 actions; the
+# default batch, 128 since issue 14; BATCH=256 for runs with the old default).
+batch="${BATCH:-128}"
 bench() {
-    ./target/release/learner-bench --repeats 3 --updates 300 --threads 1 --cases dqn \
-        --obs-dim 4 --n-actions 5 2>&1 | grep "Learner DQN standalone" | sed "s/^/bench $1: /"
+    local line
+    line=$(./target/release/learner-bench --repeats 3 --updates 300 --threads 1 --cases dqn \
+        --obs-dim 4 --n-actions 5 --batch "$batch" 2>&1 | grep "Learner DQN standalone" || true)
+    echo "bench $1: ${line:-learner-bench printed no result}"
 }
 for seed in $(seq 1 "$runs"); do
     bench "before run $seed"
@@ -31,9 +35,12 @@ if not train:
 keys = sorted(k for k in train[0] if k.startswith(("time_", "cpu_")) and k != "time_s")
 mean = lambda k: statistics.fmean(l[k] for l in train)
 summary = json.load(open(f"{run}/summary.json"))
+import re
+m = re.search(r"after ([0-9.]+) s", summary["reason"])
 print(f"{run}: {len(train)} windows, updates/s {mean('updates_per_s'):.1f} "
       f"(median {statistics.median(l['updates_per_s'] for l in train):.1f}), "
-      f"stop: {summary['reason']}, {summary['elapsed_s']:.1f} s")
+      f"stop line after {m.group(1) if m else '-'} s (with shutdown {summary['elapsed_s']:.1f} s): "
+      f"{summary['reason'][:40]}")
 print("  " + "  ".join(f"{k}={mean(k):.3f}" for k in keys))
 EOF
 done

@@ -27,35 +27,40 @@ done
 cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //')"
 echo "# navfleet scaling, $(date -u +%FT%TZ), $cores cores ($cpu), files in $out"
 
-sim=$("$bin/sim-bench" --steps 200000 --repeats 3 2>/dev/null | sed -n 's/.*median \([0-9]*\) steps\/s.*/\1/p')
+# A failing tool leaves "-" in its cell rather than aborting the whole measurement.
+sim=$("$bin/sim-bench" --steps 200000 --repeats 3 2>/dev/null | sed -n 's/.*median \([0-9]*\) steps\/s.*/\1/p' || true)
 ups=$("$bin/learner-bench" --repeats 3 --updates 300 --threads 1 --cases dqn --obs-dim 4 --batch 128 2>/dev/null \
-    | sed -n 's/.*Learner DQN standalone.*| *\([0-9.]*\) updates\/s.*/\1/p')
-echo "unit costs: sim $sim env steps/s on one core (static room, A1); learner $ups updates/s standalone (batch 128, 1 torch thread)"
+    | sed -n 's/.*Learner DQN standalone.*| *\([0-9.]*\) updates\/s.*/\1/p' || true)
+echo "unit costs: sim ${sim:--} env steps/s on one core (static room, A1); learner ${ups:--} updates/s standalone (batch 128, 1 torch thread)"
 echo
 echo "| actors | bench env steps/s | train: time to solve (median, s) | train: updates/s | train: env steps/s |"
 echo "|---:|---:|---:|---:|---:|"
+fmt0() { awk -v v="$1" 'BEGIN { if (v + 0 == v) printf "%.0f", v; else print v }'; }
 median() { sort -g | awk '{a[NR]=$1} END {if (NR == 0) print "-"; else print a[int((NR+1)/2)]}'; }
 for n in $counts; do
     bench=$("$bin/launcher" bench --actors "$n" --seconds "$secs" --runs-root "$out/bench" 2>/dev/null \
-        | sed -n 's/^BENCH .*env_steps_per_s=\([0-9]*\).*/\1/p')
+        | sed -n 's/^BENCH .*env_steps_per_s=\([0-9]*\).*/\1/p' || true)
     : >"$out/train-$n.txt"
     for seed in $(seq 1 "$seeds"); do
         d="$out/train-$n-s$seed"
         "$bin/launcher" --actors "$n" --run-dir "$d" --set run.seed="$seed" \
             --set run.max_seconds="$max_s" >"$d.log" 2>&1 || true
         python3 - "$d" >>"$out/train-$n.txt" <<'EOF'
-import json, sys
+import json, re, sys
 d = sys.argv[1]
 try:
     s = json.load(open(f"{d}/summary.json"))
 except OSError:
     sys.exit(0)
-solved = s["reason"].startswith("target reached")
-print(s["elapsed_s"] if solved else "inf", s["updates_per_s_mean"], s["env_steps_per_s_mean"])
+# Time to solve = launch to the stop line ("target reached: ... after T s"); summary.json's
+# elapsed_s also counts the orderly shutdown (actors flushing, the final checkpoint), ~3 s.
+m = re.search(r"after ([0-9.]+) s", s["reason"])
+solved = s["reason"].startswith("target reached") and m
+print(m.group(1) if solved else "inf", s["updates_per_s_mean"], s["env_steps_per_s_mean"])
 EOF
     done
     t=$(cut -d' ' -f1 "$out/train-$n.txt" | median | awk '{ if ($1 + 0 == $1) printf "%.1f", $1; else print $1 }')
     u=$(cut -d' ' -f2 "$out/train-$n.txt" | median)
     e=$(cut -d' ' -f3 "$out/train-$n.txt" | median)
-    printf '| %s | %s | %s | %.0f | %.0f |\n' "$n" "${bench:--}" "$t" "$u" "$e"
+    printf '| %s | %s | %s | %s | %s |\n' "$n" "${bench:--}" "$t" "$(fmt0 "$u")" "$(fmt0 "$e")"
 done

@@ -517,9 +517,13 @@ impl Supervisor {
         let counters = reader.poll().context("reading the run's counters")?;
         let counters = self.trusted(counters);
         if !self.meter.due() {
-            let s = self.meter.summarize_final(counters);
+            let s = self.meter.summarize_final(counters.clone());
             let t = self.meter.start.elapsed().as_secs_f64();
-            return Ok(stop_condition(&self.launch.cfg.run, &s, t));
+            if stop_condition(&self.launch.cfg.run, &s, t).is_none() {
+                return Ok(None);
+            }
+            // A stop between samples takes a full sample first, so the summary, the TRAIN line,
+            // throughput.jsonl and tb/ all show the counters that met the condition.
         }
         for slot in std::iter::once(&mut self.learner).chain(self.actors.iter_mut()) {
             slot.observe(&counters);

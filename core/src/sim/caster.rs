@@ -12,15 +12,16 @@
 //! The shapes are the same ones rapier holds (same f32 poses and extents), and the semantics are
 //! rapier's solid casts: a ray starting inside a disc or rectangle reads 0, the circular
 //! boundary is a hollow polyline, and no return reads `max_range`. Readings agree with rapier's
-//! within [`TOLERANCE_M`] (f32 rounding of different but equivalent formulas); the test
-//! `caster_matches_rapier` checks every world in `configs/worlds` against rapier. rapier stays
+//! within [`TOLERANCE_M`] of exact geometry (f32 rounding); the test
+//! `caster_matches_exact_geometry_and_rapier` checks every world in `configs/worlds` against f64
+//! geometry and against rapier (which is less exact on grazing rays, see `cast_disc`). rapier stays
 //! the world (bodies, movers, exact overlap tests) and the reference caster
 //! (`lidar.caster = "rapier"`).
 
 use super::config::ShapeConfig;
 
-/// Largest difference from rapier's reading the tests accept, m (0.1 mm; measured maximum over
-/// the test's rays is printed by `caster_matches_rapier`).
+/// Largest difference from the exact reading the tests accept, m (0.1 mm; the measured maximum
+/// over the test's rays, 2.2e-5 m, is printed by `caster_matches_exact_geometry_and_rapier`).
 pub const TOLERANCE_M: f32 = 1e-4;
 
 /// A disc.
