@@ -616,8 +616,38 @@ mod tests {
         );
         assert_eq!(c.env.num_actions(), 5);
         assert_eq!(c.learner.algo, crate::config::Algo::Dqn);
-        assert_eq!(c.learner.dqn.batch_size, 256);
         assert_eq!(c.learner.network.hidden, vec![256, 256, 256]);
+        // The fast regime (issue 14, configs/default.toml): 64 env steps per update, lr 1e-3,
+        // batch 128, an evaluation every 1.5 s.
+        assert_eq!(c.learner.dqn.batch_size, 128);
+        assert_eq!(c.learner.dqn.lr, 1e-3);
+        assert_eq!(
+            c.learner.dqn.replay_ratio,
+            crate::config::ReplayRatio::Ratio(1.0 / 64.0)
+        );
+        assert_eq!(c.eval.interval_s, 1.5);
+    }
+
+    /// The study's own regime (configs/profiles/paper.toml) loads over the struct defaults,
+    /// validates, and is what its comments say: one world, SB3's train_freq 4 and exploration.
+    #[test]
+    fn the_paper_profile_loads_and_is_sb3s_regime() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../configs/profiles/paper.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let c = RunConfig::from_layers(&[("paper.toml".into(), text, None)]).unwrap();
+        c.validate().unwrap();
+        assert_eq!(c.actor.num_envs, 1);
+        assert_eq!(
+            c.learner.dqn.replay_ratio,
+            crate::config::ReplayRatio::Ratio(0.25)
+        );
+        assert_eq!(c.learner.dqn.batch_size, 256);
+        assert_eq!(c.learner.dqn.lr, 3e-4);
+        assert_eq!(c.learner.dqn.learning_starts, 100);
+        assert_eq!(c.learner.dqn.epsilon.end, 0.05);
+        assert_eq!(c.learner.dqn.epsilon.fraction, 0.1);
+        assert_eq!(c.run.max_env_steps, 180_000);
     }
 
     #[test]
