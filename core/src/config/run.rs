@@ -632,8 +632,8 @@ mod tests {
     /// validates, and is what its comments say: one world, SB3's train_freq 4 and exploration.
     #[test]
     fn the_paper_profile_loads_and_is_sb3s_regime() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../configs/profiles/paper.toml");
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/profiles/paper.toml");
         let text = std::fs::read_to_string(&path).unwrap();
         let c = RunConfig::from_layers(&[("paper.toml".into(), text, None)]).unwrap();
         c.validate().unwrap();
