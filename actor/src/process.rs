@@ -199,8 +199,8 @@ struct Actor {
     ports: Ports,
     behaviour: Behaviour,
     tally: Tally,
-    /// The last pacing message (until one arrives: no limit).
-    pace_level: Pace,
+    /// The pacing level and what this actor stepped since it arrived.
+    pacer: Pacer,
     /// Per-env transition sequence numbers.
     seqs: Vec<u64>,
     actions: Vec<u32>,
@@ -280,10 +280,7 @@ impl Actor {
                 weights_refused: 0,
                 weights_refused_line: (None, 0),
             },
-            pace_level: Pace {
-                env_steps_allowed: u64::MAX,
-                ..Default::default()
-            },
+            pacer: Pacer::default(),
             seqs: vec![0; k],
             actions: vec![0; k],
             logps: vec![0.0; k],
@@ -509,10 +506,7 @@ impl Actor {
                 p.learner = info;
                 p.learners_seen += 1;
                 // The restarted learner paces afresh.
-                self.pace_level = Pace {
-                    env_steps_allowed: u64::MAX,
-                    ..Default::default()
-                };
+                self.pacer = Pacer::default();
             }
         }
         Ok(!proto::process_alive(self.ports.learner.learner_pid))
@@ -528,10 +522,10 @@ impl Actor {
             // A pacing message sent before the followed learner started is a dead learner's
             // (iceoryx2 can still deliver its history to a restarted actor): ignored.
             if p.unix_ns >= self.ports.learner.incarnation {
-                self.pace_level = p;
+                self.pacer.adopt(p, self.tally.steps);
             }
         }
-        Ok(self.pace_level.env_steps_received >= self.pace_level.env_steps_allowed)
+        Ok(self.pacer.must_wait(self.tally.steps))
     }
 
     /// Hands the learner what we have and waits a little.
@@ -620,8 +614,84 @@ impl Actor {
     }
 }
 
+/// The actor's side of pacing. A level says the learner had received `R` env steps and allows
+/// `A`; the actor also counts its own env steps since that level arrived, so a learner that stops
+/// publishing (busy writing a checkpoint, starved of CPU, hung) with `R < A` lets each actor run
+/// at most `A - R` env steps further (plus one vector step), not without limit: a level is
+/// never taken as "the learner keeps up" for longer than it took to send.
+#[derive(Debug, Clone, Copy)]
+struct Pacer {
+    level: Pace,
+    /// `Tally::steps` when `level` arrived.
+    steps_at_level: u64,
+}
+
+impl Default for Pacer {
+    /// Until the first level arrives: no limit (the learner's first message pauses or frees).
+    fn default() -> Self {
+        Self {
+            level: Pace {
+                env_steps_allowed: u64::MAX,
+                ..Default::default()
+            },
+            steps_at_level: 0,
+        }
+    }
+}
+
+impl Pacer {
+    /// Takes a new level, arriving when this actor had stepped `steps` env steps.
+    fn adopt(&mut self, level: Pace, steps: u64) {
+        self.level = level;
+        self.steps_at_level = steps;
+    }
+
+    /// True when the learner has (or, counting this actor's own env steps since the level,
+    /// will have) all the env steps it allows.
+    fn must_wait(&self, steps: u64) -> bool {
+        if self.level.env_steps_allowed == u64::MAX {
+            return false;
+        }
+        let mine = steps.saturating_sub(self.steps_at_level);
+        self.level.env_steps_received.saturating_add(mine) >= self.level.env_steps_allowed
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use super::{Pace, Pacer};
+
+    fn level(received: u64, allowed: u64) -> Pace {
+        Pace {
+            env_steps_received: received,
+            env_steps_allowed: allowed,
+            ..Default::default()
+        }
+    }
+
+    /// A level with room left stops the actor once it has stepped that room itself, even when
+    /// no newer level arrives (the learner stalled): the bug of a run whose actors went unpaced
+    /// for the length of a checkpoint write.
+    #[test]
+    fn a_stale_level_allows_only_its_room() {
+        let mut p = Pacer::default();
+        assert!(!p.must_wait(0), "no level yet: no limit");
+        p.adopt(level(10_000, 11_024), 500);
+        assert!(!p.must_wait(500));
+        assert!(!p.must_wait(500 + 1_023));
+        assert!(p.must_wait(500 + 1_024), "the room is used up");
+        assert!(p.must_wait(500 + 1_000_000));
+        // A newer level (the learner caught up) frees it again.
+        p.adopt(level(11_024, 12_048), 1_524);
+        assert!(!p.must_wait(1_524));
+        // A level at or above its allowance pauses at once, as before.
+        p.adopt(level(12_048, 12_048), 1_600);
+        assert!(p.must_wait(1_600));
+        // "No limit" stays no limit however far the actor steps.
+        p.adopt(level(5, u64::MAX), 0);
+        assert!(!p.must_wait(u64::MAX - 1));
+    }
+
     /// `navfleet-core` repeats the protocol's batch limit because it does not depend on the
     /// protocol crate; the actor depends on both, so it checks they agree.
     #[test]

@@ -171,6 +171,7 @@ impl Policy {
                 continue;
             }
             x = match op {
+                Op::Dense { w, b, act } if x.ncols() == 1 => dense_single(w, b, *act, &x),
                 Op::Dense { w, b, act } => {
                     let mut y = w * &x;
                     for mut col in y.column_iter_mut() {
@@ -354,6 +355,34 @@ impl Policy {
     pub fn value(&self, obs: &[f32], key: u64) -> Result<f32, PolicyError> {
         Ok(self.logits_value(obs, key)?.1)
     }
+}
+
+/// One dense layer on one sample (the evaluation's and `act`'s case): `y = W x + b` as a sum of
+/// `W`'s contiguous columns scaled by the inputs, skipping inputs that are exactly zero (after a
+/// ReLU about half are, and adding `0 * w` would not change `y`: the weights are checked finite).
+/// 3.2x faster than nalgebra's general product at batch 1 for the 3 x 256 network (measured in
+/// `docs/benchmarks.md`, "Periodic evaluation"); the batched path keeps the gemm.
+fn dense_single(
+    w: &DMatrix<f32>,
+    b: &DVector<f32>,
+    act: Activation,
+    x: &DMatrix<f32>,
+) -> DMatrix<f32> {
+    let rows = w.nrows();
+    let mut y = b.as_slice().to_vec();
+    for (col, &xj) in w.as_slice().chunks_exact(rows).zip(x.as_slice()) {
+        if xj != 0.0 {
+            for (yi, wi) in y.iter_mut().zip(col) {
+                *yi += xj * wi;
+            }
+        }
+    }
+    if act != Activation::Identity {
+        for v in &mut y {
+            *v = act.apply(*v);
+        }
+    }
+    DMatrix::from_vec(rows, 1, y)
 }
 
 /// Index of the first maximum (ties go to the lower index, as `torch.argmax` on CPU; NaN never

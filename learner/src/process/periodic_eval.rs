@@ -124,6 +124,7 @@ fn run_eval(
     weights: &[f32],
     seed: u64,
 ) -> Result<EvalRun> {
+    lower_this_threads_priority();
     let policy = Policy::from_flat(layout, weights)?;
     let opts = EvalOptions {
         targets: cfg.eval.targets,
@@ -155,6 +156,31 @@ fn run_eval(
         wall_s: t0.elapsed().as_secs_f64(),
         steps: step,
     })
+}
+
+/// Nice value of the evaluation thread. On a two-core machine the update thread has one core
+/// and the actors, the ingest thread and the evaluation share the other; an evaluation is the
+/// one job whose lateness costs nothing but a later stop check, so it yields to the others.
+const EVAL_NICE: libc::c_int = 10;
+
+/// Lowers the calling thread's scheduling priority to [`EVAL_NICE`] (on Linux `setpriority` with
+/// a thread id affects only that thread). Failure is harmless: the evaluation runs at the normal
+/// priority, which is what it did before; it is said once per process.
+fn lower_this_threads_priority() {
+    // SAFETY: gettid and setpriority take plain integers and touch no memory of ours.
+    let rc = unsafe {
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, EVAL_NICE)
+    };
+    static WARNED: std::sync::Once = std::sync::Once::new();
+    if rc != 0 {
+        let e = std::io::Error::last_os_error();
+        WARNED.call_once(|| {
+            navfleet_core::elog!(
+                "learner: could not lower the evaluation thread's priority (it runs at the normal one): {e}"
+            );
+        });
+    }
 }
 
 /// A finished evaluation and what it cost its thread.
