@@ -570,6 +570,15 @@ impl Learner {
     /// moments non-finite) is never written: the learner rolls back to the last good snapshot
     /// and writes that.
     pub fn save_checkpoint(&mut self, dir: &Path) -> Result<PathBuf, LearnerError> {
+        let data = self.checkpoint_snapshot()?;
+        Ok(write_checkpoint(dir, &data, self.cfg.checkpoint.keep_last)?)
+    }
+
+    /// The state [`Learner::save_checkpoint`] writes, checked by the guard the same way, for a
+    /// caller that writes it elsewhere (the learner process writes on a helper thread with
+    /// [`write_checkpoint`] and `checkpoint.keep_last`, so the update loop does not wait for the
+    /// disk).
+    pub fn checkpoint_snapshot(&mut self) -> Result<CheckpointData, LearnerError> {
         self.drain();
         let limit = self.guard.cfg.max_abs_weight as f32;
         let mut data = self.checkpoint_data();
@@ -585,7 +594,12 @@ impl Learner {
                 )));
             }
         }
-        Ok(write_checkpoint(dir, &data, self.cfg.checkpoint.keep_last)?)
+        Ok(data)
+    }
+
+    /// `checkpoint.keep_last` of the configuration.
+    pub fn checkpoint_keep_last(&self) -> usize {
+        self.cfg.checkpoint.keep_last
     }
 
     /// Builds a learner from `cfg` and restores the checkpoint directory `path` (see

@@ -181,6 +181,8 @@ struct LearnerProcess {
     ingest: Option<JoinHandle<Result<()>>>,
     metrics: MetricsWriter,
     eval: PeriodicEval,
+    /// The checkpoint being written on a helper thread, if any.
+    writing: Option<std::thread::JoinHandle<Result<PathBuf, crate::checkpoint::CheckpointError>>>,
     weights: Vec<f32>,
     version: u64,
     timers: Timers,
@@ -228,6 +230,7 @@ impl LearnerProcess {
         let now = Instant::now();
         Ok(Self {
             eval: PeriodicEval::new(&args.run_dir),
+            writing: None,
             weights: Vec::with_capacity(layout.n_params()),
             version: 0,
             timers: Timers {
@@ -308,6 +311,7 @@ impl LearnerProcess {
                 t = self.phases.add(Phase::Eval, t);
                 self.write_metrics()?;
                 t = self.phases.add(Phase::Metrics, t);
+                self.reap_checkpoint()?;
                 self.checkpoint_if_due()?;
                 t = self.phases.add(Phase::Checkpoint, t);
             }
@@ -446,12 +450,45 @@ impl LearnerProcess {
         self.save_checkpoint()
     }
 
+    /// Takes a checkpoint: the state is copied (and checked by the guard) here, the files are
+    /// written on a helper thread so the update loop and the actors' pacing do not wait for the
+    /// disk (a 1M-transition replay file is ~42 MB: ~0.3 s here, during which a synchronous
+    /// write paused the whole run). One write at a time: a checkpoint due while the previous one
+    /// is still being written waits for it. A failed write fails the learner as before, at the
+    /// next loop turn ([`Self::reap_checkpoint`]).
     fn save_checkpoint(&mut self) -> Result<()> {
-        self.learner
-            .save_checkpoint(&self.args.run_dir.join("checkpoints"))
+        self.finish_checkpoint()?;
+        let data = self
+            .learner
+            .checkpoint_snapshot()
             .context("writing a checkpoint")?;
+        let dir = self.args.run_dir.join("checkpoints");
+        let keep = self.learner.checkpoint_keep_last();
+        self.writing = Some(
+            std::thread::Builder::new()
+                .name("checkpoint".into())
+                .spawn(move || crate::checkpoint::write_checkpoint(&dir, &data, keep))
+                .context("spawning the checkpoint writer")?,
+        );
         self.timers.checkpoint = Instant::now();
         Ok(())
+    }
+
+    /// Collects a finished checkpoint write, if any (its error fails the learner).
+    fn reap_checkpoint(&mut self) -> Result<()> {
+        if self.writing.as_ref().is_some_and(|t| t.is_finished()) {
+            self.finish_checkpoint()?;
+        }
+        Ok(())
+    }
+
+    /// Waits for the checkpoint being written, if any.
+    fn finish_checkpoint(&mut self) -> Result<()> {
+        match self.writing.take().map(|t| t.join()) {
+            None => Ok(()),
+            Some(Ok(r)) => r.map(drop).context("writing a checkpoint"),
+            Some(Err(_)) => anyhow::bail!("the checkpoint writer panicked"),
+        }
     }
 
     /// The learner's live counters, about four times a second.
@@ -512,6 +549,7 @@ impl LearnerProcess {
             }
         }
         if !self.args.consume_only {
+            self.finish_checkpoint()?;
             self.learner.drain();
             let path = self
                 .learner
