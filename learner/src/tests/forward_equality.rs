@@ -33,6 +33,21 @@ fn check(layout: &NetworkLayout, seed: u64) {
         let dv = max_diff(&to_vec_f32(&v), &rust.value);
         assert!(dv <= 1e-5, "{:?}: value max abs diff {dv}", layout.kind);
     }
+    // One sample at a time (the evaluation's and the Python policy's path, which has its own
+    // single-sample dense layer) matches the same rows of the batched tch output.
+    let (d_obs, n_out) = (layout.obs_dim, rust.primary.len() / batch);
+    let tch_rows = to_vec_f32(&out.primary);
+    for i in 0..batch {
+        let one = policy
+            .forward_batch_keyed(&obs[i * d_obs..(i + 1) * d_obs], 1, &keys[i..i + 1])
+            .unwrap();
+        let d = max_diff(&tch_rows[i * n_out..(i + 1) * n_out], &one.primary);
+        assert!(
+            d <= 1e-5,
+            "{:?}: sample {i} alone: max abs diff {d}",
+            layout.kind
+        );
+    }
     // Outputs must not be trivially zero (a forward that ignores weights would pass otherwise).
     assert!(rust.primary.iter().any(|v| v.abs() > 1e-3));
 }
