@@ -7,6 +7,8 @@
 #! summed reward differs. Prints a markdown table.
 #!
 #! Usage: scripts/score-modes.sh RUN_DIR...   (release binaries: cargo build --release --workspace --bins)
+#! SCORES_JSONL=FILE also appends one JSON line per run and world to FILE (the data the lidar-study
+#! report's score table is generated from, scripts/lidar-report.py).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 [[ $# -gt 0 ]] || { echo "usage: scripts/score-modes.sh RUN_DIR..." >&2; exit 2; }
@@ -26,9 +28,9 @@ for run in "$@"; do
                 --no-trajectory --out "$tmp/$name/$world-$mode" >/dev/null 2>"$tmp/eval.log" \
                 || { cat "$tmp/eval.log" >&2; exit 1; }
         done
-        python3 - "$tmp/$name/$world" "$name" "$world" <<'EOF'
+        python3 - "$tmp/$name/$world" "$name" "$world" "${SCORES_JSONL:-}" <<'EOF'
 import glob, json, sys
-base, name, world = sys.argv[1:]
+base, name, world, jsonl = sys.argv[1:]
 def report(mode):
     path = sorted(glob.glob(f"{base}-{mode}/eval-*.json"))[-1]
     d = json.load(open(path))
@@ -37,6 +39,11 @@ r, c = report("reset"), report("carry")
 per = c["total_score"] / max(c["targets_reached"], 1)
 print(f"| {name} | {world} | {r['success_rate']:.3f} | {r['collisions']} | {r['total_score']:,.1f} "
       f"| {c['total_score']:,.1f} | {per:.1f} |")
+if jsonl:
+    with open(jsonl, "a") as f:
+        f.write(json.dumps({"run": name, "world": world, "success_rate": r["success_rate"],
+                            "collisions": r["collisions"], "targets_reached": c["targets_reached"],
+                            "score_reset": r["total_score"], "score_carry": c["total_score"]}) + "\n")
 EOF
     done
 done
