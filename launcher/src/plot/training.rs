@@ -149,7 +149,7 @@ fn throughput_figures(path: &Path) -> Result<Vec<RunFigure>> {
         RunFigure {
             name: "episode_length",
             figure: LineFigure::new(
-                "Mean episode length (last 100 episodes per actor)",
+                "Mean episode length (the run's last 100 training episodes, all actors)",
                 "env steps",
                 "episode length (steps)",
                 training(xy(&rows, ENV_STEPS, &["ep_len"])),
@@ -159,7 +159,7 @@ fn throughput_figures(path: &Path) -> Result<Vec<RunFigure>> {
         RunFigure {
             name: "episode_return",
             figure: LineFigure::new(
-                "Mean episode return (last 100 episodes per actor)",
+                "Mean episode return (the run's last 100 training episodes, all actors)",
                 "env steps",
                 "episode return",
                 training(xy(&rows, ENV_STEPS, &["ep_return"])),
