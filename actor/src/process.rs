@@ -258,6 +258,7 @@ impl Actor {
             learners_seen: 1,
         };
         let k = s.cfg.actor.num_envs;
+        let pacer = Pacer::for_run(&s.cfg);
         Ok(Self {
             prev_obs: s.venv.obs.clone(),
             s,
@@ -280,7 +281,7 @@ impl Actor {
                 weights_refused: 0,
                 weights_refused_line: (None, 0),
             },
-            pacer: Pacer::default(),
+            pacer,
             seqs: vec![0; k],
             actions: vec![0; k],
             logps: vec![0.0; k],
@@ -506,7 +507,7 @@ impl Actor {
                 p.learner = info;
                 p.learners_seen += 1;
                 // The restarted learner paces afresh.
-                self.pacer = Pacer::default();
+                self.pacer = Pacer::for_run(&self.s.cfg);
             }
         }
         Ok(!proto::process_alive(self.ports.learner.learner_pid))
@@ -525,7 +526,12 @@ impl Actor {
                 self.pacer.adopt(p, self.tally.steps);
             }
         }
-        Ok(self.pacer.must_wait(self.tally.steps))
+        let weights = self
+            .behaviour
+            .policy
+            .as_ref()
+            .map(|_| self.behaviour.version);
+        Ok(self.pacer.must_wait(self.tally.steps, weights))
     }
 
     /// Hands the learner what we have and waits a little.
@@ -624,6 +630,8 @@ struct Pacer {
     level: Pace,
     /// `Tally::steps` when `level` arrived.
     steps_at_level: u64,
+    /// Strict lock-step: no step without weights.
+    strict: bool,
 }
 
 impl Default for Pacer {
@@ -635,11 +643,32 @@ impl Default for Pacer {
                 ..Default::default()
             },
             steps_at_level: 0,
+            strict: false,
         }
     }
 }
 
 impl Pacer {
+    /// The pacer an actor of this run starts with (and restarts with when the learner does):
+    /// no limit until the learner's first level, except under strict lock-step
+    /// (`learner.a2c.lock_step`), where nothing is stepped before the learner has said which
+    /// weights to act with (not even the uniform-random steps before the first weights).
+    fn for_run(cfg: &navfleet_core::config::RunConfig) -> Self {
+        let lock_step =
+            cfg.learner.algo == Algo::A2c && cfg.learner.a2c.lock_step && cfg.actor.pace;
+        if !lock_step {
+            return Self::default();
+        }
+        Self {
+            level: Pace {
+                env_steps_allowed: 0,
+                ..Default::default()
+            },
+            steps_at_level: 0,
+            strict: true,
+        }
+    }
+
     /// Takes a new level, arriving when this actor had stepped `steps` env steps.
     fn adopt(&mut self, level: Pace, steps: u64) {
         self.level = level;
@@ -647,8 +676,15 @@ impl Pacer {
     }
 
     /// True when the learner has (or, counting this actor's own env steps since the level,
-    /// will have) all the env steps it allows.
-    fn must_wait(&self, steps: u64) -> bool {
+    /// will have) all the env steps it allows, or when the weights this actor acts with
+    /// (`weights_version`, `None` before the first) are older than the level asks for, or
+    /// (strict lock-step) when it has none yet.
+    fn must_wait(&self, steps: u64, weights_version: Option<u64>) -> bool {
+        match weights_version {
+            None if self.strict => return true,
+            Some(v) if v < self.level.min_weights_version => return true,
+            _ => {}
+        }
         if self.level.env_steps_allowed == u64::MAX {
             return false;
         }
@@ -675,21 +711,59 @@ mod tests {
     #[test]
     fn a_stale_level_allows_only_its_room() {
         let mut p = Pacer::default();
-        assert!(!p.must_wait(0), "no level yet: no limit");
+        assert!(!p.must_wait(0, Some(0)), "no level yet: no limit");
         p.adopt(level(10_000, 11_024), 500);
-        assert!(!p.must_wait(500));
-        assert!(!p.must_wait(500 + 1_023));
-        assert!(p.must_wait(500 + 1_024), "the room is used up");
-        assert!(p.must_wait(500 + 1_000_000));
+        assert!(!p.must_wait(500, Some(0)));
+        assert!(!p.must_wait(500 + 1_023, Some(0)));
+        assert!(p.must_wait(500 + 1_024, Some(0)), "the room is used up");
+        assert!(p.must_wait(500 + 1_000_000, Some(0)));
         // A newer level (the learner caught up) frees it again.
         p.adopt(level(11_024, 12_048), 1_524);
-        assert!(!p.must_wait(1_524));
+        assert!(!p.must_wait(1_524, Some(0)));
         // A level at or above its allowance pauses at once, as before.
         p.adopt(level(12_048, 12_048), 1_600);
-        assert!(p.must_wait(1_600));
+        assert!(p.must_wait(1_600, Some(0)));
         // "No limit" stays no limit however far the actor steps.
         p.adopt(level(5, u64::MAX), 0);
-        assert!(!p.must_wait(u64::MAX - 1));
+        assert!(!p.must_wait(u64::MAX - 1, Some(0)));
+    }
+
+    /// Lock-step: weights older than the level's `min_weights_version` pause the actor, even
+    /// with room left and even with no limit on env steps; the newest weights free it.
+    #[test]
+    fn lock_step_waits_for_the_newest_weights() {
+        let mut p = Pacer::default();
+        p.adopt(
+            Pace {
+                min_weights_version: 7,
+                ..level(100, 200)
+            },
+            0,
+        );
+        assert!(
+            p.must_wait(0, Some(6)),
+            "acting with version 6 when 7 is out"
+        );
+        assert!(!p.must_wait(0, Some(7)));
+        assert!(!p.must_wait(0, Some(8)));
+        p.adopt(
+            Pace {
+                min_weights_version: 9,
+                ..level(0, u64::MAX)
+            },
+            0,
+        );
+        assert!(p.must_wait(0, Some(8)));
+        assert!(!p.must_wait(0, Some(9)));
+        // Without lock-step an actor steps before its first weights (uniform random actions);
+        // with it, not even then, and not before the learner's first level.
+        assert!(!p.must_wait(0, None));
+        let strict = Pacer {
+            strict: true,
+            ..Pacer::default()
+        };
+        assert!(strict.must_wait(0, None));
+        assert!(!strict.must_wait(0, Some(0)));
     }
 
     /// `navfleet-core` repeats the protocol's batch limit because it does not depend on the

@@ -19,7 +19,8 @@
 //!    `L = -mean(adv * log pi(a|s)) + value_coef * mean((vs - V(s))^2) - entropy_coef * mean(H)`;
 //!    a non-finite or exploding `L` skips the update (`guard.rs`).
 //! 5. **Pacing**: on-policy, so the actors are asked for more only while no batch is waiting,
-//!    which keeps the policy lag small.
+//!    which keeps the policy lag small; with `lock_step` only one batch of env steps per update,
+//!    and the actors wait for each update's weights (the pacing signal's `min_weights_version`).
 
 use std::collections::{HashMap, VecDeque};
 
@@ -68,6 +69,8 @@ pub struct A2c {
     batch: SegmentBatch,
     /// Sums of the window's update statistics, and their count.
     window: (A2cStats, u64),
+    /// Env steps received when the last update ran (lock-step pacing counts one batch from it).
+    env_steps_at_update: u64,
 }
 
 /// A `[T, B]` batch of segments flattened time-major (index `t * B + j`), on the host.
@@ -132,6 +135,7 @@ impl A2c {
             net,
             batch: SegmentBatch::default(),
             window: (A2cStats::default(), 0),
+            env_steps_at_update: 0,
         })
     }
 
@@ -277,6 +281,7 @@ impl Algorithm for A2c {
         max_loss: f64,
     ) -> Option<UpdateSummary> {
         let version = p.version;
+        self.env_steps_at_update = p.env_steps;
         let (s, versions) = match self.update_batch(max_loss)? {
             Ok(x) => x,
             Err((reason, loss)) => return Some(UpdateSummary::skipped(reason, loss)),
@@ -303,10 +308,21 @@ impl Algorithm for A2c {
 
     fn env_steps_wanted(&self, _p: &TrainingProgress, received: u64, slack: u64) -> u64 {
         if self.can_update() {
-            received
-        } else {
-            received + slack
+            return received;
         }
+        if self.cfg.lock_step {
+            // One batch of env steps per update. If a batch's worth arrived and still no batch
+            // is ready (segments cut by gaps, or spread over more worlds than one batch takes),
+            // one batch more: never a learner waiting for actors it paused.
+            let batch = (self.cfg.n_steps * self.cfg.batch_segments) as u64;
+            let room = self.env_steps_at_update + batch;
+            return if received >= room {
+                received + batch
+            } else {
+                room
+            };
+        }
+        received + slack
     }
 
     fn policy_net(&self) -> &TchNet {

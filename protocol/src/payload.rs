@@ -287,7 +287,7 @@ impl Default for Acks {
 /// sides (like a sample-to-insert rate limiter) instead of actors flooding a learner that cannot
 /// keep up. `u64::MAX` = no limit.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("navfleet.Pace.v2")]
+#[type_name("navfleet.Pace.v3")]
 #[repr(C)]
 pub struct Pace {
     /// Keyed MAC of the rest of the record ([`crate::auth`]).
@@ -302,6 +302,9 @@ pub struct Pace {
     pub env_steps_allowed: u64,
     /// Publication time, ns since the Unix epoch.
     pub unix_ns: u64,
+    /// Strict on-policy lock-step (`learner.a2c.lock_step`): actors do not step with weights
+    /// older than this version (they wait for the learner's newest). 0 = no such limit.
+    pub min_weights_version: u64,
 }
 
 /// Kinds of [`Control`] message.
@@ -380,7 +383,7 @@ mod tests {
             M + 8 + 4 * 4 + 8 * 14 + 4 * 8 + 8 * 4
         );
         assert_eq!(size_of::<Control>(), M + 4 + 4 + 8 + 8);
-        assert_eq!(size_of::<Pace>(), M + 4 + 4 + 8 + 8 + 8);
+        assert_eq!(size_of::<Pace>(), M + 4 + 4 + 8 + 8 + 8 + 8);
         assert_eq!(
             size_of::<Acks>(),
             M + 4 + 4 + 8 + MAX_ACKS * size_of::<AckEntry>()
@@ -404,7 +407,7 @@ mod tests {
         assert_eq!(name::<WeightsHeader>(), "navfleet.WeightsHeader.v2");
         assert_eq!(name::<Counters>(), "navfleet.Counters.v2");
         assert_eq!(name::<Control>(), "navfleet.Control.v2");
-        assert_eq!(name::<Pace>(), "navfleet.Pace.v2");
+        assert_eq!(name::<Pace>(), "navfleet.Pace.v3");
         assert_eq!(name::<Acks>(), "navfleet.Acks.v2");
         assert_eq!(name::<RunInfo>(), "navfleet.RunInfo");
     }

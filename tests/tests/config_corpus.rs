@@ -96,6 +96,24 @@ fn corpus(dir: &Path) -> Vec<Case> {
         ),
         // Out of range.
         set("zero envs", "actor.num_envs=0", &["actor.num_envs = 0"]),
+        sets(
+            "lock-step without per-update weights",
+            &["learner.algo=\"a2c\"", "learner.a2c.lock_step=true"],
+            &[
+                "learner.publish_every_updates = 10",
+                "learner.a2c.lock_step",
+            ],
+        ),
+        sets(
+            "lock-step without pacing",
+            &[
+                "learner.algo=\"a2c\"",
+                "learner.a2c.lock_step=true",
+                "learner.publish_every_updates=1",
+                "actor.pace=false",
+            ],
+            &["actor.pace = false", "learner.a2c.lock_step"],
+        ),
         set(
             "too many envs",
             "actor.num_envs=4097",

@@ -338,3 +338,61 @@ fn a_config_error_exits_non_zero_before_spawning_anything() {
         );
     }
 }
+
+/// Strict on-policy lock-step (`learner.a2c.lock_step`, the point-pairs paper's own loop: one
+/// world, an update after every step): every env step is trained on exactly once, by the weights
+/// version that acted it (policy lag 0 in every metrics window), and nothing is dropped as
+/// stale. Without lock-step the same loop runs ahead of the learner (lag > 0; measured in
+/// docs/results/pointpairs-a2c.md), so this fails if the actors stop waiting.
+#[test]
+fn a2c_lock_step_trains_every_step_once_with_zero_policy_lag() {
+    let wd = Watchdog::new("a2c_lock_step", Duration::from_secs(240));
+    let dir = TempDir::new("lockstep");
+    let run = dir.path().join("run");
+    let child = train(
+        &wd,
+        &run,
+        &[
+            "--actors",
+            "1",
+            "--set",
+            "learner.algo=\"a2c\"",
+            "--set",
+            "actor.num_envs=1",
+            "--set",
+            "actor.batch_len=1",
+            "--set",
+            "learner.a2c.n_steps=1",
+            "--set",
+            "learner.a2c.batch_segments=1",
+            "--set",
+            "learner.a2c.lock_step=true",
+            "--set",
+            "learner.publish_every_updates=1",
+            "--set",
+            "run.max_env_steps=1500",
+        ],
+    );
+    assert_success(&child.wait_output(Duration::from_secs(200)), "launcher");
+    let s = assert_accounting(&run);
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let metrics: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let mut windows_with_lag = 0;
+    for m in &metrics {
+        if let Some(max) = m["policy_lag_max"].as_f64() {
+            assert_eq!(max, 0.0, "policy lag under lock-step: {m}");
+            windows_with_lag += 1;
+        }
+    }
+    assert!(windows_with_lag > 0, "no metrics window measured the lag");
+    let last = metrics.last().expect("metrics.jsonl is empty");
+    assert_eq!(last["segments_dropped"].as_f64(), Some(0.0), "{last}");
+    // One update per env step: the learner trained on everything it received, once.
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    let updates = s["learner_summary"][0]["updates"].as_f64().unwrap();
+    assert!(received >= 1500.0, "{s:#}");
+    assert_eq!(updates, received, "{s:#}");
+}

@@ -67,6 +67,13 @@ pub struct A2cConfig {
     pub c_bar: f64,
     /// Advantage of a step that ends the episode in a terminal state. Default `baseline`.
     pub terminal_advantage: TerminalAdvantage,
+    /// Strict on-policy lock-step (the point-pairs paper's own loop): after every update the
+    /// actors wait for the new weights before they step again, and the learner allows only one
+    /// batch of env steps (`n_steps * batch_segments`) per update, so every segment is trained
+    /// on by the version that acted it (policy lag 0 with one actor and one world; with more,
+    /// an actor may overshoot by one vector step, which the next batch trains on one version
+    /// late). Needs `learner.publish_every_updates = 1` and `actor.pace = true`. Default false.
+    pub lock_step: bool,
 }
 
 impl Default for A2cConfig {
@@ -97,6 +104,8 @@ impl Default for A2cConfig {
             c_bar: 1.0,
             // The unbiased textbook estimate; `reward` reproduces the paper's code.
             terminal_advantage: TerminalAdvantage::Baseline,
+            // Off: the fleet's actors keep stepping while the learner updates (small lag).
+            lock_step: false,
         }
     }
 }

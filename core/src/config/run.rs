@@ -498,6 +498,20 @@ impl RunConfig {
             1,
             1000,
         )?;
+        if self.learner.algo == crate::config::Algo::A2c && self.learner.a2c.lock_step {
+            ensure(
+                self.learner.publish_every_updates == 1,
+                "learner.publish_every_updates",
+                self.learner.publish_every_updates,
+                "must be 1 with learner.a2c.lock_step = true (actors wait for every update's weights)",
+            )?;
+            ensure(
+                self.actor.pace,
+                "actor.pace",
+                self.actor.pace,
+                "must be true with learner.a2c.lock_step = true (lock-step is carried by the pacing signal)",
+            )?;
+        }
         self.env.validate()?;
         let layout = self
             .learner

@@ -137,10 +137,11 @@ impl Ports {
         })
     }
 
-    fn send_pace(&self, received: u64, allowed: u64) -> Result<()> {
+    fn send_pace(&self, received: u64, allowed: u64, min_weights_version: u64) -> Result<()> {
         self.pace.publish(proto::Pace {
             env_steps_received: received,
             env_steps_allowed: allowed,
+            min_weights_version,
             ..Default::default()
         })?;
         Ok(())
@@ -156,8 +157,8 @@ struct Timers {
     weights_tick: Instant,
     /// When a guard event was last printed.
     guard_line: Instant,
-    /// When the pace level was last sent, and the level.
-    pace: (Instant, u64),
+    /// When the pace level was last sent, the level and its `min_weights_version`.
+    pace: (Instant, u64, u64),
 }
 
 /// Values the live counters report between metrics windows.
@@ -239,7 +240,7 @@ impl LearnerProcess {
                 counters: now - Duration::from_secs(10),
                 weights_tick: now,
                 guard_line: now - Duration::from_secs(10),
-                pace: (now, u64::MAX - 1),
+                pace: (now, u64::MAX - 1, 0),
             },
             live: LiveStats {
                 last_loss: f32::NAN,
@@ -402,10 +403,16 @@ impl LearnerProcess {
                 4 * (a.num_envs.max(a.batch_len) as u64) * self.cfg.run.max_actors.min(8) as u64;
             self.learner.env_steps_wanted(received, slack)
         };
-        let (last, level) = self.timers.pace;
-        if allowed != level || last.elapsed() >= Duration::from_millis(20) {
-            self.ports.send_pace(received, allowed)?;
-            self.timers.pace = (Instant::now(), allowed);
+        // Strict on-policy lock-step: the actors step only with the newest published weights.
+        let lock_step = self.cfg.learner.algo == Algo::A2c && self.cfg.learner.a2c.lock_step;
+        let min_version = if lock_step { self.version } else { 0 };
+        let (last, level, sent_min) = self.timers.pace;
+        if allowed != level
+            || min_version != sent_min
+            || last.elapsed() >= Duration::from_millis(20)
+        {
+            self.ports.send_pace(received, allowed, min_version)?;
+            self.timers.pace = (Instant::now(), allowed, min_version);
         }
         Ok(())
     }
