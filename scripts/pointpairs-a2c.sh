@@ -7,7 +7,13 @@
 #!   fleet         2 actors x 32 worlds, segments of 5 steps, 16 per update, FLEET_SECONDS long;
 #!   fleet-sparse  as fleet, with the paper's distance term K set to 0 (a stated deviation, see
 #!                 docs/results/pointpairs-a2c.md);
-#!   fleet-code-advantage  as fleet, with the terminal-step advantage of the paper's published code.
+#!   fleet-code-advantage  as fleet, with the terminal-step advantage of the paper's published code;
+#!   paper-loop-strict  paper-loop under strict on-policy lock-step (learner.a2c.lock_step: the
+#!                 actor waits for every update's weights; policy lag 0);
+#!   paper-loop-author-strict  paper-loop-strict in the author's own simulator world
+#!                 (configs/worlds/pointpairs_author.toml: 15 obstacles, 90 rays, 0.4 m robot,
+#!                 300-step terminal limit).
+#! (The default set is the first four; name the others as arguments.)
 #! Each run writes OUT_DIR/RUN/ (figures, result.json; further seeds OUT_DIR/RUN-seed<S>/); the
 #! table covers every run present; OUT_DIR/sweep.json and sweep.md hold mean ± 95% interval over
 #! the seeds.
@@ -18,18 +24,23 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 out="${1:-docs/results/pointpairs-a2c}"; shift || true
-all=(paper-loop fleet fleet-sparse fleet-code-advantage)
-names=("$@"); [[ ${#names[@]} -eq 0 ]] && names=("${all[@]}")
+all=(paper-loop fleet fleet-sparse fleet-code-advantage paper-loop-strict paper-loop-author-strict)
+default=(paper-loop fleet fleet-sparse fleet-code-advantage)
+names=("$@"); [[ ${#names[@]} -eq 0 ]] && names=("${default[@]}")
 fleet_s="${FLEET_SECONDS:-300}"; seed="${SEED:-1}"; seeds="${SEEDS:-1}"
 sweep_dir="${PP_SWEEP_DIR:-runs/pointpairs-a2c-$(basename "$out")}"
 L="${LAUNCHER:-target/release/launcher}"
 [[ -x "$L" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
 mkdir -p "$out"
 fleet="run.max_episodes=0;run.max_seconds=$fleet_s"
+loop="actors=1;actor.num_envs=1;actor.batch_len=1;learner.a2c.n_steps=1;learner.a2c.batch_segments=1;learner.a2c.max_ready_batches=64"
+strict="learner.a2c.lock_step=true;learner.publish_every_updates=1"
 variants=()
 for name in "${names[@]}"; do
     case "$name" in
-        paper-loop) variants+=("paper-loop{actors=1;actor.num_envs=1;actor.batch_len=1;learner.a2c.n_steps=1;learner.a2c.batch_segments=1;learner.a2c.max_ready_batches=64}") ;;
+        paper-loop) variants+=("paper-loop{$loop}") ;;
+        paper-loop-strict) variants+=("paper-loop-strict{$loop;$strict}") ;;
+        paper-loop-author-strict) variants+=("paper-loop-author-strict{$loop;$strict;env=configs/worlds/pointpairs_author.toml}") ;;
         fleet) variants+=("fleet{$fleet}") ;;
         fleet-sparse) variants+=("fleet-sparse{$fleet;env.reward.distance_gain=0.0}") ;;
         fleet-code-advantage) variants+=("fleet-code-advantage{$fleet;learner.a2c.terminal_advantage=reward}") ;;
@@ -71,6 +82,7 @@ print(json.dumps({
     "return_first_100": mean_return(1, 100), "return_901_1000": mean_return(901, 1000),
     "return_last_1000": mean_return(max(1, total - 999), total),
     "entropy_final": m[-1]["entropy"], "policy_lag_mean_final": m[-1]["policy_lag_mean"],
+    "policy_lag_max": max((x["policy_lag_max"] for x in m if x.get("policy_lag_max") is not None), default=None),
     "segments_dropped": m[-1]["segments_dropped"],
     "eval_success_rate": ev["success_rate"], "eval_targets": ev["targets_reached"],
     "eval_attempts": ev["attempts"], "eval_collisions": ev["collisions"],
@@ -91,12 +103,13 @@ for n in names:
             rows.append(json.load(open(f"{d}/result.json")))
 f = lambda v, p="%.1f": "-" if v is None else p % v
 with open(f"{out}/table.md", "w") as t:
-    t.write("| run | seed | wall-clock | episodes | env steps | updates | return, episodes 1-100 | return, 901-1000 | return, last 1000 | final entropy | eval success | eval collisions / time-outs | steps per target |\n")
-    t.write("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")
+    t.write("| run | seed | wall-clock | episodes | env steps | updates | return, episodes 1-100 | return, 901-1000 | return, last 1000 | final entropy | policy lag, mean of the last window / max | segments dropped | eval success | eval collisions / time-outs | steps per target |\n")
+    t.write("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")
     for r in rows:
         t.write(f"| {r['run']} | {r.get('seed', '-')} | {r['train_wall_s']:.0f} s | {r['episodes']} | {r['env_steps']} | {r['updates']} | "
                 f"{f(r['return_first_100'])} | {f(r['return_901_1000'])} | {f(r['return_last_1000'])} | "
-                f"{r['entropy_final']:.3f} | {100*r['eval_success_rate']:.1f}% ({r['eval_targets']}/{r['eval_attempts']}) | "
+                f"{r['entropy_final']:.3f} | {f(r.get('policy_lag_mean_final'))} / {f(r.get('policy_lag_max'), '%.0f')} | {f(r.get('segments_dropped'), '%.0f')} | "
+                f"{100*r['eval_success_rate']:.1f}% ({r['eval_targets']}/{r['eval_attempts']}) | "
                 f"{r['eval_collisions']} / {r['eval_timeouts']} | {r['eval_steps_per_target']:.1f} |\n")
 PY
 echo "results: $out/table.md (cells: $sweep_dir)"

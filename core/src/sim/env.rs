@@ -4,7 +4,7 @@ use std::f64::consts::PI;
 
 use super::config::{
     EnvConfig, GoalEncoding, ObstacleReadings, OnReach, ProgressAcrossTargets, RewardConfig,
-    RobotModel, StartConfig,
+    RobotModel, StartConfig, TimeLimit,
 };
 use super::error::SimError;
 use super::lidar::Lidar;
@@ -337,8 +337,10 @@ impl Env {
         self.steps += 1;
         self.stats.steps += 1;
         let end_on_reach = reached && self.cfg.episode.on_reach == OnReach::End;
-        let mut terminated = collided || end_on_reach;
-        let mut truncated = !terminated && self.steps >= self.cfg.episode.max_steps;
+        let timed_out = self.steps >= self.cfg.episode.max_steps;
+        let time_limit_ends = timed_out && self.cfg.episode.time_limit == TimeLimit::Terminate;
+        let mut terminated = collided || end_on_reach || time_limit_ends;
+        let mut truncated = !terminated && timed_out;
         if reached {
             self.stats.targets_reached += 1;
         }

@@ -68,7 +68,7 @@ pub use config::{
     paper001_room_obstacles, BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig,
     GoalEncoding, LidarConfig, LidarOutput, MoversConfig, ObservationConfig, ObstacleConfig,
     ObstacleReadings, OnReach, PathMoverConfig, RandomObstaclesConfig, RewardConfig, RobotConfig,
-    RobotModel, ShapeConfig, StartConfig, WorldConfig,
+    RobotModel, ShapeConfig, StartConfig, TimeLimit, WorldConfig,
 };
 pub use env::{Env, EnvStats, StepInfo};
 pub use error::SimError;

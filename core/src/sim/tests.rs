@@ -516,6 +516,29 @@ fn truncates_at_step_limit() {
     assert!(env.step(4).is_ok());
 }
 
+/// `episode.time_limit = "terminate"` ends the same episode at the same step, as terminated
+/// (no bootstrap) instead of truncated, with the same reward.
+#[test]
+fn a_terminal_time_limit_terminates_instead_of_truncating() {
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.episode.max_steps = 37;
+    let run = |cfg: &EnvConfig| {
+        let mut env = Env::new(cfg, 7).expect("env");
+        env.set_target([-3.0, -3.0]);
+        (1..=37).map(|_| env.step(4).expect("step")).collect::<Vec<_>>()
+    };
+    let truncating = run(&cfg);
+    cfg.episode.time_limit = crate::sim::TimeLimit::Terminate;
+    let terminating = run(&cfg);
+    for (i, (a, b)) in truncating.iter().zip(&terminating).enumerate() {
+        assert_eq!(a.reward, b.reward, "step {}", i + 1);
+        assert!(!b.collided && !b.reached);
+        let last = i == 36;
+        assert_eq!((b.terminated, b.truncated), (last, false), "step {}", i + 1);
+        assert_eq!((a.terminated, a.truncated), (false, last), "step {}", i + 1);
+    }
+}
+
 #[test]
 fn env_rewards_match_hand_computation() {
     // 20 x 20 room, no obstacles, LiDAR range 3.5 < wall distance: no obstacle term.

@@ -13,6 +13,18 @@ pub enum OnReach {
     End,
 }
 
+/// What reaching `episode.max_steps` means to the learner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeLimit {
+    /// The episode is truncated: the learner bootstraps from the last state (the time limit
+    /// is not part of the task; both papers' tasks, navfleet's default).
+    Truncate,
+    /// The episode terminates: no bootstrap, as the point-pairs author's simulator treats its
+    /// 300-step limit (its `done` flag; `configs/worlds/pointpairs_author.toml`).
+    Terminate,
+}
+
 /// Largest `episode.max_sampling_attempts`: 10,000,000 rejection samples per placement already
 /// take seconds; a larger budget would hide an infeasible room behind a reset that never ends.
 pub const MAX_SAMPLING_ATTEMPTS: u32 = 10_000_000;
@@ -37,6 +49,8 @@ pub struct EpisodeConfig {
     pub target_min_distance: f32,
     /// Rejection-sampling budget per placement, 1..=[`MAX_SAMPLING_ATTEMPTS`] (default 10000).
     pub max_sampling_attempts: u32,
+    /// What reaching `max_steps` is (default `truncate`).
+    pub time_limit: TimeLimit,
 }
 
 impl Default for EpisodeConfig {
@@ -48,6 +62,7 @@ impl Default for EpisodeConfig {
             target_clearance: 0.3,
             target_min_distance: 1.0,
             max_sampling_attempts: 10_000,
+            time_limit: TimeLimit::Truncate,
         }
     }
 }

@@ -29,7 +29,7 @@ pub mod world;
 #[cfg(test)]
 mod tests;
 
-pub use episode::{EpisodeConfig, OnReach};
+pub use episode::{EpisodeConfig, OnReach, TimeLimit};
 pub use lidar::{Caster, LidarConfig, LidarOutput};
 pub use observation::{GoalEncoding, ObservationConfig};
 pub use presets::paper001_room_obstacles;
