@@ -669,10 +669,18 @@ impl Pacer {
         }
     }
 
-    /// Takes a new level, arriving when this actor had stepped `steps` env steps.
+    /// Takes a level, arriving when this actor had stepped `steps` env steps. The learner
+    /// re-sends an unchanged level every 20 ms; a copy of the level in force keeps the count of
+    /// this actor's steps since the first copy (otherwise each resend would grant the room
+    /// again: under lock-step, a step acted with weights one update old).
     fn adopt(&mut self, level: Pace, steps: u64) {
+        let same = level.env_steps_received == self.level.env_steps_received
+            && level.env_steps_allowed == self.level.env_steps_allowed
+            && level.min_weights_version == self.level.min_weights_version;
+        if !same {
+            self.steps_at_level = steps;
+        }
         self.level = level;
-        self.steps_at_level = steps;
     }
 
     /// True when the learner has (or, counting this actor's own env steps since the level,
@@ -717,6 +725,9 @@ mod tests {
         assert!(!p.must_wait(500 + 1_023, Some(0)));
         assert!(p.must_wait(500 + 1_024, Some(0)), "the room is used up");
         assert!(p.must_wait(500 + 1_000_000, Some(0)));
+        // The learner's periodic resend of the same level grants no new room.
+        p.adopt(level(10_000, 11_024), 500 + 1_024);
+        assert!(p.must_wait(500 + 1_024, Some(0)));
         // A newer level (the learner caught up) frees it again.
         p.adopt(level(11_024, 12_048), 1_524);
         assert!(!p.must_wait(1_524, Some(0)));

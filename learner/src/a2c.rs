@@ -306,18 +306,20 @@ impl Algorithm for A2c {
         })
     }
 
-    fn env_steps_wanted(&self, _p: &TrainingProgress, received: u64, slack: u64) -> u64 {
+    fn env_steps_wanted(&self, p: &TrainingProgress, received: u64, slack: u64) -> u64 {
         if self.can_update() {
             return received;
         }
         if self.cfg.lock_step {
-            // One batch of env steps per update. If a batch's worth arrived and still no batch
-            // is ready (segments cut by gaps, or spread over more worlds than one batch takes),
-            // one batch more: never a learner waiting for actors it paused.
+            // One batch of env steps per update. If a batch's worth has been *drained* into the
+            // assembler and still no batch is ready (segments cut by gaps, or spread over more
+            // worlds than one batch takes), one batch more: never a learner waiting for actors
+            // it paused. Received-but-not-yet-drained steps do not count as starving: they are
+            // the batch on its way (counting them granted an extra step acted one version late).
             let batch = (self.cfg.n_steps * self.cfg.batch_segments) as u64;
             let room = self.env_steps_at_update + batch;
-            return if received >= room {
-                received + batch
+            return if p.env_steps >= room {
+                received.max(p.env_steps) + batch
             } else {
                 room
             };

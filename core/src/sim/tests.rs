@@ -525,7 +525,9 @@ fn a_terminal_time_limit_terminates_instead_of_truncating() {
     let run = |cfg: &EnvConfig| {
         let mut env = Env::new(cfg, 7).expect("env");
         env.set_target([-3.0, -3.0]);
-        (1..=37).map(|_| env.step(4).expect("step")).collect::<Vec<_>>()
+        (1..=37)
+            .map(|_| env.step(4).expect("step"))
+            .collect::<Vec<_>>()
     };
     let truncating = run(&cfg);
     cfg.episode.time_limit = crate::sim::TimeLimit::Terminate;
