@@ -166,6 +166,11 @@ fn corpus(dir: &Path) -> Vec<Case> {
             &["eval.max_attempts = 0"],
         ),
         set(
+            "too many greedy episodes per evaluation",
+            "eval.greedy_episodes=1000001",
+            &["eval.greedy_episodes = 1000001"],
+        ),
+        set(
             "keep no checkpoint",
             "learner.checkpoint.keep_last=0",
             &["learner.checkpoint.keep_last = 0"],

@@ -180,6 +180,11 @@ pub struct EvalConfig {
     /// below 100%), so a poor early policy cannot stall evaluation for minutes,
     /// 1..=[`MAX_EVAL_COUNT`]. Default 300.
     pub max_attempts: u32,
+    /// Greedy episodes under the training env's own rules (its `episode.max_steps`, a collision
+    /// ends one) run after each evaluation, 0..=[`MAX_EVAL_COUNT`]; their mean length is the
+    /// saturation criterion's (LiDAR-spec study Fig. 3) measured without exploration
+    /// (`greedy_ep_len` in evals.jsonl). Default 0 (off).
+    pub greedy_episodes: u32,
 }
 
 impl Default for EvalConfig {
@@ -190,6 +195,7 @@ impl Default for EvalConfig {
             max_steps_per_target: 600,
             min_env_steps: 20_000,
             max_attempts: 300,
+            greedy_episodes: 0,
         }
     }
 }
@@ -452,6 +458,7 @@ impl RunConfig {
             max,
         )?;
         count("eval.max_attempts", e.max_attempts.into(), 1, max)?;
+        count("eval.greedy_episodes", e.greedy_episodes.into(), 0, max)?;
         let sv = &self.supervise;
         if sv.heartbeat_timeout_s != 0.0 {
             ensure(
@@ -781,6 +788,10 @@ mod tests {
             ),
             ("eval.interval_s=inf", "eval.interval_s = inf"),
             ("eval.max_attempts=0", "eval.max_attempts = 0"),
+            (
+                "eval.greedy_episodes=1000001",
+                "eval.greedy_episodes = 1000001",
+            ),
             (
                 "learner.checkpoint.interval_secs=1e20",
                 "learner.checkpoint.interval_secs",

@@ -8,7 +8,7 @@ use super::config::{
 };
 use super::error::SimError;
 use super::lidar::Lidar;
-use super::reward::{reward_000, reward_001, RewardInput};
+use super::reward::{reward_000_terms, reward_001_terms, RewardInput, RewardTerms};
 use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
 use super::world::{ObstacleView, World};
 use crate::config::InvalidValue;
@@ -63,6 +63,8 @@ pub struct Env {
     readings: Vec<f32>,
     readings_prev: Vec<f32>,
     d_prev: f64,
+    /// The last step's reward terms.
+    last_terms: RewardTerms,
     steps: u32,
     episode_return: f64,
     done: bool,
@@ -96,6 +98,7 @@ impl Env {
             readings: Vec::new(),
             readings_prev: Vec::new(),
             d_prev: 0.0,
+            last_terms: RewardTerms::default(),
             steps: 0,
             episode_return: 0.0,
             done: true,
@@ -309,14 +312,14 @@ impl Env {
             readings_prev: &self.readings_prev,
             readings: &self.readings,
         };
-        let reward = match self.cfg.reward {
+        let terms = match self.cfg.reward {
             RewardConfig::Paper001 {
                 progress_gain,
                 reach_bonus,
                 d_col,
                 collision_reward,
                 ..
-            } => reward_001(
+            } => reward_001_terms(
                 &inp,
                 progress_gain as f64,
                 reach_bonus as f64,
@@ -327,13 +330,15 @@ impl Env {
                 reach_reward,
                 distance_gain,
                 collision_reward,
-            } => reward_000(
+            } => reward_000_terms(
                 &inp,
                 reach_reward as f64,
                 distance_gain as f64,
                 collision_reward as f64,
             ),
         };
+        let reward = terms.total();
+        self.last_terms = terms;
         self.steps += 1;
         self.stats.steps += 1;
         let end_on_reach = reached && self.cfg.episode.on_reach == OnReach::End;
@@ -385,6 +390,7 @@ impl Env {
             collided = false;
             reached = false;
             reward = 0.0;
+            self.last_terms = RewardTerms::default();
             self.obs.iter_mut().for_each(|v| {
                 if !v.is_finite() {
                     *v = 0.0
@@ -402,6 +408,12 @@ impl Env {
             collided,
             nan_reset,
         })
+    }
+
+    /// The last step's reward split into its terms (summing to its reward before the f32
+    /// rounding; all zero after a physics NaN, whose reward is 0).
+    pub fn last_reward_terms(&self) -> RewardTerms {
+        self.last_terms
     }
 
     /// The current observation: LiDAR part (see `LidarOutput`) then goal part (see

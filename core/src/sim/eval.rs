@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::config::{EnvConfig, OnReach};
 use super::env::{Env, StepInfo};
 use super::error::SimError;
+use super::reward::RewardTerms;
 
 /// Options of `evaluate`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -83,6 +84,9 @@ pub struct EvalReport {
     pub success_rate: f64,
     /// Sum of all rewards over the evaluation.
     pub total_score: f64,
+    /// `total_score` split into the reward's terms (progress, goal, obstacle, collision).
+    #[serde(default)]
+    pub score_terms: RewardTerms,
     /// Collisions.
     pub collisions: u32,
     /// Time-outs.
@@ -154,6 +158,7 @@ pub fn evaluate_observed(
         attempts: 0,
         success_rate: 0.0,
         total_score: 0.0,
+        score_terms: RewardTerms::default(),
         collisions: 0,
         timeouts: 0,
         nan_resets: 0,
@@ -183,6 +188,7 @@ pub fn evaluate_observed(
             let info = env.step(action)?;
             steps += 1;
             score += info.reward as f64;
+            rep.score_terms.add(&env.last_reward_terms());
             push_pose(&mut rep, &env);
             let end = if info.nan_reset {
                 Some(AttemptEnd::NanReset)
@@ -240,6 +246,70 @@ pub fn evaluate_observed(
     }
     if rep.targets_reached > 0 {
         rep.steps_per_target = reached_steps as f64 / rep.targets_reached as f64;
+    }
+    Ok(rep)
+}
+
+/// Longest episode [`greedy_episodes`] runs (1,000,000 steps: 200 times the longest training
+/// episode of the papers' worlds).
+pub const MAX_GREEDY_EPISODE_STEPS: u64 = 1_000_000;
+
+/// Result of [`greedy_episodes`]: episodes under the env's own training rules, so their mean
+/// length is the saturation criterion's (LiDAR-spec study Fig. 3) measured without exploration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodesReport {
+    /// Episodes run.
+    pub episodes: u32,
+    /// Mean episode length, steps.
+    pub mean_len: f64,
+    /// Mean episode return.
+    pub mean_return: f64,
+    /// Episodes that ended in a collision.
+    pub collisions: u32,
+    /// Episodes cut by `episode.max_steps` (or a physics NaN).
+    pub truncated: u32,
+}
+
+/// Runs `episodes` episodes with `policy` in a fresh env seeded with `seed`, under the env
+/// config's own episode rules (`episode.max_steps`, `on_reach`, the time-limit kind): what a
+/// training episode is, without the behaviour policy's exploration. `episodes == 0` runs none.
+/// An episode is cut after [`MAX_GREEDY_EPISODE_STEPS`] steps even if the config allows more
+/// (counted as truncated), so a policy that never ends an episode cannot stall the caller.
+pub fn greedy_episodes(
+    cfg: &EnvConfig,
+    policy: &mut dyn FnMut(&[f32]) -> u32,
+    episodes: u32,
+    seed: u64,
+) -> Result<EpisodesReport, SimError> {
+    let mut env = Env::new(cfg, seed)?;
+    let mut rep = EpisodesReport {
+        episodes: 0,
+        mean_len: 0.0,
+        mean_return: 0.0,
+        collisions: 0,
+        truncated: 0,
+    };
+    let (mut len_sum, mut ret_sum) = (0u64, 0.0f64);
+    while rep.episodes < episodes {
+        let (mut len, mut ret) = (0u64, 0.0f64);
+        loop {
+            let info = env.step(policy(env.observation()))?;
+            len += 1;
+            ret += info.reward as f64;
+            if info.terminated || info.truncated || len >= MAX_GREEDY_EPISODE_STEPS {
+                rep.collisions += info.collided as u32;
+                rep.truncated += (!info.terminated) as u32;
+                break;
+            }
+        }
+        rep.episodes += 1;
+        len_sum += len;
+        ret_sum += ret;
+        env.reset();
+    }
+    if rep.episodes > 0 {
+        rep.mean_len = len_sum as f64 / rep.episodes as f64;
+        rep.mean_return = ret_sum / rep.episodes as f64;
     }
     Ok(rep)
 }

@@ -73,8 +73,10 @@ pub use config::{
 pub use env::{Env, EnvStats, StepInfo};
 pub use error::SimError;
 pub use eval::{
-    evaluate, evaluate_observed, Attempt, AttemptEnd, EvalEvent, EvalOptions, EvalReport,
+    evaluate, evaluate_observed, greedy_episodes, Attempt, AttemptEnd, EpisodesReport, EvalEvent,
+    EvalOptions, EvalReport, MAX_GREEDY_EPISODE_STEPS,
 };
+pub use reward::RewardTerms;
 pub use robot::RobotPose;
 pub use vec_env::VecEnv;
 pub use world::ObstacleView;

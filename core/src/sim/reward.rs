@@ -42,8 +42,39 @@ pub(crate) struct RewardInput<'a> {
     pub readings: &'a [f32],
 }
 
+/// One step's reward split into its terms, each as it enters the sum (the obstacle term is
+/// `-sum_i R_o,i`, so it is usually negative); `total()` is the reward. Summed over an
+/// evaluation (`EvalReport::score_terms`) they say where a score comes from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RewardTerms {
+    /// Progress toward the target: R_d (LiDAR-spec study), the distance term (point-pairs).
+    pub progress: f64,
+    /// Reaching the target: R_g, or the point-pairs reach reward.
+    pub goal: f64,
+    /// Obstacle potentials: -sum_i R_o,i (LiDAR-spec study; 0 for point-pairs).
+    pub obstacle: f64,
+    /// The collision step's reward (`collision_reward`).
+    pub collision: f64,
+}
+
+impl RewardTerms {
+    /// The reward these terms add up to.
+    pub fn total(&self) -> f64 {
+        self.progress + self.goal + self.obstacle + self.collision
+    }
+
+    /// Adds `other` term by term.
+    pub fn add(&mut self, other: &RewardTerms) {
+        self.progress += other.progress;
+        self.goal += other.goal;
+        self.obstacle += other.obstacle;
+        self.collision += other.collision;
+    }
+}
+
 /// LiDAR-spec study eq. (4): R = R_d + R_g - sum_i R_o,i (+ `collision_reward` on a collision step,
 /// 0 in the paper). R_g is paid only when reached, and `reached` is never set on a collision step.
+#[cfg(test)]
 pub(crate) fn reward_001(
     inp: &RewardInput<'_>,
     progress_gain: f64,
@@ -51,6 +82,17 @@ pub(crate) fn reward_001(
     d_col: f64,
     collision_reward: f64,
 ) -> f64 {
+    reward_001_terms(inp, progress_gain, reach_bonus, d_col, collision_reward).total()
+}
+
+/// [`reward_001`]'s terms.
+pub(crate) fn reward_001_terms(
+    inp: &RewardInput<'_>,
+    progress_gain: f64,
+    reach_bonus: f64,
+    d_col: f64,
+    collision_reward: f64,
+) -> RewardTerms {
     let r_d = progress_gain * (inp.d_goal_prev - inp.d_goal_now);
     let r_g = if inp.reached { reach_bonus } else { 0.0 };
     let r_o: f64 = inp
@@ -60,26 +102,44 @@ pub(crate) fn reward_001(
         .map(|(&p, &n)| obstacle_term(p as f64, n as f64, d_col))
         .sum();
     let r_c = if inp.collided { collision_reward } else { 0.0 };
-    r_d + r_g - r_o + r_c
+    RewardTerms {
+        progress: r_d,
+        goal: r_g,
+        obstacle: -r_o,
+        collision: r_c,
+    }
 }
 
 /// Point-pairs paper §2.1: collision -> `collision_reward` (-10); reached -> `reach_reward` (+10);
 /// otherwise `distance_gain` (K = -0.1) times the remaining distance. The paper's text swaps the
 /// reach and navigation cases (it pays +10 while the robot is *farther* than 0.4 m from the goal,
 /// which would reward staying away); this follows the evident intent.
+#[cfg(test)]
 pub(crate) fn reward_000(
     inp: &RewardInput<'_>,
     reach_reward: f64,
     distance_gain: f64,
     collision_reward: f64,
 ) -> f64 {
+    reward_000_terms(inp, reach_reward, distance_gain, collision_reward).total()
+}
+
+/// [`reward_000`]'s terms (exactly one is non-zero).
+pub(crate) fn reward_000_terms(
+    inp: &RewardInput<'_>,
+    reach_reward: f64,
+    distance_gain: f64,
+    collision_reward: f64,
+) -> RewardTerms {
+    let mut t = RewardTerms::default();
     if inp.collided {
-        collision_reward
+        t.collision = collision_reward;
     } else if inp.reached {
-        reach_reward
+        t.goal = reach_reward;
     } else {
-        distance_gain * inp.d_goal_now
+        t.progress = distance_gain * inp.d_goal_now;
     }
+    t
 }
 
 #[cfg(test)]

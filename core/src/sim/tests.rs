@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use super::config::*;
 use super::env::Env;
-use super::eval::{evaluate, evaluate_observed, AttemptEnd, EvalEvent, EvalOptions};
+use super::eval::{
+    evaluate, evaluate_observed, greedy_episodes, AttemptEnd, EvalEvent, EvalOptions,
+};
 use super::robot::RobotPose;
 use super::vec_env::VecEnv;
 use super::world::{ObstacleView, World};
@@ -1076,6 +1078,19 @@ fn evaluation_protocol_counts() {
     );
     let score: f64 = rep.attempt_log.iter().map(|a| a.score).sum();
     assert!((rep.total_score - score).abs() < 1e-9);
+    // The score's terms add up to it (up to the f32 rounding of each step's reward), and the
+    // goal term is R_g = 200 per reached target.
+    let t = &rep.score_terms;
+    assert!(
+        (t.total() - rep.total_score).abs() < 1e-4 * rep.total_steps as f64,
+        "{t:?} vs {}",
+        rep.total_score
+    );
+    assert_eq!(t.goal, 200.0 * 10.0);
+    assert!(
+        t.progress > 0.0 && t.obstacle <= 0.0 && t.collision == 0.0,
+        "{t:?}"
+    );
     // Every reached attempt ended within 0.2 m of its target.
     for a in rep
         .attempt_log
@@ -1121,6 +1136,46 @@ fn evaluation_restarts_on_collision_and_timeout() {
             assert_eq!(w[1].first_point, w[0].first_point + w[0].steps as usize + 1);
         }
     }
+}
+
+/// `greedy_episodes` runs the env's own episodes: circling in an empty room never collides, so
+/// every episode is cut at `episode.max_steps`; driving straight in the training room ends
+/// episodes in collisions, and the lengths and returns are those of stepping the env by hand.
+#[test]
+fn greedy_episodes_follow_the_env_episode_rules() {
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.episode.max_steps = 37;
+    let rep = greedy_episodes(&cfg, &mut |_| 4, 5, 7).expect("episodes");
+    assert_eq!((rep.episodes, rep.truncated, rep.collisions), (5, 5, 0));
+    assert_eq!(rep.mean_len, 37.0);
+
+    let cfg = world_cfg("train_room");
+    let rep = greedy_episodes(&cfg, &mut |_| 2, 6, 4).expect("episodes");
+    assert_eq!(rep.episodes, 6);
+    assert!(rep.collisions > 0, "{rep:?}");
+    let mut env = Env::new(&cfg, 4).expect("env");
+    let (mut lens, mut rets, mut collisions) = (0u64, 0.0f64, 0u32);
+    for _ in 0..6 {
+        loop {
+            let info = env.step(2).expect("step");
+            lens += 1;
+            rets += info.reward as f64;
+            if info.terminated || info.truncated {
+                collisions += info.collided as u32;
+                break;
+            }
+        }
+        env.reset();
+    }
+    assert_eq!(rep.mean_len, lens as f64 / 6.0);
+    assert!((rep.mean_return - rets / 6.0).abs() < 1e-9);
+    assert_eq!(rep.collisions, collisions);
+    assert_eq!(
+        greedy_episodes(&cfg, &mut |_| 2, 0, 4)
+            .expect("none")
+            .episodes,
+        0
+    );
 }
 
 #[test]

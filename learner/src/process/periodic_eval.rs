@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
 use navfleet_core::policy::{NetworkLayout, Policy};
 use navfleet_core::seed::{derive_seed, stream};
-use navfleet_core::sim::{evaluate, EvalOptions, EvalReport};
+use navfleet_core::sim::{evaluate, greedy_episodes, EpisodesReport, EvalOptions, EvalReport};
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 use std::time::Instant;
@@ -89,7 +89,7 @@ impl PeriodicEval {
                     self.best = r.success_rate;
                     new_best = true;
                 }
-                let line = serde_json::json!({
+                let mut line = serde_json::json!({
                     "time_s": at.time_s,
                     "env_steps": at.env_steps,
                     "version": at.version,
@@ -104,6 +104,12 @@ impl PeriodicEval {
                     "cpu_s": run.cpu_s,
                     "wall_s": run.wall_s,
                 });
+                if let Some(g) = &run.episodes {
+                    line["greedy_episodes"] = g.episodes.into();
+                    line["greedy_ep_len"] = g.mean_len.into();
+                    line["greedy_return"] = g.mean_return.into();
+                    line["greedy_collisions"] = g.collisions.into();
+                }
                 append_line(&self.path, &line.to_string())?;
             }
             Some(Ok(Err(e))) => {
@@ -147,16 +153,30 @@ fn run_eval(
     };
     let (cpu0, t0) = (super::phases::thread_cpu_ns(), Instant::now());
     let report = evaluate(&cfg.env, &mut act, &opts, seed)?;
+    // Episodes as the actors run them (the env's own rules), greedily, from their own seed.
+    let episodes = match cfg.eval.greedy_episodes {
+        0 => None,
+        n => Some(greedy_episodes(
+            &cfg.env,
+            &mut act,
+            n,
+            seed ^ GREEDY_EPISODES_SALT,
+        )?),
+    };
     if let Some(e) = failure {
         return Err(e.into());
     }
     Ok(EvalRun {
         report,
+        episodes,
         cpu_s: super::phases::thread_cpu_ns().saturating_sub(cpu0) as f64 / 1e9,
         wall_s: t0.elapsed().as_secs_f64(),
         steps: step,
     })
 }
+
+/// Seeds the greedy episodes apart from the evaluation (same run seed, another world sequence).
+const GREEDY_EPISODES_SALT: u64 = 0x6772_6565_6479_6570;
 
 /// Nice value of the evaluation thread. On a two-core machine the update thread has one core
 /// and the actors, the ingest thread and the evaluation share the other; an evaluation is the
@@ -187,6 +207,8 @@ fn lower_this_threads_priority() {
 #[derive(Debug)]
 struct EvalRun {
     report: EvalReport,
+    /// The greedy training-rule episodes (`eval.greedy_episodes > 0`).
+    episodes: Option<EpisodesReport>,
     /// CPU seconds of the evaluation thread.
     cpu_s: f64,
     /// Wall seconds from start to finish.
