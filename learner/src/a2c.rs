@@ -8,8 +8,9 @@
 //!    gamma 0.999, T = 5 steps per segment, B = 16 segments per update, value and entropy
 //!    coefficients 0.5 and 0.01, gradient clip 0.5).
 //! 2. **Ingest**: the transition stream is cut into per-(actor, env) segments of T consecutive
-//!    steps ([`SegmentAssembler`], at the bottom of this file); `seq` must increase by 1, and a
-//!    gap discards the partial segment rather than stitching across lost steps.
+//!    steps ([`SegmentAssembler`] in `segments.rs`, run by the ingest thread as it stages
+//!    records); `seq` must increase by 1, and a gap discards the partial segment rather than
+//!    stitching across lost steps. The update thread takes finished segments ([`SegmentQueue`]).
 //! 3. **Schedule**: one update per B ready segments; no warm-up.
 //! 4. **Update** ([`A2c::update`]): take B ready segments as a time-major `[T, B]` batch,
 //!    evaluate the network on all observations (with grad) and on all `next_obs` (without:
@@ -22,11 +23,9 @@
 //!    which keeps the policy lag small; with `lock_step` only one batch of env steps per update,
 //!    and the actors wait for each update's weights (the pacing signal's `min_weights_version`).
 
-use std::collections::{HashMap, VecDeque};
-
 pub use navfleet_core::config::A2cConfig;
 use navfleet_core::config::TerminalAdvantage;
-use navfleet_core::policy::{sample_key, NetworkLayout};
+use navfleet_core::policy::NetworkLayout;
 use tch::{Kind, Tensor};
 
 use crate::adam::{clip_grad_norm, FlatAdam};
@@ -39,6 +38,7 @@ use crate::ingest::TransitionRef;
 use crate::metrics::MetricsRecord;
 use crate::net::{to_vec_f32, NetError, TchNet};
 use crate::returns::{vtrace_targets, SegmentView};
+use crate::segments::{Segment, SegmentAssembler, SegmentQueue};
 
 /// Per-update statistics.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -65,7 +65,11 @@ pub struct A2c {
     pub(crate) cfg: A2cConfig,
     pub(crate) net: TchNet,
     pub(crate) adam: FlatAdam,
-    pub(crate) segments: SegmentAssembler,
+    /// Finished segments, oldest first.
+    pub(crate) segments: SegmentQueue,
+    /// Cuts records that reach [`Algorithm::ingest`] directly (the learner's ingest handle
+    /// normally does it); its segments move to `segments` at once.
+    own: SegmentAssembler,
     batch: SegmentBatch,
     /// Sums of the window's update statistics, and their count.
     window: (A2cStats, u64),
@@ -128,10 +132,8 @@ impl A2c {
         Ok(Self {
             cfg: cfg.clone(),
             adam: FlatAdam::new(net.n_params(), cfg.lr, cfg.adam_eps),
-            segments: SegmentAssembler::new(
-                cfg.n_steps,
-                cfg.max_ready_batches * cfg.batch_segments,
-            ),
+            segments: SegmentQueue::new(cfg.max_ready_batches * cfg.batch_segments),
+            own: SegmentAssembler::new(cfg.n_steps, cfg.max_ready_batches * cfg.batch_segments),
             net,
             batch: SegmentBatch::default(),
             window: (A2cStats::default(), 0),
@@ -162,9 +164,8 @@ impl A2c {
         // 1. The B oldest ready segments as a time-major [T, B] batch.
         let segs: Vec<Segment> = self.segments.ready.drain(..b).collect();
         self.batch.fill(&segs, t, d);
-        for s in segs {
-            self.segments.recycle(s);
-        }
+        // Their buffers go back to the assembler at the next hand-over.
+        self.segments.used.extend(segs);
         let bt = &self.batch;
 
         // 2. Policy and value on every observation (with grad), log pi(a|s) and entropy.
@@ -267,7 +268,12 @@ impl Algorithm for A2c {
     }
 
     fn ingest(&mut self, t: &TransitionRef<'_>, _learner_version: u64, _lag: &mut LagWindow) {
-        self.segments.push(t);
+        self.own.push(t);
+        self.own.hand_over(&mut self.segments);
+    }
+
+    fn segment_queue(&mut self) -> Option<&mut SegmentQueue> {
+        Some(&mut self.segments)
     }
 
     fn updates_due(&self, _p: &TrainingProgress) -> u64 {
@@ -381,115 +387,6 @@ fn apply_reward_terminal_advantage(
             adv[i] = rewards[i];
             vs[i] = values[i];
         }
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// Segment assembly
-// ---------------------------------------------------------------------------------------------
-
-/// One step of a segment.
-#[derive(Debug, Clone)]
-struct Step {
-    key: u64,
-    next_key: u64,
-    action: u32,
-    reward: f32,
-    terminated: bool,
-    truncated: bool,
-    log_mu: f32,
-    version: u64,
-}
-
-/// T consecutive steps of one (actor, env) stream.
-#[derive(Debug, Clone, Default)]
-pub struct Segment {
-    steps: Vec<Step>,
-    obs: Vec<f32>,
-    next_obs: Vec<f32>,
-    last_seq: u64,
-}
-
-/// Cuts the stream into segments of `t` steps.
-#[derive(Debug)]
-pub struct SegmentAssembler {
-    t: usize,
-    max_ready: usize,
-    open: HashMap<(u32, u32), Segment>,
-    ready: VecDeque<Segment>,
-    free: Vec<Segment>,
-    /// Partial segments discarded because of a `seq` gap.
-    pub cut: u64,
-    /// Ready segments dropped because the learner fell behind (`max_ready` reached).
-    pub dropped: u64,
-}
-
-impl SegmentAssembler {
-    /// Assembler of `t`-step segments, keeping at most `max_ready` complete ones (oldest are
-    /// dropped first: on-policy data loses value with age).
-    pub fn new(t: usize, max_ready: usize) -> Self {
-        Self {
-            t,
-            max_ready,
-            open: HashMap::new(),
-            ready: VecDeque::new(),
-            free: Vec::new(),
-            cut: 0,
-            dropped: 0,
-        }
-    }
-
-    /// Feeds one transition.
-    pub fn push(&mut self, tr: &TransitionRef<'_>) {
-        let seg = self.open.entry((tr.actor_id, tr.env_index)).or_default();
-        if !seg.steps.is_empty() && tr.seq != seg.last_seq.wrapping_add(1) {
-            self.cut += 1;
-            seg.steps.clear();
-            seg.obs.clear();
-            seg.next_obs.clear();
-        }
-        seg.last_seq = tr.seq;
-        seg.steps.push(Step {
-            key: sample_key(tr.actor_id, tr.env_index, tr.seq),
-            next_key: sample_key(tr.actor_id, tr.env_index, tr.seq.wrapping_add(1)),
-            action: tr.action,
-            reward: tr.reward,
-            terminated: tr.terminated,
-            truncated: tr.truncated,
-            log_mu: tr.behaviour_log_prob,
-            version: tr.policy_version,
-        });
-        seg.obs.extend_from_slice(tr.obs);
-        seg.next_obs.extend_from_slice(tr.next_obs);
-        if seg.steps.len() == self.t {
-            // Swap in a recycled (cleared) segment so steady state allocates nothing; keep the
-            // stream's position so the next step continues without a false gap.
-            let mut fresh = self.free.pop().unwrap_or_default();
-            fresh.last_seq = seg.last_seq;
-            std::mem::swap(seg, &mut fresh);
-            self.ready.push_back(fresh);
-            while self.ready.len() > self.max_ready {
-                if let Some(old) = self.ready.pop_front() {
-                    self.recycle(old);
-                }
-                self.dropped += 1;
-            }
-        }
-    }
-
-    /// Returns a consumed segment's buffers for reuse.
-    fn recycle(&mut self, mut s: Segment) {
-        if self.free.len() < self.max_ready {
-            s.steps.clear();
-            s.obs.clear();
-            s.next_obs.clear();
-            self.free.push(s);
-        }
-    }
-
-    /// Complete segments waiting.
-    pub fn ready(&self) -> usize {
-        self.ready.len()
     }
 }
 

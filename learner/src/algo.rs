@@ -17,6 +17,7 @@ use crate::ingest::TransitionRef;
 use crate::metrics::MetricsRecord;
 use crate::net::{to_vec_f32, TchNet};
 use crate::replay::ReplayBuffer;
+use crate::segments::SegmentQueue;
 
 /// Every counter that must continue across a resume (stored in each checkpoint's metadata).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -111,6 +112,13 @@ pub trait Algorithm: std::fmt::Debug + Send {
     /// Takes one validated transition off the stream. `learner_version` is the current weight
     /// version (algorithms that measure lag at arrival record it in `lag`).
     fn ingest(&mut self, t: &TransitionRef<'_>, learner_version: u64, lag: &mut LagWindow);
+
+    /// Where an algorithm that trains on segments cut at staging (A2C; the learner's ingest
+    /// handle is then [`crate::IngestHandle::with_segments`]) takes them; `None` (the default)
+    /// means records arrive one by one through [`Self::ingest`].
+    fn segment_queue(&mut self) -> Option<&mut SegmentQueue> {
+        None
+    }
 
     /// How many updates are due now (warm-up, replay ratio or ready batches).
     fn updates_due(&self, p: &TrainingProgress) -> u64;

@@ -4,14 +4,18 @@
 //! Design: the producer appends each record into the *fill* buffer under a mutex held only for
 //! the memcpy of one record (about 100 bytes at obs_dim 12). Between updates the learner swaps
 //! the fill buffer with its own empty spare (the lock is held for a pointer swap), then moves the
-//! drained records into replay or A2C segments without any lock. Buffers keep their capacity, so
-//! steady state allocates nothing. When the fill buffer holds `max_staged` records (the learner
-//! is not draining), new records are dropped and counted: backpressure is visible, never silent.
+//! drained records into replay without any lock. For A2C the fill side is a segment assembler
+//! instead ([`IngestHandle::with_segments`]): producers cut the stream into T-step segments as
+//! they stage it, and the update thread takes finished segments only. Buffers keep their capacity,
+//! so steady state allocates nothing. When `max_staged` records wait (the learner is not
+//! draining), new records are dropped and counted: backpressure is visible, never silent.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use thiserror::Error;
+
+use crate::segments::{SegmentAssembler, SegmentQueue};
 
 /// One transition as it arrives from an actor (borrowed; nothing is copied until staged).
 #[derive(Debug, Clone, Copy)]
@@ -324,9 +328,55 @@ impl Staged {
     }
 }
 
+/// What producers fill: staged records (the update thread moves them into replay), or a
+/// segment assembler with the number of records it took since the update thread last looked.
+#[derive(Debug)]
+enum Fill {
+    Records(Staged),
+    Segments {
+        asm: SegmentAssembler,
+        pending: usize,
+        t: usize,
+        max_ready: usize,
+    },
+}
+
+impl Fill {
+    /// Records waiting for the update thread.
+    fn len(&self) -> usize {
+        match self {
+            Fill::Records(r) => r.len(),
+            Fill::Segments { pending, .. } => *pending,
+        }
+    }
+
+    fn push(&mut self, t: &TransitionRef<'_>) {
+        match self {
+            Fill::Records(r) => r.push(t),
+            Fill::Segments { asm, pending, .. } => {
+                asm.push(t);
+                *pending += 1;
+            }
+        }
+    }
+
+    /// An empty fill of the same kind.
+    fn empty_like(&self, obs_dim: usize) -> Fill {
+        match self {
+            Fill::Records(_) => Fill::Records(Staged::new(obs_dim)),
+            &Fill::Segments { t, max_ready, .. } => Fill::Segments {
+                asm: SegmentAssembler::new(t, max_ready),
+                pending: 0,
+                t,
+                max_ready,
+            },
+        }
+    }
+}
+
 #[derive(Debug)]
 struct Shared {
-    fill: Mutex<Staged>,
+    fill: Mutex<Fill>,
     bounds: IngestBounds,
     max_staged: usize,
     accepted: AtomicU64,
@@ -446,9 +496,41 @@ pub fn validate(t: &TransitionRef<'_>, b: &IngestBounds) -> Result<(), IngestErr
 impl IngestHandle {
     /// A new queue for records within `bounds`.
     pub fn new(bounds: IngestBounds, max_staged: usize) -> Self {
+        Self::with_fill(
+            bounds,
+            max_staged,
+            Fill::Records(Staged::new(bounds.obs_dim)),
+        )
+    }
+
+    /// A queue that cuts the records into `t`-step segments as they are staged (A2C), keeping at
+    /// most `max_ready` complete ones between two [`Self::take_segments`] (oldest dropped and
+    /// counted). [`Self::swap`] then hands out no records.
+    pub fn with_segments(
+        bounds: IngestBounds,
+        max_staged: usize,
+        t: usize,
+        max_ready: usize,
+    ) -> Self {
+        let fill = Fill::Segments {
+            asm: SegmentAssembler::new(t, max_ready),
+            pending: 0,
+            t,
+            max_ready,
+        };
+        Self::with_fill(bounds, max_staged, fill)
+    }
+
+    /// A new, empty queue of the same kind with other bounds.
+    pub fn rebound(&self, bounds: IngestBounds) -> Self {
+        let fill = self.lock().empty_like(bounds.obs_dim);
+        Self::with_fill(bounds, self.shared.max_staged, fill)
+    }
+
+    fn with_fill(bounds: IngestBounds, max_staged: usize, fill: Fill) -> Self {
         Self {
             shared: Arc::new(Shared {
-                fill: Mutex::new(Staged::new(bounds.obs_dim)),
+                fill: Mutex::new(fill),
                 bounds,
                 max_staged,
                 accepted: AtomicU64::new(0),
@@ -456,6 +538,17 @@ impl IngestHandle {
                 refused: Arc::new(Refusals::default()),
             }),
         }
+    }
+
+    /// The fill side. A poisoned lock only means another pusher panicked mid-copy of a plain
+    /// Vec push; the data is still structurally valid, so keep going.
+    fn lock(&self) -> std::sync::MutexGuard<'_, Fill> {
+        self.shared.fill.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// True if records are cut into segments as they are staged ([`Self::with_segments`]).
+    pub fn assembles_segments(&self) -> bool {
+        matches!(*self.lock(), Fill::Segments { .. })
     }
 
     /// The bounds records are validated against.
@@ -477,9 +570,7 @@ impl IngestHandle {
             }
             return Err(e);
         }
-        // A poisoned lock only means another pusher panicked mid-copy of a plain Vec push;
-        // the data is still structurally valid, so keep going.
-        let mut fill = s.fill.lock().unwrap_or_else(|p| p.into_inner());
+        let mut fill = self.lock();
         if fill.len() >= s.max_staged {
             drop(fill);
             s.dropped_full.fetch_add(1, Ordering::Relaxed);
@@ -520,7 +611,7 @@ impl IngestHandle {
         records: impl IntoIterator<Item = TransitionRef<'a>>,
     ) -> usize {
         let s = &self.shared;
-        let mut fill = s.fill.lock().unwrap_or_else(|p| p.into_inner());
+        let mut fill = self.lock();
         let (mut ok, mut full) = (0u64, 0u64);
         for t in records {
             if fill.len() >= s.max_staged {
@@ -537,16 +628,33 @@ impl IngestHandle {
     }
 
     /// Swaps the fill buffer with `spare` (which must be empty): afterwards `spare` holds every
-    /// record staged so far and producers fill the old spare.
+    /// record staged so far and producers fill the old spare. A segment queue hands out no
+    /// records here (see [`Self::take_segments`]).
     pub fn swap(&self, spare: &mut Staged) {
         spare.clear();
-        let mut fill = self.shared.fill.lock().unwrap_or_else(|p| p.into_inner());
-        std::mem::swap(&mut *fill, spare);
+        if let Fill::Records(fill) = &mut *self.lock() {
+            std::mem::swap(fill, spare);
+        }
     }
 
-    /// Records currently staged.
+    /// Segment queue only: moves the complete segments (with the gap and drop counts) into `q`,
+    /// takes back the ones `q` consumed, and returns how many records were staged since the
+    /// last call (they count as drained, including those still in open segments). 0 for a
+    /// record queue.
+    pub fn take_segments(&self, q: &mut SegmentQueue) -> usize {
+        match &mut *self.lock() {
+            Fill::Records(_) => 0,
+            Fill::Segments { asm, pending, .. } => {
+                asm.hand_over(q);
+                std::mem::take(pending)
+            }
+        }
+    }
+
+    /// Records currently staged (for a segment queue: staged since the last
+    /// [`Self::take_segments`]).
     pub fn staged(&self) -> usize {
-        self.shared.fill.lock().map(|f| f.len()).unwrap_or(0)
+        self.lock().len()
     }
 
     /// Counters.

@@ -179,11 +179,20 @@ impl Learner {
             Algo::A2c => Box::new(A2c::new(&cfg.a2c, &layout, init_seed)?),
         };
         let progress = TrainingProgress::default();
-        let mut l = Self {
-            ingest: IngestHandle::new(
-                IngestBounds::for_learner(obs_dim, n_actions, &cfg.guard),
+        let bounds = IngestBounds::for_learner(obs_dim, n_actions, &cfg.guard);
+        // A2C's segments are cut where records are staged (the ingest thread), so its short
+        // updates do not pay for the per-record copies (`segments.rs`).
+        let ingest = match cfg.algo {
+            Algo::Dqn => IngestHandle::new(bounds, cfg.max_staged),
+            Algo::A2c => IngestHandle::with_segments(
+                bounds,
                 cfg.max_staged,
+                cfg.a2c.n_steps,
+                cfg.a2c.max_ready_batches * cfg.a2c.batch_segments,
             ),
+        };
+        let mut l = Self {
+            ingest,
             spare: Staged::new(obs_dim),
             layout,
             algo,
@@ -212,7 +221,7 @@ impl Learner {
         let mut b = self.ingest.bounds();
         b.max_actors = max_actors;
         b.num_envs = num_envs;
-        self.ingest = IngestHandle::new(b, self.cfg.max_staged);
+        self.ingest = self.ingest.rebound(b);
     }
 
     /// The snapshot of the state just built or resumed, which must pass the weights check.
@@ -357,6 +366,12 @@ impl Learner {
     /// Moves all staged transitions into the algorithm (replay or segments). Returns how many
     /// were drained. Called by [`Self::step`].
     pub fn drain(&mut self) -> usize {
+        if let Some(q) = self.algo.segment_queue() {
+            // Segments were cut on the producers' side: only finished ones move here.
+            let n = self.ingest.take_segments(q);
+            self.progress.env_steps += n as u64;
+            return n;
+        }
         self.ingest.swap(&mut self.spare);
         let n = self.spare.len();
         let version = self.progress.version;

@@ -18,6 +18,7 @@ pub mod net;
 pub mod process;
 pub mod replay;
 pub mod returns;
+pub mod segments;
 
 pub use algo::{Algorithm, TrainingProgress, UpdateSummary};
 pub use checkpoint::{latest_checkpoint, CheckpointError};
