@@ -28,9 +28,10 @@ struct Args {
     /// Timed DQN updates per repeat.
     #[arg(long, default_value_t = 300)]
     updates: usize,
-    /// Timed A2C updates per repeat.
-    #[arg(long, default_value_t = 300)]
-    a2c_updates: usize,
+    /// Timed A2C updates per repeat (at most 1000: the standalone case prefills every segment
+    /// it trains on, and learner.a2c.max_ready_batches allows 1024 batches waiting).
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    a2c_updates: u64,
     /// Torch thread counts to test.
     #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
     threads: Vec<usize>,
@@ -575,7 +576,13 @@ fn main() {
                 A2C,
                 None,
                 Box::new(move || {
-                    learner_case(ar, a2c_cfg(th, Encoder::Mlp), ar.a2c_updates, false, false)
+                    learner_case(
+                        ar,
+                        a2c_cfg(th, Encoder::Mlp),
+                        ar.a2c_updates as usize,
+                        false,
+                        false,
+                    )
                 }),
             ));
         }
@@ -584,7 +591,13 @@ fn main() {
                 "Learner A2C MLP + ingest + export/10",
                 Some(A2C),
                 Box::new(move || {
-                    learner_case(ar, a2c_cfg(th, Encoder::Mlp), ar.a2c_updates, true, true)
+                    learner_case(
+                        ar,
+                        a2c_cfg(th, Encoder::Mlp),
+                        ar.a2c_updates as usize,
+                        true,
+                        true,
+                    )
                 }),
             ));
         }
@@ -596,7 +609,7 @@ fn main() {
                     learner_case(
                         ar,
                         a2c_cfg(th, Encoder::LocalNotion),
-                        ar.a2c_updates,
+                        ar.a2c_updates as usize,
                         false,
                         false,
                     )
@@ -611,7 +624,7 @@ fn main() {
                     learner_case(
                         ar,
                         a2c_cfg(th, Encoder::LocalNotion),
-                        ar.a2c_updates,
+                        ar.a2c_updates as usize,
                         true,
                         true,
                     )
