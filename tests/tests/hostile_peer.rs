@@ -18,8 +18,20 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 const WAIT: Duration = Duration::from_secs(240);
-/// The run's budget: its one legitimate stop condition.
-const MAX_ENV_STEPS: u64 = 150_000;
+/// The run's budget: its one legitimate stop condition. It must outlast the attacks (about 8 s:
+/// the joiner's 3 s timeout, the forgers, the intruder's 4 s), so the run also uses a slower
+/// network than FAST_TRAIN's (see `SLOWER`): with FAST_TRAIN alone a quiet machine ran 150,000
+/// env steps in 2.2 s (4,600 updates/s) and the launcher had exited before the test looked at
+/// it. With `SLOWER` a quiet debug run takes about 38 s (7.7k env steps/s); `run.max_seconds`
+/// (200 s) is only a backstop.
+const MAX_ENV_STEPS: u64 = 300_000;
+/// Overrides of FAST_TRAIN that make an update cost ~2 ms, so the budget lasts.
+const SLOWER: &[&str] = &[
+    "--set",
+    "learner.network.hidden=[256, 256]",
+    "--set",
+    "learner.dqn.batch_size=128",
+];
 
 fn wait_for(what: &str, launcher: &mut KillOnDrop, mut ready: impl FnMut() -> bool) {
     let start = Instant::now();
@@ -175,6 +187,7 @@ fn forgeries_during_a_live_run_are_refused_and_counted_and_the_run_ends_on_its_o
     let steps = format!("run.max_env_steps={MAX_ENV_STEPS}");
     let mut args = vec!["train", "--actors", "1", "--run-dir", run.to_str().unwrap()];
     args.extend_from_slice(FAST_TRAIN);
+    args.extend_from_slice(SLOWER);
     // A target the forged counters claim to meet (no evaluation runs, so only a forgery could),
     // the step budget that should end the run, and a time limit as a backstop.
     args.extend_from_slice(&[
