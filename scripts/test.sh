@@ -5,6 +5,8 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 # Reports generated from data files must match them (python3's standard library only).
 python3 scripts/lidar-report.py --check
+# The point-pairs report likewise (scripts/pointpairs-report.py).
+python3 scripts/pointpairs-report.py --check
 bash scripts/bootstrap-libtorch.sh
 # The TensorBoard tests read event files back with the real `tensorboard` package from this venv.
 NAVFLEET_TEST_PYTHON="$(bash scripts/bootstrap-pyenv.sh)"
