@@ -23,6 +23,14 @@ OUT_PAPER = os.path.join(ROOT, "docs/results/lidar-study-paper.md")
 FAST_DIRS = ["docs/results/lidar-study", "docs/results/lidar-study-seed2"]
 PAPER_DIRS = ["docs/results/lidar-study-paper", "docs/results/lidar-study-paper-seed2",
               "docs/results/lidar-study-paper-seed3"]
+# §3.1's longer horizon: the specs that did not saturate within 180,000 env steps, trained for
+# 270,000 (exploration over 27,000), all seeds in one directory.
+LONG_DIR = "docs/results/lidar-study-paper-270k"
+# Issue 13, item 4: A1, B3 and C3 in the training room made harder one way at a time.
+GEOMETRY_DIR = "docs/results/geometry-study"
+GEOMETRIES = [("r025", "robot radius 0.25 m (0.15 m)"),
+              ("gaps050", "the four closest obstacle pairs 0.5 m apart (0.90-0.94 m)"),
+              ("clear005", "targets at least 0.05 m from obstacles (0.3 m)")]
 # Table 5 of the LiDAR-spec study: (success %, total score) per A spec and unseen world.
 TABLE5 = {
     "unseen-static": {"A1": (100, 20063), "A2": (100, 20035), "A3": (100, 19797),
@@ -523,6 +531,8 @@ def render_paper(paper_dirs, fast_dirs):
     lines += paper_findings(P, F, get, col, a_specs, bc)
     lines += [""]
     lines += dynamic_section(P, F, get, col, a_specs)
+    lines += long_horizon_section(P, get, col)
+    lines += geometry_section(P, get)
     lines += [
         "",
         "## Figures",
@@ -565,7 +575,9 @@ def paper_findings(P, F, get, col, a_specs, bc):
     if some_sat:
         out.append(f"  - {', '.join(some_sat)} saturated with some seeds only.")
     if none_sat:
-        out.append(f"  - {', '.join(none_sat)} did not saturate with any seed within 180,000 env steps.")
+        out.append(f"  - {', '.join(none_sat)} did not saturate with any seed within 180,000 env steps"
+                   + (" (section \"270,000 env steps\" below for the longer horizon)."
+                      if os.path.exists(os.path.join(ROOT, LONG_DIR, "results.jsonl")) else "."))
     out.append(f"  - Under the fast regime {len(fast_all)} of the {len(bc)} B and C specs saturated with every "
                f"seed ({', '.join(fast_all) if fast_all else 'none'}).")
     # Greedy against epsilon-greedy.
@@ -619,6 +631,161 @@ def paper_findings(P, F, get, col, a_specs, bc):
     out.append(f"- **A1 has the highest total score: {'reproduced' if best == 'A1' else 'not reproduced'}.** "
                f"Mean training-room scores (reset): "
                + ", ".join(f"{x} {a_train[x]:,.0f}" for x in a_specs) + ".")
+    return out
+
+
+def long_horizon_section(P, get, col):
+    """§3.1's 270,000 env steps for the specs that did not saturate within 180,000."""
+    if not os.path.exists(os.path.join(ROOT, LONG_DIR, "results.jsonl")):
+        return []
+    rows = read_jsonl(os.path.join(ROOT, LONG_DIR, "results.jsonl"))
+    with open(os.path.join(ROOT, LONG_DIR, "provenance.json")) as f:
+        prov = json.load(f)
+    # One entry per seed, shaped as load()'s, so the helpers above apply.
+    L = [{"rows": {(r["spec"], r["world"]): r for r in rows if r["seed"] == sd}, "prov": prov}
+         for sd in sorted({r["seed"] for r in rows})]
+    specs = [x for x in SPECS if any(get(s, x) is not None for s in L)]
+    out = [
+        "",
+        f"## 270,000 env steps (§3.1), {n_seeds(len(L))}",
+        "",
+        "The study discusses whether B and C saturate by 270,000 env steps. The specs that had not "
+        "saturated with every seed within 180,000 env steps trained again for 270,000 under the same "
+        "regime (exploration over the first 10%, now 27,000 env steps), then were evaluated in the "
+        "training room.",
+        "",
+    ]
+    out += [
+        f"- {'Seed' if len(L) == 1 else 'Seeds'} {', '.join(str(sd) for sd in sorted({r['seed'] for r in rows}))}: `{prov['command']}`, "
+        f"{prov['started_utc']}-{prov['ended_utc'][-5:]} UTC, {mmss(prov['study_wall_s'])}; {prov['machine']}; "
+        f"data in `{LONG_DIR.split('/', 2)[2]}/`.",
+        "",
+        "| spec | saturated within 270,000 | env steps to saturation | greedy criterion | success at 270,000 | collisions | success at 180,000 | training wall-clock |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    one = lambda v: f"{v:.1f}".rstrip("0").rstrip(".")
+    late = []
+    for x in specs:
+        sat = col(L, x, "env_steps_to_ep_len_495")
+        hit = [v for v in sat if v is not None]
+        late += [v for v in hit if v > 180_000]
+        out.append(f"| {x} | {len(hit)} of {len(sat)} | {sat_cell(sat)} | "
+                   f"{sat_cell(col(L, x, 'env_steps_to_greedy_ep_len_495'))} | "
+                   f"{mrange(col(L, x, 'success_rate'), pct)} | {mrange(col(L, x, 'collisions'), one)} | "
+                   f"{mrange(col(P, x, 'success_rate'), pct)} | "
+                   f"{mrange(col(L, x, 'train_wall_s'), lambda v: f'{v:.0f} s')} |")
+    never = [x for x in specs if all(v is None for v in col(L, x, "env_steps_to_ep_len_495"))]
+    some = [x for x in specs if x not in never]
+    out += [""]
+    if never:
+        out.append(f"- {', '.join(never)} did not saturate with any seed within 270,000 env steps: the "
+                   "study's statement holds for "
+                   + ("them" if len(never) > 1 else "it") + " under its own regime.")
+    if some:
+        out.append(f"- {', '.join(some)} saturated with at least one seed within 270,000 env steps"
+                   + (f" ({len(late)} of them after 180,000)" if late else "") + ".")
+    gain = [mean(col(L, x, "success_rate")) - mean(col(P, x, "success_rate")) for x in specs]
+    out.append(f"- Greedy success in the training room changed by {span([100 * g for g in gain], lambda v: f'{v:+.1f}')} "
+               "percentage points against the 180,000-step runs (means over the seeds).")
+    return out
+
+
+def geometry_section(P, get):
+    """Issue 13, item 4: A1, B3, C3 under harder settings of the geometry the study leaves unstated."""
+    path = os.path.join(ROOT, GEOMETRY_DIR, "results.jsonl")
+    if not os.path.exists(path):
+        return []
+    rows = read_jsonl(path)
+    with open(os.path.join(ROOT, GEOMETRY_DIR, "provenance.json")) as f:
+        prov = json.load(f)
+    spec_of = lambda r: os.path.splitext(os.path.basename(r["spec"]))[0]
+    by = {}
+    for r in rows:
+        by.setdefault((spec_of(r), r["geometry"]), []).append(r)
+    specs = [x for x in SPECS if any(k[0] == x for k in by)]
+    seeds = sorted({r["seed"] for r in rows})
+    base = [s for s in P if s["prov"]["seed"] in seeds]
+    one = lambda v: f"{v:.1f}".rstrip("0").rstrip(".")
+    out = [
+        "",
+        "## The geometry the study does not state (issue 13, item 4)",
+        "",
+        "The study gives no robot radius, minimum obstacle gap or target clearance. A1, B3 and C3 "
+        "trained under the paper's regime for 180,000 env steps in the training room made harder one "
+        f"way at a time ({'; '.join(f'`{g}`: {d}' for g, d in GEOMETRIES)}; navfleet's values in "
+        "brackets), then were evaluated in that room. \"unchanged\" is the same seed's cell of the "
+        "study above.",
+        "",
+        f"- Command: `{prov['command']}`, {prov['started_utc']}-{prov['ended_utc'][-5:]} UTC, "
+        f"{mmss(prov['study_wall_s'])}; {prov['machine']}; seed {', '.join(map(str, seeds))}; data in "
+        f"`{GEOMETRY_DIR.split('/', 2)[2]}/`.",
+        "",
+        "| spec | geometry | success | collisions | time-outs | total score (reset) | env steps to saturation | greedy criterion |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    succ = {}
+    for x in specs:
+        b = [get(s, x) for s in base if get(s, x) is not None]
+        if b:
+            succ[(x, "unchanged")] = mean([r["success_rate"] for r in b])
+            out.append(f"| {x} | unchanged | {mrange([r['success_rate'] for r in b], pct)} | "
+                       f"{mrange([r['collisions'] for r in b], one)} | {mrange([r['timeouts'] for r in b], one)} | "
+                       f"{mrange([r['total_score'] for r in b], lambda v: f'{v:,.0f}')} | "
+                       f"{sat_cell([r['env_steps_to_ep_len_495'] for r in b])} | "
+                       f"{sat_cell([r['env_steps_to_greedy_ep_len_495'] for r in b])} |")
+        for g, _ in GEOMETRIES:
+            rs = by.get((x, g))
+            if not rs:
+                continue
+            succ[(x, g)] = mean([r["success_rate"] for r in rs])
+            out.append(f"| {x} | {g} | {mrange([r['success_rate'] for r in rs], pct)} | "
+                       f"{mrange([r['collisions'] for r in rs], one)} | {mrange([r['timeouts'] for r in rs], one)} | "
+                       f"{mrange([r['total_score'] for r in rs], lambda v: f'{v:,.0f}')} | "
+                       f"{sat_cell([r['env_steps_to_ep_len_495'] for r in rs])} | "
+                       f"{sat_cell([r['env_steps_to_greedy_ep_len_495'] for r in rs])} |")
+    out += [""]
+    for g, desc in [("unchanged", "the unchanged room")] + GEOMETRIES:
+        if ("B3", g) not in succ or ("C3", g) not in succ:
+            continue
+        b3, c3 = succ[("B3", g)], succ[("C3", g)]
+        a1 = succ.get(("A1", g))
+        sat_a1 = ([get(s, "A1")["env_steps_to_ep_len_495"] for s in base if get(s, "A1")] if g == "unchanged"
+                  else [r["env_steps_to_ep_len_495"] for r in by.get(("A1", g), [])])
+        sat_bc = ([get(s, x)["env_steps_to_ep_len_495"] for x in ("B3", "C3") for s in base if get(s, x)]
+                  if g == "unchanged" else
+                  [r["env_steps_to_ep_len_495"] for x in ("B3", "C3") for r in by.get((x, g), [])])
+        out.append(
+            f"- `{g}`: B3 {pct(b3)} against C3 {pct(c3)}, so B3 is "
+            f"{('better than' if g == 'unchanged' else 'still better than') if b3 > c3 else 'no better than'} C3"
+            + ("" if a1 is None else f"; A1 {pct(a1)}")
+            + f"; A1 saturated in {sum(v is not None for v in sat_a1)} of {len(sat_a1)} trainings"
+            + f", B3 and C3 in {sum(v is not None for v in sat_bc)} of {len(sat_bc)}.")
+    kept = all(succ[("B3", g)] > succ[("C3", g)] for g, _ in [("unchanged", "")] + GEOMETRIES
+               if ("B3", g) in succ and ("C3", g) in succ)
+    # Saturation against the unchanged room, per spec (epsilon-greedy criterion, Fig. 3's).
+    def sat_of(x, g):
+        if g == "unchanged":
+            return [get(s, x)["env_steps_to_ep_len_495"] for s in base if get(s, x)]
+        return [r["env_steps_to_ep_len_495"] for r in by.get((x, g), [])]
+    lost = [(x, g) for x in specs for g, _ in GEOMETRIES
+            if by.get((x, g)) and any(v is not None for v in sat_of(x, "unchanged"))
+            and all(v is None for v in sat_of(x, g))]
+    won = [(x, g) for x in specs for g, _ in GEOMETRIES
+           if by.get((x, g)) and sat_of(x, "unchanged") and all(v is None for v in sat_of(x, "unchanged"))
+           and any(v is not None for v in sat_of(x, g))]
+    drop = {g: [succ[(x, "unchanged")] - succ[(x, g)] for x in specs if (x, g) in succ and (x, "unchanged") in succ]
+            for g, _ in GEOMETRIES}
+    out += ["", f"**The B/C ranking (B3 better than C3) {'holds under every setting' if kept else 'does not hold under every setting'}.**"
+            " One seed per setting: differences of a few points are within the seed-to-seed spread of "
+            "the study above."]
+    sat_txt = ("**Saturation changes:** " + "; ".join(
+        f"{x} no longer saturates with `{g}`" for x, g in lost) + "".join(
+        f"; {x} saturates with `{g}` but not in the unchanged room" for x, g in won) + "."
+        if lost or won else "**Saturation does not change** under any setting.")
+    out += ["", sat_txt + " Success falls by "
+            + "; ".join(f"{span([100 * v for v in drop[g]], lambda v: f'{v:.1f}')} points with `{g}`"
+                        for g, _ in GEOMETRIES if drop[g])
+            + " (A1, B3, C3; the unchanged room's success minus the harder one's)."]
     return out
 
 
