@@ -84,6 +84,8 @@ def load(seed_dirs):
         rows = {(r["spec"], r["world"]): r for r in read_jsonl(os.path.join(d, "results.jsonl"))}
         with open(os.path.join(d, "provenance.json")) as f:
             prov = json.load(f)
+        if prov.get("seeds", 1) != 1:
+            sys.exit(f"{os.path.relpath(d, ROOT)}: one seed per directory expected, provenance says {prov['seeds']}")
         seeds.append({"dir": os.path.relpath(d, os.path.join(ROOT, "docs/results")), "rows": rows,
                       "prov": prov})
     return seeds
@@ -378,7 +380,9 @@ def mean(xs):
 
 
 def mrange(xs, fmt):
-    """'mean (min-max)' over the seeds, or the single value."""
+    """'mean (min-max)' over the seeds, or the single value ('-' for none)."""
+    if not xs:
+        return "-"
     if len(xs) == 1 or min(xs) == max(xs):
         return fmt(xs[0]) if len(set(xs)) == 1 else fmt(mean(xs))
     return f"{fmt(mean(xs))} ({fmt(min(xs))}-{fmt(max(xs))})"
@@ -396,7 +400,17 @@ def sat_cell(vals, fmt=thousands):
 def load_paper(dirs):
     seeds = load(dirs)
     for s, d in zip(seeds, dirs):
-        s["curves"] = {(r["spec"]): r for r in read_jsonl(os.path.join(d, "curves.jsonl"))}
+        # scripts/lidar-curves.py writes curves.jsonl after the study; without it the report has
+        # no seconds-from-launch for that seed (seconds_at gives None).
+        path = os.path.join(d, "curves.jsonl")
+        s["curves"] = {r["spec"]: r for r in read_jsonl(path)} if os.path.exists(path) else {}
+        # Every spec and world must be there: a mean over a different set of seeds per spec would
+        # be mislabelled by the tables' "N seeds".
+        missing = [(x, w) for x in SPECS for w in (WORLDS if x.startswith("A") else ["train"])
+                   if (x, w) not in s["rows"]]
+        if missing:
+            sys.exit(f"{os.path.relpath(d, ROOT)}: no results for " +
+                     ", ".join(f"{x} {w}" for x, w in missing) + " (a cell failed or is still running)")
     return seeds
 
 
@@ -442,7 +456,8 @@ def render_paper(paper_dirs, fast_dirs):
     for s in P:
         p = s["prov"]
         lines.append(f"  - seed {p['seed']}: `{p['command']}`, {p['started_utc']}-{p['ended_utc'][-5:]} "
-                     f"UTC, {mmss(p['study_wall_s'])}; {p['machine']}; data in `{s['dir']}/`.")
+                     f"UTC, {mmss(p['study_wall_s'])}; {p['machine']}; data in `{s['dir']}/`."
+                     + (f" {p['note']}" if p.get("note") else ""))
     lines += [
         "- Score definition in every table: `reset` (navfleet's training reward; `lidar-study.md`, "
         "section \"Scores\", shows that Table 5 matches `carry`).",
@@ -553,8 +568,18 @@ def render_paper(paper_dirs, fast_dirs):
     return "\n".join(lines)
 
 
+def versus(a, b):
+    """'a better than b' over the seeds: decided only when the seeds' ranges do not overlap."""
+    if not a or not b:
+        return "not measured"
+    if min(a) > max(b):
+        return "reproduced"
+    if max(a) < min(b):
+        return "not reproduced"
+    return "not resolved"
+
+
 def paper_findings(P, F, get, col, a_specs, bc):
-    n = len(P)
     out = ["## The study's findings under its own regime", ""]
     a_sat = [v for x in a_specs for v in col(P, x, "env_steps_to_ep_len_495")]
     a_hit = [v for v in a_sat if v is not None]
@@ -566,14 +591,20 @@ def paper_findings(P, F, get, col, a_specs, bc):
     none_sat = [x for x in bc if all(v is None for v in col(P, x, "env_steps_to_ep_len_495"))]
     some_sat = [x for x in bc if x not in all_sat and x not in none_sat]
     fast_all = [x for x in bc if all(v is not None for v in col(F, x, "env_steps_to_ep_len_495"))]
-    verdict = ("reproduced within 180,000 env steps" if not all_sat and not some_sat else
-               "not reproduced" if all_sat else "partly reproduced")
+    if not all_sat and not some_sat:
+        verdict = "reproduced within 180,000 env steps"
+    else:
+        verdict = (f"not reproduced for {', '.join(all_sat + some_sat)}"
+                   + (f" ({', '.join(some_sat)} with some seeds only)" if some_sat else "")
+                   + (f"; holds for {', '.join(none_sat)} within 180,000 env steps" if none_sat else ""))
     out.append(f"- **B and C do not saturate (the study: not even by 270,000 env steps): {verdict}.**")
     if all_sat:
         vals = [v for x in all_sat for v in col(P, x, "env_steps_to_ep_len_495")]
         out.append(f"  - {', '.join(all_sat)} saturated with every seed, after {mrange(vals, thousands)} env steps.")
     if some_sat:
-        out.append(f"  - {', '.join(some_sat)} saturated with some seeds only.")
+        for x in some_sat:
+            v = col(P, x, "env_steps_to_ep_len_495")
+            out.append(f"  - {x} saturated with {sum(y is not None for y in v)} of {len(v)} seeds.")
     if none_sat:
         out.append(f"  - {', '.join(none_sat)} did not saturate with any seed within 180,000 env steps"
                    + (" (section \"270,000 env steps\" below for the longer horizon)."
@@ -606,31 +637,50 @@ def paper_findings(P, F, get, col, a_specs, bc):
     def msucc(seeds, spec):
         return mean(col(seeds, spec, "success_rate"))
 
+    def su(seeds, spec):
+        return col(seeds, spec, "success_rate")
+
     ranked = sorted(bc, key=lambda x: msucc(P, x))
     out.append(f"- **Ranking in the training room (mean success, paper regime):** "
-               + ", ".join(f"{x} {pct(msucc(P, x))}" for x in ranked) + ".")
+               + ", ".join(f"{x} {pct(msucc(P, x))}" for x in ranked) + ". A finding is called "
+               "reproduced or not only where the seeds' ranges do not overlap, otherwise not resolved.")
+
+    def worst(seeds):
+        others = [v for x in bc if x != "B1" for v in su(seeds, x)]
+        return versus(others, su(seeds, "B1"))
+
+    def c2_next(seeds):
+        rest = [v for x in bc if x not in ("B1", "C2") for v in su(seeds, x)]
+        return versus(rest, su(seeds, "C2"))
+
+    def c_chain(seeds):
+        v = [versus(su(seeds, b), su(seeds, a)) for a, b in (("C2", "C3"), ("C3", "C4"))]
+        c5 = "reproduced" if msucc(seeds, "C5") >= msucc(seeds, "C4") else versus(su(seeds, "C5"), su(seeds, "C4"))
+        v.append(c5)
+        return ("reproduced" if all(x == "reproduced" for x in v) else
+                "not reproduced" if any(x == "not reproduced" for x in v) else
+                "not resolved")
+
     checks = [
-        ("B1/C1 worst", ranked[0] == "B1"),
-        ("C2 next", ranked[1] == "C2"),
-        ("B3 better than C3", msucc(P, "B3") > msucc(P, "C3")),
-        ("B4 slightly better than C4", msucc(P, "B4") > msucc(P, "C4")),
-        ("wider scanning ranges train better within C (C2 < C3 < C4 <= C5)",
-         msucc(P, "C2") < msucc(P, "C3") < msucc(P, "C4") <= msucc(P, "C5")),
+        ("B1/C1 worst", worst),
+        ("C2 next", c2_next),
+        ("B3 better than C3", lambda S: versus(su(S, "B3"), su(S, "C3"))),
+        ("B4 slightly better than C4", lambda S: versus(su(S, "B4"), su(S, "C4"))),
+        ("wider scanning ranges train better within C (C2 < C3 < C4 <= C5)", c_chain),
     ]
-    for name, ok in checks:
-        fast_ok = {
-            "B1/C1 worst": sorted(bc, key=lambda x: msucc(F, x))[0] == "B1",
-            "C2 next": sorted(bc, key=lambda x: msucc(F, x))[1] == "C2",
-            "B3 better than C3": msucc(F, "B3") > msucc(F, "C3"),
-            "B4 slightly better than C4": msucc(F, "B4") > msucc(F, "C4"),
-        }.get(name)
-        tail = "" if fast_ok is None else f" (fast regime: {'reproduced' if fast_ok else 'not reproduced'})"
-        out.append(f"  - {name}: {'reproduced' if ok else 'not reproduced'}{tail}.")
-    a_train = {x: mean(col(P, x, "total_score")) for x in a_specs}
-    best = max(a_train, key=a_train.get)
-    out.append(f"- **A1 has the highest total score: {'reproduced' if best == 'A1' else 'not reproduced'}.** "
+    for name, f in checks:
+        out.append(f"  - {name}: {f(P)} (fast regime: {f(F)}).")
+    a_train = {x: col(P, x, "total_score") for x in a_specs}
+    best = max(a_train, key=lambda x: mean(a_train[x]))
+    a1 = a_train["A1"]
+    a1_verdict = ("reproduced" if all(min(a1) > max(a_train[x]) for x in a_specs if x != "A1") else
+                  "not reproduced" if any(min(a_train[x]) > max(a1) for x in a_specs if x != "A1") else
+                  "not resolved (the seeds' ranges overlap)")
+    out.append(f"- **A1 has the highest total score: {a1_verdict}.** "
                f"Mean training-room scores (reset): "
-               + ", ".join(f"{x} {a_train[x]:,.0f}" for x in a_specs) + ".")
+               + ", ".join(f"{x} {mean(a_train[x]):,.0f}" for x in a_specs)
+               + f"; the highest mean is {best}'s, and the five lie within "
+               f"{100 * (max(mean(v) for v in a_train.values()) / min(mean(v) for v in a_train.values()) - 1):.1f}% of each other.")
     return out
 
 
@@ -645,14 +695,27 @@ def long_horizon_section(P, get, col):
     L = [{"rows": {(r["spec"], r["world"]): r for r in rows if r["seed"] == sd}, "prov": prov}
          for sd in sorted({r["seed"] for r in rows})]
     specs = [x for x in SPECS if any(get(s, x) is not None for s in L)]
+    # Which specs qualified: none of their 180,000-step seeds saturated (the seeds known when the
+    # 270,000-step runs started are named in their provenance note; all seeds now).
+    long_seeds_started = prov.get("based_on_seeds", [1, 2])
+    now_none = {x for x in SPECS if not x.startswith("A")
+                and all(v is None for v in col(P, x, "env_steps_to_ep_len_495"))}
+    # The comparisons at 180,000 use the same seeds as the 270,000-step runs.
+    L_seeds = {r["seed"] for r in rows}
+    P = [s for s in P if s["prov"]["seed"] in L_seeds]
     out = [
         "",
         f"## 270,000 env steps (§3.1), {n_seeds(len(L))}",
         "",
-        "The study discusses whether B and C saturate by 270,000 env steps. The specs that had not "
-        "saturated with every seed within 180,000 env steps trained again for 270,000 under the same "
-        "regime (exploration over the first 10%, now 27,000 env steps), then were evaluated in the "
-        "training room.",
+        "The study discusses whether B and C saturate by 270,000 env steps. "
+        + ", ".join(specs) + " trained again for 270,000 env steps under the same regime "
+        "(exploration over the first 10%, now 27,000 env steps), then were evaluated in the training "
+        "room: the specs that had not saturated with any seed within 180,000 env steps when these "
+        f"runs were started (seeds {', '.join(str(sd) for sd in sorted(long_seeds_started))})"
+        + (f"; {', '.join(now_none - set(specs))} did not saturate with the later seeds either and "
+           "was not rerun" if now_none - set(specs) else "")
+        + (f"; {', '.join(set(specs) - now_none)} saturated with a later seed" if set(specs) - now_none else "")
+        + ".",
         "",
     ]
     out += [
@@ -660,7 +723,7 @@ def long_horizon_section(P, get, col):
         f"{prov['started_utc']}-{prov['ended_utc'][-5:]} UTC, {mmss(prov['study_wall_s'])}; {prov['machine']}; "
         f"data in `{LONG_DIR.split('/', 2)[2]}/`.",
         "",
-        "| spec | saturated within 270,000 | env steps to saturation | greedy criterion | success at 270,000 | collisions | success at 180,000 | training wall-clock |",
+        "| spec | saturated within 270,000 | env steps to saturation | greedy criterion | success at 270,000 | collisions | success at 180,000, same seeds | training wall-clock |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     one = lambda v: f"{v:.1f}".rstrip("0").rstrip(".")
@@ -668,7 +731,8 @@ def long_horizon_section(P, get, col):
     for x in specs:
         sat = col(L, x, "env_steps_to_ep_len_495")
         hit = [v for v in sat if v is not None]
-        late += [v for v in hit if v > 180_000]
+        if any(v > 180_000 for v in hit):
+            late.append(x)
         out.append(f"| {x} | {len(hit)} of {len(sat)} | {sat_cell(sat)} | "
                    f"{sat_cell(col(L, x, 'env_steps_to_greedy_ep_len_495'))} | "
                    f"{mrange(col(L, x, 'success_rate'), pct)} | {mrange(col(L, x, 'collisions'), one)} | "
@@ -683,10 +747,10 @@ def long_horizon_section(P, get, col):
                    + ("them" if len(never) > 1 else "it") + " under its own regime.")
     if some:
         out.append(f"- {', '.join(some)} saturated with at least one seed within 270,000 env steps"
-                   + (f" ({len(late)} of them after 180,000)" if late else "") + ".")
+                   + (f" ({', '.join(late)} only after 180,000)" if late else "") + ".")
     gain = [mean(col(L, x, "success_rate")) - mean(col(P, x, "success_rate")) for x in specs]
     out.append(f"- Greedy success in the training room changed by {span([100 * g for g in gain], lambda v: f'{v:+.1f}')} "
-               "percentage points against the 180,000-step runs (means over the seeds).")
+               f"percentage points against the 180,000-step runs of the same seeds ({n_seeds(len(P))}; means).")
     return out
 
 
@@ -717,7 +781,7 @@ def geometry_section(P, get):
         "study above.",
         "",
         f"- Command: `{prov['command']}`, {prov['started_utc']}-{prov['ended_utc'][-5:]} UTC, "
-        f"{mmss(prov['study_wall_s'])}; {prov['machine']}; seed {', '.join(map(str, seeds))}; data in "
+        f"{mmss(prov['study_wall_s'])}; {prov['machine']}; {'seed' if len(seeds) == 1 else 'seeds'} {', '.join(map(str, seeds))}; data in "
         f"`{GEOMETRY_DIR.split('/', 2)[2]}/`.",
         "",
         "| spec | geometry | success | collisions | time-outs | total score (reset) | env steps to saturation | greedy criterion |",
@@ -744,6 +808,7 @@ def geometry_section(P, get):
                        f"{sat_cell([r['env_steps_to_ep_len_495'] for r in rs])} | "
                        f"{sat_cell([r['env_steps_to_greedy_ep_len_495'] for r in rs])} |")
     out += [""]
+    unchanged_ahead = succ.get(("B3", "unchanged"), 0) > succ.get(("C3", "unchanged"), 1)
     for g, desc in [("unchanged", "the unchanged room")] + GEOMETRIES:
         if ("B3", g) not in succ or ("C3", g) not in succ:
             continue
@@ -756,7 +821,7 @@ def geometry_section(P, get):
                   [r["env_steps_to_ep_len_495"] for x in ("B3", "C3") for r in by.get((x, g), [])])
         out.append(
             f"- `{g}`: B3 {pct(b3)} against C3 {pct(c3)}, so B3 is "
-            f"{('better than' if g == 'unchanged' else 'still better than') if b3 > c3 else 'no better than'} C3"
+            f"{('better than' if g == 'unchanged' or not unchanged_ahead else 'still better than') if b3 > c3 else 'no better than'} C3"
             + ("" if a1 is None else f"; A1 {pct(a1)}")
             + f"; A1 saturated in {sum(v is not None for v in sat_a1)} of {len(sat_a1)} trainings"
             + f", B3 and C3 in {sum(v is not None for v in sat_bc)} of {len(sat_bc)}.")
@@ -775,17 +840,22 @@ def geometry_section(P, get):
            and any(v is not None for v in sat_of(x, g))]
     drop = {g: [succ[(x, "unchanged")] - succ[(x, g)] for x in specs if (x, g) in succ and (x, "unchanged") in succ]
             for g, _ in GEOMETRIES}
-    out += ["", f"**The B/C ranking (B3 better than C3) {'holds under every setting' if kept else 'does not hold under every setting'}.**"
-            " One seed per setting: differences of a few points are within the seed-to-seed spread of "
-            "the study above."]
+    margins = [100 * (succ[("B3", g)] - succ[("C3", g)]) for g, _ in [("unchanged", "")] + GEOMETRIES
+               if ("B3", g) in succ and ("C3", g) in succ]
+    c3_spread = [get(s, "C3")["success_rate"] for s in P if get(s, "C3") is not None]
+    out += ["", f"**B3 {'was ahead of' if kept else 'was not always ahead of'} C3 under every setting with "
+            f"seed {', '.join(map(str, seeds))}** (margins {span(margins, lambda v: f'{v:.1f}')} points). "
+            "One seed per setting, so this is an indication, not a ranking: C3's own success in the "
+            f"unchanged room spans {span([100 * v for v in c3_spread], lambda v: f'{v:.1f}')}% over the "
+            f"study's {n_seeds(len(c3_spread))}."]
     sat_txt = ("**Saturation changes:** " + "; ".join(
         f"{x} no longer saturates with `{g}`" for x, g in lost) + "".join(
         f"; {x} saturates with `{g}` but not in the unchanged room" for x, g in won) + "."
         if lost or won else "**Saturation does not change** under any setting.")
-    out += ["", sat_txt + " Success falls by "
-            + "; ".join(f"{span([100 * v for v in drop[g]], lambda v: f'{v:.1f}')} points with `{g}`"
+    out += ["", sat_txt + " Success changes by "
+            + "; ".join(f"{span([-100 * v for v in drop[g]], lambda v: f'{v:+.1f}')} points with `{g}`"
                         for g, _ in GEOMETRIES if drop[g])
-            + " (A1, B3, C3; the unchanged room's success minus the harder one's)."]
+            + " (A1, B3, C3; the harder room's success minus the unchanged one's)."]
     return out
 
 
@@ -800,7 +870,7 @@ def dynamic_section(P, F, get, col, a_specs):
     out = [
         "## The dynamic world (issue 13, item 5)",
         "",
-        "Table 5's scores drop from the unseen static to the unseen dynamic world; ours barely do. "
+        "INTRO "
         "Drop = static score - dynamic score (mean over the seeds; the study's under its own score "
         "definition, ours under `reset`), and the dynamic world's collisions per evaluation:",
         "",
@@ -817,6 +887,12 @@ def dynamic_section(P, F, get, col, a_specs):
         out.append(f"| {x} | {t5s[1] - t5d[1]:,} | {failed:.1f} | {dp:,.0f} | "
                    f"{mrange(col(P, x, 'collisions', 'unseen-dynamic'), lambda v: f'{v:.1f}'.rstrip('0').rstrip('.'))} | "
                    f"{df:,.0f} | {mrange(col(F, x, 'collisions', 'unseen-dynamic'), lambda v: f'{v:.1f}'.rstrip('0').rstrip('.'))} |")
+    bigger = [x for x in a_specs if drops[x][0] > drops[x][1]]
+    smaller = [x for x in a_specs if x not in bigger]
+    intro = ("Table 5's scores drop from the unseen static to the unseen dynamic world by more than "
+             "ours do under the paper's regime for " + (", ".join(bigger) if bigger else "no A spec")
+             + (f" (not for {', '.join(smaller)})" if smaller and bigger else "") + ".")
+    out[2] = out[2].replace("INTRO", intro)
     out += [
         "",
         "Where our scores come from: each evaluation's total split into the reward's terms "
@@ -838,22 +914,24 @@ def dynamic_section(P, F, get, col, a_specs):
     if deltas:
         dp = [d["progress"] for d in deltas]
         do = [d["obstacle"] for d in deltas]
+        dg = [d["goal"] for d in deltas]
         out += [
             "",
             f"Dynamic minus static over A1..A5: progress {span(dp, lambda v: f'{v:+,.0f}')}, obstacle "
-            f"{span(do, lambda v: f'{v:+,.0f}')}, goal 0 (every evaluation reached its 100 targets).",
+            f"{span(do, lambda v: f'{v:+,.0f}')}, goal {span(dg, lambda v: f'{v:+,.0f}')}"
+            + (" (every evaluation reached its 100 targets)." if all(v == 0 for v in dg) else "."),
         ]
     out += [
         "",
-        "**Why ours barely drop.** Under `reset` a failed attempt costs nothing that a success would "
-        "have earned: the robot's progress toward the target it collided on stays paid "
-        "(20 x the distance it covered), and the restart from the origin draws a new target whose "
-        "approach pays R_d again, so collisions in the dynamic world add attempts, each with its own "
-        "progress reward, while the 100 reached targets still pay 100 x R_g. The obstacle term is "
-        "a difference of potentials (eq. 7) along each reading, so it telescopes: approaching an "
-        "obstacle costs what moving away refunds, and only readings that leave the 2 m zone (no "
-        "refund) or end an attempt near an obstacle cost anything net. Movers passing the robot "
-        "therefore cost little, and a collision's own reading costs at most "
+        "**Why the drops are small here.** The reward has no collision term: a collision only ends an "
+        "attempt. The progress that attempt made stays paid (20 x the distance it covered toward its "
+        "target), the restart from the origin draws a new target, and the 100 reached targets still "
+        "pay 100 x R_g. What the dynamic world costs here is therefore the two other terms: less "
+        "progress (the table above: detours around movers, and attempts cut short) and more obstacle "
+        "penalty. The obstacle term is a difference of potentials (eq. 7) along each reading, so it "
+        "telescopes: approaching an obstacle costs what moving away refunds, and only readings that "
+        "leave the 2 m zone (no refund) or end an attempt near an obstacle cost anything net. Movers "
+        "passing the robot therefore cost little, and a collision's own reading costs at most "
         f"1/2 (1/r - 1/2)^2 = {0.5 * (1 / 0.15 - 0.5) ** 2:.0f} at our robot radius r = 0.15 m.",
         "",
         "**What the study's drop would need.** "
