@@ -10,7 +10,7 @@
 #!
 #! Every number in the report is computed here from those files, or is a named constant below
 #! (the paper's own figures, code constants of navfleet). The prose around the numbers is fixed
-#! text; the words that depend on numbers ("a collision policy", "never left it", "half of") are
+#! text; the words that depend on numbers ("a collision policy", "never", "half of") are
 #! decided here, and a sentence the data no longer support stops the script with exit status 1
 #! and a message naming it. Where a number needs a training curve (periodic evaluations, entropy
 #! over time, when the return levelled off), it comes from the run's curves.json; runs without one
@@ -468,6 +468,36 @@ def collision_share(x):
     return x["eval_collisions"] / x["eval_attempts"]
 
 
+def timeout_share(x):
+    return x["eval_timeouts"] / x["eval_attempts"]
+
+
+# The tables of a world file that describe the world (the reward and observation tables are left
+# out: fleet-sparse changes the reward in the same world).
+WORLD_TABLES = ("world", "robot", "lidar", "episode")
+_worlds = {}
+
+
+def subset(want, have):
+    """Every key of want has the same value in have (tables compared key by key)."""
+    if isinstance(want, dict):
+        return isinstance(have, dict) and all(k in have and subset(v, have[k])
+                                              for k, v in want.items())
+    if isinstance(want, list):
+        return (isinstance(have, list) and len(want) == len(have) and
+                all(subset(a, b) for a, b in zip(want, have)))
+    return want == have
+
+
+def in_world(r, world_file):
+    """The run's resolved config.toml has every world, robot, LiDAR and episode setting of
+    world_file."""
+    if world_file not in _worlds:
+        _worlds[world_file] = read_toml(os.path.join(ROOT, world_file))
+    w = _worlds[world_file]
+    return all(subset(w.get(t, {}), cfg(r, f"env.{t}", {})) for t in WORLD_TABLES)
+
+
 def mean_pair_distance(w, h):
     """Mean distance between two uniform points in a w x w square."""
     need(w == h, "the arena is square (the typical distance below assumes it)")
@@ -591,8 +621,8 @@ def code_advantage_summary(short, long_):
          f"the {s_min}-minute code-advantage run left the collision policy "
          f"(final greedy success >= {pct(LEFT_SUCCESS, 0)})")
     need(xl["eval_success_rate"] < COLLISION_SUCCESS,
-         f"the {l_min}-minute code-advantage run ends at the collision policy (final greedy "
-         f"success < {pct(COLLISION_SUCCESS, 0)})")
+         f"the {l_min}-minute code-advantage run ends below {pct(COLLISION_SUCCESS, 0)} greedy "
+         "success")
     ev = evals(short)
     if ev:
         exc = excursions(ev)
@@ -617,22 +647,27 @@ def code_advantage_summary(short, long_):
                  f"    (`fleet-code-advantage/eval_success.png`; the last periodic greedy evaluation "
                  f"gave {pct_auto(last)},",
                  f"    the final checkpoint {pct_auto(xs['eval_success_rate'])});")
+    # How the long run ended: "the collision policy" only when collision_policy() holds.
+    if collision_policy(xl):
+        end = (f"ended at the collision policy ({pct_auto(xl['eval_success_rate'])} greedy "
+               f"success, {pct(collision_share(xl), 0)} of attempts ending in a collision)")
+    else:
+        end = (f"ended at {pct_auto(xl['eval_success_rate'])} greedy success, with "
+               f"{pct(timeout_share(xl), 0)} of attempts timing out and "
+               f"{pct(collision_share(xl), 0)} ending in a collision")
     evl = evals(long_)
     if evl:
         top = max(x[2] for x in evl)
-        need(top < LEFT_SUCCESS, f"the {l_min}-minute run's periodic success stayed below "
-             f"{pct(LEFT_SUCCESS, 0)} (it reached {pct_auto(top)})")
-        second = (f"  - a {l_min}-minute run with the same settings never left it (periodic success "
-                  f"at most {pct_auto(top)}, {pct_auto(xl['eval_success_rate'])} at",
-                  "    the end).")
+        # "never" only when every periodic evaluation of curves.json is below LEFT_SUCCESS.
+        periodic = (f"periodic greedy success never reached {pct(LEFT_SUCCESS, 0)}, at most "
+                    f"{pct_auto(top)}" if top < LEFT_SUCCESS else
+                    f"periodic greedy success reached {pct_auto(top)} on the way")
+        second = (f"  - a {l_min}-minute run with the same settings {end} ({periodic}).",)
     else:
         last = long_["summary"]["last_counters"]["eval_success"]
-        need(last < LEFT_SUCCESS, f"the {l_min}-minute run's last periodic evaluation is below "
-             f"{pct(LEFT_SUCCESS, 0)}")
-        second = (f"  - a {l_min}-minute run with the same settings never left it (periodic success "
-                  "low throughout,",
-                  "    `pointpairs-a2c-long/fleet-code-advantage/eval_success.png`; "
-                  f"{pct_auto(xl['eval_success_rate'])} at the end).")
+        second = (f"  - a {l_min}-minute run with the same settings {end} (the last periodic "
+                  f"greedy evaluation gave {pct_auto(last)}; the curve is in",
+                  "    `pointpairs-a2c-long/fleet-code-advantage/eval_success.png`).")
     return list(first) + list(second)
 
 
@@ -649,16 +684,19 @@ def summary(D):
     need(cfg(sparse, "env.reward.distance_gain") == 0, "fleet-sparse runs with K = 0")
     need(xs["eval_success_rate"] >= LEFT_SUCCESS, "fleet-sparse learns to reach")
     need(xl["episodes"] >= PAPER_EPISODES, "paper-loop trains the paper's episode count")
+    need(xl["learner_s_to_episode_1000"] is not None and xf["learner_s_to_episode_1000"] is not None,
+         "both loops reached episode 1000")
     fleet_min = minutes(cfg(fleet, "run.max_seconds"))
     ep_len = [r["summary"]["last_counters"]["ep_len"] for r in (loop, fleet)]
     lvl = level_off(sparse)
     level_text = (f"Its returns level off after about {lvl[0] / 60:.0f} minutes." if lvl else
                   "Its returns level off well before the end (`fleet-sparse/episode_return.png`).")
     return [
-        f"**Summary.** With the paper's settings, navfleet trains {PAPER_EPISODES} episodes in "
-        f"{f0(xl['train_wall_s'])} s with the paper's",
-        f"own loop (one world, one update per step), or in {f0(xf['learner_s_to_episode_1000'])} s "
-        "with the fleet. The accumulated reward rises",
+        f"**Summary.** With the paper's settings, navfleet's learner reaches episode "
+        f"{PAPER_EPISODES} after {f0(xl['learner_s_to_episode_1000'])} s with the paper's",
+        f"own loop (one world, one update per step), or after {f0(xf['learner_s_to_episode_1000'])} s "
+        f"with the fleet (learner time to episode {PAPER_EPISODES} in both; see Results). The "
+        "accumulated reward rises",
         f"from about {f0(xl['return_first_100'])} to about {f0(xl['return_901_1000'])} within those "
         f"{PAPER_EPISODES} episodes, which looks like Fig. 2b's convergence.",
         "The evaluation shows what was learned: **a collision policy.** The agent drives into an",
@@ -999,7 +1037,7 @@ def evidence(D):
     ] + ent + [
         f"- Greedy evaluation ends {pct_span([collision_share(xl), collision_share(xf)], 0)} of "
         "attempts in a collision; the few targets it",
-        f"  reaches take {span(steps, f0)} steps on average.",
+        f"  reaches take {span(steps, f1)} steps on average.",
         "",
     ]
 
@@ -1010,8 +1048,12 @@ def argument(D):
     xf, xs = fleet["result"], sparse["result"]
     geo = geometry(loop)
     need(geo["p_cross"] > 0.5, "a straight run crosses an obstacle more often than not")
-    k_runs = [r for D_ in (D[MAIN], D[LONG], D[STRICT]) for r in D_["runs"]
-              if cfg(r, "env.reward.distance_gain") != 0]
+    stored = [r for D_ in (D[MAIN], D[LONG], D[STRICT]) for r in D_["runs"]]
+    # The runs with K < 0 in the main runs' world (read from each run's config.toml), so a
+    # different world (the author's) does not enter the range.
+    k_runs = [r for r in stored if cfg(r, "env.reward.distance_gain") != 0 and
+              in_world(r, WORLD_FILE)]
+    need(all(cfg(r, "env.reward.distance_gain") < 0 for r in k_runs), "K != 0 means K < 0")
     first100 = [r["result"]["return_first_100"] for r in k_runs]
     fleet_k = [r for r in k_runs if r["name"].startswith("fleet")]
     wander901 = [r["result"]["return_901_1000"] for r in fleet_k]
@@ -1044,7 +1086,8 @@ def argument(D):
         f"  steps' cost, about {f0(xf['return_last_1000'])} here (`fleet`, the last 1000 episodes).",
         "- Wandering, which is what the initial policy does, costs more: the first 100 episodes of "
         "the",
-        f"  runs with K < 0 average {span(first100, f1)}, and episodes 901-1000 of the fleet runs "
+        f"  runs with K < 0 in `{os.path.basename(WORLD_FILE)}` ({len(k_runs)} runs) average "
+        f"{span(first100, f1)}, and episodes 901-1000 of the fleet runs "
         f"(all within their first {f0(t901)} s) {span(wander901, f1)}.",
         f"- Reaching a goal {geo['typical']} m away costs about {geo['typical']} m / "
         f"{g(geo['step'])} m * {g(geo['mean_cost'])} = {g(geo['reach_cost'])} in distance terms, "
@@ -1056,8 +1099,7 @@ def argument(D):
         "",
         "A2C with a correct baseline therefore climbs to the collision optimum quickly, and nothing "
         "pulls",
-        "it out: entropy is gone before reaching is discovered. In `fleet-sparse`, colliding costs "
-        f"{g(c)}",
+        f"it out. {entropy_sentence(stored)} In `fleet-sparse`, colliding costs {g(c)}",
         "however early it happens, so it no longer pays. The same learner then learns to reach:",
         f"- training return rises from {f0(xs['return_first_100'])} (all collisions) to "
         f"{f1(xs['return_last_1000'])}, i.e. about {pct(reach_share, 0)} of episodes reach",
@@ -1065,6 +1107,45 @@ def argument(D):
         f"- greedy evaluation succeeds {pct_auto(xs['eval_success_rate'])} of the time, with "
         f"{f1(xs['eval_steps_per_target'])} steps per target;",
     ] + level + [""]
+
+
+def runs_label(runs):
+    """'`paper-loop`, `fleet` and the 9 runs of the strict section' (runs outside the strict
+    directory by name, the strict directory's by count)."""
+    names = []
+    for r in runs:
+        if not r["path"].startswith(STRICT + "/"):
+            n = f"`{r['name']}`" + (" (900 s)" if r["path"].startswith(LONG + "/") else "")
+            if n not in names:
+                names.append(n)
+    n_strict = sum(r["path"].startswith(STRICT + "/") for r in runs)
+    if n_strict:
+        names.append(f"the {word(n_strict)} runs of the strict section" if n_strict > 1 else
+                     "one run of the strict section")
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def entropy_sentence(stored):
+    """Where the policy's final entropy is low: the baseline runs with K < 0 (all at the collision
+    policy), split at LOW_ENTROPY. Loss of exploration is offered as the likely explanation only
+    for the low ones; the stored data have no entropy curves, so nothing is said about timing."""
+    base = [r for r in stored if cfg(r, "env.reward.distance_gain") != 0 and
+            cfg(r, "learner.a2c.terminal_advantage", "baseline") == "baseline"]
+    for r in base:
+        need(collision_policy(r["result"]), f"{r['path']} ends at the collision policy")
+    low = [r for r in base if r["result"]["entropy_final"] < LOW_ENTROPY]
+    high = [r for r in base if r["result"]["entropy_final"] >= LOW_ENTROPY]
+    ent = lambda rs: span([r["result"]["entropy_final"] for r in rs], lambda v: f"{v:.3f}")
+    out = []
+    if low:
+        out.append(f"In {runs_label(low)} the final entropy is {ent(low)} nats: the policy is "
+                   "nearly deterministic, and the likely explanation there is that it became so "
+                   "before it found reaching.")
+    if high:
+        out.append(f"In {runs_label(high)} the final entropy is still {ent(high)} nats (of "
+                   f"{math.log(PAPER_ACTIONS):.3f}), so a loss of exploration does not explain "
+                   f"{'those runs' if len(high) > 1 else 'that run'}.")
+    return " ".join(out)
 
 
 def code_advantage_detail(D):
@@ -1129,20 +1210,23 @@ def code_advantage_detail(D):
         ]
     evl = evals(long_)
     if evl:
-        periodic = (f"Periodic greedy success stayed at {pct_span([e[2] for e in evl], 0)} "
-                    f"throughout, with {pct_auto(xl['eval_success_rate'])} at the end.")
+        periodic = (f"Periodic greedy success was {pct_span([e[2] for e in evl], 0)} over the run "
+                    f"(curves.json), with {pct_auto(xl['eval_success_rate'])} at the end.")
     else:
-        periodic = ("Periodic greedy success stayed low throughout "
-                    "(`pointpairs-a2c-long/fleet-code-advantage/eval_success.png`; the last "
-                    f"periodic evaluation gave {pct_auto(long_['summary']['last_counters']['eval_success'])}), "
-                    f"with {pct_auto(xl['eval_success_rate'])} at the end.")
+        periodic = ("The last periodic greedy evaluation gave "
+                    f"{pct_auto(long_['summary']['last_counters']['eval_success'])} (the curve is in "
+                    "`pointpairs-a2c-long/fleet-code-advantage/eval_success.png`), the final "
+                    f"checkpoint {pct_auto(xl['eval_success_rate'])}.")
     need(xl["eval_timeouts"] > 0, "the 900 s run's evaluation has time-outs")
     out += [
         f"   - The same settings for {g(cfg(long_, 'run.max_seconds'))} s "
         f"(`{LONG}/fleet-code-advantage/`): {mega(xl['episodes'])} episodes,",
         f"     {mega(xl['env_steps'])} env steps. {periodic}",
         f"     The entropy fell to {xl['entropy_final']:.3f}, and {xl['eval_timeouts']} of the "
-        f"{xl['eval_attempts']} evaluation attempts timed out.",
+        f"{xl['eval_attempts']} evaluation attempts timed out"
+        + ("." if collision_policy(xl) else
+           f"; only {xl['eval_collisions']} ({pct(collision_share(xl), 0)}) ended in a collision, "
+           "so it did not end at the collision policy."),
         f"     A robot that must move every step and neither collides nor reaches in "
         f"{EVAL_MAX_STEPS} steps is presumably moving back and",
         "     forth; the paths were not inspected.",
@@ -1293,12 +1377,7 @@ def strict(D):
         f"{span([x['return_901_1000'] for x in all_x], f0)}",
         f"  in episodes 901-1000, greedy success {pct_span([x['eval_success_rate'] for x in all_x])}, "
         f"{pct_span([collision_share(x) for x in all_x], 0)} of attempts ending in a collision.",
-        "  The strict runs' greedy evaluations gave the same total score per seed in two sweeps "
-        "(before",
-        "  and after the last fix; the earlier sweep's results were not kept), the unlocked loop's "
-        "did not;",
-        "  the strict trainings themselves are not bit-identical (they stop at slightly different "
-        "step counts).",
+    ] + identical_evals(D) + [
         f"- **The author's world** (strict, {len(author)} seeds) ends the same way: success "
         f"{pct_span([r['result']['eval_success_rate'] for r in author])}, with longer",
         f"  episodes (about {span(author_steps, lambda v: f'{v / 1000:.0f}')}k env steps for "
@@ -1309,6 +1388,47 @@ def strict(D):
         "reports convergence; the reward argument above stands.",
         "",
     ]
+
+
+EVAL_KEYS = ("eval_targets", "eval_attempts", "eval_collisions", "eval_timeouts",
+             "eval_steps_per_target", "eval_total_score")
+
+
+def identical_evals(D):
+    """Which stored runs have identical greedy evaluations (every count, the steps per target and
+    the total score), with the caution that this says nothing about determinism."""
+    stored = [r for d in (MAIN, LONG, STRICT) for r in D[d]["runs"]]
+    groups = {}
+    for r in stored:
+        x = r["result"]
+        need(all(k in x for k in EVAL_KEYS), f"{r['path']}/result.json has the evaluation's "
+             "total score")
+        groups.setdefault(tuple(x[k] for k in EVAL_KEYS), []).append(r)
+    same = [rs for rs in groups.values() if len(rs) > 1]
+    if not same:
+        return ["  No two stored runs have identical greedy evaluations."]
+    label = lambda r: (f"`{r['name']}` seed {seed(r)}" +
+                       (" (unlocked)" if r["name"] == "paper-loop" else "") +
+                       ("" if r["path"].startswith(STRICT + "/") else
+                        f" (`{r['path'].split('/')[0]}/`)"))
+    out = []
+    for rs in same:
+        x = rs[0]["result"]
+        steps = [r["result"]["env_steps"] for r in rs]
+        ents = [r["result"]["entropy_final"] for r in rs]
+        need(len(set(steps)) == len(rs), f"the trainings of {', '.join(r['path'] for r in rs)} "
+             "differ")
+        out.append(
+            f"  {' and '.join(label(r) for r in rs)} have bit-identical greedy evaluations "
+            f"({x['eval_targets']}/{x['eval_attempts']} targets, total score "
+            f"{x['eval_total_score']!r}), although their trainings differ "
+            f"({' and '.join(f'{v:,}' for v in steps)} env steps, final entropy "
+            f"{' and '.join(f'{v:.3f}' for v in ents)}).")
+    many = len(same) > 1 or len(same[0]) > 2
+    out.append(f"  This suggests that {'these' if many else 'both'} greedy policies reduce to the "
+               "same fixed behaviour in the evaluation worlds, so equal evaluation scores do not "
+               "show that training (or evaluation) is deterministic.")
+    return out
 
 
 def strict_provenance(D):
@@ -1364,10 +1484,22 @@ def limits(D):
     first3 = [run(M, n)["result"] for n in ("paper-loop", "fleet", "fleet-sparse")]
     need(all(x["eval_timeouts"] == 0 for x in first3), "no time-outs in the first three runs")
     fleet_drop = xf["segments_dropped"] * cfg(fleet, "learner.a2c.n_steps") / xf["env_steps"]
+    # Whether paper-loop-strict reproduces the paper's lag 0, from its runs' policy_lag_max.
+    locked = seeds_of(S, "paper-loop-strict")
+    need(locked and all(r["result"]["policy_lag_max"] is not None for r in locked),
+         "the paper-loop-strict runs record their policy lag")
+    lag_runs = [r for r in locked if r["result"]["policy_lag_max"] > 0]
+    if not lag_runs:
+        reproduces = f"reproduces it in all {word(len(locked))} of its runs"
+    else:
+        top = max(r["result"]["policy_lag_max"] for r in lag_runs)
+        which = ", ".join(f"seed {seed(r)}" for r in lag_runs)
+        reproduces = (f"reproduces it, apart from a maximum lag of {top} in {word(len(lag_runs))} of "
+                      f"its {word(len(locked))} runs ({which})")
     return [
         "## Limits and known gaps",
         "",
-        f"- **One seed per run** (and one repeat of `fleet-code-advantage`, "
+        f"- **One seed per run in the main table** (and one repeat of `fleet-code-advantage`, "
         f"{g(cfg(long_, 'run.max_seconds'))} s, which disagreed with the",
         f"  {g(cfg(code, 'run.max_seconds'))} s run).",
         "- **`paper-loop` is not strictly on-policy.** The actor runs ahead of the per-step "
@@ -1383,7 +1515,7 @@ def limits(D):
         f"({span([r['result']['policy_lag_mean_final'] for r in unlocked], f0)} in the "
         f"{date(window(S, [r['dir'] for r in unlocked])[0])} reruns above).",
         "",
-        "  The paper's loop has lag 0: `paper-loop-strict` (section above) reproduces it.",
+        f"  The paper's loop has lag 0: `paper-loop-strict` (section above) {reproduces}.",
         "- **Greedy evaluation.** The paper's `test()` samples from the policy. The argmax of a "
         "stochastic",
         "  policy can oscillate. The 0 time-outs show that did not happen in the first three runs; "
