@@ -721,7 +721,7 @@ def long_horizon_section(P, get, col):
     out += [
         f"- {'Seed' if len(L) == 1 else 'Seeds'} {', '.join(str(sd) for sd in sorted({r['seed'] for r in rows}))}: `{prov['command']}`, "
         f"{prov['started_utc']}-{prov['ended_utc'][-5:]} UTC, {mmss(prov['study_wall_s'])}; {prov['machine']}; "
-        f"data in `{LONG_DIR.split('/', 2)[2]}/`.",
+        f"data in `{LONG_DIR.split('/', 2)[2]}/`." + (f" {prov['note']}" if prov.get("note") else ""),
         "",
         "| spec | saturated within 270,000 | env steps to saturation | greedy criterion | success at 270,000 | collisions | success at 180,000, same seeds | training wall-clock |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
