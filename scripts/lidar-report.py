@@ -893,6 +893,12 @@ def dynamic_section(P, F, get, col, a_specs):
              "ours do under the paper's regime for " + (", ".join(bigger) if bigger else "no A spec")
              + (f" (not for {', '.join(smaller)})" if smaller and bigger else "") + ".")
     out[2] = out[2].replace("INTRO", intro)
+    tm = {(x, w): terms_mean(P, col, x, w) for x in a_specs for w in ("unseen-static", "unseen-dynamic")}
+    dps = [tm[(x, "unseen-dynamic")]["progress"] - tm[(x, "unseen-static")]["progress"] for x in a_specs
+           if tm[(x, "unseen-dynamic")] and tm[(x, "unseen-static")]]
+    progress_txt = ("less progress (detours around movers, and attempts cut short)" if all(v < 0 for v in dps)
+                    else f"progress, which changes by {span(dps, lambda v: f'{v:+,.0f}')} (mean over the seeds; "
+                         "detours and cut-short attempts pay less, extra attempts pay more)")
     out += [
         "",
         "Where our scores come from: each evaluation's total split into the reward's terms "
@@ -926,8 +932,8 @@ def dynamic_section(P, F, get, col, a_specs):
         "**Why the drops are small here.** The reward has no collision term: a collision only ends an "
         "attempt. The progress that attempt made stays paid (20 x the distance it covered toward its "
         "target), the restart from the origin draws a new target, and the 100 reached targets still "
-        "pay 100 x R_g. What the dynamic world costs here is therefore the two other terms: less "
-        "progress (the table above: detours around movers, and attempts cut short) and more obstacle "
+        "pay 100 x R_g. What the dynamic world changes here is therefore the two other terms: "
+        "PROGRESS and more obstacle "
         "penalty. The obstacle term is a difference of potentials (eq. 7) along each reading, so it "
         "telescopes: approaching an obstacle costs what moving away refunds, and only readings that "
         "leave the 2 m zone (no refund) or end an attempt near an obstacle cost anything net. Movers "
@@ -937,6 +943,7 @@ def dynamic_section(P, F, get, col, a_specs):
         "**What the study's drop would need.** "
         + per_failure_text(P, col, a_specs),
     ]
+    out = [l.replace("PROGRESS", progress_txt) for l in out]
     out += score_terms_section()
     return out
 
