@@ -31,6 +31,8 @@ import sys
 import textwrap
 from datetime import datetime
 
+from reportlib import write_or_check
+
 try:
     import tomllib  # Python 3.11+
 except ImportError:  # older Pythons: the small reader below
@@ -1591,19 +1593,7 @@ def main():
     except Stale as e:
         sys.exit(f"pointpairs-report: the data no longer support the report: {e}. Rerun or edit "
                  "scripts/pointpairs-report.py.")
-    if check:
-        try:
-            with open(OUT) as f:
-                stale = f.read() != text
-        except OSError:
-            stale = True
-        if stale:
-            sys.exit(f"{os.path.relpath(OUT, ROOT)} is stale: run scripts/pointpairs-report.py")
-        return
-    tmp = OUT + ".tmp"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, OUT)
+    write_or_check(OUT, text, check, "scripts/pointpairs-report.py", ROOT)
 
 
 if __name__ == "__main__":
