@@ -17,6 +17,8 @@ import json
 import os
 import sys
 
+from reportlib import write_or_check
+
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 OUT = os.path.join(ROOT, "docs/results/lidar-study.md")
 OUT_PAPER = os.path.join(ROOT, "docs/results/lidar-study-paper.md")
@@ -867,24 +869,14 @@ def terms_mean(seeds, col, spec, world):
 
 
 def dynamic_section(P, F, get, col, a_specs):
-    out = [
-        "## The dynamic world (issue 13, item 5)",
-        "",
-        "INTRO "
-        "Drop = static score - dynamic score (mean over the seeds; the study's under its own score "
-        "definition, ours under `reset`), and the dynamic world's collisions per evaluation:",
-        "",
-        "| spec | Table 5 drop | Table 5 failed attempts | drop, paper regime | collisions, paper regime | drop, fast regime | collisions, fast regime |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    drops = {}
+    rows, drops = [], {}
     for x in a_specs:
         t5s, t5d = TABLE5["unseen-static"][x], TABLE5["unseen-dynamic"][x]
         failed = 100 / (t5d[0] / 100) - 100
         dp = mean(col(P, x, "total_score", "unseen-static")) - mean(col(P, x, "total_score", "unseen-dynamic"))
         df = mean(col(F, x, "total_score", "unseen-static")) - mean(col(F, x, "total_score", "unseen-dynamic"))
         drops[x] = (t5s[1] - t5d[1], dp, df)
-        out.append(f"| {x} | {t5s[1] - t5d[1]:,} | {failed:.1f} | {dp:,.0f} | "
+        rows.append(f"| {x} | {t5s[1] - t5d[1]:,} | {failed:.1f} | {dp:,.0f} | "
                    f"{mrange(col(P, x, 'collisions', 'unseen-dynamic'), lambda v: f'{v:.1f}'.rstrip('0').rstrip('.'))} | "
                    f"{df:,.0f} | {mrange(col(F, x, 'collisions', 'unseen-dynamic'), lambda v: f'{v:.1f}'.rstrip('0').rstrip('.'))} |")
     bigger = [x for x in a_specs if drops[x][0] > drops[x][1]]
@@ -892,7 +884,15 @@ def dynamic_section(P, F, get, col, a_specs):
     intro = ("Table 5's scores drop from the unseen static to the unseen dynamic world by more than "
              "ours do under the paper's regime for " + (", ".join(bigger) if bigger else "no A spec")
              + (f" (not for {', '.join(smaller)})" if smaller and bigger else "") + ".")
-    out[2] = out[2].replace("INTRO", intro)
+    out = [
+        "## The dynamic world (issue 13, item 5)",
+        "",
+        f"{intro} Drop = static score - dynamic score (mean over the seeds; the study's under its own "
+        "score definition, ours under `reset`), and the dynamic world's collisions per evaluation:",
+        "",
+        "| spec | Table 5 drop | Table 5 failed attempts | drop, paper regime | collisions, paper regime | drop, fast regime | collisions, fast regime |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ] + rows
     tm = {(x, w): terms_mean(P, col, x, w) for x in a_specs for w in ("unseen-static", "unseen-dynamic")}
     dps = [tm[(x, "unseen-dynamic")]["progress"] - tm[(x, "unseen-static")]["progress"] for x in a_specs
            if tm[(x, "unseen-dynamic")] and tm[(x, "unseen-static")]]
@@ -933,7 +933,7 @@ def dynamic_section(P, F, get, col, a_specs):
         "attempt. The progress that attempt made stays paid (20 x the distance it covered toward its "
         "target), the restart from the origin draws a new target, and the 100 reached targets still "
         "pay 100 x R_g. What the dynamic world changes here is therefore the two other terms: "
-        "PROGRESS and more obstacle "
+        f"{progress_txt} and more obstacle "
         "penalty. The obstacle term is a difference of potentials (eq. 7) along each reading, so it "
         "telescopes: approaching an obstacle costs what moving away refunds, and only readings that "
         "leave the 2 m zone (no refund) or end an attempt near an obstacle cost anything net. Movers "
@@ -943,7 +943,6 @@ def dynamic_section(P, F, get, col, a_specs):
         "**What the study's drop would need.** "
         + per_failure_text(P, col, a_specs),
     ]
-    out = [l.replace("PROGRESS", progress_txt) for l in out]
     out += score_terms_section()
     return out
 
@@ -1026,19 +1025,7 @@ def main():
     if paper:
         outputs.append((OUT_PAPER, render_paper(paper, [os.path.join(ROOT, d) for d in FAST_DIRS])))
     for path, text in outputs:
-        if check:
-            try:
-                with open(path) as f:
-                    stale = f.read() != text
-            except OSError:
-                stale = True
-            if stale:
-                sys.exit(f"{os.path.relpath(path, ROOT)} is stale: run scripts/lidar-report.py")
-            continue
-        tmp = path + ".tmp"
-        with open(tmp, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
+        write_or_check(path, text, check, "scripts/lidar-report.py", ROOT)
 
 
 if __name__ == "__main__":
