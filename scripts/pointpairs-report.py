@@ -1321,12 +1321,14 @@ def strict(D):
         lag_text.append(f"`{r['name']}` seed {seed(r)}{windows}")
     clean = len(strict_runs) - len(lagging)
     if lagging:
+        before_fix = all(strict_session_start(D, r) < LAG_RACE_FIXED_UTC for r in lagging)
         lag_sentence = [
             f"  steps) and dropped nothing. The policy lag was 0 throughout in {clean} of the "
             f"{len(strict_runs)} strict runs; in",
             f"  {' and '.join(lag_text)} at least one update trained on a step acted one version "
             "late (maximum",
-            "  lag 1; the cause is not found).",
+            "  lag 1). " + LAG_RACE if before_fix else
+            "  lag 1, in a run made after the fix of the race that caused it before: cause not found).",
         ]
     else:
         lag_sentence = ["  steps) and dropped nothing. The policy lag was 0 throughout in every "
@@ -1433,6 +1435,25 @@ def identical_evals(D):
     return out
 
 
+# The policy lag of 1 seen in strict runs came from a race fixed on 2026-12-23: the learner's
+# ingest thread counted a batch as received only after staging it, so a pacing level sent just
+# after an update could undercount the received steps and grant a second step with the old
+# weights. Runs started before the fix may show it; a lag in a later run is not explained.
+LAG_RACE_FIXED_UTC = "2026-12-23T16:00Z"
+LAG_RACE = ("These runs predate the fix of its cause (2026-12-23): the learner counted a batch as "
+            "received only after staging it, so a pacing level sent just after an update could "
+            "undercount the received steps and let the actor take a second step with the old "
+            "weights.")
+
+
+def strict_session_start(D, r):
+    """When the session that made run `r` of the strict directory started (ISO UTC)."""
+    for s in D[STRICT]["prov"]["sessions"]:
+        if r["dir"] in s["runs"]:
+            return s["started_utc"]
+    raise Stale(f"{D[STRICT]['name']}/provenance.json names no session of {r['path']}")
+
+
 def strict_provenance(D):
     """'Command: `...` (the `paper-loop` rows D T0-T1 UTC, ..., same machine, one run at a time).'"""
     S = D[STRICT]
@@ -1496,8 +1517,10 @@ def limits(D):
     else:
         top = max(r["result"]["policy_lag_max"] for r in lag_runs)
         which = ", ".join(f"seed {seed(r)}" for r in lag_runs)
+        fixed = all(strict_session_start(D, r) < LAG_RACE_FIXED_UTC for r in lag_runs)
         reproduces = (f"reproduces it, apart from a maximum lag of {top} in {word(len(lag_runs))} of "
-                      f"its {word(len(locked))} runs ({which})")
+                      f"its {word(len(locked))} runs ({which}" +
+                      ("; a race since fixed, see above)" if fixed else ")"))
     return [
         "## Limits and known gaps",
         "",

@@ -341,11 +341,11 @@ fn a_config_error_exits_non_zero_before_spawning_anything() {
 
 /// Strict on-policy lock-step (`learner.a2c.lock_step`, the point-pairs paper's own loop: one
 /// world, an update after every step): every env step is trained on exactly once, by the weights
-/// version that acted it, and nothing is dropped as stale. Measured: policy lag 0 in every
-/// window of 5 of 6 runs of 30-42k updates, and one update with lag 1 in the sixth (cause not
-/// found; docs/results/pointpairs-a2c.md), so the test allows a lag of 1 in under 1% of
-/// updates. Without lock-step the same loop runs ~20 versions behind (max ~70), so this fails
-/// if the actors stop waiting.
+/// version that acted it, and nothing is dropped as stale: policy lag 0 in every window. (A lag
+/// of 1 in a few updates, seen under load, came from the learner counting a batch as received
+/// only after the update thread could already train on it; fixed in the ingest thread.)
+/// Without lock-step the same loop runs ~20 versions behind (max ~70), so this fails if the
+/// actors stop waiting.
 #[test]
 fn a2c_lock_step_trains_every_step_once_with_zero_policy_lag() {
     let wd = Watchdog::new("a2c_lock_step", Duration::from_secs(240));
@@ -385,9 +385,7 @@ fn a2c_lock_step_trains_every_step_once_with_zero_policy_lag() {
     let mut windows_with_lag = 0;
     for m in &metrics {
         if let Some(max) = m["policy_lag_max"].as_f64() {
-            assert!(max <= 1.0, "policy lag under lock-step: {m}");
-            let mean = m["policy_lag_mean"].as_f64().unwrap();
-            assert!(mean < 0.01, "policy lag under lock-step: {m}");
+            assert_eq!(max, 0.0, "policy lag under lock-step: {m}");
             windows_with_lag += 1;
         }
     }

@@ -70,10 +70,9 @@ pub struct A2cConfig {
     /// Strict on-policy lock-step (the point-pairs paper's own loop): after every update the
     /// actors wait for the new weights before they step again, and the learner allows only one
     /// batch of env steps (`n_steps * batch_segments`) per update, so every segment is trained
-    /// on by the version that acted it (policy lag 0 with one actor and one world: measured 0
-    /// in all but one of ~200k updates over six runs, that one lag 1; with more actors or
-    /// worlds an actor may overshoot by one vector step, which the next batch trains on one
-    /// version late). Needs `learner.publish_every_updates = 1` and `actor.pace = true`.
+    /// on by the version that acted it (policy lag 0 with one actor and one world; with more
+    /// actors or worlds an actor may overshoot by one vector step, which the next batch trains
+    /// on one version late). Needs `learner.publish_every_updates = 1` and `actor.pace = true`.
     /// Default false.
     pub lock_step: bool,
 }

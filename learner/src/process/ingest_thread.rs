@@ -203,6 +203,7 @@ impl IngestThread {
                 finished: &mut finished,
                 log: &mut refusal_log,
                 valid: &mut valid,
+                received: &self.stats.transitions,
             }
             .drain(&mut ports.rx)?;
             refusal_log.maybe_print();
@@ -237,7 +238,9 @@ impl IngestThread {
         st.episode_len_avg.store(len.to_bits(), Ordering::Relaxed);
         st.episode_return_avg
             .store(ret.to_bits(), Ordering::Relaxed);
-        st.transitions.store(s.transitions, Ordering::Relaxed);
+        // `transitions` is counted per batch as it is staged (`Receive::drain`); it equals
+        // `s.transitions` here.
+        debug_assert_eq!(st.transitions.load(Ordering::Relaxed), s.transitions);
         st.batches.store(s.batches, Ordering::Relaxed);
         st.refused.store(s.refused, Ordering::Relaxed);
         st.missing_batches
@@ -255,6 +258,8 @@ struct Receive<'a> {
     log: &'a mut RefusalLog,
     /// Indices of the valid records of the current batch (reused).
     valid: &'a mut Vec<usize>,
+    /// Transitions of accepted batches (`IngestStats::transitions`), counted before staging.
+    received: &'a AtomicU64,
 }
 
 /// Record `i` of a batch as the learner's borrowed transition.
@@ -288,9 +293,15 @@ impl Receive<'_> {
             finished,
             log,
             valid,
+            received,
         } = self;
         let n = rx.drain(|b| {
             let h = b.header;
+            // Counted as received *before* anything of it is staged: the update thread may
+            // take the staged records and update at once, and the pacing level it sends next
+            // must not say fewer env steps were received than it trained on (a stale count
+            // granted a lock-step actor a second step with the old weights: a policy lag of 1).
+            received.fetch_add(b.len() as u64, Ordering::Relaxed);
             if h.actor_id >= bounds.max_actors {
                 refusals.count(RefusalReason::ActorId, b.len() as u64);
                 log.note(
