@@ -7,6 +7,7 @@ pub mod display;
 pub(crate) mod draw;
 pub mod eval;
 pub mod export;
+pub mod join;
 pub mod plot;
 pub(crate) mod provenance;
 pub mod render;

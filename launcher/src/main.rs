@@ -33,6 +33,9 @@ enum Cmd {
         #[arg(long, default_value_t = 20.0)]
         seconds: f64,
     },
+    /// Run actors on this host for a learner on another host (`launcher train --listen` there):
+    /// fetches the run's config, starts this host's bridge and actors, ends with the run.
+    Join(JoinCmd),
     /// Attach to a running system (by run directory or run name) and print its counters.
     Stats {
         /// Run directory, or run name (the newest `<runs-root>/<name>-*`).
@@ -190,6 +193,59 @@ struct RenderCmd {
     animate_size: u32,
 }
 
+/// How the link between hosts is secured (`--listen`, `launcher join`).
+#[derive(Args, Debug, Clone, Default)]
+struct LinkArgs {
+    /// CA certificate (PEM) that signs every host's certificate (mutual TLS).
+    #[arg(long)]
+    tls_ca: Option<PathBuf>,
+    /// This host's certificate (PEM).
+    #[arg(long)]
+    tls_cert: Option<PathBuf>,
+    /// This host's private key (PEM).
+    #[arg(long)]
+    tls_key: Option<PathBuf>,
+    /// Plain TCP without authentication: anyone who reaches the port can join. Only on a
+    /// trusted network, and only when said explicitly.
+    #[arg(long)]
+    insecure_tcp: bool,
+}
+
+impl LinkArgs {
+    fn bridge_args(&self) -> Vec<String> {
+        navfleet_launcher::join::link_args(
+            self.tls_ca.as_deref(),
+            self.tls_cert.as_deref(),
+            self.tls_key.as_deref(),
+            self.insecure_tcp,
+        )
+    }
+}
+
+#[derive(Args, Debug)]
+struct JoinCmd {
+    /// The learner host's endpoint, e.g. tls/10.0.0.1:7447.
+    endpoint: String,
+    /// Actor processes on this host.
+    #[arg(long, default_value_t = 2)]
+    actors: u32,
+    /// This host's name on the learner host (default: the hostname); a host that joins again
+    /// under the same name gets the same actor ids.
+    #[arg(long)]
+    name: Option<String>,
+    /// Where this host's run directory is created.
+    #[arg(long, default_value = "runs")]
+    runs_root: PathBuf,
+    /// Use exactly this run directory.
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Seconds to keep trying to reach the learner host.
+    #[arg(long, default_value_t = 30.0)]
+    join_timeout_s: f64,
+    #[command(flatten)]
+    link: LinkArgs,
+}
+
 #[derive(Args, Debug, Clone)]
 struct TrainArgs {
     /// Number of actor processes.
@@ -208,6 +264,12 @@ struct TrainArgs {
     /// run.max_seconds, run.target_success and run.target_episode_len may change it).
     #[arg(long, requires = "run_dir")]
     resume: bool,
+    /// Accept actor hosts (`launcher join`) on this endpoint, e.g. tls/0.0.0.0:7447 (with
+    /// --tls-ca/--tls-cert/--tls-key) or tcp/0.0.0.0:7447 (with --insecure-tcp).
+    #[arg(long)]
+    listen: Option<String>,
+    #[command(flatten)]
+    link: LinkArgs,
 }
 
 fn bin_dir() -> anyhow::Result<PathBuf> {
@@ -238,6 +300,10 @@ fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i
         run_dir: args.run_dir.clone(),
         bin_dir: bin_dir()?,
         resume: args.resume,
+        listen: args.listen.as_ref().map(|endpoint| supervise::Listen {
+            endpoint: endpoint.clone(),
+            link_args: args.link.bridge_args(),
+        }),
     };
     let out = supervise::run(cfg, &opts)?;
     navfleet_core::elog!(
@@ -410,6 +476,19 @@ fn main() {
                 )
             })
             .map(|_| 0),
+        Some(Cmd::Join(a)) => navfleet_launcher::join::run(&navfleet_launcher::join::JoinOptions {
+            endpoint: a.endpoint.clone(),
+            actors: a.actors,
+            name: a
+                .name
+                .clone()
+                .unwrap_or_else(navfleet_launcher::join::default_name),
+            runs_root: a.runs_root.clone(),
+            run_dir: a.run_dir.clone(),
+            bin_dir: bin_dir().unwrap_or_default(),
+            link_args: a.link.bridge_args(),
+            join_timeout_s: a.join_timeout_s,
+        }),
         Some(Cmd::Eval(a)) => eval(a),
         Some(Cmd::Export(a)) => export(a),
         Some(Cmd::Render(a)) => render(a),

@@ -73,6 +73,17 @@ pub struct Options {
     pub bin_dir: PathBuf,
     /// Resume the learner from the run directory's latest checkpoint.
     pub resume: bool,
+    /// Accept actor hosts (`--listen`): this host's bridge listens there.
+    pub listen: Option<Listen>,
+}
+
+/// `launcher train --listen`: where this host's bridge listens, and its link options.
+#[derive(Debug, Clone)]
+pub struct Listen {
+    /// The endpoint (`tls/0.0.0.0:7447`).
+    pub endpoint: String,
+    /// The bridge's link options (`--tls-ca F ...` or `--insecure-tcp`).
+    pub link_args: Vec<String>,
 }
 
 /// How a run ended.
@@ -120,9 +131,51 @@ fn run_prepared(launch: Launch) -> Result<Outcome> {
         .context("opening the control service")?;
 
     let mut sup = Supervisor::spawn(launch)?;
+    // The bridge for actor hosts (`--listen`): restarted if it dies, like an actor.
+    let mut bridge = match sup.launch.spawn_bridge() {
+        Ok(b) => b,
+        Err(e) => {
+            sup.failed = true;
+            sup.stop_actors();
+            sup.stop_learner();
+            return Err(e);
+        }
+    };
+    if let Some(b) = &bridge {
+        sup.children.bridge(b.id());
+    }
+    let mut bridge_restarts = 0u32;
     let reason = loop {
         if let Some(reason) = sup.interruption() {
             break reason;
+        }
+        if let Some(st) = bridge.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
+            if bridge_restarts >= sup.launch.cfg.supervise.learner_restarts {
+                sup.failed = true;
+                break format!(
+                    "the bridge failed {} times ({})",
+                    bridge_restarts + 1,
+                    describe(&st)
+                );
+            }
+            bridge_restarts += 1;
+            navfleet_core::elog!(
+                "launcher: the bridge exited ({}); restarting it:\n{}",
+                describe(&st),
+                sup.launch.log_tail("bridge.err", 10)
+            );
+            match sup.launch.spawn_bridge() {
+                Ok(b) => {
+                    if let Some(b) = &b {
+                        sup.children.bridge(b.id());
+                    }
+                    bridge = b;
+                }
+                Err(e) => {
+                    sup.failed = true;
+                    break format!("error: restarting the bridge: {e:#}");
+                }
+            }
         }
         match sup.tend_children() {
             // Frees the dead process's ports at once (and unblocks anyone waiting on it).
@@ -162,6 +215,16 @@ fn run_prepared(launch: Launch) -> Result<Outcome> {
     // Best effort: a learner that misses it still gets SIGTERM next.
     let _ = control.send_stop();
     sup.stop_learner();
+    // The bridge tells the actor hosts the run is over on the stop command; SIGTERM if not.
+    if let Some(b) = bridge.as_mut() {
+        if wait_until(b, Duration::from_secs(3)).is_none() {
+            signal(b, libc::SIGTERM);
+            if wait_until(b, Duration::from_secs(5)).is_none() {
+                let _ = b.kill();
+                let _ = b.wait();
+            }
+        }
+    }
 
     let final_counters = reader.poll().unwrap_or_default();
     drop(reader);
@@ -187,6 +250,9 @@ struct Launch {
     _guards: (rundir::DirLock, navfleet_protocol::leftovers::RunClaim),
     /// The run's secret, handed to each child through a pipe (never a file, argv or env).
     secret: RunSecret,
+    /// Accepting actor hosts: the bridge's endpoint and link options.
+    listen: Option<Listen>,
+    bridge_bin: PathBuf,
 }
 
 impl Launch {
@@ -206,7 +272,9 @@ impl Launch {
         }
         let learner_bin = opts.bin_dir.join("learner");
         let actor_bin = opts.bin_dir.join("actor");
-        for b in [&learner_bin, &actor_bin] {
+        let bridge_bin = opts.bin_dir.join("bridge");
+        let needed = [&learner_bin, &actor_bin, &bridge_bin];
+        for b in &needed[..if opts.listen.is_some() { 3 } else { 2 }] {
             if !b.exists() {
                 anyhow::bail!(
                     "{} not found (build with `cargo build --release --workspace --bins`)",
@@ -249,7 +317,35 @@ impl Launch {
             dir,
             prefix: record.prefix,
             _guards: guards,
+            listen: opts.listen.clone(),
+            bridge_bin,
         })
+    }
+
+    /// Starts the bridge that accepts actor hosts (`--listen`); `None` without it.
+    fn spawn_bridge(&self) -> Result<Option<Child>> {
+        let Some(l) = &self.listen else {
+            return Ok(None);
+        };
+        let mut args: Vec<String> = vec!["serve".into()];
+        args.extend(self.common_args());
+        args.extend([
+            "--listen".into(),
+            l.endpoint.clone(),
+            "--local-actors".into(),
+            self.actors.to_string(),
+            "--stats".into(),
+            self.dir.join("bridge.json").display().to_string(),
+        ]);
+        args.extend(l.link_args.iter().cloned());
+        spawn_child_with(
+            &self.bridge_bin,
+            &args,
+            &self.logs,
+            "bridge",
+            Some(&self.secret),
+        )
+        .map(Some)
     }
 
     /// The arguments every child gets: the run's config file and iceoryx2 prefix.
@@ -317,6 +413,17 @@ impl Launch {
     fn log_tail(&self, name: &str, n: usize) -> String {
         tail(&self.logs.join(name), n)
     }
+}
+
+/// [`spawn_child`] with the run's secret (for the bridge and `launcher join`'s children).
+pub(crate) fn spawn_child_secret(
+    bin: &Path,
+    args: &[String],
+    log_dir: &Path,
+    log_name: &str,
+    secret: &RunSecret,
+) -> Result<Child> {
+    spawn_child_with(bin, args, log_dir, log_name, Some(secret))
 }
 
 pub(crate) fn spawn_child(
@@ -635,6 +742,9 @@ impl Supervisor {
                 "version": last.version.max(final_summary.version),
             },
             "iceoryx2_files_removed": removed,
+            // `--listen`: what the bridge relayed, refused and dropped per actor host.
+            "bridge": std::fs::read_to_string(self.launch.dir.join("bridge.json")).ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()),
             // Forgeries the launcher itself refused (ARCHITECTURE.md, "Trust boundary"); the
             // children's refusals are in their summaries (mac_refused_*).
             "launcher_refused": {
@@ -810,7 +920,7 @@ fn finite(x: f32) -> serde_json::Value {
 }
 
 /// Collects `TAG key=value ...` lines from the children's stdout logs as JSON objects.
-fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
+pub(crate) fn collect_tagged(logs: &Path, tag: &str) -> Vec<serde_json::Value> {
     let mut out = Vec::new();
     let mut files: Vec<PathBuf> = std::fs::read_dir(logs)
         .map(|d| {

@@ -16,6 +16,8 @@ pub(crate) struct ChildCounters {
     incarnation: HashMap<u32, u64>,
     /// Distinct (role, id, incarnation, pid) records refused.
     refused: HashSet<(u32, u32, u64, u32)>,
+    /// The bridge's pid (`--listen`): it relays remote actors' records under its own pid.
+    bridge: Option<u32>,
 }
 
 impl ChildCounters {
@@ -28,12 +30,21 @@ impl ChildCounters {
         }
     }
 
+    /// Notes the bridge's pid: actor records it relays (remote actors, stamped with its pid)
+    /// are believed, since only it carries them across hosts.
+    pub(crate) fn bridge(&mut self, pid: u32) {
+        self.bridge = Some(pid);
+    }
+
     /// The records of `counters` that come from the launcher's children.
     pub(crate) fn filter(&mut self, counters: Vec<Counters>) -> Vec<Counters> {
         counters.into_iter().filter(|c| self.accept(c)).collect()
     }
 
     fn accept(&mut self, c: &Counters) -> bool {
+        if self.bridge == Some(c.pid) && c.role == role::ACTOR {
+            return true;
+        }
         let ok = self.spawned.get(&c.pid)
             == Some(&(c.role, if c.role == role::ACTOR { c.id } else { 0 }))
             && *self.incarnation.entry(c.pid).or_insert(c.incarnation) == c.incarnation;

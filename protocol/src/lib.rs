@@ -15,6 +15,7 @@
 //! - [`join`]: the join handshake (run announcement, waiting for it, checking it).
 //! - [`transitions`]: lossless-or-counted transition transport with receipts.
 //! - [`weights`], [`counters`], [`pace`], [`control`]: one port pair per remaining channel.
+//! - [`relay`]: ports for the host-to-host bridge (it stands in for the other host's processes).
 //! - [`error`]: one error enum per operation, [`ProtocolError`] for calls that combine several.
 //!
 //! Everything a process uses is re-exported here (`navfleet_protocol::create_node`, ...).
@@ -29,6 +30,7 @@ pub mod leftovers;
 pub mod pace;
 pub mod payload;
 mod ports;
+pub mod relay;
 pub mod root;
 pub mod services;
 pub mod transitions;
@@ -51,6 +53,7 @@ pub use join::{
 pub use pace::{PacePublisher, PaceSubscriber};
 pub use payload::*;
 pub use ports::unix_ns;
+pub use relay::{AcksRelay, AcksTap, CountersRelay, TransitionRelay, TransitionTap};
 pub use services::{names, Limits};
 pub use transitions::{
     BatchView, ReceiverStats, SenderStats, TransitionReceiver, TransitionSender,

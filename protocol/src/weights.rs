@@ -89,6 +89,29 @@ impl<S: Service> WeightsPublisher<S> {
         Ok(())
     }
 
+    /// Publishes weights another host's learner published (`header` as it wrote it, including
+    /// its `published_unix_ns`, so latency figures span both hosts), re-signed with this host's
+    /// key. For the bridge (`crate::relay`).
+    pub fn relay(&self, mut header: WeightsHeader, params: &[f32]) -> Result<(), ProtocolError> {
+        if params.len() != self.n_params {
+            return Err(ShapeError::ParamCount {
+                got: params.len(),
+                expected: self.n_params,
+            }
+            .into());
+        }
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(params.len())
+            .map_err(PublishError::loan(names::WEIGHTS))?;
+        self.key.sign(&mut header, params);
+        *sample.user_header_mut() = header;
+        let sample = sample.write_from_slice(params);
+        sample.send().map_err(PublishError::send(names::WEIGHTS))?;
+        let _ = self.notifier.notify();
+        Ok(())
+    }
+
     /// Pushes the history sample (the latest weights) to subscribers that joined since the last
     /// call; call it periodically.
     pub fn tick(&self) {

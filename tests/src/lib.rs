@@ -4,10 +4,12 @@
 //!
 //! - [`fixtures`]: the launcher's integration-test fixtures (running `launcher`, images,
 //!   synthetic checkpoints).
+//! - [`netns`]: network namespaces as hosts for the multi-host tests.
 //! - [`peer_weights`]: the synthetic weights `iox-peer` and `transport-bench` exchange.
 //! - [`runs`]: driving whole `launcher train` runs (processes, files, checkpoints).
 
 pub mod fixtures;
+pub mod netns;
 pub mod peer_weights;
 pub mod runs;
 

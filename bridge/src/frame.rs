@@ -1,0 +1,565 @@
+//! The bridge's wire format: one frame per zenoh message, a fixed 40-byte head and the bytes of
+//! one protocol record (plus its `f32` payload for transitions and weights), and the checks every
+//! frame from the network passes before anything of it reaches iceoryx2.
+//!
+//! ```text
+//! head (native byte order; the magic doubles as a byte-order mark):
+//!   magic u32 "NVFB" | wire version u16 | kind u8 | reserved u8 | protocol version u32
+//!   | host u32 | run u64 | seq u64 | body length u32 | reserved u32
+//! body: the record's repr(C) bytes [+ the f32 payload]
+//! ```
+//!
+//! Records travel *without* a trusted MAC: each host's processes sign with their own host's run
+//! secret, which never leaves that host. The sending bridge verified the record under its host's
+//! key before it framed it; the receiving bridge checks the frame (this module), then re-signs the
+//! record with its own host's key when it publishes it (`relay.rs`). What protects the link is the
+//! transport (mutual TLS), not the records.
+
+use navfleet_protocol::auth::Signed;
+use navfleet_protocol::{
+    Acks, Counters, Pace, RunInfo, TransitionBatchHeader, WeightsHeader, MAX_ACKS, MAX_BATCH,
+};
+use std::mem::size_of;
+use thiserror::Error;
+
+/// "NVFB" read as a native-endian u32: a host of the other byte order reads another number.
+pub const MAGIC: u32 = u32::from_ne_bytes(*b"NVFB");
+/// Version of this frame format (not of the records: those carry `PROTOCOL_VERSION`).
+pub const WIRE_VERSION: u16 = 1;
+/// Bytes of the frame head.
+pub const HEAD_LEN: usize = 40;
+
+/// What a frame carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Kind {
+    /// A transition batch (header + obs + next_obs), actor host -> learner host.
+    Transitions = 1,
+    /// One process's counters record, actor host -> learner host.
+    Counters = 2,
+    /// The weights (header + parameters), learner host -> actor hosts.
+    Weights = 3,
+    /// The pacing level, learner host -> actor hosts.
+    Pace = 4,
+    /// The learner's receipts, learner host -> actor hosts.
+    Acks = 5,
+    /// The run announcement, learner host -> actor hosts.
+    RunInfo = 6,
+    /// The run is over (empty body), learner host -> actor hosts: their bridges exit.
+    Stop = 7,
+}
+
+impl Kind {
+    fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            1 => Kind::Transitions,
+            2 => Kind::Counters,
+            3 => Kind::Weights,
+            4 => Kind::Pace,
+            5 => Kind::Acks,
+            6 => Kind::RunInfo,
+            7 => Kind::Stop,
+            _ => return None,
+        })
+    }
+
+    /// Short name for messages and counters.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Transitions => "transitions",
+            Kind::Counters => "counters",
+            Kind::Weights => "weights",
+            Kind::Pace => "pace",
+            Kind::Acks => "acks",
+            Kind::RunInfo => "run_info",
+            Kind::Stop => "stop",
+        }
+    }
+}
+
+/// The decoded head of a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Head {
+    /// What the body is.
+    pub kind: Kind,
+    /// The sender's `PROTOCOL_VERSION`.
+    pub protocol_version: u32,
+    /// The sending host's id (0 = the learner host).
+    pub host: u32,
+    /// The run the frame belongs to ([`run_id`]).
+    pub run: u64,
+    /// Per (host, kind) sequence number: a gap is a frame lost on the way.
+    pub seq: u64,
+}
+
+/// Why a frame was refused. Every variant names what was wrong and the values involved.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum FrameError {
+    /// Shorter than a head.
+    #[error("frame of {0} bytes is shorter than the {HEAD_LEN}-byte head")]
+    Short(usize),
+    /// Not a navfleet frame, or a host of the other byte order.
+    #[error("not a navfleet bridge frame (magic {0:#010x}; a host of another byte order?)")]
+    Magic(u32),
+    /// Another frame format.
+    #[error("frame format version {got}, this bridge speaks {WIRE_VERSION}")]
+    WireVersion {
+        /// The frame's.
+        got: u16,
+    },
+    /// Unknown kind byte.
+    #[error("unknown frame kind {0}")]
+    Kind(u8),
+    /// Another protocol version.
+    #[error("protocol version mismatch: the frame has {got}, this host has {expected}")]
+    Protocol {
+        /// The frame's.
+        got: u32,
+        /// This host's.
+        expected: u32,
+    },
+    /// Another run.
+    #[error("frame of run {got:#018x}, this bridge serves run {expected:#018x}")]
+    Run {
+        /// The frame's.
+        got: u64,
+        /// This bridge's.
+        expected: u64,
+    },
+    /// The head's body length is not the bytes that follow it.
+    #[error("head says {said} body bytes, {got} follow")]
+    BodyLen {
+        /// The head's.
+        said: u32,
+        /// The frame's.
+        got: usize,
+    },
+    /// The body does not have the size its kind (and its own header) implies.
+    #[error("{kind} body of {got} bytes, expected {expected}")]
+    Size {
+        /// The frame's kind name.
+        kind: &'static str,
+        /// The body's length.
+        got: usize,
+        /// What the kind and header imply.
+        expected: usize,
+    },
+    /// A field of the record is out of range for this run.
+    #[error("{kind} record: {what}")]
+    Field {
+        /// The frame's kind name.
+        kind: &'static str,
+        /// Which field and values.
+        what: String,
+    },
+}
+
+/// The run identity both bridges derive from the learner's announcement: frames of any other
+/// run (another learner, a stale incarnation of the config) are refused.
+pub fn run_id(info: &RunInfo) -> u64 {
+    // Config hash and layout hash together: the same config on a rebuilt network layout is not
+    // the same run for the actors.
+    info.config_hash ^ info.layout_hash.rotate_left(17)
+}
+
+/// The bytes of a protocol record.
+pub fn record_bytes<T: Signed>(record: &T) -> &[u8] {
+    // SAFETY: `Signed` types are repr(C) without padding (protocol's layout tests), so every
+    // byte of `T` is initialised.
+    unsafe { std::slice::from_raw_parts((record as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+/// A record read back from exactly `size_of::<T>()` bytes.
+fn read_record<T: Signed>(bytes: &[u8], kind: Kind) -> Result<T, FrameError> {
+    if bytes.len() != size_of::<T>() {
+        return Err(FrameError::Size {
+            kind: kind.name(),
+            got: bytes.len(),
+            expected: size_of::<T>(),
+        });
+    }
+    // SAFETY: the length is exact, and every bit pattern is a valid `T`: the record types hold
+    // only integers, floats and arrays of them (protocol/src/payload.rs).
+    Ok(unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<T>()) })
+}
+
+/// `f32`s from native-endian bytes (a multiple of 4, checked by the caller).
+fn floats(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
+}
+
+/// Encodes one frame.
+pub fn encode(head: &Head, parts: &[&[u8]]) -> Vec<u8> {
+    let body: usize = parts.iter().map(|p| p.len()).sum();
+    let mut out = Vec::with_capacity(HEAD_LEN + body);
+    out.extend_from_slice(&MAGIC.to_ne_bytes());
+    out.extend_from_slice(&WIRE_VERSION.to_ne_bytes());
+    out.push(head.kind as u8);
+    out.push(0);
+    out.extend_from_slice(&head.protocol_version.to_ne_bytes());
+    out.extend_from_slice(&head.host.to_ne_bytes());
+    out.extend_from_slice(&head.run.to_ne_bytes());
+    out.extend_from_slice(&head.seq.to_ne_bytes());
+    out.extend_from_slice(&(body as u32).to_ne_bytes());
+    out.extend_from_slice(&0u32.to_ne_bytes());
+    debug_assert_eq!(out.len(), HEAD_LEN);
+    for p in parts {
+        out.extend_from_slice(p);
+    }
+    out
+}
+
+/// `f32` slice as bytes.
+pub fn float_bytes(v: &[f32]) -> &[u8] {
+    // SAFETY: f32 has no padding and every byte is initialised.
+    unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) }
+}
+
+fn u16_at(b: &[u8], at: usize) -> u16 {
+    u16::from_ne_bytes([b[at], b[at + 1]])
+}
+fn u32_at(b: &[u8], at: usize) -> u32 {
+    u32::from_ne_bytes(b[at..at + 4].try_into().expect("4 bytes"))
+}
+fn u64_at(b: &[u8], at: usize) -> u64 {
+    u64::from_ne_bytes(b[at..at + 8].try_into().expect("8 bytes"))
+}
+
+/// Checks a frame's head against this bridge's run and protocol version; returns the head and
+/// the body.
+pub fn decode(frame: &[u8], run: u64, protocol_version: u32) -> Result<(Head, &[u8]), FrameError> {
+    if frame.len() < HEAD_LEN {
+        return Err(FrameError::Short(frame.len()));
+    }
+    let magic = u32_at(frame, 0);
+    if magic != MAGIC {
+        return Err(FrameError::Magic(magic));
+    }
+    let wire = u16_at(frame, 4);
+    if wire != WIRE_VERSION {
+        return Err(FrameError::WireVersion { got: wire });
+    }
+    let kind = Kind::from_u8(frame[6]).ok_or(FrameError::Kind(frame[6]))?;
+    let head = Head {
+        kind,
+        protocol_version: u32_at(frame, 8),
+        host: u32_at(frame, 12),
+        run: u64_at(frame, 16),
+        seq: u64_at(frame, 24),
+    };
+    if head.protocol_version != protocol_version {
+        return Err(FrameError::Protocol {
+            got: head.protocol_version,
+            expected: protocol_version,
+        });
+    }
+    // The run announcement is how a joining bridge learns the run: it is checked by the caller.
+    if kind != Kind::RunInfo && head.run != run {
+        return Err(FrameError::Run {
+            got: head.run,
+            expected: run,
+        });
+    }
+    let said = u32_at(frame, 32);
+    let body = &frame[HEAD_LEN..];
+    if said as usize != body.len() {
+        return Err(FrameError::BodyLen {
+            said,
+            got: body.len(),
+        });
+    }
+    Ok((head, body))
+}
+
+/// What this run's records must look like.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shapes {
+    /// Observation length.
+    pub obs_dim: u32,
+    /// Policy parameters.
+    pub n_params: u64,
+    /// Actor ids are below this (`run.max_actors`).
+    pub max_actors: u32,
+}
+
+/// A transition batch from a frame body: the header and its obs and next_obs, checked against
+/// the run's shapes (the learner checks every record's values again on ingest).
+pub fn transitions(
+    body: &[u8],
+    shapes: &Shapes,
+) -> Result<(TransitionBatchHeader, Vec<f32>), FrameError> {
+    let k = Kind::Transitions;
+    let h_len = size_of::<TransitionBatchHeader>();
+    if body.len() < h_len {
+        return Err(FrameError::Size {
+            kind: k.name(),
+            got: body.len(),
+            expected: h_len,
+        });
+    }
+    let header: TransitionBatchHeader = read_record(&body[..h_len], k)?;
+    let field = |what: String| FrameError::Field {
+        kind: k.name(),
+        what,
+    };
+    if header.len == 0 || header.len as usize > MAX_BATCH {
+        return Err(field(format!("len {} not in 1..={MAX_BATCH}", header.len)));
+    }
+    if header.obs_dim != shapes.obs_dim {
+        return Err(field(format!(
+            "obs_dim {} (the run's is {})",
+            header.obs_dim, shapes.obs_dim
+        )));
+    }
+    if header.actor_id >= shapes.max_actors {
+        return Err(field(format!(
+            "actor_id {} not below run.max_actors = {}",
+            header.actor_id, shapes.max_actors
+        )));
+    }
+    let values = 2 * header.len as usize * header.obs_dim as usize;
+    let expected = h_len + 4 * values;
+    if body.len() != expected {
+        return Err(FrameError::Size {
+            kind: k.name(),
+            got: body.len(),
+            expected,
+        });
+    }
+    Ok((header, floats(&body[h_len..])))
+}
+
+/// Weights from a frame body: the header and the parameters, checked against the run's size.
+pub fn weights(body: &[u8], shapes: &Shapes) -> Result<(WeightsHeader, Vec<f32>), FrameError> {
+    let k = Kind::Weights;
+    let h_len = size_of::<WeightsHeader>();
+    let expected = h_len + 4 * shapes.n_params as usize;
+    if body.len() != expected {
+        return Err(FrameError::Size {
+            kind: k.name(),
+            got: body.len(),
+            expected,
+        });
+    }
+    let header: WeightsHeader = read_record(&body[..h_len], k)?;
+    if header.n_params != shapes.n_params {
+        return Err(FrameError::Field {
+            kind: k.name(),
+            what: format!(
+                "n_params {} (the run's is {})",
+                header.n_params, shapes.n_params
+            ),
+        });
+    }
+    Ok((header, floats(&body[h_len..])))
+}
+
+/// A fixed-size record (counters, pace, acks, run info) from a frame body.
+pub fn fixed<T: Signed>(body: &[u8], kind: Kind) -> Result<T, FrameError> {
+    read_record(body, kind)
+}
+
+/// Receipts from a frame body, with `len` in range.
+pub fn acks(body: &[u8]) -> Result<Acks, FrameError> {
+    let a: Acks = fixed(body, Kind::Acks)?;
+    if a.len as usize > MAX_ACKS {
+        return Err(FrameError::Field {
+            kind: Kind::Acks.name(),
+            what: format!("len {} above {MAX_ACKS}", a.len),
+        });
+    }
+    Ok(a)
+}
+
+/// A counters record from a frame body; an actor's id must be below `max_actors`.
+pub fn counters(body: &[u8], shapes: &Shapes) -> Result<Counters, FrameError> {
+    let c: Counters = fixed(body, Kind::Counters)?;
+    if c.role == navfleet_protocol::role::ACTOR && c.id >= shapes.max_actors {
+        return Err(FrameError::Field {
+            kind: Kind::Counters.name(),
+            what: format!(
+                "actor id {} not below run.max_actors = {}",
+                c.id, shapes.max_actors
+            ),
+        });
+    }
+    Ok(c)
+}
+
+/// The pacing level from a frame body.
+pub fn pace(body: &[u8]) -> Result<Pace, FrameError> {
+    fixed(body, Kind::Pace)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use navfleet_protocol::{TransitionMeta, PROTOCOL_VERSION};
+
+    const SHAPES: Shapes = Shapes {
+        obs_dim: 3,
+        n_params: 5,
+        max_actors: 4,
+    };
+
+    fn head(kind: Kind) -> Head {
+        Head {
+            kind,
+            protocol_version: PROTOCOL_VERSION,
+            host: 2,
+            run: 77,
+            seq: 9,
+        }
+    }
+
+    fn batch(len: u32) -> (TransitionBatchHeader, Vec<f32>) {
+        let mut h = TransitionBatchHeader {
+            actor_id: 3,
+            obs_dim: 3,
+            len,
+            batch_seq: 41,
+            ..Default::default()
+        };
+        h.meta[0] = TransitionMeta {
+            seq: 5,
+            action: 2,
+            reward: 0.5,
+            ..Default::default()
+        };
+        let payload = (0..2 * len * 3).map(|i| i as f32 * 0.25).collect();
+        (h, payload)
+    }
+
+    #[test]
+    fn a_transition_batch_round_trips_through_a_frame() {
+        let (h, payload) = batch(2);
+        let f = encode(
+            &head(Kind::Transitions),
+            &[record_bytes(&h), float_bytes(&payload)],
+        );
+        let (got, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
+        assert_eq!(got, head(Kind::Transitions));
+        let (h2, p2) = transitions(body, &SHAPES).unwrap();
+        assert_eq!(record_bytes(&h2), record_bytes(&h));
+        assert_eq!(p2, payload);
+    }
+
+    #[test]
+    fn weights_and_fixed_records_round_trip() {
+        let w = WeightsHeader {
+            version: 12,
+            n_params: 5,
+            ..Default::default()
+        };
+        let params = [1.0f32, -2.0, 3.5, 0.0, 9.0];
+        let f = encode(
+            &head(Kind::Weights),
+            &[record_bytes(&w), float_bytes(&params)],
+        );
+        let (_, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
+        let (w2, p2) = weights(body, &SHAPES).unwrap();
+        assert_eq!((w2.version, p2.as_slice()), (12, &params[..]));
+        let p = Pace {
+            env_steps_allowed: 1234,
+            ..Default::default()
+        };
+        let f = encode(&head(Kind::Pace), &[record_bytes(&p)]);
+        let (_, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
+        assert_eq!(pace(body).unwrap(), p);
+    }
+
+    /// Every malformed frame is refused with an error naming what was wrong.
+    #[test]
+    fn malformed_frames_are_refused_by_name() {
+        let (h, payload) = batch(2);
+        let good = encode(
+            &head(Kind::Transitions),
+            &[record_bytes(&h), float_bytes(&payload)],
+        );
+        let check = |f: &[u8]| decode(f, 77, PROTOCOL_VERSION).map(|_| ());
+        assert_eq!(check(&good[..10]), Err(FrameError::Short(10)));
+        let mut bad = good.clone();
+        bad[0] ^= 0xff;
+        assert!(matches!(check(&bad), Err(FrameError::Magic(_))));
+        let mut bad = good.clone();
+        bad[4] = 9;
+        assert!(matches!(check(&bad), Err(FrameError::WireVersion { .. })));
+        let mut bad = good.clone();
+        bad[6] = 200;
+        assert_eq!(check(&bad), Err(FrameError::Kind(200)));
+        assert!(matches!(
+            decode(&good, 78, PROTOCOL_VERSION),
+            Err(FrameError::Run {
+                got: 77,
+                expected: 78
+            })
+        ));
+        assert!(matches!(
+            decode(&good, 77, PROTOCOL_VERSION + 1),
+            Err(FrameError::Protocol { .. })
+        ));
+        // A truncated body, and one with bytes appended.
+        assert!(matches!(
+            check(&good[..good.len() - 4]),
+            Err(FrameError::BodyLen { .. })
+        ));
+        // A header whose len does not match the floats that follow.
+        let (mut h3, _) = batch(2);
+        h3.len = 3;
+        let f = encode(
+            &head(Kind::Transitions),
+            &[record_bytes(&h3), float_bytes(&payload)],
+        );
+        let (_, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
+        assert!(matches!(
+            transitions(body, &SHAPES),
+            Err(FrameError::Size { .. })
+        ));
+        // Out-of-range fields.
+        for (mutate, word) in [
+            (
+                Box::new(|h: &mut TransitionBatchHeader| h.len = 0) as Box<dyn Fn(&mut _)>,
+                "len",
+            ),
+            (
+                Box::new(|h: &mut TransitionBatchHeader| h.obs_dim = 4),
+                "obs_dim",
+            ),
+            (
+                Box::new(|h: &mut TransitionBatchHeader| h.actor_id = 4),
+                "actor_id",
+            ),
+        ] {
+            let (mut h4, p4) = batch(2);
+            mutate(&mut h4);
+            let f = encode(
+                &head(Kind::Transitions),
+                &[record_bytes(&h4), float_bytes(&p4)],
+            );
+            let (_, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
+            let e = transitions(body, &SHAPES).unwrap_err().to_string();
+            assert!(e.contains(word), "{e}");
+        }
+        // Weights of another size.
+        let w = WeightsHeader {
+            n_params: 4,
+            ..Default::default()
+        };
+        let f = encode(
+            &head(Kind::Weights),
+            &[record_bytes(&w), float_bytes(&[0.0; 4])],
+        );
+        let (_, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
+        assert!(matches!(
+            weights(body, &SHAPES),
+            Err(FrameError::Size { .. })
+        ));
+        // A fixed record of the wrong size.
+        let f = encode(&head(Kind::Pace), &[&[0u8; 7]]);
+        let (_, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
+        assert!(matches!(pace(body), Err(FrameError::Size { .. })));
+    }
+}

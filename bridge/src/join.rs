@@ -1,0 +1,164 @@
+//! The join handshake between a joining actor host and the learner host: the joiner asks (its
+//! protocol and frame versions, its name, how many actors), the learner host answers with the
+//! run's resolved config, the joiner's host id and actor ids, or refuses by name. A host that
+//! joins again under the same name gets the same host id and actor ids back, so its actors
+//! rejoin as themselves after a lost link or a restart.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// What a joining host asks for.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JoinRequest {
+    /// The joiner's `PROTOCOL_VERSION`.
+    pub protocol_version: u32,
+    /// The joiner's frame format version.
+    pub wire_version: u16,
+    /// The joiner's name (its hostname unless given): the key of its allocation.
+    pub name: String,
+    /// Actors it will run.
+    pub actors: u32,
+}
+
+/// The learner host's answer.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JoinReply {
+    /// The joiner's host id (1, 2, ...; 0 is the learner host).
+    pub host: u32,
+    /// The actor ids it must use (unique across the run's hosts).
+    pub actor_ids: Vec<u32>,
+    /// The run's resolved config (`config.toml` of the learner's run directory).
+    pub config_toml: String,
+    /// Its hash as the learner computed it: the joiner computes its own from `config_toml` and
+    /// refuses on a difference (another navfleet build would hash, and behave, differently).
+    pub config_hash: u64,
+    /// The learner's observation size.
+    pub obs_dim: u32,
+    /// The run id frames carry ([`crate::frame::run_id`]).
+    pub run: u64,
+}
+
+/// The learner host's allocation of host ids and actor ids.
+#[derive(Debug)]
+pub struct Allocator {
+    /// Ids `0..local_actors` belong to the learner host's own actors.
+    next_actor: u32,
+    max_actors: u32,
+    protocol_version: u32,
+    wire_version: u16,
+    hosts: BTreeMap<String, (u32, Vec<u32>)>,
+}
+
+impl Allocator {
+    /// An allocator for a run of `max_actors` actor ids whose first `local_actors` are taken.
+    pub fn new(
+        local_actors: u32,
+        max_actors: u32,
+        protocol_version: u32,
+        wire_version: u16,
+    ) -> Self {
+        Self {
+            next_actor: local_actors,
+            max_actors,
+            protocol_version,
+            wire_version,
+            hosts: BTreeMap::new(),
+        }
+    }
+
+    /// The host id and actor ids for `req`, or why it is refused (naming values and peer).
+    pub fn allocate(&mut self, req: &JoinRequest) -> Result<(u32, Vec<u32>), String> {
+        let who = format!("host {:?}", req.name);
+        if req.protocol_version != self.protocol_version {
+            return Err(format!(
+                "protocol version mismatch: the learner host has {}, {who} has {}",
+                self.protocol_version, req.protocol_version
+            ));
+        }
+        if req.wire_version != self.wire_version {
+            return Err(format!(
+                "bridge frame format mismatch: the learner host speaks {}, {who} speaks {}",
+                self.wire_version, req.wire_version
+            ));
+        }
+        if req.name.is_empty() || req.name.len() > 64 {
+            return Err(format!("{who}: a host name must be 1..=64 characters"));
+        }
+        if let Some((host, ids)) = self.hosts.get(&req.name) {
+            if ids.len() as u32 != req.actors {
+                return Err(format!(
+                    "{who} joined before with {} actors and now asks for {}: restart it with --actors {}",
+                    ids.len(),
+                    req.actors,
+                    ids.len()
+                ));
+            }
+            return Ok((*host, ids.clone()));
+        }
+        let free = self.max_actors - self.next_actor;
+        if req.actors == 0 || req.actors > free {
+            return Err(format!(
+                "{who} asks for {} actors; the run has {free} actor ids left of run.max_actors = {}",
+                req.actors, self.max_actors
+            ));
+        }
+        let host = self.hosts.len() as u32 + 1;
+        let ids: Vec<u32> = (self.next_actor..self.next_actor + req.actors).collect();
+        self.next_actor += req.actors;
+        self.hosts.insert(req.name.clone(), (host, ids.clone()));
+        Ok((host, ids))
+    }
+
+    /// The name of host `host`, if it joined.
+    pub fn name_of(&self, host: u32) -> Option<&str> {
+        self.hosts
+            .iter()
+            .find(|(_, (h, _))| *h == host)
+            .map(|(n, _)| n.as_str())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn req(name: &str, actors: u32) -> JoinRequest {
+        JoinRequest {
+            protocol_version: 3,
+            wire_version: 1,
+            name: name.into(),
+            actors,
+        }
+    }
+
+    #[test]
+    fn ids_are_unique_across_hosts_and_a_rejoin_gets_its_own_back() {
+        let mut a = Allocator::new(2, 10, 3, 1);
+        assert_eq!(a.allocate(&req("a", 3)), Ok((1, vec![2, 3, 4])));
+        assert_eq!(a.allocate(&req("b", 2)), Ok((2, vec![5, 6])));
+        assert_eq!(a.allocate(&req("a", 3)), Ok((1, vec![2, 3, 4])), "rejoin");
+        assert_eq!(a.name_of(2), Some("b"));
+        let e = a.allocate(&req("c", 4)).unwrap_err();
+        assert!(
+            e.contains("3 actor ids left") && e.contains("run.max_actors = 10"),
+            "{e}"
+        );
+        let e = a.allocate(&req("a", 2)).unwrap_err();
+        assert!(e.contains("--actors 3"), "{e}");
+    }
+
+    #[test]
+    fn another_version_is_refused_by_name() {
+        let mut a = Allocator::new(0, 10, 3, 1);
+        let mut r = req("old", 1);
+        r.protocol_version = 2;
+        let e = a.allocate(&r).unwrap_err();
+        assert_eq!(
+            e,
+            "protocol version mismatch: the learner host has 3, host \"old\" has 2"
+        );
+        let mut r = req("odd", 1);
+        r.wire_version = 9;
+        assert!(a.allocate(&r).unwrap_err().contains("speaks 9"));
+    }
+}

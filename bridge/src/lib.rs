@@ -1,0 +1,16 @@
+//! navfleet's host-to-host bridge: one process per host carries one run's iceoryx2 channels over
+//! zenoh, so that actors on other hosts feed the learner as if they were local. Actors and the
+//! learner never see the network: they talk iceoryx2 to their host's bridge.
+//!
+//! - [`frame`]: the wire format and the checks every frame from the network passes.
+//! - [`link`]: zenoh session config (star: the learner host listens), TLS, keys and QoS.
+//! - [`join`]: the handshake a joining host makes (config, actor ids, refusals by name).
+//! - [`serve`]: the learner host's bridge; [`member`]: an actor host's bridge.
+//! - [`stats`]: what each bridge forwarded, refused and lost, per host.
+
+pub mod frame;
+pub mod join;
+pub mod link;
+pub mod member;
+pub mod serve;
+pub mod stats;

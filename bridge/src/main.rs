@@ -1,0 +1,168 @@
+//! `bridge`: carries one navfleet run's iceoryx2 channels between hosts over zenoh (started by
+//! the launcher: `serve` on the learner host with `launcher train --listen`, `member` on each
+//! host of `launcher join`). Exit codes: 0 when the run ended, 2 when this host was refused
+//! (another protocol version, config hash or too many actors), 1 on other errors.
+
+use anyhow::Result;
+use clap::{Args, Parser, Subcommand};
+use navfleet_bridge::link::Security;
+use navfleet_bridge::{member, serve};
+use navfleet_protocol as proto;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "bridge",
+    about = "navfleet host-to-host bridge (started by the launcher)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    role: RoleCmd,
+}
+
+/// How the link is secured (shared by both roles).
+#[derive(Debug, Args)]
+struct LinkArgs {
+    /// CA certificate (PEM) both hosts' certificates are signed by.
+    #[arg(long)]
+    tls_ca: Option<PathBuf>,
+    /// This host's certificate (PEM).
+    #[arg(long)]
+    tls_cert: Option<PathBuf>,
+    /// This host's private key (PEM).
+    #[arg(long)]
+    tls_key: Option<PathBuf>,
+    /// Plain TCP without authentication (say so explicitly; only on a trusted network).
+    #[arg(long)]
+    insecure_tcp: bool,
+    /// zenoh's close time for a stuck peer on lossless streams, ms.
+    #[arg(long, default_value_t = 1000)]
+    close_after_ms: u64,
+    /// Inherited pipe holding this host's run secret (the launcher passes it).
+    #[arg(long)]
+    secret_fd: Option<i32>,
+}
+
+#[derive(Debug, Subcommand)]
+enum RoleCmd {
+    /// The learner host's bridge: listens for actor hosts.
+    Serve {
+        /// The run's resolved config file.
+        #[arg(long)]
+        config: PathBuf,
+        /// iceoryx2 run prefix.
+        #[arg(long)]
+        prefix: String,
+        /// Endpoint to listen on, e.g. tls/0.0.0.0:7447.
+        #[arg(long)]
+        listen: String,
+        /// Actor ids below this are the learner host's own.
+        #[arg(long)]
+        local_actors: u32,
+        /// Per-host counts (JSON), rewritten every second.
+        #[arg(long)]
+        stats: Option<PathBuf>,
+        /// Milliseconds a remote batch may wait for the local learner before it is counted dropped.
+        #[arg(long, default_value_t = 1000)]
+        relay_timeout_ms: u64,
+        #[command(flatten)]
+        link: LinkArgs,
+    },
+    /// An actor host's bridge: joins the learner host.
+    Member {
+        /// The learner host's endpoint, e.g. tls/10.0.0.1:7447.
+        #[arg(long)]
+        connect: String,
+        /// This host's run directory (config.toml, join.json and bridge.json are written here).
+        #[arg(long)]
+        run_dir: PathBuf,
+        /// This host's iceoryx2 run prefix.
+        #[arg(long)]
+        prefix: String,
+        /// This host's name on the learner host (its allocation's key).
+        #[arg(long)]
+        name: String,
+        /// Actors this host runs.
+        #[arg(long)]
+        actors: u32,
+        /// Seconds to keep trying to reach the learner host.
+        #[arg(long, default_value_t = 30.0)]
+        join_timeout_s: f64,
+        /// Announce another protocol version (only for the test of the refusal).
+        #[arg(long, hide = true)]
+        test_protocol_version: Option<u32>,
+        #[command(flatten)]
+        link: LinkArgs,
+    },
+}
+
+fn security(endpoint: &str, l: &LinkArgs) -> Result<Security> {
+    Ok(Security::from_options(
+        endpoint,
+        l.tls_ca.clone(),
+        l.tls_cert.clone(),
+        l.tls_key.clone(),
+        l.insecure_tcp,
+    )?)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    navfleet_core::signals::install();
+    match cli.role {
+        RoleCmd::Serve {
+            config,
+            prefix,
+            listen,
+            local_actors,
+            stats,
+            relay_timeout_ms,
+            link,
+        } => {
+            let security = security(&listen, &link)?;
+            proto::auth::install(proto::auth::read_secret_fd(link.secret_fd, "bridge")?)?;
+            serve::run(serve::ServeOptions {
+                config,
+                prefix,
+                listen,
+                security,
+                local_actors,
+                stats,
+                relay_timeout: Duration::from_millis(relay_timeout_ms),
+                close_after_ms: link.close_after_ms,
+            })
+        }
+        RoleCmd::Member {
+            connect,
+            run_dir,
+            prefix,
+            name,
+            actors,
+            join_timeout_s,
+            test_protocol_version,
+            link,
+        } => {
+            let security = security(&connect, &link)?;
+            proto::auth::install(proto::auth::read_secret_fd(link.secret_fd, "bridge")?)?;
+            member::run(member::MemberOptions {
+                connect,
+                security,
+                run_dir,
+                prefix,
+                name,
+                actors,
+                join_timeout: Duration::from_secs_f64(join_timeout_s.clamp(0.1, 3600.0)),
+                close_after_ms: link.close_after_ms,
+                protocol_version: test_protocol_version.unwrap_or(proto::PROTOCOL_VERSION),
+            })
+        }
+    }
+}
+
+fn main() {
+    if let Err(e) = run(Cli::parse()) {
+        navfleet_core::elog!("bridge: error: {e:#}");
+        let refused = e.downcast_ref::<member::Refused>().is_some();
+        std::process::exit(if refused { 2 } else { 1 });
+    }
+}

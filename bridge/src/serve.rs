@@ -1,0 +1,418 @@
+//! The learner host's bridge (`bridge serve`): listens for actor hosts, answers their join
+//! handshake, republishes their transitions and counters into this host's iceoryx2 services
+//! (after the frame checks, re-signed with this host's key), and sends the learner's run
+//! announcement, pace, weights and receipts to every actor host.
+//!
+//! Threads: zenoh's callbacks only copy a frame into a bounded queue and return; the main thread
+//! owns every iceoryx2 port (they are `!Send`). A full queue blocks zenoh's receive path, so a
+//! learner that cannot keep up slows the link, then the actor hosts' `Block` puts, then their
+//! actors: backpressure end to end, as on one host.
+
+use crate::frame::{self, Head, Kind, Shapes};
+use crate::join::{Allocator, JoinReply, JoinRequest};
+use crate::link::{self, Qos, Role, Security};
+use crate::stats::{write_json, HostStats, SeqTrack};
+use anyhow::{Context, Result};
+use navfleet_protocol::{self as proto, Ipc, Limits, RunInfo, PROTOCOL_VERSION};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// `bridge serve` options.
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
+    /// The run's resolved config file (sent to joining hosts).
+    pub config: PathBuf,
+    /// iceoryx2 run prefix.
+    pub prefix: String,
+    /// Endpoint to listen on (`tls/0.0.0.0:7447`).
+    pub listen: String,
+    /// TLS or plain TCP.
+    pub security: Security,
+    /// Actor ids `0..local_actors` are this host's.
+    pub local_actors: u32,
+    /// Where the per-host counts go (JSON, rewritten every second and at exit).
+    pub stats: Option<PathBuf>,
+    /// How long a batch may wait for the local learner before it is counted dropped.
+    pub relay_timeout: Duration,
+    /// zenoh's `wait_before_close` for `Block` streams, ms.
+    pub close_after_ms: u64,
+}
+
+/// The learner host's published counts.
+#[derive(Debug, Default, Serialize)]
+struct ServeStats {
+    /// Per remote host id.
+    hosts: BTreeMap<u32, HostStats>,
+    /// Frames that named no joined host or failed before their host was known.
+    unknown: HostStats,
+    /// The run's end was sent to the actor hosts.
+    stopped: bool,
+}
+
+/// Something zenoh's threads hand to the main thread.
+enum Event {
+    /// A frame from an actor host.
+    Frame(Vec<u8>),
+    /// Host `0` appeared (true) or disappeared.
+    Presence(u32, bool),
+}
+
+/// Runs the learner host's bridge until the run stops (launcher's stop command or a signal).
+pub fn run(opts: ServeOptions) -> Result<()> {
+    let cfg = navfleet_core::config::RunConfig::load(&opts.config)
+        .with_context(|| format!("loading {}", opts.config.display()))?;
+    let config_toml = std::fs::read_to_string(&opts.config)
+        .with_context(|| format!("reading {}", opts.config.display()))?;
+    let limits = Limits::with_max_actors(cfg.run.max_actors as usize);
+    let node =
+        proto::create_node::<Ipc>(&opts.prefix, "bridge").context("creating iceoryx2 node")?;
+    let info = proto::wait_for_run_info(&node, &opts.prefix, &limits, Duration::from_secs(60))
+        .context("waiting for the learner's run announcement")?;
+    let shapes = Shapes {
+        obs_dim: info.obs_dim,
+        n_params: info.n_params,
+        max_actors: cfg.run.max_actors,
+    };
+    let run_id = frame::run_id(&info);
+
+    let zcfg = link::config(
+        Role::Listen,
+        &opts.listen,
+        &opts.security,
+        opts.close_after_ms,
+    )?;
+    let session = zenoh::open(zcfg)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("opening the zenoh session on {}: {e}", opts.listen))?;
+    let _token = session
+        .liveliness()
+        .declare_token(link::alive(0))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("declaring presence: {e}"))?;
+
+    let (tx, rx): (SyncSender<Event>, Receiver<Event>) = mpsc::sync_channel(1024);
+    let allocator = Arc::new(Mutex::new(Allocator::new(
+        opts.local_actors,
+        cfg.run.max_actors,
+        PROTOCOL_VERSION,
+        frame::WIRE_VERSION,
+    )));
+    // The join handshake, answered on zenoh's thread (no iceoryx2 involved).
+    let _queryable = {
+        let allocator = Arc::clone(&allocator);
+        let info = info;
+        session
+            .declare_queryable(link::join_key())
+            .callback(move |query| {
+                let answer = query
+                    .payload()
+                    .ok_or_else(|| "a join request without a body".to_string())
+                    .and_then(|p| {
+                        serde_json::from_slice::<JoinRequest>(&p.to_bytes())
+                            .map_err(|e| format!("a join request that is not JSON: {e}"))
+                    })
+                    .and_then(|req| {
+                        let (host, actor_ids) =
+                            allocator.lock().expect("allocator").allocate(&req)?;
+                        navfleet_core::elog!(
+                            "bridge: host {:?} joined as host {host} with actor ids {:?}",
+                            req.name,
+                            actor_ids
+                        );
+                        Ok(JoinReply {
+                            host,
+                            actor_ids,
+                            config_toml: config_toml.clone(),
+                            config_hash: info.config_hash,
+                            obs_dim: info.obs_dim,
+                            run: run_id,
+                        })
+                    });
+                let r = match answer {
+                    Ok(reply) => query
+                        .reply(
+                            query.key_expr().clone(),
+                            serde_json::to_vec(&reply).expect("a reply serialises"),
+                        )
+                        .wait(),
+                    Err(why) => {
+                        navfleet_core::elog!("bridge: join refused: {why}");
+                        query.reply_err(why.into_bytes()).wait()
+                    }
+                };
+                if let Err(e) = r {
+                    navfleet_core::elog!("bridge: answering a join request: {e}");
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("declaring the join handshake: {e}"))?
+    };
+    let up = |key: String, tx: SyncSender<Event>| {
+        session
+            .declare_subscriber(key)
+            .callback(move |sample| {
+                // Blocks when the main thread is behind: backpressure to the sender.
+                let _ = tx.send(Event::Frame(sample.payload().to_bytes().into_owned()));
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscribing to actor hosts: {e}"))
+    };
+    let _sub_t = up(format!("{}/up/*/transitions", link::ROOT), tx.clone())?;
+    let _sub_c = up(format!("{}/up/*/counters", link::ROOT), tx.clone())?;
+    let _presence = {
+        let tx = tx.clone();
+        session
+            .liveliness()
+            .declare_subscriber(format!("{}/alive/*", link::ROOT))
+            .callback(move |sample| {
+                let host = sample
+                    .key_expr()
+                    .as_str()
+                    .rsplit('/')
+                    .next()
+                    .and_then(|h| h.parse::<u32>().ok());
+                if let Some(h) = host.filter(|h| *h != 0) {
+                    let put = sample.kind() == zenoh::sample::SampleKind::Put;
+                    let _ = tx.send(Event::Presence(h, put));
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("watching actor hosts' presence: {e}"))?
+    };
+    let publisher = |kind: &str, q: Qos| {
+        session
+            .declare_publisher(link::down(kind))
+            .congestion_control(q.congestion)
+            .priority(q.priority)
+            .express(q.express)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("declaring the {kind} publisher: {e}"))
+    };
+    let pub_weights = publisher("weights", link::WEIGHTS)?;
+    let pub_pace = publisher("pace", link::CONTROL)?;
+    let pub_acks = publisher("acks", link::CONTROL)?;
+    let pub_info = publisher("run_info", link::CONTROL)?;
+    let pub_stop = publisher("stop", link::CONTROL)?;
+    navfleet_core::elog!(
+        "bridge: serving run {run_id:#018x} on {} (actor ids from {} on, run.max_actors = {})",
+        opts.listen,
+        opts.local_actors,
+        cfg.run.max_actors
+    );
+
+    // iceoryx2 ports, all on this thread.
+    let relay = proto::TransitionRelay::<Ipc>::new(&node, &limits, info.obs_dim as usize)?;
+    let counters_relay = proto::CountersRelay::<Ipc>::new(&node, &limits)?;
+    let pace_sub = proto::PaceSubscriber::<Ipc>::new(&node, &limits)?;
+    let weights_sub = proto::WeightsSubscriber::<Ipc>::new(&node, &limits)?;
+    let acks_tap = proto::AcksTap::<Ipc>::new(&node, &limits)?;
+    let run_info = proto::RunInfoWatcher::<Ipc>::new(&node, &limits)?;
+    let control = proto::ControlSubscriber::<Ipc>::new(&node, &limits)?;
+
+    let mut stats = ServeStats::default();
+    let mut seqs = SeqTrack::default();
+    let mut out_seq: BTreeMap<u8, u64> = BTreeMap::new();
+    let mut info: RunInfo = info;
+    let mut last_weights: Option<Vec<u8>> = None;
+    let mut last_pace: Option<Vec<u8>> = None;
+    let mut last_resend = Instant::now();
+    let mut last_stats = Instant::now();
+    let mut head = |kind: Kind| {
+        let seq = out_seq.entry(kind as u8).or_insert(0);
+        let h = Head {
+            kind,
+            protocol_version: PROTOCOL_VERSION,
+            host: 0,
+            run: run_id,
+            seq: *seq,
+        };
+        *seq += 1;
+        h
+    };
+    let put = |p: &zenoh::pubsub::Publisher<'_>, f: Vec<u8>| {
+        // A put fails only when the session is closed; the streams below are all droppable.
+        let _ = p.put(f).wait();
+    };
+    let info_frame = |head: &mut dyn FnMut(Kind) -> Head, info: &RunInfo| {
+        frame::encode(&head(Kind::RunInfo), &[frame::record_bytes(info)])
+    };
+    put(&pub_info, info_frame(&mut head, &info));
+    loop {
+        if navfleet_core::signals::stop_requested() || control.stop_requested()? {
+            break;
+        }
+        let mut busy = false;
+        // Actor hosts -> this host.
+        for ev in rx.try_iter().take(512) {
+            busy = true;
+            match ev {
+                Event::Frame(f) => handle_up(
+                    &f,
+                    run_id,
+                    &shapes,
+                    &mut stats,
+                    &mut seqs,
+                    &relay,
+                    &counters_relay,
+                    &opts,
+                )?,
+                Event::Presence(h, true) => {
+                    let s = stats.hosts.entry(h).or_default();
+                    s.joined += 1;
+                    s.present = true;
+                    navfleet_core::elog!("bridge: host {h} is present");
+                    // A newcomer needs the announcement and the newest weights at once.
+                    put(&pub_info, info_frame(&mut head, &info));
+                    if let Some(w) = &last_weights {
+                        put(&pub_weights, w.clone());
+                    }
+                }
+                Event::Presence(h, false) => {
+                    let s = stats.hosts.entry(h).or_default();
+                    s.gone += 1;
+                    s.present = false;
+                    let name = allocator
+                        .lock()
+                        .expect("allocator")
+                        .name_of(h)
+                        .map(str::to_owned);
+                    navfleet_core::elog!(
+                        "bridge: host {h} ({}) is gone; its in-flight transitions are lost and counted by its actors",
+                        name.unwrap_or_else(|| "?".into())
+                    );
+                }
+            }
+        }
+        // This host -> actor hosts.
+        if let Some(newer) = run_info.newer_than(info.incarnation)? {
+            info = newer;
+            put(&pub_info, info_frame(&mut head, &info));
+        }
+        if let Some(p) = pace_sub.latest()? {
+            let f = frame::encode(&head(Kind::Pace), &[frame::record_bytes(&p)]);
+            last_pace = Some(f.clone());
+            put(&pub_pace, f);
+            busy = true;
+        }
+        if let Some(w) = weights_sub.latest()? {
+            let f = frame::encode(
+                &head(Kind::Weights),
+                &[
+                    frame::record_bytes(w.user_header()),
+                    frame::float_bytes(w.payload()),
+                ],
+            );
+            drop(w);
+            last_weights = Some(f.clone());
+            put(&pub_weights, f);
+            busy = true;
+        }
+        if let Some(a) = acks_tap.latest()? {
+            put(
+                &pub_acks,
+                frame::encode(&head(Kind::Acks), &[frame::record_bytes(&a)]),
+            );
+        }
+        if last_resend.elapsed() >= Duration::from_secs(1) {
+            last_resend = Instant::now();
+            put(&pub_info, info_frame(&mut head, &info));
+            if let Some(p) = &last_pace {
+                put(&pub_pace, p.clone());
+            }
+            // A host that missed the newest weights (it joined, or its link was down) gets
+            // them within a second even if the learner publishes rarely.
+            if let Some(w) = &last_weights {
+                put(&pub_weights, w.clone());
+            }
+        }
+        if last_stats.elapsed() >= Duration::from_secs(1) {
+            last_stats = Instant::now();
+            if let Some(path) = &opts.stats {
+                write_json(path, &stats).with_context(|| format!("writing {}", path.display()))?;
+            }
+        }
+        if !busy {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    // The run is over: actor hosts stop their actors (sent a few times: the stream is droppable).
+    for _ in 0..3 {
+        put(&pub_stop, frame::encode(&head(Kind::Stop), &[]));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // Frames still queued reach the learner if it still runs.
+    for ev in rx.try_iter() {
+        if let Event::Frame(f) = ev {
+            handle_up(
+                &f,
+                run_id,
+                &shapes,
+                &mut stats,
+                &mut seqs,
+                &relay,
+                &counters_relay,
+                &opts,
+            )?;
+        }
+    }
+    stats.stopped = true;
+    if let Some(path) = &opts.stats {
+        write_json(path, &stats).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// One frame from an actor host: checked, then published into iceoryx2 or refused and counted.
+#[allow(clippy::too_many_arguments)]
+fn handle_up(
+    f: &[u8],
+    run_id: u64,
+    shapes: &Shapes,
+    stats: &mut ServeStats,
+    seqs: &mut SeqTrack,
+    relay: &proto::TransitionRelay<Ipc>,
+    counters: &proto::CountersRelay<Ipc>,
+    opts: &ServeOptions,
+) -> Result<()> {
+    let (head, body) = match frame::decode(f, run_id, PROTOCOL_VERSION) {
+        Ok(x) => x,
+        Err(e) => {
+            stats.unknown.frames_in += 1;
+            stats.unknown.refuse(&e.to_string());
+            return Ok(());
+        }
+    };
+    let s = stats.hosts.entry(head.host).or_default();
+    s.frames_in += 1;
+    s.seq_gaps += seqs.see(head.host, head.kind as u8, head.seq);
+    match head.kind {
+        Kind::Transitions => match frame::transitions(body, shapes) {
+            Ok((h, payload)) => {
+                let n = h.len as u64;
+                if relay.send(&h, &payload, opts.relay_timeout)? {
+                    s.batches += 1;
+                    s.transitions += n;
+                } else {
+                    s.dropped += n;
+                }
+            }
+            Err(e) => s.refuse(&e.to_string()),
+        },
+        Kind::Counters => match frame::counters(body, shapes) {
+            Ok(mut c) => {
+                // Under the bridge's pid: the launcher believes remote actors' records only as
+                // relayed by its own bridge.
+                c.pid = std::process::id();
+                counters.publish(c)?
+            }
+            Err(e) => s.refuse(&e.to_string()),
+        },
+        other => s.refuse(&format!("{} frame from an actor host", other.name())),
+    }
+    Ok(())
+}

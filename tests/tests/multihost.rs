@@ -1,0 +1,363 @@
+//! Actor hosts joining a learner host over the bridge, each "host" a network namespace of this
+//! machine joined by veth pairs (`navfleet_tests::netns`): real launchers, bridges, learner and
+//! actors, a unique run directory and iceoryx2 prefix per host, a watchdog per test. Where
+//! network namespaces cannot be created (not root), each test says SKIP and why on stderr and
+//! passes without asserting; `.ci/run` runs as root and reports which of these ran.
+
+use navfleet_tests::fixtures::FAST_TRAIN;
+use navfleet_tests::netns::Hosts;
+use navfleet_tests::runs::sum;
+use navfleet_tests::{assert_success, read_json, workspace_bin, KillOnDrop, TempDir, Watchdog};
+use std::path::Path;
+use std::time::Duration;
+
+/// The namespaces, or a printed SKIP (and `None`) where they cannot be made.
+fn hosts(tag: &str, n: usize) -> Option<Hosts> {
+    match Hosts::create(tag, n) {
+        Ok(h) => Some(h),
+        Err(why) => {
+            eprintln!("SKIP {tag}: network namespaces cannot be created here ({why}); run as root");
+            None
+        }
+    }
+}
+
+/// `launcher train --listen` in the learner namespace.
+fn learner_host(wd: &Watchdog, h: &Hosts, run: &Path, port: u16, extra: &[&str]) -> KillOnDrop {
+    let mut c = Hosts::command(&h.learner, &workspace_bin("launcher"));
+    c.arg("train")
+        .arg("--run-dir")
+        .arg(run)
+        .args(["--listen", &format!("tcp/0.0.0.0:{port}"), "--insecure-tcp"])
+        .args(FAST_TRAIN)
+        .args(extra);
+    let child = KillOnDrop::spawn("learner host", &mut c);
+    wd.watch(&child);
+    child
+}
+
+/// `launcher join` in actor namespace `k`.
+fn actor_host(
+    wd: &Watchdog,
+    h: &Hosts,
+    k: usize,
+    run: &Path,
+    port: u16,
+    actors: u32,
+) -> KillOnDrop {
+    let mut c = Hosts::command(&h.actors[k - 1], &workspace_bin("launcher"));
+    c.args([
+        "join",
+        &format!("tcp/{}:{port}", Hosts::learner_addr(k)),
+        "--insecure-tcp",
+        "--actors",
+        &actors.to_string(),
+        "--name",
+        &format!("host{k}"),
+        "--join-timeout-s",
+        "60",
+    ])
+    .arg("--run-dir")
+    .arg(run);
+    let child = KillOnDrop::spawn(&format!("actor host {k}"), &mut c);
+    wd.watch(&child);
+    child
+}
+
+/// A learner host with one local actor and two actor hosts with one actor each complete a run;
+/// both hosts contributed, and every transition any actor produced is received by the learner,
+/// counted dropped, or (the last ones, sent while the run ended) unacknowledged by its actor.
+#[test]
+fn two_actor_hosts_feed_one_learner_and_the_counts_reconcile() {
+    let Some(h) = hosts("two", 2) else { return };
+    let wd = Watchdog::new("two_actor_hosts", Duration::from_secs(300));
+    let dir = TempDir::new("multihost");
+    let (lrun, a1, a2) = (
+        dir.path().join("l"),
+        dir.path().join("a1"),
+        dir.path().join("a2"),
+    );
+    let port = 7447;
+    let learner = learner_host(
+        &wd,
+        &h,
+        &lrun,
+        port,
+        &["--actors", "1", "--set", "run.max_env_steps=60000"],
+    );
+    let j1 = actor_host(&wd, &h, 1, &a1, port, 1);
+    let j2 = actor_host(&wd, &h, 2, &a2, port, 1);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(240)),
+        "learner host",
+    );
+    let o1 = j1.wait_output(Duration::from_secs(60));
+    let o2 = j2.wait_output(Duration::from_secs(60));
+    assert_success(&o1, "actor host 1");
+    assert_success(&o2, "actor host 2");
+    let s = read_json(&lrun.join("summary.json"));
+    let bridge = &s["bridge"]["hosts"];
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    let local = &s["actor_summaries"];
+    let mut produced = sum(local, "produced");
+    let mut dropped = sum(local, "dropped");
+    let mut counted = dropped + sum(local, "unacknowledged") + sum(local, "lost");
+    let mut relayed = 0.0;
+    for (k, run) in [(1, &a1), (2, &a2)] {
+        let j = read_json(&run.join("summary.json"));
+        let actors = &j["actor_summaries"];
+        assert_eq!(actors.as_array().unwrap().len(), 1, "{j:#}");
+        let p = sum(actors, "produced");
+        assert_eq!(sum(actors, "env_steps"), p, "{j:#}");
+        assert_eq!(
+            p,
+            sum(actors, "delivered") + sum(actors, "dropped"),
+            "host {k}: produced != delivered + dropped: {j:#}"
+        );
+        let from_k = bridge[k.to_string()]["transitions"].as_f64().unwrap_or(0.0);
+        assert!(
+            from_k > 1000.0,
+            "host {k} contributed {from_k} transitions: {s:#}"
+        );
+        assert_eq!(
+            bridge[k.to_string()]["refused"]
+                .as_object()
+                .map(|m| m.len()),
+            Some(0),
+            "{s:#}"
+        );
+        relayed += from_k;
+        produced += p;
+        dropped += sum(actors, "dropped");
+        counted += sum(actors, "dropped") + sum(actors, "unacknowledged") + sum(actors, "lost");
+    }
+    // The learner received the local actors' transitions and what the bridge relayed (a batch
+    // relayed into its queue as it stopped may go unread: its remote actor counts it
+    // unacknowledged, below).
+    let local_received = sum(local, "delivered") - sum(local, "unacknowledged");
+    assert!(received <= local_received + relayed, "{s:#}");
+    assert!(received > local_received + 2000.0, "{s:#}");
+    // Nothing vanished: every produced transition is received or counted by its actor (a
+    // transition received after its actor stopped waiting for the receipt is both), and nothing
+    // was received twice or made up.
+    assert!(received + dropped <= produced, "{s:#}");
+    assert!(
+        produced <= received + counted,
+        "produced {produced} > received {received} + counted {counted}: {s:#}"
+    );
+}
+
+/// The pid of the process named `comm` in namespace `ns`.
+fn pid_in(ns: &str, comm: &str) -> Option<i32> {
+    let o = std::process::Command::new("ip")
+        .args(["netns", "pids", ns])
+        .output()
+        .ok()?;
+    String::from_utf8_lossy(&o.stdout)
+        .split_whitespace()
+        .filter_map(|p| p.parse::<i32>().ok())
+        .find(|p| {
+            std::fs::read_to_string(format!("/proc/{p}/comm")).is_ok_and(|c| c.trim() == comm)
+        })
+}
+
+/// Waits until `f` holds, up to `limit`; false if it never did.
+fn eventually(limit: Duration, mut f: impl FnMut() -> bool) -> bool {
+    let start = std::time::Instant::now();
+    while start.elapsed() < limit {
+        if f() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    false
+}
+
+/// What the learner host's bridge has relayed from host `k` so far (its bridge.json).
+fn relayed_from(run: &Path, k: usize) -> f64 {
+    std::fs::read_to_string(run.join("bridge.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["hosts"][k.to_string()]["transitions"].as_f64())
+        .unwrap_or(0.0)
+}
+
+/// Faults on one actor host while another keeps working: its bridge killed (the launcher
+/// restarts it and it rejoins with the same actor ids), its link taken down and up again (it is
+/// shown gone, then back), and its bridge stopped (SIGSTOP) for longer than the link's close
+/// time, during which the other host's transitions keep arriving. The run completes; every
+/// transition is received or counted.
+#[test]
+fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
+    let Some(h) = hosts("fault", 2) else { return };
+    let wd = Watchdog::new("actor_host_faults", Duration::from_secs(360));
+    let dir = TempDir::new("multihost-faults");
+    let (lrun, a1, a2) = (
+        dir.path().join("l"),
+        dir.path().join("a1"),
+        dir.path().join("a2"),
+    );
+    let port = 7447;
+    // A long run, ended by the test with SIGINT once the faults are done.
+    let learner = learner_host(
+        &wd,
+        &h,
+        &lrun,
+        port,
+        &["--actors", "1", "--set", "run.max_seconds=300"],
+    );
+    let j1 = actor_host(&wd, &h, 1, &a1, port, 1);
+    let j2 = actor_host(&wd, &h, 2, &a2, port, 1);
+    assert!(
+        eventually(Duration::from_secs(90), || relayed_from(&lrun, 1) > 0.0
+            && relayed_from(&lrun, 2) > 0.0),
+        "both hosts should contribute: {:?}",
+        std::fs::read_to_string(lrun.join("bridge.json"))
+    );
+    // 1. Kill host 2's bridge: its launcher restarts it, it rejoins, and it contributes again.
+    let b2 = pid_in(&h.actors[1], "bridge").expect("host 2's bridge");
+    unsafe { libc::kill(b2, libc::SIGKILL) };
+    let before = relayed_from(&lrun, 2);
+    assert!(
+        eventually(Duration::from_secs(60), || relayed_from(&lrun, 2)
+            > before + 500.0),
+        "host 2 did not contribute again after its bridge was killed"
+    );
+    let j2_join = read_json(&a2.join("join.json"));
+    assert_eq!(j2_join["host"], 2, "{j2_join}");
+    // 2. Host 2's link down for 12 s (longer than the 10 s lease), then up: shown gone, back.
+    h.set_link(2, false).unwrap();
+    let gone = |run: &Path| {
+        read_json(&run.join("bridge.json"))["hosts"]["2"]["gone"]
+            .as_u64()
+            .unwrap_or(0)
+    };
+    assert!(
+        eventually(Duration::from_secs(20), || gone(&lrun) >= 2),
+        "host 2 was not shown gone: {:?}",
+        std::fs::read_to_string(lrun.join("bridge.json"))
+    );
+    h.set_link(2, true).unwrap();
+    let before = relayed_from(&lrun, 2);
+    assert!(
+        eventually(Duration::from_secs(60), || relayed_from(&lrun, 2)
+            > before + 500.0),
+        "host 2 did not rejoin after its link came back"
+    );
+    // 3. Host 2's bridge hung (SIGSTOP) for 5 s, longer than the 1 s close time: host 1's
+    // transitions keep arriving while it hangs.
+    let b2 = pid_in(&h.actors[1], "bridge").expect("host 2's bridge");
+    unsafe { libc::kill(b2, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_secs(2));
+    let before = relayed_from(&lrun, 1);
+    std::thread::sleep(Duration::from_secs(3));
+    let during = relayed_from(&lrun, 1);
+    unsafe { libc::kill(b2, libc::SIGCONT) };
+    assert!(
+        during > before,
+        "host 1 stalled while host 2 hung: {before} -> {during}"
+    );
+    // End the run; both actor hosts follow.
+    learner.signal(libc::SIGINT);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(120)),
+        "learner host",
+    );
+    assert_success(&j1.wait_output(Duration::from_secs(60)), "actor host 1");
+    assert_success(&j2.wait_output(Duration::from_secs(60)), "actor host 2");
+    let s = read_json(&lrun.join("summary.json"));
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    let mut produced = sum(&s["actor_summaries"], "produced");
+    let mut dropped = sum(&s["actor_summaries"], "dropped");
+    let mut counted =
+        dropped + sum(&s["actor_summaries"], "unacknowledged") + sum(&s["actor_summaries"], "lost");
+    for run in [&a1, &a2] {
+        let j = read_json(&run.join("summary.json"));
+        let a = &j["actor_summaries"];
+        produced += sum(a, "produced");
+        dropped += sum(a, "dropped");
+        counted += sum(a, "dropped") + sum(a, "unacknowledged") + sum(a, "lost");
+    }
+    assert!(received + dropped <= produced, "{s:#}");
+    assert!(
+        produced <= received + counted,
+        "produced {produced} > received {received} + counted {counted}: {s:#}"
+    );
+    assert!(
+        s["bridge"]["hosts"]["2"]["joined"].as_u64().unwrap_or(0) >= 2,
+        "{s:#}"
+    );
+}
+
+/// A host of another protocol version, or one asking for more actors than the run has ids
+/// left, is refused by name and its bridge exits with status 2.
+#[test]
+fn a_mismatched_host_is_refused_by_name() {
+    let Some(h) = hosts("refuse", 1) else { return };
+    let wd = Watchdog::new("mismatched_host", Duration::from_secs(240));
+    let dir = TempDir::new("multihost-refuse");
+    let lrun = dir.path().join("l");
+    let port = 7447;
+    let learner = learner_host(
+        &wd,
+        &h,
+        &lrun,
+        port,
+        &[
+            "--actors",
+            "1",
+            "--set",
+            "run.max_seconds=120",
+            "--set",
+            "run.max_actors=4",
+        ],
+    );
+    let endpoint = format!("tcp/{}:{port}", Hosts::learner_addr(1));
+    let member = |name: &str, actors: &str, extra: &[&str]| {
+        let run = dir.path().join(name);
+        std::fs::create_dir_all(&run).unwrap();
+        let mut c = Hosts::command(&h.actors[0], &workspace_bin("bridge"));
+        c.args([
+            "member",
+            "--connect",
+            &endpoint,
+            "--insecure-tcp",
+            "--name",
+            name,
+        ])
+        .args([
+            "--actors",
+            actors,
+            "--prefix",
+            &navfleet_tests::unique_prefix("ref"),
+        ])
+        .arg("--run-dir")
+        .arg(&run)
+        .args(["--join-timeout-s", "60"])
+        .args(extra);
+        navfleet_tests::give_secret(&mut c, &navfleet_protocol::RunKey::from_bytes([5; 32]));
+        let child = KillOnDrop::spawn(name, &mut c);
+        wd.watch(&child);
+        child.wait_output(Duration::from_secs(90))
+    };
+    let o = member("old", "1", &["--test-protocol-version", "2"]);
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("protocol version mismatch: the learner host has")
+            && err.contains("host \"old\" has 2"),
+        "{err}"
+    );
+    let o = member("greedy", "9", &[]);
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("host \"greedy\" asks for 9 actors") && err.contains("run.max_actors = 4"),
+        "{err}"
+    );
+    learner.signal(libc::SIGINT);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(120)),
+        "learner host",
+    );
+}
