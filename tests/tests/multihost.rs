@@ -214,33 +214,43 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
         "both hosts should contribute: {:?}",
         std::fs::read_to_string(lrun.join("bridge.json"))
     );
-    // 1. Kill host 2's bridge: its launcher restarts it, it rejoins, and it contributes again.
+    // Host ids follow the order of joining; ask the hosts which they got.
+    let id_of = |run: &Path| read_json(&run.join("join.json"))["host"].as_u64().unwrap() as usize;
+    let (id1, id2) = (id_of(&a1), id_of(&a2));
+    assert_ne!(id1, id2);
+    // 1. Kill host 2's bridge: its launcher restarts it, it rejoins with the same host id, and
+    // it contributes again.
     let b2 = pid_in(&h.actors[1], "bridge").expect("host 2's bridge");
     unsafe { libc::kill(b2, libc::SIGKILL) };
-    let before = relayed_from(&lrun, 2);
+    let before = relayed_from(&lrun, id2);
     assert!(
-        eventually(Duration::from_secs(60), || relayed_from(&lrun, 2)
+        eventually(Duration::from_secs(60), || relayed_from(&lrun, id2)
             > before + 500.0),
         "host 2 did not contribute again after its bridge was killed"
     );
-    let j2_join = read_json(&a2.join("join.json"));
-    assert_eq!(j2_join["host"], 2, "{j2_join}");
+    assert_ne!(
+        pid_in(&h.actors[1], "bridge"),
+        Some(b2),
+        "the bridge was not restarted"
+    );
+    assert_eq!(id_of(&a2), id2, "the rejoin got another host id");
     // 2. Host 2's link down for 12 s (longer than the 10 s lease), then up: shown gone, back.
-    h.set_link(2, false).unwrap();
-    let gone = |run: &Path| {
-        read_json(&run.join("bridge.json"))["hosts"]["2"]["gone"]
+    let gone = || {
+        read_json(&lrun.join("bridge.json"))["hosts"][id2.to_string()]["gone"]
             .as_u64()
             .unwrap_or(0)
     };
+    let gone_before = gone();
+    h.set_link(2, false).unwrap();
     assert!(
-        eventually(Duration::from_secs(20), || gone(&lrun) >= 2),
+        eventually(Duration::from_secs(20), || gone() > gone_before),
         "host 2 was not shown gone: {:?}",
         std::fs::read_to_string(lrun.join("bridge.json"))
     );
     h.set_link(2, true).unwrap();
-    let before = relayed_from(&lrun, 2);
+    let before = relayed_from(&lrun, id2);
     assert!(
-        eventually(Duration::from_secs(60), || relayed_from(&lrun, 2)
+        eventually(Duration::from_secs(60), || relayed_from(&lrun, id2)
             > before + 500.0),
         "host 2 did not rejoin after its link came back"
     );
@@ -249,9 +259,9 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
     let b2 = pid_in(&h.actors[1], "bridge").expect("host 2's bridge");
     unsafe { libc::kill(b2, libc::SIGSTOP) };
     std::thread::sleep(Duration::from_secs(2));
-    let before = relayed_from(&lrun, 1);
+    let before = relayed_from(&lrun, id1);
     std::thread::sleep(Duration::from_secs(3));
-    let during = relayed_from(&lrun, 1);
+    let during = relayed_from(&lrun, id1);
     unsafe { libc::kill(b2, libc::SIGCONT) };
     assert!(
         during > before,
@@ -284,7 +294,10 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
         "produced {produced} > received {received} + counted {counted}: {s:#}"
     );
     assert!(
-        s["bridge"]["hosts"]["2"]["joined"].as_u64().unwrap_or(0) >= 2,
+        s["bridge"]["hosts"][id2.to_string()]["joined"]
+            .as_u64()
+            .unwrap_or(0)
+            >= 2,
         "{s:#}"
     );
 }
