@@ -374,3 +374,79 @@ fn a_mismatched_host_is_refused_by_name() {
         "learner host",
     );
 }
+
+/// Mutual TLS with generated certificates: an actor host with a certificate of the run's CA
+/// joins and contributes; one whose certificate another CA signed is refused (its handshake
+/// never completes, `launcher join` gives up and fails) and contributes nothing.
+#[test]
+fn tls_with_the_runs_certificates_works_and_a_foreign_certificate_is_refused() {
+    let Some(h) = hosts("tls", 1) else { return };
+    let wd = Watchdog::new("tls", Duration::from_secs(300));
+    let dir = TempDir::new("multihost-tls");
+    let certs = navfleet_tests::netns::make_certs(dir.path(), &[Hosts::learner_addr(1)]);
+    let (lrun, arun, rrun) = (
+        dir.path().join("l"),
+        dir.path().join("a"),
+        dir.path().join("r"),
+    );
+    let p = |x: &std::path::PathBuf| x.display().to_string();
+    let mut c = Hosts::command(&h.learner, &workspace_bin("launcher"));
+    c.arg("train")
+        .arg("--run-dir")
+        .arg(&lrun)
+        .args(["--listen", "tls/0.0.0.0:7447", "--tls-ca", &p(&certs.ca)])
+        .args([
+            "--tls-cert",
+            &p(&certs.learner.0),
+            "--tls-key",
+            &p(&certs.learner.1),
+        ])
+        .args(FAST_TRAIN)
+        .args(["--actors", "1", "--set", "run.max_seconds=200"]);
+    let learner = KillOnDrop::spawn("learner host", &mut c);
+    wd.watch(&learner);
+    let join =
+        |run: &Path, name: &str, cert: &(std::path::PathBuf, std::path::PathBuf), t: &str| {
+            let mut c = Hosts::command(&h.actors[0], &workspace_bin("launcher"));
+            c.args(["join", &format!("tls/{}:7447", Hosts::learner_addr(1))])
+                .args([
+                    "--tls-ca",
+                    &p(&certs.ca),
+                    "--tls-cert",
+                    &p(&cert.0),
+                    "--tls-key",
+                    &p(&cert.1),
+                ])
+                .args(["--actors", "1", "--name", name, "--join-timeout-s", t])
+                .arg("--run-dir")
+                .arg(run);
+            let child = KillOnDrop::spawn(name, &mut c);
+            wd.watch(&child);
+            child
+        };
+    // The foreign certificate first: refused for as long as it tries.
+    let o = join(&rrun, "rogue", &certs.rogue, "8").wait_output(Duration::from_secs(60));
+    assert!(!o.status.success(), "a foreign certificate joined: {o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no learner host answered"), "{err}");
+    assert!(
+        !rrun.join("join.json").exists(),
+        "the rogue host got a place in the run"
+    );
+    // The run's own certificate joins and contributes.
+    let good = join(&arun, "good", &certs.actor, "60");
+    assert!(
+        eventually(Duration::from_secs(90), || relayed_from(&lrun, 1) > 1000.0),
+        "the host with the run's certificate did not contribute: {:?}",
+        std::fs::read_to_string(lrun.join("bridge.json"))
+    );
+    learner.signal(libc::SIGINT);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(120)),
+        "learner host",
+    );
+    assert_success(&good.wait_output(Duration::from_secs(60)), "actor host");
+    let s = read_json(&lrun.join("summary.json"));
+    let hosts = s["bridge"]["hosts"].as_object().unwrap();
+    assert_eq!(hosts.len(), 1, "only the good host was ever present: {s:#}");
+}
