@@ -1,15 +1,16 @@
 #!/usr/bin/env python3
 #! The LiDAR-spec study's Fig. 3 and Fig. 5 redrawn from committed data files (issue 13, item 3),
 #! as SVG with Python's standard library only:
-#! - fig3.svg: mean training episode length (last 100 episodes) against env steps, one panel per
-#!   approach (A, B, C), one line per spec (mean over the seeds' curves.jsonl, from
+#! - fig3.svg: mean training episode length (last 100 episodes) against env steps, one row of
+#!   panels per regime and one panel per approach (A, B, C), one line per spec (mean over the seeds' curves.jsonl, from
 #!   scripts/lidar-curves.py), with the greedy training-rule episodes' mean length at each
 #!   evaluation as dots when recorded (eval.greedy_episodes);
 #! - fig5.svg: success rate and total score (`reset`) in the training room per spec, one bar per
 #!   regime (mean over that regime's seeds' results.jsonl).
 #!
-#! Usage: scripts/lidar-figs.py OUT_DIR NAME=SEED_DIR[,SEED_DIR...] [NAME=SEED_DIR[,...]]
-#!   (fig3.svg is drawn for the first regime whose directories hold curves.jsonl)
+#! Usage: scripts/lidar-figs.py OUT_DIR NAME=SEED_DIR[,SEED_DIR...][:CURVE_DIR[,...]] [NAME=...]
+#!   (fig3.svg has one row per regime whose curve directories, by default its seed directories,
+#!   hold curves.jsonl; CURVE_DIRs name a rerun that kept the curves its seed directories lack)
 import json
 import os
 import sys
@@ -61,41 +62,47 @@ def axes(ox, oy, title, x_label, y_label, x_ticks, y_max, y_ticks=4, width=W):
     return out
 
 
-def fig3(out_path, name, seed_dirs):
-    rows = [r for d in seed_dirs for r in read_jsonl(os.path.join(d, "curves.jsonl"))]
-    x_max = max((x for r in rows for x in r["train"]["env_steps"]), default=1)
+def fig3(out_path, regimes):
+    """One row of three panels (approach A, B, C) per regime [(name, seed_dirs)], on one x scale."""
+    rows_of = [(name, [r for d in dirs for r in read_jsonl(os.path.join(d, "curves.jsonl"))])
+               for name, dirs in regimes]
+    x_max = max((x for _, rows in rows_of for r in rows for x in r["train"]["env_steps"]), default=1)
     grid = [x_max * i / 200 for i in range(201)]
     sx = lambda x: M + (W - 10 - M) * min(x, x_max) / x_max
     sy = lambda y: H - M - (H - M - 30) * min(max(y, 0), 500) / 500
-    svg = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{3 * W}" height="{H + 40}" '
+    row_h = H + 40
+    svg = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{3 * W}" height="{len(rows_of) * row_h}" '
            f'font-family="sans-serif"><rect width="100%" height="100%" fill="white"/>']
-    for k, approach in enumerate("ABC"):
-        specs = [s for s in SPECS if s.startswith(approach)]
-        ticks = [(sx(x_max * i / 4), f"{x_max * i / 4000:.0f}k") for i in range(5)]
-        svg += axes(k * W, 0, f"approach {approach}: mean episode length ({name})", "env steps",
-                    "steps", ticks, 500)
-        for j, spec in enumerate(specs):
-            colour = COLOURS[j % len(COLOURS)]
-            mine = [r for r in rows if r["spec"] == spec]
-            if not mine:
-                continue
-            ys = mean_curve([(r["train"]["env_steps"], r["train"]["ep_len"]) for r in mine], grid)
-            pts = " ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y in zip(grid, ys) if y is not None)
-            svg.append(f'<polyline fill="none" stroke="{colour}" stroke-width="1.4" points="{pts}"/>')
-            for r in mine:
-                for x, g in zip(r["evals"]["env_steps"], r["evals"]["greedy_ep_len"]):
-                    if g is not None:
-                        svg.append(f'<circle cx="{sx(x):.1f}" cy="{sy(g):.1f}" r="1.6" fill="{colour}" '
-                                   'fill-opacity="0.6"/>')
-            y = H + 8
-            x = M + 70 * j
-            svg.append(f'<rect x="{x}" y="{y - 5}" width="14" height="4" fill="{colour}"/>')
-            svg.append(f'<text x="{x + 18}" y="{y}" font-size="11">{spec}</text>')
-        svg.append("</g>")
-    n_seeds = len({r["seed"] for r in rows})
-    svg.append(f'<text x="{M}" y="{H + 32}" font-size="11">lines: mean over {n_seeds} seed(s) of the '
-               'last 100 training (epsilon-greedy) episodes; dots: mean length of 20 greedy episodes '
-               'under the training rules at each evaluation, per seed</text>')
+    for i, (name, rows) in enumerate(rows_of):
+        oy = i * row_h
+        for k, approach in enumerate("ABC"):
+            specs = [s for s in SPECS if s.startswith(approach)]
+            ticks = [(sx(x_max * t / 4), f"{x_max * t / 4000:.0f}k") for t in range(5)]
+            svg += axes(k * W, oy, f"approach {approach}: mean episode length ({name})", "env steps",
+                        "steps", ticks, 500)
+            for j, spec in enumerate(specs):
+                colour = COLOURS[j % len(COLOURS)]
+                mine = [r for r in rows if r["spec"] == spec]
+                if not mine:
+                    continue
+                ys = mean_curve([(r["train"]["env_steps"], r["train"]["ep_len"]) for r in mine], grid)
+                pts = " ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y in zip(grid, ys) if y is not None)
+                svg.append(f'<polyline fill="none" stroke="{colour}" stroke-width="1.4" points="{pts}"/>')
+                for r in mine:
+                    for x, g in zip(r["evals"]["env_steps"], r["evals"]["greedy_ep_len"]):
+                        if g is not None:
+                            svg.append(f'<circle cx="{sx(x):.1f}" cy="{sy(g):.1f}" r="1.6" '
+                                       f'fill="{colour}" fill-opacity="0.6"/>')
+                y = H + 8
+                x = M + 70 * j
+                svg.append(f'<rect x="{x}" y="{y - 5}" width="14" height="4" fill="{colour}"/>')
+                svg.append(f'<text x="{x + 18}" y="{y}" font-size="11">{spec}</text>')
+            svg.append("</g>")
+        n_seeds = len({r["seed"] for r in rows})
+        svg.append(f'<text x="{M}" y="{oy + H + 32}" font-size="11">{name}: lines: mean over '
+                   f'{n_seeds} seed(s) of the last 100 training (epsilon-greedy) episodes; dots: mean '
+                   'length of 20 greedy episodes under the training rules at each evaluation, per '
+                   'seed</text>')
     svg.append("</svg>")
     with open(out_path, "w") as f:
         f.write("\n".join(svg) + "\n")
@@ -155,11 +162,18 @@ def main():
             sys.exit(f"lidar-figs.py: '{arg}' is not NAME=SEED_DIR[,SEED_DIR...]")
         regimes.append((name, dirs.split(",")))
     os.makedirs(out, exist_ok=True)
+    # NAME=DIRS[:CURVE_DIRS]: the regime's results, and (when its own directories kept none)
+    # where its learning curves are.
+    with_curves, plain = [], []
     for name, dirs in regimes:
-        if all(os.path.exists(os.path.join(d, "curves.jsonl")) for d in dirs):
-            fig3(os.path.join(out, "fig3.svg"), name, dirs)
-            break
-    fig5(os.path.join(out, "fig5.svg"), regimes)
+        head, _, curve_dirs = ",".join(dirs).partition(":")
+        dirs, curve_dirs = head.split(","), (curve_dirs.split(",") if curve_dirs else head.split(","))
+        plain.append((name, dirs))
+        if all(os.path.exists(os.path.join(d, "curves.jsonl")) for d in curve_dirs):
+            with_curves.append((name, curve_dirs))
+    if with_curves:
+        fig3(os.path.join(out, "fig3.svg"), with_curves)
+    fig5(os.path.join(out, "fig5.svg"), plain)
     print(f"figures in {out}")
 
 

@@ -28,6 +28,10 @@ PAPER_DIRS = ["docs/results/lidar-study-paper", "docs/results/lidar-study-paper-
 # §3.1's longer horizon: the specs that did not saturate within 180,000 env steps, trained for
 # 270,000 (exploration over 27,000), all seeds in one directory.
 LONG_DIR = "docs/results/lidar-study-paper-270k"
+# The fast regime's study rerun with the 2026-12-14 settings (configs/profiles/fast-2026-12-14.toml)
+# to keep the learning curves its original runs did not: Fig. 3 for that regime, and a check that
+# the regime reproduces its own saturation findings. All seeds in one directory.
+FAST_CURVES_DIR = "docs/results/lidar-study-fast-curves"
 # Issue 13, item 4: A1, B3 and C3 in the training room made harder one way at a time.
 GEOMETRY_DIR = "docs/results/geometry-study"
 GEOMETRIES = [("r025", "robot radius 0.25 m (0.15 m)"),
@@ -550,18 +554,25 @@ def render_paper(paper_dirs, fast_dirs):
     lines += dynamic_section(P, F, get, col, a_specs)
     lines += long_horizon_section(P, get, col)
     lines += geometry_section(P, get)
+    lines += fast_rerun_section(F, get, col)
     lines += [
         "",
         "## Figures",
         "",
-        f"- `lidar-study-paper/fig3.svg`: the study's Fig. 3 under its own regime (mean training episode "
-        f"length of the last 100 episodes against env steps, mean over {'the ' + n_seeds(n) if n > 1 else 'one seed'}, one panel per "
-        "approach), with each evaluation's greedy episode length as dots. The fast regime's curves "
-        "were not kept when its study ran (its per-spec plots are the PNGs in `lidar-study/plots-<spec>/`).",
+        f"- `lidar-study-paper/fig3.svg`: the study's Fig. 3 (mean training episode length of the last "
+        f"100 episodes against env steps, one panel per approach), with each evaluation's greedy "
+        f"episode length as dots; first row the paper's regime (mean over "
+        f"{'the ' + n_seeds(n) if n > 1 else 'one seed'})"
+        + (", second row the fast regime (its rerun above, mean over its seeds)."
+           if os.path.exists(os.path.join(ROOT, FAST_CURVES_DIR, "curves.jsonl")) else
+           ". The fast regime's curves were not kept when its study ran (its per-spec plots are the "
+           "PNGs in `lidar-study/plots-<spec>/`)."),
         f"- `lidar-study-paper/fig5.svg`: Fig. 5 (success rate and total score per spec, training room) "
         f"with both regimes side by side (means over each regime's seeds).",
         f"- `lidar-study-paper/plots-<spec>/`: the first seed's training plots per spec.",
         "",
+        "![Fig. 3, both regimes](lidar-study-paper/fig3.svg)"
+        if os.path.exists(os.path.join(ROOT, FAST_CURVES_DIR, "curves.jsonl")) else
         "![Fig. 3, paper regime](lidar-study-paper/fig3.svg)",
         "",
         "![Fig. 5, both regimes](lidar-study-paper/fig5.svg)",
@@ -753,6 +764,80 @@ def long_horizon_section(P, get, col):
     gain = [mean(col(L, x, "success_rate")) - mean(col(P, x, "success_rate")) for x in specs]
     out.append(f"- Greedy success in the training room changed by {span([100 * g for g in gain], lambda v: f'{v:+.1f}')} "
                f"percentage points against the 180,000-step runs of the same seeds ({n_seeds(len(P))}; means).")
+    return out
+
+
+def fast_rerun_section(F, get, col):
+    """The fast regime rerun for its curves, against the original fast-regime runs."""
+    if not os.path.exists(os.path.join(ROOT, FAST_CURVES_DIR, "curves.jsonl")):
+        return []
+    rows = read_jsonl(os.path.join(ROOT, FAST_CURVES_DIR, "results.jsonl"))
+    with open(os.path.join(ROOT, FAST_CURVES_DIR, "provenance.json")) as f:
+        prov = json.load(f)
+    R = [{"rows": {(r["spec"], r["world"]): r for r in rows if r["seed"] == sd}, "prov": prov}
+         for sd in sorted({r["seed"] for r in rows})]
+    missing = [x for x in SPECS if any(get(s, x) is None for s in R)]
+    if missing:
+        sys.exit(f"{FAST_CURVES_DIR}: no training-room results for {', '.join(missing)} with every seed")
+    one = lambda v: f"{v:.1f}".rstrip("0").rstrip(".")
+    out = [
+        "",
+        f"## The fast regime rerun for its learning curves ({n_seeds(len(R))})",
+        "",
+        "The fast regime's study (`lidar-study.md`) kept no learning curves, so its Fig. 3 could not "
+        "be drawn. It ran again with that day's settings, now `configs/profiles/fast-2026-12-14.toml` "
+        "(the default run has changed since), plus 20 greedy episodes per evaluation for the greedy "
+        "criterion. Its curves are Fig. 3's second row below; the tables above keep the original "
+        "runs' numbers. Here the rerun stands against the original, spec by spec, as a check that "
+        "the regime reproduces its own findings.",
+        "",
+        f"- {'Seed' if len(R) == 1 else 'Seeds'} {', '.join(str(sd) for sd in sorted({r['seed'] for r in rows}))}: "
+        f"`{prov['command']}`, {prov['started_utc']}-{prov['ended_utc'][-5:]} UTC, "
+        f"{mmss(prov['study_wall_s'])}; {prov['machine']}; data in `{FAST_CURVES_DIR.split('/', 2)[2]}/`."
+        + (f" {prov['note']}" if prov.get("note") else ""),
+        "",
+        f"| spec | saturation, original ({n_seeds(len(F))}) | saturation, rerun | rerun, greedy criterion | "
+        "success, original | success, rerun | collisions, rerun |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for x in SPECS:
+        out.append(f"| {x} | {sat_cell(col(F, x, 'env_steps_to_ep_len_495'))} | "
+                   f"{sat_cell(col(R, x, 'env_steps_to_ep_len_495'))} | "
+                   f"{sat_cell(col(R, x, 'env_steps_to_greedy_ep_len_495'))} | "
+                   f"{mrange(col(F, x, 'success_rate'), pct)} | {mrange(col(R, x, 'success_rate'), pct)} | "
+                   f"{mrange(col(R, x, 'collisions'), one)} |")
+
+    def every(seeds):
+        return {x for x in SPECS if all(v is not None for v in col(seeds, x, "env_steps_to_ep_len_495"))}
+
+    def none_(seeds):
+        return {x for x in SPECS if all(v is None for v in col(seeds, x, "env_steps_to_ep_len_495"))}
+
+    order = lambda xs: ", ".join(x for x in SPECS if x in xs) or "none"
+    same_every, same_none = every(F) == every(R), none_(F) == none_(R)
+    out += [""]
+    if same_every and same_none:
+        out.append(f"- The rerun saturated the same specs with every seed ({order(every(R))}) and "
+                   f"left the same ones unsaturated with every seed ({order(none_(R))}).")
+    else:
+        out.append(f"- Saturated with every seed: original {order(every(F))}; rerun {order(every(R))}.")
+        out.append(f"- Saturated with no seed: original {order(none_(F))}; rerun {order(none_(R))}.")
+    both = [(mean([v for v in col(F, x, "env_steps_to_ep_len_495")]),
+             mean([v for v in col(R, x, "env_steps_to_ep_len_495")]))
+            for x in every(F) & every(R)]
+    if both:
+        out.append("- Where both saturated with every seed, the rerun's mean env steps to saturation "
+                   f"differ from the original's by {span([r - o for o, r in both], lambda v: f'{v / 1000:+.0f}k')} "
+                   f"({len(both)} specs).")
+    gsat = [(x, col(R, x, "env_steps_to_ep_len_495"), col(R, x, "env_steps_to_greedy_ep_len_495"))
+            for x in SPECS]
+    lead = [e - g for _, es, gs in gsat for e, g in zip(es, gs) if e is not None and g is not None]
+    greedy_only = sum(1 for _, es, gs in gsat for e, g in zip(es, gs) if e is None and g is not None)
+    if lead:
+        out.append(f"- Greedy episodes met the criterion {mrange(lead, thousands)} env steps before the "
+                   "epsilon-greedy (0.02) training episodes where both did"
+                   + (f"; in {greedy_only} more training{'s' if greedy_only > 1 else ''} only the "
+                      "greedy episodes did." if greedy_only else "."))
     return out
 
 
