@@ -79,7 +79,8 @@ fn handshake(session: &zenoh::Session, opts: &MemberOptions) -> Result<JoinReply
             .timeout(Duration::from_secs(2))
             .wait()
             .map_err(|e| anyhow::anyhow!("sending the join request: {e}"))?;
-        while let Ok(reply) = replies.recv() {
+        // The first reply decides (one learner host answers).
+        if let Ok(reply) = replies.recv() {
             match reply.result() {
                 Ok(sample) => {
                     return serde_json::from_slice(&sample.payload().to_bytes())
@@ -249,6 +250,7 @@ pub fn run(opts: MemberOptions) -> Result<()> {
         *seq += 1;
         h
     };
+    let mut latency = Latency::default();
     let mut pending: Option<(Vec<u8>, u64)> = None;
     let mut last_counters = Instant::now();
     let mut last_stats = Instant::now();
@@ -265,6 +267,7 @@ pub fn run(opts: MemberOptions) -> Result<()> {
         for f in down_rx.try_iter().take(64) {
             busy = true;
             stats.frames_in += 1;
+            stats.bytes_in += f.len() as u64;
             let (h, body) = match frame::decode(&f, run_id, PROTOCOL_VERSION) {
                 Ok(x) => x,
                 Err(e) => {
@@ -311,7 +314,12 @@ pub fn run(opts: MemberOptions) -> Result<()> {
                 },
                 Kind::Weights => match (&shapes, &weights_pub) {
                     (Some(s), Some(w)) => match frame::weights(body, s) {
-                        Ok((wh, params)) => w.relay(wh, &params)?,
+                        Ok((wh, params)) => {
+                            // One clock on both ends only in tests and benchmarks on one
+                            // machine; across real hosts this includes their clock offset.
+                            latency.see(proto::unix_ns().saturating_sub(wh.published_unix_ns));
+                            w.relay(wh, &params)?
+                        }
                         Err(e) => stats.refuse(&e.to_string()),
                     },
                     _ => stats.refuse("weights before the run announcement"),
@@ -380,8 +388,17 @@ pub fn run(opts: MemberOptions) -> Result<()> {
                 "down queue full".into(),
                 down_dropped.load(Ordering::Relaxed),
             );
-            write_json(&stats_path, &MemberStats::of(&stats, &sent, ended))
-                .context("writing bridge.json")?;
+            write_json(
+                &stats_path,
+                &MemberStats::of(
+                    &stats,
+                    &sent,
+                    ended,
+                    &latency,
+                    shapes.map_or(0, |s| s.n_params),
+                ),
+            )
+            .context("writing bridge.json")?;
         }
         if !busy {
             let _ = tap.wait(Duration::from_millis(1));
@@ -394,12 +411,48 @@ pub fn run(opts: MemberOptions) -> Result<()> {
     drop(up_tx);
     let _ = sender.join();
     stats.lost = lost.load(Ordering::Relaxed);
-    write_json(&stats_path, &MemberStats::of(&stats, &sent, ended))
-        .context("writing bridge.json")?;
+    write_json(
+        &stats_path,
+        &MemberStats::of(
+            &stats,
+            &sent,
+            ended,
+            &latency,
+            shapes.map_or(0, |s| s.n_params),
+        ),
+    )
+    .context("writing bridge.json")?;
     if ended {
         navfleet_core::elog!("bridge: the learner host ended the run");
     }
     Ok(())
+}
+
+/// Weights latency, learner's publication to this bridge's republication: the last 4096
+/// versions.
+#[derive(Debug, Default)]
+struct Latency {
+    ns: std::collections::VecDeque<u64>,
+}
+
+impl Latency {
+    fn see(&mut self, ns: u64) {
+        if self.ns.len() == 4096 {
+            self.ns.pop_front();
+        }
+        self.ns.push_back(ns);
+    }
+
+    /// (versions, p50 us, p99 us, max us).
+    fn summary(&self) -> serde_json::Value {
+        if self.ns.is_empty() {
+            return serde_json::Value::Null;
+        }
+        let mut v: Vec<u64> = self.ns.iter().copied().collect();
+        v.sort_unstable();
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize] as f64 / 1000.0;
+        serde_json::json!({"versions": v.len(), "p50_us": q(0.5), "p99_us": q(0.99), "max_us": q(1.0)})
+    }
 }
 
 /// `bridge.json` of an actor host.
@@ -411,14 +464,26 @@ struct MemberStats<'a> {
     sent: u64,
     /// The learner host said the run is over.
     ended: bool,
+    /// Weights latency from the learner's publication to this host's republication.
+    weights_latency: serde_json::Value,
+    /// The policy's parameter count (0 before the run announcement).
+    n_params: u64,
 }
 
 impl<'a> MemberStats<'a> {
-    fn of(link: &'a HostStats, sent: &AtomicU64, ended: bool) -> Self {
+    fn of(
+        link: &'a HostStats,
+        sent: &AtomicU64,
+        ended: bool,
+        latency: &Latency,
+        n_params: u64,
+    ) -> Self {
         Self {
             link,
             sent: sent.load(Ordering::Relaxed),
             ended,
+            weights_latency: latency.summary(),
+            n_params,
         }
     }
 }

@@ -105,7 +105,6 @@ pub fn run(opts: ServeOptions) -> Result<()> {
     // The join handshake, answered on zenoh's thread (no iceoryx2 involved).
     let _queryable = {
         let allocator = Arc::clone(&allocator);
-        let info = info;
         session
             .declare_queryable(link::join_key())
             .callback(move |query| {
@@ -214,6 +213,8 @@ pub fn run(opts: ServeOptions) -> Result<()> {
     let run_info = proto::RunInfoWatcher::<Ipc>::new(&node, &limits)?;
     let control = proto::ControlSubscriber::<Ipc>::new(&node, &limits)?;
 
+    // Frames count only from hosts the handshake admitted (their ids are the allocator's).
+    let joined = |host: u32| allocator.lock().expect("allocator").name_of(host).is_some();
     let mut stats = ServeStats::default();
     let mut seqs = SeqTrack::default();
     let mut out_seq: BTreeMap<u8, u64> = BTreeMap::new();
@@ -260,6 +261,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
                     &relay,
                     &counters_relay,
                     &opts,
+                    &joined,
                 )?,
                 Event::Presence(h, true) => {
                     let s = stats.hosts.entry(h).or_default();
@@ -357,6 +359,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
                 &relay,
                 &counters_relay,
                 &opts,
+                &joined,
             )?;
         }
     }
@@ -378,6 +381,7 @@ fn handle_up(
     relay: &proto::TransitionRelay<Ipc>,
     counters: &proto::CountersRelay<Ipc>,
     opts: &ServeOptions,
+    joined: &dyn Fn(u32) -> bool,
 ) -> Result<()> {
     let (head, body) = match frame::decode(f, run_id, PROTOCOL_VERSION) {
         Ok(x) => x,
@@ -387,8 +391,17 @@ fn handle_up(
             return Ok(());
         }
     };
+    if !joined(head.host) {
+        stats.unknown.frames_in += 1;
+        stats.unknown.refuse(&format!(
+            "frame from host {}, which did not join",
+            head.host
+        ));
+        return Ok(());
+    }
     let s = stats.hosts.entry(head.host).or_default();
     s.frames_in += 1;
+    s.bytes_in += f.len() as u64;
     s.seq_gaps += seqs.see(head.host, head.kind as u8, head.seq);
     match head.kind {
         Kind::Transitions => match frame::transitions(body, shapes) {

@@ -9,8 +9,10 @@ use std::path::Path;
 /// Counts for one remote host (on the learner host) or for this host's link (on an actor host).
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct HostStats {
-    /// Frames received from the network (any kind).
+    /// Frames received from the network (any kind), and their bytes.
     pub frames_in: u64,
+    /// See `frames_in`.
+    pub bytes_in: u64,
     /// Frames sent to the network (any kind).
     pub frames_out: u64,
     /// Transition batches / transitions taken from iceoryx2 and sent (actor host), or received
@@ -53,7 +55,7 @@ impl SeqTrack {
     /// expected one; a sequence that restarts at 0 is a restarted sender, not a gap).
     pub fn see(&mut self, host: u32, kind: u8, seq: u64) -> u64 {
         let e = self.next.entry((host, kind)).or_insert(0);
-        let gap = if seq >= *e { seq - *e } else { 0 };
+        let gap = seq.saturating_sub(*e);
         *e = seq + 1;
         gap
     }

@@ -145,9 +145,13 @@ fn run_prepared(launch: Launch) -> Result<Outcome> {
         sup.children.bridge(b.id());
     }
     let mut bridge_restarts = 0u32;
+    let mut hosts = HostWatch::default();
     let reason = loop {
         if let Some(reason) = sup.interruption() {
             break reason;
+        }
+        if bridge.is_some() {
+            hosts.show_changes(&sup.launch.dir.join("bridge.json"));
         }
         if let Some(st) = bridge.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
             if bridge_restarts >= sup.launch.cfg.supervise.learner_restarts {
@@ -233,6 +237,47 @@ fn run_prepared(launch: Launch) -> Result<Outcome> {
     sup.finish(reason, final_counters)
 }
 
+/// Which actor hosts the bridge reports present (`--listen`): a change is shown under the live
+/// block as it happens (a host is gone once its link's lease ran out, 10 s at most).
+#[derive(Debug, Default)]
+struct HostWatch {
+    present: std::collections::BTreeMap<String, bool>,
+    last: Option<Instant>,
+}
+
+impl HostWatch {
+    /// Reads the bridge's counts (at most once a second) and shows hosts that came or went.
+    fn show_changes(&mut self, path: &Path) {
+        if self.last.is_some_and(|t| t.elapsed() < COUNTERS_INTERVAL) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let Some(v) = std::fs::read_to_string(path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        else {
+            return;
+        };
+        let Some(hosts) = v["hosts"].as_object() else {
+            return;
+        };
+        for (k, h) in hosts {
+            let now = h["present"].as_bool().unwrap_or(false);
+            if self.present.insert(k.clone(), now) != Some(now) {
+                let what = if now {
+                    "joined"
+                } else {
+                    "is gone (its in-flight data is counted lost)"
+                };
+                display::notice(&format!(
+                    "launcher: actor host {k} {what}; relayed {} transitions so far",
+                    h["transitions"].as_u64().unwrap_or(0)
+                ));
+            }
+        }
+    }
+}
+
 /// Setup, decided before the first child starts: the checked options and binaries, the run
 /// directory, and what the children are told.
 struct Launch {
@@ -259,11 +304,18 @@ impl Launch {
     /// Checks the options and the binaries, installs the signal handlers and creates the run
     /// directory (config.toml, run.json, the iceoryx2 config, logs/).
     fn prepare(mut cfg: RunConfig, opts: &Options) -> Result<Self> {
-        if opts.actors == 0 || opts.actors > cfg.run.max_actors {
+        // With --listen every actor may be on other hosts (`--actors 0`).
+        let min = if opts.listen.is_some() { 0 } else { 1 };
+        if opts.actors < min || opts.actors > cfg.run.max_actors {
             anyhow::bail!(
-                "--actors {}: must be in 1..=run.max_actors ({})",
+                "--actors {}: must be in {min}..=run.max_actors ({}){}",
                 opts.actors,
-                cfg.run.max_actors
+                cfg.run.max_actors,
+                if min == 1 {
+                    " (0 only with --listen)"
+                } else {
+                    ""
+                }
             );
         }
         if opts.mode == Mode::Bench {

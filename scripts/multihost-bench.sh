@@ -1,0 +1,131 @@
+#!/usr/bin/env bash
+#! Cross-host figures (docs/benchmarks.md, "Across hosts"), with each "host" a network namespace
+#! of this machine joined by veth pairs (needs root; plain TCP, zenoh SHM is not compiled in):
+#!  1. transitions into the learner through the bridge from 1 and 2 actor hosts (bench mode: a
+#!     consume-only learner), against the same actors on the learner's host, in transitions/s and
+#!     MB/s (median of the launcher's per-second samples after a warm-up), and the bridges' CPU
+#!     seconds per million transitions;
+#!  2. weights latency to a remote host (learner's publication to the actor host's republication,
+#!     p50/p99 over the run), for the default network and a ~1 MB one, unshaped and with both veth
+#!     ends shaped to 1 Gbit/s (tc tbf);
+#!  3. time to solve of the default run with its two actors on another host against local.
+#! Writes one JSON object per measurement to OUT (default /tmp/multihost-bench.jsonl) and prints
+#! a summary. Usage: scripts/multihost-bench.sh [OUT]; env: BIN (target/release), BENCH_S (15),
+#! REPEATS (3), SEEDS (3), PARTS ("1 2 3").
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+OUT="${1:-/tmp/multihost-bench.jsonl}"
+BIN="${BIN:-target/release}"; BENCH_S="${BENCH_S:-15}"; REPEATS="${REPEATS:-3}"; SEEDS="${SEEDS:-3}"
+PARTS="${PARTS:-1 2 3}"
+L="$BIN/launcher"; [[ -x "$L" && -x "$BIN/bridge" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
+export LD_LIBRARY_PATH="$PWD/third_party/libtorch/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+ID=$$; NL=nfb${ID}l; NA=(nfb${ID}a1 nfb${ID}a2)
+WORK=$(mktemp -d /tmp/nf-mhbench.XXXX)
+cleanup() {
+    for n in "${NA[@]}" "$NL"; do
+        ip netns pids "$n" 2>/dev/null | xargs -r kill -9 2>/dev/null || true
+        ip netns del "$n" 2>/dev/null || true
+    done
+    rm -rf "$WORK"
+}
+trap cleanup EXIT
+err=$(ip netns add "$NL" 2>&1) || { echo "cannot create network namespaces: $err (run as root)" >&2; exit 77; }
+for k in 1 2; do
+    a=${NA[$((k-1))]}
+    ip netns add "$a"
+    ip link add "vl$k" netns "$NL" type veth peer name "va$k" netns "$a"
+    ip -n "$NL" addr add "10.77.$k.1/24" dev "vl$k"; ip -n "$a" addr add "10.77.$k.2/24" dev "va$k"
+    ip -n "$NL" link set "vl$k" up; ip -n "$a" link set "va$k" up; ip -n "$a" link set lo up
+done
+ip -n "$NL" link set lo up
+shape() { # SHAPE=on|off: both ends of both links at 1 Gbit/s, or unshaped
+    for k in 1 2; do
+        for side in "$NL vl$k" "${NA[$((k-1))]} va$k"; do
+            set -- $side
+            ip netns exec "$1" tc qdisc del dev "$2" root 2>/dev/null || true
+            if [[ "$SHAPE" == on ]]; then
+                ip netns exec "$1" tc qdisc add dev "$2" root tbf rate 1gbit burst 128kb latency 20ms
+            fi
+        done
+    done
+}
+record() { echo "$1" >> "$OUT"; echo "$1"; }
+cpu_s() { # CPU seconds of the process named bridge in namespace $1
+    local pid; pid=$(for p in $(ip netns pids "$1"); do [[ "$(cat /proc/$p/comm 2>/dev/null)" == bridge ]] && echo "$p"; done | head -1)
+    [[ -n "$pid" ]] || { echo 0; return; }
+    awk -v t="$(getconf CLK_TCK)" '{print ($14 + $15) / t}' "/proc/$pid/stat"
+}
+# Median of recv_per_s in throughput.jsonl after WARM seconds; bytes per transition from config.
+median_recv() {
+    python3 - "$1" <<'PY'
+import json, sys
+xs = sorted(d["recv_per_s"] for d in map(json.loads, open(sys.argv[1])) if d["time_s"] > 5 and d["recv_per_s"] > 0)
+print(xs[len(xs) // 2] if xs else 0)
+PY
+}
+obs_dim() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['obs_dim'])" "$1" 2>/dev/null || echo 0; }
+
+if [[ " $PARTS " == *" 1 "* ]]; then
+for rep in $(seq 1 "$REPEATS"); do
+    # Local: the same actors on the learner's host.
+    d="$WORK/local$rep"; "$L" bench --actors 2 --seconds "$BENCH_S" --run-dir "$d" > /dev/null 2>&1
+    r=$(median_recv "$d/throughput.jsonl")
+    record "{\"part\":\"transitions\",\"case\":\"local, 2 actors\",\"rep\":$rep,\"transitions_per_s\":$r}"
+    for hosts in 1 2; do
+        d="$WORK/l$hosts-$rep"
+        ip netns exec "$NL" "$L" bench --actors 0 --seconds "$BENCH_S" --run-dir "$d" \
+            --listen tcp/0.0.0.0:7447 --insecure-tcp > "$WORK/l.out" 2>&1 &
+        lpid=$!
+        per=$(( 2 / hosts ))
+        for k in $(seq 1 "$hosts"); do
+            ip netns exec "${NA[$((k-1))]}" "$L" join "tcp/10.77.$k.1:7447" --insecure-tcp \
+                --actors "$per" --name "b$k" --run-dir "$WORK/a$k-$hosts-$rep" > /dev/null 2>&1 &
+        done
+        sleep $(( BENCH_S - 2 ))
+        cpu_l=$(cpu_s "$NL"); cpu_a=0
+        for k in $(seq 1 "$hosts"); do cpu_a=$(python3 -c "print($cpu_a + $(cpu_s "${NA[$((k-1))]}"))"); done
+        relayed=$(python3 -c "import json; print(sum(h['transitions'] for h in json.load(open('$d/bridge.json'))['hosts'].values()))")
+        bpt=$(python3 -c "import json; h=json.load(open('$d/bridge.json'))['hosts'].values(); t=sum(x['transitions'] for x in h); print(sum(x['bytes_in'] for x in h) / max(t, 1))")
+        wait "$lpid" || true
+        wait || true
+        r=$(median_recv "$d/throughput.jsonl")
+        record "{\"part\":\"transitions\",\"case\":\"$hosts actor host(s), 2 actors\",\"rep\":$rep,\"transitions_per_s\":$r,\"wire_bytes_per_transition\":$bpt,\"relayed_at_cpu_sample\":$relayed,\"bridge_cpu_s_learner_host\":$cpu_l,\"bridge_cpu_s_actor_hosts\":$cpu_a}"
+    done
+done
+fi
+
+if [[ " $PARTS " == *" 2 "* ]]; then
+for SHAPE in off on; do
+    shape
+    for net in default 1mb; do
+        set_net=(); [[ $net == 1mb ]] && set_net=(--set 'learner.network.hidden=[512, 512]')
+        d="$WORK/w-$net-$SHAPE"
+        ip netns exec "$NL" "$L" train --actors 0 --run-dir "$d" --listen tcp/0.0.0.0:7447 --insecure-tcp \
+            --set run.max_seconds=25 --set run.target_success=0 "${set_net[@]}" > /dev/null 2>&1 &
+        lpid=$!
+        ip netns exec "${NA[0]}" "$L" join tcp/10.77.1.1:7447 --insecure-tcp --actors 2 --name w \
+            --run-dir "$WORK/wa-$net-$SHAPE" > /dev/null 2>&1 &
+        wait "$lpid" || true; wait || true
+        lat=$(python3 -c "import json; print(json.dumps(json.load(open('$WORK/wa-$net-$SHAPE/bridge.json')).get('weights_latency')))")
+        np=$(python3 -c "import json; print(json.load(open('$WORK/wa-$net-$SHAPE/bridge.json')).get('n_params', 0))")
+        record "{\"part\":\"weights\",\"network\":\"$net\",\"shaped_1gbit\":\"$SHAPE\",\"n_params\":$np,\"latency\":$lat}"
+    done
+done
+SHAPE=off; shape
+fi
+
+if [[ " $PARTS " == *" 3 "* ]]; then
+for seed in $(seq 1 "$SEEDS"); do
+    d="$WORK/tl$seed"; "$L" --actors 2 --run-dir "$d" --set run.seed="$seed" > /dev/null 2>&1 || true
+    record "{\"part\":\"time_to_solve\",\"case\":\"local\",\"seed\":$seed,\"summary\":$(python3 -c "import json; s=json.load(open('$d/summary.json')); print(json.dumps({'elapsed_s': s['elapsed_s'], 'reason': s['reason']}))")}"
+    d="$WORK/tr$seed"
+    ip netns exec "$NL" "$L" --actors 0 --run-dir "$d" --listen tcp/0.0.0.0:7447 --insecure-tcp \
+        --set run.seed="$seed" > /dev/null 2>&1 &
+    lpid=$!
+    ip netns exec "${NA[0]}" "$L" join tcp/10.77.1.1:7447 --insecure-tcp --actors 2 --name t \
+        --run-dir "$WORK/ta$seed" > /dev/null 2>&1 &
+    wait "$lpid" || true; wait || true
+    record "{\"part\":\"time_to_solve\",\"case\":\"actors on another host\",\"seed\":$seed,\"summary\":$(python3 -c "import json; s=json.load(open('$d/summary.json')); print(json.dumps({'elapsed_s': s['elapsed_s'], 'reason': s['reason']}))")}"
+done
+fi
+echo "results: $OUT"
