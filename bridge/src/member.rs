@@ -256,6 +256,14 @@ pub fn run(opts: MemberOptions) -> Result<()> {
     let mut last_stats = Instant::now();
     let mut ended = false;
     let stats_path = opts.run_dir.join("bridge.json");
+    let save = |stats: &HostStats, ended: bool, latency: &Latency, shapes: Option<Shapes>| {
+        let n_params = shapes.map_or(0, |s| s.n_params);
+        write_json(
+            &stats_path,
+            &MemberStats::of(stats, &sent, ended, latency, n_params),
+        )
+        .context("writing bridge.json")
+    };
     navfleet_core::elog!(
         "bridge: joined the run at {} as host {host} ({:?}), actor ids {:?}",
         opts.connect,
@@ -388,17 +396,7 @@ pub fn run(opts: MemberOptions) -> Result<()> {
                 "down queue full".into(),
                 down_dropped.load(Ordering::Relaxed),
             );
-            write_json(
-                &stats_path,
-                &MemberStats::of(
-                    &stats,
-                    &sent,
-                    ended,
-                    &latency,
-                    shapes.map_or(0, |s| s.n_params),
-                ),
-            )
-            .context("writing bridge.json")?;
+            save(&stats, ended, &latency, shapes)?;
         }
         if !busy {
             let _ = tap.wait(Duration::from_millis(1));
@@ -411,17 +409,7 @@ pub fn run(opts: MemberOptions) -> Result<()> {
     drop(up_tx);
     let _ = sender.join();
     stats.lost = lost.load(Ordering::Relaxed);
-    write_json(
-        &stats_path,
-        &MemberStats::of(
-            &stats,
-            &sent,
-            ended,
-            &latency,
-            shapes.map_or(0, |s| s.n_params),
-        ),
-    )
-    .context("writing bridge.json")?;
+    save(&stats, ended, &latency, shapes)?;
     if ended {
         navfleet_core::elog!("bridge: the learner host ended the run");
     }

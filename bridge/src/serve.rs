@@ -215,6 +215,14 @@ pub fn run(opts: ServeOptions) -> Result<()> {
 
     // Frames count only from hosts the handshake admitted (their ids are the allocator's).
     let joined = |host: u32| allocator.lock().expect("allocator").name_of(host).is_some();
+    let up = Up {
+        run_id,
+        shapes,
+        relay: &relay,
+        counters: &counters_relay,
+        relay_timeout: opts.relay_timeout,
+        joined: &joined,
+    };
     let mut stats = ServeStats::default();
     let mut seqs = SeqTrack::default();
     let mut out_seq: BTreeMap<u8, u64> = BTreeMap::new();
@@ -252,17 +260,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         for ev in rx.try_iter().take(512) {
             busy = true;
             match ev {
-                Event::Frame(f) => handle_up(
-                    &f,
-                    run_id,
-                    &shapes,
-                    &mut stats,
-                    &mut seqs,
-                    &relay,
-                    &counters_relay,
-                    &opts,
-                    &joined,
-                )?,
+                Event::Frame(f) => handle_up(&f, &up, &mut stats, &mut seqs)?,
                 Event::Presence(h, true) => {
                     let s = stats.hosts.entry(h).or_default();
                     s.joined += 1;
@@ -350,17 +348,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
     // Frames still queued reach the learner if it still runs.
     for ev in rx.try_iter() {
         if let Event::Frame(f) = ev {
-            handle_up(
-                &f,
-                run_id,
-                &shapes,
-                &mut stats,
-                &mut seqs,
-                &relay,
-                &counters_relay,
-                &opts,
-                &joined,
-            )?;
+            handle_up(&f, &up, &mut stats, &mut seqs)?;
         }
     }
     stats.stopped = true;
@@ -370,19 +358,27 @@ pub fn run(opts: ServeOptions) -> Result<()> {
     Ok(())
 }
 
-/// One frame from an actor host: checked, then published into iceoryx2 or refused and counted.
-#[allow(clippy::too_many_arguments)]
-fn handle_up(
-    f: &[u8],
+/// What every frame from an actor host is checked against and published with.
+struct Up<'a> {
     run_id: u64,
-    shapes: &Shapes,
-    stats: &mut ServeStats,
-    seqs: &mut SeqTrack,
-    relay: &proto::TransitionRelay<Ipc>,
-    counters: &proto::CountersRelay<Ipc>,
-    opts: &ServeOptions,
-    joined: &dyn Fn(u32) -> bool,
-) -> Result<()> {
+    shapes: Shapes,
+    relay: &'a proto::TransitionRelay<Ipc>,
+    counters: &'a proto::CountersRelay<Ipc>,
+    relay_timeout: Duration,
+    /// Whether a host id was admitted by the handshake.
+    joined: &'a dyn Fn(u32) -> bool,
+}
+
+/// One frame from an actor host: checked, then published into iceoryx2 or refused and counted.
+fn handle_up(f: &[u8], up: &Up<'_>, stats: &mut ServeStats, seqs: &mut SeqTrack) -> Result<()> {
+    let Up {
+        run_id,
+        ref shapes,
+        relay,
+        counters,
+        relay_timeout,
+        joined,
+    } = *up;
     let (head, body) = match frame::decode(f, run_id, PROTOCOL_VERSION) {
         Ok(x) => x,
         Err(e) => {
@@ -407,7 +403,7 @@ fn handle_up(
         Kind::Transitions => match frame::transitions(body, shapes) {
             Ok((h, payload)) => {
                 let n = h.len as u64;
-                if relay.send(&h, &payload, opts.relay_timeout)? {
+                if relay.send(&h, &payload, relay_timeout)? {
                     s.batches += 1;
                     s.transitions += n;
                 } else {

@@ -64,6 +64,46 @@ fn actor_host(
     child
 }
 
+/// The run's accounting over every host: each actor host's actors produced = delivered +
+/// dropped, the learner received nothing twice or from nowhere (`received + dropped <=
+/// produced`), and nothing vanished (`produced <= received + dropped + unacknowledged + lost`:
+/// a transition received after its actor stopped waiting for the receipt counts on both sides).
+/// Returns the learner host's summary.
+fn reconcile(lrun: &Path, actor_runs: &[&Path]) -> serde_json::Value {
+    let s = read_json(&lrun.join("summary.json"));
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    let counts = |a: &serde_json::Value| {
+        let dropped = sum(a, "dropped");
+        (
+            sum(a, "produced"),
+            dropped,
+            dropped + sum(a, "unacknowledged") + sum(a, "lost"),
+        )
+    };
+    let (mut produced, mut dropped, mut counted) = counts(&s["actor_summaries"]);
+    for run in actor_runs {
+        let j = read_json(&run.join("summary.json"));
+        let a = &j["actor_summaries"];
+        assert_eq!(sum(a, "env_steps"), sum(a, "produced"), "{j:#}");
+        assert_eq!(
+            sum(a, "produced"),
+            sum(a, "delivered") + sum(a, "dropped"),
+            "{}: produced != delivered + dropped: {j:#}",
+            run.display()
+        );
+        let (p, d, c) = counts(a);
+        produced += p;
+        dropped += d;
+        counted += c;
+    }
+    assert!(received + dropped <= produced, "{s:#}");
+    assert!(
+        produced <= received + counted,
+        "produced {produced} > received {received} + counted {counted}: {s:#}"
+    );
+    s
+}
+
 /// A learner host with one local actor and two actor hosts with one actor each complete a run;
 /// both hosts contributed, and every transition any actor produced is received by the learner,
 /// counted dropped, or (the last ones, sent while the run ended) unacknowledged by its actor.
@@ -95,25 +135,13 @@ fn two_actor_hosts_feed_one_learner_and_the_counts_reconcile() {
     let o2 = j2.wait_output(Duration::from_secs(60));
     assert_success(&o1, "actor host 1");
     assert_success(&o2, "actor host 2");
-    let s = read_json(&lrun.join("summary.json"));
+    let s = reconcile(&lrun, &[a1.as_path(), a2.as_path()]);
     let bridge = &s["bridge"]["hosts"];
     let received = s["learner_summary"][0]["received"].as_f64().unwrap();
-    let local = &s["actor_summaries"];
-    let mut produced = sum(local, "produced");
-    let mut dropped = sum(local, "dropped");
-    let mut counted = dropped + sum(local, "unacknowledged") + sum(local, "lost");
     let mut relayed = 0.0;
     for (k, run) in [(1, &a1), (2, &a2)] {
         let j = read_json(&run.join("summary.json"));
-        let actors = &j["actor_summaries"];
-        assert_eq!(actors.as_array().unwrap().len(), 1, "{j:#}");
-        let p = sum(actors, "produced");
-        assert_eq!(sum(actors, "env_steps"), p, "{j:#}");
-        assert_eq!(
-            p,
-            sum(actors, "delivered") + sum(actors, "dropped"),
-            "host {k}: produced != delivered + dropped: {j:#}"
-        );
+        assert_eq!(j["actor_summaries"].as_array().unwrap().len(), 1, "{j:#}");
         let from_k = bridge[k.to_string()]["transitions"].as_f64().unwrap_or(0.0);
         assert!(
             from_k > 1000.0,
@@ -127,24 +155,14 @@ fn two_actor_hosts_feed_one_learner_and_the_counts_reconcile() {
             "{s:#}"
         );
         relayed += from_k;
-        produced += p;
-        dropped += sum(actors, "dropped");
-        counted += sum(actors, "dropped") + sum(actors, "unacknowledged") + sum(actors, "lost");
     }
     // The learner received the local actors' transitions and what the bridge relayed (a batch
     // relayed into its queue as it stopped may go unread: its remote actor counts it
-    // unacknowledged, below).
+    // unacknowledged).
+    let local = &s["actor_summaries"];
     let local_received = sum(local, "delivered") - sum(local, "unacknowledged");
     assert!(received <= local_received + relayed, "{s:#}");
     assert!(received > local_received + 2000.0, "{s:#}");
-    // Nothing vanished: every produced transition is received or counted by its actor (a
-    // transition received after its actor stopped waiting for the receipt is both), and nothing
-    // was received twice or made up.
-    assert!(received + dropped <= produced, "{s:#}");
-    assert!(
-        produced <= received + counted,
-        "produced {produced} > received {received} + counted {counted}: {s:#}"
-    );
 }
 
 /// The pid of the process named `comm` in namespace `ns`.
@@ -275,24 +293,7 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
     );
     assert_success(&j1.wait_output(Duration::from_secs(60)), "actor host 1");
     assert_success(&j2.wait_output(Duration::from_secs(60)), "actor host 2");
-    let s = read_json(&lrun.join("summary.json"));
-    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
-    let mut produced = sum(&s["actor_summaries"], "produced");
-    let mut dropped = sum(&s["actor_summaries"], "dropped");
-    let mut counted =
-        dropped + sum(&s["actor_summaries"], "unacknowledged") + sum(&s["actor_summaries"], "lost");
-    for run in [&a1, &a2] {
-        let j = read_json(&run.join("summary.json"));
-        let a = &j["actor_summaries"];
-        produced += sum(a, "produced");
-        dropped += sum(a, "dropped");
-        counted += sum(a, "dropped") + sum(a, "unacknowledged") + sum(a, "lost");
-    }
-    assert!(received + dropped <= produced, "{s:#}");
-    assert!(
-        produced <= received + counted,
-        "produced {produced} > received {received} + counted {counted}: {s:#}"
-    );
+    let s = reconcile(&lrun, &[a1.as_path(), a2.as_path()]);
     assert!(
         s["bridge"]["hosts"][id2.to_string()]["joined"]
             .as_u64()
