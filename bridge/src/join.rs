@@ -38,8 +38,10 @@ pub struct JoinReply {
     pub run: u64,
 }
 
-/// The learner host's allocation of host ids and actor ids.
-#[derive(Debug)]
+/// The learner host's allocation of host ids and actor ids. Saved with every new host
+/// ([`Allocator::save`]) and reloaded by a restarted bridge ([`Allocator::load_or_new`]), so the
+/// hosts that joined its predecessor keep their ids and their frames are not refused.
+#[derive(Debug, Serialize, Deserialize)]
 pub struct Allocator {
     /// Ids `0..local_actors` belong to the learner host's own actors.
     next_actor: u32,
@@ -109,6 +111,37 @@ impl Allocator {
         Ok((host, ids))
     }
 
+    /// The allocation saved in `path` if it is one of this run (same actor-id split, protocol
+    /// and frame format), else a fresh one.
+    pub fn load_or_new(
+        path: &std::path::Path,
+        local_actors: u32,
+        max_actors: u32,
+        protocol_version: u32,
+        wire_version: u16,
+    ) -> Self {
+        let fresh = Self::new(local_actors, max_actors, protocol_version, wire_version);
+        let saved: Option<Self> = std::fs::read(path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok());
+        match saved {
+            Some(a)
+                if a.max_actors == max_actors
+                    && a.protocol_version == protocol_version
+                    && a.wire_version == wire_version
+                    && a.next_actor >= local_actors =>
+            {
+                a
+            }
+            _ => fresh,
+        }
+    }
+
+    /// Writes the allocation to `path` atomically.
+    pub fn save(&self, path: &std::path::Path) -> std::io::Result<()> {
+        crate::stats::write_json(path, self)
+    }
+
     /// The name of host `host`, if it joined.
     pub fn name_of(&self, host: u32) -> Option<&str> {
         self.hosts
@@ -145,6 +178,32 @@ mod tests {
         );
         let e = a.allocate(&req("a", 2)).unwrap_err();
         assert!(e.contains("--actors 3"), "{e}");
+    }
+
+    #[test]
+    fn a_restarted_bridge_reloads_the_allocation() {
+        let dir = std::env::temp_dir().join(format!("nf-alloc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bridge-hosts.json");
+        let mut a = Allocator::new(1, 10, 3, 1);
+        assert_eq!(a.allocate(&req("a", 2)), Ok((1, vec![1, 2])));
+        a.save(&path).unwrap();
+        let mut b = Allocator::load_or_new(&path, 1, 10, 3, 1);
+        assert_eq!(b.name_of(1), Some("a"));
+        assert_eq!(
+            b.allocate(&req("a", 2)),
+            Ok((1, vec![1, 2])),
+            "same ids again"
+        );
+        assert_eq!(
+            b.allocate(&req("b", 1)),
+            Ok((2, vec![3])),
+            "no id handed out twice"
+        );
+        // Another run's split (here: another max_actors) is not reused.
+        let c = Allocator::load_or_new(&path, 1, 20, 3, 1);
+        assert_eq!(c.name_of(1), None);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -46,6 +46,8 @@ pub struct ServeOptions {
 /// The learner host's published counts.
 #[derive(Debug, Default, Serialize)]
 struct ServeStats {
+    /// This bridge's pid (a restarted bridge counts afresh).
+    pid: u32,
     /// Per remote host id.
     hosts: BTreeMap<u32, HostStats>,
     /// Frames that named no joined host or failed before their host was known.
@@ -96,12 +98,27 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("declaring presence: {e}"))?;
 
     let (tx, rx): (SyncSender<Event>, Receiver<Event>) = mpsc::sync_channel(1024);
-    let allocator = Arc::new(Mutex::new(Allocator::new(
-        opts.local_actors,
-        cfg.run.max_actors,
-        PROTOCOL_VERSION,
-        frame::WIRE_VERSION,
-    )));
+    // Next to the stats file (the run directory): a restarted bridge takes over its
+    // predecessor's hosts.
+    let hosts_file = opts
+        .stats
+        .as_ref()
+        .map(|p| p.with_file_name("bridge-hosts.json"));
+    let allocator = Arc::new(Mutex::new(match &hosts_file {
+        Some(p) => Allocator::load_or_new(
+            p,
+            opts.local_actors,
+            cfg.run.max_actors,
+            PROTOCOL_VERSION,
+            frame::WIRE_VERSION,
+        ),
+        None => Allocator::new(
+            opts.local_actors,
+            cfg.run.max_actors,
+            PROTOCOL_VERSION,
+            frame::WIRE_VERSION,
+        ),
+    }));
     // The join handshake, answered on zenoh's thread (no iceoryx2 involved).
     let _queryable = {
         let allocator = Arc::clone(&allocator);
@@ -116,8 +133,14 @@ pub fn run(opts: ServeOptions) -> Result<()> {
                             .map_err(|e| format!("a join request that is not JSON: {e}"))
                     })
                     .and_then(|req| {
-                        let (host, actor_ids) =
-                            allocator.lock().expect("allocator").allocate(&req)?;
+                        let mut a = allocator.lock().expect("allocator");
+                        let (host, actor_ids) = a.allocate(&req)?;
+                        if let Some(p) = &hosts_file {
+                            a.save(p).map_err(|e| {
+                                format!("the learner host could not record the join: {e}")
+                            })?;
+                        }
+                        drop(a);
                         navfleet_core::elog!(
                             "bridge: host {:?} joined as host {host} with actor ids {:?}",
                             req.name,
@@ -223,7 +246,10 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         relay_timeout: opts.relay_timeout,
         joined: &joined,
     };
-    let mut stats = ServeStats::default();
+    let mut stats = ServeStats {
+        pid: std::process::id(),
+        ..Default::default()
+    };
     let mut seqs = SeqTrack::default();
     let mut out_seq: BTreeMap<u8, u64> = BTreeMap::new();
     let mut info: RunInfo = info;

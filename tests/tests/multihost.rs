@@ -203,7 +203,8 @@ fn relayed_from(run: &Path, k: usize) -> f64 {
 /// Faults on one actor host while another keeps working: its bridge killed (the launcher
 /// restarts it and it rejoins with the same actor ids), its link taken down and up again (it is
 /// shown gone, then back), and its bridge stopped (SIGSTOP) for longer than the link's close
-/// time, during which the other host's transitions keep arriving. The run completes; every
+/// time, during which the other host's transitions keep arriving; then the learner host's own
+/// bridge is killed, and its replacement takes over both hosts. The run completes; every
 /// transition is received or counted.
 #[test]
 fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
@@ -285,6 +286,27 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
         during > before,
         "host 1 stalled while host 2 hung: {before} -> {during}"
     );
+    let joined = read_json(&lrun.join("bridge.json"))["hosts"][id2.to_string()]["joined"]
+        .as_u64()
+        .unwrap_or(0);
+    assert!(joined >= 2, "host 2 should have joined again: {joined}");
+    // 4. Kill the learner host's bridge: its launcher restarts it, the new one takes over the
+    // hosts that joined (same ids, from its saved allocation) and both contribute again.
+    let serve = pid_in(&h.learner, "bridge").expect("the learner host's bridge");
+    unsafe { libc::kill(serve, libc::SIGKILL) };
+    let fresh = |k: usize| {
+        let v = read_json(&lrun.join("bridge.json"));
+        v["pid"].as_i64() != Some(serve as i64)
+            && v["hosts"][k.to_string()]["transitions"]
+                .as_f64()
+                .unwrap_or(0.0)
+                > 500.0
+    };
+    assert!(
+        eventually(Duration::from_secs(60), || fresh(id1) && fresh(id2)),
+        "the restarted bridge did not take over both hosts: {:?}",
+        std::fs::read_to_string(lrun.join("bridge.json"))
+    );
     // End the run; both actor hosts follow.
     learner.signal(libc::SIGINT);
     assert_success(
@@ -293,14 +315,7 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
     );
     assert_success(&j1.wait_output(Duration::from_secs(60)), "actor host 1");
     assert_success(&j2.wait_output(Duration::from_secs(60)), "actor host 2");
-    let s = reconcile(&lrun, &[a1.as_path(), a2.as_path()]);
-    assert!(
-        s["bridge"]["hosts"][id2.to_string()]["joined"]
-            .as_u64()
-            .unwrap_or(0)
-            >= 2,
-        "{s:#}"
-    );
+    reconcile(&lrun, &[a1.as_path(), a2.as_path()]);
 }
 
 /// A host of another protocol version, or one asking for more actors than the run has ids
