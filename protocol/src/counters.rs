@@ -35,13 +35,8 @@ impl<S: Service> CountersPublisher<S> {
     /// Creates the publisher.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
         let key = auth::key()?;
-        let publisher = services::open_counters(node, limits)?
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .create()
-            .map_err(PortError::publisher(names::COUNTERS))?;
         Ok(Self {
-            publisher,
+            publisher: counters_publisher(node, limits)?,
             heartbeat: 0,
             key,
         })
@@ -57,6 +52,18 @@ impl<S: Service> CountersPublisher<S> {
         c.mac_refused = auth::refusals().total();
         send_signed(&self.publisher, names::COUNTERS, self.key, c)
     }
+}
+
+/// The publisher of counters records (a process's own, the bridge's relay of remote ones).
+pub(crate) fn counters_publisher<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<Publisher<S, Counters, ()>, PortError> {
+    services::open_counters(node, limits)?
+        .publisher_builder()
+        .max_loaned_samples(1)
+        .create()
+        .map_err(PortError::publisher(names::COUNTERS))
 }
 
 /// Reads the latest [`Counters`] of every process of a run.

@@ -12,15 +12,16 @@
 //!   [`crate::PacePublisher`] and [`crate::RunAnnouncer`].
 
 use crate::auth::{self, RunKey};
+use crate::counters::counters_publisher;
 use crate::error::{PollError, PortError, PublishError};
-use crate::payload::{Acks, Counters, TransitionBatchHeader, MAX_BATCH};
+use crate::payload::{Acks, Counters, TransitionBatchHeader};
 use crate::ports::{drain_latest_valid, send_signed, subscriber};
 use crate::services::{self, names, Limits};
+use crate::transitions::{acks_publisher, batch_publisher, batch_subscriber, Backoff};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::port::{LoanError, SendError};
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
@@ -38,16 +39,7 @@ impl<S: Service> TransitionTap<S> {
     /// Subscribes to the transitions service (queue as deep as the learner's).
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
         let key = auth::key()?;
-        let subscriber = services::open_transitions(node, limits)?
-            .subscriber_builder()
-            .buffer_size(limits.transition_queue)
-            .create()
-            .map_err(PortError::subscriber(names::TRANSITIONS))?;
-        let listener = services::open_transitions_event(node, limits)?
-            .listener_builder()
-            .create()
-            .map_err(PortError::listener(names::TRANSITIONS_EVENT))?;
-        let _ = subscriber.update_connections();
+        let (subscriber, listener) = batch_subscriber(node, limits)?;
         Ok(Self {
             subscriber,
             listener,
@@ -102,18 +94,7 @@ impl<S: Service> TransitionRelay<S> {
     /// Creates the publisher for batches of observations of `obs_dim` values.
     pub fn new(node: &Node<S>, limits: &Limits, obs_dim: usize) -> Result<Self, PortError> {
         let key = auth::key()?;
-        let publisher = services::open_transitions(node, limits)?
-            .publisher_builder()
-            .initial_max_slice_len(2 * MAX_BATCH * obs_dim.max(1))
-            .allocation_strategy(AllocationStrategy::Static)
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .max_loaned_samples(2)
-            .create()
-            .map_err(PortError::publisher(names::TRANSITIONS))?;
-        let notifier = services::open_transitions_event(node, limits)?
-            .notifier_builder()
-            .create()
-            .map_err(PortError::notifier(names::TRANSITIONS_EVENT))?;
+        let (publisher, notifier) = batch_publisher(node, limits, obs_dim)?;
         Ok(Self {
             publisher,
             notifier,
@@ -133,7 +114,7 @@ impl<S: Service> TransitionRelay<S> {
         let mut header = *header;
         self.key.sign(&mut header, payload);
         let start = Instant::now();
-        let mut waits = 0u32;
+        let mut backoff = Backoff::default();
         loop {
             let mut sample = match self.publisher.loan_slice_uninit(payload.len()) {
                 Ok(s) => s,
@@ -141,7 +122,7 @@ impl<S: Service> TransitionRelay<S> {
                     if start.elapsed() >= timeout {
                         return Ok(false);
                     }
-                    backoff(&mut waits);
+                    backoff.wait();
                     continue;
                 }
                 Err(e) => return Err(PublishError::loan(names::TRANSITIONS)(e)),
@@ -159,19 +140,8 @@ impl<S: Service> TransitionRelay<S> {
             if start.elapsed() >= timeout {
                 return Ok(false);
             }
-            backoff(&mut waits);
+            backoff.wait();
         }
-    }
-}
-
-/// Yield a few times, then sleep 20 us .. 1 ms.
-fn backoff(n: &mut u32) {
-    *n += 1;
-    if *n <= 16 {
-        std::thread::yield_now();
-    } else {
-        let us = (20u64 << (*n - 16).min(6)).min(1000);
-        std::thread::sleep(Duration::from_micros(us));
     }
 }
 
@@ -207,11 +177,7 @@ impl<S: Service> AcksRelay<S> {
     /// Creates the publisher (one of the learner-side publisher slots).
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
         let key = auth::key()?;
-        let publisher = services::open_acks(node, limits)?
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .create()
-            .map_err(PortError::publisher(names::ACKS))?;
+        let publisher = acks_publisher(node, limits)?;
         Ok(Self { publisher, key })
     }
 
@@ -232,11 +198,7 @@ impl<S: Service> CountersRelay<S> {
     /// Creates the publisher.
     pub fn new(node: &Node<S>, limits: &Limits) -> Result<Self, PortError> {
         let key = auth::key()?;
-        let publisher = services::open_counters(node, limits)?
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .create()
-            .map_err(PortError::publisher(names::COUNTERS))?;
+        let publisher = counters_publisher(node, limits)?;
         Ok(Self { publisher, key })
     }
 

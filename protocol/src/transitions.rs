@@ -119,18 +119,7 @@ impl<S: Service> TransitionSender<S> {
             return Err(ShapeError::ZeroObsDim.into());
         }
         let key = auth::key().map_err(PortError::from)?;
-        let publisher = services::open_transitions(node, limits)?
-            .publisher_builder()
-            .initial_max_slice_len(2 * MAX_BATCH * obs_dim)
-            .allocation_strategy(AllocationStrategy::Static)
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .max_loaned_samples(2)
-            .create()
-            .map_err(PortError::publisher(names::TRANSITIONS))?;
-        let notifier = services::open_transitions_event(node, limits)?
-            .notifier_builder()
-            .create()
-            .map_err(PortError::notifier(names::TRANSITIONS_EVENT))?;
+        let (publisher, notifier) = batch_publisher(node, limits, obs_dim)?;
         let acks = subscriber(&services::open_acks(node, limits)?, names::ACKS)?;
         let header = TransitionBatchHeader {
             protocol_version: PROTOCOL_VERSION,
@@ -355,15 +344,75 @@ enum SendOutcome {
     Fatal(PublishError),
 }
 
+/// A publisher of transition batches.
+pub(crate) type BatchPublisher<S> = Publisher<S, [f32], TransitionBatchHeader>;
+/// A subscriber of transition batches.
+pub(crate) type BatchSubscriber<S> = Subscriber<S, [f32], TransitionBatchHeader>;
+
+/// The publisher (and its notifier) of transition batches of `obs_dim`-value observations, with
+/// the settings every batch publisher of a run uses (an actor's sender, the bridge's relay):
+/// static chunks for a full batch, discard-and-retry backpressure, two loans.
+pub(crate) fn batch_publisher<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+    obs_dim: usize,
+) -> Result<(BatchPublisher<S>, Notifier<S>), PortError> {
+    let publisher = services::open_transitions(node, limits)?
+        .publisher_builder()
+        .initial_max_slice_len(2 * MAX_BATCH * obs_dim.max(1))
+        .allocation_strategy(AllocationStrategy::Static)
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .max_loaned_samples(2)
+        .create()
+        .map_err(PortError::publisher(names::TRANSITIONS))?;
+    let notifier = services::open_transitions_event(node, limits)?
+        .notifier_builder()
+        .create()
+        .map_err(PortError::notifier(names::TRANSITIONS_EVENT))?;
+    Ok((publisher, notifier))
+}
+
+/// The subscriber (queue as deep as `limits.transition_queue`) and listener of transition
+/// batches, attached to the publishers that already exist so their first batches are not
+/// discarded (the learner's receiver, the bridge's tap).
+pub(crate) fn batch_subscriber<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<(BatchSubscriber<S>, Listener<S>), PortError> {
+    let subscriber = services::open_transitions(node, limits)?
+        .subscriber_builder()
+        .buffer_size(limits.transition_queue)
+        .create()
+        .map_err(PortError::subscriber(names::TRANSITIONS))?;
+    let listener = services::open_transitions_event(node, limits)?
+        .listener_builder()
+        .create()
+        .map_err(PortError::listener(names::TRANSITIONS_EVENT))?;
+    let _ = subscriber.update_connections();
+    Ok((subscriber, listener))
+}
+
+/// The publisher of receipts (the learner's receiver, the bridge's relay of them).
+pub(crate) fn acks_publisher<S: Service>(
+    node: &Node<S>,
+    limits: &Limits,
+) -> Result<Publisher<S, Acks, ()>, PortError> {
+    services::open_acks(node, limits)?
+        .publisher_builder()
+        .max_loaned_samples(1)
+        .create()
+        .map_err(PortError::publisher(names::ACKS))
+}
+
 /// Spin briefly, then yield, then sleep with growing steps up to 1 ms: cheap when the queue
 /// frees quickly, and no busy loop stealing one of two cores when the learner is slow.
 #[derive(Debug, Default)]
-struct Backoff {
+pub(crate) struct Backoff {
     n: u32,
 }
 
 impl Backoff {
-    fn wait(&mut self) {
+    pub(crate) fn wait(&mut self) {
         self.n += 1;
         if self.n <= 16 {
             std::thread::yield_now();
@@ -503,22 +552,8 @@ impl<S: Service> TransitionReceiver<S> {
         learner_incarnation: u64,
     ) -> Result<Self, PortError> {
         let key = auth::key()?;
-        let subscriber = services::open_transitions(node, limits)?
-            .subscriber_builder()
-            .buffer_size(limits.transition_queue)
-            .create()
-            .map_err(PortError::subscriber(names::TRANSITIONS))?;
-        let listener = services::open_transitions_event(node, limits)?
-            .listener_builder()
-            .create()
-            .map_err(PortError::listener(names::TRANSITIONS_EVENT))?;
-        let acks_publisher = services::open_acks(node, limits)?
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .create()
-            .map_err(PortError::publisher(names::ACKS))?;
-        // Attach to publishers that already exist, so their first batches are not discarded.
-        let _ = subscriber.update_connections();
+        let acks_publisher = acks_publisher(node, limits)?;
+        let (subscriber, listener) = batch_subscriber(node, limits)?;
         Ok(Self {
             acks_publisher,
             received: HashMap::new(),

@@ -66,33 +66,23 @@ impl<S: Service> WeightsPublisher<S> {
     /// `published_unix_ns` and MAC are filled in here). Never blocks on subscribers (safe
     /// overflow).
     pub fn publish(&self, mut header: WeightsHeader, params: &[f32]) -> Result<(), ProtocolError> {
-        if params.len() != self.n_params {
-            return Err(ShapeError::ParamCount {
-                got: params.len(),
-                expected: self.n_params,
-            }
-            .into());
-        }
         // Stamped before the copy: latency figures include loan, copy and send.
         header.published_unix_ns = unix_ns();
-        let mut sample = self
-            .publisher
-            .loan_slice_uninit(params.len())
-            .map_err(PublishError::loan(names::WEIGHTS))?;
         header.protocol_version = PROTOCOL_VERSION;
         header.n_params = params.len() as u64;
-        self.key.sign(&mut header, params);
-        *sample.user_header_mut() = header;
-        let sample = sample.write_from_slice(params);
-        sample.send().map_err(PublishError::send(names::WEIGHTS))?;
-        let _ = self.notifier.notify();
-        Ok(())
+        self.send_signed(header, params)
     }
 
     /// Publishes weights another host's learner published (`header` as it wrote it, including
     /// its `published_unix_ns`, so latency figures span both hosts), re-signed with this host's
     /// key. For the bridge (`crate::relay`).
-    pub fn relay(&self, mut header: WeightsHeader, params: &[f32]) -> Result<(), ProtocolError> {
+    pub fn relay(&self, header: WeightsHeader, params: &[f32]) -> Result<(), ProtocolError> {
+        self.send_signed(header, params)
+    }
+
+    /// Signs `header` over `params` with this host's key and sends both (the shared tail of
+    /// [`Self::publish`] and [`Self::relay`]).
+    fn send_signed(&self, mut header: WeightsHeader, params: &[f32]) -> Result<(), ProtocolError> {
         if params.len() != self.n_params {
             return Err(ShapeError::ParamCount {
                 got: params.len(),
