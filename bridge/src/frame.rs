@@ -212,6 +212,40 @@ pub fn encode(head: &Head, parts: &[&[u8]]) -> Vec<u8> {
     out
 }
 
+/// The frames one bridge sends: its host id, the run, and a sequence number per kind (so the
+/// receiver counts the frames lost on the way per stream).
+#[derive(Debug, Clone)]
+pub struct Outgoing {
+    host: u32,
+    run: u64,
+    seq: [u64; 8],
+}
+
+impl Outgoing {
+    /// Frames of host `host` in run `run`, every stream from sequence number 0.
+    pub fn new(host: u32, run: u64) -> Self {
+        Self {
+            host,
+            run,
+            seq: [0; 8],
+        }
+    }
+
+    /// The next frame of `kind` carrying `parts`.
+    pub fn frame(&mut self, kind: Kind, parts: &[&[u8]]) -> Vec<u8> {
+        let seq = &mut self.seq[kind as usize];
+        let head = Head {
+            kind,
+            protocol_version: navfleet_protocol::PROTOCOL_VERSION,
+            host: self.host,
+            run: self.run,
+            seq: *seq,
+        };
+        *seq += 1;
+        encode(&head, parts)
+    }
+}
+
 /// `f32` slice as bytes.
 pub fn float_bytes(v: &[f32]) -> &[u8] {
     // SAFETY: f32 has no padding and every byte is initialised.
@@ -469,6 +503,17 @@ mod tests {
         let f = encode(&head(Kind::Pace), &[record_bytes(&p)]);
         let (_, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
         assert_eq!(pace(body).unwrap(), p);
+    }
+
+    #[test]
+    fn outgoing_frames_number_each_stream_from_zero() {
+        let mut out = Outgoing::new(2, 77);
+        let seq = |f: Vec<u8>| decode(&f, 77, PROTOCOL_VERSION).unwrap().0.seq;
+        assert_eq!(seq(out.frame(Kind::Pace, &[])), 0);
+        assert_eq!(seq(out.frame(Kind::Pace, &[])), 1);
+        assert_eq!(seq(out.frame(Kind::Acks, &[])), 0, "its own stream");
+        let (h, _) = decode(&out.frame(Kind::Stop, &[]), 77, PROTOCOL_VERSION).unwrap();
+        assert_eq!((h.host, h.run, h.kind), (2, 77, Kind::Stop));
     }
 
     /// Every malformed frame is refused with an error naming what was wrong.

@@ -111,18 +111,18 @@ impl Allocator {
         Ok((host, ids))
     }
 
-    /// The allocation saved in `path` if it is one of this run (same actor-id split, protocol
-    /// and frame format), else a fresh one.
+    /// The allocation saved in `path` if there is one of this run (same actor-id split,
+    /// protocol and frame format), else a fresh one.
     pub fn load_or_new(
-        path: &std::path::Path,
+        path: Option<&std::path::Path>,
         local_actors: u32,
         max_actors: u32,
         protocol_version: u32,
         wire_version: u16,
     ) -> Self {
         let fresh = Self::new(local_actors, max_actors, protocol_version, wire_version);
-        let saved: Option<Self> = std::fs::read(path)
-            .ok()
+        let saved: Option<Self> = path
+            .and_then(|p| std::fs::read(p).ok())
             .and_then(|b| serde_json::from_slice(&b).ok());
         match saved {
             Some(a)
@@ -188,7 +188,7 @@ mod tests {
         let mut a = Allocator::new(1, 10, 3, 1);
         assert_eq!(a.allocate(&req("a", 2)), Ok((1, vec![1, 2])));
         a.save(&path).unwrap();
-        let mut b = Allocator::load_or_new(&path, 1, 10, 3, 1);
+        let mut b = Allocator::load_or_new(Some(&path), 1, 10, 3, 1);
         assert_eq!(b.name_of(1), Some("a"));
         assert_eq!(
             b.allocate(&req("a", 2)),
@@ -201,7 +201,7 @@ mod tests {
             "no id handed out twice"
         );
         // Another run's split (here: another max_actors) is not reused.
-        let c = Allocator::load_or_new(&path, 1, 20, 3, 1);
+        let c = Allocator::load_or_new(Some(&path), 1, 20, 3, 1);
         assert_eq!(c.name_of(1), None);
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -68,6 +68,21 @@ pub const CONTROL: Qos = Qos {
     express: true,
 };
 
+/// Declares a publisher on `key` with the stream's QoS.
+pub fn publisher(
+    session: &zenoh::Session,
+    key: String,
+    q: Qos,
+) -> zenoh::Result<zenoh::pubsub::Publisher<'static>> {
+    use zenoh::Wait;
+    session
+        .declare_publisher(key)
+        .congestion_control(q.congestion)
+        .priority(q.priority)
+        .express(q.express)
+        .wait()
+}
+
 /// The link's security: mutual TLS with the user's files, or plain TCP when the user asked for it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Security {

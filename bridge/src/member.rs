@@ -8,10 +8,10 @@
 //! rule applies. Frames put just before a link dies are lost in flight: the learner host counts
 //! them as sequence gaps, the actors as unacknowledged.
 
-use crate::frame::{self, Head, Kind, Shapes};
+use crate::frame::{self, Kind, Outgoing, Shapes};
 use crate::join::{JoinReply, JoinRequest};
 use crate::link::{self, Role, Security};
-use crate::stats::{write_json, HostStats};
+use crate::stats::{write_atomic, write_json, HostStats};
 use anyhow::{bail, Context, Result};
 use navfleet_protocol::{self as proto, role, Ipc, Limits, RunInfo, PROTOCOL_VERSION};
 use serde::Serialize;
@@ -121,9 +121,7 @@ pub fn run(opts: MemberOptions) -> Result<()> {
     let reply = handshake(&session, &opts)?;
     // The config as the learner resolved it; this host must hash it the same way.
     let cfg_path = opts.run_dir.join("config.toml");
-    let tmp = opts.run_dir.join("config.toml.tmp");
-    std::fs::write(&tmp, &reply.config_toml)
-        .and_then(|()| std::fs::rename(&tmp, &cfg_path))
+    write_atomic(&cfg_path, reply.config_toml.as_bytes())
         .with_context(|| format!("writing {}", cfg_path.display()))?;
     let cfg = navfleet_core::config::RunConfig::load(&cfg_path)
         .with_context(|| format!("the learner host's config ({})", cfg_path.display()))?;
@@ -189,21 +187,9 @@ pub fn run(opts: MemberOptions) -> Result<()> {
     };
     // This host -> learner host: transitions on their own thread (a `Block` put may wait for
     // `wait_before_close` on a stuck link without holding up the weights coming in).
-    let q = link::TRANSITIONS;
-    let pub_t = session
-        .declare_publisher(link::up_transitions(host))
-        .congestion_control(q.congestion)
-        .priority(q.priority)
-        .express(q.express)
-        .wait()
+    let pub_t = link::publisher(&session, link::up_transitions(host), link::TRANSITIONS)
         .map_err(|e| anyhow::anyhow!("declaring the transitions publisher: {e}"))?;
-    let q = link::COUNTERS;
-    let pub_c = session
-        .declare_publisher(link::up_counters(host))
-        .congestion_control(q.congestion)
-        .priority(q.priority)
-        .express(q.express)
-        .wait()
+    let pub_c = link::publisher(&session, link::up_counters(host), link::COUNTERS)
         .map_err(|e| anyhow::anyhow!("declaring the counters publisher: {e}"))?;
     let (up_tx, up_rx) = mpsc::sync_channel::<(Vec<u8>, u64)>(32);
     let sent = Arc::new(AtomicU64::new(0));
@@ -237,19 +223,7 @@ pub fn run(opts: MemberOptions) -> Result<()> {
         present: true,
         ..Default::default()
     };
-    let mut out_seq = [0u64; 8];
-    let mut head = |kind: Kind| {
-        let seq = &mut out_seq[kind as usize];
-        let h = Head {
-            kind,
-            protocol_version: PROTOCOL_VERSION,
-            host,
-            run: run_id,
-            seq: *seq,
-        };
-        *seq += 1;
-        h
-    };
+    let mut out = Outgoing::new(host, run_id);
     let mut latency = Latency::default();
     let mut pending: Option<(Vec<u8>, u64)> = None;
     let mut last_counters = Instant::now();
@@ -358,8 +332,8 @@ pub fn run(opts: MemberOptions) -> Result<()> {
                 let mut next = None;
                 tap.drain(1, |h, p| {
                     next = Some((
-                        frame::encode(
-                            &head(Kind::Transitions),
+                        out.frame(
+                            Kind::Transitions,
                             &[frame::record_bytes(h), frame::float_bytes(p)],
                         ),
                         h.len as u64,
@@ -380,10 +354,7 @@ pub fn run(opts: MemberOptions) -> Result<()> {
             for c in counters.poll()? {
                 if c.role == role::ACTOR && reply.actor_ids.contains(&c.id) {
                     let _ = pub_c
-                        .put(frame::encode(
-                            &head(Kind::Counters),
-                            &[frame::record_bytes(&c)],
-                        ))
+                        .put(out.frame(Kind::Counters, &[frame::record_bytes(&c)]))
                         .wait();
                 }
             }

@@ -8,7 +8,7 @@
 //! learner that cannot keep up slows the link, then the actor hosts' `Block` puts, then their
 //! actors: backpressure end to end, as on one host.
 
-use crate::frame::{self, Head, Kind, Shapes};
+use crate::frame::{self, Kind, Outgoing, Shapes};
 use crate::join::{Allocator, JoinReply, JoinRequest};
 use crate::link::{self, Qos, Role, Security};
 use crate::stats::{write_json, HostStats, SeqTrack};
@@ -60,7 +60,7 @@ struct ServeStats {
 enum Event {
     /// A frame from an actor host.
     Frame(Vec<u8>),
-    /// Host `0` appeared (true) or disappeared.
+    /// An actor host (by id) appeared (true) or disappeared.
     Presence(u32, bool),
 }
 
@@ -104,21 +104,13 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         .stats
         .as_ref()
         .map(|p| p.with_file_name("bridge-hosts.json"));
-    let allocator = Arc::new(Mutex::new(match &hosts_file {
-        Some(p) => Allocator::load_or_new(
-            p,
-            opts.local_actors,
-            cfg.run.max_actors,
-            PROTOCOL_VERSION,
-            frame::WIRE_VERSION,
-        ),
-        None => Allocator::new(
-            opts.local_actors,
-            cfg.run.max_actors,
-            PROTOCOL_VERSION,
-            frame::WIRE_VERSION,
-        ),
-    }));
+    let allocator = Arc::new(Mutex::new(Allocator::load_or_new(
+        hosts_file.as_deref(),
+        opts.local_actors,
+        cfg.run.max_actors,
+        PROTOCOL_VERSION,
+        frame::WIRE_VERSION,
+    )));
     // The join handshake, answered on zenoh's thread (no iceoryx2 involved).
     let _queryable = {
         let allocator = Arc::clone(&allocator);
@@ -207,12 +199,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("watching actor hosts' presence: {e}"))?
     };
     let publisher = |kind: &str, q: Qos| {
-        session
-            .declare_publisher(link::down(kind))
-            .congestion_control(q.congestion)
-            .priority(q.priority)
-            .express(q.express)
-            .wait()
+        link::publisher(&session, link::down(kind), q)
             .map_err(|e| anyhow::anyhow!("declaring the {kind} publisher: {e}"))
     };
     let pub_weights = publisher("weights", link::WEIGHTS)?;
@@ -251,32 +238,24 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         ..Default::default()
     };
     let mut seqs = SeqTrack::default();
-    let mut out_seq: BTreeMap<u8, u64> = BTreeMap::new();
+    let mut out = Outgoing::new(0, run_id);
     let mut info: RunInfo = info;
     let mut last_weights: Option<Vec<u8>> = None;
     let mut last_pace: Option<Vec<u8>> = None;
-    let mut last_resend = Instant::now();
+    // The announcement and the newest pace and weights go out now, then every second, and at
+    // once again when a host appears (it needs them to start) or the learner restarts.
+    let mut next_resend = Instant::now();
     let mut last_stats = Instant::now();
-    let mut head = |kind: Kind| {
-        let seq = out_seq.entry(kind as u8).or_insert(0);
-        let h = Head {
-            kind,
-            protocol_version: PROTOCOL_VERSION,
-            host: 0,
-            run: run_id,
-            seq: *seq,
-        };
-        *seq += 1;
-        h
-    };
     let put = |p: &zenoh::pubsub::Publisher<'_>, f: Vec<u8>| {
         // A put fails only when the session is closed; the streams below are all droppable.
         let _ = p.put(f).wait();
     };
-    let info_frame = |head: &mut dyn FnMut(Kind) -> Head, info: &RunInfo| {
-        frame::encode(&head(Kind::RunInfo), &[frame::record_bytes(info)])
+    let save_stats = |stats: &ServeStats| match &opts.stats {
+        Some(path) => {
+            write_json(path, stats).with_context(|| format!("writing {}", path.display()))
+        }
+        None => Ok(()),
     };
-    put(&pub_info, info_frame(&mut head, &info));
     loop {
         if navfleet_core::signals::stop_requested() || control.stop_requested()? {
             break;
@@ -292,11 +271,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
                     s.joined += 1;
                     s.present = true;
                     navfleet_core::elog!("bridge: host {h} is present");
-                    // A newcomer needs the announcement and the newest weights at once.
-                    put(&pub_info, info_frame(&mut head, &info));
-                    if let Some(w) = &last_weights {
-                        put(&pub_weights, w.clone());
-                    }
+                    next_resend = Instant::now();
                 }
                 Event::Presence(h, false) => {
                     let s = stats.hosts.entry(h).or_default();
@@ -317,17 +292,17 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         // This host -> actor hosts.
         if let Some(newer) = run_info.newer_than(info.incarnation)? {
             info = newer;
-            put(&pub_info, info_frame(&mut head, &info));
+            next_resend = Instant::now();
         }
         if let Some(p) = pace_sub.latest()? {
-            let f = frame::encode(&head(Kind::Pace), &[frame::record_bytes(&p)]);
+            let f = out.frame(Kind::Pace, &[frame::record_bytes(&p)]);
             last_pace = Some(f.clone());
             put(&pub_pace, f);
             busy = true;
         }
         if let Some(w) = weights_sub.latest()? {
-            let f = frame::encode(
-                &head(Kind::Weights),
+            let f = out.frame(
+                Kind::Weights,
                 &[
                     frame::record_bytes(w.user_header()),
                     frame::float_bytes(w.payload()),
@@ -339,14 +314,14 @@ pub fn run(opts: ServeOptions) -> Result<()> {
             busy = true;
         }
         if let Some(a) = acks_tap.latest()? {
-            put(
-                &pub_acks,
-                frame::encode(&head(Kind::Acks), &[frame::record_bytes(&a)]),
-            );
+            put(&pub_acks, out.frame(Kind::Acks, &[frame::record_bytes(&a)]));
         }
-        if last_resend.elapsed() >= Duration::from_secs(1) {
-            last_resend = Instant::now();
-            put(&pub_info, info_frame(&mut head, &info));
+        if Instant::now() >= next_resend {
+            next_resend = Instant::now() + Duration::from_secs(1);
+            put(
+                &pub_info,
+                out.frame(Kind::RunInfo, &[frame::record_bytes(&info)]),
+            );
             if let Some(p) = &last_pace {
                 put(&pub_pace, p.clone());
             }
@@ -358,9 +333,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         }
         if last_stats.elapsed() >= Duration::from_secs(1) {
             last_stats = Instant::now();
-            if let Some(path) = &opts.stats {
-                write_json(path, &stats).with_context(|| format!("writing {}", path.display()))?;
-            }
+            save_stats(&stats)?;
         }
         if !busy {
             std::thread::sleep(Duration::from_micros(200));
@@ -368,7 +341,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
     }
     // The run is over: actor hosts stop their actors (sent a few times: the stream is droppable).
     for _ in 0..3 {
-        put(&pub_stop, frame::encode(&head(Kind::Stop), &[]));
+        put(&pub_stop, out.frame(Kind::Stop, &[]));
         std::thread::sleep(Duration::from_millis(50));
     }
     // Frames still queued reach the learner if it still runs.
@@ -378,10 +351,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         }
     }
     stats.stopped = true;
-    if let Some(path) = &opts.stats {
-        write_json(path, &stats).with_context(|| format!("writing {}", path.display()))?;
-    }
-    Ok(())
+    save_stats(&stats)
 }
 
 /// What every frame from an actor host is checked against and published with.
