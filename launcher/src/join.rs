@@ -5,9 +5,11 @@
 //! the run (or on Ctrl-C / SIGTERM). Actors talk iceoryx2 to the bridge only.
 
 use crate::secret::RunSecret;
-use crate::supervise::{describe, signal, spawn_child_secret, tail, wait_until};
+use crate::slot::{Role, Slot, Tended};
+use crate::supervise::{append_line, describe, signal, spawn_child_secret, tail, wait_until};
 use anyhow::{bail, Context, Result};
 use navfleet_core::signals;
+use navfleet_protocol::{CountersReader, Ipc};
 use std::path::{Path, PathBuf};
 use std::process::Child;
 use std::time::{Duration, Instant};
@@ -43,7 +45,7 @@ struct Joined {
     actor_ids: Vec<u32>,
 }
 
-/// A child and how often it was restarted.
+/// The bridge child and how often it was restarted (the actors are `Slot`s).
 struct Kid {
     name: String,
     child: Option<Child>,
@@ -167,19 +169,31 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
             restart.to_string(),
         ]
     };
+    // The actors are supervised as on the learner host (`crate::slot`): restart backoff and
+    // budget (`[supervise]` of the run's config), and the heartbeat watchdog, fed by this
+    // host's counters.
+    let cfg = navfleet_core::config::RunConfig::load(&cfg_path)
+        .with_context(|| format!("the run's config ({})", cfg_path.display()))?;
+    let limits = navfleet_protocol::Limits::with_max_actors(cfg.run.max_actors as usize);
+    let node = navfleet_protocol::create_node::<Ipc>(&prefix, "launcher")
+        .context("creating the launcher's iceoryx2 node")?;
+    let mut reader = CountersReader::<Ipc>::new(&node, &limits)
+        .context("subscribing to this host's counters")?;
+    let spawn_actor = |id: u32, restart: u32| {
+        spawn_child_secret(
+            &actor_bin,
+            &actor_args(id, restart),
+            &logs,
+            &Role::Actor(id).log_name(),
+            &secret,
+        )
+    };
     let mut actors = Vec::new();
     for &id in &joined.actor_ids {
-        let name = format!("actor-{id}");
-        let child = spawn_child_secret(&actor_bin, &actor_args(id, 0), &logs, &name, &secret)?;
-        actors.push((
-            id,
-            Kid {
-                name,
-                child: Some(child),
-                restarts: 0,
-            },
-        ));
+        actors.push(Slot::new(Role::Actor(id), spawn_actor(id, 0)?));
     }
+    let log_tail = |name: &str| tail(&logs.join(name), 20);
+    let mut failed = false;
     let stats_path = dir.join("bridge.json");
     let mut last_line = Instant::now();
     let reason = loop {
@@ -213,23 +227,26 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
             );
             bridge.child = Some(spawn_bridge()?);
         }
-        for (id, kid) in &mut actors {
-            if let Some(st) = kid.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
-                kid.restarts += 1;
-                navfleet_core::elog!(
-                    "launcher: {} exited ({}); restarting it (restart {})",
-                    kid.name,
-                    describe(&st),
-                    kid.restarts
-                );
-                kid.child = Some(spawn_child_secret(
-                    &actor_bin,
-                    &actor_args(*id, kid.restarts),
-                    &logs,
-                    &kid.name,
-                    &secret,
-                )?);
+        let counters = reader.poll().context("reading this host's counters")?;
+        let mut give_up = None;
+        for (s, &id) in actors.iter_mut().zip(&joined.actor_ids) {
+            s.observe(&counters);
+            match s.tend(&cfg.supervise, log_tail, |restart| spawn_actor(id, restart))? {
+                Tended::GiveUp(why) => give_up = Some(why),
+                // Frees the dead process's ports at once.
+                Tended::Died => {
+                    let _ = node.try_cleanup_dead_nodes();
+                }
+                Tended::Quiet | Tended::Restarted => {}
             }
+            if let Some(line) = s.obituary.take() {
+                append_line(&dir.join("incarnations.jsonl"), &line.to_string())
+                    .context("writing incarnations.jsonl")?;
+            }
+        }
+        if let Some(why) = give_up {
+            failed = true;
+            break why;
         }
         if last_line.elapsed() >= Duration::from_secs(2) {
             last_line = Instant::now();
@@ -248,21 +265,26 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
     };
     navfleet_core::elog!("launcher: stopping ({reason})");
     // Actors first (they flush and wait for their receipts through the bridge), then the bridge.
-    for (_, kid) in &actors {
-        if let Some(c) = &kid.child {
+    for s in &actors {
+        if let Some(c) = &s.child {
             signal(c, libc::SIGTERM);
         }
     }
-    for (_, kid) in &mut actors {
+    for s in &mut actors {
         // Signalled above: a second SIGTERM would make it exit at once, without its summary.
-        await_exit(kid, ACTOR_STOP_DEADLINE);
+        await_exit(&mut s.child, &s.role.name(), ACTOR_STOP_DEADLINE);
     }
     stop(&mut bridge, Duration::from_secs(5));
+    // Every iceoryx2 port of this process goes before the run's files are removed.
+    drop(reader);
+    drop(node);
     let summary = serde_json::json!({
         "reason": reason,
+        "failed": failed,
         "host": joined.host,
         "actor_ids": joined.actor_ids,
-        "actor_restarts": actors.iter().map(|(_, k)| k.restarts).collect::<Vec<_>>(),
+        "actor_restarts": actors.iter().map(|s| s.restarts).collect::<Vec<_>>(),
+        "hung_kills": actors.iter().map(|s| s.hung_kills).collect::<Vec<_>>(),
         "bridge_restarts": bridge.restarts,
         "actor_summaries": crate::supervise::collect_tagged(&logs, "ACTOR_SUMMARY"),
         "bridge": std::fs::read_to_string(&stats_path).ok()
@@ -278,7 +300,7 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
         dir.display(),
         joined.host
     );
-    Ok(0)
+    Ok(if failed { 1 } else { 0 })
 }
 
 /// SIGTERMs a child and waits up to `deadline`, then kills it.
@@ -286,18 +308,18 @@ fn stop(kid: &mut Kid, deadline: Duration) {
     if let Some(c) = kid.child.as_ref() {
         signal(c, libc::SIGTERM);
     }
-    await_exit(kid, deadline);
+    await_exit(&mut kid.child, &kid.name, deadline);
 }
 
 /// Waits up to `deadline` for a signalled child, then kills it.
-fn await_exit(kid: &mut Kid, deadline: Duration) {
-    let Some(c) = kid.child.as_mut() else { return };
+fn await_exit(child: &mut Option<Child>, name: &str, deadline: Duration) {
+    let Some(c) = child.as_mut() else { return };
     if wait_until(c, deadline).is_none() {
-        navfleet_core::elog!("launcher: {} did not stop; killing it", kid.name);
+        navfleet_core::elog!("launcher: {name} did not stop; killing it");
         let _ = c.kill();
         let _ = c.wait();
     }
-    kid.child = None;
+    *child = None;
 }
 
 /// A host name as a directory-name part.

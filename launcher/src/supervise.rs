@@ -528,7 +528,7 @@ fn spawn_child_with(
 }
 
 /// Appends one line to a JSON-lines file.
-fn append_line(path: &Path, line: &str) -> Result<()> {
+pub(crate) fn append_line(path: &Path, line: &str) -> Result<()> {
     use std::io::Write;
     let mut f = File::options()
         .create(true)

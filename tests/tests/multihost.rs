@@ -318,6 +318,56 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
     reconcile(&lrun, &[a1.as_path(), a2.as_path()]);
 }
 
+/// An actor killed on an actor host is restarted by that host's launcher under the run's
+/// supervision rules (`[supervise]`, as on the learner host): the dead incarnation is recorded
+/// in the host's `incarnations.jsonl`, the new one contributes, and the host ends cleanly.
+#[test]
+fn a_killed_actor_on_an_actor_host_is_restarted() {
+    let Some(h) = hosts("actor", 1) else { return };
+    let wd = Watchdog::new("actor_host_actor_killed", Duration::from_secs(240));
+    let dir = TempDir::new("multihost-actor");
+    let (lrun, arun) = (dir.path().join("l"), dir.path().join("a"));
+    let learner = learner_host(
+        &wd,
+        &h,
+        &lrun,
+        7447,
+        &["--actors", "1", "--set", "run.max_seconds=120"],
+    );
+    let join = actor_host(&wd, &h, 1, &arun, 7447, 1);
+    assert!(
+        eventually(Duration::from_secs(60), || relayed_from(&lrun, 1) > 1000.0),
+        "the actor host did not contribute"
+    );
+    let a = pid_in(&h.actors[0], "actor").expect("the actor host's actor");
+    unsafe { libc::kill(a, libc::SIGKILL) };
+    assert!(
+        eventually(Duration::from_secs(30), || pid_in(&h.actors[0], "actor")
+            .is_some_and(|p| p != a)),
+        "the actor was not restarted"
+    );
+    let before = relayed_from(&lrun, 1);
+    assert!(
+        eventually(Duration::from_secs(60), || relayed_from(&lrun, 1)
+            > before + 500.0),
+        "the restarted actor did not contribute"
+    );
+    learner.signal(libc::SIGINT);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(120)),
+        "learner host",
+    );
+    assert_success(&join.wait_output(Duration::from_secs(60)), "actor host");
+    let j = read_json(&arun.join("summary.json"));
+    assert_eq!(j["actor_restarts"][0], 1, "{j:#}");
+    assert_eq!(j["failed"], false, "{j:#}");
+    let deaths = std::fs::read_to_string(arun.join("incarnations.jsonl")).unwrap();
+    assert_eq!(deaths.lines().count(), 1, "{deaths}");
+    assert!(deaths.contains("signal 9"), "{deaths}");
+    // The restarted incarnation finished cleanly and says so.
+    assert_eq!(j["actor_summaries"].as_array().unwrap().len(), 1, "{j:#}");
+}
+
 /// A host of another protocol version, or one asking for more actors than the run has ids
 /// left, is refused by name and its bridge exits with status 2.
 #[test]
