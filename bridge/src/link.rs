@@ -3,6 +3,7 @@
 //! certificates or plain TCP only when asked for by name, and the key expressions and per-stream
 //! QoS of the channels.
 
+pub use navfleet_protocol::link_options::{check_endpoint, LinkOptionError, Security};
 use std::path::PathBuf;
 use thiserror::Error;
 use zenoh::qos::{CongestionControl, Priority};
@@ -83,22 +84,6 @@ pub fn publisher(
         .wait()
 }
 
-/// The link's security: mutual TLS with the user's files, or plain TCP when the user asked for it.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Security {
-    /// Mutual TLS: both sides present a certificate signed by `ca`.
-    Tls {
-        /// The CA both sides trust (PEM).
-        ca: PathBuf,
-        /// This side's certificate (PEM).
-        cert: PathBuf,
-        /// This side's private key (PEM).
-        key: PathBuf,
-    },
-    /// Plain TCP, no authentication (only with `--insecure-tcp`).
-    InsecureTcp,
-}
-
 /// Which side of the star.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
@@ -111,30 +96,9 @@ pub enum Role {
 /// A bad link setting, named.
 #[derive(Debug, Error, PartialEq, Eq)]
 pub enum LinkError {
-    /// Endpoint without a `tcp/` or `tls/` scheme.
-    #[error("endpoint {0:?}: expected tls/HOST:PORT (or tcp/HOST:PORT with --insecure-tcp)")]
-    Scheme(String),
-    /// Plain TCP asked for without saying so.
-    #[error("endpoint {0:?} is plain TCP: anyone who can reach it could join the run; use tls/ with --tls-ca, --tls-cert and --tls-key, or say --insecure-tcp")]
-    PlainTcp(String),
-    /// TLS endpoint without TLS files, or TCP with them.
-    #[error("endpoint {endpoint:?}: {why}")]
-    Mismatch {
-        /// The endpoint.
-        endpoint: String,
-        /// What does not fit.
-        why: &'static str,
-    },
-    /// A TLS file that cannot be read.
-    #[error("{what} {path:?}: {why}")]
-    File {
-        /// Which option.
-        what: &'static str,
-        /// The path.
-        path: PathBuf,
-        /// The error.
-        why: String,
-    },
+    /// The options (endpoint, TLS files, plain TCP) do not fit.
+    #[error(transparent)]
+    Options(#[from] LinkOptionError),
     /// zenoh refused a setting.
     #[error("zenoh config {key}: {why}")]
     Config {
@@ -143,60 +107,6 @@ pub enum LinkError {
         /// zenoh's message.
         why: String,
     },
-}
-
-impl Security {
-    /// The security the options ask for: all three TLS files, or `--insecure-tcp`, never
-    /// neither (a `tcp/` endpoint without the flag is refused by name) and never both.
-    pub fn from_options(
-        endpoint: &str,
-        ca: Option<PathBuf>,
-        cert: Option<PathBuf>,
-        key: Option<PathBuf>,
-        insecure_tcp: bool,
-    ) -> Result<Self, LinkError> {
-        let s = match (ca, cert, key, insecure_tcp) {
-            (Some(ca), Some(cert), Some(key), false) => Security::Tls { ca, cert, key },
-            (None, None, None, true) => Security::InsecureTcp,
-            (None, None, None, false) if endpoint.starts_with("tcp/") => {
-                return Err(LinkError::PlainTcp(endpoint.into()))
-            }
-            (_, _, _, true) => {
-                return Err(LinkError::Mismatch {
-                    endpoint: endpoint.into(),
-                    why: "--insecure-tcp and TLS files exclude each other",
-                })
-            }
-            _ => {
-                return Err(LinkError::Mismatch {
-                    endpoint: endpoint.into(),
-                    why: "TLS needs all three of --tls-ca, --tls-cert and --tls-key",
-                })
-            }
-        };
-        check_endpoint(endpoint, &s)?;
-        Ok(s)
-    }
-}
-
-/// Checks the endpoint against the security setting.
-pub fn check_endpoint(endpoint: &str, security: &Security) -> Result<(), LinkError> {
-    let tls = endpoint.starts_with("tls/");
-    let tcp = endpoint.starts_with("tcp/");
-    if !tls && !tcp {
-        return Err(LinkError::Scheme(endpoint.into()));
-    }
-    match security {
-        Security::InsecureTcp if tls => Err(LinkError::Mismatch {
-            endpoint: endpoint.into(),
-            why: "a tls/ endpoint needs --tls-ca, --tls-cert and --tls-key, not --insecure-tcp",
-        }),
-        Security::Tls { .. } if tcp => Err(LinkError::Mismatch {
-            endpoint: endpoint.into(),
-            why: "TLS files were given for a tcp/ endpoint; use tls/",
-        }),
-        _ => Ok(()),
-    }
 }
 
 /// The zenoh config of a bridge: peer mode, one explicit endpoint, no scouting, a short close
@@ -234,13 +144,6 @@ pub fn config(
         (close_after_ms * 1000).to_string(),
     )?;
     if let Security::Tls { ca, cert, key } = security {
-        for (what, p) in [("--tls-ca", ca), ("--tls-cert", cert), ("--tls-key", key)] {
-            std::fs::metadata(p).map_err(|e| LinkError::File {
-                what,
-                path: p.clone(),
-                why: e.to_string(),
-            })?;
-        }
         let s = |p: &PathBuf| serde_json::to_string(&p.display().to_string()).expect("a string");
         set("transport/link/tls/root_ca_certificate", s(ca))?;
         set("transport/link/tls/enable_mtls", "true".into())?;
@@ -263,38 +166,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn plain_tcp_needs_to_be_asked_for_and_schemes_must_match() {
-        let tls = Security::Tls {
-            ca: "ca".into(),
-            cert: "c".into(),
-            key: "k".into(),
-        };
+    fn the_config_takes_the_endpoint_only_with_a_fitting_security() {
         assert!(matches!(
-            check_endpoint("tcp/1.2.3.4:7447", &tls),
-            Err(LinkError::Mismatch { .. })
+            config(
+                Role::Listen,
+                "udp/1.2.3.4:7447",
+                &Security::InsecureTcp,
+                500
+            ),
+            Err(LinkError::Options(LinkOptionError::Scheme(_)))
         ));
-        assert!(check_endpoint("tcp/1.2.3.4:7447", &Security::InsecureTcp).is_ok());
-        assert!(matches!(
-            check_endpoint("udp/1.2.3.4:7447", &Security::InsecureTcp),
-            Err(LinkError::Scheme(_))
-        ));
-        assert!(matches!(
-            check_endpoint("tls/1.2.3.4:7447", &Security::InsecureTcp),
-            Err(LinkError::Mismatch { .. })
-        ));
-        // A missing certificate file is named.
-        let e = config(Role::Connect, "tls/1.2.3.4:7447", &tls, 500).unwrap_err();
-        assert!(e.to_string().contains("--tls-ca"), "{e}");
         assert!(config(Role::Listen, "tcp/127.0.0.1:0", &Security::InsecureTcp, 500).is_ok());
-        // Options: plain TCP only by name.
-        let e = Security::from_options("tcp/1.2.3.4:7447", None, None, None, false).unwrap_err();
-        assert!(matches!(e, LinkError::PlainTcp(_)), "{e}");
-        assert!(e.to_string().contains("--insecure-tcp"));
-        let e = Security::from_options("tls/h:1", Some("ca".into()), None, None, false);
-        assert!(e.unwrap_err().to_string().contains("all three"));
-        assert_eq!(
-            Security::from_options("tcp/h:1", None, None, None, true),
-            Ok(Security::InsecureTcp)
-        );
+        assert!(config(
+            Role::Connect,
+            "tcp/127.0.0.1:7447",
+            &Security::InsecureTcp,
+            500
+        )
+        .is_ok());
     }
 }

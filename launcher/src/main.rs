@@ -212,6 +212,18 @@ struct LinkArgs {
 }
 
 impl LinkArgs {
+    /// The link options checked as the bridge will check them, before anything starts.
+    fn check(&self, endpoint: &str) -> anyhow::Result<()> {
+        navfleet_protocol::link_options::Security::from_options(
+            endpoint,
+            self.tls_ca.clone(),
+            self.tls_cert.clone(),
+            self.tls_key.clone(),
+            self.insecure_tcp,
+        )?;
+        Ok(())
+    }
+
     fn bridge_args(&self) -> Vec<String> {
         navfleet_launcher::join::link_args(
             self.tls_ca.as_deref(),
@@ -293,6 +305,9 @@ fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i
         }
         _ => resolve_config(&config)?,
     };
+    if let Some(endpoint) = &args.listen {
+        args.link.check(endpoint).context("--listen")?;
+    }
     let opts = Options {
         actors: args.actors,
         mode,
@@ -476,18 +491,20 @@ fn main() {
                 )
             })
             .map(|_| 0),
-        Some(Cmd::Join(a)) => navfleet_launcher::join::run(&navfleet_launcher::join::JoinOptions {
-            endpoint: a.endpoint.clone(),
-            actors: a.actors,
-            name: a
-                .name
-                .clone()
-                .unwrap_or_else(navfleet_launcher::join::default_name),
-            runs_root: a.runs_root.clone(),
-            run_dir: a.run_dir.clone(),
-            bin_dir: bin_dir().unwrap_or_default(),
-            link_args: a.link.bridge_args(),
-            join_timeout_s: a.join_timeout_s,
+        Some(Cmd::Join(a)) => a.link.check(&a.endpoint).and_then(|()| {
+            navfleet_launcher::join::run(&navfleet_launcher::join::JoinOptions {
+                endpoint: a.endpoint.clone(),
+                actors: a.actors,
+                name: a
+                    .name
+                    .clone()
+                    .unwrap_or_else(navfleet_launcher::join::default_name),
+                runs_root: a.runs_root.clone(),
+                run_dir: a.run_dir.clone(),
+                bin_dir: bin_dir().unwrap_or_default(),
+                link_args: a.link.bridge_args(),
+                join_timeout_s: a.join_timeout_s,
+            })
         }),
         Some(Cmd::Eval(a)) => eval(a),
         Some(Cmd::Export(a)) => export(a),

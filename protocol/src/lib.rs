@@ -15,6 +15,8 @@
 //! - [`join`]: the join handshake (run announcement, waiting for it, checking it).
 //! - [`transitions`]: lossless-or-counted transition transport with receipts.
 //! - [`weights`], [`counters`], [`pace`], [`control`]: one port pair per remaining channel.
+//! - [`link_options`]: the host-to-host link's options (TLS or explicit plain TCP), checked by
+//!   the launcher and the bridge.
 //! - [`relay`]: ports for the host-to-host bridge (it stands in for the other host's processes).
 //! - [`error`]: one error enum per operation, [`ProtocolError`] for calls that combine several.
 //!
@@ -27,6 +29,7 @@ pub mod error;
 pub mod isolation;
 pub mod join;
 pub mod leftovers;
+pub mod link_options;
 pub mod pace;
 pub mod payload;
 mod ports;

@@ -317,6 +317,25 @@ fn a_config_error_exits_non_zero_before_spawning_anything() {
         (vec!["--set", "actor.num_envs=0"], "actor.num_envs = 0"),
         (vec!["--set", "learner.dqn.nosuch=1"], "nosuch"),
         (vec!["--set", "env.lidar.n_nearest=24"], "n_nearest"),
+        // Link options for actor hosts are checked before anything starts, too.
+        (
+            vec!["--listen", "udp/0.0.0.0:7447", "--insecure-tcp"],
+            "udp/0.0.0.0:7447",
+        ),
+        (vec!["--listen", "tcp/0.0.0.0:7447"], "--insecure-tcp"),
+        (
+            vec![
+                "--listen",
+                "tls/0.0.0.0:7447",
+                "--tls-ca",
+                "/nonexistent/ca.crt",
+                "--tls-cert",
+                "c",
+                "--tls-key",
+                "k",
+            ],
+            "--tls-ca \"/nonexistent/ca.crt\"",
+        ),
     ] {
         let run = dir.path().join("never");
         let out = Command::new(workspace_bin("launcher"))
@@ -336,6 +355,36 @@ fn a_config_error_exits_non_zero_before_spawning_anything() {
             !run.exists(),
             "{args:?}: a run directory was created before validation"
         );
+    }
+}
+
+/// `launcher join` checks its link options before it starts anything: plain TCP only when asked
+/// for by name, and a scheme it knows.
+#[test]
+fn a_join_with_bad_link_options_exits_non_zero_before_spawning_anything() {
+    let dir = TempDir::new("joinerr");
+    for (args, want) in [
+        (vec!["tcp/10.0.0.1:7447"], "--insecure-tcp"),
+        (
+            vec!["quic/10.0.0.1:7447", "--insecure-tcp"],
+            "quic/10.0.0.1:7447",
+        ),
+    ] {
+        let run = dir.path().join("never");
+        let out = Command::new(workspace_bin("launcher"))
+            .arg("join")
+            .args(&args)
+            .arg("--run-dir")
+            .arg(&run)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains(want),
+            "{args:?}: stderr should name {want:?}: {stderr}"
+        );
+        assert!(!run.exists(), "{args:?}: a run directory was created");
     }
 }
 
