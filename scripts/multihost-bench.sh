@@ -11,12 +11,15 @@
 #!  3. time to solve of the default run with its two actors on another host against local.
 #! Writes one JSON object per measurement to OUT (default /tmp/multihost-bench.jsonl) and prints
 #! a summary. Usage: scripts/multihost-bench.sh [OUT]; env: BIN (target/release), BENCH_S (15),
-#! REPEATS (3), SEEDS (3), PARTS ("1 2 3").
+#! REPEATS (3), SEEDS (3), PARTS ("1 2 3"), ACTORS (2: actors per case in part 1), SYNTH (0; 1: part 1's
+#! actors run with --synthetic, re-sending their first step, to load the bridges above the rate
+#! the worlds reach on these cores).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT="${1:-/tmp/multihost-bench.jsonl}"
 BIN="${BIN:-target/release}"; BENCH_S="${BENCH_S:-15}"; REPEATS="${REPEATS:-3}"; SEEDS="${SEEDS:-3}"
-PARTS="${PARTS:-1 2 3}"
+PARTS="${PARTS:-1 2 3}"; ACTORS="${ACTORS:-2}"; SYNTH="${SYNTH:-0}"
+SYN=(); [[ "$SYNTH" == 1 ]] && SYN=(--synthetic)
 L="$BIN/launcher"; [[ -x "$L" && -x "$BIN/bridge" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
 export LD_LIBRARY_PATH="$PWD/third_party/libtorch/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 ID=$$; NL=nfb${ID}l; NA=(nfb${ID}a1 nfb${ID}a2)
@@ -68,17 +71,17 @@ obs_dim() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['obs
 if [[ " $PARTS " == *" 1 "* ]]; then
 for rep in $(seq 1 "$REPEATS"); do
     # Local: the same actors on the learner's host.
-    d="$WORK/local$rep"; "$L" bench --actors 2 --seconds "$BENCH_S" --run-dir "$d" > /dev/null 2>&1
+    d="$WORK/local$rep"; "$L" bench --actors "$ACTORS" "${SYN[@]}" --seconds "$BENCH_S" --run-dir "$d" > /dev/null 2>&1
     r=$(median_recv "$d/throughput.jsonl")
-    record "{\"part\":\"transitions\",\"case\":\"local, 2 actors\",\"rep\":$rep,\"transitions_per_s\":$r}"
+    record "{\"part\":\"transitions\",\"case\":\"local, $ACTORS actors\",\"synthetic\":$SYNTH,\"rep\":$rep,\"transitions_per_s\":$r}"
     for hosts in 1 2; do
         d="$WORK/l$hosts-$rep"
-        ip netns exec "$NL" "$L" bench --actors 0 --seconds "$BENCH_S" --run-dir "$d" \
+        ip netns exec "$NL" "$L" bench --actors 0 "${SYN[@]}" --seconds "$BENCH_S" --run-dir "$d" \
             --listen tcp/0.0.0.0:7447 --insecure-tcp > "$WORK/l.out" 2>&1 &
         lpid=$!
-        per=$(( 2 / hosts ))
+        per=$(( (ACTORS + hosts - 1) / hosts ))
         for k in $(seq 1 "$hosts"); do
-            ip netns exec "${NA[$((k-1))]}" "$L" join "tcp/10.77.$k.1:7447" --insecure-tcp \
+            ip netns exec "${NA[$((k-1))]}" "$L" join "tcp/10.77.$k.1:7447" --insecure-tcp "${SYN[@]}" \
                 --actors "$per" --name "b$k" --run-dir "$WORK/a$k-$hosts-$rep" > /dev/null 2>&1 &
         done
         sleep $(( BENCH_S - 2 ))
@@ -89,7 +92,7 @@ for rep in $(seq 1 "$REPEATS"); do
         wait "$lpid" || true
         wait || true
         r=$(median_recv "$d/throughput.jsonl")
-        record "{\"part\":\"transitions\",\"case\":\"$hosts actor host(s), 2 actors\",\"rep\":$rep,\"transitions_per_s\":$r,\"wire_bytes_per_transition\":$bpt,\"relayed_at_cpu_sample\":$relayed,\"bridge_cpu_s_learner_host\":$cpu_l,\"bridge_cpu_s_actor_hosts\":$cpu_a}"
+        record "{\"part\":\"transitions\",\"case\":\"$hosts actor host(s), $per actor(s) each\",\"synthetic\":$SYNTH,\"rep\":$rep,\"transitions_per_s\":$r,\"wire_bytes_per_transition\":$bpt,\"relayed_at_cpu_sample\":$relayed,\"bridge_cpu_s_learner_host\":$cpu_l,\"bridge_cpu_s_actor_hosts\":$cpu_a}"
     done
 done
 fi

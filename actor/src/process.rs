@@ -46,6 +46,12 @@ pub struct ActorArgs {
     /// Inherited pipe holding the run's secret (the launcher passes it; required).
     #[arg(long)]
     pub secret_fd: Option<i32>,
+    /// Benchmark only (`launcher bench --synthetic`, `launcher join --synthetic`): after one
+    /// real vector step, every further step re-sends that step's transitions (same
+    /// observations, fresh sequence numbers, no episode ends) without the policy or the
+    /// physics, so the transport is measured above the rate the worlds reach on this machine.
+    #[arg(long, hide = true)]
+    pub synthetic: bool,
 }
 
 /// Runs an actor until a stop (signal, control message, or `max_steps`).
@@ -545,6 +551,9 @@ impl Actor {
 
     /// Chooses one action per world and steps every world once.
     fn act(&mut self) -> Result<()> {
+        if self.replaying() {
+            return Ok(());
+        }
         let t0 = Instant::now();
         let (k, n_actions) = (self.s.cfg.actor.num_envs, self.s.n_actions);
         let venv = &mut self.s.venv;
@@ -582,16 +591,22 @@ impl Actor {
         Ok(())
     }
 
+    /// Under `--synthetic`, whether this step re-sends the first one (it has been taken).
+    fn replaying(&self) -> bool {
+        self.s.args.synthetic && self.tally.steps > 0
+    }
+
     /// Queues the transitions of the last step (and counts the episodes it ended).
     fn send_transitions(&mut self) -> Result<()> {
+        let replay = self.replaying();
         let venv = &self.s.venv;
         let (k, obs_dim) = (self.s.cfg.actor.num_envs, self.s.obs_dim);
         for i in 0..k {
             let mut flags = 0;
-            if venv.terminated[i] {
+            if venv.terminated[i] && !replay {
                 flags |= FLAG_TERMINATED;
             }
-            if venv.truncated[i] {
+            if venv.truncated[i] && !replay {
                 flags |= FLAG_TRUNCATED;
             }
             if flags != 0 {

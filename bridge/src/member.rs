@@ -299,7 +299,7 @@ pub fn run(opts: MemberOptions) -> Result<()> {
                         Ok((wh, params)) => {
                             // One clock on both ends only in tests and benchmarks on one
                             // machine; across real hosts this includes their clock offset.
-                            latency.see(proto::unix_ns().saturating_sub(wh.published_unix_ns));
+                            latency.see(&wh, proto::unix_ns());
                             w.relay(wh, &params)?
                         }
                         Err(e) => stats.refuse(&e.to_string()),
@@ -388,14 +388,24 @@ pub fn run(opts: MemberOptions) -> Result<()> {
 }
 
 /// Weights latency, learner's publication to this bridge's republication: the last 4096
-/// versions.
+/// versions, each at its first arrival (the learner host's bridge re-sends the newest weights
+/// every second; a resend's age is not a latency).
 #[derive(Debug, Default)]
 struct Latency {
     ns: std::collections::VecDeque<u64>,
+    /// (version, published_unix_ns) of the newest weights seen.
+    last: Option<(u64, u64)>,
 }
 
 impl Latency {
-    fn see(&mut self, ns: u64) {
+    /// Weights `h` arrived at `now_ns`.
+    fn see(&mut self, h: &proto::WeightsHeader, now_ns: u64) {
+        let id = (h.version, h.published_unix_ns);
+        if self.last == Some(id) {
+            return;
+        }
+        self.last = Some(id);
+        let ns = now_ns.saturating_sub(h.published_unix_ns);
         if self.ns.len() == 4096 {
             self.ns.pop_front();
         }
@@ -444,5 +454,30 @@ impl<'a> MemberStats<'a> {
             weights_latency: latency.summary(),
             n_params,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_resent_version_is_not_a_latency_sample() {
+        let mut l = Latency::default();
+        let h = |version, published_unix_ns| proto::WeightsHeader {
+            version,
+            published_unix_ns,
+            ..Default::default()
+        };
+        l.see(&h(1, 1_000), 3_000);
+        // The learner host's bridge re-sends version 1 a second later.
+        l.see(&h(1, 1_000), 1_000_003_000);
+        l.see(&h(2, 5_000), 9_000);
+        let s = l.summary();
+        assert_eq!(s["versions"], 2, "{s}");
+        assert_eq!(s["max_us"], 4.0, "{s}");
+        // A restarted learner may publish the same version number again, later: a new sample.
+        l.see(&h(2, 20_000), 21_000);
+        assert_eq!(l.summary()["versions"], 3);
     }
 }

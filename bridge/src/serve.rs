@@ -56,6 +56,9 @@ struct ServeStats {
     stopped: bool,
 }
 
+/// Longest wait for a frame before this host's ports are polled again.
+const IDLE_POLL: Duration = Duration::from_micros(500);
+
 /// Something zenoh's threads hand to the main thread.
 enum Event {
     /// A frame from an actor host.
@@ -256,13 +259,22 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         }
         None => Ok(()),
     };
+    let mut busy = true;
     loop {
         if navfleet_core::signals::stop_requested() || control.stop_requested()? {
             break;
         }
-        let mut busy = false;
+        // After an idle turn, wait for the next frame (woken by zenoh's thread) up to
+        // IDLE_POLL, then poll this host's ports: no busy loop while the links are quiet, and the
+        // learner's pace and weights leave at most IDLE_POLL late.
+        let first = if busy {
+            None
+        } else {
+            rx.recv_timeout(IDLE_POLL).ok()
+        };
+        busy = false;
         // Actor hosts -> this host.
-        for ev in rx.try_iter().take(512) {
+        for ev in first.into_iter().chain(rx.try_iter().take(512)) {
             busy = true;
             match ev {
                 Event::Frame(f) => handle_up(&f, &up, &mut stats, &mut seqs)?,
@@ -334,9 +346,6 @@ pub fn run(opts: ServeOptions) -> Result<()> {
         if last_stats.elapsed() >= Duration::from_secs(1) {
             last_stats = Instant::now();
             save_stats(&stats)?;
-        }
-        if !busy {
-            std::thread::sleep(Duration::from_micros(200));
         }
     }
     // The run is over: actor hosts stop their actors (sent a few times: the stream is droppable).

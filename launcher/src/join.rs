@@ -33,6 +33,8 @@ pub struct JoinOptions {
     pub link_args: Vec<String>,
     /// Seconds to keep trying to reach the learner host.
     pub join_timeout_s: f64,
+    /// The actors re-send their first step instead of stepping (benchmarks of the bridges).
+    pub synthetic: bool,
 }
 
 /// How long actors get to flush and collect their receipts after the run ends.
@@ -158,7 +160,7 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
     );
     let cfg_path = dir.join("config.toml");
     let actor_args = |id: u32, restart: u32| -> Vec<String> {
-        vec![
+        let mut args = vec![
             "--config".into(),
             cfg_path.display().to_string(),
             "--prefix".into(),
@@ -167,7 +169,11 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
             id.to_string(),
             "--restart".into(),
             restart.to_string(),
-        ]
+        ];
+        if opts.synthetic {
+            args.push("--synthetic".into());
+        }
+        args
     };
     // The actors are supervised as on the learner host (`crate::slot`): restart backoff and
     // budget (`[supervise]` of the run's config), and the heartbeat watchdog, fed by this

@@ -32,6 +32,11 @@ enum Cmd {
         /// Seconds to run.
         #[arg(long, default_value_t = 20.0)]
         seconds: f64,
+        /// Actors re-send their first step's transitions instead of stepping the worlds: measures
+        /// the transport (iceoryx2, and the bridges of hosts that join with --synthetic) above
+        /// the rate the worlds reach.
+        #[arg(long)]
+        synthetic: bool,
     },
     /// Run actors on this host for a learner on another host (`launcher train --listen` there):
     /// fetches the run's config, starts this host's bridge and actors, ends with the run.
@@ -254,6 +259,10 @@ struct JoinCmd {
     /// Seconds to keep trying to reach the learner host.
     #[arg(long, default_value_t = 30.0)]
     join_timeout_s: f64,
+    /// This host's actors re-send their first step's transitions instead of stepping the
+    /// worlds (for a `launcher bench --synthetic` on the learner host: measures the bridges).
+    #[arg(long)]
+    synthetic: bool,
     #[command(flatten)]
     link: LinkArgs,
 }
@@ -289,7 +298,13 @@ fn bin_dir() -> anyhow::Result<PathBuf> {
     Ok(exe.parent().map(|p| p.to_path_buf()).unwrap_or_default())
 }
 
-fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i32> {
+/// `synthetic`: the actors re-send their first step (`launcher bench --synthetic`).
+fn train(
+    args: &TrainArgs,
+    mode: Mode,
+    seconds: Option<f64>,
+    synthetic: bool,
+) -> anyhow::Result<i32> {
     let mut config = args.config.clone();
     if let Some(s) = seconds {
         config.sets.push(format!("run.max_seconds={s}"));
@@ -315,6 +330,7 @@ fn train(args: &TrainArgs, mode: Mode, seconds: Option<f64>) -> anyhow::Result<i
         run_dir: args.run_dir.clone(),
         bin_dir: bin_dir()?,
         resume: args.resume,
+        synthetic,
         listen: args.listen.as_ref().map(|endpoint| supervise::Listen {
             endpoint: endpoint.clone(),
             link_args: args.link.bridge_args(),
@@ -474,9 +490,13 @@ fn plot_study(file: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.cmd {
-        None => train(&cli.train, Mode::Train, None),
-        Some(Cmd::Train(a)) => train(a, Mode::Train, None),
-        Some(Cmd::Bench { args, seconds }) => train(args, Mode::Bench, Some(*seconds)),
+        None => train(&cli.train, Mode::Train, None, false),
+        Some(Cmd::Train(a)) => train(a, Mode::Train, None, false),
+        Some(Cmd::Bench {
+            args,
+            seconds,
+            synthetic,
+        }) => train(args, Mode::Bench, Some(*seconds), *synthetic),
         Some(Cmd::Stats {
             run,
             once,
@@ -504,6 +524,7 @@ fn main() {
                 bin_dir: bin_dir().unwrap_or_default(),
                 link_args: a.link.bridge_args(),
                 join_timeout_s: a.join_timeout_s,
+                synthetic: a.synthetic,
             })
         }),
         Some(Cmd::Eval(a)) => eval(a),

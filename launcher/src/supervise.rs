@@ -73,6 +73,8 @@ pub struct Options {
     pub bin_dir: PathBuf,
     /// Resume the learner from the run directory's latest checkpoint.
     pub resume: bool,
+    /// Actors re-send their first step instead of stepping (`launcher bench --synthetic`).
+    pub synthetic: bool,
     /// Accept actor hosts (`--listen`): this host's bridge listens there.
     pub listen: Option<Listen>,
 }
@@ -285,6 +287,7 @@ struct Launch {
     actors: u32,
     mode: Mode,
     resume: bool,
+    synthetic: bool,
     learner_bin: PathBuf,
     actor_bin: PathBuf,
     dir: PathBuf,
@@ -363,6 +366,7 @@ impl Launch {
             actors: opts.actors,
             mode: opts.mode,
             resume: opts.resume,
+            synthetic: opts.synthetic,
             learner_bin,
             actor_bin,
             logs: dir.join("logs"),
@@ -451,6 +455,9 @@ impl Launch {
             "--restart".into(),
             restart.to_string(),
         ]);
+        if self.synthetic {
+            args.push("--synthetic".into());
+        }
         let name = format!("actor-{id}");
         spawn_child_with(
             &self.actor_bin,
