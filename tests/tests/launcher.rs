@@ -447,3 +447,47 @@ fn a2c_lock_step_trains_every_step_once_with_zero_policy_lag() {
     assert!(received >= 1500.0, "{s:#}");
     assert_eq!(updates, received, "{s:#}");
 }
+
+/// `launcher bench --synthetic`: each actor takes one real vector step, then re-sends it. The
+/// replayed steps end no episode (a real run of this length ends hundreds: the worlds' episodes
+/// are at most 500 steps), every transition is still accounted for, and the sequence numbers
+/// stay fresh (the learner counts a repeated or missing one as `missing_batches`).
+#[test]
+fn a_synthetic_bench_replays_one_step_with_exact_accounting_and_no_episodes() {
+    let wd = Watchdog::new("synthetic_bench", Duration::from_secs(120));
+    let dir = TempDir::new("synthetic");
+    let run = dir.path().join("run");
+    let mut c = Command::new(workspace_bin("launcher"));
+    c.args(["bench", "--synthetic", "--actors", "1", "--seconds", "3"])
+        .arg("--run-dir")
+        .arg(&run);
+    let child = KillOnDrop::spawn("launcher bench", &mut c);
+    wd.watch(&child);
+    assert_success(
+        &child.wait_output(Duration::from_secs(100)),
+        "launcher bench",
+    );
+    let s = read_json(&run.join("summary.json"));
+    let actors = &s["actor_summaries"];
+    let produced = sum(actors, "produced");
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    assert_eq!(sum(actors, "env_steps"), produced, "{s:#}");
+    // Far more steps than one vector step's 32 worlds: the replay ran.
+    assert!(produced > 100_000.0, "{s:#}");
+    assert_eq!(sum(actors, "episodes"), 0.0, "{s:#}");
+    assert_eq!(
+        produced,
+        sum(actors, "delivered") + sum(actors, "dropped"),
+        "{s:#}"
+    );
+    assert!(received + sum(actors, "dropped") <= produced, "{s:#}");
+    assert!(
+        produced <= received + sum(actors, "dropped") + sum(actors, "unacknowledged"),
+        "{s:#}"
+    );
+    assert_eq!(
+        s["learner_summary"][0]["missing_batches"].as_f64(),
+        Some(0.0),
+        "{s:#}"
+    );
+}

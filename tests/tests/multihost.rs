@@ -237,6 +237,34 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
     let id_of = |run: &Path| read_json(&run.join("join.json"))["host"].as_u64().unwrap() as usize;
     let (id1, id2) = (id_of(&a1), id_of(&a2));
     assert_ne!(id1, id2);
+    // The learner host's `launcher stats` shows every host's actors: its own (id 0) and the
+    // ones the handshake gave the actor hosts.
+    let remote: Vec<u64> = [&a1, &a2]
+        .iter()
+        .flat_map(|r| {
+            read_json(&r.join("join.json"))["actor_ids"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_u64().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let mut last = String::new();
+    assert!(
+        eventually(Duration::from_secs(30), || {
+            let mut c = Hosts::command(&h.learner, &workspace_bin("launcher"));
+            c.arg("stats").arg(&lrun).arg("--once");
+            let stats = KillOnDrop::spawn("launcher stats", &mut c);
+            wd.watch(&stats);
+            let o = stats.wait_output(Duration::from_secs(20));
+            last = String::from_utf8_lossy(&o.stdout).into_owned();
+            std::iter::once(0)
+                .chain(remote.iter().copied())
+                .all(|id| last.contains(&format!("a{id}=")))
+        }),
+        "`launcher stats` on the learner host should list actors 0 and {remote:?}: {last}"
+    );
     // 1. Kill host 2's bridge: its launcher restarts it, it rejoins with the same host id, and
     // it contributes again.
     let b2 = pid_in(&h.actors[1], "bridge").expect("host 2's bridge");
