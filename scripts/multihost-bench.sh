@@ -13,13 +13,15 @@
 #! a summary. Usage: scripts/multihost-bench.sh [OUT]; env: BIN (target/release), BENCH_S (15),
 #! REPEATS (3), SEEDS (3), PARTS ("1 2 3"), ACTORS (2: actors per case in part 1), SYNTH (0; 1: part 1's
 #! actors run with --synthetic, re-sending their first step, to load the bridges above the rate
-#! the worlds reach on these cores).
+#! the worlds reach on these cores), TLS (0; 1: part 1 over mutual TLS with certificates made here
+#! by openssl, as in docs/multihost.md, instead of plain TCP).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT="${1:-/tmp/multihost-bench.jsonl}"
 BIN="${BIN:-target/release}"; BENCH_S="${BENCH_S:-15}"; REPEATS="${REPEATS:-3}"; SEEDS="${SEEDS:-3}"
 PARTS="${PARTS:-1 2 3}"; ACTORS="${ACTORS:-2}"; SYNTH="${SYNTH:-0}"
 SYN=(); [[ "$SYNTH" == 1 ]] && SYN=(--synthetic)
+TLS="${TLS:-0}"
 L="$BIN/launcher"; [[ -x "$L" && -x "$BIN/bridge" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
 export LD_LIBRARY_PATH="$PWD/third_party/libtorch/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 ID=$$; NL=nfb${ID}l; NA=(nfb${ID}a1 nfb${ID}a2)
@@ -29,7 +31,7 @@ cleanup() {
         ip netns pids "$n" 2>/dev/null | xargs -r kill -9 2>/dev/null || true
         ip netns del "$n" 2>/dev/null || true
     done
-    rm -rf "$WORK"
+    [[ "${KEEP:-0}" == 1 ]] && echo "kept $WORK" >&2 || rm -rf "$WORK"
 }
 trap cleanup EXIT
 err=$(ip netns add "$NL" 2>&1) || { echo "cannot create network namespaces: $err (run as root)" >&2; exit 77; }
@@ -41,6 +43,26 @@ for k in 1 2; do
     ip -n "$NL" link set "vl$k" up; ip -n "$a" link set "va$k" up; ip -n "$a" link set lo up
 done
 ip -n "$NL" link set lo up
+# Part 1's link options: plain TCP, or mutual TLS with a CA, a learner certificate (IP SANs of
+# both links) and one actor-host certificate.
+SCHEME=tcp; LINK_L=(--insecure-tcp); LINK_A=(--insecure-tcp)
+if [[ "$TLS" == 1 ]]; then
+    c="$WORK/certs"; mkdir -p "$c"
+    ossl() { openssl "$@" > /dev/null 2>&1; }
+    ossl req -x509 -new -newkey ec -pkeyopt ec_paramgen_curve:P-256 -nodes -keyout "$c/ca.key" \
+        -out "$c/ca.crt" -days 1 -subj "/CN=bench CA" \
+        -addext "basicConstraints=critical,CA:TRUE" -addext "keyUsage=critical,keyCertSign,cRLSign"
+    for n in learner actor; do
+        ossl req -new -newkey ec -pkeyopt ec_paramgen_curve:P-256 -nodes -keyout "$c/$n.key" \
+            -out "$c/$n.csr" -subj "/CN=$n"
+        printf 'subjectAltName=IP:10.77.1.1,IP:10.77.2.1\nextendedKeyUsage=serverAuth,clientAuth\nbasicConstraints=CA:FALSE\n' > "$c/$n.ext"
+        ossl x509 -req -in "$c/$n.csr" -CA "$c/ca.crt" -CAkey "$c/ca.key" -CAcreateserial -days 1 \
+            -out "$c/$n.crt" -extfile "$c/$n.ext"
+    done
+    SCHEME=tls
+    LINK_L=(--tls-ca "$c/ca.crt" --tls-cert "$c/learner.crt" --tls-key "$c/learner.key")
+    LINK_A=(--tls-ca "$c/ca.crt" --tls-cert "$c/actor.crt" --tls-key "$c/actor.key")
+fi
 shape() { # SHAPE=on|off: both ends of both links at 1 Gbit/s, or unshaped
     for k in 1 2; do
         for side in "$NL vl$k" "${NA[$((k-1))]} va$k"; do
@@ -77,11 +99,11 @@ for rep in $(seq 1 "$REPEATS"); do
     for hosts in 1 2; do
         d="$WORK/l$hosts-$rep"
         ip netns exec "$NL" "$L" bench --actors 0 "${SYN[@]}" --seconds "$BENCH_S" --run-dir "$d" \
-            --listen tcp/0.0.0.0:7447 --insecure-tcp > "$WORK/l.out" 2>&1 &
+            --listen "$SCHEME/0.0.0.0:7447" "${LINK_L[@]}" > "$WORK/l.out" 2>&1 &
         lpid=$!
         per=$(( (ACTORS + hosts - 1) / hosts ))
         for k in $(seq 1 "$hosts"); do
-            ip netns exec "${NA[$((k-1))]}" "$L" join "tcp/10.77.$k.1:7447" --insecure-tcp "${SYN[@]}" \
+            ip netns exec "${NA[$((k-1))]}" "$L" join "$SCHEME/10.77.$k.1:7447" "${LINK_A[@]}" "${SYN[@]}" \
                 --actors "$per" --name "b$k" --run-dir "$WORK/a$k-$hosts-$rep" > /dev/null 2>&1 &
         done
         sleep $(( BENCH_S - 2 ))
@@ -92,7 +114,7 @@ for rep in $(seq 1 "$REPEATS"); do
         wait "$lpid" || true
         wait || true
         r=$(median_recv "$d/throughput.jsonl")
-        record "{\"part\":\"transitions\",\"case\":\"$hosts actor host(s), $per actor(s) each\",\"synthetic\":$SYNTH,\"rep\":$rep,\"transitions_per_s\":$r,\"wire_bytes_per_transition\":$bpt,\"relayed_at_cpu_sample\":$relayed,\"bridge_cpu_s_learner_host\":$cpu_l,\"bridge_cpu_s_actor_hosts\":$cpu_a}"
+        record "{\"part\":\"transitions\",\"case\":\"$hosts actor host(s), $per actor(s) each\",\"synthetic\":$SYNTH,\"link\":\"$SCHEME\",\"rep\":$rep,\"transitions_per_s\":$r,\"wire_bytes_per_transition\":$bpt,\"relayed_at_cpu_sample\":$relayed,\"bridge_cpu_s_learner_host\":$cpu_l,\"bridge_cpu_s_actor_hosts\":$cpu_a}"
     done
 done
 fi

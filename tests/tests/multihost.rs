@@ -544,3 +544,62 @@ fn tls_with_the_runs_certificates_works_and_a_foreign_certificate_is_refused() {
     let hosts = s["bridge"]["hosts"].as_object().unwrap();
     assert_eq!(hosts.len(), 1, "only the good host was ever present: {s:#}");
 }
+
+/// Mutual TLS under load in both directions: synthetic actors (`--synthetic`, re-sending their
+/// first step) push transitions as fast as the bridges carry them while receipts, pace and
+/// weights come back. zenoh 1.10.2's TLS link read and wrote one rustls stream from two tasks
+/// at once (eclipse-zenoh/zenoh#2557); under this load its links closed and reopened dozens of
+/// times in a few seconds and a bridge aborted on corrupted memory. With the patched link
+/// (vendor/README.md) the link stays up: the host joined once and was never gone, no frame went
+/// missing, no bridge restarted, and every transition is received or counted.
+#[test]
+fn tls_under_load_both_ways_keeps_its_link_and_loses_nothing() {
+    let Some(h) = hosts("tlsload", 1) else { return };
+    let wd = Watchdog::new("tls_load", Duration::from_secs(240));
+    let dir = TempDir::new("multihost-tlsload");
+    let certs = navfleet_tests::netns::make_certs(dir.path(), &[Hosts::learner_addr(1)]);
+    let (lrun, arun) = (dir.path().join("l"), dir.path().join("a"));
+    let p = |x: &std::path::PathBuf| x.display().to_string();
+    let tls = |cert: &(std::path::PathBuf, std::path::PathBuf)| {
+        vec![
+            "--tls-ca".to_string(),
+            p(&certs.ca),
+            "--tls-cert".into(),
+            p(&cert.0),
+            "--tls-key".into(),
+            p(&cert.1),
+        ]
+    };
+    let mut c = Hosts::command(&h.learner, &workspace_bin("launcher"));
+    c.args(["bench", "--synthetic", "--actors", "0", "--seconds", "15"])
+        .arg("--run-dir")
+        .arg(&lrun)
+        .args(["--listen", "tls/0.0.0.0:7447"])
+        .args(tls(&certs.learner));
+    let learner = KillOnDrop::spawn("learner host", &mut c);
+    wd.watch(&learner);
+    let mut c = Hosts::command(&h.actors[0], &workspace_bin("launcher"));
+    c.args(["join", &format!("tls/{}:7447", Hosts::learner_addr(1))])
+        .args(tls(&certs.actor))
+        .args(["--synthetic", "--actors", "1", "--name", "load"])
+        .args(["--join-timeout-s", "60"])
+        .arg("--run-dir")
+        .arg(&arun);
+    let join = KillOnDrop::spawn("actor host", &mut c);
+    wd.watch(&join);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(150)),
+        "learner host",
+    );
+    assert_success(&join.wait_output(Duration::from_secs(60)), "actor host");
+    let s = reconcile(&lrun, &[arun.as_path()]);
+    let host = &s["bridge"]["hosts"]["1"];
+    assert_eq!(host["joined"].as_f64(), Some(1.0), "{s:#}");
+    assert_eq!(host["gone"].as_f64(), Some(0.0), "{s:#}");
+    assert_eq!(host["seq_gaps"].as_f64(), Some(0.0), "{s:#}");
+    // Sustained traffic, not a trickle: the case that broke the unpatched link.
+    assert!(host["transitions"].as_f64().unwrap() > 1_000_000.0, "{s:#}");
+    let a = read_json(&arun.join("summary.json"));
+    assert_eq!(a["bridge_restarts"].as_f64(), Some(0.0), "{a:#}");
+    assert_eq!(a["bridge"]["lost"].as_f64(), Some(0.0), "{a:#}");
+}
