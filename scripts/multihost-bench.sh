@@ -110,11 +110,13 @@ for rep in $(seq 1 "$REPEATS"); do
         cpu_l=$(cpu_s "$NL"); cpu_a=0
         for k in $(seq 1 "$hosts"); do cpu_a=$(python3 -c "print($cpu_a + $(cpu_s "${NA[$((k-1))]}"))"); done
         relayed=$(python3 -c "import json; print(sum(h['transitions'] for h in json.load(open('$d/bridge.json'))['hosts'].values()))")
+        # Link closures seen by the learner host's bridge (a host gone and back): 0 on a sound link.
+        gone=$(python3 -c "import json; print(sum(h['gone'] for h in json.load(open('$d/bridge.json'))['hosts'].values()))")
         bpt=$(python3 -c "import json; h=json.load(open('$d/bridge.json'))['hosts'].values(); t=sum(x['transitions'] for x in h); print(sum(x['bytes_in'] for x in h) / max(t, 1))")
         wait "$lpid" || true
         wait || true
         r=$(median_recv "$d/throughput.jsonl")
-        record "{\"part\":\"transitions\",\"case\":\"$hosts actor host(s), $per actor(s) each\",\"synthetic\":$SYNTH,\"link\":\"$SCHEME\",\"rep\":$rep,\"transitions_per_s\":$r,\"wire_bytes_per_transition\":$bpt,\"relayed_at_cpu_sample\":$relayed,\"bridge_cpu_s_learner_host\":$cpu_l,\"bridge_cpu_s_actor_hosts\":$cpu_a}"
+        record "{\"part\":\"transitions\",\"case\":\"$hosts actor host(s), $per actor(s) each\",\"synthetic\":$SYNTH,\"link\":\"$SCHEME\",\"rep\":$rep,\"transitions_per_s\":$r,\"wire_bytes_per_transition\":$bpt,\"relayed_at_cpu_sample\":$relayed,\"bridge_cpu_s_learner_host\":$cpu_l,\"bridge_cpu_s_actor_hosts\":$cpu_a,\"hosts_gone\":$gone}"
     done
 done
 fi
