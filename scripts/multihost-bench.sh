@@ -14,14 +14,16 @@
 #! REPEATS (3), SEEDS (3), PARTS ("1 2 3"), ACTORS (2: actors per case in part 1), SYNTH (0; 1: part 1's
 #! actors run with --synthetic, re-sending their first step, to load the bridges above the rate
 #! the worlds reach on these cores), TLS (0; 1: part 1 over mutual TLS with certificates made here
-#! by openssl, as in docs/multihost.md, instead of plain TCP).
+#! by openssl, as in docs/multihost.md, instead of plain TCP), BENCH_ARGS (extra `launcher bench`
+#! options for part 1, word-split, e.g. "--env configs/worlds/pointpairs_author.toml"; actor hosts
+#! get the resolved config from the learner host).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT="${1:-/tmp/multihost-bench.jsonl}"
 BIN="${BIN:-target/release}"; BENCH_S="${BENCH_S:-15}"; REPEATS="${REPEATS:-3}"; SEEDS="${SEEDS:-3}"
 PARTS="${PARTS:-1 2 3}"; ACTORS="${ACTORS:-2}"; SYNTH="${SYNTH:-0}"
 SYN=(); [[ "$SYNTH" == 1 ]] && SYN=(--synthetic)
-TLS="${TLS:-0}"
+TLS="${TLS:-0}"; read -r -a BARGS <<< "${BENCH_ARGS:-}"
 L="$BIN/launcher"; [[ -x "$L" && -x "$BIN/bridge" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
 export LD_LIBRARY_PATH="$PWD/third_party/libtorch/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 ID=$$; NL=nfb${ID}l; NA=(nfb${ID}a1 nfb${ID}a2)
@@ -93,12 +95,12 @@ obs_dim() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['obs
 if [[ " $PARTS " == *" 1 "* ]]; then
 for rep in $(seq 1 "$REPEATS"); do
     # Local: the same actors on the learner's host.
-    d="$WORK/local$rep"; "$L" bench --actors "$ACTORS" "${SYN[@]}" --seconds "$BENCH_S" --run-dir "$d" > /dev/null 2>&1
+    d="$WORK/local$rep"; "$L" bench --actors "$ACTORS" "${SYN[@]}" "${BARGS[@]}" --seconds "$BENCH_S" --run-dir "$d" > /dev/null 2>&1
     r=$(median_recv "$d/throughput.jsonl")
     record "{\"part\":\"transitions\",\"case\":\"local, $ACTORS actors\",\"synthetic\":$SYNTH,\"rep\":$rep,\"transitions_per_s\":$r}"
     for hosts in 1 2; do
         d="$WORK/l$hosts-$rep"
-        ip netns exec "$NL" "$L" bench --actors 0 "${SYN[@]}" --seconds "$BENCH_S" --run-dir "$d" \
+        ip netns exec "$NL" "$L" bench --actors 0 "${SYN[@]}" "${BARGS[@]}" --seconds "$BENCH_S" --run-dir "$d" \
             --listen "$SCHEME/0.0.0.0:7447" "${LINK_L[@]}" > "$WORK/l.out" 2>&1 &
         lpid=$!
         per=$(( (ACTORS + hosts - 1) / hosts ))
