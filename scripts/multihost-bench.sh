@@ -11,7 +11,8 @@
 #!  3. time to solve of the default run with its two actors on another host against local.
 #! Writes one JSON object per measurement to OUT (default /tmp/multihost-bench.jsonl) and prints
 #! a summary. Usage: scripts/multihost-bench.sh [OUT]; env: BIN (target/release), BENCH_S (15),
-#! REPEATS (3), SEEDS (3), PARTS ("1 2 3"), ACTORS (2: actors per case in part 1), SYNTH (0; 1: part 1's
+#! REPEATS (3), SEEDS (3), PARTS ("1 2 3"), ACTORS (2: actors per case in part 1; the two-host
+#! case gives each host ceil(ACTORS / 2), so an odd ACTORS runs one more actor there), SYNTH (0; 1: part 1's
 #! actors run with --synthetic, re-sending their first step, to load the bridges above the rate
 #! the worlds reach on these cores), TLS (0; 1: part 1 over mutual TLS with certificates made here
 #! by openssl, as in docs/multihost.md, instead of plain TCP), BENCH_ARGS (extra `launcher bench`

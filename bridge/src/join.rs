@@ -18,6 +18,9 @@ pub struct JoinRequest {
     pub name: String,
     /// Actors it will run.
     pub actors: u32,
+    /// Its actors re-send one step (`launcher join --synthetic`): only a bench run takes them.
+    #[serde(default)]
+    pub synthetic: bool,
 }
 
 /// The learner host's answer.
@@ -36,6 +39,19 @@ pub struct JoinReply {
     pub obs_dim: u32,
     /// The run id frames carry ([`crate::frame::run_id`]).
     pub run: u64,
+}
+
+/// Why the learner host refuses `req` before allocating anything, if it does: synthetic actors
+/// (`launcher join --synthetic`) re-send one step with stale actions and log-probabilities, so
+/// only a run that does not train (`bench`, the learner host's `launcher bench`) takes them.
+pub fn refuse_synthetic(req: &JoinRequest, bench: bool) -> Result<(), String> {
+    if req.synthetic && !bench {
+        return Err(format!(
+            "host {:?} runs synthetic actors (launcher join --synthetic), which re-send one step: only a `launcher bench` run takes them, and this run trains",
+            req.name
+        ));
+    }
+    Ok(())
 }
 
 /// The learner host's allocation of host ids and actor ids. Saved with every new host
@@ -161,7 +177,26 @@ mod tests {
             wire_version: 1,
             name: name.into(),
             actors,
+            synthetic: false,
         }
+    }
+
+    #[test]
+    fn synthetic_actors_join_only_a_bench_run() {
+        let synthetic = JoinRequest {
+            synthetic: true,
+            ..req("s", 1)
+        };
+        let why = refuse_synthetic(&synthetic, false).unwrap_err();
+        assert!(why.contains("host \"s\" runs synthetic actors"), "{why}");
+        assert_eq!(refuse_synthetic(&synthetic, true), Ok(()));
+        assert_eq!(refuse_synthetic(&req("r", 1), false), Ok(()));
+        // A request of a build without the field reads as not synthetic.
+        let old: JoinRequest = serde_json::from_str(
+            r#"{"protocol_version":3,"wire_version":1,"name":"o","actors":1}"#,
+        )
+        .unwrap();
+        assert!(!old.synthetic);
     }
 
     #[test]

@@ -66,6 +66,9 @@ enum RoleCmd {
         /// Milliseconds a remote batch may wait for the local learner before it is counted dropped.
         #[arg(long, default_value_t = 1000)]
         relay_timeout_ms: u64,
+        /// The run does not train (`launcher bench`): hosts with synthetic actors may join.
+        #[arg(long)]
+        bench: bool,
         #[command(flatten)]
         link: LinkArgs,
     },
@@ -92,6 +95,10 @@ enum RoleCmd {
         /// Announce another protocol version (only for the test of the refusal).
         #[arg(long, hide = true)]
         test_protocol_version: Option<u32>,
+        /// This host's actors run `--synthetic` (a bench run's learner host takes them, a
+        /// training run's refuses them).
+        #[arg(long)]
+        synthetic: bool,
         #[command(flatten)]
         link: LinkArgs,
     },
@@ -117,6 +124,7 @@ fn run(cli: Cli) -> Result<()> {
             local_actors,
             stats,
             relay_timeout_ms,
+            bench,
             link,
         } => {
             let security = security(&listen, &link)?;
@@ -130,6 +138,7 @@ fn run(cli: Cli) -> Result<()> {
                 stats,
                 relay_timeout: Duration::from_millis(relay_timeout_ms),
                 close_after_ms: link.close_after_ms,
+                bench,
             })
         }
         RoleCmd::Member {
@@ -140,6 +149,7 @@ fn run(cli: Cli) -> Result<()> {
             actors,
             join_timeout_s,
             test_protocol_version,
+            synthetic,
             link,
         } => {
             let security = security(&connect, &link)?;
@@ -154,6 +164,7 @@ fn run(cli: Cli) -> Result<()> {
                 join_timeout: Duration::from_secs_f64(join_timeout_s.clamp(0.1, 3600.0)),
                 close_after_ms: link.close_after_ms,
                 protocol_version: test_protocol_version.unwrap_or(proto::PROTOCOL_VERSION),
+                synthetic,
             })
         }
     }

@@ -44,6 +44,8 @@ pub struct MemberOptions {
     /// The protocol version this host announces in the handshake: `PROTOCOL_VERSION`, except in
     /// the test of the learner host's refusal of another version.
     pub protocol_version: u32,
+    /// This host's actors run `--synthetic` (said in the handshake: only a bench run takes them).
+    pub synthetic: bool,
 }
 
 /// What `join.json` says: this host's place in the run.
@@ -69,6 +71,7 @@ fn handshake(session: &zenoh::Session, opts: &MemberOptions) -> Result<JoinReply
         wire_version: frame::WIRE_VERSION,
         name: opts.name.clone(),
         actors: opts.actors,
+        synthetic: opts.synthetic,
     };
     let body = serde_json::to_vec(&req).expect("a request serialises");
     let start = Instant::now();

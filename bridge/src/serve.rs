@@ -41,6 +41,8 @@ pub struct ServeOptions {
     pub relay_timeout: Duration,
     /// zenoh's `wait_before_close` for `Block` streams, ms.
     pub close_after_ms: u64,
+    /// The run does not train (`launcher bench`): hosts with synthetic actors may join.
+    pub bench: bool,
 }
 
 /// The learner host's published counts.
@@ -117,6 +119,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
     // The join handshake, answered on zenoh's thread (no iceoryx2 involved).
     let _queryable = {
         let allocator = Arc::clone(&allocator);
+        let bench = opts.bench;
         session
             .declare_queryable(link::join_key())
             .callback(move |query| {
@@ -128,6 +131,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
                             .map_err(|e| format!("a join request that is not JSON: {e}"))
                     })
                     .and_then(|req| {
+                        crate::join::refuse_synthetic(&req, bench)?;
                         let mut a = allocator.lock().expect("allocator");
                         let (host, actor_ids) = a.allocate(&req)?;
                         if let Some(p) = &hosts_file {

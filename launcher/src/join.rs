@@ -112,6 +112,9 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
             "--join-timeout-s".into(),
             opts.join_timeout_s.to_string(),
         ];
+        if opts.synthetic {
+            a.push("--synthetic".into());
+        }
         a.extend(opts.link_args.iter().cloned());
         a
     };

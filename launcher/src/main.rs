@@ -260,7 +260,8 @@ struct JoinCmd {
     #[arg(long, default_value_t = 30.0)]
     join_timeout_s: f64,
     /// This host's actors re-send their first step's transitions instead of stepping the
-    /// worlds (for a `launcher bench --synthetic` on the learner host: measures the bridges).
+    /// worlds, to measure the bridges: only a `launcher bench` on the learner host takes them
+    /// (a training run refuses the host by name).
     #[arg(long)]
     synthetic: bool,
     #[command(flatten)]

@@ -393,6 +393,9 @@ impl Launch {
             "--stats".into(),
             self.dir.join("bridge.json").display().to_string(),
         ]);
+        if self.mode == Mode::Bench {
+            args.push("--bench".into());
+        }
         args.extend(l.link_args.iter().cloned());
         spawn_child_with(
             &self.bridge_bin,

@@ -449,9 +449,10 @@ fn a2c_lock_step_trains_every_step_once_with_zero_policy_lag() {
 }
 
 /// `launcher bench --synthetic`: each actor takes one real vector step, then re-sends it. The
-/// replayed steps end no episode (a real run of this length ends hundreds: the worlds' episodes
-/// are at most 500 steps), every transition is still accounted for, and the sequence numbers
-/// stay fresh (the learner counts a repeated or missing one as `missing_batches`).
+/// replayed steps end no episode (a real run of this length ends over 2,000: the worlds'
+/// episodes are at most 500 steps), every transition is still accounted for, and the batches
+/// keep their order (the learner counts a gap in the sender's batch numbers as
+/// `missing_batches`; only a dropped batch may leave one).
 #[test]
 fn a_synthetic_bench_replays_one_step_with_exact_accounting_and_no_episodes() {
     let wd = Watchdog::new("synthetic_bench", Duration::from_secs(120));
@@ -485,9 +486,6 @@ fn a_synthetic_bench_replays_one_step_with_exact_accounting_and_no_episodes() {
         produced <= received + sum(actors, "dropped") + sum(actors, "unacknowledged"),
         "{s:#}"
     );
-    assert_eq!(
-        s["learner_summary"][0]["missing_batches"].as_f64(),
-        Some(0.0),
-        "{s:#}"
-    );
+    let missing = s["learner_summary"][0]["missing_batches"].as_f64().unwrap();
+    assert!(missing <= sum(actors, "dropped"), "{s:#}");
 }

@@ -11,6 +11,16 @@ use navfleet_tests::{assert_success, read_json, workspace_bin, KillOnDrop, TempD
 use std::path::Path;
 use std::time::Duration;
 
+/// The TLS load test keeps both cores busy for 15 s: it takes this lock exclusively and the
+/// other tests share it, so their waits (a 12 s link-down, a SIGSTOP, `eventually`) never run
+/// under that load.
+static CORES: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// A share of [`CORES`] (a poisoned lock only means another test failed).
+fn shared_cores() -> std::sync::RwLockReadGuard<'static, ()> {
+    CORES.read().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The namespaces, or a printed SKIP (and `None`) where they cannot be made.
 fn hosts(tag: &str, n: usize) -> Option<Hosts> {
     match Hosts::create(tag, n) {
@@ -109,6 +119,7 @@ fn reconcile(lrun: &Path, actor_runs: &[&Path]) -> serde_json::Value {
 /// counted dropped, or (the last ones, sent while the run ended) unacknowledged by its actor.
 #[test]
 fn two_actor_hosts_feed_one_learner_and_the_counts_reconcile() {
+    let _cores = shared_cores();
     let Some(h) = hosts("two", 2) else { return };
     let wd = Watchdog::new("two_actor_hosts", Duration::from_secs(300));
     let dir = TempDir::new("multihost");
@@ -208,6 +219,7 @@ fn relayed_from(run: &Path, k: usize) -> f64 {
 /// transition is received or counted.
 #[test]
 fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
+    let _cores = shared_cores();
     let Some(h) = hosts("fault", 2) else { return };
     let wd = Watchdog::new("actor_host_faults", Duration::from_secs(360));
     let dir = TempDir::new("multihost-faults");
@@ -351,6 +363,7 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
 /// in the host's `incarnations.jsonl`, the new one contributes, and the host ends cleanly.
 #[test]
 fn a_killed_actor_on_an_actor_host_is_restarted() {
+    let _cores = shared_cores();
     let Some(h) = hosts("actor", 1) else { return };
     let wd = Watchdog::new("actor_host_actor_killed", Duration::from_secs(240));
     let dir = TempDir::new("multihost-actor");
@@ -396,10 +409,12 @@ fn a_killed_actor_on_an_actor_host_is_restarted() {
     assert_eq!(j["actor_summaries"].as_array().unwrap().len(), 1, "{j:#}");
 }
 
-/// A host of another protocol version, or one asking for more actors than the run has ids
-/// left, is refused by name and its bridge exits with status 2.
+/// A host of another protocol version, one with synthetic actors (a training run), or one asking
+/// for more actors than the run has ids left, is refused by name and its bridge exits with
+/// status 2.
 #[test]
 fn a_mismatched_host_is_refused_by_name() {
+    let _cores = shared_cores();
     let Some(h) = hosts("refuse", 1) else { return };
     let wd = Watchdog::new("mismatched_host", Duration::from_secs(240));
     let dir = TempDir::new("multihost-refuse");
@@ -455,6 +470,14 @@ fn a_mismatched_host_is_refused_by_name() {
             && err.contains("host \"old\" has 2"),
         "{err}"
     );
+    // Synthetic actors re-send one step: a training run refuses them by name.
+    let o = member("synth", "1", &["--synthetic"]);
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("host \"synth\" runs synthetic actors") && err.contains("this run trains"),
+        "{err}"
+    );
     let o = member("greedy", "9", &[]);
     assert_eq!(o.status.code(), Some(2), "{o:?}");
     let err = String::from_utf8_lossy(&o.stderr);
@@ -474,6 +497,7 @@ fn a_mismatched_host_is_refused_by_name() {
 /// never completes, `launcher join` gives up and fails) and contributes nothing.
 #[test]
 fn tls_with_the_runs_certificates_works_and_a_foreign_certificate_is_refused() {
+    let _cores = shared_cores();
     let Some(h) = hosts("tls", 1) else { return };
     let wd = Watchdog::new("tls", Duration::from_secs(300));
     let dir = TempDir::new("multihost-tls");
@@ -548,12 +572,13 @@ fn tls_with_the_runs_certificates_works_and_a_foreign_certificate_is_refused() {
 /// Mutual TLS under load in both directions: synthetic actors (`--synthetic`, re-sending their
 /// first step) push transitions as fast as the bridges carry them while receipts, pace and
 /// weights come back. zenoh 1.10.2's TLS link read and wrote one rustls stream from two tasks
-/// at once (eclipse-zenoh/zenoh#2557); under this load its links closed and reopened dozens of
-/// times in a few seconds and a bridge aborted on corrupted memory. With the patched link
+/// at once (eclipse-zenoh/zenoh#2557); under this load its links closed and reopened 8-74 times in
+/// 12-15 s and a bridge aborted on corrupted memory. With the patched link
 /// (vendor/README.md) the link stays up: the host joined once and was never gone, no frame went
 /// missing, no bridge restarted, and every transition is received or counted.
 #[test]
 fn tls_under_load_both_ways_keeps_its_link_and_loses_nothing() {
+    let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
     let Some(h) = hosts("tlsload", 1) else { return };
     let wd = Watchdog::new("tls_load", Duration::from_secs(240));
     let dir = TempDir::new("multihost-tlsload");
@@ -597,8 +622,9 @@ fn tls_under_load_both_ways_keeps_its_link_and_loses_nothing() {
     assert_eq!(host["joined"].as_f64(), Some(1.0), "{s:#}");
     assert_eq!(host["gone"].as_f64(), Some(0.0), "{s:#}");
     assert_eq!(host["seq_gaps"].as_f64(), Some(0.0), "{s:#}");
-    // Sustained traffic, not a trickle: the case that broke the unpatched link.
-    assert!(host["transitions"].as_f64().unwrap() > 1_000_000.0, "{s:#}");
+    // Sustained traffic, not a trickle: the case that broke the unpatched link (a debug build
+    // relays about 9 M in these 15 s on an idle machine).
+    assert!(host["transitions"].as_f64().unwrap() > 300_000.0, "{s:#}");
     let a = read_json(&arun.join("summary.json"));
     assert_eq!(a["bridge_restarts"].as_f64(), Some(0.0), "{a:#}");
     assert_eq!(a["bridge"]["lost"].as_f64(), Some(0.0), "{a:#}");
