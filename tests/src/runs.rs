@@ -33,6 +33,63 @@ pub fn sum(v: &serde_json::Value, key: &str) -> f64 {
         .sum()
 }
 
+/// What a set of actor summaries (one host's, or several hosts' added up) says it produced and
+/// how much of it it counted as not received.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ActorCounts {
+    /// Transitions produced.
+    pub produced: f64,
+    /// Transitions dropped (never delivered to a subscriber).
+    pub dropped: f64,
+    /// Dropped, unacknowledged (delivered, no receipt before the actor stopped) or lost (to a
+    /// learner restart).
+    pub counted: f64,
+}
+
+impl ActorCounts {
+    /// The counts of the summaries in the JSON array `actors`, after checking that each env
+    /// step produced one transition and each transition was delivered or dropped (`who` names
+    /// them in a failure).
+    pub fn of(actors: &serde_json::Value, who: &str) -> Self {
+        let produced = sum(actors, "produced");
+        let dropped = sum(actors, "dropped");
+        assert_eq!(sum(actors, "env_steps"), produced, "{who}: {actors:#}");
+        assert_eq!(
+            produced,
+            sum(actors, "delivered") + dropped,
+            "{who}: produced != delivered + dropped: {actors:#}"
+        );
+        Self {
+            produced,
+            dropped,
+            counted: dropped + sum(actors, "unacknowledged") + sum(actors, "lost"),
+        }
+    }
+
+    /// These counts and another host's together.
+    pub fn plus(self, o: Self) -> Self {
+        Self {
+            produced: self.produced + o.produced,
+            dropped: self.dropped + o.dropped,
+            counted: self.counted + o.counted,
+        }
+    }
+
+    /// A learner that `received` this many transitions got nothing twice or from nowhere
+    /// (`received + dropped <= produced`) and nothing vanished (`produced <= received +
+    /// counted`: a transition received after its actor stopped waiting for the receipt counts on
+    /// both sides). `ctx` is shown on a failure.
+    pub fn assert_received(&self, received: f64, ctx: &serde_json::Value) {
+        assert!(received + self.dropped <= self.produced, "{ctx:#}");
+        assert!(
+            self.produced <= received + self.counted,
+            "produced {} > received {received} + counted {}: {ctx:#}",
+            self.produced,
+            self.counted
+        );
+    }
+}
+
 /// The complete checkpoint directories of a run (`ckpt-*`, not the `.tmp-*` of one being
 /// written), oldest first.
 pub fn checkpoints(run: &Path) -> Vec<PathBuf> {

@@ -2,7 +2,9 @@
 //! test (so a unique iceoryx2 prefix per run), and deadline waits plus a watchdog so a hang fails.
 
 use navfleet_tests::fixtures::FAST_TRAIN as FAST;
-use navfleet_tests::runs::{actor_pid, checkpoints, lines, pids_matching, prefix, sum, wait_for};
+use navfleet_tests::runs::{
+    actor_pid, checkpoints, lines, pids_matching, prefix, sum, wait_for, ActorCounts,
+};
 use navfleet_tests::{assert_success, read_json, workspace_bin, KillOnDrop, TempDir, Watchdog};
 use std::path::Path;
 use std::process::Command;
@@ -337,25 +339,30 @@ fn a_config_error_exits_non_zero_before_spawning_anything() {
             "--tls-ca \"/nonexistent/ca.crt\"",
         ),
     ] {
-        let run = dir.path().join("never");
-        let out = Command::new(workspace_bin("launcher"))
-            .arg("train")
-            .arg("--run-dir")
-            .arg(&run)
-            .args(&args)
-            .output()
-            .unwrap();
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            stderr.contains(want),
-            "{args:?}: stderr should name {want:?}: {stderr}"
-        );
-        assert!(
-            !run.exists(),
-            "{args:?}: a run directory was created before validation"
-        );
+        refused_before_start("train", &args, want, &dir.path().join("never"));
     }
+}
+
+/// `launcher SUB ARGS --run-dir RUN` exits 2 with `want` in its stderr and creates no run
+/// directory: the error is found before anything starts.
+fn refused_before_start(sub: &str, args: &[&str], want: &str, run: &Path) {
+    let out = Command::new(workspace_bin("launcher"))
+        .arg(sub)
+        .args(args)
+        .arg("--run-dir")
+        .arg(run)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{sub} {args:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(want),
+        "{sub} {args:?}: stderr should name {want:?}: {stderr}"
+    );
+    assert!(
+        !run.exists(),
+        "{sub} {args:?}: a run directory was created before validation"
+    );
 }
 
 /// `launcher join` checks its link options before it starts anything: plain TCP only when asked
@@ -370,21 +377,7 @@ fn a_join_with_bad_link_options_exits_non_zero_before_spawning_anything() {
             "quic/10.0.0.1:7447",
         ),
     ] {
-        let run = dir.path().join("never");
-        let out = Command::new(workspace_bin("launcher"))
-            .arg("join")
-            .args(&args)
-            .arg("--run-dir")
-            .arg(&run)
-            .output()
-            .unwrap();
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            stderr.contains(want),
-            "{args:?}: stderr should name {want:?}: {stderr}"
-        );
-        assert!(!run.exists(), "{args:?}: a run directory was created");
+        refused_before_start("join", &args, want, &dir.path().join("never"));
     }
 }
 
@@ -470,22 +463,14 @@ fn a_synthetic_bench_replays_one_step_with_exact_accounting_and_no_episodes() {
     );
     let s = read_json(&run.join("summary.json"));
     let actors = &s["actor_summaries"];
-    let produced = sum(actors, "produced");
     let received = s["learner_summary"][0]["received"].as_f64().unwrap();
-    assert_eq!(sum(actors, "env_steps"), produced, "{s:#}");
+    // No learner restart in a bench, so nothing is counted lost.
+    assert_eq!(sum(actors, "lost"), 0.0, "{s:#}");
+    let counts = ActorCounts::of(actors, "launcher bench");
+    counts.assert_received(received, &s);
     // Far more steps than one vector step's 32 worlds: the replay ran.
-    assert!(produced > 100_000.0, "{s:#}");
+    assert!(counts.produced > 100_000.0, "{s:#}");
     assert_eq!(sum(actors, "episodes"), 0.0, "{s:#}");
-    assert_eq!(
-        produced,
-        sum(actors, "delivered") + sum(actors, "dropped"),
-        "{s:#}"
-    );
-    assert!(received + sum(actors, "dropped") <= produced, "{s:#}");
-    assert!(
-        produced <= received + sum(actors, "dropped") + sum(actors, "unacknowledged"),
-        "{s:#}"
-    );
     let missing = s["learner_summary"][0]["missing_batches"].as_f64().unwrap();
     assert!(missing <= sum(actors, "dropped"), "{s:#}");
 }

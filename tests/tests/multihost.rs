@@ -6,7 +6,7 @@
 
 use navfleet_tests::fixtures::FAST_TRAIN;
 use navfleet_tests::netns::Hosts;
-use navfleet_tests::runs::sum;
+use navfleet_tests::runs::{sum, ActorCounts};
 use navfleet_tests::{assert_success, read_json, workspace_bin, KillOnDrop, TempDir, Watchdog};
 use std::path::Path;
 use std::time::Duration;
@@ -74,43 +74,21 @@ fn actor_host(
     child
 }
 
-/// The run's accounting over every host: each actor host's actors produced = delivered +
-/// dropped, the learner received nothing twice or from nowhere (`received + dropped <=
-/// produced`), and nothing vanished (`produced <= received + dropped + unacknowledged + lost`:
-/// a transition received after its actor stopped waiting for the receipt counts on both sides).
-/// Returns the learner host's summary.
+/// The run's accounting over every host ([`ActorCounts`]): every host's actors produced =
+/// delivered + dropped, the learner received nothing twice or from nowhere, and nothing
+/// vanished. Returns the learner host's summary.
 fn reconcile(lrun: &Path, actor_runs: &[&Path]) -> serde_json::Value {
     let s = read_json(&lrun.join("summary.json"));
     let received = s["learner_summary"][0]["received"].as_f64().unwrap();
-    let counts = |a: &serde_json::Value| {
-        let dropped = sum(a, "dropped");
-        (
-            sum(a, "produced"),
-            dropped,
-            dropped + sum(a, "unacknowledged") + sum(a, "lost"),
-        )
-    };
-    let (mut produced, mut dropped, mut counted) = counts(&s["actor_summaries"]);
+    let mut counts = ActorCounts::of(&s["actor_summaries"], "learner host");
     for run in actor_runs {
         let j = read_json(&run.join("summary.json"));
-        let a = &j["actor_summaries"];
-        assert_eq!(sum(a, "env_steps"), sum(a, "produced"), "{j:#}");
-        assert_eq!(
-            sum(a, "produced"),
-            sum(a, "delivered") + sum(a, "dropped"),
-            "{}: produced != delivered + dropped: {j:#}",
-            run.display()
-        );
-        let (p, d, c) = counts(a);
-        produced += p;
-        dropped += d;
-        counted += c;
+        counts = counts.plus(ActorCounts::of(
+            &j["actor_summaries"],
+            &run.display().to_string(),
+        ));
     }
-    assert!(received + dropped <= produced, "{s:#}");
-    assert!(
-        produced <= received + counted,
-        "produced {produced} > received {received} + counted {counted}: {s:#}"
-    );
+    counts.assert_received(received, &s);
     s
 }
 
