@@ -543,6 +543,19 @@ mod tests {
             "{e}"
         );
         drop(held);
-        lock(tmp.path()).unwrap();
+        // flock(2) belongs to the open file: a child that another test of this process forks
+        // while `held` is open keeps a copy of the descriptor until it execs (close-on-exec),
+        // and with it the lock, for a moment after the drop. So the relock may have to wait for
+        // that exec (CI saw it once); it must succeed then.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        loop {
+            match lock(tmp.path()) {
+                Ok(_) => break,
+                Err(_) if std::time::Instant::now() < deadline => {
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                Err(e) => panic!("the released directory could not be locked again: {e:#}"),
+            }
+        }
     }
 }
