@@ -5,6 +5,11 @@
 #! evaluation, the last training episode length, the evaluation's CPU cost per greedy step and
 #! the update thread's core share) and the median. Keeps every run's files in a temp dir.
 #!
+#! With HOLD_S=30, each solved run is then resumed with its target off for 30 s more
+#! (`launcher train --resume --set run.target_success=0 --set run.max_seconds=30`) and the row
+#! adds the spread of the evaluations of that further training (min / median / max, and how
+#! many fell below 0.9): does a converged policy stay converged?
+#!
 #! Usage: scripts/time-to-solve.sh SEEDS MAX_SECONDS [LAUNCHER ARGS...]
 #!   scripts/time-to-solve.sh 5 60
 #!   scripts/time-to-solve.sh 5 60 --env configs/worlds/dynamic_room.toml --env configs/lidar/A3.toml
@@ -20,16 +25,35 @@ bin="${LAUNCHER:-target/release/launcher}"
 out="$(mktemp -d /tmp/navfleet-tts.XXXXXX)"
 echo "# time to solve, $(date -u +%FT%TZ), $(nproc) cores, args: ${*:-(default)}, files in $out"
 echo
-echo "| seed | stop line | env steps | updates/s | best eval | last ep_len | eval us/step | cpu_main |"
-echo "|---:|---:|---:|---:|---:|---:|---:|---:|"
+hold="${HOLD_S:-0}"
+if [[ "$hold" != 0 ]]; then
+    echo "| seed | stop line | env steps | updates/s | best eval | last ep_len | eval us/step | cpu_main | evals in the next ${hold} s: min / median / max (below 0.9) |"
+    echo "|---:|---:|---:|---:|---:|---:|---:|---:|---|"
+else
+    echo "| seed | stop line | env steps | updates/s | best eval | last ep_len | eval us/step | cpu_main |"
+    echo "|---:|---:|---:|---:|---:|---:|---:|---:|"
+fi
 : >"$out/times.txt"
 for seed in $(seq 1 "$seeds"); do
     d="$out/s$seed"
     "$bin" --actors 2 --run-dir "$d" "$@" --set run.seed="$seed" --set run.max_seconds="$max_s" \
         >"$d.log" 2>&1 || true
-    python3 - "$d" "$seed" "$out/times.txt" <<'EOF'
+    held=""
+    if [[ "$hold" != 0 ]] && grep -q '"reason": "target reached' "$d/summary.json" 2>/dev/null; then
+        # A copy is resumed, so the row's other columns still describe the run that solved.
+        cp -r "$d" "$d.hold"
+        n_before=$(wc -l <"$d/evals.jsonl")
+        "$bin" train --resume --run-dir "$d.hold" --set run.target_success=0 --set run.max_seconds="$hold" \
+            >"$d.hold.log" 2>&1 || true
+        held=$(python3 -c '
+import json, statistics, sys
+ev = [json.loads(l)["success_rate"] for l in open(sys.argv[1]).readlines()[int(sys.argv[2]):] if l.strip()]
+print(f"{min(ev):.2f} / {statistics.median(ev):.2f} / {max(ev):.2f} ({sum(e < 0.9 for e in ev)} of {len(ev)})" if ev else "no evaluation")
+' "$d.hold/evals.jsonl" "$n_before")
+    fi
+    python3 - "$d" "$seed" "$out/times.txt" "$held" <<'EOF'
 import json, re, statistics, sys
-d, seed, times = sys.argv[1], sys.argv[2], sys.argv[3]
+d, seed, times, held = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
 def lines(name):
     try:
         return [json.loads(l) for l in open(f"{d}/{name}") if l.strip()]
@@ -38,7 +62,7 @@ def lines(name):
 try:
     s = json.load(open(f"{d}/summary.json"))
 except OSError:
-    print(f"| {seed} | no summary.json (see {d}.log) | | | | | | |")
+    print(f"| {seed} | no summary.json (see {d}.log) | | | | | | |" + (" |" if held else ""))
     sys.exit(0)
 # The stop line: "target reached: ... after T s" (summary.json's elapsed_s adds the ~3 s shutdown).
 m = re.search(r"after ([0-9.]+) s", s["reason"])
@@ -55,7 +79,7 @@ cpu_main = statistics.median([m["cpu_main"] for m in metrics]) if metrics else f
 us = statistics.median(per_step) if per_step else float("nan")
 stop = f"{t:.1f} s" if t != float("inf") else f"not within the cap"
 print(f"| {seed} | {stop} | {env_steps} | {s.get('updates_per_s_mean', 0):.0f} | "
-      f"{best:.2f} | {ep_len:.0f} | {us:.1f} | {cpu_main:.2f} |")
+      f"{best:.2f} | {ep_len:.0f} | {us:.1f} | {cpu_main:.2f} |" + (f" {held} |" if held else ""))
 EOF
 done
 sort -g "$out/times.txt" | awk '{a[NR]=$1} END { if (NR) printf "\nmedian time to the stop line: %s s over %d seeds (inf = not within the cap)\n", a[int((NR+1)/2)], NR }'

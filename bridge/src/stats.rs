@@ -61,12 +61,9 @@ impl SeqTrack {
     }
 }
 
-/// Writes `bytes` to `path` atomically (a temp file beside it, then rename).
+/// Writes `bytes` to `path` atomically (`navfleet_core::fsutil::write_atomic`).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
+    navfleet_core::fsutil::write_atomic(path, bytes)
 }
 
 /// Writes `value` as pretty JSON to `path` atomically.

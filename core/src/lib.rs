@@ -10,6 +10,7 @@
 //! - [`log`]: [`out!`] and [`elog!`], `println!`/`eprintln!` that never panic on a failed write.
 pub mod config;
 pub mod episode_log;
+pub mod fsutil;
 pub mod log;
 pub mod policy;
 pub mod seed;

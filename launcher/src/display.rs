@@ -81,6 +81,13 @@ pub struct Summary {
     pub rollbacks: u64,
     /// Weight publications the actors refused (all incarnations seen).
     pub weights_refused: u64,
+    /// The learner's signs of learning going wrong (bits of `navfleet_protocol::learning`).
+    pub learning_flags: u32,
+    /// The learner's mean estimated value (mean Q or V) of its latest metrics window, or NaN.
+    pub mean_value: f32,
+    /// The largest value a return can have with the rewards seen (`max |r| / (1 - gamma)`), or
+    /// NaN.
+    pub value_bound: f32,
 }
 
 fn mean(v: impl Iterator<Item = f32>) -> f32 {
@@ -116,6 +123,8 @@ pub(crate) fn summarize(prev: Option<&CountersSnapshot>, cur: &CountersSnapshot)
         lag_max: f32::NAN,
         eval_success: f32::NAN,
         loss: f32::NAN,
+        mean_value: f32::NAN,
+        value_bound: f32::NAN,
         ..Default::default()
     };
     let mut per_actor: BTreeMap<u32, f64> = BTreeMap::new();
@@ -152,6 +161,9 @@ pub(crate) fn summarize(prev: Option<&CountersSnapshot>, cur: &CountersSnapshot)
                 s.refused_invalid = c.refused_invalid;
                 s.skipped_updates = c.skipped_updates;
                 s.rollbacks = c.rollbacks;
+                s.learning_flags = c.learning_flags;
+                s.mean_value = c.mean_value;
+                s.value_bound = c.value_bound;
             }
             _ => {}
         }
@@ -210,6 +222,27 @@ fn guard_suffix(s: &Summary) -> String {
     .collect()
 }
 
+/// The learning signals that hold (` warning: value_above_bound (mean value 3.5e6 > bound
+/// 4.0e4)`), or nothing: a run that learns well keeps its line as it was.
+pub(crate) fn learning_suffix(s: &Summary) -> String {
+    if s.learning_flags == 0 {
+        return String::new();
+    }
+    let names = navfleet_protocol::learning::names(s.learning_flags).join(",");
+    let e = |x: f32| {
+        if x.is_finite() {
+            format!("{x:.3e}")
+        } else {
+            "-".into()
+        }
+    };
+    format!(
+        " warning={names} (mean value {} bound {})",
+        e(s.mean_value),
+        e(s.value_bound)
+    )
+}
+
 /// One plain log line (for logs and non-terminal stdout).
 fn line(s: &Summary, elapsed_s: f64) -> String {
     let per: Vec<String> = s
@@ -234,6 +267,7 @@ fn line(s: &Summary, elapsed_s: f64) -> String {
         f(s.eval_success, 3),
         f(s.loss, 4),
     ) + &guard_suffix(s)
+        + &learning_suffix(s)
 }
 
 /// A multi-line block for a terminal.
@@ -278,6 +312,15 @@ fn block(s: &Summary, elapsed_s: f64, title: &str) -> Vec<String> {
             f(s.ep_len, 0),
             f(s.eval_success, 3),
             f(s.loss, 4)
+        ),
+        format!(
+            "  values        mean {}   bound {}{}",
+            f(s.mean_value, 1),
+            f(s.value_bound, 0),
+            match learning_suffix(s) {
+                w if w.is_empty() => w,
+                w => format!("   LEARNING{w}"),
+            }
         ),
     ]
 }

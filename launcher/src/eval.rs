@@ -121,10 +121,14 @@ pub(crate) struct LoadedCheckpoint {
 }
 
 /// Resolves `path` to a checkpoint directory: a directory with `model.safetensors`, or a run
-/// directory (or its `checkpoints/`) whose newest `ckpt-*` is taken.
+/// directory whose `summary.json` names a kept checkpoint (the weights that met its target),
+/// or else a run directory (or its `checkpoints/`) whose newest `ckpt-*` is taken.
 pub(crate) fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
     if path.join("model.safetensors").is_file() {
         return Ok(path.to_path_buf());
+    }
+    if let Some(kept) = kept_checkpoint(path) {
+        return Ok(kept);
     }
     for dir in [path.join("checkpoints"), path.to_path_buf()] {
         if !dir.is_dir() {
@@ -146,6 +150,17 @@ pub(crate) fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
         "{}: not a checkpoint (no model.safetensors) and no checkpoints/ckpt-*/model.safetensors under it",
         path.display()
     )
+}
+
+/// The checkpoint a run directory's `summary.json` names as kept (`kept.checkpoint`: the
+/// weights whose evaluation met the run's target), if it names one that exists. A run that
+/// stopped on its target is represented by those weights, not by the newest checkpoint,
+/// which the learner wrote after training on.
+pub(crate) fn kept_checkpoint(run: &Path) -> Option<PathBuf> {
+    let text = std::fs::read_to_string(run.join("summary.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let dir = run.join(v["kept"]["checkpoint"].as_str()?);
+    dir.join("model.safetensors").is_file().then_some(dir)
 }
 
 /// Finds the run's `config.toml` for a checkpoint directory: in it, its parent, or its

@@ -97,36 +97,9 @@ pub(crate) struct LaunchRecord {
     pub(crate) git_revision: String,
 }
 
-/// Writes `bytes` to `path` atomically: temp file in the same directory, fsync, rename, fsync of
-/// the directory. Readers see the old file or the new one, never a torn one.
+/// Writes `bytes` to `path` atomically (`navfleet_core::fsutil::write_atomic`).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        path.file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default(),
-        std::process::id()
-    ));
-    let written = (|| {
-        let mut f =
-            std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        f.write_all(bytes)
-            .with_context(|| format!("writing {}", tmp.display()))?;
-        f.sync_all()
-            .with_context(|| format!("syncing {}", tmp.display()))?;
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
-    })();
-    if written.is_err() {
-        // A full disk must not also leave a half-written temporary file behind.
-        let _ = std::fs::remove_file(&tmp);
-    }
-    written?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    Ok(navfleet_core::fsutil::write_atomic(path, bytes)?)
 }
 
 /// The iceoryx2 prefix of a run: short, unique per launch, valid as a file-name prefix.

@@ -803,6 +803,21 @@ impl Supervisor {
                 "ep_return": finite(last.ep_return),
                 "version": last.version.max(final_summary.version),
             },
+            // The learning signals (docs/metrics.md, "Learning signals"): those that held at the
+            // end, every one raised during the run with when it was first seen, and the values.
+            "learning": {
+                "flags_at_end": proto::learning::names(last.learning_flags),
+                "raised": self.meter.learning_seen.iter().map(|(bit, t)| serde_json::json!({
+                    "signal": proto::learning::names(*bit).first().copied().unwrap_or("?"),
+                    "first_seen_s": t,
+                })).collect::<Vec<_>>(),
+                "mean_value": finite(last.mean_value),
+                "value_bound": finite(last.value_bound),
+            },
+            // The weights that met the target (the learner's target.json) when the run stopped
+            // on it: what `launcher eval --checkpoint RUN`, `launcher export` and Python's
+            // `Policy.load(RUN)` take.
+            "kept": kept_record(&self.launch.dir, &reason),
             "iceoryx2_files_removed": removed,
             // `--listen`: what the bridge relayed, refused and dropped per actor host.
             "bridge": std::fs::read_to_string(self.launch.dir.join("bridge.json")).ok()
@@ -847,6 +862,25 @@ fn remove_run_files(prefix: &str) -> usize {
         navfleet_core::elog!("launcher: warning: iceoryx2 files of the run left behind: {left:?}");
     }
     removed
+}
+
+/// The learner's record of the weights that met the target (`target.json`, with the path of the
+/// kept checkpoint), for a run that stopped on its target and whose kept checkpoint exists;
+/// `null` otherwise.
+fn kept_record(dir: &Path, reason: &str) -> serde_json::Value {
+    if !reason.starts_with("target reached") {
+        return serde_json::Value::Null;
+    }
+    let Some(v) = std::fs::read_to_string(dir.join("target.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    else {
+        return serde_json::Value::Null;
+    };
+    match v["checkpoint"].as_str() {
+        Some(c) if dir.join(c).join("model.safetensors").is_file() => v,
+        _ => serde_json::Value::Null,
+    }
 }
 
 /// The configured stop condition that summary `s`, taken `t` seconds into the run, meets.
@@ -894,6 +928,9 @@ struct Meter {
     title: &'static str,
     window: Vec<Rates>,
     throughput_log: File,
+    /// Every learning signal the learner raised during the run (bits of `proto::learning`),
+    /// with the first time each was seen.
+    learning_seen: Vec<(u32, f64)>,
 }
 
 impl Meter {
@@ -914,6 +951,7 @@ impl Meter {
             title,
             window: Vec::new(),
             throughput_log,
+            learning_seen: Vec::new(),
         })
     }
 
@@ -936,6 +974,14 @@ impl Meter {
         }
         let _ = writeln!(self.throughput_log, "{}", throughput_record(&s, t));
         self.screen.show(&s, t, self.title);
+        for bit in [
+            proto::learning::VALUE_ABOVE_BOUND,
+            proto::learning::EVAL_COLLAPSE,
+        ] {
+            if s.learning_flags & bit != 0 && !self.learning_seen.iter().any(|(b, _)| *b == bit) {
+                self.learning_seen.push((bit, t));
+            }
+        }
         self.last = s.clone();
         self.prev = Some(cur);
         self.last_sample = Instant::now();

@@ -141,7 +141,11 @@ pub fn remove_stale_temps(dir: &Path) -> Result<Vec<PathBuf>, CheckpointError> {
     for e in entries {
         let e = e.map_err(io(dir))?;
         let name = e.file_name().to_string_lossy().to_string();
-        if name.starts_with(".tmp-ckpt-") || name.starts_with(".old-ckpt-") {
+        let temp = [".tmp-", ".old-"].iter().any(|t| {
+            name.strip_prefix(t)
+                .is_some_and(|n| n.starts_with("ckpt-") || n.starts_with(KEPT_PREFIX))
+        });
+        if temp {
             let p = e.path();
             fs::remove_dir_all(&p).map_err(io(&p))?;
             removed.push(p);
@@ -283,10 +287,55 @@ pub fn write_checkpoint(
     data: &CheckpointData,
     keep_last: usize,
 ) -> Result<PathBuf, CheckpointError> {
-    fs::create_dir_all(dir).map_err(io(dir))?;
     let c = &data.meta.progress;
-    let name = format!("ckpt-{:012}-{:015}", c.version, c.env_steps);
-    let final_path = dir.join(&name);
+    let final_path = write_checkpoint_named(
+        dir,
+        &format!("ckpt-{:012}-{:015}", c.version, c.env_steps),
+        data,
+    )?;
+    let all = list_checkpoints(dir)?;
+    if all.len() > keep_last {
+        for old in &all[..all.len() - keep_last] {
+            fs::remove_dir_all(old).map_err(io(old))?;
+        }
+    }
+    Ok(final_path)
+}
+
+/// Name prefix of a run's kept checkpoint: the weights whose evaluation met the run's target
+/// (`target-<version>-<env steps>`, next to the `ckpt-*` ones). Resume never takes it (it
+/// holds the policy only, no target network, optimizer or replay) and `keep_last` never
+/// deletes it; `launcher eval`, `launcher export` and Python's `Policy.load` take it for a run
+/// whose summary names it.
+pub const KEPT_PREFIX: &str = "target-";
+
+/// Writes `data` (a policy: the online network's tensors) as the run's kept checkpoint under
+/// `dir`, atomically, and removes any older kept checkpoint there. Returns its path.
+pub fn write_kept_checkpoint(
+    dir: &Path,
+    data: &CheckpointData,
+) -> Result<PathBuf, CheckpointError> {
+    let c = &data.meta.progress;
+    let name = format!("{KEPT_PREFIX}{:012}-{:015}", c.version, c.env_steps);
+    let path = write_checkpoint_named(dir, &name, data)?;
+    for e in fs::read_dir(dir).map_err(io(dir))?.flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        if n.starts_with(KEPT_PREFIX) && n != name && e.path().is_dir() {
+            fs::remove_dir_all(e.path()).map_err(io(&e.path()))?;
+        }
+    }
+    Ok(path)
+}
+
+/// Writes `data` as the checkpoint directory `dir/name`: into a temporary directory, synced,
+/// then renamed into place, so a reader sees the old directory or the complete new one.
+fn write_checkpoint_named(
+    dir: &Path,
+    name: &str,
+    data: &CheckpointData,
+) -> Result<PathBuf, CheckpointError> {
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    let final_path = dir.join(name);
     let tmp = dir.join(format!(".tmp-{name}-{}", std::process::id()));
     if tmp.exists() {
         fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
@@ -342,12 +391,6 @@ pub fn write_checkpoint(
     sync_dir(dir)?;
     if replacing {
         fs::remove_dir_all(&old).map_err(io(&old))?;
-    }
-    let all = list_checkpoints(dir)?;
-    if all.len() > keep_last {
-        for old in &all[..all.len() - keep_last] {
-            fs::remove_dir_all(old).map_err(io(old))?;
-        }
     }
     Ok(final_path)
 }

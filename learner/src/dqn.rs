@@ -170,7 +170,11 @@ impl Dqn {
             IntervalUnit::Updates => updates,
         };
         if now >= self.last_target_sync + self.cfg.target_update_interval {
-            self.target.copy_weights_from(&self.online);
+            if self.cfg.target_tau >= 1.0 {
+                self.target.copy_weights_from(&self.online);
+            } else {
+                self.target.polyak_from(&self.online, self.cfg.target_tau);
+            }
             self.last_target_sync = now;
             self.target_syncs += 1;
             true
@@ -223,6 +227,9 @@ impl Algorithm for Dqn {
         if self.replay.is_empty() {
             return None;
         }
+        // The learning-rate schedule is a function of the updates applied, so a resumed or
+        // rolled-back learner continues it where its counters are.
+        self.adam.lr = self.cfg.lr_at(p.updates);
         let s = match self.gradient_step(max_loss) {
             Ok(s) => s,
             Err((reason, loss)) => return Some(UpdateSummary::skipped(reason, loss)),

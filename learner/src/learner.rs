@@ -141,6 +141,12 @@ pub struct Learner {
     ingest: IngestHandle,
     spare: Staged,
     progress: TrainingProgress,
+    /// Env steps the resumed checkpoint had received (0 for a fresh learner). The ingest
+    /// thread's `received` counts this incarnation only, while the algorithm's schedule counts
+    /// the run's whole history: pacing converts between the two with this offset.
+    env_steps_at_start: u64,
+    /// Largest |reward| of the transitions drained so far (the value bound's numerator).
+    reward_abs_max: f32,
     last_publish_version: Option<u64>,
     window: Window,
     started: Instant,
@@ -198,6 +204,8 @@ impl Learner {
             algo,
             window: Window::new(&progress),
             progress,
+            env_steps_at_start: 0,
+            reward_abs_max: 0.0,
             last_publish_version: None,
             started: Instant::now(),
             guard: Guard {
@@ -379,6 +387,7 @@ impl Learner {
             let t = self.spare.get(i);
             // Records were validated at push; re-check cheaply in debug builds only.
             debug_assert!(validate(&t, &self.ingest.bounds()).is_ok());
+            self.reward_abs_max = self.reward_abs_max.max(t.reward.abs());
             self.algo.ingest(&t, version, &mut self.window.lag);
         }
         self.progress.env_steps += n as u64;
@@ -461,9 +470,21 @@ impl Learner {
     }
 
     /// The most env steps the learner wants received right now (the pacing level), with
-    /// `slack` for batches in flight.
+    /// `slack` for batches in flight. `received` and the level count this incarnation's
+    /// transitions (what the ingest thread counts); the schedule behind them counts the run's
+    /// (a resumed learner's checkpoint adds its env steps). Without that conversion a learner
+    /// resumed at env step E would let the actors run E env steps ahead of its updates: a
+    /// burst of data trained at a far lower replay ratio than configured, and with env-step
+    /// target syncs, a target that follows the online network update after update.
     pub fn env_steps_wanted(&self, received: u64, slack: u64) -> u64 {
-        self.algo.env_steps_wanted(&self.progress, received, slack)
+        let offset = self.env_steps_at_start;
+        match self
+            .algo
+            .env_steps_wanted(&self.progress, received.saturating_add(offset), slack)
+        {
+            u64::MAX => u64::MAX,
+            level => level.saturating_sub(offset),
+        }
     }
 
     /// Scheduled epsilon (DQN; 0 for A2C) for the env steps received so far.
@@ -552,8 +573,28 @@ impl Learner {
             ..Default::default()
         };
         self.algo.take_metrics(&p, &mut r);
+        r.value_bound = self.value_bound();
+        if let (Some(v), Some(b)) = (r.mean_q.or(r.mean_value), r.value_bound) {
+            r.value_ratio = Some(v / b);
+            if v.abs() > b {
+                r.learning_flags |= navfleet_protocol::learning::VALUE_ABOVE_BOUND;
+            }
+        }
         self.window = Window::new(&p);
         r
+    }
+
+    /// `max |r| / (1 - gamma)` over the rewards drained so far: no return, discounted with the
+    /// algorithm's gamma, can exceed it in magnitude, so no correct value estimate can either
+    /// (`None` before the first non-zero reward, for A2C, whose segments are cut before the
+    /// learner sees single rewards, and for gamma = 1).
+    pub fn value_bound(&self) -> Option<f64> {
+        let gamma = match self.cfg.algo {
+            Algo::Dqn => self.cfg.dqn.gamma,
+            Algo::A2c => return None,
+        };
+        (self.reward_abs_max > 0.0 && gamma < 1.0)
+            .then(|| self.reward_abs_max as f64 / (1.0 - gamma))
     }
 
     fn checkpoint_data(&self) -> CheckpointData {
@@ -612,6 +653,50 @@ impl Learner {
         Ok(data)
     }
 
+    /// The kept checkpoint of `weights` (the flat weights of an evaluated policy, version
+    /// `version` after `env_steps` env steps): the policy network only, with this learner's
+    /// layout and config, in the checkpoint format every reader of weights opens. Weights that
+    /// fail the guard's check are refused.
+    pub fn policy_checkpoint_data(
+        &self,
+        weights: &[f32],
+        version: u64,
+        env_steps: u64,
+    ) -> Result<CheckpointData, LearnerError> {
+        if weights.len() != self.layout.n_params() {
+            return Err(NetError::ParamCount {
+                expected: self.layout.n_params(),
+                found: weights.len(),
+            }
+            .into());
+        }
+        let tensors = self
+            .layout
+            .tensors()
+            .into_iter()
+            .map(|t| {
+                (
+                    t.name.clone(),
+                    t.shape.clone(),
+                    weights[t.offset..t.offset + t.len].to_vec(),
+                )
+            })
+            .collect();
+        let mut data = self.state_data(StateWriter {
+            tensors,
+            ..Default::default()
+        });
+        data.meta.progress.version = version;
+        data.meta.progress.env_steps = env_steps;
+        let limit = self.guard.cfg.max_abs_weight;
+        check_state(&data, limit as f32).map_err(|(name, bad)| LearnerError::UnusableWeights {
+            what: format!("kept weights of version {version}, tensor {name}"),
+            bad,
+            limit,
+        })?;
+        Ok(data)
+    }
+
     /// `checkpoint.keep_last` of the configuration.
     pub fn checkpoint_keep_last(&self) -> usize {
         self.cfg.checkpoint.keep_last
@@ -641,6 +726,7 @@ impl Learner {
         }
         l.algo.restore(&reader)?;
         l.progress = data.meta.progress;
+        l.env_steps_at_start = l.progress.env_steps;
         l.window = Window::new(&l.progress);
         l.take_initial_snapshot(&format!("checkpoint {}", path.display()))?;
         Ok(l)

@@ -33,6 +33,16 @@ pub struct MetricsRecord {
     pub mean_q: Option<f64>,
     /// A2C: mean V(s) over the trained steps.
     pub mean_value: Option<f64>,
+    /// The largest value a return can have given the rewards received so far:
+    /// `max |r| / (1 - gamma)` (DQN; A2C's rewards are not seen one by one). A mean value beyond
+    /// it cannot be earned by any policy: the values are diverging.
+    pub value_bound: Option<f64>,
+    /// Mean value (`mean_q` or `mean_value`) over `value_bound`: at most 1 for values any
+    /// policy could earn; a rising ratio near or above 1 is divergence on its way.
+    pub value_ratio: Option<f64>,
+    /// Signs of learning going wrong in this window, bits of
+    /// `navfleet_protocol::learning` (1 = value above the bound, 2 = evaluations collapsed).
+    pub learning_flags: u32,
     /// A2C: mean policy-gradient loss.
     pub policy_loss: Option<f64>,
     /// A2C: mean value loss (before its coefficient).

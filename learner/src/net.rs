@@ -181,6 +181,14 @@ impl TchNet {
         });
     }
 
+    /// Moves this network's weights toward `other`'s: `self = tau * other + (1 - tau) * self`
+    /// (same layout; the Polyak target update).
+    pub fn polyak_from(&mut self, other: &TchNet, tau: f64) {
+        tch::no_grad(|| {
+            let _ = self.params.lerp_(&other.params, tau);
+        });
+    }
+
     /// Overwrites the weights from a flat slice.
     pub fn load_flat(&mut self, flat: &[f32]) -> Result<(), NetError> {
         if flat.len() != self.n_params() {

@@ -67,8 +67,9 @@ pub use weights::{check_weights, WeightsPublisher, WeightsSubscriber};
 /// every layout or semantics change; peers of different versions refuse each other by name.
 /// Version 2: every message kind carries a keyed MAC ([`auth`]); batch headers and receipts name
 /// the learner incarnation they belong to. Version 3: [`Pace`] carries `min_weights_version`
-/// (strict on-policy lock-step).
-pub const PROTOCOL_VERSION: u32 = 3;
+/// (strict on-policy lock-step). Version 4: [`Counters`] carries the learner's learning signals
+/// (`learning_flags`, `mean_value`, `value_bound`).
+pub const PROTOCOL_VERSION: u32 = 4;
 
 /// Process-wide iceoryx2 service flavour used by navfleet processes: ports are used from the
 /// thread that created them, so the cheaper single-threaded variant suffices.

@@ -157,7 +157,7 @@ pub mod role {
 /// inspector (`launcher stats`) sees the latest record of every live process at once.
 /// All counters are cumulative since the process started; rates are derived by readers.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("navfleet.Counters.v2")]
+#[type_name("navfleet.Counters.v3")]
 #[repr(C)]
 pub struct Counters {
     /// Keyed MAC of the rest of the record ([`crate::auth`]).
@@ -216,8 +216,9 @@ pub struct Counters {
     pub eval_success: f32,
     /// Latest training loss (learner), or NaN.
     pub loss: f32,
-    /// Explicit padding.
-    pub _reserved: u32,
+    /// Learner: the signs of learning going wrong that hold now, bits of [`learning`]
+    /// (0 for actors).
+    pub learning_flags: u32,
     // v2 (issue 11, numerical guards): appended so the fields above keep their offsets.
     /// Learner: transitions refused by record validation (out-of-range or non-finite fields,
     /// per reason in `metrics.jsonl`); not part of `refused`, which counts transport refusals.
@@ -229,6 +230,37 @@ pub struct Counters {
     /// Actor: weight publications it refused (non-finite values, wrong length or layout,
     /// epsilon outside [0, 1], an older version); it kept acting with the previous weights.
     pub weights_refused: u64,
+    // v3 (the learning signals): appended so the fields above keep their offsets.
+    /// Learner: mean estimated value of the latest metrics window (DQN's mean Q(s, a) over the
+    /// sampled batches, A2C's mean V(s)), or NaN.
+    pub mean_value: f32,
+    /// Learner: the largest value any return can have given the rewards received so far,
+    /// `max |r| / (1 - gamma)`, or NaN before the first reward (see [`learning`]).
+    pub value_bound: f32,
+}
+
+/// Bits of [`Counters::learning_flags`]: what the learner sees going wrong with learning before
+/// its guards trip (those act on non-finite or exploding losses and weights, far later).
+pub mod learning {
+    /// The mean estimated value is beyond `value_bound` in magnitude: no policy can earn that
+    /// with the rewards seen, so the values are diverging (typically an overestimation feeding
+    /// on itself through the bootstrap).
+    pub const VALUE_ABOVE_BOUND: u32 = 1;
+    /// The latest two evaluations are both below half the best one of this learner: a policy
+    /// that was good has collapsed.
+    pub const EVAL_COLLAPSE: u32 = 2;
+
+    /// The flags' names, for messages and JSON (`value_above_bound`, `eval_collapse`).
+    pub fn names(flags: u32) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        if flags & VALUE_ABOVE_BOUND != 0 {
+            v.push("value_above_bound");
+        }
+        if flags & EVAL_COLLAPSE != 0 {
+            v.push("eval_collapse");
+        }
+        v
+    }
 }
 
 /// Largest number of (actor, incarnation) entries in one [`Acks`] record.
@@ -405,7 +437,7 @@ mod tests {
             "navfleet.TransitionBatchHeader.v2"
         );
         assert_eq!(name::<WeightsHeader>(), "navfleet.WeightsHeader.v2");
-        assert_eq!(name::<Counters>(), "navfleet.Counters.v2");
+        assert_eq!(name::<Counters>(), "navfleet.Counters.v3");
         assert_eq!(name::<Control>(), "navfleet.Control.v2");
         assert_eq!(name::<Pace>(), "navfleet.Pace.v3");
         assert_eq!(name::<Acks>(), "navfleet.Acks.v2");

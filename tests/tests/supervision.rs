@@ -225,3 +225,124 @@ fn a_learner_that_cannot_start_fails_the_run_after_its_failures_in_a_row() {
     assert_eq!(s["failed"], true, "{s:#}");
     assert!(navfleet_protocol::leftover_files(&prefix(&run)).is_empty());
 }
+
+/// The learner's metrics windows, split where a new incarnation starts (its `time_s` restarts).
+fn metrics_by_incarnation(run: &Path) -> Vec<Vec<serde_json::Value>> {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let mut out: Vec<Vec<serde_json::Value>> = Vec::new();
+    let mut last_t = f64::INFINITY;
+    for l in text.lines().filter(|l| !l.trim().is_empty()) {
+        let m: serde_json::Value = serde_json::from_str(l).unwrap();
+        let t = m["time_s"].as_f64().unwrap();
+        if t < last_t {
+            out.push(Vec::new());
+        }
+        last_t = t;
+        out.last_mut().unwrap().push(m);
+    }
+    out
+}
+
+/// Largest value of `key` over the windows that have it.
+fn max_of(windows: &[serde_json::Value], key: &str) -> f64 {
+    windows
+        .iter()
+        .filter_map(|m| m[key].as_f64())
+        .fold(f64::NAN, f64::max)
+}
+
+#[test]
+fn a_learner_killed_mid_run_resumes_learning_where_it_was_and_the_run_meets_its_target() {
+    // The default run, as `launcher --actors 2` trains it, with its target off for the first
+    // launch so that the learner is killed mid-training (not after the run solved) and the
+    // resumed learner trains long enough to show whether it goes on learning. The default's
+    // checkpoint interval (30 s) is kept: the resumed learner starts from the last new-best
+    // checkpoint, thousands of updates older than the killed learner, as in a real crash.
+    let wd = Watchdog::new("resume_continues", Duration::from_secs(420));
+    let dir = TempDir::new("resume-continues");
+    let run = dir.path().join("run");
+    let child = train(
+        &wd,
+        &run,
+        &[],
+        &[
+            "--actors",
+            "2",
+            "--set",
+            "run.target_success=0",
+            "--set",
+            "run.max_seconds=50",
+        ],
+    );
+    let mut pid = None;
+    wait_for(
+        "the learner with two metrics windows and a checkpoint",
+        Duration::from_secs(120),
+        || {
+            pid = learner_pid(&run);
+            pid.is_some()
+                && !checkpoints(&run).is_empty()
+                && std::fs::read_to_string(run.join("metrics.jsonl")).is_ok_and(|t| {
+                    t.lines().filter(|l| !l.contains("\"mean_q\":null")).count() >= 2
+                })
+        },
+    );
+    send_signal(pid.unwrap(), libc::SIGKILL);
+    let out = child.wait_output(Duration::from_secs(240));
+    assert_success(&out, "launcher");
+    let s = assert_accounting_across_learners(&run);
+    assert_eq!(s["learner_restarts"], 1, "{s:#}");
+    let inc = metrics_by_incarnation(&run);
+    assert_eq!(inc.len(), 2, "two learner incarnations: {inc:#?}");
+    let (before, after) = (&inc[0], &inc[1]);
+    assert!(
+        after.len() >= 3,
+        "the resumed learner trained on: {after:#?}"
+    );
+    // Near the values before the kill: a resumed learner that diverged went from a mean Q of
+    // ~400 to millions within seconds, with losses of 1e5 and more. A resumed learner may sit
+    // below its predecessor (its checkpoint is older), never far above it.
+    let (q0, loss0) = (max_of(before, "mean_q"), max_of(before, "loss"));
+    let (q1, loss1) = (max_of(after, "mean_q"), max_of(after, "loss"));
+    assert!(q0.is_finite() && loss0.is_finite(), "{before:#?}");
+    assert!(
+        q1 <= 2.0 * q0.max(1.0) && loss1 <= 10.0 * loss0.max(1.0),
+        "after the resume mean_q {q1} / loss {loss1}, before {q0} / {loss0}: {after:#?}"
+    );
+    for m in after {
+        assert_eq!(m["rollbacks"], 0, "{m}");
+        assert_eq!(m["skipped_updates"], 0, "{m}");
+        assert_eq!(
+            m["learning_flags"].as_u64().unwrap() & 1,
+            0,
+            "value above bound: {m}"
+        );
+    }
+    // The resumed run still meets the default's criterion: resume it with the target on.
+    let mut c = std::process::Command::new(navfleet_tests::workspace_bin("launcher"));
+    c.args(["train", "--resume", "--run-dir"]).arg(&run).args([
+        "--set",
+        "run.target_success=0.99",
+        "--set",
+        "run.max_seconds=150",
+    ]);
+    let again = navfleet_tests::KillOnDrop::spawn("launcher", &mut c);
+    wd.watch(&again);
+    let out = again.wait_output(Duration::from_secs(240));
+    assert_success(&out, "launcher --resume");
+    let s = read_json(&run.join("summary.json"));
+    assert!(
+        s["reason"].as_str().unwrap().starts_with("target reached"),
+        "{s:#}"
+    );
+    // ...and the weights that met it are the ones kept and named.
+    let kept = s["kept"]["checkpoint"]
+        .as_str()
+        .unwrap_or_else(|| panic!("{s:#}"));
+    assert!(kept.starts_with("checkpoints/target-"), "{s:#}");
+    assert!(run.join(kept).join("model.safetensors").is_file());
+    assert!(
+        s["kept"]["evaluation"]["success_rate"].as_f64().unwrap() >= 0.99,
+        "{s:#}"
+    );
+}

@@ -135,8 +135,14 @@ pub const MAX_REPLAY_RATIO: f64 = 1000.0;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DqnConfig {
-    /// Adam learning rate, per update. Default 3e-4.
+    /// Adam learning rate, per update, at the first update. Default 3e-4.
     pub lr: f64,
+    /// Learning rate reached at `lr_decay_updates` updates, decayed linearly from `lr` and
+    /// held after (positive, at most `lr`). Default none: `lr` throughout, as in Table 3.
+    pub lr_end: Option<f64>,
+    /// Updates over which the learning rate decays from `lr` to `lr_end` (at least 1 when
+    /// `lr_end` is set). Default 10,000.
+    pub lr_decay_updates: u64,
     /// Adam epsilon (denominator guard, dimensionless). Default 1e-8.
     pub adam_eps: f64,
     /// Discount factor per env step, in [0, 1]. Default 0.995.
@@ -148,6 +154,11 @@ pub struct DqnConfig {
     pub target_update_interval: u64,
     /// Unit of `target_update_interval`. Default `env_steps`.
     pub target_update_unit: IntervalUnit,
+    /// Weight of the online network at each target update, in (0, 1]: 1 copies it (the hard
+    /// update of Mnih et al. 2015 and the LiDAR-spec study), below 1 is Polyak averaging
+    /// `target = tau * online + (1 - tau) * target` (SB3's `tau`), which moves the target
+    /// smoothly instead of in jumps. Default 1.0.
+    pub target_tau: f64,
     /// Huber loss threshold, in units of Q (return). Default 1.0.
     pub huber_delta: f64,
     /// Global gradient L2-norm clip. Default 10.0.
@@ -175,11 +186,16 @@ impl Default for DqnConfig {
         Self {
             // LiDAR-spec study, Table 3.
             lr: 3e-4,
+            // Table 3 gives one learning rate.
+            lr_end: None,
+            lr_decay_updates: 10_000,
             gamma: 0.995,
             batch_size: 256,
             target_update_interval: 512,
             // Table 3 says "512 steps"; SB3's `target_update_interval` counts env steps.
             target_update_unit: IntervalUnit::EnvSteps,
+            // SB3's default: a hard copy.
+            target_tau: 1.0,
             // PyTorch's Adam default, which SB3's DQN uses.
             adam_eps: 1e-8,
             // SB3 uses `smooth_l1_loss`, i.e. a Huber loss with delta 1.
@@ -203,9 +219,30 @@ impl Default for DqnConfig {
 }
 
 impl DqnConfig {
+    /// The learning rate of the update that follows `updates` applied ones.
+    pub fn lr_at(&self, updates: u64) -> f64 {
+        match self.lr_end {
+            None => self.lr,
+            Some(end) => {
+                let f = (updates as f64 / self.lr_decay_updates.max(1) as f64).min(1.0);
+                self.lr + f * (end - self.lr)
+            }
+        }
+    }
+
     /// Checks every value (keys `learner.dqn.*`); the first offending key wins.
     pub(crate) fn validate(&self) -> Result<(), InvalidValue> {
         positive("learner.dqn.lr", self.lr)?;
+        if let Some(end) = self.lr_end {
+            positive("learner.dqn.lr_end", end)?;
+            ensure(
+                end <= self.lr,
+                "learner.dqn.lr_end",
+                end,
+                "must not exceed learner.dqn.lr",
+            )?;
+            nonzero("learner.dqn.lr_decay_updates", self.lr_decay_updates)?;
+        }
         positive("learner.dqn.adam_eps", self.adam_eps)?;
         unit("learner.dqn.gamma", self.gamma)?;
         count(
@@ -217,6 +254,12 @@ impl DqnConfig {
         nonzero(
             "learner.dqn.target_update_interval",
             self.target_update_interval,
+        )?;
+        ensure(
+            self.target_tau > 0.0 && self.target_tau <= 1.0,
+            "learner.dqn.target_tau",
+            self.target_tau,
+            "must be in (0, 1]",
         )?;
         positive("learner.dqn.huber_delta", self.huber_delta)?;
         positive("learner.dqn.max_grad_norm", self.max_grad_norm)?;
@@ -251,6 +294,28 @@ impl DqnConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn learning_rate_decays_linearly_to_its_end_and_holds() {
+        let mut c = DqnConfig {
+            lr: 1e-3,
+            ..Default::default()
+        };
+        assert_eq!(c.lr_at(123_456), 1e-3, "no lr_end: constant");
+        c.lr_end = Some(1e-4);
+        c.lr_decay_updates = 1000;
+        assert_eq!(c.lr_at(0), 1e-3);
+        assert!((c.lr_at(500) - 5.5e-4).abs() < 1e-12);
+        assert!((c.lr_at(1000) - 1e-4).abs() < 1e-12);
+        assert!((c.lr_at(9999) - 1e-4).abs() < 1e-12);
+        assert!(c.validate().is_ok());
+        c.lr_end = Some(2e-3);
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("learner.dqn.lr_end"));
+    }
 
     #[test]
     fn epsilon_schedule() {

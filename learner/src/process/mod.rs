@@ -167,6 +167,10 @@ struct LiveStats {
     last_loss: f32,
     lag: (f32, f32, f32),
     busy: Duration,
+    /// The learning signals of the latest metrics window (see `proto::learning`).
+    learning_flags: u32,
+    mean_value: f32,
+    value_bound: f32,
 }
 
 struct LearnerProcess {
@@ -189,6 +193,8 @@ struct LearnerProcess {
     timers: Timers,
     live: LiveStats,
     phases: PhaseClock,
+    /// Index of the evaluation whose weights were kept for meeting the target, if any.
+    kept_eval: Option<u64>,
 }
 
 impl LearnerProcess {
@@ -246,7 +252,11 @@ impl LearnerProcess {
                 last_loss: f32::NAN,
                 lag: (f32::NAN, f32::NAN, f32::NAN),
                 busy: Duration::ZERO,
+                learning_flags: 0,
+                mean_value: f32::NAN,
+                value_bound: f32::NAN,
             },
+            kept_eval: None,
             phases: PhaseClock::new(&AtomicU64::new(0)),
             stats: Arc::new(IngestStats::default()),
             stop_ingest: Arc::new(AtomicBool::new(false)),
@@ -429,8 +439,13 @@ impl LearnerProcess {
             // A restart should not lose the best policy found so far.
             self.save_checkpoint()?;
         }
-        self.eval
-            .maybe_start(&self.cfg, &self.layout, &self.weights, p.env_steps)
+        self.eval.maybe_start(
+            &self.cfg,
+            &self.layout,
+            &self.weights,
+            self.version,
+            p.env_steps,
+        )
     }
 
     fn write_metrics(&mut self) -> Result<()> {
@@ -439,6 +454,23 @@ impl LearnerProcess {
         }
         let mut m = self.learner.metrics();
         m.time = self.phases.take(&self.stats.cpu_ns);
+        if self.eval.collapsed() {
+            m.learning_flags |= proto::learning::EVAL_COLLAPSE;
+        }
+        let value = m.mean_q.or(m.mean_value);
+        if m.learning_flags != self.live.learning_flags && m.learning_flags != 0 {
+            navfleet_core::elog!(
+                "learner: warning: learning is going wrong ({}): mean value {}, bound {}, latest evaluation {:.2} against a best of {:.2}",
+                proto::learning::names(m.learning_flags).join(", "),
+                value.map_or("-".into(), |v| format!("{v:.4e}")),
+                m.value_bound.map_or("-".into(), |v| format!("{v:.4e}")),
+                self.eval.success,
+                self.eval.best()
+            );
+        }
+        self.live.learning_flags = m.learning_flags;
+        self.live.mean_value = value.map_or(f32::NAN, |v| v as f32);
+        self.live.value_bound = m.value_bound.map_or(f32::NAN, |v| v as f32);
         let nan_if_none = |v: Option<f64>| v.map_or(f32::NAN, |v| v as f32);
         self.live.lag = (
             nan_if_none(m.policy_lag_min.map(|v| v as f64)),
@@ -503,10 +535,13 @@ impl LearnerProcess {
         if self.timers.counters.elapsed() < Duration::from_millis(250) {
             return Ok(());
         }
+        let (len_avg, return_avg) = self.stats.episode_means();
+        // Before the counters that show it go out: the launcher stops on the values published
+        // here, so the weights that met the target are on disk by the time it sees them.
+        self.keep_if_target_met(len_avg)?;
         let p = self.learner.progress();
         let g = self.learner.guard_counters();
         let st = &self.stats;
-        let (len_avg, return_avg) = st.episode_means();
         self.ports.counters.publish(Counters {
             role: role::LEARNER,
             pid: std::process::id(),
@@ -539,9 +574,58 @@ impl LearnerProcess {
             refused_invalid: self.learner.ingest_handle().counters().refused.total(),
             skipped_updates: g.skipped(),
             rollbacks: g.rollbacks,
+            learning_flags: self.live.learning_flags,
+            mean_value: self.live.mean_value,
+            value_bound: self.live.value_bound,
             ..Default::default()
         })?;
         self.timers.counters = Instant::now();
+        Ok(())
+    }
+
+    /// Keeps the weights of the latest evaluation when they meet the run's target with the
+    /// training episodes' mean length `ep_len` (the launcher's rule, `run.target_success` and
+    /// `run.target_episode_len`, on the values the next counters carry): written once per
+    /// evaluation as `checkpoints/target-*` with `target.json` naming it and the evaluation.
+    fn keep_if_target_met(&mut self, ep_len: f32) -> Result<()> {
+        let r = &self.cfg.run;
+        let Some(e) = &self.eval.latest else {
+            return Ok(());
+        };
+        let success = e.line["success_rate"].as_f64().unwrap_or(f64::NAN);
+        let met = r.target_success > 0.0
+            && success >= r.target_success
+            && (r.target_episode_len <= 0.0
+                || (ep_len.is_finite() && ep_len as f64 >= r.target_episode_len));
+        if !met || self.kept_eval == Some(e.index) {
+            return Ok(());
+        }
+        let data = self
+            .learner
+            .policy_checkpoint_data(&e.weights, e.version, e.env_steps)
+            .context("keeping the weights that met the target")?;
+        let dir = self.args.run_dir.join("checkpoints");
+        let path = crate::checkpoint::write_kept_checkpoint(&dir, &data)
+            .context("writing the kept checkpoint")?;
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+        let record = serde_json::json!({
+            "checkpoint": format!("checkpoints/{}", name.unwrap_or_default()),
+            "version": e.version,
+            "env_steps": e.env_steps,
+            "ep_len": ep_len,
+            "evaluation": e.line,
+        });
+        navfleet_core::fsutil::write_atomic(
+            &self.args.run_dir.join("target.json"),
+            format!("{record:#}\n").as_bytes(),
+        )
+        .context("writing target.json")?;
+        navfleet_core::elog!(
+            "learner: evaluation of version {} met the target (success {success:.3}, mean episode length {ep_len:.1}): kept as {}",
+            e.version,
+            path.display()
+        );
+        self.kept_eval = Some(e.index);
         Ok(())
     }
 

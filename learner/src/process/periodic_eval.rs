@@ -22,6 +22,28 @@ pub(crate) struct PeriodicEval {
     pub(crate) success: f32,
     /// Best success rate so far in this learner incarnation (0 before the first, so an evaluation that reaches no target is no new best).
     best: f64,
+    /// Success rates of the two latest finished evaluations, newest first (NaN before them).
+    recent: [f64; 2],
+    /// The weights version and env steps of the evaluation running now.
+    running_at: (u64, u64),
+    /// The latest finished evaluation: what was evaluated and its `evals.jsonl` line.
+    pub(crate) latest: Option<Evaluated>,
+}
+
+/// A finished evaluation with the weights it evaluated, so the weights that met a target can
+/// be kept exactly (the learner has trained on since the evaluation started).
+#[derive(Debug)]
+pub(crate) struct Evaluated {
+    /// 1 for the incarnation's first evaluation, and so on.
+    pub(crate) index: u64,
+    /// Weights version evaluated.
+    pub(crate) version: u64,
+    /// Env steps the learner had received when the evaluation started.
+    pub(crate) env_steps: u64,
+    /// The evaluated weights.
+    pub(crate) weights: Vec<f32>,
+    /// Its `evals.jsonl` line.
+    pub(crate) line: serde_json::Value,
 }
 
 /// Where the learner was when an evaluation finished (for its `evals.jsonl` line).
@@ -41,16 +63,31 @@ impl PeriodicEval {
             done: 0,
             success: f32::NAN,
             best: 0.0,
+            recent: [f64::NAN; 2],
+            running_at: (0, 0),
+            latest: None,
         }
     }
 
-    /// Starts an evaluation of `weights` if none is running, the interval has passed and the
-    /// run has trained on enough env steps.
+    /// Best success rate of this incarnation (0 before the first evaluation).
+    pub(crate) fn best(&self) -> f64 {
+        self.best
+    }
+
+    /// True when the latest two evaluations both scored below half the best one so far: a
+    /// policy that was good has collapsed (the learning signal `eval_collapse`).
+    pub(crate) fn collapsed(&self) -> bool {
+        self.best > 0.0 && self.recent.iter().all(|&r| r < 0.5 * self.best)
+    }
+
+    /// Starts an evaluation of `weights` (version `version`) if none is running, the interval
+    /// has passed and the run has trained on enough env steps.
     pub(crate) fn maybe_start(
         &mut self,
         cfg: &RunConfig,
         layout: &NetworkLayout,
         weights: &[f32],
+        version: u64,
         env_steps: u64,
     ) -> Result<()> {
         let e = &cfg.eval;
@@ -66,10 +103,11 @@ impl PeriodicEval {
         self.running = Some(
             std::thread::Builder::new()
                 .name("eval".into())
-                .spawn(move || run_eval(&c, &l, &w, seed))
+                .spawn(move || run_eval(&c, &l, w, seed))
                 .context("spawning the evaluation thread")?,
         );
         self.last_start = Instant::now();
+        self.running_at = (version, env_steps);
         Ok(())
     }
 
@@ -89,10 +127,13 @@ impl PeriodicEval {
                     self.best = r.success_rate;
                     new_best = true;
                 }
+                self.recent = [r.success_rate, self.recent[0]];
+                let (weights_version, weights_env_steps) = self.running_at;
                 let mut line = serde_json::json!({
                     "time_s": at.time_s,
                     "env_steps": at.env_steps,
                     "version": at.version,
+                    "weights_version": weights_version,
                     "success_rate": r.success_rate,
                     "total_score": r.total_score,
                     "targets_reached": r.targets_reached,
@@ -111,6 +152,13 @@ impl PeriodicEval {
                     line["greedy_collisions"] = g.collisions.into();
                 }
                 append_line(&self.path, &line.to_string())?;
+                self.latest = Some(Evaluated {
+                    index: self.done,
+                    version: weights_version,
+                    env_steps: weights_env_steps,
+                    weights: run.weights,
+                    line,
+                });
             }
             Some(Ok(Err(e))) => {
                 navfleet_core::elog!("learner: evaluation failed: {e:#}");
@@ -127,11 +175,11 @@ impl PeriodicEval {
 fn run_eval(
     cfg: &RunConfig,
     layout: &NetworkLayout,
-    weights: &[f32],
+    weights: Vec<f32>,
     seed: u64,
 ) -> Result<EvalRun> {
     lower_this_threads_priority();
-    let policy = Policy::from_flat(layout, weights)?;
+    let policy = Policy::from_flat(layout, &weights)?;
     let opts = EvalOptions {
         targets: cfg.eval.targets,
         max_steps_per_target: cfg.eval.max_steps_per_target,
@@ -169,6 +217,7 @@ fn run_eval(
     Ok(EvalRun {
         report,
         episodes,
+        weights,
         cpu_s: super::phases::thread_cpu_ns().saturating_sub(cpu0) as f64 / 1e9,
         wall_s: t0.elapsed().as_secs_f64(),
         steps: step,
@@ -209,6 +258,8 @@ struct EvalRun {
     report: EvalReport,
     /// The greedy training-rule episodes (`eval.greedy_episodes > 0`).
     episodes: Option<EpisodesReport>,
+    /// The weights evaluated (handed back for the kept checkpoint).
+    weights: Vec<f32>,
     /// CPU seconds of the evaluation thread.
     cpu_s: f64,
     /// Wall seconds from start to finish.
