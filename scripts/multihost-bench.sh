@@ -8,7 +8,9 @@
 #!  2. weights latency to a remote host (learner's publication to the actor host's republication,
 #!     p50/p99 over the run), for the default network and a ~1 MB one, unshaped and with both veth
 #!     ends shaped to 1 Gbit/s (tc tbf);
-#!  3. time to solve of the default run with its two actors on another host against local.
+#!  3. time to solve of the default run with its two actors on another host (remote), one local and
+#!     one on another host (mixed), against both local; TTS_CASES picks ("local remote mixed"),
+#!     TTS_CAP caps each run (90 s).
 #! Writes one JSON object per measurement to OUT (default /tmp/multihost-bench.jsonl) and prints
 #! a summary. Usage: scripts/multihost-bench.sh [OUT]; env: BIN (target/release), BENCH_S (15),
 #! REPEATS (3), SEEDS (3), PARTS ("1 2 3"), ACTORS (2: actors per case in part 1; the two-host
@@ -22,7 +24,7 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT="${1:-/tmp/multihost-bench.jsonl}"
 BIN="${BIN:-target/release}"; BENCH_S="${BENCH_S:-15}"; REPEATS="${REPEATS:-3}"; SEEDS="${SEEDS:-3}"
-PARTS="${PARTS:-1 2 3}"; ACTORS="${ACTORS:-2}"; SYNTH="${SYNTH:-0}"
+PARTS="${PARTS:-1 2 3}"; ACTORS="${ACTORS:-2}"; SYNTH="${SYNTH:-0}"; TTS_CAP="${TTS_CAP:-90}"
 SYN=(); [[ "$SYNTH" == 1 ]] && SYN=(--synthetic)
 TLS="${TLS:-0}"; read -r -a BARGS <<< "${BENCH_ARGS:-}"
 L="$BIN/launcher"; [[ -x "$L" && -x "$BIN/bridge" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
@@ -145,17 +147,30 @@ SHAPE=off; shape
 fi
 
 if [[ " $PARTS " == *" 3 "* ]]; then
+# The stop line's time ("after T s" of summary.json's reason) and the stop reason of one run.
+tts() { python3 -c "
+import json, re, sys
+s = json.load(open(sys.argv[1]))
+m = re.search(r'after ([0-9.]+) s', s['reason'])
+print(json.dumps({'elapsed_s': s['elapsed_s'], 'stop_line_s': float(m.group(1)) if m and s['reason'].startswith('target reached') else None, 'reason': s['reason']}))
+" "$1/summary.json" 2>/dev/null || echo null; }
 for seed in $(seq 1 "$SEEDS"); do
-    d="$WORK/tl$seed"; "$L" --actors 2 --run-dir "$d" --set run.seed="$seed" > /dev/null 2>&1 || true
-    record "{\"part\":\"time_to_solve\",\"case\":\"local\",\"seed\":$seed,\"summary\":$(python3 -c "import json; s=json.load(open('$d/summary.json')); print(json.dumps({'elapsed_s': s['elapsed_s'], 'reason': s['reason']}))")}"
-    d="$WORK/tr$seed"
-    ip netns exec "$NL" "$L" --actors 0 --run-dir "$d" --listen tcp/0.0.0.0:7447 --insecure-tcp \
-        --set run.seed="$seed" > /dev/null 2>&1 &
-    lpid=$!
-    ip netns exec "${NA[0]}" "$L" join tcp/10.77.1.1:7447 --insecure-tcp --actors 2 --name t \
-        --run-dir "$WORK/ta$seed" > /dev/null 2>&1 &
-    wait "$lpid" || true; wait || true
-    record "{\"part\":\"time_to_solve\",\"case\":\"actors on another host\",\"seed\":$seed,\"summary\":$(python3 -c "import json; s=json.load(open('$d/summary.json')); print(json.dumps({'elapsed_s': s['elapsed_s'], 'reason': s['reason']}))")}"
+    for case in ${TTS_CASES:-local remote mixed}; do
+        d="$WORK/t$case$seed"
+        case $case in
+        local) "$L" --actors 2 --run-dir "$d" --set run.seed="$seed" --set run.max_seconds="$TTS_CAP" > /dev/null 2>&1 || true ;;
+        remote | mixed)
+            # remote: both actors on another host; mixed: one on the learner's host, one joined.
+            here=0; there=2; [[ $case == mixed ]] && { here=1; there=1; }
+            ip netns exec "$NL" "$L" --actors "$here" --run-dir "$d" --listen tcp/0.0.0.0:7447 --insecure-tcp \
+                --set run.seed="$seed" --set run.max_seconds="$TTS_CAP" > /dev/null 2>&1 &
+            lpid=$!
+            ip netns exec "${NA[0]}" "$L" join tcp/10.77.1.1:7447 --insecure-tcp --actors "$there" --name t \
+                --run-dir "$WORK/ta$case$seed" > /dev/null 2>&1 &
+            wait "$lpid" || true; wait || true ;;
+        esac
+        record "{\"part\":\"time_to_solve\",\"case\":\"$case\",\"seed\":$seed,\"summary\":$(tts "$d")}"
+    done
 done
 fi
 echo "results: $OUT"

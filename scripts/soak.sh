@@ -2,8 +2,10 @@
 #! Soak test (not in CI): trains for MINUTES while SIGKILLing a random actor every 10 s and the
 #! learner every 5 minutes, sampling every process's RSS and the run's shared-memory files, then
 #! checks that the run finished, the learner resumed after every kill, every actor incarnation's
-#! transitions reconcile, RSS stayed flat and nothing was left behind. Prints a Markdown table
-#! for docs/reliability.md.
+#! transitions reconcile, RSS stayed flat and nothing was left behind, and that learning went on
+#! across the kills: no learner incarnation's mean Q passed its value bound or rolled back, and
+#! every one that lived through 20 s of evaluations scored a median of at least 0.9 over its
+#! second half. Prints a Markdown table for docs/reliability.md.
 #!
 #! Usage: scripts/soak.sh MINUTES [extra launcher args...]
 #! Env: BIN_DIR (default target/release; built if missing), SOAK_DIR (default /tmp/navfleet-soak),
@@ -130,6 +132,36 @@ def slope(kind):
     k = sum((p[0] - mx) * (p[1] - my) for p in pts) / max(1e-9, sum((p[0] - mx) ** 2 for p in pts))
     return pts[0][1], pts[-1][1], k * 3600
 shm = [int(r["shm_files"]) for r in csv.DictReader(open(f"{soak}/shm.csv"))]
+# Learning across the kills: metrics.jsonl and evals.jsonl split by learner incarnation (each
+# new one restarts time_s).
+def by_incarnation(name):
+    out, last = [], float("inf")
+    for l in open(f"{run}/{name}"):
+        if not l.strip():
+            continue
+        m = json.loads(l)
+        if m["time_s"] < last:
+            out.append([])
+        last = m["time_s"]
+        out[-1].append(m)
+    return out
+import statistics
+metrics_inc, evals_inc = by_incarnation("metrics.jsonl"), by_incarnation("evals.jsonl")
+learning_rows = []
+for i, ms in enumerate(metrics_inc):
+    qs = [m["mean_q"] for m in ms if m.get("mean_q") is not None]
+    over = sum(1 for m in ms if m.get("learning_flags", 0) & 1)
+    rolls = max((m.get("rollbacks", 0) for m in ms), default=0)
+    ev = [e["success_rate"] for e in evals_inc[i]] if i < len(evals_inc) else []
+    late = ev[len(ev) // 2:]
+    med = statistics.median(late) if late else float("nan")
+    learning_rows.append((i + 1, max(qs, default=float("nan")), over, rolls, len(ev), med))
+    if over:
+        problems.append(f"learner incarnation {i + 1}: mean Q above its value bound in {over} windows")
+    if rolls:
+        problems.append(f"learner incarnation {i + 1}: {rolls} rollbacks")
+    if len(ev) >= 14 and med < 0.9:
+        problems.append(f"learner incarnation {i + 1}: median evaluation {med:.2f} over its second half")
 if shm_left:
     problems.append(f"{shm_left} shared-memory files left after the stop")
 print(f"| Soak, {minutes} min | |")
@@ -145,6 +177,8 @@ for kind in ("learner", "actor"):
     else:
         print(f"| RSS {kind} (longest-lived process, after 60 s) | {a:.0f} MB -> {b:.0f} MB, slope {k:+.1f} MB/h |")
 print(f"| shm files | max {max(shm, default=0)} during the run, {shm_left} after the stop |")
+print("| learning per learner incarnation (max mean Q, windows above the bound, rollbacks, evaluations, median of the second half) | " + "; ".join(
+    f"{n}: {q:.0f}, {o}, {r}, {k}, {m:.2f}" for n, q, o, r, k, m in learning_rows) + " |")
 if problems:
     print("\nPROBLEMS:\n- " + "\n- ".join(problems))
     sys.exit(1)

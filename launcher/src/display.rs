@@ -697,6 +697,26 @@ mod tests {
     }
 
     #[test]
+    fn learning_signals_show_in_the_line_and_the_block_only_when_raised() {
+        let mut s = Summary {
+            mean_value: 450.0,
+            value_bound: 40_000.0,
+            ..Default::default()
+        };
+        assert_eq!(learning_suffix(&s), "");
+        assert!(!line(&s, 1.0).contains("warning"));
+        s.learning_flags = navfleet_protocol::learning::VALUE_ABOVE_BOUND
+            | navfleet_protocol::learning::EVAL_COLLAPSE;
+        s.mean_value = 3.5e6;
+        let w = learning_suffix(&s);
+        assert!(w.contains("value_above_bound,eval_collapse"), "{w}");
+        assert!(w.contains("3.500e6") && w.contains("4.000e4"), "{w}");
+        assert!(line(&s, 1.0).ends_with(&w));
+        let b = block(&s, 1.0, "train").join("\n");
+        assert!(b.contains("LEARNING warning=value_above_bound"), "{b}");
+    }
+
+    #[test]
     fn rates_come_from_deltas_per_actor() {
         let t0 = Instant::now();
         let a = CountersSnapshot {

@@ -563,6 +563,56 @@ mod tests {
         NetworkLayout::mlp_q(4, 5, &[8, 8], &[], Activation::Relu, false).unwrap()
     }
 
+    #[test]
+    fn a_run_directory_resolves_to_its_kept_checkpoint_when_its_summary_names_one() {
+        let d = std::env::temp_dir().join(format!("nf-kept-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        let ck = d.join("checkpoints");
+        for name in [
+            "ckpt-000000000010-000000000640",
+            "target-000000000008-000000000512",
+        ] {
+            std::fs::create_dir_all(ck.join(name)).unwrap();
+            std::fs::write(ck.join(name).join("model.safetensors"), b"x").unwrap();
+        }
+        let newest = ck.join("ckpt-000000000010-000000000640");
+        let kept = ck.join("target-000000000008-000000000512");
+        assert_eq!(
+            resolve_checkpoint(&d).unwrap(),
+            newest,
+            "no summary: the newest"
+        );
+        let summary = |v: serde_json::Value| {
+            std::fs::write(d.join("summary.json"), v.to_string()).unwrap();
+        };
+        summary(serde_json::json!({"reason": "run.max_seconds = 5 reached", "kept": null}));
+        assert_eq!(
+            resolve_checkpoint(&d).unwrap(),
+            newest,
+            "nothing kept: the newest"
+        );
+        summary(
+            serde_json::json!({"kept": {"checkpoint": "checkpoints/target-000000000008-000000000512"}}),
+        );
+        assert_eq!(
+            resolve_checkpoint(&d).unwrap(),
+            kept,
+            "the weights that met the target"
+        );
+        assert_eq!(
+            resolve_checkpoint(&kept).unwrap(),
+            kept,
+            "a checkpoint directory as given"
+        );
+        summary(serde_json::json!({"kept": {"checkpoint": "checkpoints/target-gone"}}));
+        assert_eq!(
+            resolve_checkpoint(&d).unwrap(),
+            newest,
+            "a kept checkpoint that is gone"
+        );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
     fn st_bytes(l: &NetworkLayout, skip: Option<&str>, bad_shape: Option<&str>) -> Vec<u8> {
         let specs = l.tensors();
         let data: Vec<Vec<u8>> = specs

@@ -164,7 +164,7 @@ impl Dqn {
 
     /// Hard-copies the online weights into the target network if the interval has passed;
     /// `env_steps` and `updates` count this update. Returns true if it synced.
-    fn maybe_sync_target(&mut self, env_steps: u64, updates: u64) -> bool {
+    pub(crate) fn maybe_sync_target(&mut self, env_steps: u64, updates: u64) -> bool {
         let now = match self.cfg.target_update_unit {
             IntervalUnit::EnvSteps => env_steps,
             IntervalUnit::Updates => updates,

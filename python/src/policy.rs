@@ -11,7 +11,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 
-/// A trained policy loaded from a checkpoint (or a run directory's newest checkpoint).
+/// A trained policy loaded from a checkpoint, or from a run directory: the kept checkpoint its
+/// `summary.json` names (the weights that met the run's target), else its newest checkpoint.
 #[pyclass(frozen, module = "navfleet._native")]
 #[derive(Debug)]
 pub struct Policy {

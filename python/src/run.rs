@@ -83,6 +83,12 @@ fn counters_dict<'py>(py: Python<'py>, c: &Counters) -> PyResult<Bound<'py, PyDi
     d.set_item("policy_lag_max", f(c.policy_lag_max))?;
     d.set_item("eval_success", f(c.eval_success))?;
     d.set_item("loss", f(c.loss))?;
+    d.set_item("mean_value", f(c.mean_value))?;
+    d.set_item("value_bound", f(c.value_bound))?;
+    d.set_item(
+        "learning_warnings",
+        proto::learning::names(c.learning_flags),
+    )?;
     d.set_item("mac_refused", c.mac_refused)?;
     Ok(d)
 }

@@ -1,7 +1,7 @@
 //! `launcher export`: writes a checkpoint's policy as a standalone model file for deployment
 //! (`--format onnx`, the only format for now), loaded exactly as `launcher eval` loads it
-//! (`eval.rs`'s `load_checkpoint` through `open_checkpoint`: checkpoint or run directory, newest
-//! checkpoint), without libtorch.
+//! (`eval.rs`'s `load_checkpoint` through `open_checkpoint`: checkpoint or run directory, whose
+//! kept checkpoint or else newest checkpoint is taken), without libtorch.
 //!
 //! - `onnx.rs`: the graph, the same math as `core/src/policy/forward.rs`;
 //! - `metadata.rs`: the observation layout, actions, outputs and provenance written into the

@@ -278,3 +278,28 @@ fn append_line(path: &Path, line: &str) -> Result<()> {
     writeln!(f, "{line}").with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_evaluations_below_half_the_best_are_a_collapse_and_one_is_not() {
+        let mut e = PeriodicEval::new(Path::new("/nonexistent"));
+        assert!(!e.collapsed(), "no evaluation yet");
+        let mut see = |e: &mut PeriodicEval, r: f64| {
+            e.best = e.best.max(r);
+            e.recent = [r, e.recent[0]];
+        };
+        see(&mut e, 0.0);
+        see(&mut e, 0.0);
+        assert!(!e.collapsed(), "never good, so nothing collapsed");
+        see(&mut e, 1.0);
+        see(&mut e, 0.4);
+        assert!(!e.collapsed(), "one bad evaluation is noise");
+        see(&mut e, 0.3);
+        assert!(e.collapsed(), "two below half the best");
+        see(&mut e, 0.9);
+        assert!(!e.collapsed(), "recovered");
+    }
+}

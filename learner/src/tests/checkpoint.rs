@@ -241,3 +241,115 @@ fn leftovers_of_interrupted_writes_are_removed_and_a_same_name_rewrite_keeps_one
     assert_eq!(names.len(), 1, "{names:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_resumed_learner_paces_its_own_incarnations_env_steps_as_the_one_it_replaced() {
+    // The ingest thread of a new incarnation counts from 0; the schedule counts the run's env
+    // steps. The level a resumed learner sends must be what the killed one would have sent,
+    // shifted into the new incarnation's count: not the run's whole history ahead of it.
+    let dir = tmpdir("pace-resume");
+    let mut cfg = small_cfg(Algo::Dqn);
+    cfg.dqn.replay_ratio = ReplayRatio::Ratio(0.25);
+    let mut rng = SplitMix64::new(4);
+    let mut l = Learner::new(cfg.clone(), OBS, ACT).unwrap();
+    feed(&l, &mut rng, 200, 0);
+    while l.step().is_some() {}
+    let p = l.progress();
+    assert!(p.updates > 0 && p.env_steps == 200, "{p:?}");
+    let slack = 4;
+    let level = l.env_steps_wanted(p.env_steps, slack);
+    l.save_checkpoint(&dir).unwrap();
+    let r = Learner::resume(cfg, OBS, ACT, &latest_checkpoint(&dir).unwrap()).unwrap();
+    assert_eq!(r.env_steps_wanted(0, slack), level - p.env_steps);
+    // Before the fix this was the killed learner's absolute level: 200 env steps of the new
+    // incarnation allowed at once, with no update due for them.
+    assert!(r.env_steps_wanted(0, slack) < level);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_value_bound_follows_the_largest_reward_and_flags_values_beyond_it() {
+    let mut cfg = small_cfg(Algo::Dqn);
+    cfg.dqn.gamma = 0.9;
+    let mut l = Learner::new(cfg, OBS, ACT).unwrap();
+    assert_eq!(l.value_bound(), None, "no reward seen yet");
+    let obs = [0.5f32; OBS];
+    for (k, reward) in [0.5f32, -2.0, 1.0].into_iter().enumerate() {
+        l.ingest(&TransitionRef {
+            actor_id: 0,
+            env_index: 0,
+            seq: k as u64,
+            policy_version: 0,
+            obs: &obs,
+            action: 0,
+            reward,
+            terminated: false,
+            truncated: false,
+            next_obs: &obs,
+            behaviour_log_prob: 0.0,
+        })
+        .unwrap();
+    }
+    l.drain();
+    let b = l.value_bound().unwrap();
+    assert!((b - 20.0).abs() < 1e-9, "max |r| 2 / (1 - 0.9): {b}");
+    let m = l.metrics();
+    assert_eq!(m.value_bound, Some(b));
+    assert_eq!(
+        m.learning_flags, 0,
+        "no update yet, so no mean value to judge"
+    );
+}
+
+#[test]
+fn the_kept_checkpoint_holds_the_given_weights_and_is_never_resumed_from_or_pruned() {
+    let dir = tmpdir("kept");
+    let mut rng = SplitMix64::new(6);
+    let mut l = Learner::new(small_cfg(Algo::Dqn), OBS, ACT).unwrap();
+    feed(&l, &mut rng, 64, 0);
+    l.step();
+    let mut evaluated = Vec::new();
+    l.export_weights(&mut evaluated).unwrap();
+    for _ in 0..5 {
+        l.step();
+    }
+    let data = l.policy_checkpoint_data(&evaluated, 1, 64).unwrap();
+    let kept = crate::checkpoint::write_kept_checkpoint(&dir, &data).unwrap();
+    assert!(kept
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .starts_with("target-"));
+    for _ in 0..3 {
+        l.step();
+        l.save_checkpoint(&dir).unwrap();
+    }
+    assert!(kept.is_dir(), "keep_last prunes ckpt-* only");
+    assert!(!list_checkpoints(&dir).unwrap().contains(&kept));
+    assert!(
+        latest_checkpoint(&dir).unwrap() != kept,
+        "resume never takes it"
+    );
+    let back = read_checkpoint(&kept).unwrap();
+    assert_eq!(back.meta.progress.version, 1);
+    let net: Vec<f32> = l
+        .layout()
+        .tensors()
+        .iter()
+        .flat_map(|t| back.tensor(&t.name).unwrap().to_vec())
+        .collect();
+    assert_eq!(
+        net, evaluated,
+        "the evaluated weights, not the current ones"
+    );
+    // A newer kept checkpoint replaces the older one.
+    let newer = crate::checkpoint::write_kept_checkpoint(
+        &dir,
+        &l.policy_checkpoint_data(&evaluated, 2, 80).unwrap(),
+    )
+    .unwrap();
+    assert!(newer.is_dir() && !kept.exists());
+    // Weights of the wrong length are refused.
+    assert!(l.policy_checkpoint_data(&evaluated[1..], 3, 90).is_err());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -64,3 +64,30 @@ fn double_dqn_uses_online_argmax() {
     // y = [1, -2.7, 2]; diff = [0.5, 0.7, -1]; Huber = [0.125, 0.245, 0.5]; mean = 0.87 / 3.
     assert!((loss(&d, &b) - 0.87 / 3.0).abs() < 1e-6, "{}", loss(&d, &b));
 }
+
+#[test]
+fn a_polyak_target_update_moves_the_target_by_tau_and_a_hard_one_copies() {
+    for (tau, expected) in [
+        (1.0f64, [1.0f32, -1.0, 0.5, 0.0]),
+        (0.25, [-0.5, 0.5, 0.125, 0.0]),
+    ] {
+        let layout = NetworkLayout::mlp_q(1, 2, &[], &[], Activation::Relu, false).unwrap();
+        let cfg = DqnConfig {
+            replay_capacity: 8,
+            batch_size: 3,
+            target_tau: tau,
+            target_update_interval: 4,
+            target_update_unit: navfleet_core::config::IntervalUnit::Updates,
+            ..Default::default()
+        };
+        let mut d = Dqn::new(&cfg, &layout, 0, 0).unwrap();
+        d.online.load_flat(&[1.0, -1.0, 0.5, 0.0]).unwrap();
+        d.target.load_flat(&[-1.0, 1.0, 0.0, 0.0]).unwrap();
+        assert!(!d.maybe_sync_target(0, 3), "not due before the interval");
+        assert!(d.maybe_sync_target(0, 4));
+        let got = d.target.export();
+        for (g, e) in got.iter().zip(expected) {
+            assert!((g - e).abs() < 1e-6, "tau {tau}: {got:?} != {expected:?}");
+        }
+    }
+}

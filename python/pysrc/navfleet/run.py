@@ -5,7 +5,7 @@
         for c in run.counters():            # live processes only, over iceoryx2
             print(c["role"], c["id"], c["env_steps"])
         df = run.metrics(frame=True)         # metrics.jsonl as a pandas DataFrame
-        w = run.checkpoint_weights()         # newest checkpoint, numpy arrays
+        w = run.checkpoint_weights()         # the run's policy (kept, else newest), numpy arrays
 
 Counters are read over iceoryx2 by navfleet's own protocol crate, unverified (Python holds no
 run secret: display only, like `launcher stats`). A `Run` must not be used in a fork child:
@@ -123,11 +123,12 @@ class Run:
                       if p.name.startswith("ckpt-") and (p / "model.safetensors").is_file())
 
     def policy(self) -> "_native.Policy":
-        """The newest checkpoint's policy (pure-Rust forward pass)."""
+        """The run's policy (pure-Rust forward pass): the kept checkpoint that met the run's
+        target when `summary.json` names one, else the newest checkpoint."""
         return _native.Policy.load(str(self.dir))
 
     def checkpoint_weights(self) -> dict:
-        """The newest checkpoint's network weights, name -> float32 numpy array."""
+        """The network weights of `policy()`, name -> float32 numpy array."""
         return self.policy().weights()
 
     # -- live counters ---------------------------------------------------------------------
