@@ -228,7 +228,7 @@ fn a_learner_that_cannot_start_fails_the_run_after_its_failures_in_a_row() {
 
 /// The learner's metrics windows, split where a new incarnation starts (its `time_s` restarts).
 fn metrics_by_incarnation(run: &Path) -> Vec<Vec<serde_json::Value>> {
-    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap_or_default();
     let mut out: Vec<Vec<serde_json::Value>> = Vec::new();
     let mut last_t = f64::INFINITY;
     for l in text.lines().filter(|l| !l.trim().is_empty()) {
@@ -271,20 +271,22 @@ fn a_learner_killed_mid_run_resumes_learning_where_it_was_and_the_run_meets_its_
             "--set",
             "run.target_success=0",
             "--set",
-            "run.max_seconds=50",
+            "run.max_seconds=90",
         ],
     );
+    // Killed once learning is well along (a mean Q of 250, where the default's values climb to
+    // ~450 as they converge), so a healthy resumed learner stays within a small factor of it.
     let mut pid = None;
     wait_for(
-        "the learner with two metrics windows and a checkpoint",
-        Duration::from_secs(120),
+        "the learner well into training, with a checkpoint",
+        Duration::from_secs(180),
         || {
             pid = learner_pid(&run);
             pid.is_some()
                 && !checkpoints(&run).is_empty()
-                && std::fs::read_to_string(run.join("metrics.jsonl")).is_ok_and(|t| {
-                    t.lines().filter(|l| !l.contains("\"mean_q\":null")).count() >= 2
-                })
+                && metrics_by_incarnation(&run)
+                    .first()
+                    .is_some_and(|w| max_of(w, "mean_q") >= 250.0)
         },
     );
     send_signal(pid.unwrap(), libc::SIGKILL);
@@ -300,13 +302,14 @@ fn a_learner_killed_mid_run_resumes_learning_where_it_was_and_the_run_meets_its_
         "the resumed learner trained on: {after:#?}"
     );
     // Near the values before the kill: a resumed learner that diverged went from a mean Q of
-    // ~400 to millions within seconds, with losses of 1e5 and more. A resumed learner may sit
-    // below its predecessor (its checkpoint is older), never far above it.
+    // ~330 to millions within 5 s, with losses of 1e5 and more. A resumed learner may sit below
+    // its predecessor (its checkpoint is older) and climbs back as its values converge, never
+    // far above it.
     let (q0, loss0) = (max_of(before, "mean_q"), max_of(before, "loss"));
     let (q1, loss1) = (max_of(after, "mean_q"), max_of(after, "loss"));
     assert!(q0.is_finite() && loss0.is_finite(), "{before:#?}");
     assert!(
-        q1 <= 2.0 * q0.max(1.0) && loss1 <= 10.0 * loss0.max(1.0),
+        q1 <= 3.0 * q0 && loss1 <= 10.0 * loss0.max(1.0),
         "after the resume mean_q {q1} / loss {loss1}, before {q0} / {loss0}: {after:#?}"
     );
     for m in after {

@@ -287,7 +287,7 @@ mod tests {
     fn two_evaluations_below_half_the_best_are_a_collapse_and_one_is_not() {
         let mut e = PeriodicEval::new(Path::new("/nonexistent"));
         assert!(!e.collapsed(), "no evaluation yet");
-        let mut see = |e: &mut PeriodicEval, r: f64| {
+        let see = |e: &mut PeriodicEval, r: f64| {
             e.best = e.best.max(r);
             e.recent = [r, e.recent[0]];
         };
