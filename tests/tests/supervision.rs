@@ -271,14 +271,14 @@ fn a_learner_killed_mid_run_resumes_learning_where_it_was_and_the_run_meets_its_
             "--set",
             "run.target_success=0",
             "--set",
-            "run.max_seconds=90",
+            "run.max_seconds=60",
         ],
     );
-    // Killed once learning is well along (a mean Q of 250, where the default's values climb to
-    // ~450 as they converge), so a healthy resumed learner stays within a small factor of it.
+    // Killed after three metrics windows of training (15 s), well before the default's values
+    // have converged, so the resumed learner's climb back is part of what is checked.
     let mut pid = None;
     wait_for(
-        "the learner well into training, with a checkpoint",
+        "the learner into training, with a checkpoint",
         Duration::from_secs(180),
         || {
             pid = learner_pid(&run);
@@ -286,7 +286,7 @@ fn a_learner_killed_mid_run_resumes_learning_where_it_was_and_the_run_meets_its_
                 && !checkpoints(&run).is_empty()
                 && metrics_by_incarnation(&run)
                     .first()
-                    .is_some_and(|w| max_of(w, "mean_q") >= 250.0)
+                    .is_some_and(|w| w.iter().filter(|m| m["mean_q"].is_number()).count() >= 3)
         },
     );
     send_signal(pid.unwrap(), libc::SIGKILL);
@@ -303,13 +303,14 @@ fn a_learner_killed_mid_run_resumes_learning_where_it_was_and_the_run_meets_its_
     );
     // Near the values before the kill: a resumed learner that diverged went from a mean Q of
     // ~330 to millions within 5 s, with losses of 1e5 and more. A resumed learner may sit below
-    // its predecessor (its checkpoint is older) and climbs back as its values converge, never
-    // far above it.
+    // its predecessor (its checkpoint is older) and goes on climbing as its values converge
+    // (release build: 71-254 over the first 25 s, then 105-286 after a resume), never by orders
+    // of magnitude.
     let (q0, loss0) = (max_of(before, "mean_q"), max_of(before, "loss"));
     let (q1, loss1) = (max_of(after, "mean_q"), max_of(after, "loss"));
     assert!(q0.is_finite() && loss0.is_finite(), "{before:#?}");
     assert!(
-        q1 <= 3.0 * q0 && loss1 <= 10.0 * loss0.max(1.0),
+        q1 <= 5.0 * q0 && loss1 <= 10.0 * loss0.max(1.0),
         "after the resume mean_q {q1} / loss {loss1}, before {q0} / {loss0}: {after:#?}"
     );
     for m in after {
