@@ -412,7 +412,7 @@ mod tests {
         assert_eq!(size_of::<WeightsHeader>(), M + 4 + 4 + 8 * 5 + 4 + 4);
         assert_eq!(
             size_of::<Counters>(),
-            M + 8 + 4 * 4 + 8 * 14 + 4 * 8 + 8 * 4
+            M + 8 + 4 * 4 + 8 * 14 + 4 * 8 + 8 * 4 + 4 * 2
         );
         assert_eq!(size_of::<Control>(), M + 4 + 4 + 8 + 8);
         assert_eq!(size_of::<Pace>(), M + 4 + 4 + 8 + 8 + 8 + 8);
