@@ -235,12 +235,7 @@ impl Learner {
     /// The snapshot of the state just built or resumed, which must pass the weights check.
     fn take_initial_snapshot(&mut self, what: &str) -> Result<(), LearnerError> {
         let data = self.snapshot_data();
-        let limit = self.guard.cfg.max_abs_weight;
-        check_state(&data, limit as f32).map_err(|(name, bad)| LearnerError::UnusableWeights {
-            what: format!("{what}, tensor {name}"),
-            bad,
-            limit,
-        })?;
+        self.usable(&data, what)?;
         self.guard.snapshot = Some(data);
         self.guard.applied_since_snapshot = 0;
         Ok(())
@@ -688,13 +683,19 @@ impl Learner {
         });
         data.meta.progress.version = version;
         data.meta.progress.env_steps = env_steps;
+        self.usable(&data, &format!("kept weights of version {version}"))?;
+        Ok(data)
+    }
+
+    /// Checks `data` against the weights guard (`learner.guard.max_abs_weight`, finiteness);
+    /// the error names `what` and the first offending tensor.
+    fn usable(&self, data: &CheckpointData, what: &str) -> Result<(), LearnerError> {
         let limit = self.guard.cfg.max_abs_weight;
-        check_state(&data, limit as f32).map_err(|(name, bad)| LearnerError::UnusableWeights {
-            what: format!("kept weights of version {version}, tensor {name}"),
+        check_state(data, limit as f32).map_err(|(name, bad)| LearnerError::UnusableWeights {
+            what: format!("{what}, tensor {name}"),
             bad,
             limit,
-        })?;
-        Ok(data)
+        })
     }
 
     /// `checkpoint.keep_last` of the configuration.
