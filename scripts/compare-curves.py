@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-#! Learning curves of several runs side by side (issue 14: "show both curves" when a faster
+#! Learning curves of several runs side by side (both curves shown when a faster
 #! setting is adopted): for each group of run directories (NAME=DIR[,DIR...]) it draws the mean
 #! training episode length (the launcher's throughput.jsonl `ep_len`, over the last 100 episodes)
 #! and the greedy evaluation's success rate (evals.jsonl) against env steps, one line per run,

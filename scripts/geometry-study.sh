@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-#! Sensitivity of the LiDAR-spec study to the geometry it does not state (issue 13, item 4): A1, B3
+#! Sensitivity of the LiDAR-spec study to the geometry it does not state: A1, B3
 #! and C3 trained under the study's own regime (configs/profiles/paper.toml) for 180,000 env steps
 #! in the training room made harder one way at a time, then evaluated in it (§3.2 protocol):
 #!   r025     robot radius 0.25 m instead of 0.15 m (env.robot.radius)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-#! Where the learner's time goes inside the default run (issue 14): runs `launcher --actors 2` on
+#! Where the learner's time goes inside the default run: runs `launcher --actors 2` on
 #! the release binaries RUNS times (seeds 1..RUNS), summarises each run's metrics.jsonl time_* and
 #! cpu_* fields over its training windows (updates > 0), and runs learner-bench's standalone DQN
 #! case in between, so the in-system updates/s is compared with the same hour's standalone figure.
@@ -13,7 +13,7 @@ shift || true
 out="$(mktemp -d /tmp/nf-breakdown.XXXX)"
 echo "runs in $out"
 # learner-bench's standalone Learner DQN at the default run's shapes (A1: obs 4, 5 actions; the
-# default batch, 128 since issue 14; BATCH=256 for runs with the old default).
+# default batch, 128 in the fast regime; BATCH=256 for runs with the old default).
 batch="${BATCH:-128}"
 bench() {
     local line

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-#! Keeps the learning curves of a LiDAR-study sweep small enough to commit (issue 13: Fig. 3 redrawn
+#! Keeps the learning curves of a LiDAR-study sweep small enough to commit (Fig. 3 redrawn
 #! for each regime needs the curves after the run directories are gone): for every finished cell
 #! of SWEEP_DIR, the launcher's once-a-second samples (env steps, seconds, mean length and return
 #! of the last 100 training episodes) and the periodic greedy evaluations (env steps, success,

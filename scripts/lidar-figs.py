@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-#! The LiDAR-spec study's Fig. 3 and Fig. 5 redrawn from committed data files (issue 13, item 3),
+#! The LiDAR-spec study's Fig. 3 and Fig. 5 redrawn from committed data files,
 #! as SVG with Python's standard library only:
 #! - fig3.svg: mean training episode length (last 100 episodes) against env steps, one row of
 #!   panels per regime and one panel per approach (A, B, C), one line per spec (mean over the seeds' curves.jsonl, from

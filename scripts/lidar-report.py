@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
 #! Writes docs/results/lidar-study.md from the study's data files, so the report's numbers cannot
-#! drift from them (issue 13, item 7): per seed directory `results.jsonl` (one line per spec and
+#! drift from them: per seed directory `results.jsonl` (one line per spec and
 #! world, written by scripts/lidar-study.sh) and `provenance.json` (when, where, how long), and
 #! `docs/results/score-modes.jsonl` (scripts/score-modes.sh with SCORES_JSONL). Every number in
 #! the report is computed here; the prose around them is fixed text whose verdicts ("reproduced",
 #! "not reproduced") are also decided here from the numbers.
 #!
 #! It also writes docs/results/lidar-study-paper.md, the study under its own training regime
-#! (issue 13, items 3 and 5), from the paper-regime seed directories (results.jsonl with score
+#! (the study's own regime and its dynamic world), from the paper-regime seed directories (results.jsonl with score
 #! terms and the greedy criterion, provenance.json, curves.jsonl from scripts/lidar-curves.py),
 #! side by side with the fast regime's seeds and Table 5.
 #!
@@ -32,7 +32,7 @@ LONG_DIR = "docs/results/lidar-study-paper-270k"
 # to keep the learning curves its original runs did not: Fig. 3 for that regime, and a check that
 # the regime reproduces its own saturation findings. All seeds in one directory.
 FAST_CURVES_DIR = "docs/results/lidar-study-fast-curves"
-# Issue 13, item 4: A1, B3 and C3 in the training room made harder one way at a time.
+# The geometry study: A1, B3 and C3 in the training room made harder one way at a time.
 GEOMETRY_DIR = "docs/results/geometry-study"
 GEOMETRIES = [("r025", "robot radius 0.25 m (0.15 m)"),
               ("gaps050", "the four closest obstacle pairs 0.5 m apart (0.90-0.94 m)"),
@@ -161,7 +161,7 @@ def scores_section():
         f"{100 * reset_hi:.0f}% above it. Table 5's dynamic A1 ({TABLE5_A1_DYNAMIC:,}) is lower than "
         f"any of our dynamic scores under `carry`, by {100 * dyn_lo:.1f}-{100 * dyn_hi:.1f}%: its "
         "dynamic world cost the study's agent more than ours (collisions and near-contact penalties; "
-        "issue 13 item 5, not examined here). So Table 5 most likely summed rewards with the "
+        "not examined here). So Table 5 most likely summed rewards with the "
         "previous distance carried across targets. The training reward stays `reset` (no run has "
         "shown a reason to train under the other); scores meant to be compared with Table 5 should "
         "be taken with `carry`.",
@@ -226,8 +226,8 @@ def against_the_paper(seeds):
     if sat_some:
         out.append(f"  - {', '.join(sat_some)} saturated with some seeds only.")
     out.append("  - Possible causes, none tested here: a different DQN (ours: 16 env steps per update, "
-               "a short exploration schedule ending at 2%, 64 parallel worlds; issue 13 item 3 reruns "
-               "the study under the paper's regime); our obstacle layout (Fig. 1 gives no "
+               "a short exploration schedule ending at 2%, 64 parallel worlds; `lidar-study-paper.md` "
+               "reruns the study under the paper's regime); our obstacle layout (Fig. 1 gives no "
                "coordinates); our robot radius (0.15 m) and LiDAR range (3.5 m), which the paper "
                "does not state.")
 
@@ -350,7 +350,7 @@ def render(seed_dirs):
         lines.append("")
     rows, text, _ = scores_section()
     lines += [
-        "## Scores: the progress term across targets (issue 13)",
+        "## Scores: the progress term across targets",
         "",
         f"The scores above are well above Table 5 (A1 unseen static, seed {p1['seed']}: "
         f"{seeds[0]['rows'][('A1', 'unseen-static')]['total_score']:,.0f} against "
@@ -371,7 +371,7 @@ def render(seed_dirs):
     lines += rows + [""] + text + ["", "## Against the paper", ""]
     lines += against_the_paper(seeds)
     lines += ["", "Not done here: more seeds per spec, the study's own training regime for every spec, "
-              "and a 270,000-step run of the B and C specs (issue 13, item 3).", ""]
+              "and a 270,000-step run of the B and C specs (the last two are in `lidar-study-paper.md`).", ""]
     return "\n".join(lines)
 
 
@@ -450,7 +450,7 @@ def render_paper(paper_dirs, fast_dirs):
         "     provenance.json and curves.jsonl; edit the script, not this file. -->",
         "",
         "The study of `lidar-study.md` rerun with the training regime the LiDAR-spec study itself used "
-        "(issue 13, item 3), so that differences between its findings and ours can be told apart from "
+        "(§2.5, Table 3), so that differences between its findings and ours can be told apart from "
         "differences between the regimes. Every distinct spec trained for 180,000 env steps, then "
         "evaluated with §3.2's protocol (greedy, 100 targets, restart on collision or after 600 steps) "
         "on the training room and, for A1..A5, on the unseen static and dynamic worlds.",
@@ -842,7 +842,7 @@ def fast_rerun_section(F, get, col):
 
 
 def geometry_section(P, get):
-    """Issue 13, item 4: A1, B3, C3 under harder settings of the geometry the study leaves unstated."""
+    """The geometry study: A1, B3, C3 under harder settings of the geometry the study leaves unstated."""
     path = os.path.join(ROOT, GEOMETRY_DIR, "results.jsonl")
     if not os.path.exists(path):
         return []
@@ -859,7 +859,7 @@ def geometry_section(P, get):
     one = lambda v: f"{v:.1f}".rstrip("0").rstrip(".")
     out = [
         "",
-        "## The geometry the study does not state (issue 13, item 4)",
+        "## The geometry the study does not state",
         "",
         "The study gives no robot radius, minimum obstacle gap or target clearance. A1, B3 and C3 "
         "trained under the paper's regime for 180,000 env steps in the training room made harder one "
@@ -970,7 +970,7 @@ def dynamic_section(P, F, get, col, a_specs):
              "ours do under the paper's regime for " + (", ".join(bigger) if bigger else "no A spec")
              + (f" (not for {', '.join(smaller)})" if smaller and bigger else "") + ".")
     out = [
-        "## The dynamic world (issue 13, item 5)",
+        "## The dynamic world",
         "",
         f"{intro} Drop = static score - dynamic score (mean over the seeds; the study's under its own "
         "score definition, ours under `reset`), and the dynamic world's collisions per evaluation:",

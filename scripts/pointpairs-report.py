@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 #! Writes docs/results/pointpairs-a2c.md, the report of the point-pairs paper's A2C experiment, from
-#! its data files, so the report's numbers cannot drift from them (issue 13, item 7). Results
+#! its data files, so the report's numbers cannot drift from them. Results
 #! directories (written by scripts/pointpairs-a2c.sh): docs/results/pointpairs-a2c/ (the four
 #! default runs), pointpairs-a2c-long/ (the 900 s repeat of fleet-code-advantage) and
 #! pointpairs-a2c-strict/ (strict lock-step, 3 seeds). Per run directory: result.json, summary.json,
@@ -1151,7 +1151,7 @@ def entropy_sentence(stored):
 
 
 def code_advantage_detail(D):
-    """Item 3 of the list of differences: the paper's code's terminal-step advantage."""
+    """The third of the differences listed: the paper's code's terminal-step advantage."""
     code, long_ = run(D[MAIN], "fleet-code-advantage"), code_long(D)
     x, xl = code["result"], long_["result"]
     every = cfg(code, "eval.interval_s")
@@ -1256,9 +1256,9 @@ def why(D):
     return [
         "**Why the paper's agent may have converged (not established).** These differences remain "
         "between the",
-        "paper's experiment and this one. Items 1 and 2 were probed, item 3 has its own runs, and "
-        "items 4 and",
-        "5 were not tested:",
+        "paper's experiment and this one. The first two were probed, the third has its own runs, "
+        "and the",
+        "last two were not tested:",
         "1. World parameters. The paper gives none. The author's simulator at the goal-sampling "
         "version uses",
         f"   {cfg(a, 'env.world.random_obstacles.count')} obstacles, a {g(cfg(a, 'env.robot.radius'))} m "
@@ -1345,7 +1345,7 @@ def strict(D):
     author_steps = [r["result"]["env_steps"] for r in author]
     need(min(author_steps) > max(paper_world), "the author's world has longer episodes")
     return [
-        "## Strict on-policy lock-step, and the author's world (issue 13, item 6)",
+        "## Strict on-policy lock-step, and the author's world",
         "",
         "`learner.a2c.lock_step = true` (with `learner.publish_every_updates = 1`) makes the "
         "paper's loop",

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-#! Measures how navfleet scales with actors on whatever machine it runs (issue 14; the model it
+#! Measures how navfleet scales with actors on whatever machine it runs (the model it
 #! checks is in docs/benchmarks.md, "Scaling beyond two cores"): the unit costs (one core's sim
 #! steps/s, the standalone learner's updates/s), then for each actor count N the rollout fleet
 #! alone (`launcher bench`, env steps/s) and the default training run (time to solve, updates/s,

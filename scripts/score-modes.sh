@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 #! Table 5-style scores of trained runs under both readings of the progress term across targets
-#! (issue 13: `env.reward.progress_across_targets` = reset, navfleet's default, or carry): each
+#! (`env.reward.progress_across_targets` = reset, navfleet's default, or carry): each
 #! run's checkpoint is evaluated greedily with the study's protocol (100 targets) on the three
 #! worlds, once with the run's own config and once with the same config set to carry. The
 #! trajectories are identical (the policy is greedy and the reward does not steer it); only the

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-#! Where Table 5-style scores come from (issue 13, item 5): each run's checkpoint is evaluated
+#! Where Table 5-style scores come from: each run's checkpoint is evaluated
 #! greedily with the study's protocol (100 targets) on the unseen static and dynamic worlds under
 #! `carry` (the score definition that matches Table 5), once with the obstacle sum over the observed
 #! readings (`observed`, navfleet's default) and once over every cast ray (`all_rays`). The greedy

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-#! Time to solve over seeds (issue 14, docs/benchmarks.md "Time to solve"): runs
+#! Time to solve over seeds (docs/benchmarks.md "Time to solve"): runs
 #! `launcher --actors 2 ARGS... --set run.seed=K` for K = 1..SEEDS, each capped at MAX_SECONDS,
 #! and prints one markdown row per seed (time to the stop line, env steps, updates/s, the best
 #! evaluation, the last training episode length, the evaluation's CPU cost per greedy step and

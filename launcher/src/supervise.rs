@@ -681,7 +681,7 @@ impl Supervisor {
     /// logs into tb/); returns the stop condition they meet, if any. Between samples, every
     /// loop turn ([`CHILD_CHECK`]) still checks the stop conditions on fresh counters, so a run
     /// stops within about 0.35 s (the learner publishes every 250 ms) of meeting its target
-    /// instead of up to a second later (issue 14: time to solve).
+    /// instead of up to a second later (a solved run's time to solve counts it).
     fn sample_counters(&mut self, reader: &mut CountersReader<Ipc>) -> Result<Option<String>> {
         let counters = reader.poll().context("reading the run's counters")?;
         let counters = self.trusted(counters);

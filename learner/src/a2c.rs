@@ -232,7 +232,7 @@ impl A2c {
         let ent = entropy.mean(Kind::Float);
         let loss = &policy_loss + self.cfg.value_coef * &value_loss - self.cfg.entropy_coef * &ent;
 
-        // 6. The guard: a non-finite or exploding loss changes nothing (issue 11); the batch's
+        // 6. The guard: a non-finite or exploding loss changes nothing (`guard.rs`); the batch's
         //    segments are consumed either way (on-policy data is not worth keeping).
         let loss_value = loss.double_value(&[]);
         if let Err(reason) = check_loss(loss_value, max_loss) {

@@ -146,7 +146,7 @@ impl Dqn {
         let b = &self.batch;
         // 2. Huber loss between Q(s, a) and the (Double) DQN target.
         let (loss, q_sa) = self.loss(&b.obs, &b.action, &b.reward, &b.discount, &b.next_obs);
-        // 3. The guard: a non-finite or exploding loss changes nothing (issue 11).
+        // 3. The guard: a non-finite or exploding loss changes nothing (`guard.rs`).
         let loss_value = loss.double_value(&[]);
         check_loss(loss_value, max_loss).map_err(|r| (r, loss_value))?;
         // 4. Backprop, clip the global gradient norm, Adam step.

@@ -1,4 +1,4 @@
-//! The learner's numerical guards (issue 11, item 3): the loss check an algorithm runs before
+//! The learner's numerical guards: the loss check an algorithm runs before
 //! its backward pass, the check of weights before they are published or checkpointed, and the
 //! counters of skipped updates, rollbacks and refused exports.
 //!

@@ -1,7 +1,7 @@
 //! A2C's segment assembly: the transition stream cut into per-(actor, env) segments of T
 //! consecutive steps. It runs where the records are staged (the ingest thread, under the staging
 //! lock: [`crate::ingest::IngestHandle::with_segments`]), so the update thread only moves finished
-//! segments ([`SegmentQueue`]) and never copies a transition (issue 13: the A2C update is short,
+//! segments ([`SegmentQueue`]) and never copies a transition (the A2C update is short,
 //! 1.5-3 ms, and per-record assembly on its thread cost it several per cent).
 
 use std::collections::{HashMap, VecDeque};

@@ -219,7 +219,7 @@ pub struct Counters {
     /// Learner: the signs of learning going wrong that hold now, bits of [`learning`]
     /// (0 for actors).
     pub learning_flags: u32,
-    // v2 (issue 11, numerical guards): appended so the fields above keep their offsets.
+    // v2 (the numerical guards): appended so the fields above keep their offsets.
     /// Learner: transitions refused by record validation (out-of-range or non-finite fields,
     /// per reason in `metrics.jsonl`); not part of `refused`, which counts transport refusals.
     pub refused_invalid: u64,

@@ -18,7 +18,7 @@ pub use crate::{read_json, TempDir};
 
 /// `--set`s of a small, fast training run: tiny network and batch, short warm-up, few envs, no
 /// periodic evaluation or target (`launcher train` and `launcher sweep` tests). The replay ratio
-/// is pinned at 16 env steps per update (the default's before issue 14): the tests' step budgets
+/// is pinned at 16 env steps per update (the default's before the fast regime): the tests' step budgets
 /// are sized for that pace, and at the default's 64 a budget like hostile_peer's 150,000 steps
 /// runs out in ~3 s, before the test has looked at the run.
 pub const FAST_TRAIN: &[&str] = &[

@@ -1,4 +1,4 @@
-//! Issue 11, trust boundary: a hostile peer that read a live run's files (`run.json`'s prefix and
+//! The trust boundary: a hostile peer that read a live run's files (`run.json`'s prefix and
 //! config hash) cannot steer or pollute it. During a real short training run started by the
 //! launcher, `iox-peer forge` sends forged transitions, a forged learner `Counters` record (huge
 //! incarnation, eval success 1: the measured attack that stopped a run with "target reached"),

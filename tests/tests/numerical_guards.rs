@@ -1,4 +1,4 @@
-//! Issue 11, numerical guards, with the real binaries: a NaN-inducing learning rate
+//! The numerical guards, with the real binaries: a NaN-inducing learning rate
 //! (`learner.dqn.lr = 1e12`, which before the guards gave NaN weights from version ~500 on, 12
 //! actor restarts in 25 s, zero env steps/s and a final checkpoint full of NaN) is guarded: no
 //! actor restarts, env steps keep flowing, the run ends normally (or, with the default rollback

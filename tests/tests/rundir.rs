@@ -1,4 +1,4 @@
-//! Run directories and leftovers (issue 11, items 5, 6 and 7), with the real binaries: a run
+//! Run directories and leftovers, with the real binaries: a run
 //! directory is locked by its launcher and never silently reused, `--resume` takes the config from
 //! the run directory and needs a checkpoint, `launcher clean` removes the shared-memory files of
 //! dead runs only, `launcher` warns about them at start, and every node lives under the per-user

@@ -1,4 +1,4 @@
-//! `[learner.guard]`: the learner's numerical guards (issue 11, item 3): the magnitude bound on
+//! `[learner.guard]`: the learner's numerical guards: the magnitude bound on
 //! ingested values, when a loss skips its update, when skips roll the networks back to the last
 //! good snapshot, and which weights may never be published.
 
@@ -26,7 +26,7 @@ pub struct GuardConfig {
     /// A loss above this (or non-finite) skips its update: no backward pass, no optimizer step.
     /// The Huber loss of DQN grows linearly with the TD error and A2C's value loss with its
     /// square; with rewards of at most a few hundred and gamma 0.995 neither comes near 1e10
-    /// unless training diverges (issue 11 measured 1.8e8 at `lr = 10` and NaN at `lr = 1e12`).
+    /// unless training diverges (a run measured 1.8e8 at `lr = 10` and NaN at `lr = 1e12`).
     /// In (0, [`MAX_GUARD_BOUND`]]. Default 1e10.
     pub max_loss: f64,
     /// Skipped updates in a row after which the networks and the optimizer roll back to the

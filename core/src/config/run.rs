@@ -638,7 +638,7 @@ mod tests {
         assert_eq!(c.env.num_actions(), 5);
         assert_eq!(c.learner.algo, crate::config::Algo::Dqn);
         assert_eq!(c.learner.network.hidden, vec![256, 256, 256]);
-        // The fast regime (issue 14, configs/default.toml): 64 env steps per update, lr 1e-3,
+        // The fast regime (configs/default.toml): 64 env steps per update, lr 1e-3,
         // batch 128, an evaluation every 1.5 s.
         assert_eq!(c.learner.dqn.batch_size, 128);
         assert_eq!(c.learner.dqn.lr, 1e-3);

@@ -234,7 +234,7 @@ fn forward_as(layers: &[nn::Linear], x: &Tensor, kind: Kind) -> Tensor {
     h.to_kind(Kind::Float)
 }
 
-/// The bare loop in bfloat16 (issue 14): `mixed` keeps fp32 master weights, fp32 Adam and an fp32
+/// The bare loop in bfloat16: `mixed` keeps fp32 master weights, fp32 Adam and an fp32
 /// loss, with the forward and backward matmuls in bf16 (autocast's recipe); otherwise everything
 /// (weights, activations, gradients, Adam's moments) is bf16, the fastest it can be. On CPUs with
 /// AVX-512 BF16 or AMX, oneDNN runs bf16 matmuls natively; elsewhere they are converted.

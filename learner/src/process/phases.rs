@@ -1,4 +1,4 @@
-//! Where the learner's time goes (issue 14): wall time of the main thread per phase of the
+//! Where the learner's time goes: wall time of the main thread per phase of the
 //! training loop, and CPU time per thread, over each metrics window, as `time_*` and `cpu_*`
 //! fields of `metrics.jsonl` (docs/metrics.md).
 //!

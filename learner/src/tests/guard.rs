@@ -1,4 +1,4 @@
-//! The numerical guards (issue 11): a diverging learner (a huge learning rate) skips its bad
+//! The numerical guards: a diverging learner (a huge learning rate) skips its bad
 //! updates and rolls back, never exports or checkpoints non-finite weights, and gives up after
 //! `max_rollbacks`; poisoned weights are refused at export and at checkpoint time; a checkpoint
 //! with non-finite weights is refused at resume.

@@ -29,7 +29,7 @@ pub enum ProgressAcrossTargets {
     /// d_{t-1} stays the old target's distance at the reach: the step after a reach pays back
     /// gain x the new target's distance, so over an episode R_d telescopes to gain x (first
     /// distance - last distance) and each target nets about R_g (the reading that would explain
-    /// Table 5's ~200 points per target; issue 13).
+    /// Table 5's ~200 points per target).
     Carry,
 }
 
