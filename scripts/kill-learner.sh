@@ -7,7 +7,7 @@
 #! (docs/benchmarks.md, "Learning that holds"). Keeps every run in a temp dir.
 #!
 #! Usage: scripts/kill-learner.sh SEEDS KILL_AT MAX_SECONDS [LAUNCHER ARGS...]
-#!   scripts/kill-learner.sh 5 25 50
+#!   scripts/kill-learner.sh 5 25 50   (KILL_AT well past the 5 s metrics interval: see runlog.py)
 #! Needs the release build (LAUNCHER=PATH picks another launcher; it runs the binaries beside it).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -30,22 +30,12 @@ for seed in $(seq 1 "$seeds"); do
     done
     wait "$launcher" || true
     python3 - "$d" "$seed" <<'PY'
-import json, sys
+import sys
+sys.path.insert(0, "scripts")
+from runlog import by_incarnation
 d, seed = sys.argv[1], sys.argv[2]
-inc, last = [], float("inf")
-for l in open(f"{d}/metrics.jsonl"):
-    m = json.loads(l)
-    if m["time_s"] < last:
-        inc.append([])
-    last = m["time_s"]
-    inc[-1].append(m)
-evals, last = [], float("inf")
-for l in open(f"{d}/evals.jsonl"):
-    e = json.loads(l)
-    if e["time_s"] < last:
-        evals.append([])
-    last = e["time_s"]
-    evals[-1].append(e["success_rate"])
+inc = by_incarnation(f"{d}/metrics.jsonl")
+evals = [[e["success_rate"] for e in es] for es in by_incarnation(f"{d}/evals.jsonl")]
 resumed = [l.strip() for l in open(f"{d}/logs/learner.err") if "resuming from" in l]
 print(f"\n## seed {seed}: {len(inc)} learner incarnations; {resumed[-1] if resumed else 'no resume'}\n")
 print("| incarnation | t (s) | updates | env steps | loss | mean Q | rollbacks | skipped | flags |")

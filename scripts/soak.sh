@@ -132,21 +132,12 @@ def slope(kind):
     k = sum((p[0] - mx) * (p[1] - my) for p in pts) / max(1e-9, sum((p[0] - mx) ** 2 for p in pts))
     return pts[0][1], pts[-1][1], k * 3600
 shm = [int(r["shm_files"]) for r in csv.DictReader(open(f"{soak}/shm.csv"))]
-# Learning across the kills: metrics.jsonl and evals.jsonl split by learner incarnation (each
-# new one restarts time_s).
-def by_incarnation(name):
-    out, last = [], float("inf")
-    for l in open(f"{run}/{name}"):
-        if not l.strip():
-            continue
-        m = json.loads(l)
-        if m["time_s"] < last:
-            out.append([])
-        last = m["time_s"]
-        out[-1].append(m)
-    return out
+# Learning across the kills: metrics.jsonl and evals.jsonl split by learner incarnation.
 import statistics
-metrics_inc, evals_inc = by_incarnation("metrics.jsonl"), by_incarnation("evals.jsonl")
+sys.path.insert(0, "scripts")
+from runlog import by_incarnation
+metrics_inc = by_incarnation(f"{run}/metrics.jsonl")
+evals_inc = by_incarnation(f"{run}/evals.jsonl")
 learning_rows = []
 for i, ms in enumerate(metrics_inc):
     qs = [m["mean_q"] for m in ms if m.get("mean_q") is not None]

@@ -807,8 +807,8 @@ impl Supervisor {
             // end, every one raised during the run with when it was first seen, and the values.
             "learning": {
                 "flags_at_end": proto::learning::names(last.learning_flags),
-                "raised": self.meter.learning_seen.iter().map(|(bit, t)| serde_json::json!({
-                    "signal": proto::learning::names(*bit).first().copied().unwrap_or("?"),
+                "raised": self.meter.learning_seen.iter().map(|(name, t)| serde_json::json!({
+                    "signal": name,
                     "first_seen_s": t,
                 })).collect::<Vec<_>>(),
                 "mean_value": finite(last.mean_value),
@@ -894,12 +894,7 @@ fn stop_condition(r: &RunSection, s: &Summary, t: f64) -> Option<String> {
     if r.max_episodes > 0 && s.learner_episodes >= r.max_episodes {
         return Some(format!("run.max_episodes = {} reached", r.max_episodes));
     }
-    if r.target_success > 0.0
-        && s.eval_success.is_finite()
-        && s.eval_success as f64 >= r.target_success
-        && (r.target_episode_len <= 0.0
-            || (s.ep_len.is_finite() && s.ep_len as f64 >= r.target_episode_len))
-    {
+    if r.target_met(s.eval_success as f64, s.ep_len as f64) {
         return Some(format!(
             "target reached: eval success {:.3} >= {} and mean episode length {:.1} >= {} after {t:.1} s",
             s.eval_success, r.target_success, s.ep_len, r.target_episode_len
@@ -928,9 +923,9 @@ struct Meter {
     title: &'static str,
     window: Vec<Rates>,
     throughput_log: File,
-    /// Every learning signal the learner raised during the run (bits of `proto::learning`),
+    /// Every learning signal the learner raised during the run (`proto::learning::ALL` names),
     /// with the first time each was seen.
-    learning_seen: Vec<(u32, f64)>,
+    learning_seen: Vec<(&'static str, f64)>,
 }
 
 impl Meter {
@@ -974,12 +969,9 @@ impl Meter {
         }
         let _ = writeln!(self.throughput_log, "{}", throughput_record(&s, t));
         self.screen.show(&s, t, self.title);
-        for bit in [
-            proto::learning::VALUE_ABOVE_BOUND,
-            proto::learning::EVAL_COLLAPSE,
-        ] {
-            if s.learning_flags & bit != 0 && !self.learning_seen.iter().any(|(b, _)| *b == bit) {
-                self.learning_seen.push((bit, t));
+        for (bit, name) in proto::learning::ALL {
+            if s.learning_flags & bit != 0 && !self.learning_seen.iter().any(|(n, _)| *n == name) {
+                self.learning_seen.push((name, t));
             }
         }
         self.last = s.clone();
@@ -1068,6 +1060,22 @@ fn parse_key_values(text: &str) -> serde_json::Map<String, serde_json::Value> {
 /// `launcher stats`: attach to a running system and print its counters.
 pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
     let (rec, cfg) = rundir::load(dir)?;
+    let result = show_stats(dir, &rec, &cfg, once, interval);
+    // Its node is dropped by now. Attaching created the run's iceoryx2 management file; a run
+    // that is over (no live node, no launcher holding its claim) would keep it for ever, so
+    // its files go as `launcher clean` would remove them. A live run refuses and keeps all.
+    let _ = proto::leftovers::remove_dead(&rec.prefix);
+    result
+}
+
+/// [`stats`] while attached to the run.
+fn show_stats(
+    dir: &Path,
+    rec: &rundir::RunRecord,
+    cfg: &RunConfig,
+    once: bool,
+    interval: Duration,
+) -> Result<()> {
     let limits = proto::Limits::with_max_actors(cfg.run.max_actors as usize);
     let node =
         proto::create_node::<Ipc>(&rec.prefix, "stats").context("creating an iceoryx2 node")?;

@@ -250,16 +250,18 @@ pub mod learning {
     /// that was good has collapsed.
     pub const EVAL_COLLAPSE: u32 = 2;
 
-    /// The flags' names, for messages and JSON (`value_above_bound`, `eval_collapse`).
+    /// Every signal with its name, for messages and JSON.
+    pub const ALL: [(u32, &str); 2] = [
+        (VALUE_ABOVE_BOUND, "value_above_bound"),
+        (EVAL_COLLAPSE, "eval_collapse"),
+    ];
+
+    /// The names of the signals set in `flags`, in [`ALL`]'s order.
     pub fn names(flags: u32) -> Vec<&'static str> {
-        let mut v = Vec::new();
-        if flags & VALUE_ABOVE_BOUND != 0 {
-            v.push("value_above_bound");
-        }
-        if flags & EVAL_COLLAPSE != 0 {
-            v.push("eval_collapse");
-        }
-        v
+        ALL.iter()
+            .filter(|(bit, _)| flags & bit != 0)
+            .map(|(_, name)| *name)
+            .collect()
     }
 }
 

@@ -163,6 +163,11 @@ impl RunCounters {
         if let Some(n) = self.node.take() {
             if mine {
                 drop(ManuallyDrop::into_inner(n));
+                // Attaching created the run's iceoryx2 management file; a run that is over
+                // (no live node, no launcher holding its claim) would keep it for ever, so its
+                // files go as `launcher clean` would remove them. A live run refuses and keeps
+                // all of them.
+                let _ = proto::leftovers::remove_dead(&self.prefix);
             }
         }
     }

@@ -108,6 +108,18 @@ pub const MAX_NUM_ENVS: usize = 4096;
 /// one evaluation's step count (targets x steps) within u64 and a trajectory log within memory.
 pub const MAX_EVAL_COUNT: u32 = 1_000_000;
 
+impl RunSection {
+    /// Whether an evaluation's success rate and the training episodes' mean length meet the
+    /// run's target (`target_success`, qualified by `target_episode_len`): never when the target
+    /// is off or a value is unknown (NaN). The one rule for the launcher, which stops the run on
+    /// it, and the learner, which keeps the weights that met it, so the two cannot disagree.
+    pub fn target_met(&self, eval_success: f64, ep_len: f64) -> bool {
+        self.target_success > 0.0
+            && eval_success >= self.target_success
+            && (self.target_episode_len <= 0.0 || ep_len >= self.target_episode_len)
+    }
+}
+
 impl Default for RunSection {
     fn default() -> Self {
         Self {
@@ -625,6 +637,20 @@ fn first_line(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_target_is_met_only_when_on_and_both_values_reach_it() {
+        let mut r = RunSection::default();
+        assert!(!r.target_met(1.0, 500.0), "off by default");
+        r.target_success = 0.99;
+        assert!(r.target_met(0.99, f64::NAN), "no episode-length half");
+        assert!(!r.target_met(0.98, 500.0));
+        assert!(!r.target_met(f64::NAN, 500.0));
+        r.target_episode_len = 495.0;
+        assert!(r.target_met(1.0, 495.0));
+        assert!(!r.target_met(1.0, 494.9));
+        assert!(!r.target_met(1.0, f64::NAN), "unknown length");
+    }
 
     #[test]
     fn the_embedded_default_parses_validates_and_is_001_a1_dqn() {

@@ -584,19 +584,16 @@ impl LearnerProcess {
     }
 
     /// Keeps the weights of the latest evaluation when they meet the run's target with the
-    /// training episodes' mean length `ep_len` (the launcher's rule, `run.target_success` and
-    /// `run.target_episode_len`, on the values the next counters carry): written once per
-    /// evaluation as `checkpoints/target-*` with `target.json` naming it and the evaluation.
+    /// training episodes' mean length `ep_len` (the launcher's rule, `RunSection::target_met`,
+    /// on the very values the next counters carry: the evaluation's success as published, an
+    /// f32): written once per evaluation as `checkpoints/target-*` with `target.json` naming it
+    /// and the evaluation.
     fn keep_if_target_met(&mut self, ep_len: f32) -> Result<()> {
-        let r = &self.cfg.run;
         let Some(e) = &self.eval.latest else {
             return Ok(());
         };
-        let success = e.line["success_rate"].as_f64().unwrap_or(f64::NAN);
-        let met = r.target_success > 0.0
-            && success >= r.target_success
-            && (r.target_episode_len <= 0.0
-                || (ep_len.is_finite() && ep_len as f64 >= r.target_episode_len));
+        let success = self.eval.success;
+        let met = self.cfg.run.target_met(success as f64, ep_len as f64);
         if !met || self.kept_eval == Some(e.index) {
             return Ok(());
         }
