@@ -2,10 +2,6 @@
 //! dependencies as the workspace `Cargo.lock` pins them, `rustc -V`, and the libtorch that
 //! `LIBTORCH` points the build (and so the learner's rpath) at. Nothing of that fails the build: an
 //! unknown fact is recorded as "unknown (why)".
-//!
-//! It also generates the ONNX protobuf types for `launcher export` (launcher/src/export/onnx.rs)
-//! from the vendored `proto/onnx.proto` with prost-build, with protox as the protobuf compiler, so
-//! building needs no `protoc`; a schema that does not compile fails the build, naming the error.
 
 use std::path::Path;
 
@@ -14,7 +10,6 @@ const CORE_CRATES: [&str; 4] = ["iceoryx2", "rapier2d", "tch", "nalgebra"];
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
-    onnx_types();
     let manifest = std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| ".".into());
     let lock = Path::new(&manifest).join("../Cargo.lock");
     println!("cargo:rerun-if-changed={}", lock.display());
@@ -70,21 +65,6 @@ fn main() {
     println!("cargo:rustc-env=NAVFLEET_LIBTORCH_VERSION={version}");
     println!("cargo:rustc-env=NAVFLEET_LIBTORCH_STAMP={stamp}");
     println!("cargo:rustc-env=NAVFLEET_LIBTORCH_DIR={dir}");
-}
-
-/// `$OUT_DIR/onnx.rs`: prost types of `package onnx`.
-fn onnx_types() {
-    println!("cargo:rerun-if-changed=proto/onnx.proto");
-    let generated = protox::compile(["onnx.proto"], ["proto"])
-        .map_err(|e| e.to_string())
-        .and_then(|fds| {
-            prost_build::Config::new()
-                .compile_fds(fds)
-                .map_err(|e| e.to_string())
-        });
-    if let Err(e) = generated {
-        panic!("generating the ONNX types from proto/onnx.proto: {e}");
-    }
 }
 
 /// Every version of package `name` in a `Cargo.lock` text, joined by ", " (None: not there).

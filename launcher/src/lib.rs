@@ -1,22 +1,20 @@
-//! The launcher's library: resolving a run's configuration, laying out its run directory,
-//! supervising the learner and the actors, and showing (or attaching to) live counters.
+//! The launcher's library: resolving a run's configuration, creating and locking its run
+//! directory, starting and supervising the learner, the actors and the bridge, joining actor
+//! hosts, sweeps, and showing (or attaching to) live counters.
+//!
+//! It owns the processes of a run. What only reads a run's files (checkpoints, evaluation, plots,
+//! animation, TensorBoard, export) is `navfleet_runs`, which the CLI calls; the learner's
+//! training and the actors' rollouts are their own crates, started here as child processes.
 
-pub mod animate;
 pub mod clean;
 pub mod display;
-pub(crate) mod draw;
-pub mod eval;
-pub mod export;
 pub mod join;
-pub mod plot;
 pub(crate) mod provenance;
-pub mod render;
 pub mod rundir;
 pub(crate) mod secret;
 pub(crate) mod slot;
 pub mod supervise;
 pub mod sweep;
-pub mod tensorboard;
 pub(crate) mod trusted;
 
 use anyhow::{Context, Result};

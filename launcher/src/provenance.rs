@@ -1,33 +1,16 @@
-//! The reproducibility record of `run.json` (as Sample Factory keeps one): the git state of the
-//! checkout the launcher ran in (revision, dirty, `git diff HEAD`), the versions of the core
-//! crates and of rustc (fixed at build time by `launcher/build.rs` from the workspace
-//! `Cargo.lock`), the libtorch the build links, and the CPU. Nothing here fails a launch: what
-//! cannot be found is recorded as unknown, with the reason.
+//! Gathers the reproducibility record of `run.json` (as Sample Factory keeps one; its types are
+//! `navfleet_runs::record`'s): the git state of the checkout the launcher ran in (revision,
+//! dirty, `git diff HEAD`), the versions of the core crates and of rustc (fixed at build time by
+//! `launcher/build.rs` from the workspace `Cargo.lock`), the libtorch the build links, and the
+//! CPU. Nothing here fails a launch: what cannot be found is recorded as unknown, with the
+//! reason.
 
-use serde::{Deserialize, Serialize};
+use navfleet_runs::record::{Cpu, GitState, Libtorch, Versions};
 use std::path::Path;
 
 /// A diff longer than this is cut (with a note saying how much was kept) so run.json stays small
 /// enough to read on every `launcher stats` attach.
 const MAX_DIFF_BYTES: usize = 1 << 20;
-
-/// The checkout's state at launch.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub(crate) struct GitState {
-    /// The checkout's top-level directory (`git rev-parse --show-toplevel`), "" if unknown.
-    pub(crate) checkout: String,
-    /// `git rev-parse HEAD`, or "unknown".
-    pub(crate) revision: String,
-    /// Whether `git status --porcelain` lists anything (untracked files included).
-    pub(crate) dirty: bool,
-    /// `git diff HEAD` (tracked files, staged or not), "clean" when empty, "unknown" without git.
-    pub(crate) diff: String,
-    /// Untracked files (`git ls-files --others --exclude-standard`), which the diff leaves out.
-    pub(crate) untracked: Vec<String>,
-    /// Why the rest is unknown (not a git checkout, git missing), if it is.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub(crate) error: Option<String>,
-}
 
 /// Runs `git -C dir args`; stdout on success, else a message naming the command.
 fn git(dir: &Path, args: &[&str]) -> Result<String, String> {
@@ -48,50 +31,48 @@ fn git(dir: &Path, args: &[&str]) -> Result<String, String> {
     }
 }
 
-impl GitState {
-    /// The state of the git checkout holding `dir`.
-    pub(crate) fn capture(dir: &Path) -> Self {
-        let revision = match git(dir, &["rev-parse", "HEAD"]) {
-            Ok(r) => r.trim().to_string(),
-            Err(e) => {
-                return Self {
-                    revision: "unknown".into(),
-                    diff: "unknown".into(),
-                    error: Some(e),
-                    ..Self::default()
-                }
+/// The state of the git checkout holding `dir`.
+pub(crate) fn git_state(dir: &Path) -> GitState {
+    let revision = match git(dir, &["rev-parse", "HEAD"]) {
+        Ok(r) => r.trim().to_string(),
+        Err(e) => {
+            return GitState {
+                revision: "unknown".into(),
+                diff: "unknown".into(),
+                error: Some(e),
+                ..GitState::default()
             }
-        };
-        let mut errors = Vec::new();
-        let mut ok_or_note = |r: Result<String, String>| {
-            r.unwrap_or_else(|e| {
-                errors.push(e);
-                String::new()
-            })
-        };
-        let checkout = ok_or_note(git(dir, &["rev-parse", "--show-toplevel"]))
-            .trim()
-            .to_string();
-        let dirty = !ok_or_note(git(dir, &["status", "--porcelain"]))
-            .trim()
-            .is_empty();
-        let diff = ok_or_note(git(dir, &["diff", "HEAD", "--no-color", "--no-ext-diff"]));
-        let untracked = ok_or_note(git(dir, &["ls-files", "--others", "--exclude-standard"]))
-            .lines()
-            .map(str::to_string)
-            .collect();
-        Self {
-            checkout,
-            revision,
-            dirty,
-            diff: if diff.is_empty() {
-                "clean".into()
-            } else {
-                truncated(diff, MAX_DIFF_BYTES)
-            },
-            untracked,
-            error: (!errors.is_empty()).then(|| errors.join("; ")),
         }
+    };
+    let mut errors = Vec::new();
+    let mut ok_or_note = |r: Result<String, String>| {
+        r.unwrap_or_else(|e| {
+            errors.push(e);
+            String::new()
+        })
+    };
+    let checkout = ok_or_note(git(dir, &["rev-parse", "--show-toplevel"]))
+        .trim()
+        .to_string();
+    let dirty = !ok_or_note(git(dir, &["status", "--porcelain"]))
+        .trim()
+        .is_empty();
+    let diff = ok_or_note(git(dir, &["diff", "HEAD", "--no-color", "--no-ext-diff"]));
+    let untracked = ok_or_note(git(dir, &["ls-files", "--others", "--exclude-standard"]))
+        .lines()
+        .map(str::to_string)
+        .collect();
+    GitState {
+        checkout,
+        revision,
+        dirty,
+        diff: if diff.is_empty() {
+            "clean".into()
+        } else {
+            truncated(diff, MAX_DIFF_BYTES)
+        },
+        untracked,
+        error: (!errors.is_empty()).then(|| errors.join("; ")),
     }
 }
 
@@ -112,100 +93,58 @@ fn truncated(mut text: String, max: usize) -> String {
     text
 }
 
-/// Versions of navfleet, rustc and the core dependencies, fixed at build time.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub(crate) struct Versions {
-    /// The workspace version (`CARGO_PKG_VERSION`).
-    pub(crate) navfleet: String,
-    /// `rustc -V` of the build.
-    pub(crate) rustc: String,
-    /// From the workspace `Cargo.lock` (several versions of one crate are joined by ", ").
-    pub(crate) iceoryx2: String,
-    pub(crate) rapier2d: String,
-    pub(crate) tch: String,
-    pub(crate) nalgebra: String,
-}
-
-impl Versions {
-    /// The versions this binary was built with.
-    pub(crate) fn of_build() -> Self {
-        Self {
-            navfleet: env!("CARGO_PKG_VERSION").into(),
-            rustc: env!("NAVFLEET_RUSTC_VERSION").into(),
-            iceoryx2: env!("NAVFLEET_VERSION_ICEORYX2").into(),
-            rapier2d: env!("NAVFLEET_VERSION_RAPIER2D").into(),
-            tch: env!("NAVFLEET_VERSION_TCH").into(),
-            nalgebra: env!("NAVFLEET_VERSION_NALGEBRA").into(),
-        }
+/// The versions this binary was built with.
+pub(crate) fn versions_of_build() -> Versions {
+    Versions {
+        navfleet: env!("CARGO_PKG_VERSION").into(),
+        rustc: env!("NAVFLEET_RUSTC_VERSION").into(),
+        iceoryx2: env!("NAVFLEET_VERSION_ICEORYX2").into(),
+        rapier2d: env!("NAVFLEET_VERSION_RAPIER2D").into(),
+        tch: env!("NAVFLEET_VERSION_TCH").into(),
+        nalgebra: env!("NAVFLEET_VERSION_NALGEBRA").into(),
     }
 }
 
-/// The libtorch the workspace build links the learner against: the one `LIBTORCH` named when
-/// the launcher was built (the launcher itself links no libtorch; one `cargo build` builds both
-/// with the same environment, and the learner's rpath points at the same directory).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub(crate) struct Libtorch {
-    /// `MAJOR.MINOR.PATCH` from its `include/torch/headeronly/version.h`, or "unknown (why)".
-    pub(crate) version: String,
-    /// The `.complete` stamp scripts/bootstrap-libtorch.sh leaves (how it was assembled), or
-    /// "none".
-    pub(crate) bootstrap: String,
-    /// Its directory at build time ("" if `LIBTORCH` was unset).
-    pub(crate) path: String,
-}
-
-impl Libtorch {
-    /// The libtorch of this build.
-    pub(crate) fn of_build() -> Self {
-        Self {
-            version: env!("NAVFLEET_LIBTORCH_VERSION").into(),
-            bootstrap: env!("NAVFLEET_LIBTORCH_STAMP").into(),
-            path: env!("NAVFLEET_LIBTORCH_DIR").into(),
-        }
+/// The libtorch of this build: the one `LIBTORCH` named when the launcher was built (the
+/// launcher itself links no libtorch; one `cargo build` builds both with the same environment,
+/// and the learner's rpath points at the same directory).
+pub(crate) fn libtorch_of_build() -> Libtorch {
+    Libtorch {
+        version: env!("NAVFLEET_LIBTORCH_VERSION").into(),
+        bootstrap: env!("NAVFLEET_LIBTORCH_STAMP").into(),
+        path: env!("NAVFLEET_LIBTORCH_DIR").into(),
     }
 }
 
-/// The machine's CPU.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub(crate) struct Cpu {
-    /// The first `model name` of /proc/cpuinfo, or "unknown".
-    pub(crate) model: String,
-    /// Logical cores: `processor` entries of /proc/cpuinfo (else what the OS lets this process
-    /// use).
-    pub(crate) logical_cores: usize,
+/// This machine's CPU.
+pub(crate) fn cpu() -> Cpu {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    cpu_from_cpuinfo(&info)
 }
 
-impl Cpu {
-    /// This machine's CPU.
-    pub(crate) fn capture() -> Self {
-        let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-        Self::from_cpuinfo(&info)
+fn cpu_from_cpuinfo(info: &str) -> Cpu {
+    fn field(l: &str) -> Option<(&str, &str)> {
+        l.split_once(':').map(|(k, v)| (k.trim(), v.trim()))
     }
-
-    fn from_cpuinfo(info: &str) -> Self {
-        fn field(l: &str) -> Option<(&str, &str)> {
-            l.split_once(':').map(|(k, v)| (k.trim(), v.trim()))
-        }
-        let model = info
-            .lines()
-            .filter_map(field)
-            .find(|(k, _)| *k == "model name")
-            .map(|(_, v)| v.to_string())
-            .unwrap_or_else(|| "unknown".into());
-        let listed = info
-            .lines()
-            .filter_map(field)
-            .filter(|(k, _)| *k == "processor")
-            .count();
-        let logical_cores = if listed > 0 {
-            listed
-        } else {
-            std::thread::available_parallelism().map_or(0, |n| n.get())
-        };
-        Self {
-            model,
-            logical_cores,
-        }
+    let model = info
+        .lines()
+        .filter_map(field)
+        .find(|(k, _)| *k == "model name")
+        .map(|(_, v)| v.to_string())
+        .unwrap_or_else(|| "unknown".into());
+    let listed = info
+        .lines()
+        .filter_map(field)
+        .filter(|(k, _)| *k == "processor")
+        .count();
+    let logical_cores = if listed > 0 {
+        listed
+    } else {
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    };
+    Cpu {
+        model,
+        logical_cores,
     }
 }
 
@@ -217,7 +156,7 @@ mod tests {
     fn outside_a_checkout_the_git_state_is_unknown_with_the_reason() {
         let dir = std::env::temp_dir().join(format!("navfleet-provenance-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let g = GitState::capture(&dir);
+        let g = git_state(&dir);
         let _ = std::fs::remove_dir_all(&dir);
         // The temp dir lies outside any git checkout on our machines and CI's.
         assert_eq!(
@@ -235,7 +174,7 @@ mod tests {
 
     #[test]
     fn the_launchers_own_checkout_has_a_revision_and_a_diff_or_clean() {
-        let g = GitState::capture(Path::new(env!("CARGO_MANIFEST_DIR")));
+        let g = git_state(Path::new(env!("CARGO_MANIFEST_DIR")));
         assert_eq!(g.error, None, "{g:?}");
         assert!(
             g.revision.len() == 40 && g.revision.chars().all(|c| c.is_ascii_hexdigit()),
@@ -262,17 +201,17 @@ mod tests {
     fn cpuinfo_gives_the_model_and_the_logical_cores() {
         let info = "processor\t: 0\nmodel name\t: Example CPU @ 2.0GHz\nflags\t: a b\n\n\
                     processor\t: 1\nmodel name\t: Example CPU @ 2.0GHz\n";
-        let c = Cpu::from_cpuinfo(info);
+        let c = cpu_from_cpuinfo(info);
         assert_eq!(c.model, "Example CPU @ 2.0GHz");
         assert_eq!(c.logical_cores, 2);
-        let none = Cpu::from_cpuinfo("");
+        let none = cpu_from_cpuinfo("");
         assert_eq!(none.model, "unknown");
         assert!(none.logical_cores >= 1);
     }
 
     #[test]
     fn versions_come_from_the_lock_file_and_the_build() {
-        let v = Versions::of_build();
+        let v = versions_of_build();
         let lock = include_str!("../../Cargo.lock");
         for (name, got) in [("iceoryx2", &v.iceoryx2), ("tch", &v.tch)] {
             assert!(

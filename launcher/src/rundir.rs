@@ -10,12 +10,12 @@
 //! ([`RESUME_OVERRIDABLE`]), refuses `--config`/`--env`, and needs a `ckpt-*` checkpoint.
 //! Commands that only read a run (`stats`, `eval`, `tb`, `plot`) take no lock.
 
-use crate::provenance::{Cpu, GitState, Libtorch, Versions};
+use crate::provenance;
 use crate::ConfigArgs;
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
 use navfleet_protocol::leftovers::RunClaim;
-use serde::{Deserialize, Serialize};
+use navfleet_runs::record::{LaunchRecord, RunRecord};
 use std::fs::{File, TryLockError};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -29,73 +29,6 @@ pub const RESUME_OVERRIDABLE: &[&str] = &[
     "run.target_success",
     "run.target_episode_len",
 ];
-
-/// `run.json`: what another terminal needs to attach, and what reproduces the run.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub(crate) struct RunRecord {
-    /// Run name (from the config).
-    pub(crate) name: String,
-    /// iceoryx2 prefix of every resource of the run.
-    pub(crate) prefix: String,
-    /// Root seed.
-    pub(crate) seed: u64,
-    /// Number of actors.
-    pub(crate) actors: u32,
-    /// Hash of the resolved config.
-    pub(crate) config_hash: String,
-    /// `git rev-parse HEAD` of the checkout the launcher ran from (or "unknown").
-    pub(crate) git_revision: String,
-    /// Whether the work tree had uncommitted changes.
-    pub(crate) git_dirty: bool,
-    /// Launch time, s since the Unix epoch.
-    pub(crate) started_unix_s: f64,
-    /// The launcher's pid.
-    pub(crate) launcher_pid: u32,
-    /// The command line.
-    pub(crate) command: Vec<String>,
-    /// Mode: "train" or "bench".
-    pub(crate) mode: String,
-    /// The checkout's revision, dirty flag and `git diff HEAD` (or why unknown). Absent from
-    /// the run.json of older runs, hence the defaults.
-    #[serde(default)]
-    pub(crate) git: GitState,
-    /// navfleet, rustc and core crate versions of the build.
-    #[serde(default)]
-    pub(crate) versions: Versions,
-    /// The libtorch the build links the learner against.
-    #[serde(default)]
-    pub(crate) libtorch: Libtorch,
-    /// The machine's CPU.
-    #[serde(default)]
-    pub(crate) cpu: Cpu,
-    /// Every launch of the run in order: the first, then one per `--resume`. The top-level
-    /// `prefix`, `launcher_pid`, `started_unix_s`, `command`, `actors` and `config_hash` are the
-    /// latest launch's (what `launcher stats` attaches to); `git` and the versions are the
-    /// first's. Absent from the run.json of older runs.
-    #[serde(default)]
-    pub(crate) launches: Vec<LaunchRecord>,
-}
-
-/// One launch of a run (`run.json`'s `launches`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub(crate) struct LaunchRecord {
-    /// The launch's iceoryx2 prefix (fresh per launch).
-    pub(crate) prefix: String,
-    /// The launcher's pid.
-    pub(crate) launcher_pid: u32,
-    /// Launch time, s since the Unix epoch.
-    pub(crate) started_unix_s: f64,
-    /// The command line.
-    pub(crate) command: Vec<String>,
-    /// Number of actors.
-    pub(crate) actors: u32,
-    /// Whether it resumed from a checkpoint.
-    pub(crate) resumed: bool,
-    /// Hash of the config it ran (differs from the first only by `--set` stop conditions).
-    pub(crate) config_hash: String,
-    /// `git rev-parse HEAD` of the checkout this launch ran from.
-    pub(crate) git_revision: String,
-}
 
 /// Writes `bytes` to `path` atomically (`navfleet_core::fsutil::write_atomic`).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -211,7 +144,7 @@ pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
     let previous = if spec.resume {
         // Checked again under the lock: the directory's last launcher may have just ended.
         check_resumable(&dir)?;
-        let (rec, _) = load(&dir)?;
+        let (rec, _) = navfleet_runs::record::load(&dir)?;
         retire_previous_launch(&dir, &rec.prefix)?;
         Some(rec)
     } else {
@@ -230,7 +163,7 @@ pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
     let prefix = run_prefix(&spec.cfg.run.name, &dir);
     let claim = RunClaim::acquire(&prefix)
         .with_context(|| format!("claiming the iceoryx2 prefix of run {}", dir.display()))?;
-    let git = GitState::capture(Path::new("."));
+    let git = provenance::git_state(Path::new("."));
     let launch = LaunchRecord {
         prefix: prefix.clone(),
         launcher_pid: std::process::id(),
@@ -278,9 +211,9 @@ pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
             command: launch.command.clone(),
             mode: spec.mode.into(),
             git,
-            versions: Versions::of_build(),
-            libtorch: Libtorch::of_build(),
-            cpu: Cpu::capture(),
+            versions: provenance::versions_of_build(),
+            libtorch: provenance::libtorch_of_build(),
+            cpu: provenance::cpu(),
             launches: vec![launch],
         },
     };
@@ -392,56 +325,6 @@ pub fn resume_config(dir: &Path, args: &ConfigArgs) -> Result<RunConfig> {
     }
     cfg.validate()?;
     Ok(cfg)
-}
-
-/// Finds a run directory from a path or a run name (the newest `<runs_root>/<name>-*`).
-pub fn find(run: &str, runs_root: &Path) -> Result<PathBuf> {
-    let p = PathBuf::from(run);
-    if p.join("run.json").exists() {
-        return Ok(p);
-    }
-    let mut best: Option<(std::time::SystemTime, PathBuf)> = None;
-    if let Ok(entries) = std::fs::read_dir(runs_root) {
-        for e in entries.flatten() {
-            let n = e.file_name().to_string_lossy().to_string();
-            if (n == run || n.starts_with(&format!("{run}-"))) && e.path().join("run.json").exists()
-            {
-                let t = e
-                    .metadata()
-                    .and_then(|m| m.modified())
-                    .unwrap_or(std::time::UNIX_EPOCH);
-                if best.as_ref().is_none_or(|(bt, _)| t > *bt) {
-                    best = Some((t, e.path()));
-                }
-            }
-        }
-    }
-    best.map(|(_, p)| p).with_context(|| {
-        format!(
-            "no run directory {run:?} (looked for {run}/run.json and {}/{run}-*/run.json)",
-            runs_root.display()
-        )
-    })
-}
-
-/// What a tool outside this crate needs to attach to a run (the Python package's `Run`): the
-/// run's iceoryx2 prefix and its resolved config, read from `run.json` and `config.toml`.
-pub fn attach_info(dir: &Path) -> Result<(String, RunConfig)> {
-    let (rec, cfg) = load(dir)?;
-    Ok((rec.prefix, cfg))
-}
-
-/// Reads run.json and config.toml of a run directory.
-pub(crate) fn load(dir: &Path) -> Result<(RunRecord, RunConfig)> {
-    let rec: RunRecord = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("run.json"))
-            .with_context(|| format!("reading {}/run.json", dir.display()))?,
-    )
-    .with_context(|| format!("parsing {}/run.json", dir.display()))?;
-    let text = std::fs::read_to_string(dir.join("config.toml"))
-        .with_context(|| format!("reading {}/config.toml", dir.display()))?;
-    let cfg = RunConfig::from_toml_str(&text, "config.toml")?;
-    Ok((rec, cfg))
 }
 
 #[cfg(test)]

@@ -16,12 +16,12 @@ use crate::display::{self, CountersSnapshot, Screen, Summary};
 use crate::rundir::{self, write_atomic};
 use crate::secret::RunSecret;
 use crate::slot::{Role, Slot, Tended};
-use crate::tensorboard::mirror::Mirror;
 use crate::trusted::ChildCounters;
 use anyhow::{Context, Result};
 use navfleet_core::config::{RunConfig, RunSection};
 use navfleet_core::signals;
 use navfleet_protocol::{self as proto, Counters, CountersReader, Ipc};
+use navfleet_runs::tensorboard::mirror::Mirror;
 use std::fs::File;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -1059,7 +1059,7 @@ fn parse_key_values(text: &str) -> serde_json::Map<String, serde_json::Value> {
 
 /// `launcher stats`: attach to a running system and print its counters.
 pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
-    let (rec, cfg) = rundir::load(dir)?;
+    let (rec, cfg) = navfleet_runs::record::load(dir)?;
     let result = show_stats(dir, &rec, &cfg, once, interval);
     // Its node is dropped by now. Attaching created the run's iceoryx2 management file; a run
     // that is over (no live node, no launcher holding its claim) would keep it for ever, so
@@ -1071,7 +1071,7 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
 /// [`stats`] while attached to the run.
 fn show_stats(
     dir: &Path,
-    rec: &rundir::RunRecord,
+    rec: &navfleet_runs::record::RunRecord,
     cfg: &RunConfig,
     once: bool,
     interval: Duration,

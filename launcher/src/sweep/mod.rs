@@ -17,7 +17,6 @@ mod summary;
 
 pub use grid::GridError;
 
-use crate::eval::WorldChoice;
 use crate::rundir::write_atomic;
 use crate::supervise::{describe, signal, spawn_child, tail, wait_until};
 use crate::{resolve_config, ConfigArgs};
@@ -25,6 +24,7 @@ use anyhow::{bail, Context, Result};
 use grid::{Assign, Axis};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use navfleet_core::signals;
+use navfleet_runs::eval::WorldChoice;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::process::Child;

@@ -20,7 +20,7 @@
 pub(crate) mod metadata;
 pub mod onnx;
 
-use crate::eval::open_checkpoint;
+use crate::checkpoint::open_checkpoint;
 use anyhow::{bail, Context, Result};
 use navfleet_core::policy::Policy;
 use std::path::{Path, PathBuf};
@@ -156,7 +156,7 @@ fn write_model(out: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    crate::rundir::write_atomic(out, bytes)
+    crate::write_atomic(out, bytes)
 }
 
 #[cfg(test)]

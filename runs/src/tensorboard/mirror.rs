@@ -10,7 +10,7 @@
 //! finished run's logs.
 
 use super::{event_file_name, unix_now, EventWriter, HParam, SessionStatus};
-use crate::rundir::{self, RunRecord};
+use crate::record::{self, RunRecord};
 use anyhow::{bail, Context, Result};
 use navfleet_core::config::RunConfig;
 use navfleet_core::sim::config::world::BoundaryConfig;
@@ -227,7 +227,7 @@ impl Mirror {
     /// Opens `path` for the run in `run_dir` and writes what the run's files say about it: the
     /// resolved config and the run record as text, and the hparams (session start).
     fn open(run_dir: &Path, path: &Path) -> Result<Self> {
-        let (rec, cfg) = rundir::load(run_dir)?;
+        let (rec, cfg) = record::load(run_dir)?;
         let config_text = std::fs::read_to_string(run_dir.join("config.toml"))
             .with_context(|| format!("reading {}/config.toml", run_dir.display()))?;
         let run_text = std::fs::read_to_string(run_dir.join("run.json"))
@@ -416,15 +416,7 @@ pub fn rewrite(run_dir: &Path) -> Result<Rewritten> {
 
 /// `summary.json`'s `failed`, or None while the run has no summary (it did not finish).
 fn summary_failed(run_dir: &Path) -> Result<Option<bool>> {
-    let p = run_dir.join("summary.json");
-    let text = match std::fs::read_to_string(&p) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(e).with_context(|| format!("reading {}", p.display())),
-    };
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
-    Ok(Some(v["failed"].as_bool().unwrap_or(false)))
+    Ok(record::summary(run_dir)?.map(|v| v["failed"].as_bool().unwrap_or(false)))
 }
 
 /// A run without `summary.json` whose launcher still runs is mirrored live by that launcher;
@@ -433,7 +425,7 @@ fn refuse_if_running(run_dir: &Path) -> Result<()> {
     if run_dir.join("summary.json").exists() {
         return Ok(());
     }
-    let (rec, _) = rundir::load(run_dir)?;
+    let (rec, _) = record::load(run_dir)?;
     let cmdline = std::fs::read(format!("/proc/{}/cmdline", rec.launcher_pid)).unwrap_or_default();
     if rec.launcher_pid != std::process::id()
         && String::from_utf8_lossy(&cmdline).contains("launcher")

@@ -508,7 +508,7 @@ fn write_file(out: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    crate::rundir::write_atomic(out, bytes)
+    crate::write_atomic(out, bytes)
 }
 
 #[cfg(test)]

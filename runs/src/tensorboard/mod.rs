@@ -277,7 +277,9 @@ fn plugin_metadata(plugin: &str, content: Vec<u8>) -> SummaryMetadata {
 
 /// Seconds since the Unix epoch.
 pub(crate) fn unix_now() -> f64 {
-    navfleet_protocol::unix_ns() as f64 / 1e9
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 #[cfg(test)]
