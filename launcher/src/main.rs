@@ -83,6 +83,17 @@ enum Cmd {
         #[arg(long, default_value = "runs")]
         runs_root: PathBuf,
     },
+    /// Print the resolved configuration (the defaults, `--config`, `--env` and `--set` layered and
+    /// validated) as TOML, or with `--reference` the reference of every configuration key
+    /// (docs/config.md).
+    Config {
+        #[command(flatten)]
+        args: ConfigArgs,
+        /// Print the reference of every key (type, default, refused values, unit, what it does)
+        /// as Markdown instead.
+        #[arg(long)]
+        reference: bool,
+    },
     /// List the iceoryx2 shared-memory files of every navfleet run and remove those of dead runs
     /// (never a live one's: see README, "Leftovers").
     Clean {
@@ -488,6 +499,21 @@ fn plot_study(file: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::
     Ok(0)
 }
 
+/// `launcher config`: the resolved configuration, or the reference of every key.
+fn config(args: &ConfigArgs, reference: bool) -> anyhow::Result<i32> {
+    use std::io::Write;
+    let text = if reference {
+        navfleet_core::config::reference::markdown()
+    } else {
+        resolve_config(args)?.to_toml()
+    };
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .context("writing to stdout")?;
+    Ok(0)
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.cmd {
@@ -536,6 +562,7 @@ fn main() {
         Some(Cmd::PlotStudy { file, out }) => plot_study(file, out.as_deref()),
         Some(Cmd::Sweep(a)) => navfleet_launcher::sweep::run(a),
         Some(Cmd::Clean { dry_run }) => navfleet_launcher::clean::run(*dry_run),
+        Some(Cmd::Config { args, reference }) => config(args, *reference),
     };
     match result {
         Ok(code) => std::process::exit(code),

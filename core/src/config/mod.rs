@@ -10,7 +10,8 @@
 //! - [`network`], [`dqn`], [`a2c`]: the learner's network and per-algorithm sections;
 //! - [`guard`]: [`GuardConfig`], the learner's numerical guards;
 //! - [`layering`]: the one TOML layering rule every layered config uses;
-//! - [`invalid`]: [`InvalidValue`], the one "key = value: reason" error.
+//! - [`invalid`]: [`InvalidValue`], the one "key = value: reason" error;
+//! - [`reference`]: the configuration reference (`docs/config.md`), generated from these types.
 
 pub mod a2c;
 pub mod dqn;
@@ -19,6 +20,7 @@ pub mod invalid;
 pub mod layering;
 pub mod learner;
 pub mod network;
+pub mod reference;
 pub mod run;
 
 pub use a2c::*;

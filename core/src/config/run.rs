@@ -421,8 +421,15 @@ impl RunConfig {
         Ok(())
     }
 
-    /// Checks every section; the first problem is reported with its key.
+    /// Checks every section; the first problem is reported with its key. The run's memory
+    /// needs are checked against this machine's `MemAvailable`.
     pub fn validate(&self) -> Result<(), RunConfigError> {
+        self.validate_with_memory(mem_available())
+    }
+
+    /// [`RunConfig::validate`] with the memory check against `available` bytes (`None`: not
+    /// checked), so a result can be independent of the machine (the configuration reference).
+    pub fn validate_with_memory(&self, available: Option<u64>) -> Result<(), RunConfigError> {
         let r = &self.run;
         let name_ok = (1..=24).contains(&r.name.len())
             && r.name
@@ -535,7 +542,7 @@ impl RunConfig {
         let layout = self
             .learner
             .build_layout(self.env.obs_dim(), self.env.num_actions() as usize)?;
-        self.check_memory(layout.n_params(), mem_available())?;
+        self.check_memory(layout.n_params(), available)?;
         Ok(())
     }
 
