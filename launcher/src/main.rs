@@ -95,7 +95,7 @@ enum Cmd {
         reference: bool,
     },
     /// List the iceoryx2 shared-memory files of every navfleet run and remove those of dead runs
-    /// (never a live one's: see README, "Leftovers").
+    /// (never a live one's: see docs/running.md, "Leftovers").
     Clean {
         /// Only list what would be removed.
         #[arg(long)]

@@ -3,12 +3,12 @@
 //! exclusive lock a launcher holds on it, refusing reuse without `--resume`, and what
 //! `--resume` takes from it).
 //!
-//! Rules (README "Run directories"): a launcher locks `<dir>/.lock` (flock, holding its pid) for
-//! the whole run, so a second launcher on the directory is refused naming the holder; a directory
-//! that already holds a run (`run.json`) is only reused by `--resume`, which takes the config
-//! from `<dir>/config.toml`, lets `--set` change only the stop conditions
-//! ([`RESUME_OVERRIDABLE`]), refuses `--config`/`--env`, and needs a `ckpt-*` checkpoint.
-//! Commands that only read a run (`stats`, `eval`, `tb`, `plot`) take no lock.
+//! Rules (docs/running.md, "Run directories"): a launcher locks `<dir>/.lock` (flock, holding its
+//! pid) for the whole run, so a second launcher on the directory is refused naming the holder; a
+//! directory that already holds a run (`run.json`) is only reused by `--resume`, which takes the
+//! config from `<dir>/config.toml`, lets `--set` change only the stop conditions
+//! ([`RESUME_OVERRIDABLE`]), refuses `--config`/`--env`, and needs a `ckpt-*` checkpoint. Commands
+//! that only read a run (`stats`, `eval`, `tb`, `plot`) take no lock.
 
 use crate::provenance;
 use crate::ConfigArgs;
