@@ -5,7 +5,8 @@
 //! It lives in `navfleet-core`, not in the learner, so that the launcher validates a whole run
 //! without linking libtorch; every algorithm file of the learner names the settings it reads.
 //!
-//! - [`run`]: [`RunConfig`] and its run/actor/eval sections, loading, overrides, the hash;
+//! - [`run`]: [`RunConfig`], loading, overrides, validation, the hash;
+//! - [`sections`]: the `[run]`, `[actor]`, `[eval]` and `[supervise]` sections;
 //! - [`learner`]: [`LearnerConfig`] (checkpoint, metrics) and [`ConfigError`];
 //! - [`network`], [`dqn`], [`a2c`]: the learner's network and per-algorithm sections;
 //! - [`guard`]: [`GuardConfig`], the learner's numerical guards;
@@ -22,6 +23,7 @@ pub mod learner;
 pub mod network;
 pub mod reference;
 pub mod run;
+pub mod sections;
 
 pub use a2c::*;
 pub use dqn::*;
@@ -31,3 +33,4 @@ pub use layering::layer;
 pub use learner::*;
 pub use network::*;
 pub use run::*;
+pub use sections::*;

@@ -17,6 +17,7 @@ use std::fmt::Write as _;
 /// `[supervise]` and `[learner]` sections, and the simulation's `[env]`).
 const SOURCES: &[(&str, &str)] = &[
     ("config/run.rs", include_str!("run.rs")),
+    ("config/sections.rs", include_str!("sections.rs")),
     ("config/learner.rs", include_str!("learner.rs")),
     ("config/network.rs", include_str!("network.rs")),
     ("config/dqn.rs", include_str!("dqn.rs")),
