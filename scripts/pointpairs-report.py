@@ -67,7 +67,7 @@ EVAL_TARGETS = 100
 EVAL_MAX_ATTEMPTS = 2000
 EVAL_MAX_STEPS = 600
 # navfleet code constants the prose quotes.
-WARM_UP_S = 3  # launcher/src/supervise.rs WARM_UP_S: samples left out of the mean rates
+WARM_UP_S = 3  # launcher/src/supervise/mod.rs WARM_UP_S: samples left out of the mean rates
 # learner/src/process/mod.rs publish_pace: A2C's pacing slack is
 # 4 x max(num_envs, batch_len) x min(max_actors, 8) env steps.
 SLACK_FACTOR, SLACK_MAX_ACTORS = 4, 8

@@ -1,6 +1,7 @@
 //! navfleet's host-to-host bridge: one process per host carries one run's iceoryx2 channels over
 //! zenoh, so that actors on other hosts feed the learner as if they were local. Actors and the
-//! learner never see the network: they talk iceoryx2 to their host's bridge.
+//! learner never see the network: they talk iceoryx2 to their host's bridge. Only this crate
+//! links zenoh; it never trains, steps worlds or writes checkpoints.
 //!
 //! - [`frame`]: the wire format and the checks every frame from the network passes.
 //! - [`link`]: zenoh session config (star: the learner host listens), TLS, keys and QoS.

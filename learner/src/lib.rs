@@ -2,7 +2,8 @@
 //! [`Algorithm`] interface with DQN (LiDAR-spec study) and A2C with optional V-trace (point-pairs
 //! paper), replay, ingest staging, checkpoints, metrics, and the learner process itself.
 //!
-//! Only this crate links libtorch. Where to start reading: `dqn.rs` (the DQN loop top to
+//! Only this crate links libtorch; it never starts other processes (the launcher does) and
+//! never steps a world except in its evaluation thread. Where to start reading: `dqn.rs` (the DQN loop top to
 //! bottom), `a2c.rs`, then `learner.rs` (what drives them) and `process/` (the IPC around it).
 
 pub mod a2c;

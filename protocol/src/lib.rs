@@ -2,7 +2,9 @@
 //! navfleet semantics, shared by every process of a run (learner, actors, launcher, tools).
 //!
 //! This crate is a leaf (iceoryx2, serde, thiserror, blake3 and libc only) so that every process,
-//! test and benchmark agrees on one definition of what crosses process boundaries.
+//! test and benchmark agrees on one definition of what crosses process boundaries. It never
+//! depends on the simulation, the configuration or libtorch (`navfleet-core` is not a dependency,
+//! `.ci/run` checks it): it moves bytes and says who may send them.
 //!
 //! - [`payload`]: the `#[repr(C)]` message types.
 //! - [`auth`]: the run's secret (handed over an inherited pipe) and the keyed MAC every message
