@@ -2,7 +2,7 @@
 #! Installs what building and testing the Python package (python/) needs into the venv of the
 #! interpreter given as $1 (scripts/bootstrap-pyenv.sh's): maturin, gymnasium, numpy, pytest.
 #
-# Pinned to the versions python/ was written and measured against (notes/python.md). No PyTorch:
+# Pinned to the versions python/ was written and measured against. No PyTorch:
 # the package runs policies in Rust. Idempotent: pip is skipped when every pin imports.
 set -euo pipefail
 PY="${1:?usage: scripts/bootstrap-pydev.sh PYTHON}"

@@ -5,7 +5,7 @@
 #
 # Pinned to tensorboard 2.21.*: tbparse would pull 2.22, and the checker is written against 2.21's
 # EventAccumulator. onnxruntime 1.32.* and onnx 1.23.* (its checker) are the versions the export
-# was written against (notes/observability.md, section 2). Idempotent: when the venv already
+# was written against. Idempotent: when the venv already
 # imports every pinned version, pip is skipped; a venv that lacks one is rebuilt.
 # Location: third_party/pyenv (beside libtorch), or $NAVFLEET_PYENV_DIR.
 set -euo pipefail

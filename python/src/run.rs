@@ -4,7 +4,7 @@
 //! Like `launcher stats`, Python is not started by the run's launcher and so has no secret: the
 //! records are read unverified (display only, never a decision; ARCHITECTURE.md, "Trust
 //! boundary"). Fork safety: an iceoryx2 node inherited by a forked child must never be used or
-//! dropped there (a child's drop deletes the parent's resources; notes/python.md §6), so the
+//! dropped there (a child's drop deletes the parent's resources: they are the same files), so the
 //! object remembers the pid that created it, refuses to work in any other, and leaks its ports
 //! there instead of dropping them.
 

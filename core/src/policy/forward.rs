@@ -360,8 +360,9 @@ impl Policy {
 /// One dense layer on one sample (the evaluation's and `act`'s case): `y = W x + b` as a sum of
 /// `W`'s contiguous columns scaled by the inputs, skipping inputs that are exactly zero (after a
 /// ReLU about half are, and adding `0 * w` would not change `y`: the weights are checked finite).
-/// 3.2x faster than nalgebra's general product at batch 1 for the 3 x 256 network (measured in
-/// `docs/benchmarks.md`, "Periodic evaluation"); the batched path keeps the gemm.
+/// 10.1 us against nalgebra's general product's 16.7 us per greedy forward of the 3 x 256
+/// network at batch 1 (`docs/benchmarks.md`, "Policy forward pass: current figures"); the batched
+/// path keeps the gemm.
 fn dense_single(
     w: &DMatrix<f32>,
     b: &DVector<f32>,

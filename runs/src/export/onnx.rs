@@ -5,7 +5,7 @@
 //! Why generated prost types: they are the full published schema (every field, proto2 presence
 //! kept), produced by maintained codegen (prost-build, with protox instead of a system `protoc`),
 //! and prost is already the TensorBoard writer's encoder. The ONNX crates were measured and not
-//! taken (notes/observability.md, section 2): `onnx-protobuf` fails to build with a protobuf that
+//! taken: `onnx-protobuf` fails to build with a protobuf that
 //! has the RUSTSEC-2024-0437 fix and is MPL-2.0, `onnx-pb` is on prost 0.6, `onnx-rs` is young
 //! (one author).
 //!
