@@ -3,13 +3,14 @@
 #! rollout fleet, time to solve the default run), interleaving the builds round by round so that
 #! the shared machine's load drifts over both alike. Each build is a folder holding the release
 #! binaries sim-bench, learner-bench, launcher, learner and actor (e.g. copied out of
-#! target/release after building each revision).
-#! Usage: scripts/bench-compare.sh OLD_BIN_DIR NEW_BIN_DIR [ROUNDS=3]
+#! target/release after building each revision). Use an even number of rounds: each build goes
+#! first in half of them.
+#! Usage: scripts/bench-compare.sh OLD_BIN_DIR NEW_BIN_DIR [ROUNDS=4]
 #! Prints one line per measurement, then the medians per build; run from the repository root
 #! (sim-bench reads configs/).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-old="${1:?old bin dir}"; new="${2:?new bin dir}"; rounds="${3:-3}"
+old="${1:?old bin dir}"; new="${2:?new bin dir}"; rounds="${3:-4}"
 work="$(mktemp -d /tmp/navfleet-compare.XXXXXX)"
 trap 'rm -rf "$work"' EXIT
 log="$work/results.tsv"
@@ -59,7 +60,10 @@ solve() { # build dir
 
 for i in $(seq "$rounds"); do
     echo "# round $i"
-    for b in old new; do
+    # Which build goes first alternates by round. With the old build always first, two builds
+    # whose simulation code is the same differed by 3-5% on it; alternating, by 0-3% either way.
+    order="old new"; (( i % 2 == 0 )) && order="new old"
+    for b in $order; do
         dir=$old; [[ $b == new ]] && dir=$new
         sim "$b" "$dir"
         learner "$b" "$dir"

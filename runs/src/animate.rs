@@ -10,10 +10,9 @@
 //! `launcher render`'s picture without axes. Each frame after the first stores only the rectangle
 //! that changed since the previous one, drawn over it.
 
-use crate::draw::{self, WorldView};
+use crate::scene::{self, WorldView};
 use anyhow::{bail, Context, Result};
 use navfleet_core::sim::Env;
-use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
 
 /// Default `--animate-every`: one frame per 2 actions (100 ms of simulated time at the papers'
@@ -139,7 +138,7 @@ mod ink {
 const PATH_ALPHA: f64 = 0.45;
 
 /// `c` at opacity `alpha` over white (what plotters' `mix` gives on the figures' background).
-fn on_white(c: RGBColor, alpha: f64) -> [u8; 3] {
+fn on_white(c: scene::Rgb, alpha: f64) -> [u8; 3] {
     let m = |v: u8| (v as f64 * alpha + 255.0 * (1.0 - alpha)).round() as u8;
     [m(c.0), m(c.1), m(c.2)]
 }
@@ -149,13 +148,13 @@ fn palette() -> Vec<u8> {
     let colours = [
         [255, 255, 255],
         [0, 0, 0],
-        on_white(draw::OBSTACLE, 1.0),
-        on_white(draw::MOVER, draw::MOVER_ALPHA),
-        on_white(draw::ROBOT, draw::ROBOT_ALPHA),
-        on_white(draw::TARGET, 1.0),
-        on_white(draw::RAY, 1.0),
-        on_white(draw::RAY, draw::RAY_ALPHA),
-        on_white(draw::ROBOT, PATH_ALPHA),
+        on_white(scene::OBSTACLE, 1.0),
+        on_white(scene::MOVER, scene::MOVER_ALPHA),
+        on_white(scene::ROBOT, scene::ROBOT_ALPHA),
+        on_white(scene::TARGET, 1.0),
+        on_white(scene::RAY, 1.0),
+        on_white(scene::RAY, scene::RAY_ALPHA),
+        on_white(scene::ROBOT, PATH_ALPHA),
     ];
     let mut p: Vec<u8> = colours.iter().flatten().copied().collect();
     p.resize(16 * 3, 255);
@@ -288,10 +287,10 @@ fn draw_state(cv: &mut Canvas, env: &Env, path: &[(f64, f64)]) {
     cv.clear();
     cv.outline(&world.boundary_outline(), lw + 1, ink::BLACK);
     for o in &world.obstacles {
-        cv.fill_polygon(&draw::shape_outline(o), ink::OBSTACLE);
+        cv.fill_polygon(&scene::shape_outline(o), ink::OBSTACLE);
     }
     for o in &world.movers {
-        cv.fill_polygon(&draw::shape_outline(o), ink::MOVER);
+        cv.fill_polygon(&scene::shape_outline(o), ink::MOVER);
     }
     cv.polyline(path, lw, ink::PATH);
     let pose = env.robot_pose();
@@ -308,7 +307,7 @@ fn draw_state(cv: &mut Canvas, env: &Env, path: &[(f64, f64)]) {
     let t = env.target();
     let reach = env.config().episode.reach_distance as f64;
     cv.outline(
-        &draw::circle_points(t[0], t[1], reach, 32),
+        &scene::circle_points(t[0], t[1], reach, 32),
         lw + 1,
         ink::TARGET,
     );
@@ -326,7 +325,7 @@ fn draw_state(cv: &mut Canvas, env: &Env, path: &[(f64, f64)]) {
         ink::TARGET,
     );
     let r = env.config().robot.radius as f64;
-    cv.fill_polygon(&draw::circle_points(pose.x, pose.y, r, 48), ink::ROBOT);
+    cv.fill_polygon(&scene::circle_points(pose.x, pose.y, r, 48), ink::ROBOT);
     let tip = (
         pose.x + 1.6 * r * pose.theta.cos(),
         pose.y + 1.6 * r * pose.theta.sin(),

@@ -1,11 +1,14 @@
 //! Shared figure plumbing for `render`, `plot`, `plot-study` and `eval --plot`: the embedded
 //! font, PNG/SVG output chosen by file extension, and drawing a world (boundary, obstacles,
 //! movers, robot with heading, LiDAR rays, targets) in metres with equal axis scales. The
-//! framing (`WorldView::shown_half_extent`), outlines and colours are shared with the episode
-//! animations (`animate.rs`).
+//! framing, outlines and colours are the scene's (`scene.rs`), shared with the episode
+//! animations.
 
+use crate::scene::{
+    self, circle_points, shape_outline, Rgb, WorldView, MOVER_ALPHA, RAY_ALPHA, ROBOT_ALPHA,
+};
 use anyhow::{anyhow, bail, Context, Result};
-use navfleet_core::sim::{BoundaryConfig, Env, ObstacleView, RobotPose, ShapeConfig};
+use navfleet_core::sim::RobotPose;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -114,61 +117,6 @@ pub(crate) fn save_png_svg<F: Figure>(
 pub(crate) type MetreChart<'a, DB> =
     ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-/// What of a world to draw (a snapshot, independent of the env).
-#[derive(Debug, Clone)]
-pub(crate) struct WorldView {
-    /// The boundary.
-    pub(crate) boundary: BoundaryConfig,
-    /// Fixed obstacles.
-    pub(crate) obstacles: Vec<ObstacleView>,
-    /// Movers at their poses.
-    pub(crate) movers: Vec<ObstacleView>,
-}
-
-impl WorldView {
-    /// Snapshot of `env`'s world.
-    pub(crate) fn of(env: &Env) -> Self {
-        Self {
-            boundary: env.world().boundary().clone(),
-            obstacles: env.obstacles().to_vec(),
-            movers: env.movers(),
-        }
-    }
-
-    /// Half extents (x, y) in metres of what a `pw` x `ph` pixel plotting area centred on the
-    /// origin shows: the whole world plus a small margin, at equal x and y scales (figures and
-    /// animations frame a world alike).
-    pub(crate) fn shown_half_extent(&self, pw: f64, ph: f64) -> (f64, f64) {
-        let (hx, hy) = self.half_extent();
-        let pad = 0.05 * hx.max(hy) + 0.1;
-        let (ex, ey) = (hx + pad, hy + pad);
-        if ex / ey < pw / ph {
-            (ey * pw / ph, ey)
-        } else {
-            (ex, ex * ph / pw)
-        }
-    }
-
-    /// The boundary's outline, a closed polygon (first point not repeated), m.
-    pub(crate) fn boundary_outline(&self) -> Vec<(f64, f64)> {
-        match self.boundary {
-            BoundaryConfig::Rect { width, height, .. } => {
-                let (hw, hh) = (width as f64 / 2.0, height as f64 / 2.0);
-                vec![(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
-            }
-            BoundaryConfig::Circle { radius, .. } => circle_points(0.0, 0.0, radius as f64, 256),
-        }
-    }
-
-    /// Half extents of the boundary (x, y), m.
-    pub(crate) fn half_extent(&self) -> (f64, f64) {
-        match self.boundary {
-            BoundaryConfig::Rect { width, height, .. } => (width as f64 / 2.0, height as f64 / 2.0),
-            BoundaryConfig::Circle { radius, .. } => (radius as f64, radius as f64),
-        }
-    }
-}
-
 /// Builds a metre chart on `root` whose plotting area has equal x and y scales and shows the
 /// whole world plus a small margin.
 pub(crate) fn world_chart<'a, DB: DrawingBackend>(
@@ -211,36 +159,6 @@ pub(crate) fn world_mesh<DB: DrawingBackend>(chart: &mut MetreChart<'_, DB>) -> 
     Ok(())
 }
 
-pub(crate) fn circle_points(x: f64, y: f64, r: f64, n: usize) -> Vec<(f64, f64)> {
-    (0..n)
-        .map(|i| {
-            let a = std::f64::consts::TAU * i as f64 / n as f64;
-            (x + r * a.cos(), y + r * a.sin())
-        })
-        .collect()
-}
-
-/// Outline of a shape at a pose, as a closed polygon (first point not repeated).
-pub(crate) fn shape_outline(o: &ObstacleView) -> Vec<(f64, f64)> {
-    let (x, y) = (o.x as f64, o.y as f64);
-    match o.shape {
-        ShapeConfig::Circle { radius } => circle_points(x, y, radius as f64, 48),
-        ShapeConfig::Rect {
-            half_width,
-            half_height,
-        } => {
-            let (c, s) = ((o.angle as f64).cos(), (o.angle as f64).sin());
-            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
-                .iter()
-                .map(|(sx, sy)| {
-                    let (lx, ly) = (sx * half_width as f64, sy * half_height as f64);
-                    (x + c * lx - s * ly, y + s * lx + c * ly)
-                })
-                .collect()
-        }
-    }
-}
-
 fn closed(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     if let Some(&p) = v.first() {
         v.push(p);
@@ -248,22 +166,21 @@ fn closed(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     v
 }
 
+/// The scene's colour as plotters' colour.
+const fn rgb(c: Rgb) -> RGBColor {
+    RGBColor(c.0, c.1, c.2)
+}
+
 /// Obstacle fill colour.
-pub(crate) const OBSTACLE: RGBColor = RGBColor(90, 90, 90);
+pub(crate) const OBSTACLE: RGBColor = rgb(scene::OBSTACLE);
 /// Mover fill colour.
-pub(crate) const MOVER: RGBColor = RGBColor(230, 126, 34);
+pub(crate) const MOVER: RGBColor = rgb(scene::MOVER);
 /// Robot colour.
-pub(crate) const ROBOT: RGBColor = RGBColor(31, 119, 180);
+pub(crate) const ROBOT: RGBColor = rgb(scene::ROBOT);
 /// Target colour.
-pub(crate) const TARGET: RGBColor = RGBColor(44, 160, 44);
+pub(crate) const TARGET: RGBColor = rgb(scene::TARGET);
 /// Ray colour.
-pub(crate) const RAY: RGBColor = RGBColor(214, 39, 40);
-/// Opacity of movers over the background.
-pub(crate) const MOVER_ALPHA: f64 = 0.85;
-/// Opacity of the robot's disc.
-pub(crate) const ROBOT_ALPHA: f64 = 0.8;
-/// Opacity of ray lines.
-pub(crate) const RAY_ALPHA: f64 = 0.7;
+pub(crate) const RAY: RGBColor = rgb(scene::RAY);
 
 /// Draws boundary, obstacles and (with `movers`) movers.
 pub(crate) fn draw_world<DB: DrawingBackend>(

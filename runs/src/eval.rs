@@ -310,7 +310,10 @@ pub fn eval_checkpoint_animated(
     crate::write_atomic(&json_path, serde_json::to_string(&file)?.as_bytes())?;
     let mut written = vec![json_path];
     if a.plot {
+        #[cfg(feature = "figures")]
         written.extend(crate::plot::eval_path_figures(&file, &env, &out_dir)?);
+        #[cfg(not(feature = "figures"))]
+        bail!("--plot: this build of navfleet-runs has no figures (its `figures` feature is off)");
     }
     let summary = match animator {
         Some(anim) => {

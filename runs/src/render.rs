@@ -4,7 +4,8 @@
 //! (`animate_random`).
 
 use crate::animate::{AnimateRequest, AnimationSummary, Animator};
-use crate::draw::{self, Figure, WorldView};
+use crate::draw::{self, Figure};
+use crate::scene::WorldView;
 use anyhow::{bail, Context, Result};
 use navfleet_core::config::RunConfig;
 use navfleet_core::sim::{Env, RobotPose};

@@ -1,8 +1,9 @@
 //! `launcher eval --plot`: the robot's paths to the first 2, 10 and 100 targets of an
 //! evaluation (the LiDAR-spec study, Figs. 6-9), drawn over the evaluation's world.
 
-use crate::draw::{self, de, Figure, WorldView, FAMILY};
+use crate::draw::{self, de, Figure, FAMILY};
 use crate::eval::EvalFile;
+use crate::scene::WorldView;
 use anyhow::{bail, Context, Result};
 use navfleet_core::sim::{AttemptEnd, Env, EnvConfig};
 use plotters::coord::Shift;
