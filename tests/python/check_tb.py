@@ -120,7 +120,11 @@ def main() -> int:
         got = [(e.step, np.float32(e.value)) for e in acc.Scalars(t)]
         points += len(got)
         if got != exp[t]:
-            errors.append(f"{t}: {len(got)} points {got[:3]}... != {len(exp[t])} expected {exp[t][:3]}...")
+            at = next((i for i, (g, e) in enumerate(zip(got, exp[t])) if g != e), min(len(got), len(exp[t])))
+            errors.append(
+                f"{t}: {len(got)} points != {len(exp[t])} expected; first difference at point {at}: "
+                f"got {got[at:at + 3]}, expected {exp[t][at:at + 3]}"
+            )
 
     cfg_text = (run / "config.toml").read_text()
     cfg = tomllib.loads(cfg_text)
