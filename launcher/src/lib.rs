@@ -3,7 +3,7 @@
 //! hosts, sweeps, and showing (or attaching to) live counters.
 //!
 //! It owns the processes of a run. What only reads a run's files (checkpoints, evaluation, plots,
-//! animation, TensorBoard, export) is `navfleet_runs`, which the CLI calls; the learner's
+//! animation, TensorBoard, export) is `navfleet_offline`, which the CLI calls; the learner's
 //! training and the actors' rollouts are their own crates, started here as child processes.
 
 pub mod clean;

@@ -149,13 +149,13 @@ struct EvalCmd {
     #[arg(long, value_name = "FILE.gif")]
     animate: Option<PathBuf>,
     /// One animation frame after every K-th action.
-    #[arg(long, value_name = "K", requires = "animate", default_value_t = navfleet_runs::animate::DEFAULT_EVERY)]
+    #[arg(long, value_name = "K", requires = "animate", default_value_t = navfleet_offline::animate::DEFAULT_EVERY)]
     animate_every: u32,
     /// Attempts to animate (targets the robot goes for: reached, collided or timed out).
-    #[arg(long, value_name = "N", requires = "animate", default_value_t = navfleet_runs::animate::DEFAULT_TARGETS)]
+    #[arg(long, value_name = "N", requires = "animate", default_value_t = navfleet_offline::animate::DEFAULT_TARGETS)]
     animate_targets: u32,
     /// Side of the square animation frames, pixels.
-    #[arg(long, value_name = "PX", requires = "animate", default_value_t = navfleet_runs::animate::DEFAULT_SIZE)]
+    #[arg(long, value_name = "PX", requires = "animate", default_value_t = navfleet_offline::animate::DEFAULT_SIZE)]
     animate_size: u32,
 }
 
@@ -202,10 +202,10 @@ struct RenderCmd {
     #[arg(long, value_name = "FILE.gif")]
     animate: Option<PathBuf>,
     /// One animation frame after every K-th action.
-    #[arg(long, value_name = "K", requires = "animate", default_value_t = navfleet_runs::animate::DEFAULT_EVERY)]
+    #[arg(long, value_name = "K", requires = "animate", default_value_t = navfleet_offline::animate::DEFAULT_EVERY)]
     animate_every: u32,
     /// Side of the square animation frames, pixels.
-    #[arg(long, value_name = "PX", requires = "animate", default_value_t = navfleet_runs::animate::DEFAULT_SIZE)]
+    #[arg(long, value_name = "PX", requires = "animate", default_value_t = navfleet_offline::animate::DEFAULT_SIZE)]
     animate_size: u32,
 }
 
@@ -376,8 +376,8 @@ fn train(
 }
 
 fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
-    use navfleet_runs::animate::AnimateRequest;
-    use navfleet_runs::eval::{eval_checkpoint_animated, EvalAnimation, EvalArgs, WorldChoice};
+    use navfleet_offline::animate::AnimateRequest;
+    use navfleet_offline::eval::{eval_checkpoint_animated, EvalAnimation, EvalArgs, WorldChoice};
     if a.targets == 0 || a.max_steps_per_target == 0 || a.max_attempts == 0 {
         anyhow::bail!("--targets, --max-steps-per-target and --max-attempts must be > 0");
     }
@@ -415,7 +415,7 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
 }
 
 fn export(a: &ExportCmd) -> anyhow::Result<i32> {
-    use navfleet_runs::export::{export, ExportArgs, ExportFormat};
+    use navfleet_offline::export::{export, ExportArgs, ExportFormat};
     let args = ExportArgs {
         checkpoint: a.checkpoint.clone(),
         config: a.config.clone(),
@@ -434,10 +434,10 @@ fn export(a: &ExportCmd) -> anyhow::Result<i32> {
 }
 
 fn render(a: &RenderCmd) -> anyhow::Result<i32> {
-    use navfleet_runs::render::{render, RenderOptions};
+    use navfleet_offline::render::{render, RenderOptions};
     let mut cfg = resolve_config(&a.config)?;
     if let Some(w) = &a.world {
-        cfg.env = navfleet_runs::eval::WorldChoice::parse(w).env_config(&cfg)?;
+        cfg.env = navfleet_offline::eval::WorldChoice::parse(w).env_config(&cfg)?;
     }
     let opts = RenderOptions {
         seed: a.seed,
@@ -445,15 +445,15 @@ fn render(a: &RenderCmd) -> anyhow::Result<i32> {
         size: (a.width, a.height),
     };
     if let Some(out) = &a.out {
-        navfleet_runs::render::check_output(out)?;
+        navfleet_offline::render::check_output(out)?;
     }
     if let Some(gif) = &a.animate {
-        let req = navfleet_runs::animate::AnimateRequest {
+        let req = navfleet_offline::animate::AnimateRequest {
             out: gif.clone(),
             every: a.animate_every,
             size: a.animate_size,
         };
-        let s = navfleet_runs::render::animate_random(&cfg, &opts, &req)?;
+        let s = navfleet_offline::render::animate_random(&cfg, &opts, &req)?;
         navfleet_core::out!("{}", s.line());
     }
     if let Some(out) = &a.out {
@@ -464,7 +464,7 @@ fn render(a: &RenderCmd) -> anyhow::Result<i32> {
 }
 
 fn plot(run: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<i32> {
-    let o = navfleet_runs::plot::plot_run(run, out)?;
+    let o = navfleet_offline::plot::plot_run(run, out)?;
     for n in &o.notes {
         navfleet_core::elog!("launcher: {n}");
     }
@@ -480,18 +480,18 @@ fn plot(run: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<
 }
 
 fn tb(run: &str, runs_root: &std::path::Path) -> anyhow::Result<i32> {
-    let dir = navfleet_runs::record::find(run, runs_root)?;
-    let w = navfleet_runs::tensorboard::mirror::rewrite(&dir)?;
+    let dir = navfleet_offline::record::find(run, runs_root)?;
+    let w = navfleet_offline::tensorboard::mirror::rewrite(&dir)?;
     navfleet_core::out!("TB file={} scalars={}", w.path.display(), w.points);
     Ok(0)
 }
 
 fn plot_study(file: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<i32> {
-    let results = navfleet_runs::plot::read_study(file)?;
+    let results = navfleet_offline::plot::read_study(file)?;
     let stem = out
         .map(|p| p.to_path_buf())
         .unwrap_or_else(|| file.with_extension(""));
-    let written = navfleet_runs::plot::plot_study(&results, &stem)?;
+    let written = navfleet_offline::plot::plot_study(&results, &stem)?;
     for p in &written {
         navfleet_core::elog!("launcher: wrote {}", p.display());
     }
@@ -529,7 +529,7 @@ fn main() {
             once,
             interval,
             runs_root,
-        }) => navfleet_runs::record::find(run, runs_root)
+        }) => navfleet_offline::record::find(run, runs_root)
             .and_then(|d| {
                 supervise::stats(
                     &d,

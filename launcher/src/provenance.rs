@@ -1,11 +1,11 @@
 //! Gathers the reproducibility record of `run.json` (as Sample Factory keeps one; its types are
-//! `navfleet_runs::record`'s): the git state of the checkout the launcher ran in (revision,
+//! `navfleet_offline::record`'s): the git state of the checkout the launcher ran in (revision,
 //! dirty, `git diff HEAD`), the versions of the core crates and of rustc (fixed at build time by
 //! `launcher/build.rs` from the workspace `Cargo.lock`), the libtorch the build links, and the
 //! CPU. Nothing here fails a launch: what cannot be found is recorded as unknown, with the
 //! reason.
 
-use navfleet_runs::record::{Cpu, GitState, Libtorch, Versions};
+use navfleet_offline::record::{Cpu, GitState, Libtorch, Versions};
 use std::path::Path;
 
 /// A diff longer than this is cut (with a note saying how much was kept) so run.json stays small

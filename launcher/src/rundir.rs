@@ -14,8 +14,8 @@ use crate::provenance;
 use crate::ConfigArgs;
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
+use navfleet_offline::record::{LaunchRecord, RunRecord};
 use navfleet_protocol::leftovers::RunClaim;
-use navfleet_runs::record::{LaunchRecord, RunRecord};
 use std::fs::{File, TryLockError};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -144,7 +144,7 @@ pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
     let previous = if spec.resume {
         // Checked again under the lock: the directory's last launcher may have just ended.
         check_resumable(&dir)?;
-        let (rec, _) = navfleet_runs::record::load(&dir)?;
+        let (rec, _) = navfleet_offline::record::load(&dir)?;
         retire_previous_launch(&dir, &rec.prefix)?;
         Some(rec)
     } else {

@@ -149,7 +149,8 @@ fn frame<'py>(
     width: u32,
     height: u32,
 ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-    let rgb = navfleet_runs::animate::frame_rgb(env, width, height).map_err(crate::anyhow_error)?;
+    let rgb =
+        navfleet_offline::animate::frame_rgb(env, width, height).map_err(crate::anyhow_error)?;
     let a = numpy::ndarray::Array3::from_shape_vec((height as usize, width as usize, 3), rgb)
         .map_err(crate::value_error)?;
     Ok(a.into_pyarray(py))

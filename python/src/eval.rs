@@ -4,7 +4,7 @@
 use crate::spec::EnvSpec;
 use navfleet_core::seed::{derive_seed, stream};
 use navfleet_core::sim::{self, EvalOptions};
-use navfleet_runs::eval::EvalFile;
+use navfleet_offline::eval::EvalFile;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 

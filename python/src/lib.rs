@@ -1,7 +1,7 @@
 //! `navfleet._native`: the pyo3 extension module behind the `navfleet` Python package.
 //!
 //! Everything here wraps the workspace's own crates (no copy of the simulation or the policy):
-//! `navfleet-core`, `navfleet-runs` (checkpoints, evaluation files, frames, run records) and
+//! `navfleet-core`, `navfleet-offline` (checkpoints, evaluation files, frames, run records) and
 //! `navfleet-protocol` (attaching to a live run). It never depends on the launcher or the learner,
 //! so the wheel carries neither the supervisor nor libtorch (`.ci/run` checks it).
 //! - [`spec`]: resolving a run config, world preset and LiDAR spec into an [`spec::EnvSpec`]

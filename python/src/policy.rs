@@ -3,7 +3,7 @@
 
 use crate::spec::EnvSpec;
 use navfleet_core::policy::{self, NetworkKind};
-use navfleet_runs::checkpoint::{open_checkpoint, OpenedCheckpoint};
+use navfleet_offline::checkpoint::{open_checkpoint, OpenedCheckpoint};
 use numpy::ndarray::{Array2, ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;

@@ -112,7 +112,7 @@ impl RunCounters {
     #[new]
     fn new(run_dir: PathBuf) -> PyResult<Self> {
         let (prefix, cfg) =
-            navfleet_runs::record::attach_info(&run_dir).map_err(crate::anyhow_error)?;
+            navfleet_offline::record::attach_info(&run_dir).map_err(crate::anyhow_error)?;
         let limits = proto::Limits::with_max_actors(cfg.run.max_actors as usize);
         let name = format!("python-{}", std::process::id());
         let node = proto::create_node::<Ipc>(&prefix, &name).map_err(|e| {

@@ -37,8 +37,8 @@ use crate::trusted::ChildCounters;
 use anyhow::Result;
 use meter::Meter;
 use navfleet_core::config::RunConfig;
+use navfleet_offline::tensorboard::mirror::Mirror;
 use navfleet_protocol as proto;
-use navfleet_runs::tensorboard::mirror::Mirror;
 use std::path::PathBuf;
 use std::time::Duration;
 

@@ -9,7 +9,7 @@ use crate::display;
 use crate::slot::{Role, Slot};
 use crate::trusted::ChildCounters;
 use anyhow::Result;
-use navfleet_runs::tensorboard::mirror::Mirror;
+use navfleet_offline::tensorboard::mirror::Mirror;
 use std::path::Path;
 use std::process::Child;
 

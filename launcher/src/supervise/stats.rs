@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 /// `launcher stats`: attach to a running system and print its counters.
 pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
-    let (rec, cfg) = navfleet_runs::record::load(dir)?;
+    let (rec, cfg) = navfleet_offline::record::load(dir)?;
     let result = show_stats(dir, &rec, &cfg, once, interval);
     // Its node is dropped by now. Attaching created the run's iceoryx2 management file; a run
     // that is over (no live node, no launcher holding its claim) would keep it for ever, so
@@ -24,7 +24,7 @@ pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
 /// [`stats`] while attached to the run.
 fn show_stats(
     dir: &Path,
-    rec: &navfleet_runs::record::RunRecord,
+    rec: &navfleet_offline::record::RunRecord,
     cfg: &RunConfig,
     once: bool,
     interval: Duration,

@@ -6,7 +6,7 @@ use super::grid::{self, Assign, Axis};
 use super::SweepArgs;
 use crate::{resolve_config, ConfigArgs};
 use anyhow::{bail, Context, Result};
-use navfleet_runs::eval::WorldChoice;
+use navfleet_offline::eval::WorldChoice;
 use std::path::PathBuf;
 
 /// One evaluation of a cell: the `--world` argument and its label (`eval-<label>.json`).

@@ -1,6 +1,6 @@
 //! A policy as an ONNX graph: the same math as the actors' pure-Rust forward pass
 //! (`core/src/policy/forward.rs`, the reference), written with prost types generated from the
-//! vendored official schema (`runs/proto/onnx.proto`, compiled by `build.rs`).
+//! vendored official schema (`offline/proto/onnx.proto`, compiled by `build.rs`).
 //!
 //! Why generated prost types: they are the full published schema (every field, proto2 presence
 //! kept), produced by maintained codegen (prost-build, with protox instead of a system `protoc`),

@@ -15,7 +15,7 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Open Sans Regular, subset to ASCII and a few symbols (Apache-2.0; see
-/// `runs/assets/README.md`). Embedded so figures have text on machines without fonts.
+/// `offline/assets/README.md`). Embedded so figures have text on machines without fonts.
 pub(crate) const FONT: &[u8] = include_bytes!("../assets/OpenSans-Regular-subset.ttf");
 
 /// The family name every figure uses.

@@ -313,7 +313,9 @@ pub fn eval_checkpoint_animated(
         #[cfg(feature = "figures")]
         written.extend(crate::plot::eval_path_figures(&file, &env, &out_dir)?);
         #[cfg(not(feature = "figures"))]
-        bail!("--plot: this build of navfleet-runs has no figures (its `figures` feature is off)");
+        bail!(
+            "--plot: this build of navfleet-offline has no figures (its `figures` feature is off)"
+        );
     }
     let summary = match animator {
         Some(anim) => {
