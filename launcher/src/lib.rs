@@ -4,7 +4,9 @@
 //!
 //! It owns the processes of a run. What only reads a run's files (checkpoints, evaluation, plots,
 //! animation, TensorBoard, export) is `navfleet_offline`, which the CLI calls; the learner's
-//! training and the actors' rollouts are their own crates, started here as child processes.
+//! training and the actors' rollouts are their own crates, started here as child processes. It
+//! never links libtorch, and nothing in it steps a world or reads a checkpoint's tensors: the
+//! actors and the learner do, and `navfleet_offline` for the CLI's offline commands.
 
 pub mod clean;
 pub mod display;

@@ -1,6 +1,7 @@
 //! The one helper crate of navfleet's tests and benchmarks: unique run prefixes, temp dirs, child
 //! processes that die with the test, deadline waits, a watchdog that fails a hung test instead of
-//! letting it hang CI, and assertions on a finished child's output.
+//! letting it hang CI, and assertions on a finished child's output. It is a dependency of tests and
+//! benchmarks only, never of a binary users run.
 //!
 //! - [`fixtures`]: the launcher's integration-test fixtures (running `launcher`, images,
 //!   synthetic checkpoints).
