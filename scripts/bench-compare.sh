@@ -15,6 +15,13 @@ work="$(mktemp -d /tmp/navfleet-compare.XXXXXX)"
 trap 'rm -rf "$work"' EXIT
 log="$work/results.tsv"
 echo "# bench-compare: $old vs $new, $rounds rounds; $(nproc) cores; $(date -u +%FT%TZ)"
+# The CPU and the features its figures depend on (as run.json's cpu records them): figures are
+# comparable only with ones measured on the same.
+echo "# cpu: $(sed -n 's/^model name[[:space:]]*: //p' /proc/cpuinfo | head -1); features:$(
+    for f in sse4_2 avx avx2 fma avx512f avx512bw avx512vl avx512_vnni avx512_bf16 avx512_fp16 \
+        amx_tile amx_bf16 amx_int8; do
+        grep -m1 '^flags' /proc/cpuinfo | tr ' ' '\n' | grep -qx "$f" && printf ' %s' "$f"
+    done)"
 
 record() { printf '%s\t%s\t%s\n' "$1" "$2" "$3" | tee -a "$log"; }
 

@@ -130,7 +130,31 @@ pub struct Cpu {
     /// Logical cores: `processor` entries of /proc/cpuinfo (else what the OS lets this process
     /// use).
     pub logical_cores: usize,
+    /// The vector and matrix features the simulation's, the policy's and libtorch's speed depend
+    /// on, as /proc/cpuinfo's `flags` name them, those present in [`COMPUTE_FEATURES`]'s order.
+    /// The machines differ between sessions (AVX2 only, or AVX-512 with AVX512_BF16), so a
+    /// figure is only comparable with one measured on the same features. Absent from the run.json
+    /// of older runs.
+    #[serde(default)]
+    pub features: Vec<String>,
 }
+
+/// The CPU features [`Cpu::features`] records, when present.
+pub const COMPUTE_FEATURES: &[&str] = &[
+    "sse4_2",
+    "avx",
+    "avx2",
+    "fma",
+    "avx512f",
+    "avx512bw",
+    "avx512vl",
+    "avx512_vnni",
+    "avx512_bf16",
+    "avx512_fp16",
+    "amx_tile",
+    "amx_bf16",
+    "amx_int8",
+];
 
 /// Finds a run directory from a path or a run name (the newest `<runs_root>/<name>-*`).
 pub fn find(run: &str, runs_root: &Path) -> Result<PathBuf> {

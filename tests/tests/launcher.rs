@@ -118,6 +118,32 @@ fn assert_reproducibility_record(run: &Path) {
     let cpu = &r["cpu"];
     assert!(!cpu["model"].as_str().unwrap().is_empty(), "{cpu:#}");
     assert!(cpu["logical_cores"].as_u64().unwrap() >= 1, "{cpu:#}");
+    // The compute features are the machine's own: each recorded one is among /proc/cpuinfo's
+    // flags, and AVX2 (which every machine of this project has or lacks visibly) is recorded
+    // exactly when the flags have it.
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap();
+    let flags: Vec<&str> = info
+        .lines()
+        .find_map(|l| l.split_once(':').filter(|(k, _)| k.trim() == "flags"))
+        .map(|(_, v)| v.split_whitespace().collect())
+        .unwrap_or_default();
+    let features: Vec<&str> = cpu["features"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no cpu.features: {cpu:#}"))
+        .iter()
+        .map(|f| f.as_str().unwrap())
+        .collect();
+    for f in &features {
+        assert!(
+            flags.contains(f),
+            "{f} recorded but not in /proc/cpuinfo's flags"
+        );
+    }
+    assert_eq!(
+        features.contains(&"avx2"),
+        flags.contains(&"avx2"),
+        "{cpu:#}"
+    );
 }
 
 #[test]
