@@ -79,8 +79,7 @@ pub(crate) fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
 /// stopped on its target is represented by those weights, not by the newest checkpoint,
 /// which the learner wrote after training on.
 pub(crate) fn kept_checkpoint(run: &Path) -> Option<PathBuf> {
-    let text = std::fs::read_to_string(run.join("summary.json")).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let v = crate::record::summary(run).ok().flatten()?;
     let dir = run.join(v["kept"]["checkpoint"].as_str()?);
     dir.join("model.safetensors").is_file().then_some(dir)
 }

@@ -151,10 +151,15 @@ pub fn parse_types(source: &str) -> BTreeMap<String, TypeDoc> {
                 .next()
                 .unwrap_or("")
                 .to_string();
-            let doc = docs.join(" ");
-            let (fields, end) = parse_fields(&lines, i + 1, 4);
             if rest.trim_end().ends_with('{') {
-                out.insert(name, TypeDoc::Struct { doc, fields });
+                let (fields, end) = parse_fields(&lines, i + 1, 4);
+                out.insert(
+                    name,
+                    TypeDoc::Struct {
+                        doc: docs.join(" "),
+                        fields,
+                    },
+                );
                 i = end;
             }
             docs.clear();
@@ -467,9 +472,6 @@ fn unit_of(doc: &str) -> Option<String> {
             }
         }
     }
-    if doc.contains(", ms") || doc.ends_with(" ms.") {
-        return Some("ms".into());
-    }
     None
 }
 
@@ -529,18 +531,18 @@ pub fn rows() -> Vec<KeyRow> {
         "",
         false,
         &mut |key, ty, doc, in_array| {
-            let d = (!in_array)
-                .then(|| defaults.as_ref().and_then(|v| lookup(v, key)).map(shown))
-                .flatten();
-            let r = (!in_array)
-                .then(|| run_toml.as_ref().and_then(|v| lookup(v, key)).map(shown))
-                .flatten();
             if let Some(same) = out.iter_mut().find(|r: &&mut KeyRow| r.key == key) {
                 // A field several variants share (`speed` of both robot models): one row, each
                 // variant's doc in it.
                 same.doc = format!("{} {}", same.doc, plain_doc(doc));
                 return;
             }
+            let d = (!in_array)
+                .then(|| defaults.as_ref().and_then(|v| lookup(v, key)).map(shown))
+                .flatten();
+            let r = (!in_array)
+                .then(|| run_toml.as_ref().and_then(|v| lookup(v, key)).map(shown))
+                .flatten();
             let refused = match (&run, in_array) {
                 (Some(base), false) => refused(base, key, &ty),
                 _ => Vec::new(),
@@ -621,6 +623,16 @@ fn field(
     }
 }
 
+/// The reference's section of `key`: `[env.*]` and `[learner.*]` by their tables, the others by
+/// their top-level table.
+fn section_of(key: &str) -> String {
+    match key.splitn(3, '.').collect::<Vec<_>>().as_slice() {
+        [top @ ("env" | "learner"), sub, _] => format!("{top}.{}", sub.trim_end_matches("[]")),
+        [top, ..] => top.to_string(),
+        [] => String::new(),
+    }
+}
+
 /// Escapes a table cell.
 fn cell(s: &str) -> String {
     s.replace('|', "\\|").replace('\n', " ")
@@ -645,17 +657,7 @@ pub fn markdown() -> String {
     let rows = rows();
     let mut section = String::new();
     for r in &rows {
-        let top: Vec<&str> = r.key.splitn(3, '.').collect();
-        let sec = if top.len() > 2 && (top[0] == "env" || top[0] == "learner") {
-            format!("{}.{}", top[0], top[1].trim_end_matches("[]"))
-        } else {
-            top[0].to_string()
-        };
-        let sec = if top.len() == 2 && (top[0] == "env" || top[0] == "learner") {
-            top[0].to_string()
-        } else {
-            sec
-        };
+        let sec = section_of(&r.key);
         if sec != section {
             section = sec;
             let _ = write!(
