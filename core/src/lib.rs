@@ -7,8 +7,10 @@
 //! - [`seed`]: the one generator, seed derivation and content hash.
 //! - [`episode_log`]: episode bookkeeping and `episodes.jsonl`.
 //! - [`signals`]: SIGINT/SIGTERM as a polled stop flag.
+//! - [`cpu`]: the CPU's model and compute features (`run.json`, benchmarks, the learner's precision).
 //! - [`log`]: [`out!`] and [`elog!`], `println!`/`eprintln!` that never panic on a failed write.
 pub mod config;
+pub mod cpu;
 pub mod episode_log;
 pub mod fsutil;
 pub mod log;

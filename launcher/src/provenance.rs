@@ -5,7 +5,7 @@
 //! CPU. Nothing here fails a launch: what cannot be found is recorded as unknown, with the
 //! reason.
 
-use navfleet_offline::record::{Cpu, GitState, Libtorch, Versions, COMPUTE_FEATURES};
+use navfleet_offline::record::{GitState, Libtorch, Versions};
 use std::path::Path;
 
 /// A diff longer than this is cut (with a note saying how much was kept) so run.json stays small
@@ -116,50 +116,6 @@ pub(crate) fn libtorch_of_build() -> Libtorch {
     }
 }
 
-/// This machine's CPU.
-pub(crate) fn cpu() -> Cpu {
-    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-    cpu_from_cpuinfo(&info)
-}
-
-fn cpu_from_cpuinfo(info: &str) -> Cpu {
-    fn field(l: &str) -> Option<(&str, &str)> {
-        l.split_once(':').map(|(k, v)| (k.trim(), v.trim()))
-    }
-    let model = info
-        .lines()
-        .filter_map(field)
-        .find(|(k, _)| *k == "model name")
-        .map(|(_, v)| v.to_string())
-        .unwrap_or_else(|| "unknown".into());
-    let listed = info
-        .lines()
-        .filter_map(field)
-        .filter(|(k, _)| *k == "processor")
-        .count();
-    let logical_cores = if listed > 0 {
-        listed
-    } else {
-        std::thread::available_parallelism().map_or(0, |n| n.get())
-    };
-    let flags: Vec<&str> = info
-        .lines()
-        .filter_map(field)
-        .find(|(k, _)| *k == "flags")
-        .map(|(_, v)| v.split_whitespace().collect())
-        .unwrap_or_default();
-    let features = COMPUTE_FEATURES
-        .iter()
-        .filter(|f| flags.contains(f))
-        .map(|f| f.to_string())
-        .collect();
-    Cpu {
-        model,
-        logical_cores,
-        features,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -207,22 +163,6 @@ mod tests {
             "{t}"
         );
         assert_eq!(truncated("short".into(), 10), "short");
-    }
-
-    #[test]
-    fn cpuinfo_gives_the_model_the_logical_cores_and_the_compute_features() {
-        let info = "processor\t: 0\nmodel name\t: Example CPU @ 2.0GHz\n\
-                    flags\t: fpu avx512_bf16 sse4_2 avx2 avx512f amx_tilex\n\n\
-                    processor\t: 1\nmodel name\t: Example CPU @ 2.0GHz\n";
-        let c = cpu_from_cpuinfo(info);
-        assert_eq!(c.model, "Example CPU @ 2.0GHz");
-        assert_eq!(c.logical_cores, 2);
-        // The compute features present, in the recorded order; a flag that merely starts like
-        // one (`amx_tilex`) is not it.
-        assert_eq!(c.features, ["sse4_2", "avx2", "avx512f", "avx512_bf16"]);
-        let none = cpu_from_cpuinfo("");
-        assert_eq!(none.model, "unknown");
-        assert!(none.logical_cores >= 1);
     }
 
     #[test]

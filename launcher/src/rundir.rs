@@ -213,7 +213,7 @@ pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
             git,
             versions: provenance::versions_of_build(),
             libtorch: provenance::libtorch_of_build(),
-            cpu: provenance::cpu(),
+            cpu: navfleet_core::cpu::Cpu::detect(),
             launches: vec![launch],
         },
     };

@@ -6,6 +6,8 @@
 
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
+/// The CPU record lives in core (the learner and the benchmarks detect it too).
+pub use navfleet_core::cpu::{Cpu, COMPUTE_FEATURES};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -121,40 +123,6 @@ pub struct Libtorch {
     /// Its directory at build time ("" if `LIBTORCH` was unset).
     pub path: String,
 }
-
-/// The machine's CPU.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Cpu {
-    /// The first `model name` of /proc/cpuinfo, or "unknown".
-    pub model: String,
-    /// Logical cores: `processor` entries of /proc/cpuinfo (else what the OS lets this process
-    /// use).
-    pub logical_cores: usize,
-    /// The vector and matrix features the simulation's, the policy's and libtorch's speed depend
-    /// on, as /proc/cpuinfo's `flags` name them, those present in [`COMPUTE_FEATURES`]'s order.
-    /// The machines differ between sessions (AVX2 only, or AVX-512 with AVX512_BF16), so a
-    /// figure is only comparable with one measured on the same features. Absent from the run.json
-    /// of older runs.
-    #[serde(default)]
-    pub features: Vec<String>,
-}
-
-/// The CPU features [`Cpu::features`] records, when present.
-pub const COMPUTE_FEATURES: &[&str] = &[
-    "sse4_2",
-    "avx",
-    "avx2",
-    "fma",
-    "avx512f",
-    "avx512bw",
-    "avx512vl",
-    "avx512_vnni",
-    "avx512_bf16",
-    "avx512_fp16",
-    "amx_tile",
-    "amx_bf16",
-    "amx_int8",
-];
 
 /// Finds a run directory from a path or a run name (the newest `<runs_root>/<name>-*`).
 pub fn find(run: &str, runs_root: &Path) -> Result<PathBuf> {

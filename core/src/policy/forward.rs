@@ -1,13 +1,15 @@
-//! Pure-Rust (nalgebra) forward pass over a [`NetworkLayout`] and its flat weight vector; must
-//! match the learner's tch forward to 1e-5 (tested in `navfleet-learner`).
+//! Pure-Rust forward pass over a [`NetworkLayout`] and its flat weight vector; must match the
+//! learner's tch forward to 1e-5 (tested in `navfleet-learner`).
 //!
-//! Activations are kept column-major as `(features, batch)` matrices so that a row-major
-//! `[batch][obs_dim]` observation slice is already the right memory layout, and each dense layer
-//! is one `W * X` product (nalgebra's gemm), the shape libtorch notes measured as fast as tch.
+//! Activations are kept column-major as `(features, batch)` nalgebra matrices so that a row-major
+//! `[batch][obs_dim]` observation slice is already the right memory layout. A batch's dense layer
+//! is one call of the packed kernel of `dense.rs` (weights packed when the policy is built, bias
+//! and activation fused); a single sample's is `dense_single`.
 
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
+use super::dense::{Isa, PackedDense, Tiles};
 use super::layout::{Activation, LayoutError, NetworkKind, NetworkLayout, ShuffleMode, Stage};
 use super::shuffle::permutation;
 
@@ -59,9 +61,12 @@ pub enum PolicyError {
 #[derive(Debug, Clone)]
 enum Op {
     Dense {
+        /// For one sample (`dense_single`).
         w: DMatrix<f32>,
         b: DVector<f32>,
         act: Activation,
+        /// For a batch, where this CPU has a packed kernel (else nalgebra's product).
+        packed: Option<PackedDense>,
     },
     Pair {
         /// `[pairs, out, in]` row-major, as exported.
@@ -93,15 +98,52 @@ pub struct Policy {
     fixed_perm: Option<Vec<usize>>,
 }
 
-fn apply_act(m: &mut DMatrix<f32>, act: Activation) {
-    if act != Activation::Identity {
-        m.apply(|x| *x = act.apply(*x));
+/// A batch's activations between layers: a `(features, batch)` matrix, or the packed kernel's
+/// interleaved tiles.
+#[derive(Debug, Clone)]
+enum Acts {
+    Mat(DMatrix<f32>),
+    Tiled(Tiles),
+}
+
+impl Acts {
+    fn batch(&self) -> usize {
+        match self {
+            Acts::Mat(m) => m.ncols(),
+            Acts::Tiled(t) => t.batch(),
+        }
+    }
+
+    fn into_mat(self) -> DMatrix<f32> {
+        match self {
+            Acts::Mat(m) => m,
+            Acts::Tiled(t) => DMatrix::from_vec(t.n(), t.batch(), t.to_rows()),
+        }
+    }
+
+    /// Row-major `[batch][features]` (a `(features, batch)` column-major matrix's own memory).
+    fn into_rows(self) -> Vec<f32> {
+        match self {
+            Acts::Mat(m) => m.as_slice().to_vec(),
+            Acts::Tiled(t) => t.to_rows(),
+        }
     }
 }
 
 impl Policy {
-    /// Builds the network from `layout` and the flat weights exported by the learner.
+    /// Builds the network from `layout` and the flat weights exported by the learner, with the
+    /// batched kernel for this CPU's widest vectors.
     pub fn from_flat(layout: &NetworkLayout, flat: &[f32]) -> Result<Self, PolicyError> {
+        Self::from_flat_with(layout, flat, Isa::detect())
+    }
+
+    /// As [`Policy::from_flat`], with the batched kernel compiled for `isa` (the benchmark and
+    /// the tests compare them; an `isa` this CPU lacks falls back to the detected one).
+    pub fn from_flat_with(
+        layout: &NetworkLayout,
+        flat: &[f32],
+        isa: Isa,
+    ) -> Result<Self, PolicyError> {
         layout.validate()?;
         let tensors = layout.tensors();
         let n: usize = tensors.iter().map(|t| t.len).sum();
@@ -141,6 +183,7 @@ impl Policy {
                     w: DMatrix::from_row_slice(l.shape[0], l.shape[1], w),
                     b: DVector::from_column_slice(b),
                     act: l.activation,
+                    packed: PackedDense::new(w, b, l.shape[0], l.shape[1], l.activation, isa),
                 }
             };
             ops.push((l.stage, op));
@@ -165,50 +208,76 @@ impl Policy {
         &self.layout
     }
 
-    fn run_stage(&self, stage: Stage, mut x: DMatrix<f32>) -> DMatrix<f32> {
+    /// Runs `stage`'s layers. Consecutive packed layers pass their activations on in the
+    /// kernel's interleaved layout, across stages too (the trunk's output goes to the heads
+    /// as it is); they become a matrix only before another kind of op and at the very end.
+    fn run_stage(&self, stage: Stage, x: Acts) -> Acts {
+        let mut x = x;
         for (s, op) in &self.ops {
             if *s != stage {
                 continue;
             }
-            x = match op {
-                Op::Dense { w, b, act } if x.ncols() == 1 => dense_single(w, b, *act, &x),
-                Op::Dense { w, b, act } => {
-                    let mut y = w * &x;
-                    for mut col in y.column_iter_mut() {
-                        col += b;
-                    }
-                    apply_act(&mut y, *act);
-                    y
+            if let Op::Dense {
+                packed: Some(p), ..
+            } = op
+            {
+                let batch = x.batch();
+                if batch > 1 {
+                    let t = match x {
+                        Acts::Tiled(t) => t,
+                        Acts::Mat(m) => Tiles::from_rows(m.as_slice(), batch, m.nrows(), p.lanes()),
+                    };
+                    x = Acts::Tiled(p.forward(&t));
+                    continue;
                 }
-                Op::Pair {
-                    w,
-                    b,
-                    pairs,
-                    out,
-                    input,
-                    act,
-                } => {
-                    let batch = x.ncols();
-                    let mut y = DMatrix::<f32>::zeros(pairs * out, batch);
-                    for c in 0..batch {
-                        let xc = x.column(c);
-                        let mut yc = y.column_mut(c);
-                        for g in 0..*pairs {
-                            for o in 0..*out {
-                                let row = (g * out + o) * input;
-                                let mut acc = b[g * out + o];
-                                for i in 0..*input {
-                                    acc += w[row + i] * xc[g * input + i];
-                                }
-                                yc[g * out + o] = act.apply(acc);
-                            }
-                        }
-                    }
-                    y
-                }
-            };
+            }
+            let x_mat = x.into_mat();
+            x = Acts::Mat(self.run_op(op, x_mat));
         }
         x
+    }
+
+    /// One op on a matrix of activations.
+    fn run_op(&self, op: &Op, x: DMatrix<f32>) -> DMatrix<f32> {
+        let batch = x.ncols();
+        match op {
+            Op::Dense { w, b, act, .. } if batch == 1 => dense_single(w, b, *act, &x),
+            Op::Dense { w, b, act, .. } => {
+                let mut y = w * &x;
+                for mut col in y.column_iter_mut() {
+                    col += b;
+                }
+                if *act != Activation::Identity {
+                    y.apply(|v| *v = act.apply(*v));
+                }
+                y
+            }
+            Op::Pair {
+                w,
+                b,
+                pairs,
+                out,
+                input,
+                act,
+            } => {
+                let mut y = DMatrix::<f32>::zeros(pairs * out, batch);
+                for c in 0..batch {
+                    let xc = x.column(c);
+                    let mut yc = y.column_mut(c);
+                    for g in 0..*pairs {
+                        for o in 0..*out {
+                            let row = (g * out + o) * input;
+                            let mut acc = b[g * out + o];
+                            for i in 0..*input {
+                                acc += w[row + i] * xc[g * input + i];
+                            }
+                            yc[g * out + o] = act.apply(acc);
+                        }
+                    }
+                }
+                y
+            }
+        }
     }
 
     /// Forward for `batch` observations laid out row-major in `obs`. `keys` are the per-sample
@@ -264,7 +333,9 @@ impl Policy {
                         goals[(r, c)] = *v;
                     }
                 }
-                let h = self.run_stage(Stage::Lidar, self.run_stage(Stage::Pair, pairs));
+                let h = self
+                    .run_stage(Stage::Lidar, self.run_stage(Stage::Pair, Acts::Mat(pairs)))
+                    .into_mat();
                 let hr = h.nrows();
                 let mut x = DMatrix::<f32>::zeros(hr + goal, batch);
                 x.view_mut((0, 0), (hr, batch)).copy_from(&h);
@@ -272,31 +343,28 @@ impl Policy {
                 x
             }
         };
-        let t = self.run_stage(Stage::Trunk, x);
-        let to_rows = |m: &DMatrix<f32>| -> Vec<f32> {
-            // (n, batch) column-major is exactly [batch][n] row-major.
-            m.as_slice().to_vec()
-        };
+        let t = self.run_stage(Stage::Trunk, Acts::Mat(x));
+        let to_rows = |a: Acts| -> Vec<f32> { a.into_rows() };
         Ok(match l.kind {
             NetworkKind::MlpQ => Outputs {
-                primary: to_rows(&self.run_stage(Stage::Q, t)),
+                primary: to_rows(self.run_stage(Stage::Q, t)),
                 value: Vec::new(),
             },
             NetworkKind::DuelingQ => {
-                let v = self.run_stage(Stage::Value, t.clone());
-                let mut a = self.run_stage(Stage::Advantage, t);
+                let v = self.run_stage(Stage::Value, t.clone()).into_mat();
+                let mut a = self.run_stage(Stage::Advantage, t).into_mat();
                 for (c, mut col) in a.column_iter_mut().enumerate() {
                     let mean = col.mean();
                     col.add_scalar_mut(v[(0, c)] - mean);
                 }
                 Outputs {
-                    primary: to_rows(&a),
+                    primary: a.as_slice().to_vec(),
                     value: Vec::new(),
                 }
             }
             NetworkKind::MlpActorCritic | NetworkKind::LocalNotionActorCritic => Outputs {
-                primary: to_rows(&self.run_stage(Stage::Policy, t.clone())),
-                value: to_rows(&self.run_stage(Stage::Value, t)),
+                primary: to_rows(self.run_stage(Stage::Policy, t.clone())),
+                value: to_rows(self.run_stage(Stage::Value, t)),
             },
         })
     }

@@ -1,11 +1,13 @@
-//! The actors' policy: weight layout shared with the learner, pure-Rust (nalgebra) forward pass,
+//! The actors' policy: weight layout shared with the learner, pure-Rust forward pass,
 //! action selection helpers. No tch here: actors must not load libtorch (about 500 MB).
 
+pub mod dense;
 pub mod forward;
 pub mod layout;
 pub mod sample;
 pub mod shuffle;
 
+pub use dense::Isa;
 pub use forward::{argmax, Outputs, Policy, PolicyError};
 pub use layout::{
     Activation, LayerSpec, LayoutError, LocalNotionSpec, NetworkKind, NetworkLayout, ShuffleMode,

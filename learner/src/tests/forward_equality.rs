@@ -1,7 +1,10 @@
-//! The actors' nalgebra forward equals the learner's tch forward (max abs diff <= 1e-5) for
-//! every network type, on random weights and inputs.
+//! The actors' pure-Rust forward equals the learner's tch forward (max abs diff <= 1e-5) for
+//! every network type and every batched kernel this CPU has, on random weights and inputs, and
+//! picks the same greedy actions.
 
-use navfleet_core::policy::{Activation, LocalNotionSpec, NetworkLayout, Policy, ShuffleMode};
+use navfleet_core::policy::{
+    argmax, Activation, Isa, LocalNotionSpec, NetworkLayout, Policy, ShuffleMode,
+};
 use navfleet_core::seed::SplitMix64;
 use tch::Tensor;
 
@@ -16,11 +19,26 @@ fn max_diff(a: &[f32], b: &[f32]) -> f32 {
         .fold(0.0, f32::max)
 }
 
+/// The kernels this CPU runs: the packed ones it has and nalgebra's product (`Baseline`).
+fn kernels() -> Vec<Isa> {
+    [Isa::Avx512, Isa::Avx2, Isa::Baseline]
+        .into_iter()
+        .filter(|i| i.available())
+        .collect()
+}
+
 fn check(layout: &NetworkLayout, seed: u64) {
+    for isa in kernels() {
+        check_with(layout, seed, isa);
+    }
+}
+
+fn check_with(layout: &NetworkLayout, seed: u64, isa: Isa) {
     let net = TchNet::new(layout, seed).unwrap();
     let flat = net.export();
-    let policy = Policy::from_flat(layout, &flat).unwrap();
+    let policy = Policy::from_flat_with(layout, &flat, isa).unwrap();
     let mut rng = SplitMix64::new(seed ^ 99);
+    // A ragged batch: two whole AVX-512 tiles and one sample of a third.
     let batch = 33;
     let obs = uniform(&mut rng, batch * layout.obs_dim, 3.0);
     let keys: Vec<u64> = (0..batch).map(|_| rng.next_u64()).collect();
@@ -28,10 +46,18 @@ fn check(layout: &NetworkLayout, seed: u64) {
     let out = tch::no_grad(|| net.forward(&t_obs, &keys));
     let rust = policy.forward_batch_keyed(&obs, batch, &keys).unwrap();
     let d = max_diff(&to_vec_f32(&out.primary), &rust.primary);
-    assert!(d <= 1e-5, "{:?}: primary max abs diff {d}", layout.kind);
+    assert!(
+        d <= 1e-5,
+        "{:?} {isa:?}: primary max abs diff {d}",
+        layout.kind
+    );
     if let Some(v) = out.value {
         let dv = max_diff(&to_vec_f32(&v), &rust.value);
-        assert!(dv <= 1e-5, "{:?}: value max abs diff {dv}", layout.kind);
+        assert!(
+            dv <= 1e-5,
+            "{:?} {isa:?}: value max abs diff {dv}",
+            layout.kind
+        );
     }
     // One sample at a time (the evaluation's and the Python policy's path, which has its own
     // single-sample dense layer) matches the same rows of the batched tch output.
@@ -58,6 +84,53 @@ fn mlp_q_paper_001() {
         &NetworkLayout::mlp_q(12, 5, &[256, 256, 256], &[], Activation::Relu, false).unwrap(),
         1,
     );
+}
+
+#[test]
+fn every_kernel_picks_the_greedy_actions_of_tch() {
+    // The default Q-network on 4,096 random observations: the argmax of every row agrees with
+    // libtorch's wherever the best two Q-values are further apart than the parity tolerance
+    // (closer than that, either answer is within rounding of the other).
+    let layout =
+        NetworkLayout::mlp_q(12, 5, &[256, 256, 256], &[], Activation::Relu, false).unwrap();
+    let net = TchNet::new(&layout, 21).unwrap();
+    let flat = net.export();
+    let batch = 4096;
+    let obs = uniform(&mut SplitMix64::new(22), batch * 12, 3.0);
+    let t_obs = Tensor::from_slice(&obs).view([batch as i64, 12]);
+    let q_tch = to_vec_f32(&tch::no_grad(|| net.forward(&t_obs, &[])).primary);
+    for isa in kernels() {
+        let policy = Policy::from_flat_with(&layout, &flat, isa).unwrap();
+        // In the actors' batches of 32.
+        let mut q = Vec::with_capacity(batch * 5);
+        for chunk in obs.chunks(32 * 12) {
+            q.extend(
+                policy
+                    .forward_batch(chunk, chunk.len() / 12)
+                    .unwrap()
+                    .primary,
+            );
+        }
+        let (mut compared, mut ties) = (0, 0);
+        for (row_t, row_r) in q_tch.chunks(5).zip(q.chunks(5)) {
+            let mut sorted = row_t.to_vec();
+            sorted.sort_by(|a, b| b.total_cmp(a));
+            if sorted[0] - sorted[1] <= 2e-5 {
+                ties += 1;
+                continue;
+            }
+            compared += 1;
+            assert_eq!(
+                argmax(row_t),
+                argmax(row_r),
+                "{isa:?}: {row_t:?} vs {row_r:?}"
+            );
+        }
+        assert!(
+            compared > batch * 9 / 10,
+            "{isa:?}: only {compared} rows compared, {ties} ties"
+        );
+    }
 }
 
 #[test]
