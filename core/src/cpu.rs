@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::Precision;
+
 /// A machine's CPU.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Cpu {
@@ -89,6 +91,35 @@ impl Cpu {
     pub fn has(&self, flag: &str) -> bool {
         self.features.iter().any(|f| f == flag)
     }
+}
+
+impl Cpu {
+    /// True if the CPU computes bf16 dot products natively (AVX512_BF16 or AMX-BF16); elsewhere
+    /// libtorch converts bf16 in software, measured at about a tenth of fp32's speed.
+    pub fn native_bf16(&self) -> bool {
+        self.has("avx512_bf16") || self.has("amx_bf16")
+    }
+}
+
+/// The learner's matmul precision for a run and why: written once per run by the first learner
+/// (`precision.json` in the run directory), kept by every restart and resume, copied into
+/// `run.json` by the launcher.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PrecisionChoice {
+    /// `learner.precision` as configured.
+    pub requested: Precision,
+    /// What the learner runs: `fp32` or `bf16_mixed`.
+    pub chosen: Precision,
+    /// Why, in words (the CPU lacks native bf16; measured N times faster; configured).
+    pub reason: String,
+    /// Updates/s of the run's network and batch in fp32, where `auto` measured them.
+    #[serde(default)]
+    pub fp32_updates_per_s: Option<f64>,
+    /// The same in bf16 mixed precision.
+    #[serde(default)]
+    pub bf16_updates_per_s: Option<f64>,
+    /// The CPU features the choice was made on ([`Cpu::features`]).
+    pub cpu_features: Vec<String>,
 }
 
 #[cfg(test)]

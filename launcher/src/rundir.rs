@@ -215,6 +215,7 @@ pub(crate) fn open(spec: LaunchSpec<'_>) -> Result<OpenedRun> {
             libtorch: provenance::libtorch_of_build(),
             cpu: navfleet_core::cpu::Cpu::detect(),
             launches: vec![launch],
+            precision: None,
         },
     };
     write_atomic(&dir.join("config.toml"), spec.cfg.to_toml().as_bytes())?;
@@ -260,6 +261,24 @@ fn retire_previous_launch(dir: &Path, prefix: &str) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Copies the learner's precision choice into `run.json` (rewritten atomically), unless it
+/// holds that choice already.
+pub(crate) fn record_precision(
+    dir: &Path,
+    choice: &navfleet_offline::record::PrecisionChoice,
+) -> Result<()> {
+    let path = dir.join("run.json");
+    let mut rec: RunRecord = serde_json::from_slice(
+        &std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?,
+    )
+    .with_context(|| format!("parsing {}", path.display()))?;
+    if rec.precision.as_ref() == Some(choice) {
+        return Ok(());
+    }
+    rec.precision = Some(choice.clone());
+    write_atomic(&path, serde_json::to_string_pretty(&rec)?.as_bytes())
 }
 
 /// Whether `dir` can be resumed: it exists, holds a run (`run.json`) and has a checkpoint (a

@@ -337,6 +337,10 @@ impl Algorithm for A2c {
         &self.net
     }
 
+    fn set_precision(&mut self, p: navfleet_core::config::Precision) {
+        self.net.set_precision(p);
+    }
+
     fn epsilon(&self, _p: &TrainingProgress) -> f64 {
         0.0
     }

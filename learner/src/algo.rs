@@ -142,6 +142,10 @@ pub trait Algorithm: std::fmt::Debug + Send {
     /// The network the actors act with.
     fn policy_net(&self) -> &TchNet;
 
+    /// Sets the matmul precision of every network it trains or bootstraps from
+    /// ([`TchNet::set_precision`]).
+    fn set_precision(&mut self, p: navfleet_core::config::Precision);
+
     /// Exploration epsilon the actors apply (0 for on-policy sampling).
     fn epsilon(&self, p: &TrainingProgress) -> f64;
 

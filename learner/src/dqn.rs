@@ -267,6 +267,11 @@ impl Algorithm for Dqn {
         &self.online
     }
 
+    fn set_precision(&mut self, p: navfleet_core::config::Precision) {
+        self.online.set_precision(p);
+        self.target.set_precision(p);
+    }
+
     fn epsilon(&self, p: &TrainingProgress) -> f64 {
         self.cfg.epsilon.scheduled(p.env_steps)
     }

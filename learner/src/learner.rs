@@ -333,6 +333,18 @@ impl Learner {
         &self.cfg
     }
 
+    /// Sets the matmul precision (`Fp32` or `Bf16Mixed`; `Auto` is resolved by the learner
+    /// process with [`crate::precision::choose`], and means fp32 here). A fresh or resumed
+    /// learner starts in fp32.
+    pub fn set_precision(&mut self, p: navfleet_core::config::Precision) {
+        self.algo.set_precision(p);
+    }
+
+    /// The matmul precision the learner computes in.
+    pub fn precision(&self) -> navfleet_core::config::Precision {
+        self.algo.policy_net().precision()
+    }
+
     /// The network layout (send it to actors once; its hash is in every weights header).
     pub fn layout(&self) -> &NetworkLayout {
         &self.layout

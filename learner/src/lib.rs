@@ -16,6 +16,7 @@ pub mod ingest;
 pub mod learner;
 pub mod metrics;
 pub mod net;
+pub mod precision;
 pub mod process;
 pub mod replay;
 pub mod returns;

@@ -9,6 +9,7 @@
 //! produced by one `split_with_sizes` per forward, whose backward is a single concatenation, so
 //! gradients also arrive as one flat tensor.
 
+use navfleet_core::config::Precision;
 use navfleet_core::policy::{
     permutation, Activation, NetworkKind, NetworkLayout, ShuffleMode, Stage,
 };
@@ -54,6 +55,8 @@ pub struct TchNet {
     sizes: Vec<i64>,
     shapes: Vec<Vec<i64>>,
     fixed_perm: Option<Tensor>,
+    /// Whether the forward pass computes in bf16 (mixed precision); the parameters stay fp32.
+    bf16: bool,
 }
 
 fn act(x: Tensor, a: Activation) -> Tensor {
@@ -113,7 +116,26 @@ impl TchNet {
                 .map(|t| t.shape.iter().map(|&d| d as i64).collect())
                 .collect(),
             fixed_perm,
+            bf16: false,
         })
+    }
+
+    /// Sets the forward pass's precision: `Bf16Mixed` casts the fp32 parameters (one cast of the
+    /// flat tensor, which autograd differentiates back to fp32 gradients) and the input to
+    /// bfloat16, so every matmul of the forward and backward pass runs in bf16, and returns fp32
+    /// outputs; anything else computes in fp32. The parameters, their gradients, Adam's state
+    /// and the checkpoints are fp32 either way.
+    pub fn set_precision(&mut self, p: Precision) {
+        self.bf16 = p == Precision::Bf16Mixed;
+    }
+
+    /// The precision the forward pass computes in (`Fp32` or `Bf16Mixed`).
+    pub fn precision(&self) -> Precision {
+        if self.bf16 {
+            Precision::Bf16Mixed
+        } else {
+            Precision::Fp32
+        }
     }
 
     /// The layout.
@@ -138,7 +160,12 @@ impl TchNet {
 
     /// Per-tensor views of the parameters, `(weight, bias)` per layer.
     fn views(&self) -> Vec<(Tensor, Tensor)> {
-        let parts = self.params.split_with_sizes(self.sizes.as_slice(), 0);
+        self.views_of(&self.params)
+    }
+
+    /// Per-tensor views of `flat` (the parameters, or their bf16 cast).
+    fn views_of(&self, flat: &Tensor) -> Vec<(Tensor, Tensor)> {
+        let parts = flat.split_with_sizes(self.sizes.as_slice(), 0);
         let mut out = Vec::with_capacity(parts.len() / 2);
         let mut it = parts.into_iter().zip(self.shapes.iter());
         while let (Some((w, ws)), Some((b, bs))) = (it.next(), it.next()) {
@@ -205,7 +232,20 @@ impl TchNet {
     /// Forward over `obs` `[B, obs_dim]`. `keys` are per-sample shuffle keys, needed (length B)
     /// only in `per_sample` shuffle mode.
     pub fn forward(&self, obs: &Tensor, keys: &[u64]) -> NetOut {
-        let views = self.views();
+        if !self.bf16 {
+            return self.forward_in(&self.params, obs, keys);
+        }
+        let bf = Kind::BFloat16;
+        let out = self.forward_in(&self.params.to_kind(bf), &obs.to_kind(bf), keys);
+        NetOut {
+            primary: out.primary.to_kind(Kind::Float),
+            value: out.value.map(|v| v.to_kind(Kind::Float)),
+        }
+    }
+
+    /// The forward pass with `params` as the flat parameters and `obs` in the same kind.
+    fn forward_in(&self, params: &Tensor, obs: &Tensor, keys: &[u64]) -> NetOut {
+        let views = self.views_of(params);
         let l = &self.layout;
         let run = |stage: Stage, mut x: Tensor| -> Tensor {
             for (i, spec) in l.layers.iter().enumerate() {
@@ -273,7 +313,7 @@ impl TchNet {
             NetworkKind::DuelingQ => {
                 let v = run(Stage::Value, t.shallow_clone());
                 let a = run(Stage::Advantage, t);
-                let q = &a - a.mean_dim(1, true, Kind::Float) + v;
+                let q = &a - a.mean_dim(1, true, a.kind()) + v;
                 NetOut {
                     primary: q,
                     value: None,

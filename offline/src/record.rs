@@ -55,6 +55,19 @@ pub struct RunRecord {
     /// first's. Absent from the run.json of older runs.
     #[serde(default)]
     pub launches: Vec<LaunchRecord>,
+    /// The learner's matmul precision and why (`precision.json`, recorded once the run's first
+    /// learner chose it). Absent until then, and from the run.json of older runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub precision: Option<PrecisionChoice>,
+}
+
+/// The precision record lives in core (the learner writes it).
+pub use navfleet_core::cpu::PrecisionChoice;
+
+/// The run's precision choice as its learner wrote it (`precision.json`), if it has yet.
+pub fn precision_choice(dir: &Path) -> Option<PrecisionChoice> {
+    let bytes = std::fs::read(dir.join("precision.json")).ok()?;
+    serde_json::from_slice(&bytes).ok()
 }
 
 /// One launch of a run (`run.json`'s `launches`).

@@ -41,6 +41,34 @@ pub enum Algo {
     A2c,
 }
 
+/// `learner.precision`: the precision of the learner's matmuls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// bf16 mixed precision where the CPU computes bf16 natively (AVX512_BF16 or AMX-BF16) and
+    /// a short measurement at the learner's start finds it faster for this network and batch;
+    /// fp32 everywhere else. Default. The choice is made once per run and kept by restarts and
+    /// resumes (`precision.json` in the run directory).
+    #[default]
+    Auto,
+    /// Everything in fp32.
+    Fp32,
+    /// Matmuls (forward and backward) in bfloat16; master weights, gradients, Adam's state, the
+    /// loss and checkpoints stay fp32 (autocast's recipe).
+    Bf16Mixed,
+}
+
+impl Precision {
+    /// The config spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::Auto => "auto",
+            Precision::Fp32 => "fp32",
+            Precision::Bf16Mixed => "bf16_mixed",
+        }
+    }
+}
+
 /// Largest `learner.torch_threads`: libtorch's intra-op pool is not meant to exceed the cores of
 /// one machine, and 1024 is far beyond any machine this runs on.
 pub const MAX_TORCH_THREADS: u64 = 1024;
@@ -107,6 +135,9 @@ pub struct LearnerConfig {
     /// libtorch intra-op threads (`tch::set_num_threads`). Default 1: the machines have 2 cores
     /// and the ingest/IPC thread needs the other one. 1..=[`MAX_TORCH_THREADS`].
     pub torch_threads: usize,
+    /// Matmul precision: `auto` (default), `fp32` or `bf16_mixed`. Checkpoints are fp32 and
+    /// load under any precision.
+    pub precision: Precision,
     /// Publish weights every this many updates, 1..=[`MAX_PUBLISH_EVERY`]. Default 10.
     pub publish_every_updates: u64,
     /// Staged transitions not yet drained into replay/segments beyond which new ones are dropped
@@ -132,6 +163,7 @@ impl Default for LearnerConfig {
             algo: Algo::Dqn,
             seed: 0,
             torch_threads: 1,
+            precision: Precision::Auto,
             publish_every_updates: 10,
             max_staged: 262_144,
             network: NetworkConfig::default(),

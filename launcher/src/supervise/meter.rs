@@ -29,6 +29,10 @@ pub(super) struct Meter {
     pub(super) last: Summary,
     pub(super) screen: Screen,
     title: &'static str,
+    /// The run directory (where the learner's `precision.json` appears).
+    dir: std::path::PathBuf,
+    /// The learner's matmul precision, once it chose it (shown in the live block's title).
+    precision: Option<String>,
     window: Vec<Rates>,
     throughput_log: File,
     /// Every learning signal the learner raised during the run (`proto::learning::ALL` names),
@@ -52,6 +56,8 @@ impl Meter {
             last: Summary::default(),
             screen,
             title,
+            dir: dir.to_path_buf(),
+            precision: None,
             window: Vec::new(),
             throughput_log,
             learning_seen: Vec::new(),
@@ -76,7 +82,12 @@ impl Meter {
             });
         }
         let _ = writeln!(self.throughput_log, "{}", throughput_record(&s, t));
-        self.screen.show(&s, t, self.title);
+        self.watch_precision();
+        let title = match &self.precision {
+            Some(p) => format!("{} · learner {p}", self.title),
+            None => self.title.to_string(),
+        };
+        self.screen.show(&s, t, &title);
         for (bit, name) in proto::learning::ALL {
             if s.learning_flags & bit != 0 && !self.learning_seen.iter().any(|(n, _)| *n == name) {
                 self.learning_seen.push((name, t));
@@ -86,6 +97,27 @@ impl Meter {
         self.prev = Some(cur);
         self.last_sample = Instant::now();
         (s, t)
+    }
+
+    /// Once the learner has chosen its matmul precision: says so under the live block, shows it
+    /// in the block's title, and records it in `run.json` (where `launcher stats`, the run's
+    /// summary and the benchmarks read it).
+    fn watch_precision(&mut self) {
+        if self.precision.is_some() {
+            return;
+        }
+        let Some(c) = navfleet_offline::record::precision_choice(&self.dir) else {
+            return;
+        };
+        if let Err(e) = crate::rundir::record_precision(&self.dir, &c) {
+            display::notice(&format!("launcher: recording the precision in run.json: {e:#}"));
+        }
+        display::notice(&format!(
+            "launcher: learner matmul precision {} ({})",
+            c.chosen.name(),
+            c.reason
+        ));
+        self.precision = Some(c.chosen.name().to_string());
     }
 
     /// The summary of `counters`, with rates against the last sample (the final summary, and

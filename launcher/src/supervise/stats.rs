@@ -40,9 +40,16 @@ fn show_stats(
     let started = Instant::now();
     let mut prev: Option<CountersSnapshot> = None;
     let mut screen = Screen::new(display::live_block() && !once, &cfg.run);
-    let title = format!("stats {}", rec.name);
+    let mut title = format!("stats {}", rec.name);
+    let mut precision_shown = false;
     loop {
         std::thread::sleep(interval);
+        if !precision_shown {
+            if let Some(c) = navfleet_offline::record::precision_choice(dir) {
+                title = format!("stats {} · learner {}", rec.name, c.chosen.name());
+                precision_shown = true;
+            }
+        }
         let cur = CountersSnapshot::now(reader.poll().context("reading the run's counters")?);
         if cur.counters.is_empty() {
             if started.elapsed() > Duration::from_secs(5) {

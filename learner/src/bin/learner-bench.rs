@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use navfleet_core::config::{Algo, Encoder, LearnerConfig, ReplayRatio, Unlimited};
+use navfleet_core::config::{Algo, Encoder, LearnerConfig, Precision, ReplayRatio, Unlimited};
 use navfleet_core::policy::{Activation, NetworkLayout};
 use navfleet_core::seed::SplitMix64;
 use navfleet_learner::adam::{clip_grad_norm, FlatAdam};
@@ -54,9 +54,10 @@ struct Args {
     /// transitions due since the last burst, then sleeps.
     #[arg(long, default_value_t = 1)]
     ingest_period_ms: u64,
-    /// Cases to run (comma list of: bare, bf16-mixed, bf16, flat, dqn, dqn-ingest, dqn-publish,
-    /// a2c, a2c-ingest, a2c-ln, a2c-ln-ingest, guard), or "all". A ratio needs its base case in
-    /// the list too (bf16 cases: bare).
+    /// Cases to run (comma list of: bare, bf16-mixed, bf16, flat, dqn, dqn-bf16, dqn-ingest,
+    /// dqn-publish, a2c, a2c-bf16, a2c-ingest, a2c-ln, a2c-ln-ingest, guard), or "all". A ratio
+    /// needs its base case in the list too (bare-loop bf16 cases: bare; Learner bf16 cases:
+    /// their fp32 case).
     #[arg(long, value_delimiter = ',', default_values_t = vec!["all".to_string()])]
     cases: Vec<String>,
 }
@@ -394,7 +395,12 @@ fn learner_case(
     ingest: bool,
     publish: bool,
 ) -> (f64, f64) {
+    let precision = cfg.precision;
     let mut l = Learner::new(cfg, a.obs_dim, a.n_actions).expect("learner");
+    // The learner process resolves `auto` before training; here a case names its precision.
+    if precision != Precision::Auto {
+        l.set_precision(precision);
+    }
     let is_a2c = l.config().algo == Algo::A2c;
     let per_update = if is_a2c {
         l.config().a2c.n_steps * l.config().a2c.batch_segments
@@ -548,6 +554,17 @@ fn main() {
                 Box::new(move || learner_case(ar, dqn_cfg(ar, th), ar.updates, false, false)),
             ));
         }
+        if want("dqn-bf16") {
+            cases.push((
+                "Learner DQN standalone, bf16 mixed",
+                Some(DQN),
+                Box::new(move || {
+                    let mut c = dqn_cfg(ar, th);
+                    c.precision = Precision::Bf16Mixed;
+                    learner_case(ar, c, ar.updates, false, false)
+                }),
+            ));
+        }
         if want("dqn-ingest") {
             cases.push((
                 "Learner DQN + ingest thread",
@@ -583,6 +600,17 @@ fn main() {
                         false,
                         false,
                     )
+                }),
+            ));
+        }
+        if want("a2c-bf16") {
+            cases.push((
+                "Learner A2C MLP 3x256 standalone, bf16 mixed",
+                Some(A2C),
+                Box::new(move || {
+                    let mut c = a2c_cfg(th, Encoder::Mlp);
+                    c.precision = Precision::Bf16Mixed;
+                    learner_case(ar, c, ar.a2c_updates as usize, false, false)
                 }),
             ));
         }

@@ -220,6 +220,17 @@ impl LearnerProcess {
         };
         learner.restrict_ingest(cfg.run.max_actors, cfg.actor.num_envs as u32);
         let layout = learner.layout().clone();
+        let cpu = navfleet_core::cpu::Cpu::detect();
+        let (precision, kept) =
+            crate::precision::load_or_choose(&args.run_dir, &cfg.learner, &layout, &cpu)
+                .context("choosing the matmul precision")?;
+        learner.set_precision(precision.chosen);
+        navfleet_core::elog!(
+            "learner: matmul precision {} ({}{})",
+            precision.chosen.name(),
+            precision.reason,
+            if kept { "; kept from this run's first learner" } else { "" }
+        );
         let info = RunInfo {
             protocol_version: proto::PROTOCOL_VERSION,
             obs_dim: obs_dim as u32,
