@@ -81,11 +81,9 @@ pub fn load_or_choose(
     let c = choose(cfg, layout, cpu)?;
     let mut bytes = serde_json::to_vec_pretty(&c).expect("a precision choice serialises");
     bytes.push(b'\n');
-    navfleet_core::fsutil::write_atomic(&path, &bytes).map_err(|source| {
-        PrecisionError::Write {
-            path: path.display().to_string(),
-            source,
-        }
+    navfleet_core::fsutil::write_atomic(&path, &bytes).map_err(|source| PrecisionError::Write {
+        path: path.display().to_string(),
+        source,
     })?;
     Ok((c, false))
 }
@@ -177,7 +175,9 @@ pub fn measure(
             let (online, other, adam) = &mut nets[k];
             let mut one = || {
                 let y = tch::no_grad(|| other.forward(&next, &[]).primary);
-                let loss = (online.forward(&obs, &[]).primary - y).square().mean(Kind::Float);
+                let loss = (online.forward(&obs, &[]).primary - y)
+                    .square()
+                    .mean(Kind::Float);
                 online.params_mut().zero_grad();
                 loss.backward();
                 let mut grad = online.params().grad();
@@ -253,7 +253,10 @@ mod tests {
         assert!(c.reason.contains("without native bf16"), "{}", c.reason);
         cfg.precision = Precision::Fp32;
         let c = choose(&cfg, &layout(), &cpu(&["avx512_bf16"])).unwrap();
-        assert_eq!((c.chosen, c.reason.as_str()), (Precision::Fp32, "configured"));
+        assert_eq!(
+            (c.chosen, c.reason.as_str()),
+            (Precision::Fp32, "configured")
+        );
     }
 
     #[test]
@@ -278,7 +281,8 @@ mod tests {
     }
 
     fn navfleet_tests_dir(tag: &str) -> std::path::PathBuf {
-        let d = std::env::temp_dir().join(format!("navfleet-precision-{tag}-{}", std::process::id()));
+        let d =
+            std::env::temp_dir().join(format!("navfleet-precision-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d

@@ -155,6 +155,16 @@ fn resume_takes_the_config_from_the_run_dir_and_only_stop_conditions_may_change(
     let rec = read_json(&run.join("run.json"));
     let hash = rec["config_hash"].as_str().unwrap().to_string();
     assert_eq!(rec["launches"].as_array().unwrap().len(), 1, "{rec:#}");
+    // The learner's precision choice is in the run directory and copied into run.json.
+    let precision_before = std::fs::read(run.join("precision.json")).unwrap();
+    let choice = read_json(&run.join("precision.json"));
+    assert_eq!(rec["precision"], choice, "{rec:#}");
+    assert_eq!(choice["requested"], "auto");
+    assert!(
+        choice["chosen"] == "fp32" || choice["chosen"] == "bf16_mixed",
+        "{choice:#}"
+    );
+    assert!(!choice["reason"].as_str().unwrap().is_empty());
 
     // Refused, naming the key or the file, and nothing is started or written.
     let e = fails(&launcher(
@@ -222,6 +232,15 @@ fn resume_takes_the_config_from_the_run_dir_and_only_stop_conditions_may_change(
     assert!(
         learner_err.contains("learner: resuming from"),
         "{learner_err}"
+    );
+    // The resumed learner kept the run's precision rather than measuring again.
+    assert!(
+        learner_err.contains("kept from this run's first learner"),
+        "{learner_err}"
+    );
+    assert_eq!(
+        std::fs::read(run.join("precision.json")).unwrap(),
+        precision_before
     );
 
     // A stop condition may change: the config changes in that key alone.

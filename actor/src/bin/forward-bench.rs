@@ -178,10 +178,6 @@ fn run(a: &Args) -> anyhow::Result<()> {
                 meds[0] / us
             );
         }
-        if batch == 1 {
-            // One sample always takes the single-sample path, whatever the kernel.
-            continue;
-        }
     }
     Ok(())
 }

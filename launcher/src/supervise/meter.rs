@@ -110,7 +110,9 @@ impl Meter {
             return;
         };
         if let Err(e) = crate::rundir::record_precision(&self.dir, &c) {
-            display::notice(&format!("launcher: recording the precision in run.json: {e:#}"));
+            display::notice(&format!(
+                "launcher: recording the precision in run.json: {e:#}"
+            ));
         }
         display::notice(&format!(
             "launcher: learner matmul precision {} ({})",

@@ -229,7 +229,11 @@ impl LearnerProcess {
             "learner: matmul precision {} ({}{})",
             precision.chosen.name(),
             precision.reason,
-            if kept { "; kept from this run's first learner" } else { "" }
+            if kept {
+                "; kept from this run's first learner"
+            } else {
+                ""
+            }
         );
         let info = RunInfo {
             protocol_version: proto::PROTOCOL_VERSION,

@@ -4,6 +4,7 @@ mod checkpoint;
 mod dqn_loss;
 mod forward_equality;
 mod guard;
+mod precision;
 mod returns;
 mod toy;
 
