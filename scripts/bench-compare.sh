@@ -2,9 +2,9 @@
 #! Compares two builds of navfleet on the figures of docs/benchmarks.md (simulation, learner,
 #! rollout fleet, time to solve the default run), interleaving the builds round by round so that
 #! the shared machine's load drifts over both alike. Each build is a folder holding the release
-#! binaries sim-bench, learner-bench, launcher, learner and actor (e.g. copied out of
-#! target/release after building each revision). Use an even number of rounds: each build goes
-#! first in half of them.
+#! binaries sim-bench, learner-bench, launcher, learner and actor, and forward-bench if the build
+#! has it (e.g. copied out of target/release after building each revision). Use an even number of
+#! rounds: each build goes first in half of them.
 #! Usage: scripts/bench-compare.sh OLD_BIN_DIR NEW_BIN_DIR [ROUNDS=4]
 #! Prints one line per measurement, then the medians per build; run from the repository root
 #! (sim-bench reads configs/).
@@ -50,6 +50,20 @@ fleet() { # build dir
     r=$("$2/launcher" bench --actors 2 --seconds 15 --runs-root "$work/runs" 2>/dev/null |
         sed -n 's/^BENCH .*env_steps_per_s=\([0-9]*\).*/\1/p')
     record "$1" "fleet:bench-2-actors" "${r:-nan}"
+    # One actor: its own core, so the forward pass and the simulation alone set the rate.
+    r=$("$2/launcher" bench --actors 1 --seconds 12 --runs-root "$work/runs" 2>/dev/null |
+        sed -n 's/^BENCH .*env_steps_per_s=\([0-9]*\).*/\1/p')
+    record "$1" "fleet:bench-1-actor" "${r:-nan}"
+}
+
+forward() { # build dir (builds from before forward-bench existed have none: skipped)
+    [[ -x "$2/forward-bench" ]] || return 0
+    # forward-bench prints "<batch> <implementation> <us/sample> ..."; the detected packed
+    # kernel's row at batch 32 (the actors' default) is the build's figure.
+    local us
+    us=$("$2/forward-bench" --repeats 3 --batches 32 2>/dev/null |
+        awk '$1 == 32 && $2 == "packed" { print $4; exit }')
+    record "$1" "forward:us_per_sample_b32" "${us:-nan}"
 }
 
 solve() { # build dir
@@ -75,6 +89,7 @@ for i in $(seq "$rounds"); do
         sim "$b" "$dir"
         learner "$b" "$dir"
         fleet "$b" "$dir"
+        forward "$b" "$dir"
         solve "$b" "$dir"
     done
 done

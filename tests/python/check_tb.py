@@ -77,7 +77,8 @@ def expected_scalars(run: Path, table: dict, errors: list) -> dict:
 
 
 def text_of(acc, tag: str) -> str:
-    return acc.Tensors(tag)[0].tensor_proto.string_val[0].decode()
+    # The latest step: the "run" text is written again whenever run.json changes.
+    return acc.Tensors(tag)[-1].tensor_proto.string_val[0].decode()
 
 
 def set_keys(command: list) -> dict:

@@ -289,6 +289,13 @@ fn sigint_stops_everything_in_order_with_a_final_checkpoint_and_no_leftovers() {
         text.contains("env_steps/s=") && text.contains("a0=") && text.contains("a1="),
         "{text}"
     );
+    // And the learner's matmul precision, as the run's precision.json has it.
+    let choice = navfleet_tests::read_json(&run.join("precision.json"));
+    let chosen = choice["chosen"].as_str().unwrap();
+    assert!(
+        text.contains(&format!("stats: learner matmul precision {chosen} (")),
+        "{text}"
+    );
     child.signal(libc::SIGINT);
     let out = child.wait_output(Duration::from_secs(120));
     assert_success(&out, "launcher (after SIGINT)");

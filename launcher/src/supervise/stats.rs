@@ -48,6 +48,15 @@ fn show_stats(
             if let Some(c) = navfleet_offline::record::precision_choice(dir) {
                 title = format!("stats {} · learner {}", rec.name, c.chosen.name());
                 precision_shown = true;
+                // Once, above the counters: in the live block's title too, but plain output has
+                // no title.
+                if !display::live_block() || once {
+                    navfleet_core::out!(
+                        "stats: learner matmul precision {} ({})",
+                        c.chosen.name(),
+                        c.reason
+                    );
+                }
             }
         }
         let cur = CountersSnapshot::now(reader.poll().context("reading the run's counters")?);

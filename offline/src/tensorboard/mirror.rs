@@ -221,6 +221,9 @@ pub struct Mirror {
     last_flush: Instant,
     points: u64,
     warned: bool,
+    /// `run.json` as last written as text, and how many times (the text's step): the launcher
+    /// adds to it during the run (the learner's precision), and the "run" text follows.
+    run_json: (std::path::PathBuf, String, i64),
 }
 
 impl Mirror {
@@ -259,6 +262,7 @@ impl Mirror {
             last_flush: Instant::now(),
             points: 0,
             warned: false,
+            run_json: (run_dir.join("run.json"), run_text, 0),
         })
     }
 
@@ -307,9 +311,34 @@ impl Mirror {
                 }
             }
         }
+        self.follow_run_json()?;
         if let Some(first) = bad.first() {
             bail!("{first} (and {} more such lines)", bad.len() - 1);
         }
+        Ok(())
+    }
+
+    /// Writes the "run" text again, at the next step, when `run.json` changed (TensorBoard shows
+    /// a text's latest step). A missing or half-written file is left for the next poll: the
+    /// launcher replaces it atomically, so a read sees the old or the new one whole.
+    fn follow_run_json(&mut self) -> Result<()> {
+        let (path, last, step) = &mut self.run_json;
+        let Ok(now) = std::fs::read_to_string(&*path) else {
+            return Ok(());
+        };
+        if now == *last {
+            return Ok(());
+        }
+        *step += 1;
+        self.writer
+            .text(
+                unix_now(),
+                *step,
+                "run",
+                &format!("```json\n{}\n```", now.trim_end()),
+            )
+            .with_context(|| format!("writing {}", self.writer.path().display()))?;
+        *last = now;
         Ok(())
     }
 
