@@ -248,8 +248,7 @@ impl Outgoing {
 
 /// `f32` slice as bytes.
 pub fn float_bytes(v: &[f32]) -> &[u8] {
-    // SAFETY: f32 has no padding and every byte is initialised.
-    unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) }
+    bytemuck::cast_slice(v)
 }
 
 fn u16_at(b: &[u8], at: usize) -> u16 {

@@ -199,8 +199,7 @@ fn body<T: Signed>(record: &T) -> &[u8] {
 }
 
 fn f32_bytes(v: &[f32]) -> &[u8] {
-    // SAFETY: f32 has no padding or invalid bit patterns as bytes; same length in bytes.
-    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, std::mem::size_of_val(v)) }
+    bytemuck::cast_slice(v)
 }
 
 /// Why the run's secret is not available.

@@ -88,6 +88,32 @@ pub fn create_node<S: Service>(prefix: &str, name: &str) -> Result<Node<S>, Node
             prefix: prefix.to_string(),
             source,
         })
+        .inspect(|_| {
+            restrict_global_mgmt(prefix);
+        })
+}
+
+/// Takes other users' access to the run's `*.global_mgmt` segment: iceoryx2 creates it mode
+/// 0666 on purpose (one node counter shared by every user of a prefix), but a run's processes
+/// are all one user's, and a file in `/dev/shm` that any user can write is one more way in. The
+/// first node of a run (the launcher's) creates it, so this runs after every node creation and
+/// changes only a file of ours that others can read or write, to 0600; the run's later nodes
+/// open it as its owner. Returns how many files it restricted.
+pub fn restrict_global_mgmt(prefix: &str) -> usize {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let me = crate::root::current_uid();
+    crate::leftovers::run_files(prefix)
+        .into_iter()
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().ends_with(".global_mgmt"))
+        })
+        .filter(|p| {
+            std::fs::symlink_metadata(p)
+                .is_ok_and(|m| m.is_file() && m.uid() == me && m.mode() & 0o077 != 0)
+        })
+        .filter(|p| std::fs::set_permissions(p, std::fs::Permissions::from_mode(0o600)).is_ok())
+        .count()
 }
 
 /// Files that iceoryx2 resources of `prefix` occupy in `/dev/shm` and under the iceoryx2 roots

@@ -9,7 +9,7 @@ use navfleet_tests::fixtures::{fails, launcher, ok, FAST_TRAIN as FAST};
 use navfleet_tests::runs::{lines, prefix, wait_for};
 use navfleet_tests::{read_json, KillOnDrop, TempDir, Watchdog};
 use std::collections::BTreeMap;
-use std::os::unix::fs::MetadataExt;
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -426,6 +426,106 @@ fn every_node_lives_under_the_owner_only_per_user_root() {
         cli.contains(&format!("root-path = \"{}/\"", root.display())),
         "{cli}"
     );
+    child.signal(libc::SIGINT);
+    ok(&child.wait_output(Duration::from_secs(200)));
+    assert!(navfleet_protocol::leftover_files(&prefix).is_empty());
+}
+
+/// Runs `script` (with `$1` = `path`) under `sh` as the unprivileged user nobody, and says
+/// whether it succeeded.
+fn as_nobody(script: &str, path: &Path) -> bool {
+    std::process::Command::new("setpriv")
+        .args([
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            "--",
+            "sh",
+            "-c",
+        ])
+        .arg(script)
+        .arg("sh")
+        .arg(path)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .expect("running setpriv")
+        .success()
+}
+
+#[test]
+fn another_user_can_neither_read_write_nor_remove_a_runs_files_nor_reach_its_services() {
+    // SAFETY: geteuid(2) has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        // Switching to another user needs root; CI and this project's machines run as root.
+        panic!("this test switches to the user nobody with setpriv and must run as root");
+    }
+    let wd = Watchdog::new("other_users", Duration::from_secs(600));
+    let tmp = TempDir::new("other-users");
+    let run = tmp.path().join("run");
+    let child = train(&wd, &run, &["--set", "run.max_seconds=600"]);
+    let prefix = wait_live(&run);
+    let files = leftovers::run_files(&prefix);
+    let shm: Vec<&PathBuf> = files.iter().filter(|f| f.starts_with("/dev/shm")).collect();
+    assert!(shm.len() >= 10, "{files:?}");
+    // iceoryx2 creates the run's global_mgmt segment world-writable; navfleet restricts it
+    // when its nodes are created: every file of the run is its owner's alone.
+    assert!(
+        shm.iter()
+            .any(|f| f.to_string_lossy().ends_with(".global_mgmt")),
+        "{files:?}"
+    );
+    for f in &shm {
+        let mode = std::fs::symlink_metadata(f).unwrap().mode() & 0o777;
+        assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", f.display());
+    }
+    // The files under the iceoryx2 root are kept from others by the root itself (0700).
+    let root = navfleet_protocol::root::iox_root();
+    assert_eq!(std::fs::metadata(&root).unwrap().mode() & 0o777, 0o700);
+    assert!(files.iter().any(|f| f.starts_with(&root)), "{files:?}");
+    // The harness's control: a 0666 file of ours in /dev/shm (as global_mgmt was) nobody can
+    // read and write; removing it is refused by /dev/shm's sticky bit alone, as for every file
+    // of the run there.
+    let control = PathBuf::from(format!(
+        "/dev/shm/navfleet-test-{}-control",
+        std::process::id()
+    ));
+    std::fs::write(&control, "x").unwrap();
+    std::fs::set_permissions(&control, std::fs::Permissions::from_mode(0o666)).unwrap();
+    let (read, wrote) = (
+        as_nobody("cat \"$1\"", &control),
+        as_nobody("printf y >> \"$1\"", &control),
+    );
+    let removed = as_nobody("rm -f \"$1\" && test ! -e \"$1\"", &control);
+    let _ = std::fs::remove_file(&control);
+    assert!(
+        read && wrote,
+        "the harness cannot act as nobody (read {read}, wrote {wrote})"
+    );
+    assert!(!removed, "/dev/shm lets another user remove our files");
+    for f in &files {
+        assert!(!as_nobody("cat \"$1\"", f), "nobody read {}", f.display());
+        assert!(
+            !as_nobody("printf y >> \"$1\"", f),
+            "nobody wrote {}",
+            f.display()
+        );
+        assert!(
+            !as_nobody("rm -f \"$1\" && test ! -e \"$1\"", f),
+            "nobody removed {}",
+            f.display()
+        );
+        assert!(f.exists(), "{} is gone", f.display());
+    }
+    // Opening a service means reading its static config under the per-user root and mapping
+    // its segments in /dev/shm: nobody can list the root, and the segments are refused above.
+    assert!(
+        !as_nobody("ls \"$1\"", &root),
+        "nobody listed {}",
+        root.display()
+    );
+    // Nothing of that disturbed the run: it goes on and ends cleanly, leaving nothing.
+    assert!(lines(&run.join("throughput.jsonl")) >= 2);
     child.signal(libc::SIGINT);
     ok(&child.wait_output(Duration::from_secs(200)));
     assert!(navfleet_protocol::leftover_files(&prefix).is_empty());

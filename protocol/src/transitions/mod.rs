@@ -129,8 +129,7 @@ fn auth_body(h: &TransitionBatchHeader) -> &[u8] {
 }
 
 fn f32_bytes(v: &[f32]) -> &[u8] {
-    // SAFETY: f32 values are plain bytes; same length in bytes.
-    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, std::mem::size_of_val(v)) }
+    bytemuck::cast_slice(v)
 }
 
 /// One validated batch: its header and its two observation blocks.
