@@ -15,8 +15,9 @@
 //! `p` holds, for each input `i`, the weights of outputs `p*NR .. p*NR+NR` (zero-padded past
 //! `out`). The kernel keeps `NR` output vectors (one per output, across the tile's samples) in
 //! registers and, for every input, adds that input's sample vector times each output's
-//! broadcast weight. Its result is already the next layer's input layout, so samples are
-//! interleaved once per stage, not once per layer.
+//! broadcast weight. Its result is already the next layer's input layout, so a batch is
+//! interleaved once on its way in and once on its way out (`forward.rs` keeps the tiles from
+//! the trunk to the heads), not at every layer.
 //!
 //! Numerics: each output is `bias + sum_i x_i w_i` accumulated in input order with fused
 //! multiply-adds, so results differ from nalgebra's product and from libtorch only in rounding
