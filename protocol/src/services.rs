@@ -7,7 +7,7 @@
 //! |---|---|---|---|
 //! | `transitions` | actors -> learner | **lossless with bounded backpressure**: no safe overflow, `DiscardData` at the port, and [`crate::TransitionSender`] retries a batch that reached no subscriber until `send_timeout`, then counts it as dropped | a full learner queue slows the actors down instead of silently losing data; a dead or stalled learner can never hang an actor forever; every transition is delivered or counted |
 //! | `weights` | learner -> actors | lossy, latest wins (safe overflow, buffer 1, history 1) | only the newest weights matter; a slow or dead actor must never block the learner; late joiners get the latest at once |
-//! | `counters` | every process -> inspectors | lossy, latest wins, history 1 | monitoring must never slow the system |
+//! | `counters` | every process -> inspectors | lossy, latest wins, history 1, buffer 16 | monitoring must never slow the system; the buffer holds a burst of relayed hosts' records |
 //! | `control` | launcher -> all | lossy with history 1, buffer 8 | commands are rare and idempotent (sequence numbers); a late joiner still sees the last command |
 //! | `acks` | learner -> actors | lossy, latest wins | a cumulative receipt: only the newest matters |
 //! | `pace` | learner -> actors | lossy, latest wins | a level, not an event: only the newest matters |
@@ -302,6 +302,15 @@ pub fn open_weights_event<S: Service>(
     )
 }
 
+/// Records a counters subscriber holds per publisher between two reads. Most publishers are one
+/// process each, for which 1 would do (latest wins); but the learner host's bridge publishes
+/// every remote process's record through one publisher, in bursts as each host's frames
+/// arrive, and with a buffer of 1 an inspector reading once a second kept only the last
+/// host's: `launcher stats` of a two-host run missed one host's actors for tens of seconds.
+/// 16 holds the records of several hosts' bursts (an actor host sends its actors', its
+/// bridge's and its launcher's); readers keep the latest per process either way.
+pub const COUNTERS_BUFFER: usize = 16;
+
 /// Opens (or creates) the counters service.
 pub fn open_counters<S: Service>(
     node: &Node<S>,
@@ -314,7 +323,7 @@ pub fn open_counters<S: Service>(
         PubSub::latest_wins(
             limits.actor_ports() + Limits::LEARNER_PORTS + 2,
             Limits::INSPECTORS,
-            1,
+            COUNTERS_BUFFER,
             1,
         ),
     )

@@ -10,6 +10,9 @@ use navfleet_protocol::{self as proto, CountersReader, Ipc};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+/// How often `stats` drains the counters between two displays.
+const POLL: Duration = Duration::from_millis(100);
+
 /// `launcher stats`: attach to a running system and print its counters.
 pub fn stats(dir: &Path, once: bool, interval: Duration) -> Result<()> {
     let (rec, cfg) = navfleet_offline::record::load(dir)?;
@@ -43,7 +46,13 @@ fn show_stats(
     let mut title = format!("stats {}", rec.name);
     let mut precision_shown = false;
     loop {
-        std::thread::sleep(interval);
+        // Drain the counters often while waiting, not once per interval: records relayed from
+        // other hosts arrive in bursts through one publisher, and its buffer holds only so many.
+        let wake = Instant::now() + interval;
+        while Instant::now() < wake {
+            std::thread::sleep(POLL.min(wake.saturating_duration_since(Instant::now())));
+            reader.poll().context("reading the run's counters")?;
+        }
         if !precision_shown {
             if let Some(c) = navfleet_offline::record::precision_choice(dir) {
                 title = format!("stats {} · learner {}", rec.name, c.chosen.name());
