@@ -110,6 +110,14 @@ pub enum FrameError {
     /// Unknown kind byte.
     #[error("unknown frame kind {0}")]
     Kind(u8),
+    /// A reserved head field is not zero: a sender of a later frame format, or damage.
+    #[error("reserved head byte {at} is {value:#04x}, must be 0 (a later frame format?)")]
+    Reserved {
+        /// Offset of the first nonzero reserved byte in the head.
+        at: usize,
+        /// Its value.
+        value: u8,
+    },
     /// Another protocol version.
     #[error("protocol version mismatch: the frame has {got}, this host has {expected}")]
     Protocol {
@@ -164,9 +172,7 @@ pub fn run_id(info: &RunInfo) -> u64 {
 
 /// The bytes of a protocol record.
 pub fn record_bytes<T: Signed>(record: &T) -> &[u8] {
-    // SAFETY: `Signed` types are repr(C) without padding (protocol's layout tests), so every
-    // byte of `T` is initialised.
-    unsafe { std::slice::from_raw_parts((record as *const T).cast::<u8>(), size_of::<T>()) }
+    record.as_bytes()
 }
 
 /// A record read back from exactly `size_of::<T>()` bytes.
@@ -178,9 +184,13 @@ fn read_record<T: Signed>(bytes: &[u8], kind: Kind) -> Result<T, FrameError> {
             expected: size_of::<T>(),
         });
     }
-    // SAFETY: the length is exact, and every bit pattern is a valid `T`: the record types hold
-    // only integers, floats and arrays of them (protocol/src/payload.rs).
-    Ok(unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<T>()) })
+    // `FromBytes` (derived on every record type) guarantees every bit pattern is a valid `T`,
+    // and the copy does not care about the alignment of `bytes`.
+    T::read_from_bytes(bytes).map_err(|_| FrameError::Size {
+        kind: kind.name(),
+        got: bytes.len(),
+        expected: size_of::<T>(),
+    })
 }
 
 /// `f32`s from native-endian bytes (a multiple of 4, checked by the caller).
@@ -276,6 +286,17 @@ pub fn decode(frame: &[u8], run: u64, protocol_version: u32) -> Result<(Head, &[
         return Err(FrameError::WireVersion { got: wire });
     }
     let kind = Kind::from_u8(frame[6]).ok_or(FrameError::Kind(frame[6]))?;
+    // The reserved byte after the kind and the last four bytes of the head: zero, so that a
+    // later format can give them a meaning and every accepted head re-encodes to its bytes.
+    if let Some(at) = [7usize, 36, 37, 38, 39]
+        .into_iter()
+        .find(|&at| frame[at] != 0)
+    {
+        return Err(FrameError::Reserved {
+            at,
+            value: frame[at],
+        });
+    }
     let head = Head {
         kind,
         protocol_version: u32_at(frame, 8),
@@ -534,6 +555,11 @@ mod tests {
         let mut bad = good.clone();
         bad[6] = 200;
         assert_eq!(check(&bad), Err(FrameError::Kind(200)));
+        for at in [7, 36, 39] {
+            let mut bad = good.clone();
+            bad[at] = 1;
+            assert_eq!(check(&bad), Err(FrameError::Reserved { at, value: 1 }));
+        }
         assert!(matches!(
             decode(&good, 78, PROTOCOL_VERSION),
             Err(FrameError::Run {

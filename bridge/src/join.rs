@@ -4,6 +4,7 @@
 //! joins again under the same name gets the same host id and actor ids back, so its actors
 //! rejoin as themselves after a lost link or a restart.
 
+use navfleet_core::config::RunConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -52,6 +53,66 @@ pub fn refuse_synthetic(req: &JoinRequest, bench: bool) -> Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// The learner host's side of the handshake on a request's bytes as they came off the network:
+/// parsed, refused if synthetic actors ask to join a training run, then allocated. Every
+/// refusal is a message for the joiner that names its values.
+pub fn answer_request(
+    bytes: &[u8],
+    bench: bool,
+    allocator: &mut Allocator,
+) -> Result<(JoinRequest, u32, Vec<u32>), String> {
+    let req = serde_json::from_slice::<JoinRequest>(bytes)
+        .map_err(|e| format!("a join request that is not JSON: {e}"))?;
+    refuse_synthetic(&req, bench)?;
+    let (host, ids) = allocator.allocate(&req)?;
+    Ok((req, host, ids))
+}
+
+/// The joiner's side: the learner host's reply as it came off the network, accepted only if it
+/// is what this host asked for: a config that parses and validates and hashes as the learner
+/// hashed it, exactly `asked` distinct actor ids below `run.max_actors`, a host id other than
+/// the learner host's, and the config's observation size.
+pub fn check_reply(bytes: &[u8], asked: u32) -> Result<(JoinReply, RunConfig), String> {
+    let reply: JoinReply = serde_json::from_slice(bytes)
+        .map_err(|e| format!("the learner host's join reply is not what this bridge reads: {e}"))?;
+    let cfg = RunConfig::from_toml_str(&reply.config_toml, "the learner host's config")
+        .and_then(|c| c.validate().map(|()| c))
+        .map_err(|e| format!("the learner host's config: {e}"))?;
+    if cfg.config_hash() != reply.config_hash {
+        return Err(format!(
+            "config hash mismatch: the learner host has {:#018x}, this host computes {:#018x} from the same config (another navfleet build?)",
+            reply.config_hash,
+            cfg.config_hash()
+        ));
+    }
+    if reply.host == 0 {
+        return Err("the learner host assigned host id 0, which is its own".into());
+    }
+    let mut ids = reply.actor_ids.clone();
+    ids.sort_unstable();
+    ids.dedup();
+    if ids.len() != reply.actor_ids.len() || ids.len() as u32 != asked {
+        return Err(format!(
+            "the learner host assigned actor ids {:?} for {asked} actors",
+            reply.actor_ids
+        ));
+    }
+    if let Some(id) = ids.iter().find(|&&id| id >= cfg.run.max_actors) {
+        return Err(format!(
+            "the learner host assigned actor id {id}, not below run.max_actors = {}",
+            cfg.run.max_actors
+        ));
+    }
+    let obs_dim = cfg.env.obs_dim();
+    if reply.obs_dim as usize != obs_dim {
+        return Err(format!(
+            "the learner host announced observations of {} values; its config builds {obs_dim}",
+            reply.obs_dim
+        ));
+    }
+    Ok((reply, cfg))
 }
 
 /// The learner host's allocation of host ids and actor ids. Saved with every new host
@@ -113,7 +174,9 @@ impl Allocator {
             }
             return Ok((*host, ids.clone()));
         }
-        let free = self.max_actors - self.next_actor;
+        // A saved allocation is checked on load, so `next_actor <= max_actors`; saturating all
+        // the same, so a bad one refuses joins instead of wrapping around.
+        let free = self.max_actors.saturating_sub(self.next_actor);
         if req.actors == 0 || req.actors > free {
             return Err(format!(
                 "{who} asks for {} actors; the run has {free} actor ids left of run.max_actors = {}",
@@ -136,16 +199,35 @@ impl Allocator {
         protocol_version: u32,
         wire_version: u16,
     ) -> Self {
+        let saved = path.and_then(|p| std::fs::read(p).ok()).unwrap_or_default();
+        Self::from_saved(
+            &saved,
+            local_actors,
+            max_actors,
+            protocol_version,
+            wire_version,
+        )
+    }
+
+    /// The allocation `saved` holds (the bytes of a [`Self::save`]d file) if it is one of this
+    /// run (same actor-id split, protocol and frame format) and consistent, else a fresh one.
+    pub fn from_saved(
+        saved: &[u8],
+        local_actors: u32,
+        max_actors: u32,
+        protocol_version: u32,
+        wire_version: u16,
+    ) -> Self {
         let fresh = Self::new(local_actors, max_actors, protocol_version, wire_version);
-        let saved: Option<Self> = path
-            .and_then(|p| std::fs::read(p).ok())
-            .and_then(|b| serde_json::from_slice(&b).ok());
+        let saved: Option<Self> = serde_json::from_slice(saved).ok();
         match saved {
             Some(a)
                 if a.max_actors == max_actors
                     && a.protocol_version == protocol_version
                     && a.wire_version == wire_version
-                    && a.next_actor >= local_actors =>
+                    && a.next_actor >= local_actors
+                    && a.next_actor <= max_actors
+                    && a.consistent(local_actors) =>
             {
                 a
             }
@@ -153,9 +235,33 @@ impl Allocator {
         }
     }
 
+    /// Whether a reloaded allocation could have been made by [`Self::allocate`]: host ids 1..=n,
+    /// each actor id in `local_actors..next_actor` and given to one host only. Anything else (a
+    /// file edited or torn) is replaced by a fresh allocation.
+    fn consistent(&self, local_actors: u32) -> bool {
+        let mut hosts: Vec<u32> = self.hosts.values().map(|(h, _)| *h).collect();
+        hosts.sort_unstable();
+        let mut ids: Vec<u32> = self.hosts.values().flat_map(|(_, v)| v.clone()).collect();
+        let n = ids.len();
+        ids.sort_unstable();
+        ids.dedup();
+        hosts.iter().enumerate().all(|(i, h)| *h == i as u32 + 1)
+            && ids.len() == n
+            && ids
+                .iter()
+                .all(|&id| id >= local_actors && id < self.next_actor)
+    }
+
     /// Writes the allocation to `path` atomically.
     pub fn save(&self, path: &std::path::Path) -> std::io::Result<()> {
         crate::stats::write_json(path, self)
+    }
+
+    /// Every host that joined: its name, host id and actor ids.
+    pub fn hosts(&self) -> impl Iterator<Item = (&str, u32, &[u32])> {
+        self.hosts
+            .iter()
+            .map(|(n, (h, ids))| (n.as_str(), *h, ids.as_slice()))
     }
 
     /// The name of host `host`, if it joined.

@@ -8,10 +8,16 @@
 //! - [`join`]: the handshake a joining host makes (config, actor ids, refusals by name).
 //! - [`serve`]: the learner host's bridge; [`member`]: an actor host's bridge.
 //! - [`stats`]: what each bridge forwarded, refused and lost, per host.
+//!
+//! Without the default `link` feature only `frame`, `join` and `stats` are built (no zenoh):
+//! the fuzz targets use that.
 
 pub mod frame;
 pub mod join;
+#[cfg(feature = "link")]
 pub mod link;
+#[cfg(feature = "link")]
 pub mod member;
+#[cfg(feature = "link")]
 pub mod serve;
 pub mod stats;

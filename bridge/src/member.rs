@@ -13,6 +13,7 @@ use crate::join::{JoinReply, JoinRequest};
 use crate::link::{self, Role, Security};
 use crate::stats::{write_atomic, write_json, HostStats};
 use anyhow::{bail, Context, Result};
+use navfleet_core::config::RunConfig;
 use navfleet_protocol::{self as proto, role, Ipc, Limits, RunInfo, PROTOCOL_VERSION};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -65,7 +66,7 @@ pub struct Joined {
 pub struct Refused(pub String);
 
 /// Asks the learner host to join, until `timeout` (the link may not be up yet).
-fn handshake(session: &zenoh::Session, opts: &MemberOptions) -> Result<JoinReply> {
+fn handshake(session: &zenoh::Session, opts: &MemberOptions) -> Result<(JoinReply, RunConfig)> {
     let req = JoinRequest {
         protocol_version: opts.protocol_version,
         wire_version: frame::WIRE_VERSION,
@@ -86,8 +87,8 @@ fn handshake(session: &zenoh::Session, opts: &MemberOptions) -> Result<JoinReply
         if let Ok(reply) = replies.recv() {
             match reply.result() {
                 Ok(sample) => {
-                    return serde_json::from_slice(&sample.payload().to_bytes())
-                        .context("the learner host's join reply is not what this bridge reads");
+                    return crate::join::check_reply(&sample.payload().to_bytes(), opts.actors)
+                        .map_err(|why| Refused(why).into());
                 }
                 Err(e) => {
                     let why = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
@@ -121,21 +122,12 @@ pub fn run(opts: MemberOptions) -> Result<()> {
     let session = zenoh::open(zcfg)
         .wait()
         .map_err(|e| anyhow::anyhow!("opening the zenoh session to {}: {e}", opts.connect))?;
-    let reply = handshake(&session, &opts)?;
-    // The config as the learner resolved it; this host must hash it the same way.
+    let (reply, cfg) = handshake(&session, &opts)?;
+    // The config as the learner resolved it (checked by the handshake): this host's processes
+    // read it from the run directory.
     let cfg_path = opts.run_dir.join("config.toml");
     write_atomic(&cfg_path, reply.config_toml.as_bytes())
         .with_context(|| format!("writing {}", cfg_path.display()))?;
-    let cfg = navfleet_core::config::RunConfig::load(&cfg_path)
-        .with_context(|| format!("the learner host's config ({})", cfg_path.display()))?;
-    if cfg.config_hash() != reply.config_hash {
-        return Err(Refused(format!(
-            "config hash mismatch: the learner host has {:#018x}, this host computes {:#018x} from the same config (another navfleet build?)",
-            reply.config_hash,
-            cfg.config_hash()
-        ))
-        .into());
-    }
     let joined = Joined {
         host: reply.host,
         actor_ids: reply.actor_ids.clone(),

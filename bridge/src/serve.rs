@@ -9,7 +9,7 @@
 //! actors: backpressure end to end, as on one host.
 
 use crate::frame::{self, Kind, Outgoing, Shapes};
-use crate::join::{Allocator, JoinReply, JoinRequest};
+use crate::join::{Allocator, JoinReply};
 use crate::link::{self, Qos, Role, Security};
 use crate::stats::{write_json, HostStats, SeqTrack};
 use anyhow::{Context, Result};
@@ -127,13 +127,9 @@ pub fn run(opts: ServeOptions) -> Result<()> {
                     .payload()
                     .ok_or_else(|| "a join request without a body".to_string())
                     .and_then(|p| {
-                        serde_json::from_slice::<JoinRequest>(&p.to_bytes())
-                            .map_err(|e| format!("a join request that is not JSON: {e}"))
-                    })
-                    .and_then(|req| {
-                        crate::join::refuse_synthetic(&req, bench)?;
                         let mut a = allocator.lock().expect("allocator");
-                        let (host, actor_ids) = a.allocate(&req)?;
+                        let (req, host, actor_ids) =
+                            crate::join::answer_request(&p.to_bytes(), bench, &mut a)?;
                         if let Some(p) = &hosts_file {
                             a.save(p).map_err(|e| {
                                 format!("the learner host could not record the join: {e}")

@@ -29,10 +29,8 @@ use thiserror::Error;
 use crate::algo::TrainingProgress;
 use crate::replay::ReplayBuffer;
 
-/// Checkpoint format version (metadata key `navfleet.format`). Format 2 added the
-/// `navfleet.checksum` metadata key (format-1 checkpoints of earlier revisions are refused by
-/// name: without a checksum a flipped bit in a weight would go unnoticed).
-pub const CHECKPOINT_FORMAT: u32 = 2;
+pub use navfleet_core::checkpoint_format::CHECKPOINT_FORMAT;
+use navfleet_core::checkpoint_format::{model_checksum, KEY_CHECKSUM, KEY_FORMAT, KEY_META};
 /// Replay file magic.
 pub const REPLAY_MAGIC: [u8; 8] = *b"NFREPLAY";
 /// Replay file format version.
@@ -108,23 +106,6 @@ pub enum CheckpointError {
         /// Checksum of what was read.
         actual: u64,
     },
-}
-
-/// FNV-1a over the metadata JSON and every tensor (by name, in name order): what
-/// `navfleet.checksum` holds.
-fn model_checksum<'a>(meta_json: &str, tensors: impl Iterator<Item = (&'a str, &'a [u8])>) -> u64 {
-    let mut t: Vec<(&str, &[u8])> = tensors.collect();
-    t.sort_by(|a, b| a.0.cmp(b.0));
-    let mut buf = Vec::with_capacity(
-        meta_json.len() + t.iter().map(|x| x.0.len() + x.1.len() + 1).sum::<usize>(),
-    );
-    buf.extend_from_slice(meta_json.as_bytes());
-    for (name, bytes) in t {
-        buf.extend_from_slice(name.as_bytes());
-        buf.push(0);
-        buf.extend_from_slice(bytes);
-    }
-    fnv1a64(&buf)
 }
 
 /// Removes what an interrupted [`write_checkpoint`] left under `dir` (`.tmp-*` directories of
@@ -365,9 +346,9 @@ fn write_checkpoint_named(
             .map(|((n, _, _), b)| (n.as_str(), b.as_slice())),
     );
     let mut info = HashMap::new();
-    info.insert("navfleet.format".to_string(), CHECKPOINT_FORMAT.to_string());
-    info.insert("navfleet.checksum".to_string(), format!("{checksum:016x}"));
-    info.insert("navfleet.meta".to_string(), meta_json);
+    info.insert(KEY_FORMAT.to_string(), CHECKPOINT_FORMAT.to_string());
+    info.insert(KEY_CHECKSUM.to_string(), format!("{checksum:016x}"));
+    info.insert(KEY_META.to_string(), meta_json);
     let model = safetensors::tensor::serialize(views, Some(info)).map_err(|e| {
         CheckpointError::Safetensors {
             path: tmp.clone(),
@@ -428,7 +409,7 @@ pub fn read_checkpoint(path: &Path) -> Result<CheckpointData, CheckpointError> {
     let (_, md) = SafeTensors::read_metadata(&bytes).map_err(st_err)?;
     let info = md.metadata().clone().unwrap_or_default();
     let format = info
-        .get("navfleet.format")
+        .get(KEY_FORMAT)
         .ok_or_else(|| CheckpointError::Foreign {
             path: model_path.clone(),
             reason: "metadata key 'navfleet.format' missing".into(),
@@ -441,7 +422,7 @@ pub fn read_checkpoint(path: &Path) -> Result<CheckpointData, CheckpointError> {
         });
     }
     let meta: CheckpointMeta = info
-        .get("navfleet.meta")
+        .get(KEY_META)
         .ok_or_else(|| CheckpointError::Foreign {
             path: model_path.clone(),
             reason: "metadata key 'navfleet.meta' missing".into(),
@@ -470,7 +451,7 @@ pub fn read_checkpoint(path: &Path) -> Result<CheckpointData, CheckpointError> {
     }
     let st = SafeTensors::deserialize(&bytes).map_err(st_err)?;
     let stored = info
-        .get("navfleet.checksum")
+        .get(KEY_CHECKSUM)
         .and_then(|c| u64::from_str_radix(c, 16).ok())
         .ok_or_else(|| CheckpointError::Foreign {
             path: model_path.clone(),
@@ -478,7 +459,7 @@ pub fn read_checkpoint(path: &Path) -> Result<CheckpointData, CheckpointError> {
         })?;
     let views = st.tensors();
     let actual = model_checksum(
-        &info["navfleet.meta"],
+        &info[KEY_META],
         views.iter().map(|(n, v)| (n.as_str(), v.data())),
     );
     if actual != stored {

@@ -4,6 +4,9 @@
 //! one its run's config builds, so a mismatched file is refused naming both layouts.
 
 use anyhow::{anyhow, bail, Context, Result};
+use navfleet_core::checkpoint_format::{
+    model_checksum, CHECKPOINT_FORMAT, KEY_CHECKSUM, KEY_FORMAT, KEY_META,
+};
 use navfleet_core::config::{LearnerConfig, RunConfig};
 use navfleet_core::policy::NetworkLayout;
 use safetensors::tensor::{Dtype, SafeTensors};
@@ -144,20 +147,10 @@ fn unreadable(file: &Path, e: safetensors::SafeTensorError) -> anyhow::Error {
 }
 
 /// Loads a checkpoint (see [`resolve_checkpoint`]) and its run config (`config`, or the run
-/// directory's `config.toml`). The layout is built with the learner config's `build_layout` for
-/// the run's env and must equal the layout stored in the checkpoint.
+/// directory's `config.toml`), then checks the file as [`parse_model`] does.
 pub(crate) fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<LoadedCheckpoint> {
     let dir = resolve_checkpoint(path)?;
     let file = dir.join("model.safetensors");
-    let bytes = std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
-    let (_, md) = SafeTensors::read_metadata(&bytes).map_err(|e| unreadable(&file, e))?;
-    let meta: Option<MetaView> = match md.metadata().as_ref().and_then(|m| m.get("navfleet.meta")) {
-        Some(s) => Some(
-            serde_json::from_str(s)
-                .with_context(|| format!("{}: metadata navfleet.meta", file.display()))?,
-        ),
-        None => None,
-    };
     let cfg_path = match config {
         Some(p) => p.to_path_buf(),
         None => find_run_config(&dir).with_context(|| {
@@ -169,14 +162,94 @@ pub(crate) fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<Load
     };
     let text = std::fs::read_to_string(&cfg_path)
         .with_context(|| format!("reading {}", cfg_path.display()))?;
-    let mut cfg = RunConfig::from_toml_str(&text, &cfg_path.display().to_string())?;
+    let cfg = RunConfig::from_toml_str(&text, &cfg_path.display().to_string())?;
+    let bytes = std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
+    let m = parse_model(&bytes, &file, cfg)?;
+    Ok(LoadedCheckpoint {
+        dir,
+        meta: m.meta,
+        config: m.config,
+        layout: m.layout,
+        flat: m.flat,
+    })
+}
+
+/// A `model.safetensors` read and checked against a run config ([`parse_model`]).
+#[derive(Debug, Clone)]
+pub struct ParsedModel {
+    /// Metadata, when the file is a navfleet checkpoint.
+    pub(crate) meta: Option<MetaView>,
+    /// The run config, with the learner section from the metadata when it has one.
+    pub config: RunConfig,
+    /// The policy layout that config builds.
+    pub layout: NetworkLayout,
+    /// Flat weights in `layout.tensors()` order.
+    pub flat: Vec<f32>,
+}
+
+/// Reads the bytes of a `model.safetensors` (`file` names it in errors) for the run `cfg`.
+///
+/// A navfleet checkpoint (one with `navfleet.format` or `navfleet.meta` metadata) must be of
+/// [`CHECKPOINT_FORMAT`], carry a checksum its contents match (a flipped bit or a torn copy is
+/// refused, as the learner refuses it on resume), and a layout equal to the one the config
+/// builds with the checkpoint's own learner section. A plain safetensors file without that
+/// metadata is taken as weights for the config's layout, checked by name, dtype and shape.
+/// Every refusal names the file and the reason; no input makes this panic (it is fuzzed).
+pub fn parse_model(bytes: &[u8], file: &Path, mut cfg: RunConfig) -> Result<ParsedModel> {
+    let (_, md) = SafeTensors::read_metadata(bytes).map_err(|e| unreadable(file, e))?;
+    let info = md.metadata().clone().unwrap_or_default();
+    let navfleet = info.contains_key(KEY_FORMAT) || info.contains_key(KEY_META);
+    let meta: Option<MetaView> = if navfleet {
+        let format = info
+            .get(KEY_FORMAT)
+            .map(String::as_str)
+            .unwrap_or("missing");
+        if format != CHECKPOINT_FORMAT.to_string() {
+            bail!(
+                "{}: checkpoint format {format:?}, this build reads {CHECKPOINT_FORMAT} (a checkpoint of another navfleet version?)",
+                file.display()
+            );
+        }
+        let json = info
+            .get(KEY_META)
+            .with_context(|| format!("{}: metadata key {KEY_META} missing", file.display()))?;
+        Some(
+            serde_json::from_str(json)
+                .with_context(|| format!("{}: metadata {KEY_META}", file.display()))?,
+        )
+    } else {
+        None
+    };
+    let st = SafeTensors::deserialize(bytes).map_err(|e| unreadable(file, e))?;
+    if navfleet {
+        let stored = info
+            .get(KEY_CHECKSUM)
+            .and_then(|c| u64::from_str_radix(c, 16).ok())
+            .with_context(|| {
+                format!(
+                    "{}: metadata key {KEY_CHECKSUM} missing or not hexadecimal",
+                    file.display()
+                )
+            })?;
+        let views = st.tensors();
+        let actual = model_checksum(
+            &info[KEY_META],
+            views.iter().map(|(n, v)| (n.as_str(), v.data())),
+        );
+        if actual != stored {
+            bail!(
+                "{}: checksum mismatch: stored {stored:#018x}, contents hash to {actual:#018x} (a damaged or partly copied file)",
+                file.display()
+            );
+        }
+    }
     if let Some(lc) = meta.as_ref().and_then(|m| m.config.clone()) {
         cfg.learner = lc;
     }
     let layout = cfg
         .learner
         .build_layout(cfg.env.obs_dim(), cfg.env.num_actions() as usize)
-        .with_context(|| format!("building the network layout from {}", cfg_path.display()))?;
+        .context("building the network layout from the run config")?;
     if let Some(m) = &meta {
         if m.layout != layout {
             bail!(
@@ -189,10 +262,8 @@ pub(crate) fn load_checkpoint(path: &Path, config: Option<&Path>) -> Result<Load
             );
         }
     }
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| unreadable(&file, e))?;
-    let flat = flat_weights(&layout, &st, &file)?;
-    Ok(LoadedCheckpoint {
-        dir,
+    let flat = flat_weights(&layout, &st, file)?;
+    Ok(ParsedModel {
         meta,
         config: cfg,
         layout,

@@ -25,6 +25,7 @@ use std::process::Command;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::OnceLock;
 use thiserror::Error;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Bytes of the run's secret.
 pub const SECRET_LEN: usize = 32;
@@ -150,11 +151,10 @@ impl Channel {
 
 /// A message kind with a leading MAC.
 ///
-/// # Safety
-/// `Self` must be `#[repr(C)]` with no padding and no bytes that are not fully initialised
-/// (checked by the layout tests of `payload.rs`), and `mac` must be its first field (checked
-/// here), so that its bytes after [`MAC_LEN`] are exactly the signed content.
-pub unsafe trait Signed: Copy {
+/// The zerocopy bounds are checked by the derives on every payload type: no padding and no
+/// invalid bit patterns, so a record is its bytes. That `mac` is the first field, so that the
+/// bytes after [`MAC_LEN`] are exactly the signed content, is checked by this file's tests.
+pub trait Signed: Copy + IntoBytes + FromBytes + Immutable + KnownLayout {
     /// The channel the kind travels on.
     const CHANNEL: Channel;
     /// The MAC field.
@@ -165,8 +165,7 @@ pub unsafe trait Signed: Copy {
 
 macro_rules! signed {
     ($t:ty, $c:expr) => {
-        // SAFETY: a payload type of this crate: repr(C), no padding, `mac` first (tests).
-        unsafe impl Signed for $t {
+        impl Signed for $t {
             const CHANNEL: Channel = $c;
             fn mac(&self) -> &Mac {
                 &self.mac
@@ -187,15 +186,8 @@ signed!(RunInfo, Channel::RunInfo);
 signed!(Acks, Channel::Acks);
 
 /// The signed bytes of a record: everything after its leading MAC.
-fn body<T: Signed>(record: &T) -> &[u8] {
-    // SAFETY: `Signed` guarantees a padding-free repr(C) layout with the MAC first, so every
-    // byte of `*record` is initialised and the range stays inside it.
-    unsafe {
-        std::slice::from_raw_parts(
-            (record as *const T as *const u8).add(MAC_LEN),
-            std::mem::size_of::<T>() - MAC_LEN,
-        )
-    }
+pub(crate) fn body<T: Signed>(record: &T) -> &[u8] {
+    &record.as_bytes()[MAC_LEN..]
 }
 
 fn f32_bytes(v: &[f32]) -> &[u8] {

@@ -8,9 +8,15 @@
 //! Every message kind starts with `mac`, the keyed MAC of everything after it (and of the slice
 //! payload, for transitions and weights) under the run's secret ([`crate::auth`]). It is the
 //! first field so that fields appended at the end of a struct never move it.
+//!
+//! Every type also derives zerocopy's `IntoBytes` and `FromBytes`: the derives refuse to compile
+//! a layout with padding or with a field for which some bit pattern is invalid, so the MAC, the
+//! bridge's frames and the fuzz targets view records as bytes, and read them back from untrusted
+//! bytes, without `unsafe` in this workspace.
 
 use crate::auth::Mac;
 use iceoryx2::prelude::*;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Largest number of transitions in one [`TransitionBatchHeader`]. Batching amortises the per-message
 /// cost of iceoryx2 (about 200 ns to loan and send) and of the learner's wake-up.
@@ -25,7 +31,18 @@ pub const FLAG_TRUNCATED: u32 = 2;
 
 /// Everything about one transition except its two observations (which travel in the slice
 /// payload, see [`TransitionBatchHeader`]).
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("navfleet.TransitionMeta.v1")]
 #[repr(C)]
 pub struct TransitionMeta {
@@ -66,7 +83,7 @@ impl TransitionMeta {
 /// (row-major, `obs_dim` each), then the `len` successor observations in the same order. The
 /// successor is the true `s_{t+1}` even at an episode end (the final observation, not the reset
 /// one), so nothing is lost at episode boundaries and truncations can bootstrap.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[type_name("navfleet.TransitionBatchHeader.v2")]
 #[repr(C)]
 pub struct TransitionBatchHeader {
@@ -114,7 +131,18 @@ impl Default for TransitionBatchHeader {
 }
 
 /// User header of the weights broadcast; the `[f32]` payload is the flat parameter vector.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("navfleet.WeightsHeader.v2")]
 #[repr(C)]
 pub struct WeightsHeader {
@@ -156,7 +184,18 @@ pub mod role {
 /// Per-process counters, published about once a second with history 1 so that a late
 /// inspector (`launcher stats`) sees the latest record of every live process at once.
 /// All counters are cumulative since the process started; rates are derived by readers.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("navfleet.Counters.v3")]
 #[repr(C)]
 pub struct Counters {
@@ -269,7 +308,19 @@ pub mod learning {
 pub const MAX_ACKS: usize = 160;
 
 /// How many transitions of one actor incarnation the learner has taken out of its queue.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("navfleet.AckEntry.v1")]
 #[repr(C)]
 pub struct AckEntry {
@@ -287,7 +338,7 @@ pub struct AckEntry {
 /// waits (bounded) until its delivered count is acknowledged, because iceoryx2 discards samples of
 /// a publisher that is gone before the subscriber attached to it; without the receipt, the last
 /// batches of a short-lived actor could vanish uncounted.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[type_name("navfleet.Acks.v2")]
 #[repr(C)]
 pub struct Acks {
@@ -320,7 +371,19 @@ impl Default for Acks {
 /// `env_steps_allowed` or more env steps, so that the configured replay ratio holds on both
 /// sides (like a sample-to-insert rate limiter) instead of actors flooding a learner that cannot
 /// keep up. `u64::MAX` = no limit.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("navfleet.Pace.v3")]
 #[repr(C)]
 pub struct Pace {
@@ -348,7 +411,18 @@ pub mod control {
 }
 
 /// A control message from the launcher to every process of the run.
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("navfleet.Control.v2")]
 #[repr(C)]
 pub struct Control {
@@ -372,7 +446,19 @@ pub struct Control {
 /// carries no version), so that a peer of any later version can read it and report "protocol
 /// version mismatch: learner has X, actor has Y" instead of failing with an opaque type error.
 /// Version 2 added the leading `mac`; a version-1 peer gets iceoryx2's incompatible-type error.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    FromBytes,
+    IntoBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("navfleet.RunInfo")]
 #[repr(C)]
 pub struct RunInfo {

@@ -5,6 +5,9 @@
 //! `use navfleet_tests::fixtures::*;` brings these and [`TempDir`] into a test file.
 
 use crate::{assert_clean_failure, assert_success, workspace_bin, KillOnDrop};
+use navfleet_core::checkpoint_format::{
+    model_checksum, CHECKPOINT_FORMAT, KEY_CHECKSUM, KEY_FORMAT, KEY_META,
+};
 use navfleet_core::config::RunConfig;
 use navfleet_core::policy::NetworkLayout;
 use navfleet_core::seed::SplitMix64;
@@ -161,7 +164,7 @@ pub fn random_flat(layout: &NetworkLayout, seed: u64) -> Vec<f32> {
 /// Writes `<dir>/config.toml` and `<dir>/checkpoints/ckpt-.../model.safetensors` for `cfg`
 /// with `flat` weights, named like the learner names them (`<layer>.weight`, `<layer>.bias`,
 /// plus `target/<name>` and `optim/adam_m`, which evaluation must ignore) and with the
-/// learner's `navfleet.format` / `navfleet.meta` metadata. Returns the checkpoint directory.
+/// learner's format, metadata and checksum (`navfleet_core::checkpoint_format`). Returns the checkpoint directory.
 pub fn write_run(dir: &Path, cfg: &RunConfig, flat: &[f32], with_meta: bool) -> PathBuf {
     let layout = cfg
         .learner
@@ -203,16 +206,22 @@ pub fn write_run(dir: &Path, cfg: &RunConfig, flat: &[f32], with_meta: bool) -> 
         .collect();
     let info = with_meta.then(|| {
         let meta = serde_json::json!({
-            "format": 1,
+            "format": CHECKPOINT_FORMAT,
             "layout": layout,
             "layout_hash": layout.layout_hash(),
             "counters": {"updates": 7, "version": 7, "env_steps": 12345, "samples_trained": 0,
                           "target_syncs": 0, "last_target_sync": 0, "adam_step": 7, "replay_rng": 1},
             "config": cfg.learner,
         });
+        let meta = meta.to_string();
+        let sum = model_checksum(
+            &meta,
+            named.iter().map(|(n, _, b)| (n.as_str(), b.as_slice())),
+        );
         HashMap::from([
-            ("navfleet.format".to_string(), "1".to_string()),
-            ("navfleet.meta".to_string(), meta.to_string()),
+            (KEY_FORMAT.to_string(), CHECKPOINT_FORMAT.to_string()),
+            (KEY_META.to_string(), meta),
+            (KEY_CHECKSUM.to_string(), format!("{sum:016x}")),
         ])
     });
     let bytes = safetensors::tensor::serialize(views, info).unwrap();

@@ -1,5 +1,5 @@
 //! The ingest API: transitions as borrowed records, checked against the run's bounds
-//! (`validate.rs`), and a double-buffered staging queue so an ingest (IPC) thread can push while
+//! (`navfleet_core::ingest`), and a double-buffered staging queue so an ingest (IPC) thread can push while
 //! the update loop trains without waiting on it (this file).
 //!
 //! Design: the producer appends each record into the *fill* buffer under a mutex held only for
@@ -11,9 +11,7 @@
 //! so steady state allocates nothing. When `max_staged` records wait (the learner is not
 //! draining), new records are dropped and counted: backpressure is visible, never silent.
 
-mod validate;
-
-pub use validate::{
+pub use navfleet_core::ingest::{
     validate, IngestBounds, IngestError, RefusalCounts, RefusalReason, Refusals, TransitionRef,
     LOG_PROB_TOLERANCE,
 };

@@ -22,7 +22,7 @@
 mod receive;
 mod send;
 
-pub use receive::{ReceiverStats, TransitionReceiver};
+pub use receive::{check_batch, ReceiverStats, TransitionReceiver};
 pub use send::{SenderStats, TransitionSender};
 
 use crate::auth::{self};
@@ -118,14 +118,7 @@ impl Backoff {
 
 /// The signed bytes of a batch header (after its MAC), as [`RunKey::sign`] hashes them.
 fn auth_body(h: &TransitionBatchHeader) -> &[u8] {
-    // SAFETY: TransitionBatchHeader is repr(C) without padding and starts with its MAC (the
-    // layout tests of payload.rs and auth.rs).
-    unsafe {
-        std::slice::from_raw_parts(
-            (h as *const TransitionBatchHeader as *const u8).add(auth::MAC_LEN),
-            std::mem::size_of::<TransitionBatchHeader>() - auth::MAC_LEN,
-        )
-    }
+    auth::body(h)
 }
 
 fn f32_bytes(v: &[f32]) -> &[u8] {

@@ -258,37 +258,49 @@ impl<S: Service> TransitionReceiver<S> {
     }
 
     fn validate(&self, h: &TransitionBatchHeader, payload_len: usize) -> Result<(), String> {
-        let who = format!("actor {} (incarnation {})", h.actor_id, h.incarnation);
-        if h.protocol_version != PROTOCOL_VERSION {
-            return Err(format!(
-                "refused batch from {who}: protocol version mismatch: actor has {}, learner has {}",
-                h.protocol_version, PROTOCOL_VERSION
-            ));
-        }
-        if h.config_hash != self.config_hash {
-            return Err(format!(
-                "refused batch from {who}: config hash mismatch: actor has {:016x}, learner has {:016x}",
-                h.config_hash, self.config_hash
-            ));
-        }
-        if h.obs_dim != self.obs_dim {
-            return Err(format!(
-                "refused batch from {who}: observation size mismatch: actor has {}, learner has {}",
-                h.obs_dim, self.obs_dim
-            ));
-        }
-        if h.len == 0 || h.len as usize > MAX_BATCH {
-            return Err(format!(
-                "refused batch from {who}: length {} not in 1..={MAX_BATCH}",
-                h.len
-            ));
-        }
-        let want = 2 * h.len as usize * h.obs_dim as usize;
-        if payload_len != want {
-            return Err(format!(
-                "refused batch from {who}: payload has {payload_len} values, header implies {want}"
-            ));
-        }
-        Ok(())
+        check_batch(h, payload_len, self.config_hash, self.obs_dim)
     }
+}
+
+/// Checks a batch whose MAC was accepted against the learner's run: protocol version, config
+/// hash, observation size, a length in `1..=MAX_BATCH`, and a payload of exactly
+/// `2 * len * obs_dim` values. The reason names the actor and both values.
+pub fn check_batch(
+    h: &TransitionBatchHeader,
+    payload_len: usize,
+    config_hash: u64,
+    obs_dim: u32,
+) -> Result<(), String> {
+    let who = format!("actor {} (incarnation {})", h.actor_id, h.incarnation);
+    if h.protocol_version != PROTOCOL_VERSION {
+        return Err(format!(
+            "refused batch from {who}: protocol version mismatch: actor has {}, learner has {}",
+            h.protocol_version, PROTOCOL_VERSION
+        ));
+    }
+    if h.config_hash != config_hash {
+        return Err(format!(
+            "refused batch from {who}: config hash mismatch: actor has {:016x}, learner has {:016x}",
+            h.config_hash, config_hash
+        ));
+    }
+    if h.obs_dim != obs_dim {
+        return Err(format!(
+            "refused batch from {who}: observation size mismatch: actor has {}, learner has {}",
+            h.obs_dim, obs_dim
+        ));
+    }
+    if h.len == 0 || h.len as usize > MAX_BATCH {
+        return Err(format!(
+            "refused batch from {who}: length {} not in 1..={MAX_BATCH}",
+            h.len
+        ));
+    }
+    let want = 2 * h.len as usize * h.obs_dim as usize;
+    if payload_len != want {
+        return Err(format!(
+            "refused batch from {who}: payload has {payload_len} values, header implies {want}"
+        ));
+    }
+    Ok(())
 }

@@ -1,6 +1,7 @@
-//! What a transition record must satisfy before it is staged: the borrowed record as it arrives,
-//! the run's bounds (actor ids, env indices, observation width, action count, value magnitude),
-//! the reasons a record is refused, and the per-reason refusal counters.
+//! What a transition record must satisfy before the learner stages it: the borrowed record as it
+//! arrives, the run's bounds (actor ids, env indices, observation width, action count, value
+//! magnitude), the reasons a record is refused, and the per-reason refusal counters. Pure (no
+//! libtorch), so the fuzz targets check exactly the rules the learner applies.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -86,7 +87,8 @@ impl RefusalReason {
         }
     }
 
-    pub(super) fn index(self) -> usize {
+    /// Position in [`Self::ALL`] (the slot of its counter).
+    pub fn index(self) -> usize {
         Self::ALL.iter().position(|r| *r == self).unwrap_or(0)
     }
 }
@@ -113,11 +115,11 @@ pub struct IngestBounds {
 
 impl IngestBounds {
     /// The learner's own dimensions with the guard's magnitude bound; actor ids and env
-    /// indices unrestricted until [`crate::Learner::restrict_ingest`].
+    /// indices unrestricted until `Learner::restrict_ingest`.
     pub fn for_learner(
         obs_dim: usize,
         n_actions: usize,
-        guard: &navfleet_core::config::GuardConfig,
+        guard: &crate::config::GuardConfig,
     ) -> Self {
         Self {
             obs_dim,
