@@ -39,6 +39,7 @@ one() {
         -print_final_stats=1 >"$log" 2>&1; then
         tail -40 "$log"
         echo "fuzz: $t FAILED (artifact in fuzz/artifacts/$t/)"
+        if [[ -n "${OUT:-}" ]]; then printf '%s\tFAILED\n' "$t" >>"$OUT"; fi
         rm -rf "$work"
         return 1
     fi
@@ -49,7 +50,9 @@ one() {
     ft=$(sed -nE 's/.* ft: ([0-9]+) .*/\1/p' <<<"$done_line")
     printf 'fuzz: %-17s %10s executions in %4d s, coverage %s edges, %s features, no crash\n' \
         "$t" "$execs" "$((SECONDS - start))" "${cov:-?}" "${ft:-?}"
-    [[ -n "${OUT:-}" ]] && printf '%s\t%s\t%s\t%s\t%s\n' "$t" "$execs" "$((SECONDS - start))" "${cov:-?}" "${ft:-?}" >>"$OUT"
+    if [[ -n "${OUT:-}" ]]; then
+        printf '%s\t%s\t%s\t%s\t%s\n' "$t" "$execs" "$((SECONDS - start))" "${cov:-?}" "${ft:-?}" >>"$OUT"
+    fi
     rm -rf "$work"
 }
 
@@ -59,7 +62,9 @@ case "$cmd" in
         runs=${2:-2000}
         need_cargo_fuzz
         cargo fuzz build
-        for t in "${TARGETS[@]}"; do one "$t" "$runs" 120; done
+        failed=0
+        for t in "${TARGETS[@]}"; do one "$t" "$runs" 120 || failed=1; done
+        exit $failed
         ;;
     campaign)
         secs=${2:?seconds per target}
@@ -69,7 +74,9 @@ case "$cmd" in
         [[ $# -gt 0 ]] && TARGETS=("$@")
         need_cargo_fuzz
         cargo fuzz build
-        for t in "${TARGETS[@]}"; do one "$t" "$runs" "$secs"; done
+        failed=0
+        for t in "${TARGETS[@]}"; do one "$t" "$runs" "$secs" || failed=1; done
+        exit $failed
         ;;
     run)
         t=${2:?target}

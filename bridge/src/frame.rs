@@ -443,6 +443,19 @@ pub fn counters(body: &[u8], shapes: &Shapes) -> Result<Counters, FrameError> {
     Ok(c)
 }
 
+/// A stop frame's body: empty (a stop is its kind alone; anything else is not a stop).
+pub fn stop(body: &[u8]) -> Result<(), FrameError> {
+    if body.is_empty() {
+        Ok(())
+    } else {
+        Err(FrameError::Size {
+            kind: Kind::Stop.name(),
+            got: body.len(),
+            expected: 0,
+        })
+    }
+}
+
 /// The pacing level from a frame body.
 pub fn pace(body: &[u8]) -> Result<Pace, FrameError> {
     fixed(body, Kind::Pace)
@@ -631,5 +644,178 @@ mod tests {
         let f = encode(&head(Kind::Pace), &[&[0u8; 7]]);
         let (_, body) = decode(&f, 77, PROTOCOL_VERSION).unwrap();
         assert!(matches!(pace(body), Err(FrameError::Size { .. })));
+    }
+}
+
+/// Property tests: every head field that decoding checks refuses any other value by name, and
+/// every payload type comes out of a frame exactly as it went in.
+#[cfg(test)]
+mod props {
+    use super::*;
+    use navfleet_protocol::PROTOCOL_VERSION;
+    use proptest::prelude::*;
+    use zerocopy::FromBytes;
+
+    const RUN: u64 = 0x0123_4567_89ab_cdef;
+    const SHAPES: Shapes = Shapes {
+        obs_dim: 3,
+        n_params: 5,
+        max_actors: 4,
+    };
+    const KINDS: [Kind; 7] = [
+        Kind::Transitions,
+        Kind::Counters,
+        Kind::Weights,
+        Kind::Pace,
+        Kind::Acks,
+        Kind::RunInfo,
+        Kind::Stop,
+    ];
+
+    /// A record of `T` from `bytes` (cycled to its size): every bit pattern is one.
+    fn record<T: FromBytes>(bytes: &[u8]) -> T {
+        let b: Vec<u8> = bytes.iter().copied().cycle().take(size_of::<T>()).collect();
+        T::read_from_bytes(&b).expect("exact size")
+    }
+
+    /// The body of a valid frame of `kind` whose record bytes come from `bytes`.
+    fn body(kind: Kind, bytes: &[u8], len: u32) -> Vec<u8> {
+        match kind {
+            Kind::Transitions => {
+                let mut h: TransitionBatchHeader = record(bytes);
+                h.len = len;
+                h.obs_dim = SHAPES.obs_dim;
+                h.actor_id %= SHAPES.max_actors;
+                let p: Vec<f32> = (0..2 * len * SHAPES.obs_dim)
+                    .map(|i| f32::from_bits(i.wrapping_mul(0x9e37_79b9)))
+                    .collect();
+                [record_bytes(&h), float_bytes(&p)].concat()
+            }
+            Kind::Weights => {
+                let mut h: WeightsHeader = record(bytes);
+                h.n_params = SHAPES.n_params;
+                [
+                    record_bytes(&h),
+                    float_bytes(&[1.5, -2.0, f32::NAN, 0.0, 7.0]),
+                ]
+                .concat()
+            }
+            Kind::Counters => {
+                let mut c: Counters = record(bytes);
+                c.id %= SHAPES.max_actors;
+                record_bytes(&c).to_vec()
+            }
+            Kind::Acks => {
+                let mut a: Acks = record(bytes);
+                a.len %= MAX_ACKS as u32 + 1;
+                record_bytes(&a).to_vec()
+            }
+            Kind::Pace => record_bytes(&record::<Pace>(bytes)).to_vec(),
+            Kind::RunInfo => record_bytes(&record::<RunInfo>(bytes)).to_vec(),
+            Kind::Stop => Vec::new(),
+        }
+    }
+
+    /// The record bytes (and payload) a frame body parses to, as the receiving bridge parses it.
+    fn parsed(kind: Kind, body: &[u8]) -> Result<Vec<u8>, FrameError> {
+        Ok(match kind {
+            Kind::Transitions => {
+                let (h, p) = transitions(body, &SHAPES)?;
+                [record_bytes(&h), float_bytes(&p)].concat()
+            }
+            Kind::Weights => {
+                let (h, p) = weights(body, &SHAPES)?;
+                [record_bytes(&h), float_bytes(&p)].concat()
+            }
+            Kind::Counters => record_bytes(&counters(body, &SHAPES)?).to_vec(),
+            Kind::Acks => record_bytes(&acks(body)?).to_vec(),
+            Kind::Pace => record_bytes(&pace(body)?).to_vec(),
+            Kind::RunInfo => record_bytes(&fixed::<RunInfo>(body, Kind::RunInfo)?).to_vec(),
+            Kind::Stop => {
+                stop(body)?;
+                Vec::new()
+            }
+        })
+    }
+
+    fn frame(kind: Kind, bytes: &[u8], len: u32, host: u32, seq: u64) -> Vec<u8> {
+        let head = Head {
+            kind,
+            protocol_version: PROTOCOL_VERSION,
+            host,
+            run: RUN,
+            seq,
+        };
+        encode(&head, &[&body(kind, bytes, len)])
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 512, failure_persistence: None, ..ProptestConfig::default() })]
+
+        #[test]
+        fn every_payload_type_round_trips_through_a_frame(
+            k in 0..KINDS.len(),
+            bytes in proptest::collection::vec(any::<u8>(), 1..64),
+            len in 1u32..=MAX_BATCH as u32,
+            host: u32,
+            seq: u64,
+        ) {
+            let kind = KINDS[k];
+            let f = frame(kind, &bytes, len, host, seq);
+            let (head, got) = decode(&f, RUN, PROTOCOL_VERSION).expect("a valid frame decodes");
+            prop_assert_eq!((head.kind, head.host, head.seq, head.run), (kind, host, seq, RUN));
+            prop_assert_eq!(parsed(kind, got).expect("a valid body parses"), body(kind, &bytes, len));
+        }
+
+        /// Flipping bits of any byte of a checked head field gives the error that names that
+        /// field. (`host` and `seq` take any value here: the learner host's bridge checks the
+        /// host against its allocation, and a sequence gap is a counted loss, not a refusal.)
+        #[test]
+        fn a_changed_head_field_is_refused_by_name(
+            k in 0..KINDS.len(),
+            field in 0usize..7,
+            pick: usize,
+            flip in 1u8..=255,
+            bytes in proptest::collection::vec(any::<u8>(), 1..16),
+        ) {
+            let kind = KINDS[k];
+            let mut f = frame(kind, &bytes, 2, 1, 9);
+            // (byte range, the field's name in the refusal)
+            let fields: [(std::ops::Range<usize>, &str); 7] = [
+                (0..4, "magic"),
+                (4..6, "format version"),
+                (6..7, "kind"),
+                (7..8, "reserved"),
+                (8..12, "protocol version"),
+                (16..24, "run"),
+                (32..40, "body"),
+            ];
+            let (range, name) = fields[field].clone();
+            let at = range.start + pick % range.len();
+            if kind == Kind::RunInfo && name == "run" {
+                // The run announcement is how a joining bridge learns the run (the caller checks it).
+                return Ok(());
+            }
+            f[at] ^= flip;
+            if name == "kind" && Kind::from_u8(f[6]).is_some() {
+                // Another valid kind: that kind's body check refuses what this body is.
+                let (head, got) = decode(&f, RUN, PROTOCOL_VERSION).expect("head still valid");
+                prop_assert!(parsed(head.kind, got).is_err(), "{:?} body taken as {:?}", kind, head.kind);
+                return Ok(());
+            }
+            let e = decode(&f, RUN, PROTOCOL_VERSION).expect_err("a changed head field is refused");
+            let ok = match (name, &e) {
+                ("magic", FrameError::Magic(_)) => true,
+                ("format version", FrameError::WireVersion { .. }) => true,
+                ("kind", FrameError::Kind(_)) => true,
+                ("reserved", FrameError::Reserved { .. }) => true,
+                ("protocol version", FrameError::Protocol { .. }) => true,
+                ("run", FrameError::Run { .. }) => true,
+                ("body", FrameError::BodyLen { .. } | FrameError::Reserved { .. }) => true,
+                _ => false,
+            };
+            prop_assert!(ok, "byte {} ({}) changed: refused as {:?}", at, name, e);
+            prop_assert!(e.to_string().contains(name) || name == "body" || name == "magic", "{}", e);
+        }
     }
 }

@@ -361,4 +361,86 @@ mod tests {
         r.wire_version = 9;
         assert!(a.allocate(&r).unwrap_err().contains("speaks 9"));
     }
+
+    /// A saved allocation that `allocate` could not have made (ids given twice, ids of the
+    /// learner host's own actors, ids beyond the run, host ids with holes) is not reused: a
+    /// restarted bridge starts afresh instead of handing out an id twice.
+    #[test]
+    fn an_inconsistent_saved_allocation_is_replaced_by_a_fresh_one() {
+        let mut a = Allocator::new(1, 10, 3, 1);
+        a.allocate(&req("a", 2)).unwrap();
+        let good = serde_json::to_string(&a).unwrap();
+        let b = Allocator::from_saved(good.as_bytes(), 1, 10, 3, 1);
+        assert_eq!(b.name_of(1), Some("a"), "a consistent file is reused");
+        for (what, bad) in [
+            ("an id given twice", good.replace("[1,2]", "[1,1]")),
+            ("a local actor's id", good.replace("[1,2]", "[0,1]")),
+            ("an id at next_actor", good.replace("[1,2]", "[1,3]")),
+            ("a host id with a hole", good.replace("[1,[", "[2,[")),
+            (
+                "next_actor beyond the run",
+                good.replace("\"next_actor\":3", "\"next_actor\":11"),
+            ),
+            ("not JSON", "{".to_string()),
+        ] {
+            assert_ne!(bad, good, "{what}: the edit did not apply");
+            let c = Allocator::from_saved(bad.as_bytes(), 1, 10, 3, 1);
+            assert_eq!(c.name_of(1), None, "{what}: reused");
+            assert_eq!(c.hosts().count(), 0, "{what}");
+        }
+    }
+
+    fn reply(cfg: &RunConfig) -> JoinReply {
+        JoinReply {
+            host: 1,
+            actor_ids: vec![2, 3],
+            config_toml: cfg.to_toml(),
+            config_hash: cfg.config_hash(),
+            obs_dim: cfg.env.obs_dim() as u32,
+            run: 9,
+        }
+    }
+
+    /// The joining host takes a reply only if it is what it asked for, and says what is wrong
+    /// otherwise.
+    #[test]
+    fn a_join_reply_is_taken_only_if_it_is_what_was_asked_for() {
+        let cfg = RunConfig::embedded_default().unwrap();
+        let bytes = |r: &JoinReply| serde_json::to_vec(r).unwrap();
+        let (got, c) = check_reply(&bytes(&reply(&cfg)), 2).expect("a valid reply");
+        assert_eq!(
+            (got.host, got.actor_ids, c.config_hash()),
+            (1, vec![2, 3], cfg.config_hash())
+        );
+        let max = cfg.run.max_actors;
+        let cases: Vec<(Box<dyn Fn(&mut JoinReply)>, &str)> = vec![
+            (
+                Box::new(|r| r.actor_ids = vec![2]),
+                "actor ids [2] for 2 actors",
+            ),
+            (
+                Box::new(|r| r.actor_ids = vec![2, 2]),
+                "actor ids [2, 2] for 2 actors",
+            ),
+            (
+                Box::new(move |r| r.actor_ids = vec![2, max]),
+                "not below run.max_actors",
+            ),
+            (Box::new(|r| r.host = 0), "host id 0"),
+            (Box::new(|r| r.obs_dim += 1), "observations of"),
+            (Box::new(|r| r.config_hash ^= 1), "config hash mismatch"),
+            (
+                Box::new(|r| r.config_toml.push_str("\n[nosuch]\n")),
+                "the learner host's config",
+            ),
+        ];
+        for (edit, want) in cases {
+            let mut r = reply(&cfg);
+            edit(&mut r);
+            let e = check_reply(&bytes(&r), 2).unwrap_err();
+            assert!(e.contains(want), "{want}: {e}");
+        }
+        let e = check_reply(b"{\"host\": 1", 2).unwrap_err();
+        assert!(e.contains("not what this bridge reads"), "{e}");
+    }
 }

@@ -301,7 +301,10 @@ pub fn run(opts: MemberOptions) -> Result<()> {
                     },
                     _ => stats.refuse("weights before the run announcement"),
                 },
-                Kind::Stop => ended = true,
+                Kind::Stop => match frame::stop(body) {
+                    Ok(()) => ended = true,
+                    Err(e) => stats.refuse(&e.to_string()),
+                },
                 other => stats.refuse(&format!("{} frame from the learner host", other.name())),
             }
         }

@@ -61,7 +61,11 @@ fn check(bytes: &[u8]) {
                 again(&[frame::record_bytes(&r)]);
             }
         }
-        Kind::Stop => {}
+        Kind::Stop => {
+            if frame::stop(body).is_ok() {
+                again(&[]);
+            }
+        }
     }
 }
 

@@ -50,7 +50,11 @@ fn resolve(layers: &[(String, String, Option<&str>)], sets: &[String]) {
     let Ok(mut cfg) = RunConfig::from_layers(layers) else {
         return;
     };
-    if cfg.apply_overrides(sets).is_err() || cfg.validate_with_memory(Some(MEMORY)).is_err() {
+    // As `launcher` resolves a config: overrides, validation, then one env built.
+    if cfg.apply_overrides(sets).is_err()
+        || cfg.validate_with_memory(Some(MEMORY)).is_err()
+        || cfg.check_world().is_err()
+    {
         return;
     }
     // A valid config: what the processes build from it must not fail in ways validation missed.

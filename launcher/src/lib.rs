@@ -61,5 +61,6 @@ pub fn resolve_config(args: &ConfigArgs) -> Result<RunConfig> {
     let mut cfg = RunConfig::from_layers(&layers)?;
     cfg.apply_overrides(&args.sets)?;
     cfg.validate()?;
+    cfg.check_world()?;
     Ok(cfg)
 }

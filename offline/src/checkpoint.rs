@@ -419,4 +419,93 @@ mod tests {
             .to_string();
         assert!(e.contains("q.0.weight") && e.contains("shape"), "{e}");
     }
+
+    /// A navfleet checkpoint as the learner writes one for `cfg`: the layout's tensors, the
+    /// metadata, and the checksum (`edit` may change the metadata map before it is written).
+    fn ckpt(
+        cfg: &RunConfig,
+        edit: impl Fn(&mut std::collections::HashMap<String, String>),
+    ) -> Vec<u8> {
+        let l = cfg
+            .learner
+            .build_layout(cfg.env.obs_dim(), cfg.env.num_actions() as usize)
+            .unwrap();
+        let data: Vec<(String, Vec<usize>, Vec<u8>)> = l
+            .tensors()
+            .iter()
+            .map(|t| {
+                let b = (0..t.len).flat_map(|i| (i as f32).to_le_bytes()).collect();
+                (t.name.clone(), t.shape.clone(), b)
+            })
+            .collect();
+        let meta = serde_json::json!({
+            "format": CHECKPOINT_FORMAT,
+            "layout": l,
+            "layout_hash": l.layout_hash(),
+            "counters": {"env_steps": 5, "version": 1},
+            "config": cfg.learner,
+        })
+        .to_string();
+        let sum = model_checksum(
+            &meta,
+            data.iter().map(|(n, _, b)| (n.as_str(), b.as_slice())),
+        );
+        let mut info = std::collections::HashMap::from([
+            (KEY_FORMAT.to_string(), CHECKPOINT_FORMAT.to_string()),
+            (KEY_META.to_string(), meta),
+            (KEY_CHECKSUM.to_string(), format!("{sum:016x}")),
+        ]);
+        edit(&mut info);
+        let views: Vec<(String, TensorView<'_>)> = data
+            .iter()
+            .map(|(n, s, b)| {
+                (
+                    n.clone(),
+                    TensorView::new(Dtype::F32, s.clone(), b).unwrap(),
+                )
+            })
+            .collect();
+        safetensors::tensor::serialize(views, Some(info)).unwrap()
+    }
+
+    /// `launcher eval` and `Policy.load` refuse what the learner refuses on resume: a checkpoint
+    /// whose contents no longer match its checksum (a flipped bit, a torn copy), one of another
+    /// format, one without a checksum; each error names the file and the reason.
+    #[test]
+    fn a_damaged_or_foreign_checkpoint_is_refused_naming_the_file() {
+        let mut cfg = RunConfig::embedded_default().unwrap();
+        cfg.apply_overrides(&["learner.network.hidden=[8]".into()])
+            .unwrap();
+        let f = Path::new("run/model.safetensors");
+        let good = ckpt(&cfg, |_| {});
+        let m = parse_model(&good, f, cfg.clone()).expect("an intact checkpoint loads");
+        assert_eq!(m.flat.len(), m.layout.n_params());
+        let err = |b: &[u8]| format!("{:#}", parse_model(b, f, cfg.clone()).unwrap_err());
+        // A flipped bit in the last weight.
+        let mut flipped = good.clone();
+        let n = flipped.len();
+        flipped[n - 2] ^= 0x10;
+        let e = err(&flipped);
+        assert!(
+            e.contains("checksum mismatch") && e.contains("run/model.safetensors"),
+            "{e}"
+        );
+        let e = err(&ckpt(&cfg, |m| {
+            m.insert(KEY_FORMAT.into(), "1".into());
+        }));
+        assert!(
+            e.contains("checkpoint format \"1\"") && e.contains("reads 2"),
+            "{e}"
+        );
+        let e = err(&ckpt(&cfg, |m| {
+            m.remove(KEY_CHECKSUM);
+        }));
+        assert!(e.contains("navfleet.checksum missing"), "{e}");
+        let e = err(&ckpt(&cfg, |m| {
+            m.insert(KEY_CHECKSUM.into(), "zz".into());
+        }));
+        assert!(e.contains("not hexadecimal"), "{e}");
+        let e = err(&good[..good.len() / 2]);
+        assert!(e.contains("not a readable safetensors file"), "{e}");
+    }
 }

@@ -563,3 +563,69 @@ mod tests {
         assert!(e.contains("already holds another run's secret"), "{e}");
     }
 }
+
+/// Property tests: every record kind's bytes survive a view and a read back unchanged, a signed
+/// record verifies, and any one changed bit (header, payload or MAC) or another key fails.
+#[cfg(test)]
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A record of `T` from `bytes` (cycled to its size) and back to bytes.
+    fn round_trip<T: Signed>(bytes: &[u8]) -> (Vec<u8>, T) {
+        let b: Vec<u8> = bytes.iter().copied().cycle().take(size_of::<T>()).collect();
+        let r = T::read_from_bytes(&b).expect("exact size");
+        assert_eq!(r.as_bytes(), b.as_slice(), "{}", std::any::type_name::<T>());
+        (b, r)
+    }
+
+    /// Signs a record made from `bytes`, checks it verifies, then flips bit `bit` of the
+    /// record (after the MAC, in the MAC, or in the payload) and checks it no longer does.
+    fn tamper<T: Signed>(bytes: &[u8], payload: &[f32], bit: usize) -> Result<(), TestCaseError> {
+        let (_, mut r) = round_trip::<T>(bytes);
+        let k = RunKey::from_bytes([3; SECRET_LEN]);
+        k.sign(&mut r, payload);
+        prop_assert!(k.verify(&r, payload));
+        prop_assert!(
+            !RunKey::from_bytes([4; SECRET_LEN]).verify(&r, payload),
+            "another key"
+        );
+        let record_bits = size_of::<T>() * 8;
+        let mut p = payload.to_vec();
+        let at = bit % (record_bits + 32 * p.len());
+        if at < record_bits {
+            let mut b = r.as_bytes().to_vec();
+            b[at / 8] ^= 1 << (at % 8);
+            r = T::read_from_bytes(&b).expect("exact size");
+        } else {
+            let i = (at - record_bits) / 32;
+            p[i] = f32::from_bits(p[i].to_bits() ^ (1 << ((at - record_bits) % 32)));
+        }
+        prop_assert!(
+            !k.verify(&r, &p),
+            "bit {} of {} changed",
+            at,
+            std::any::type_name::<T>()
+        );
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
+
+        #[test]
+        fn every_record_kind_round_trips_and_any_changed_bit_breaks_its_mac(
+            bytes in proptest::collection::vec(any::<u8>(), 1..96),
+            payload in proptest::collection::vec(any::<u32>().prop_map(f32::from_bits), 0..24),
+            bit: usize,
+        ) {
+            tamper::<TransitionBatchHeader>(&bytes, &payload, bit)?;
+            tamper::<WeightsHeader>(&bytes, &payload, bit)?;
+            tamper::<Counters>(&bytes, &[], bit)?;
+            tamper::<Pace>(&bytes, &[], bit)?;
+            tamper::<Control>(&bytes, &[], bit)?;
+            tamper::<RunInfo>(&bytes, &[], bit)?;
+            tamper::<Acks>(&bytes, &[], bit)?;
+        }
+    }
+}

@@ -352,6 +352,12 @@ fn a_config_error_exits_non_zero_before_spawning_anything() {
         (vec!["--set", "actor.num_envs=0"], "actor.num_envs = 0"),
         (vec!["--set", "learner.dqn.nosuch=1"], "nosuch"),
         (vec!["--set", "env.lidar.n_nearest=24"], "n_nearest"),
+        // Every value valid, but no target can be placed 50 m from the robot in a 7 m room:
+        // refused up front instead of actors restarting until the restart budget runs out.
+        (
+            vec!["--set", "env.episode.target_min_distance=50"],
+            "could not place target",
+        ),
         // Link options for actor hosts are checked before anything starts, too.
         (
             vec!["--listen", "udp/0.0.0.0:7447", "--insecure-tcp"],

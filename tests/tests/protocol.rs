@@ -2,6 +2,8 @@
 //! and temp dir per test, deadline waits and a watchdog so a hang fails instead of blocking CI.
 
 use navfleet_tests::{assert_success, parse_kv, KillOnDrop, TempDir, TestPrefix, Watchdog};
+use proptest::prelude::{Strategy, TestCaseError};
+use proptest::{prop_assert, prop_assert_eq};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -374,4 +376,135 @@ fn a_sigkilled_process_leaves_nothing_that_blocks_the_next_run() {
         left.is_empty(),
         "leftover iceoryx2 files after the run: {left:?}"
     );
+}
+
+/// Who a kill schedule kills: the learner (a new one is started at once, as the launcher
+/// restarts it) or actor `i` (a new process of the same id replaces it).
+#[derive(Debug, Clone, Copy)]
+enum Victim {
+    Learner,
+    Actor(u32),
+}
+
+/// One schedule: after every actor and the first learner started, each `(delay, victim)` in
+/// turn. Every actor process that runs to its end must account for every transition it
+/// produced as delivered or dropped, whoever was killed around it. From an actor id that was
+/// never killed the last learner received exactly what was delivered if no learner was killed,
+/// and no more than that if one was; nothing it took may be duplicated or corrupted.
+fn accounting_under(kills: &[(u64, Victim)], actors: u32) -> Result<(), TestCaseError> {
+    let wd = Watchdog::new("accounting_under_kills", Duration::from_secs(300));
+    let dir = TempDir::new("killsched");
+    let prefix = TestPrefix::new("ksched");
+    let done = dir.path().join("done");
+    let done_s = done.to_string_lossy().to_string();
+    let learner_args = ["learner", "--done-file", done_s.as_str()];
+    let actor = |id: u32| {
+        let ids = id.to_string();
+        spawn(
+            &wd,
+            &format!("actor {id}"),
+            &prefix,
+            &[
+                "actor",
+                "--actor-id",
+                &ids,
+                "--batches",
+                "150",
+                "--batch-len",
+                "16",
+                "--send-timeout-ms",
+                "20",
+            ],
+        )
+    };
+    let mut learner = spawn(&wd, "learner", &prefix, &learner_args);
+    let mut running: Vec<KillOnDrop> = (0..actors).map(actor).collect();
+    let mut finished = Vec::new();
+    let mut killed_actor = vec![false; actors as usize];
+    let mut killed_learner = false;
+    for &(delay, victim) in kills {
+        std::thread::sleep(Duration::from_millis(delay));
+        match victim {
+            Victim::Learner => {
+                learner.signal(libc::SIGKILL);
+                let _ = learner.wait_output(WAIT);
+                killed_learner = true;
+                learner = spawn(&wd, "learner", &prefix, &learner_args);
+            }
+            Victim::Actor(i) => {
+                let i = i % actors;
+                killed_actor[i as usize] = true;
+                let a = &mut running[i as usize];
+                if a.try_status().is_none() {
+                    a.signal(libc::SIGKILL);
+                }
+                let old = std::mem::replace(a, actor(i));
+                let out = old.wait_output(WAIT);
+                // An actor that had finished before the kill still reports.
+                if out.status.success() {
+                    finished.push((i, parse_kv(&out.stdout, "RESULT")));
+                }
+            }
+        }
+    }
+    for (i, a) in running.into_iter().enumerate() {
+        let name = a.name.clone();
+        let out = a.wait_output(WAIT);
+        assert_success(&out, &name);
+        finished.push((i as u32, parse_kv(&out.stdout, "RESULT")));
+    }
+    std::fs::write(&done, b"").unwrap();
+    let out = learner.wait_output(WAIT);
+    assert_success(&out, "learner");
+    let l = parse_kv(&out.stdout, "RESULT");
+    for (i, a) in &finished {
+        let (p, d, x) = (num(a, "produced"), num(a, "delivered"), num(a, "dropped"));
+        prop_assert_eq!(p, 150 * 16, "actor {}: {:?}", i, a);
+        prop_assert_eq!(p, d + x, "actor {}: produced != delivered + dropped", i);
+        if !killed_actor[*i as usize] {
+            let got = l
+                .get(&format!("a{i}"))
+                .map_or(0, |v| v.parse::<u64>().unwrap());
+            if killed_learner {
+                prop_assert!(
+                    got <= d,
+                    "actor {}: the learner received {} of {} delivered",
+                    i,
+                    got,
+                    d
+                );
+            } else {
+                prop_assert_eq!(got, d, "actor {}: received != delivered", i);
+            }
+        }
+    }
+    prop_assert_eq!(
+        num(&l, "bad"),
+        0,
+        "duplicated, reordered or corrupted transitions"
+    );
+    Ok(())
+}
+
+proptest::proptest! {
+    // Each case spawns real processes (a few seconds): few cases, no persistence file.
+    #![proptest_config(proptest::prelude::ProptestConfig {
+        cases: 4,
+        failure_persistence: None,
+        ..proptest::prelude::ProptestConfig::default()
+    })]
+
+    #[test]
+    fn every_transition_is_delivered_or_counted_dropped_under_random_kill_schedules(
+        kills in proptest::collection::vec(
+            (20u64..300, proptest::prop_oneof![
+                proptest::prelude::Just(Victim::Learner),
+                (0u32..3).prop_map(Victim::Actor),
+            ]),
+            0..4,
+        ),
+        actors in 1u32..=3,
+    ) {
+        accounting_under(&kills, actors)?;
+    }
 }

@@ -237,6 +237,17 @@ impl RunConfig {
         Ok(())
     }
 
+    /// Builds one env of the run (its world, robot, movers and first target) with the run's
+    /// seed. Validation checks every value on its own; whether the world leaves room for the
+    /// robot and a target at the configured clearances only placing them can tell, and a run
+    /// whose actors cannot build their worlds would otherwise restart them until its restart
+    /// budget runs out. `launcher` runs this before it starts any process.
+    pub fn check_world(&self) -> Result<(), RunConfigError> {
+        crate::sim::Env::new(&self.env, self.run.seed)
+            .map(|_| ())
+            .map_err(RunConfigError::Env)
+    }
+
     /// Checks every section; the first problem is reported with its key. The run's memory
     /// needs are checked against this machine's `MemAvailable`.
     pub fn validate(&self) -> Result<(), RunConfigError> {

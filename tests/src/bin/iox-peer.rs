@@ -224,11 +224,12 @@ fn fill(obs: &mut [f32], actor: u32, env: u32, seq: u64, sign: f32) {
     }
 }
 
-/// Checks exactly-once, in-order delivery per (actor, env) and payload integrity.
+/// Checks exactly-once, in-order delivery per (actor, incarnation, env) and payload integrity:
+/// a restarted actor is a new incarnation whose sequence numbers start again at 0.
 #[derive(Default)]
 struct Verifier {
     no_verify: bool,
-    next: std::collections::HashMap<(u32, u32), u64>,
+    next: std::collections::HashMap<(u32, u64, u32), u64>,
     per_actor: std::collections::BTreeMap<u32, u64>,
     bad: u64,
 }
@@ -242,7 +243,7 @@ impl Verifier {
         }
         for i in 0..b.len() {
             let (m, o, no) = b.get(i);
-            let key = (a, m.env_index);
+            let key = (a, b.header.incarnation, m.env_index);
             let want = self.next.get(&key).copied().unwrap_or(0);
             let ok_obs = o[0] == a as f32
                 && no[0] == -(a as f32)
