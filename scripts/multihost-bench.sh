@@ -10,7 +10,13 @@
 #!     ends shaped to 1 Gbit/s (tc tbf);
 #!  3. time to solve of the default run with its two actors on another host (remote), one local and
 #!     one on another host (mixed), against both local; TTS_CASES picks ("local remote mixed"),
-#!     TTS_CAP caps each run (90 s).
+#!     TTS_CAP caps each run (90 s);
+#!  4. the same link under faults, through tests' chaos-relay in the learner namespace (this kernel
+#!     has no netem): clean, lossy (100 ms of delay each way and 5% of chunks held back 200 ms, as
+#!     TCP retransmissions stall a stream) and partition (the link cut for 30 s, 5 s into the
+#!     run): transitions/s relayed from the actor host with 2 real actors (`launcher bench`,
+#!     CHAOS_S seconds, 45) and the time to solve of the default run with both actors remote
+#!     (the partition starts 3 s in); CHAOS_CASES picks ("clean lossy partition").
 #! Writes one JSON object per measurement to OUT (default /tmp/multihost-bench.jsonl) and prints
 #! a summary. Usage: scripts/multihost-bench.sh [OUT]; env: BIN (target/release), BENCH_S (15),
 #! REPEATS (3), SEEDS (3), PARTS ("1 2 3"), ACTORS (2: actors per case in part 1; the two-host
@@ -24,7 +30,7 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT="${1:-/tmp/multihost-bench.jsonl}"
 BIN="${BIN:-target/release}"; BENCH_S="${BENCH_S:-15}"; REPEATS="${REPEATS:-3}"; SEEDS="${SEEDS:-3}"
-PARTS="${PARTS:-1 2 3}"; ACTORS="${ACTORS:-2}"; SYNTH="${SYNTH:-0}"; TTS_CAP="${TTS_CAP:-90}"
+PARTS="${PARTS:-1 2 3}"; CHAOS_S="${CHAOS_S:-45}"; ACTORS="${ACTORS:-2}"; SYNTH="${SYNTH:-0}"; TTS_CAP="${TTS_CAP:-90}"
 SYN=(); [[ "$SYNTH" == 1 ]] && SYN=(--synthetic)
 TLS="${TLS:-0}"; read -r -a BARGS <<< "${BENCH_ARGS:-}"
 L="$BIN/launcher"; [[ -x "$L" && -x "$BIN/bridge" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
@@ -146,7 +152,6 @@ done
 SHAPE=off; shape
 fi
 
-if [[ " $PARTS " == *" 3 "* ]]; then
 # The stop line's time ("after T s" of summary.json's reason) and the stop reason of one run.
 tts() { python3 -c "
 import json, re, sys
@@ -154,6 +159,7 @@ s = json.load(open(sys.argv[1]))
 m = re.search(r'after ([0-9.]+) s', s['reason'])
 print(json.dumps({'elapsed_s': s['elapsed_s'], 'stop_line_s': float(m.group(1)) if m and s['reason'].startswith('target reached') else None, 'reason': s['reason']}))
 " "$1/summary.json" 2>/dev/null || echo null; }
+if [[ " $PARTS " == *" 3 "* ]]; then
 for seed in $(seq 1 "$SEEDS"); do
     for case in ${TTS_CASES:-local remote mixed}; do
         d="$WORK/t$case$seed"
@@ -170,6 +176,56 @@ for seed in $(seq 1 "$SEEDS"); do
             wait "$lpid" || true; wait || true ;;
         esac
         record "{\"part\":\"time_to_solve\",\"case\":\"$case\",\"seed\":$seed,\"summary\":$(tts "$d")}"
+    done
+done
+fi
+if [[ " $PARTS " == *" 4 "* ]]; then
+RELAY="$BIN/chaos-relay"
+[[ -x "$RELAY" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
+# The relay listens where the actor host connects (10.77.1.1:7550) and forwards to the learner
+# host's bridge; it exits on its own after 5 minutes in any case.
+relay_start() {
+    rm -f "$WORK/cut"
+    ip netns exec "$NL" "$RELAY" --listen 10.77.1.1:7550 --to 127.0.0.1:7447 --max-seconds 300 \
+        --cut-file "$WORK/cut" "$@" > "$WORK/relay.log" 2>&1 &
+    RPID=$!
+    sleep 0.3
+}
+relay_stop() { kill "$RPID" 2>/dev/null || true; wait "$RPID" 2>/dev/null || true; rm -f "$WORK/cut"; }
+cut_later() { (sleep "$1"; touch "$WORK/cut"; sleep "$2"; rm -f "$WORK/cut") & CPID=$!; }
+bridge_field() { python3 -c "import json,sys; print(sum(h[sys.argv[2]] for h in json.load(open(sys.argv[1]))['hosts'].values()))" "$1" "$2" 2>/dev/null || echo 0; }
+for cond in ${CHAOS_CASES:-clean lossy partition}; do
+    fault=(); [[ $cond == lossy ]] && fault=(--delay-ms 100 --loss 0.05 --seed 7)
+    for seed in $(seq 1 "$SEEDS"); do
+        # Throughput: a consume-only learner host, 2 real actors on the actor host.
+        relay_start "${fault[@]}"
+        d="$WORK/c-$cond-$seed"
+        ip netns exec "$NL" "$L" bench --actors 0 --seconds "$CHAOS_S" --run-dir "$d" \
+            --listen tcp/0.0.0.0:7447 --insecure-tcp > /dev/null 2>&1 &
+        lpid=$!
+        ip netns exec "${NA[0]}" "$L" join tcp/10.77.1.1:7550 --insecure-tcp --actors 2 --name c \
+            --run-dir "$WORK/ca-$cond-$seed" > /dev/null 2>&1 &
+        jpid=$!
+        CPID=""; [[ $cond == partition ]] && cut_later 5 30
+        wait "$lpid" || true; wait "$jpid" || true; [[ -n "$CPID" ]] && { wait "$CPID" || true; }
+        relay_stop
+        relayed=$(bridge_field "$d/bridge.json" transitions)
+        gone=$(bridge_field "$d/bridge.json" gone); joined=$(bridge_field "$d/bridge.json" joined)
+        r=$(median_recv "$d/throughput.jsonl")
+        record "{\"part\":\"chaos_transitions\",\"condition\":\"$cond\",\"seed\":$seed,\"seconds\":$CHAOS_S,\"relayed\":$relayed,\"relayed_per_s\":$(python3 -c "print(round($relayed / $CHAOS_S))"),\"median_recv_per_s_when_receiving\":$r,\"hosts_gone\":$gone,\"joined\":$joined}"
+        # Time to solve, both actors remote.
+        relay_start "${fault[@]}"
+        d="$WORK/ct-$cond-$seed"
+        ip netns exec "$NL" "$L" --actors 0 --run-dir "$d" --listen tcp/0.0.0.0:7447 --insecure-tcp \
+            --set run.seed="$seed" --set run.max_seconds="$TTS_CAP" > /dev/null 2>&1 &
+        lpid=$!
+        ip netns exec "${NA[0]}" "$L" join tcp/10.77.1.1:7550 --insecure-tcp --actors 2 --name t \
+            --run-dir "$WORK/cta-$cond-$seed" > /dev/null 2>&1 &
+        jpid=$!
+        CPID=""; [[ $cond == partition ]] && cut_later 3 30
+        wait "$lpid" || true; wait "$jpid" || true; [[ -n "$CPID" ]] && { wait "$CPID" || true; }
+        relay_stop
+        record "{\"part\":\"chaos_time_to_solve\",\"condition\":\"$cond\",\"seed\":$seed,\"summary\":$(tts "$d")}"
     done
 done
 fi

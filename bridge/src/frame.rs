@@ -549,6 +549,26 @@ mod tests {
         assert_eq!((h.host, h.run, h.kind), (2, 77, Kind::Stop));
     }
 
+    /// The head's reserved bytes must be zero: a frame with any other value there was once
+    /// accepted, and re-encoding it gave other bytes than had arrived (found by fuzzing the
+    /// decoder). Refusing them keeps every accepted head exactly what was sent and leaves the
+    /// bytes free for a later format.
+    #[test]
+    fn a_frame_with_nonzero_reserved_head_bytes_is_refused() {
+        let good = encode(&head(Kind::Pace), &[record_bytes(&Pace::default())]);
+        assert!(decode(&good, 77, PROTOCOL_VERSION).is_ok());
+        for at in [7, 36, 37, 38, 39] {
+            let mut bad = good.clone();
+            bad[at] = 1;
+            let e = decode(&bad, 77, PROTOCOL_VERSION).unwrap_err();
+            assert_eq!(e, FrameError::Reserved { at, value: 1 });
+            assert!(
+                e.to_string().contains(&format!("reserved head byte {at}")),
+                "{e}"
+            );
+        }
+    }
+
     /// Every malformed frame is refused with an error naming what was wrong.
     #[test]
     fn malformed_frames_are_refused_by_name() {
@@ -568,11 +588,6 @@ mod tests {
         let mut bad = good.clone();
         bad[6] = 200;
         assert_eq!(check(&bad), Err(FrameError::Kind(200)));
-        for at in [7, 36, 39] {
-            let mut bad = good.clone();
-            bad[at] = 1;
-            assert_eq!(check(&bad), Err(FrameError::Reserved { at, value: 1 }));
-        }
         assert!(matches!(
             decode(&good, 78, PROTOCOL_VERSION),
             Err(FrameError::Run {

@@ -473,11 +473,7 @@ mod tests {
         for byte in 0..n {
             for bit in [0u8, 7] {
                 let mut t = h;
-                // SAFETY: a byte of a padding-free repr(C) value; any bit pattern of its fields
-                // (integers, floats, byte arrays) is valid.
-                unsafe {
-                    *(&mut t as *mut TransitionBatchHeader as *mut u8).add(byte) ^= 1 << bit;
-                }
+                t.as_mut_bytes()[byte] ^= 1 << bit;
                 assert!(
                     !k.verify(&t, &obs),
                     "flipping bit {bit} of byte {byte} went unnoticed"

@@ -309,6 +309,15 @@ impl Drop for Watchdog {
     }
 }
 
+/// Sends `sig` to process `pid`, one this test started (directly or through a launcher): the
+/// fault tests' way to kill or stop a grandchild they found by name.
+pub fn signal_pid(pid: i32, sig: i32) {
+    // SAFETY: kill(2) has no memory effects; the pid is one of this test's processes.
+    unsafe {
+        libc::kill(pid, sig);
+    }
+}
+
 /// Parses `key=value` tokens of the last line of `stdout` that starts with `tag`.
 pub fn parse_kv(stdout: &[u8], tag: &str) -> std::collections::HashMap<String, String> {
     let text = String::from_utf8_lossy(stdout);

@@ -258,7 +258,7 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
     // 1. Kill host 2's bridge: its launcher restarts it, it rejoins with the same host id, and
     // it contributes again.
     let b2 = pid_in(&h.actors[1], "bridge").expect("host 2's bridge");
-    unsafe { libc::kill(b2, libc::SIGKILL) };
+    navfleet_tests::signal_pid(b2, libc::SIGKILL);
     let before = relayed_from(&lrun, id2);
     assert!(
         eventually(Duration::from_secs(60), || relayed_from(&lrun, id2)
@@ -294,12 +294,12 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
     // 3. Host 2's bridge hung (SIGSTOP) for 5 s, longer than the 1 s close time: host 1's
     // transitions keep arriving while it hangs.
     let b2 = pid_in(&h.actors[1], "bridge").expect("host 2's bridge");
-    unsafe { libc::kill(b2, libc::SIGSTOP) };
+    navfleet_tests::signal_pid(b2, libc::SIGSTOP);
     std::thread::sleep(Duration::from_secs(2));
     let before = relayed_from(&lrun, id1);
     std::thread::sleep(Duration::from_secs(3));
     let during = relayed_from(&lrun, id1);
-    unsafe { libc::kill(b2, libc::SIGCONT) };
+    navfleet_tests::signal_pid(b2, libc::SIGCONT);
     assert!(
         during > before,
         "host 1 stalled while host 2 hung: {before} -> {during}"
@@ -311,7 +311,7 @@ fn an_actor_host_that_dies_or_hangs_costs_only_its_own_data_and_rejoins() {
     // 4. Kill the learner host's bridge: its launcher restarts it, the new one takes over the
     // hosts that joined (same ids, from its saved allocation) and both contribute again.
     let serve = pid_in(&h.learner, "bridge").expect("the learner host's bridge");
-    unsafe { libc::kill(serve, libc::SIGKILL) };
+    navfleet_tests::signal_pid(serve, libc::SIGKILL);
     let fresh = |k: usize| {
         let v = read_json(&lrun.join("bridge.json"));
         v["pid"].as_i64() != Some(serve as i64)
@@ -359,7 +359,7 @@ fn a_killed_actor_on_an_actor_host_is_restarted() {
         "the actor host did not contribute"
     );
     let a = pid_in(&h.actors[0], "actor").expect("the actor host's actor");
-    unsafe { libc::kill(a, libc::SIGKILL) };
+    navfleet_tests::signal_pid(a, libc::SIGKILL);
     assert!(
         eventually(Duration::from_secs(30), || pid_in(&h.actors[0], "actor")
             .is_some_and(|p| p != a)),
@@ -606,4 +606,152 @@ fn tls_under_load_both_ways_keeps_its_link_and_loses_nothing() {
     let a = read_json(&arun.join("summary.json"));
     assert_eq!(a["bridge_restarts"].as_f64(), Some(0.0), "{a:#}");
     assert_eq!(a["bridge"]["lost"].as_f64(), Some(0.0), "{a:#}");
+}
+
+/// `chaos-relay` in the learner namespace: listens on the learner host's address for actor host
+/// `k` at `relay_port` and forwards to its bridge at `port`, with the faults in `args`. It exits
+/// on its own after 10 minutes whatever happens.
+fn chaos_relay(
+    wd: &Watchdog,
+    h: &Hosts,
+    k: usize,
+    relay_port: u16,
+    port: u16,
+    ready: &Path,
+    args: &[&str],
+) -> KillOnDrop {
+    let mut c = Hosts::command(&h.learner, &workspace_bin("chaos-relay"));
+    c.args([
+        "--listen",
+        &format!("{}:{relay_port}", Hosts::learner_addr(k)),
+        "--to",
+        &format!("127.0.0.1:{port}"),
+        "--max-seconds",
+        "600",
+    ])
+    .arg("--ready-file")
+    .arg(ready)
+    .args(args);
+    let mut child = KillOnDrop::spawn("chaos relay", &mut c);
+    wd.watch(&child);
+    assert!(
+        eventually(Duration::from_secs(10), || ready.exists()
+            || child.try_status().is_some()),
+        "the relay did not start"
+    );
+    assert!(child.try_status().is_none(), "the relay exited at once");
+    child
+}
+
+/// An actor host behind 100 ms of delay each way and 5% loss (each lost chunk held back 200 ms,
+/// as a TCP retransmission would stall the stream): the run completes, the host contributes,
+/// and every transition is received, dropped or unacknowledged by count.
+#[test]
+fn a_slow_lossy_link_completes_the_run_and_every_transition_is_accounted_for() {
+    let _cores = shared_cores();
+    let Some(h) = hosts("lossy", 1) else { return };
+    let wd = Watchdog::new("slow_lossy_link", Duration::from_secs(300));
+    let dir = TempDir::new("multihost-lossy");
+    let (lrun, a1) = (dir.path().join("l"), dir.path().join("a1"));
+    let (port, relay_port) = (7447, 7550);
+    let _relay = chaos_relay(
+        &wd,
+        &h,
+        1,
+        relay_port,
+        port,
+        &dir.path().join("relay-ready"),
+        &["--delay-ms", "100", "--loss", "0.05", "--seed", "7"],
+    );
+    let learner = learner_host(
+        &wd,
+        &h,
+        &lrun,
+        port,
+        &["--actors", "1", "--set", "run.max_env_steps=60000"],
+    );
+    let j1 = actor_host(&wd, &h, 1, &a1, relay_port, 1);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(240)),
+        "learner host",
+    );
+    assert_success(&j1.wait_output(Duration::from_secs(90)), "actor host 1");
+    let s = reconcile(&lrun, &[a1.as_path()]);
+    let from_1 = s["bridge"]["hosts"]["1"]["transitions"]
+        .as_f64()
+        .unwrap_or(0.0);
+    assert!(
+        from_1 > 1000.0,
+        "the lossy host contributed {from_1}: {s:#}"
+    );
+}
+
+/// A 30 s partition between an actor host and the learner host, then the link heals: the host
+/// is shown gone, rejoins as itself and contributes again, the run completes, and every
+/// transition is accounted for.
+#[test]
+fn a_30_second_partition_heals_and_the_host_rejoins_as_itself() {
+    let _cores = shared_cores();
+    let Some(h) = hosts("part", 1) else { return };
+    let wd = Watchdog::new("partition_heals", Duration::from_secs(360));
+    let dir = TempDir::new("multihost-partition");
+    let (lrun, a1) = (dir.path().join("l"), dir.path().join("a1"));
+    let (port, relay_port) = (7447, 7551);
+    let cut = dir.path().join("cut");
+    let _relay = chaos_relay(
+        &wd,
+        &h,
+        1,
+        relay_port,
+        port,
+        &dir.path().join("relay-ready"),
+        &["--cut-file", &cut.display().to_string()],
+    );
+    let learner = learner_host(
+        &wd,
+        &h,
+        &lrun,
+        port,
+        &["--actors", "1", "--set", "run.max_seconds=300"],
+    );
+    let j1 = actor_host(&wd, &h, 1, &a1, relay_port, 1);
+    assert!(
+        eventually(Duration::from_secs(90), || relayed_from(&lrun, 1) > 500.0),
+        "the host never contributed: {:?}",
+        std::fs::read_to_string(lrun.join("bridge.json"))
+    );
+    let host_field = |f: &str| {
+        read_json(&lrun.join("bridge.json"))["hosts"]["1"][f]
+            .as_u64()
+            .unwrap_or(0)
+    };
+    let (gone_before, joined_before) = (host_field("gone"), host_field("joined"));
+    std::fs::write(&cut, b"").unwrap();
+    std::thread::sleep(Duration::from_secs(30));
+    assert!(
+        host_field("gone") > gone_before,
+        "the host was not shown gone during the partition: {:?}",
+        std::fs::read_to_string(lrun.join("bridge.json"))
+    );
+    let during = relayed_from(&lrun, 1);
+    std::fs::remove_file(&cut).unwrap();
+    assert!(
+        eventually(Duration::from_secs(90), || relayed_from(&lrun, 1)
+            > during + 500.0),
+        "the host did not contribute again after the link healed: {:?}",
+        std::fs::read_to_string(lrun.join("bridge.json"))
+    );
+    assert!(host_field("joined") > joined_before, "it did not rejoin");
+    assert_eq!(
+        read_json(&a1.join("join.json"))["host"].as_u64(),
+        Some(1),
+        "it rejoined as another host"
+    );
+    learner.signal(libc::SIGINT);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(120)),
+        "learner host",
+    );
+    assert_success(&j1.wait_output(Duration::from_secs(90)), "actor host 1");
+    reconcile(&lrun, &[a1.as_path()]);
 }

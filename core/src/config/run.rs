@@ -486,6 +486,24 @@ mod tests {
         assert!(!r.target_met(1.0, f64::NAN), "unknown length");
     }
 
+    /// Every value valid, but no target can be placed 50 m from the robot in a 7 m room: the
+    /// config fuzzer found such configs passing validation, and then every actor failed to
+    /// build its worlds and was restarted until the run's restart budget ran out.
+    /// `check_world` refuses them, naming why, before any process starts.
+    #[test]
+    fn a_world_without_room_for_a_target_is_refused_before_a_run_starts() {
+        let mut c = RunConfig::embedded_default().unwrap();
+        c.check_world().expect("the default world builds");
+        c.apply_overrides(&["env.episode.target_min_distance=50".into()])
+            .unwrap();
+        c.validate().expect("each value is valid on its own");
+        let e = c.check_world().unwrap_err().to_string();
+        assert!(
+            e.starts_with("env: ") && e.contains("could not place target"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn the_embedded_default_parses_validates_and_is_001_a1_dqn() {
         let c = RunConfig::embedded_default().unwrap();
