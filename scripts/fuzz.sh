@@ -56,36 +56,42 @@ one() {
     rm -rf "$work"
 }
 
-cmd=${1:-}
-case "$cmd" in
-    ci)
-        runs=${2:-2000}
-        need_cargo_fuzz
-        cargo fuzz build
-        failed=0
-        for t in "${TARGETS[@]}"; do one "$t" "$runs" 120 || failed=1; done
-        exit $failed
-        ;;
-    campaign)
-        secs=${2:?seconds per target}
-        runs=${3:-10000000}
-        OUT=${4:-}
-        shift $(( $# < 4 ? $# : 4 ))
-        [[ $# -gt 0 ]] && TARGETS=("$@")
-        need_cargo_fuzz
-        cargo fuzz build
-        failed=0
-        for t in "${TARGETS[@]}"; do one "$t" "$runs" "$secs" || failed=1; done
-        exit $failed
-        ;;
-    run)
-        t=${2:?target}
-        shift 2
-        need_cargo_fuzz
-        cargo fuzz run "$t" "$@"
-        ;;
-    *)
-        sed -n '2,14p' "$0" | sed 's/^#! \{0,1\}//'
-        exit 2
-        ;;
-esac
+# All in a function, so bash has read the whole script before it runs any of it: editing the
+# file during a long campaign cannot change what the running one does next.
+main() {
+    cmd=${1:-}
+    case "$cmd" in
+        ci)
+            runs=${2:-2000}
+            need_cargo_fuzz
+            cargo fuzz build
+            failed=0
+            for t in "${TARGETS[@]}"; do one "$t" "$runs" 120 || failed=1; done
+            exit $failed
+            ;;
+        campaign)
+            secs=${2:?seconds per target}
+            runs=${3:-10000000}
+            OUT=${4:-}
+            shift $(( $# < 4 ? $# : 4 ))
+            [[ $# -gt 0 ]] && TARGETS=("$@")
+            need_cargo_fuzz
+            cargo fuzz build
+            failed=0
+            for t in "${TARGETS[@]}"; do one "$t" "$runs" "$secs" || failed=1; done
+            exit $failed
+            ;;
+        run)
+            t=${2:?target}
+            shift 2
+            need_cargo_fuzz
+            cargo fuzz run "$t" "$@"
+            ;;
+        *)
+            sed -n '2,14p' "$0" | sed 's/^#! \{0,1\}//'
+            exit 2
+            ;;
+    esac
+}
+
+main "$@"

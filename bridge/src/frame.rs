@@ -819,16 +819,16 @@ mod props {
                 return Ok(());
             }
             let e = decode(&f, RUN, PROTOCOL_VERSION).expect_err("a changed head field is refused");
-            let ok = match (name, &e) {
-                ("magic", FrameError::Magic(_)) => true,
-                ("format version", FrameError::WireVersion { .. }) => true,
-                ("kind", FrameError::Kind(_)) => true,
-                ("reserved", FrameError::Reserved { .. }) => true,
-                ("protocol version", FrameError::Protocol { .. }) => true,
-                ("run", FrameError::Run { .. }) => true,
-                ("body", FrameError::BodyLen { .. } | FrameError::Reserved { .. }) => true,
-                _ => false,
-            };
+            let ok = matches!(
+                (name, &e),
+                ("magic", FrameError::Magic(_))
+                    | ("format version", FrameError::WireVersion { .. })
+                    | ("kind", FrameError::Kind(_))
+                    | ("reserved", FrameError::Reserved { .. })
+                    | ("protocol version", FrameError::Protocol { .. })
+                    | ("run", FrameError::Run { .. })
+                    | ("body", FrameError::BodyLen { .. } | FrameError::Reserved { .. })
+            );
             prop_assert!(ok, "byte {} ({}) changed: refused as {:?}", at, name, e);
             prop_assert!(e.to_string().contains(name) || name == "body" || name == "magic", "{}", e);
         }

@@ -413,7 +413,8 @@ mod tests {
             (1, vec![2, 3], cfg.config_hash())
         );
         let max = cfg.run.max_actors;
-        let cases: Vec<(Box<dyn Fn(&mut JoinReply)>, &str)> = vec![
+        type Edit = Box<dyn Fn(&mut JoinReply)>;
+        let cases: Vec<(Edit, &str)> = vec![
             (
                 Box::new(|r| r.actor_ids = vec![2]),
                 "actor ids [2] for 2 actors",
