@@ -68,7 +68,6 @@ pub const CONTROL: Qos = Qos {
     priority: Priority::InteractiveHigh,
     express: true,
 };
-
 /// Declares a publisher on `key` with the stream's QoS.
 pub fn publisher(
     session: &zenoh::Session,

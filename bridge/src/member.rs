@@ -171,9 +171,12 @@ pub fn run(opts: MemberOptions) -> Result<()> {
         session
             .declare_subscriber(format!("{}/down/*", link::ROOT))
             .callback(move |sample| {
-                if let Err(TrySendError::Full(_)) =
-                    down_tx.try_send(sample.payload().to_bytes().into_owned())
-                {
+                let bytes = sample.payload().to_bytes().into_owned();
+                // The run's end is never dropped here: it waits for room (the main loop drains
+                // the queue continually), whatever else is latest-wins.
+                if bytes.get(6) == Some(&(Kind::Stop as u8)) {
+                    let _ = down_tx.send(bytes);
+                } else if let Err(TrySendError::Full(_)) = down_tx.try_send(bytes) {
                     dropped.fetch_add(1, Ordering::Relaxed);
                 }
             })

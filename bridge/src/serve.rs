@@ -348,7 +348,8 @@ pub fn run(opts: ServeOptions) -> Result<()> {
             save_stats(&stats)?;
         }
     }
-    // The run is over: actor hosts stop their actors (sent a few times: the stream is droppable).
+    // The run is over: actor hosts stop their actors (sent a few times: the stream is droppable;
+    // an actor host's bridge never drops a stop it received).
     for _ in 0..3 {
         put(&pub_stop, out.frame(Kind::Stop, &[]));
         std::thread::sleep(Duration::from_millis(50));

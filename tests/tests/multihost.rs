@@ -663,12 +663,14 @@ fn a_slow_lossy_link_completes_the_run_and_every_transition_is_accounted_for() {
         &dir.path().join("relay-ready"),
         &["--delay-ms", "100", "--loss", "0.05", "--seed", "7"],
     );
+    // No actor on the learner host: the run's env steps all come over the slow link, so it
+    // cannot end before the actor host (whose handshake takes many slow round trips) joined.
     let learner = learner_host(
         &wd,
         &h,
         &lrun,
         port,
-        &["--actors", "1", "--set", "run.max_env_steps=60000"],
+        &["--actors", "0", "--set", "run.max_env_steps=30000"],
     );
     let j1 = actor_host(&wd, &h, 1, &a1, relay_port, 1);
     assert_success(
