@@ -68,6 +68,13 @@ pub const CONTROL: Qos = Qos {
     priority: Priority::InteractiveHigh,
     express: true,
 };
+/// The run's end: an event, not a level, so it waits for room in the link's queue instead of
+/// being dropped behind a backlog of weights, and it goes out ahead of everything else.
+pub const STOP: Qos = Qos {
+    congestion: CongestionControl::Block,
+    priority: Priority::RealTime,
+    express: true,
+};
 /// Declares a publisher on `key` with the stream's QoS.
 pub fn publisher(
     session: &zenoh::Session,

@@ -92,6 +92,11 @@ enum RoleCmd {
         /// Seconds to keep trying to reach the learner host.
         #[arg(long, default_value_t = 30.0)]
         join_timeout_s: f64,
+        /// Seconds the learner host may be gone after the join before this host gives up
+        /// (exit code 3): long enough to ride out a partition, short enough that a run which
+        /// ended while the link was down does not keep this host waiting for ever.
+        #[arg(long, default_value_t = 300.0)]
+        learner_gone_timeout_s: f64,
         /// Announce another protocol version (only for the test of the refusal).
         #[arg(long, hide = true)]
         test_protocol_version: Option<u32>,
@@ -148,6 +153,7 @@ fn run(cli: Cli) -> Result<()> {
             name,
             actors,
             join_timeout_s,
+            learner_gone_timeout_s,
             test_protocol_version,
             synthetic,
             link,
@@ -162,6 +168,7 @@ fn run(cli: Cli) -> Result<()> {
                 name,
                 actors,
                 join_timeout: Duration::from_secs_f64(join_timeout_s.clamp(0.1, 3600.0)),
+                learner_gone_timeout: gone_timeout(learner_gone_timeout_s)?,
                 close_after_ms: link.close_after_ms,
                 protocol_version: test_protocol_version.unwrap_or(proto::PROTOCOL_VERSION),
                 synthetic,
@@ -170,10 +177,24 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// `--learner-gone-timeout-s`: at least a second (a link's lease is 10 s), at most a day.
+fn gone_timeout(s: f64) -> Result<Duration> {
+    if !(1.0..=86_400.0).contains(&s) {
+        anyhow::bail!("--learner-gone-timeout-s {s}: must be between 1 and 86400 seconds");
+    }
+    Ok(Duration::from_secs_f64(s))
+}
+
 fn main() {
     if let Err(e) = run(Cli::parse()) {
         navfleet_core::elog!("bridge: error: {e:#}");
-        let refused = e.downcast_ref::<member::Refused>().is_some();
-        std::process::exit(if refused { 2 } else { 1 });
+        let code = if e.downcast_ref::<member::Refused>().is_some() {
+            2
+        } else if e.downcast_ref::<member::LearnerGone>().is_some() {
+            3
+        } else {
+            1
+        };
+        std::process::exit(code);
     }
 }

@@ -40,6 +40,8 @@ pub struct MemberOptions {
     pub actors: u32,
     /// How long to keep trying to reach the learner host.
     pub join_timeout: Duration,
+    /// How long the learner host may be gone after the join before this host gives up.
+    pub learner_gone_timeout: Duration,
     /// zenoh's `wait_before_close` for `Block` streams, ms.
     pub close_after_ms: u64,
     /// The protocol version this host announces in the handshake: `PROTOCOL_VERSION`, except in
@@ -64,6 +66,13 @@ pub struct Joined {
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 pub struct Refused(pub String);
+
+/// The learner host was gone longer than `MemberOptions::learner_gone_timeout`: it may have
+/// ended the run while the link was down (its stop never arrived) or died for good; waiting
+/// longer would keep this host's actors stepping for nobody.
+#[derive(Debug, thiserror::Error)]
+#[error("the learner host has been gone for {0:.0} s (--learner-gone-timeout-s); giving up")]
+pub struct LearnerGone(pub f64);
 
 /// Asks the learner host to join, until `timeout` (the link may not be up yet).
 fn handshake(session: &zenoh::Session, opts: &MemberOptions) -> Result<(JoinReply, RunConfig)> {
@@ -242,8 +251,17 @@ pub fn run(opts: MemberOptions) -> Result<()> {
         opts.name,
         reply.actor_ids
     );
+    let mut gone_since: Option<Instant> = None;
     while !ended && !navfleet_core::signals::stop_requested() {
         let mut busy = false;
+        if learner_present.load(Ordering::Relaxed) {
+            gone_since = None;
+        } else if gone_since.get_or_insert_with(Instant::now).elapsed() > opts.learner_gone_timeout
+        {
+            stats.lost = lost.load(Ordering::Relaxed);
+            save(&stats, ended, &latency, shapes)?;
+            return Err(LearnerGone(opts.learner_gone_timeout.as_secs_f64()).into());
+        }
         for f in down_rx.try_iter().take(64) {
             busy = true;
             stats.frames_in += 1;

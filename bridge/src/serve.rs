@@ -60,6 +60,11 @@ struct ServeStats {
 
 /// Longest wait for a frame before this host's ports are polled again.
 const IDLE_POLL: Duration = Duration::from_micros(500);
+/// How often the run's end is re-sent while actor hosts are still present.
+const STOP_RESEND: Duration = Duration::from_millis(200);
+/// How long the run's end is re-sent at most: inside the 3 s the launcher gives this bridge
+/// before SIGTERM.
+const STOP_LINGER: Duration = Duration::from_millis(2500);
 
 /// Something zenoh's threads hand to the main thread.
 enum Event {
@@ -209,7 +214,7 @@ pub fn run(opts: ServeOptions) -> Result<()> {
     let pub_pace = publisher("pace", link::CONTROL)?;
     let pub_acks = publisher("acks", link::CONTROL)?;
     let pub_info = publisher("run_info", link::CONTROL)?;
-    let pub_stop = publisher("stop", link::CONTROL)?;
+    let pub_stop = publisher("stop", link::STOP)?;
     navfleet_core::elog!(
         "bridge: serving run {run_id:#018x} on {} (actor ids from {} on, run.max_actors = {})",
         opts.listen,
@@ -348,17 +353,39 @@ pub fn run(opts: ServeOptions) -> Result<()> {
             save_stats(&stats)?;
         }
     }
-    // The run is over: actor hosts stop their actors (sent a few times: the stream is droppable;
-    // an actor host's bridge never drops a stop it received).
-    for _ in 0..3 {
+    // The run is over: actor hosts stop their actors. A host that got the stop ends, and its
+    // presence token goes with it; until every present host is gone (or STOP_LINGER passed,
+    // inside the launcher's grace before SIGTERM) the stop is re-sent, so a stop that a
+    // closing session never flushed, or that a congested link held back, cannot leave a
+    // host waiting for a run that has ended. Frames still arriving reach the learner if it
+    // still runs.
+    let until = Instant::now() + STOP_LINGER;
+    loop {
         put(&pub_stop, out.frame(Kind::Stop, &[]));
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    // Frames still queued reach the learner if it still runs.
-    for ev in rx.try_iter() {
-        if let Event::Frame(f) = ev {
-            handle_up(&f, &up, &mut stats, &mut seqs)?;
+        let resend = Instant::now() + STOP_RESEND;
+        while let Some(left) = resend.checked_duration_since(Instant::now()) {
+            match rx.recv_timeout(left) {
+                Ok(Event::Frame(f)) => handle_up(&f, &up, &mut stats, &mut seqs)?,
+                // Leaving now is the expected end, not a host gone mid-run: not counted.
+                Ok(Event::Presence(h, present)) => {
+                    stats.hosts.entry(h).or_default().present = present
+                }
+                Err(_) => break,
+            }
         }
+        if stats.hosts.values().all(|h| !h.present) || Instant::now() >= until {
+            break;
+        }
+    }
+    let left: Vec<u32> = (stats.hosts.iter())
+        .filter(|(_, h)| h.present)
+        .map(|(&k, _)| k)
+        .collect();
+    if !left.is_empty() {
+        navfleet_core::elog!(
+            "bridge: hosts {left:?} were still present {:.1} s after the stop; each gives up once the learner host has been gone for its --learner-gone-timeout-s",
+            STOP_LINGER.as_secs_f64()
+        );
     }
     stats.stopped = true;
     save_stats(&stats)

@@ -33,6 +33,8 @@ pub struct JoinOptions {
     pub link_args: Vec<String>,
     /// Seconds to keep trying to reach the learner host.
     pub join_timeout_s: f64,
+    /// Seconds the learner host may be gone after the join before this host gives up.
+    pub learner_gone_timeout_s: f64,
     /// The actors re-send their first step instead of stepping (benchmarks of the bridges).
     pub synthetic: bool,
 }
@@ -58,6 +60,12 @@ struct Kid {
 pub fn run(opts: &JoinOptions) -> Result<i32> {
     if opts.actors == 0 {
         bail!("--actors {}: must be at least 1", opts.actors);
+    }
+    if !(1.0..=86_400.0).contains(&opts.learner_gone_timeout_s) {
+        bail!(
+            "--learner-gone-timeout-s {}: must be between 1 and 86400 seconds",
+            opts.learner_gone_timeout_s
+        );
     }
     let bridge_bin = opts.bin_dir.join("bridge");
     let actor_bin = opts.bin_dir.join("actor");
@@ -111,6 +119,8 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
             opts.actors.to_string(),
             "--join-timeout-s".into(),
             opts.join_timeout_s.to_string(),
+            "--learner-gone-timeout-s".into(),
+            opts.learner_gone_timeout_s.to_string(),
         ];
         if opts.synthetic {
             a.push("--synthetic".into());
@@ -224,6 +234,15 @@ pub fn run(opts: &JoinOptions) -> Result<i32> {
         {
             if st.code() == Some(0) {
                 break "the bridge ended".into();
+            }
+            // A bridge that gave up on a vanished learner host is not restarted: a new one
+            // would only wait for it again.
+            if st.code() == Some(3) {
+                failed = true;
+                break format!(
+                    "the learner host was gone for {} s (--learner-gone-timeout-s)",
+                    opts.learner_gone_timeout_s
+                );
             }
             if bridge.restarts >= 5 {
                 break format!("the bridge failed 5 times ({})", describe(&st));

@@ -270,6 +270,10 @@ struct JoinCmd {
     /// Seconds to keep trying to reach the learner host.
     #[arg(long, default_value_t = 30.0)]
     join_timeout_s: f64,
+    /// Seconds the learner host may be gone after the join before this host gives up and
+    /// exits non-zero (it may have ended the run while the link was down).
+    #[arg(long, default_value_t = 300.0)]
+    learner_gone_timeout_s: f64,
     /// This host's actors re-send their first step's transitions instead of stepping the
     /// worlds, to measure the bridges: only a `launcher bench` on the learner host takes them
     /// (a training run refuses the host by name).
@@ -551,6 +555,7 @@ fn main() {
                 bin_dir: bin_dir().unwrap_or_default(),
                 link_args: a.link.bridge_args(),
                 join_timeout_s: a.join_timeout_s,
+                learner_gone_timeout_s: a.learner_gone_timeout_s,
                 synthetic: a.synthetic,
             })
         }),

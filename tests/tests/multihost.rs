@@ -55,6 +55,19 @@ fn actor_host(
     port: u16,
     actors: u32,
 ) -> KillOnDrop {
+    actor_host_with(wd, h, k, run, port, actors, &[])
+}
+
+/// [`actor_host`] with more `launcher join` arguments.
+fn actor_host_with(
+    wd: &Watchdog,
+    h: &Hosts,
+    k: usize,
+    run: &Path,
+    port: u16,
+    actors: u32,
+    extra: &[&str],
+) -> KillOnDrop {
     let mut c = Hosts::command(&h.actors[k - 1], &workspace_bin("launcher"));
     c.args([
         "join",
@@ -67,6 +80,7 @@ fn actor_host(
         "--join-timeout-s",
         "60",
     ])
+    .args(extra)
     .arg("--run-dir")
     .arg(run);
     let child = KillOnDrop::spawn(&format!("actor host {k}"), &mut c);
@@ -755,5 +769,66 @@ fn a_30_second_partition_heals_and_the_host_rejoins_as_itself() {
         "learner host",
     );
     assert_success(&j1.wait_output(Duration::from_secs(90)), "actor host 1");
+    reconcile(&lrun, &[a1.as_path()]);
+}
+
+/// The run ends while an actor host is cut off, so the stop cannot reach it: once the learner
+/// host has been gone for the host's `--learner-gone-timeout-s` it stops its actors and exits
+/// non-zero, saying why, instead of waiting for ever; its actors' transitions are still all
+/// accounted for.
+#[test]
+fn a_host_cut_off_when_the_run_ends_gives_up_after_its_timeout() {
+    let _cores = shared_cores();
+    let Some(h) = hosts("orphan", 1) else { return };
+    let wd = Watchdog::new("orphan", Duration::from_secs(240));
+    let dir = TempDir::new("multihost-orphan");
+    let (lrun, a1) = (dir.path().join("l"), dir.path().join("a1"));
+    let (port, relay_port) = (7447, 7552);
+    let cut = dir.path().join("cut");
+    let _relay = chaos_relay(
+        &wd,
+        &h,
+        1,
+        relay_port,
+        port,
+        &dir.path().join("relay-ready"),
+        &["--cut-file", &cut.display().to_string()],
+    );
+    let learner = learner_host(
+        &wd,
+        &h,
+        &lrun,
+        port,
+        &["--actors", "1", "--set", "run.max_seconds=300"],
+    );
+    let j1 = actor_host_with(
+        &wd,
+        &h,
+        1,
+        &a1,
+        relay_port,
+        1,
+        &["--learner-gone-timeout-s", "5"],
+    );
+    assert!(
+        eventually(Duration::from_secs(90), || relayed_from(&lrun, 1) > 500.0),
+        "the host never contributed: {:?}",
+        std::fs::read_to_string(lrun.join("bridge.json"))
+    );
+    std::fs::write(&cut, b"").unwrap();
+    learner.signal(libc::SIGINT);
+    assert_success(
+        &learner.wait_output(Duration::from_secs(120)),
+        "learner host",
+    );
+    // The link's lease (10 s) runs out, then the 5 s: well inside this wait.
+    let out = j1.wait_output(Duration::from_secs(90));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "the cut-off host exited 0:\n{err}");
+    assert!(
+        err.contains("gone for 5 s (--learner-gone-timeout-s)"),
+        "the host did not say why it gave up:\n{err}"
+    );
+    assert_eq!(read_json(&a1.join("summary.json"))["failed"], true);
     reconcile(&lrun, &[a1.as_path()]);
 }
