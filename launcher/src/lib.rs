@@ -60,6 +60,12 @@ pub fn resolve_config(args: &ConfigArgs) -> Result<RunConfig> {
     }
     let mut cfg = RunConfig::from_layers(&layers)?;
     cfg.apply_overrides(&args.sets)?;
+    // Every process of the run reads the map from the resolved config, whatever its folder.
+    if let Some(m) = cfg.env.world.map.as_mut() {
+        if let Ok(abs) = std::path::absolute(&*m) {
+            *m = abs.display().to_string();
+        }
+    }
     cfg.validate()?;
     cfg.check_world()?;
     Ok(cfg)

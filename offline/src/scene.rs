@@ -18,6 +18,8 @@ pub(crate) struct WorldView {
     pub(crate) obstacles: Vec<ObstacleView>,
     /// Movers at their poses.
     pub(crate) movers: Vec<ObstacleView>,
+    /// The map's extent `[x0, y0, x1, y1]` (m), for worlds with an occupancy-grid map.
+    pub(crate) map_bounds: Option<[f64; 4]>,
 }
 
 impl WorldView {
@@ -27,6 +29,7 @@ impl WorldView {
             boundary: env.world().boundary().clone(),
             obstacles: env.obstacles().to_vec(),
             movers: env.movers(),
+            map_bounds: env.world().map().map(|m| m.bounds()),
         }
     }
 
@@ -52,6 +55,10 @@ impl WorldView {
                 vec![(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
             }
             BoundaryConfig::Circle { radius, .. } => circle_points(0.0, 0.0, radius as f64, 256),
+            BoundaryConfig::None => {
+                let [x0, y0, x1, y1] = self.map_bounds.unwrap_or_default();
+                vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+            }
         }
     }
 
@@ -60,6 +67,11 @@ impl WorldView {
         match self.boundary {
             BoundaryConfig::Rect { width, height, .. } => (width as f64 / 2.0, height as f64 / 2.0),
             BoundaryConfig::Circle { radius, .. } => (radius as f64, radius as f64),
+            // Framing is centred on the origin: the map's farthest edge on each axis.
+            BoundaryConfig::None => {
+                let [x0, y0, x1, y1] = self.map_bounds.unwrap_or_default();
+                (x0.abs().max(x1.abs()), y0.abs().max(y1.abs()))
+            }
         }
     }
 }

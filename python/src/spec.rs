@@ -196,6 +196,14 @@ fn world_span(env: &EnvConfig) -> f32 {
     match &env.world.boundary {
         BoundaryConfig::Rect { width, height, .. } => (width * width + height * height).sqrt(),
         BoundaryConfig::Circle { radius, .. } => 2.0 * radius,
+        // The map's diagonal (a map that cannot load fails in `Env::new` with its reason).
+        BoundaryConfig::None => match env.open_map() {
+            Ok(Some(m)) => {
+                let [x0, y0, x1, y1] = m.bounds();
+                (x1 - x0).hypot(y1 - y0) as f32
+            }
+            _ => 0.0,
+        },
     }
 }
 

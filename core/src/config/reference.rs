@@ -215,7 +215,8 @@ fn parse_fields(lines: &[&str], start: usize, indent: usize) -> (Vec<FieldDoc>, 
             if let Some(d) = body.strip_prefix("///") {
                 docs.push(d.trim().to_string());
             } else if body.starts_with("#[") {
-                skip |= body.contains("serde(skip");
+                // `skip` and `skip_deserializing` hide a key; `skip_serializing_if` does not.
+                skip |= body.contains("serde(skip)") || body.contains("skip_deserializing");
             } else if body.starts_with("//") {
                 // A plain comment between a field's doc and its declaration.
             } else if let Some((name, ty)) = field_decl(body) {

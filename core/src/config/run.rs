@@ -129,10 +129,21 @@ impl RunConfig {
                 message: e.to_string(),
             })?;
         for (origin, text, section) in layers {
-            let over: toml::Table = toml::from_str(text).map_err(|e| RunConfigError::Parse {
-                origin: origin.clone(),
-                message: e.to_string(),
-            })?;
+            let mut over: toml::Table =
+                toml::from_str(text).map_err(|e| RunConfigError::Parse {
+                    origin: origin.clone(),
+                    message: e.to_string(),
+                })?;
+            // A layer read from a file names its map relative to that file.
+            let file = std::path::Path::new(origin.as_str());
+            let dir = file.is_file().then(|| file.parent()).flatten();
+            let env = match section {
+                Some(_) => Some(&mut over),
+                None => over.get_mut("env").and_then(toml::Value::as_table_mut),
+            };
+            if let Some(toml::Value::Table(w)) = env.and_then(|e| e.get_mut("world")) {
+                crate::sim::config::world::prepare_world_layer(w, dir);
+            }
             let target = match section {
                 None => &mut root,
                 Some(s) => root

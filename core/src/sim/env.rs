@@ -78,6 +78,7 @@ impl Env {
     /// invalid or its first episode cannot be laid out (e.g. a fixed start inside an obstacle).
     pub fn new(cfg: &EnvConfig, seed: u64) -> Result<Env, SimError> {
         cfg.validate()?;
+        let map = cfg.open_map()?;
         let physics_dt = cfg.robot.action_dt / cfg.world.movers.physics_steps_per_action as f32;
         let readings_kind = match cfg.reward {
             RewardConfig::Paper001 { readings, .. } => readings,
@@ -85,7 +86,7 @@ impl Env {
         };
         let mut env = Env {
             cfg: cfg.clone(),
-            world: World::new(&cfg.world, physics_dt),
+            world: World::new(&cfg.world, physics_dt, map),
             rng: SplitMix64::new(seed),
             lidar: Lidar::new(&cfg.lidar),
             pose: RobotPose {

@@ -32,6 +32,9 @@ pub enum SimError {
         #[source]
         source: std::io::Error,
     },
+    /// `world.map` could not be used (the message names the file and the reason).
+    #[error(transparent)]
+    Map(#[from] crate::sim::map::MapError),
     /// An unknown LiDAR spec label was asked for.
     #[error("unknown LiDAR spec {label:?}: expected one of A1..A5, B1..B5, C1..C5")]
     UnknownSpec {

@@ -56,6 +56,7 @@ pub mod env;
 pub mod error;
 pub mod eval;
 pub(crate) mod lidar;
+pub mod map;
 pub(crate) mod reward;
 pub(crate) mod robot;
 pub mod vec_env;

@@ -22,14 +22,47 @@ fn world_cfg(name: &str) -> EnvConfig {
     EnvConfig::from_toml_files(&[p]).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
-const WORLDS: [&str; 6] = [
+const WORLDS: [&str; 7] = [
     "train_room",
     "dynamic_room",
     "path_movers_room",
     "unseen_static",
     "unseen_dynamic",
     "random_000",
+    "office_map",
 ];
+
+/// The blocked cells of the env's map as exact rectangles (merged cells), plus four thick
+/// walls around the map's edge (outside counts as blocked): the map as the reference geometry
+/// of these tests sees it. Empty without a map.
+fn map_views(env: &Env) -> Vec<ObstacleView> {
+    let Some(m) = env.world().map() else {
+        return Vec::new();
+    };
+    let rect = |x: f64, y: f64, hx: f64, hy: f64| ObstacleView {
+        shape: ShapeConfig::Rect {
+            half_width: hx as f32,
+            half_height: hy as f32,
+        },
+        x: x as f32,
+        y: y as f32,
+        angle: 0.0,
+        moving: false,
+    };
+    let [x0, y0, x1, y1] = m.bounds();
+    let (cx, cy, t) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0, 50.0);
+    let (hw, hh) = ((x1 - x0) / 2.0, (y1 - y0) / 2.0);
+    let mut v: Vec<ObstacleView> = m
+        .rectangles()
+        .iter()
+        .map(|&(x, y, hx, hy)| rect(x, y, hx, hy))
+        .collect();
+    v.push(rect(x0 - t, cy, t, hh + 2.0 * t));
+    v.push(rect(x1 + t, cy, t, hh + 2.0 * t));
+    v.push(rect(cx, y0 - t, hw + 2.0 * t, t));
+    v.push(rect(cx, y1 + t, hw + 2.0 * t, t));
+    v
+}
 
 /// An empty rectangular room with a fixed start, heading 0.
 fn empty_room(w: f32, h: f32) -> EnvConfig {
@@ -77,6 +110,8 @@ fn boundary_distance(b: &BoundaryConfig, x: f64, y: f64) -> f64 {
             (width as f64 / 2.0 - x.abs()).min(height as f64 / 2.0 - y.abs())
         }
         BoundaryConfig::Circle { radius, .. } => radius as f64 - x.hypot(y),
+        // A map's edge is in `map_views`.
+        BoundaryConfig::None => f64::INFINITY,
     }
 }
 
@@ -235,7 +270,12 @@ fn exact_ray(env: &Env, o: (f32, f32), u: (f32, f32), max_range: f32, eps: f64) 
                 *best = best.min(lo);
             }
         };
-    for ob in env.obstacles().iter().chain(&env.movers()) {
+    for ob in env
+        .obstacles()
+        .iter()
+        .chain(&env.movers())
+        .chain(&map_views(env))
+    {
         match ob.shape {
             ShapeConfig::Circle { radius } => disc(
                 ob.x as f64,
@@ -275,6 +315,7 @@ fn exact_ray(env: &Env, o: (f32, f32), u: (f32, f32), max_range: f32, eps: f64) 
                 rect(f(x), f(y), 0.0, f(hx), f(hy), &mut best, &mut jumpy);
             }
         }
+        BoundaryConfig::None => {}
         BoundaryConfig::Circle { radius, segments } => {
             let n = segments as usize;
             let vertex = |i: usize| {
@@ -810,7 +851,7 @@ fn movers_stay_inside_boundary_at_constant_speed() {
     for name in ["dynamic_room", "unseen_dynamic"] {
         let cfg = world_cfg(name);
         let dt = cfg.robot.action_dt / cfg.world.movers.physics_steps_per_action as f32;
-        let mut world = World::new(&cfg.world, dt);
+        let mut world = World::new(&cfg.world, dt, None);
         let mut rng = SplitMix64::new(77);
         for episode in 0..3 {
             world.begin_episode(&mut rng, None, 1000);
@@ -847,7 +888,7 @@ fn path_mover_follows_its_path() {
         phase: 0.0,
     }];
     let dt = 0.01;
-    let mut world = World::new(&cfg.world, dt);
+    let mut world = World::new(&cfg.world, dt, None);
     let mut rng = SplitMix64::new(1);
     world.begin_episode(&mut rng, None, 100);
     world.add_movers(&mut rng, (-3.0, -3.0, 0.15), 100);
@@ -884,7 +925,7 @@ fn interpolated_mover_overlap_matches_exact_motion() {
         speed: 1.0,
         phase: 0.0,
     }];
-    let mut world = World::new(&cfg.world, 0.05);
+    let mut world = World::new(&cfg.world, 0.05, None);
     let mut rng = SplitMix64::new(1);
     world.begin_episode(&mut rng, None, 100);
     world.add_movers(&mut rng, (0.5, 3.0, 0.15), 100);
@@ -928,7 +969,7 @@ fn starts_and_targets_never_overlap_obstacles() {
             );
             let fixed = env.obstacles().to_vec();
             let movers = env.movers();
-            for o in fixed.iter().chain(&movers) {
+            for o in fixed.iter().chain(&movers).chain(&map_views(&env)) {
                 assert!(
                     point_obstacle_distance(p.x, p.y, o) > r,
                     "{name}: start {p:?} in {o:?}"
@@ -953,7 +994,7 @@ fn starts_and_targets_never_overlap_obstacles() {
                     break;
                 }
                 let t = env.target();
-                for o in env.obstacles() {
+                for o in env.obstacles().iter().chain(&map_views(&env)) {
                     assert!(
                         point_obstacle_distance(t[0], t[1], o) >= tc - 1e-5,
                         "{name}: {t:?}"

@@ -20,8 +20,11 @@
 
 use rapier2d::prelude::*;
 
+use std::sync::Arc;
+
 use super::caster::Scene;
 use super::config::{BoundaryConfig, Caster, ShapeConfig, WorldConfig};
+use super::map::OccupancyGrid;
 use crate::seed::SplitMix64;
 
 impl Phys {
@@ -126,6 +129,10 @@ pub struct World {
     /// The boundary and this episode's fixed obstacles as primitive shapes, for the default
     /// ray caster (`sim::caster`); rebuilt whenever the fixed colliders change.
     scene: Scene,
+    /// The occupancy-grid map (`world.map`), shared by every env of the process. Its cells are
+    /// tested and cast against directly; rapier holds them (as merged rectangles) only when
+    /// bouncers need something to bounce off.
+    map: Option<Arc<OccupancyGrid>>,
 }
 
 impl std::fmt::Debug for World {
@@ -175,8 +182,16 @@ fn pose(x: f64, y: f64, angle: f64) -> Pose {
 
 impl World {
     /// Builds the fixed part of the world. `physics_dt` is the rapier step (one robot substep).
-    pub(crate) fn new(cfg: &WorldConfig, physics_dt: f32) -> Self {
+    pub(crate) fn new(cfg: &WorldConfig, physics_dt: f32, map: Option<Arc<OccupancyGrid>>) -> Self {
         let mut phys = Phys::new();
+        if let Some(m) = map.as_ref().filter(|_| cfg.movers.bouncers.count > 0) {
+            for &(x, y, hx, hy) in m.rectangles() {
+                phys.colliders.insert(
+                    ColliderBuilder::cuboid(hx as f32, hy as f32)
+                        .translation(Vector::new(x as f32, y as f32)),
+                );
+            }
+        }
         // Boundary: solid cuboid walls for the rectangle; a closed polyline for the circle
         // (a rapier ball would be solid and overlap the robot everywhere inside it).
         match cfg.boundary {
@@ -207,6 +222,7 @@ impl World {
                     start = end;
                 }
             }
+            BoundaryConfig::None => {}
         }
         let mut obstacles = Vec::with_capacity(cfg.obstacles.len());
         for o in &cfg.obstacles {
@@ -240,6 +256,7 @@ impl World {
             time: 0.0,
             placement_failures: 0,
             scene: Scene::new(),
+            map,
         };
         world.rebuild_scene();
         world.refresh();
@@ -278,6 +295,7 @@ impl World {
                     .collect();
                 scene.set_polygon(verts, radius);
             }
+            BoundaryConfig::None => {}
         }
         for o in &self.obstacles {
             scene.push(&o.shape, o.x, o.y, o.angle);
@@ -540,9 +558,14 @@ impl World {
         }
     }
 
-    /// Uniform point of the free area with `margin` to the boundary.
+    /// Uniform point of the free area with `margin` to the boundary (without a boundary: of
+    /// the map's free cells; callers reject points without clearance).
     pub(crate) fn sample_in_boundary(&self, rng: &mut SplitMix64, margin: f64) -> (f64, f64) {
         match self.cfg.boundary {
+            BoundaryConfig::None => match &self.map {
+                Some(m) => m.sample_free(rng),
+                None => (0.0, 0.0),
+            },
             BoundaryConfig::Rect { width, height, .. } => {
                 let hx = (width as f64 / 2.0 - margin).max(0.0);
                 let hy = (height as f64 / 2.0 - margin).max(0.0);
@@ -560,7 +583,21 @@ impl World {
     /// True when a disc of `radius` at (x, y) is inside the boundary and touches no collider
     /// (walls, obstacles, movers). Exact (parry's ball-vs-shape intersection test).
     pub(crate) fn is_clear(&self, x: f64, y: f64, radius: f64) -> bool {
-        self.cfg.boundary.contains(x, y, radius) && !self.overlaps_colliders(x, y, radius as f32)
+        self.cfg.boundary.contains(x, y, radius)
+            && !self.map_overlaps(x, y, radius)
+            && !self.overlaps_colliders(x, y, radius as f32)
+    }
+
+    /// Exact overlap of a disc with the map's blocked cells (false without a map).
+    fn map_overlaps(&self, x: f64, y: f64, radius: f64) -> bool {
+        self.map
+            .as_ref()
+            .is_some_and(|m| m.overlaps_disc(x, y, radius))
+    }
+
+    /// The occupancy-grid map, if the world has one.
+    pub fn map(&self) -> Option<&OccupancyGrid> {
+        self.map.as_deref()
     }
 
     /// Exact overlap of a disc with any collider (a shape query, not contact events).
@@ -574,7 +611,9 @@ impl World {
 
     /// The robot's collision test: outside the boundary, or overlapping any collider.
     pub(crate) fn robot_collides(&self, x: f64, y: f64, radius: f32) -> bool {
-        !self.cfg.boundary.contains(x, y, radius as f64) || self.overlaps_colliders(x, y, radius)
+        !self.cfg.boundary.contains(x, y, radius as f64)
+            || self.map_overlaps(x, y, radius as f64)
+            || self.overlaps_colliders(x, y, radius)
     }
 
     /// The robot's collision test in a world with movers, at fraction `frac` (0..=1] of the last
@@ -587,7 +626,9 @@ impl World {
     /// (`world.movers.physics_steps_per_action`). At `frac = 1` this is exactly the post-step
     /// rapier state, so the check after every physics step still holds.
     pub(crate) fn robot_collides_moving(&self, x: f64, y: f64, radius: f32, frac: f32) -> bool {
-        if !self.cfg.boundary.contains(x, y, radius as f64) {
+        if !self.cfg.boundary.contains(x, y, radius as f64)
+            || self.map_overlaps(x, y, radius as f64)
+        {
             return true;
         }
         let p = &self.phys;
@@ -645,6 +686,9 @@ impl World {
                         .unwrap_or(max_range);
                 }
             }
+        }
+        if let Some(m) = &self.map {
+            m.cast(origin, dx, dy, out);
         }
     }
 

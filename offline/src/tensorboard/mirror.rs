@@ -553,7 +553,11 @@ fn world_summary(cfg: &RunConfig) -> String {
     let mut s = match &w.boundary {
         BoundaryConfig::Rect { width, height, .. } => format!("rect {width}x{height} m"),
         BoundaryConfig::Circle { radius, .. } => format!("circle r={radius} m"),
+        BoundaryConfig::None => "no boundary".to_string(),
     };
+    if let Some(m) = &w.map {
+        s += &format!(", map {m}");
+    }
     s += &format!(", {} obstacles", w.obstacles.len());
     if let Some(r) = &w.random_obstacles {
         s += &format!(", {} random", r.count);

@@ -28,10 +28,13 @@ impl EnvConfig {
                 path: path.to_path_buf(),
                 source,
             })?;
-            let table: toml::Table = toml::from_str(&text).map_err(|error| SimError::Toml {
+            let mut table: toml::Table = toml::from_str(&text).map_err(|error| SimError::Toml {
                 origin: Some(path.to_path_buf()),
                 error,
             })?;
+            if let Some(toml::Value::Table(w)) = table.get_mut("world") {
+                super::world::prepare_world_layer(w, path.parent());
+            }
             layer(&mut merged, table);
         }
         let cfg: EnvConfig = merged.try_into().map_err(|error| SimError::Toml {

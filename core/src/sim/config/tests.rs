@@ -160,3 +160,35 @@ fn fan_360_has_no_duplicate_ray() {
     assert_eq!(a[0], -180.0);
     assert!((a[35] - 170.0).abs() < 1e-4);
 }
+
+/// A world file that names a map (relative to itself) and no boundary or obstacles replaces the
+/// default room's walls and obstacles, layered as a run's `--env` or as an env file.
+#[test]
+fn a_map_layer_replaces_the_default_room_and_resolves_its_path() {
+    let world =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/worlds/office_map.toml");
+    let map = std::fs::canonicalize(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/maps/office.yaml"),
+    )
+    .unwrap();
+    let env = EnvConfig::from_toml_files(&[&world]).unwrap();
+    assert_eq!(env.world.map.as_deref(), Some(map.to_str().unwrap()));
+    assert_eq!(env.world.boundary, BoundaryConfig::None);
+    assert!(env.world.obstacles.is_empty());
+    let text = std::fs::read_to_string(&world).unwrap();
+    let run =
+        crate::config::RunConfig::from_layers(&[(world.display().to_string(), text, Some("env"))])
+            .unwrap();
+    assert_eq!(run.env.world, env.world);
+    // Written out and read back (a run directory's config), it stays the same world.
+    let back = EnvConfig::from_toml_str(&env.to_toml_string().unwrap()).unwrap();
+    assert_eq!(back.world, env.world);
+    // A boundary without a map is refused by name.
+    let mut bad = EnvConfig::default();
+    bad.world.boundary = BoundaryConfig::None;
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("world.boundary.kind") && e.contains("needs world.map"),
+        "{e}"
+    );
+}

@@ -8,7 +8,10 @@ use super::{
     BoundaryConfig, EnvConfig, LidarOutput, RewardConfig, RobotModel, ShapeConfig, StartConfig,
 };
 use crate::config::invalid::{ensure, InvalidValue};
+use crate::sim::map::{MapError, OccupancyGrid};
 use crate::sim::SimError;
+use std::path::Path;
+use std::sync::Arc;
 
 /// A finite value in `(0, max]`, `unit` naming the range's unit ("m", "s").
 fn in_range(key: impl Into<String>, v: f32, max: f32, unit: &str) -> Result<(), InvalidValue> {
@@ -56,6 +59,38 @@ fn inside(
 }
 
 impl EnvConfig {
+    /// Loads `world.map` (shared within the process) and checks that the robot fits somewhere
+    /// in it and, with bouncers, that rapier can hold it; `None` without a map.
+    pub fn open_map(&self) -> Result<Option<Arc<OccupancyGrid>>, SimError> {
+        let Some(path) = &self.world.map else {
+            return Ok(None);
+        };
+        let path = Path::new(path);
+        let m = OccupancyGrid::open(path)?;
+        let radius = self.robot.radius as f64;
+        if m.place_for(radius).is_none() {
+            return Err(MapError::NoRoom {
+                map: path.to_path_buf(),
+                radius,
+                widest: m.widest_free_radius(),
+            }
+            .into());
+        }
+        if self.world.movers.bouncers.count > 0 {
+            let n = m.rectangles().len();
+            ensure(
+                n <= MAX_OBSTACLES,
+                "world.movers.bouncers.count",
+                self.world.movers.bouncers.count,
+                format!(
+                    "bouncers need the map as rapier colliders, and {} makes {n} rectangles (at most {MAX_OBSTACLES}): use a coarser map or path movers",
+                    path.display()
+                ),
+            )?;
+        }
+        Ok(Some(m))
+    }
+
     /// Checks every value; the error names the key and the value.
     pub fn validate(&self) -> Result<(), SimError> {
         self.validate_world()?;
@@ -91,6 +126,20 @@ impl EnvConfig {
                     "must be 16..=65536",
                 )?;
             }
+            BoundaryConfig::None => ensure(
+                w.map.is_some(),
+                "world.boundary.kind",
+                "\"none\"",
+                "needs world.map (the map's edge is then the boundary)",
+            )?,
+        }
+        if let Some(m) = &w.map {
+            ensure(
+                !m.trim().is_empty(),
+                "world.map",
+                format!("{m:?}"),
+                "must name a map YAML file",
+            )?;
         }
         ensure(
             w.obstacles.len() <= MAX_OBSTACLES,

@@ -18,13 +18,22 @@ pub const MAX_MOVERS: usize = 256;
 pub const MAX_WAYPOINTS: usize = 10_000;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(from = "WorldToml")]
 pub struct WorldConfig {
-    /// Outer boundary (walls). Default: 7 x 7 m rectangle (LiDAR-spec study §2.1).
+    /// An occupancy-grid map (`FILE.yaml`, the format of 2D navigation stacks: `sim::map`)
+    /// whose blocked cells are static obstacles; unknown cells and everything outside the image
+    /// count as blocked. A relative path written in a config file is taken from that file's
+    /// folder (as the YAML names its image), one given with `--set` from the working directory;
+    /// the resolved config holds it absolute. Default: none. A config file that names a map
+    /// and no `boundary` or `obstacles` gets none of them (the map's edge bounds the world).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map: Option<String>,
+    /// Outer boundary (walls). Default: 7 x 7 m rectangle (LiDAR-spec study §2.1); with a map,
+    /// `none`.
     pub boundary: BoundaryConfig,
     /// Fixed obstacles, in the world frame. Default: this project's rendering of the LiDAR-spec
-    /// study's Fig. 1 (7 circles of 0.3 m diameter, 5 squares of 0.3 m edge). Write `obstacles =
-    /// []` for none: the default is not empty. At most [`MAX_OBSTACLES`].
+    /// study's Fig. 1 (7 circles of 0.3 m diameter, 5 squares of 0.3 m edge); with a map, none.
+    /// Write `obstacles = []` for none. At most [`MAX_OBSTACLES`].
     pub obstacles: Vec<ObstacleConfig>,
     /// Obstacles regenerated at random every episode (the point-pairs paper's world, §3). Default:
     /// none.
@@ -33,9 +42,70 @@ pub struct WorldConfig {
     pub movers: MoversConfig,
 }
 
+/// Prepares the `[world]` table of one config layer before it is laid over the others: a map
+/// path relative to `dir` (the layer file's folder, as a map YAML names its image) becomes
+/// absolute, and a layer that names a map but no `boundary` or `obstacles` sets them to none,
+/// so that the layers below (the default room) do not leave their walls and obstacles on the
+/// map.
+pub fn prepare_world_layer(world: &mut toml::Table, dir: Option<&std::path::Path>) {
+    let Some(toml::Value::String(map)) = world.get("map") else {
+        return;
+    };
+    if let Some(d) = dir.filter(|_| std::path::Path::new(map).is_relative()) {
+        let joined = d.join(map);
+        let abs = std::fs::canonicalize(&joined)
+            .or_else(|_| std::path::absolute(&joined))
+            .unwrap_or(joined);
+        world.insert("map".into(), abs.display().to_string().into());
+    }
+    if !world.contains_key("boundary") {
+        let mut none = toml::Table::new();
+        none.insert("kind".into(), "none".into());
+        world.insert("boundary".into(), none.into());
+    }
+    if !world.contains_key("obstacles") {
+        world.insert("obstacles".into(), toml::Value::Array(Vec::new()));
+    }
+}
+
+/// `[env.world]` as written: the defaults of `boundary` and `obstacles` depend on `map`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct WorldToml {
+    map: Option<String>,
+    boundary: Option<BoundaryConfig>,
+    obstacles: Option<Vec<ObstacleConfig>>,
+    random_obstacles: Option<RandomObstaclesConfig>,
+    movers: MoversConfig,
+}
+
+impl From<WorldToml> for WorldConfig {
+    fn from(w: WorldToml) -> Self {
+        let with_map = w.map.is_some();
+        Self {
+            boundary: w.boundary.unwrap_or(if with_map {
+                BoundaryConfig::None
+            } else {
+                BoundaryConfig::default()
+            }),
+            obstacles: w.obstacles.unwrap_or_else(|| {
+                if with_map {
+                    Vec::new()
+                } else {
+                    paper001_room_obstacles()
+                }
+            }),
+            map: w.map,
+            random_obstacles: w.random_obstacles,
+            movers: w.movers,
+        }
+    }
+}
+
 impl Default for WorldConfig {
     fn default() -> Self {
         Self {
+            map: None,
             boundary: BoundaryConfig::default(),
             obstacles: paper001_room_obstacles(),
             random_obstacles: None,
@@ -69,6 +139,9 @@ pub enum BoundaryConfig {
         #[serde(default = "default_circle_segments")]
         segments: u32,
     },
+    /// No boundary of its own: the map's edge (`world.map`, which this requires) bounds the
+    /// world.
+    None,
 }
 
 fn default_wall_thickness() -> f32 {
@@ -98,6 +171,8 @@ impl BoundaryConfig {
             BoundaryConfig::Circle { radius, .. } => {
                 (x * x + y * y).sqrt() <= radius as f64 - margin
             }
+            // The map holds the world in: its own overlap test covers its edge.
+            BoundaryConfig::None => true,
         }
     }
 }
