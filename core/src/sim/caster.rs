@@ -20,6 +20,122 @@
 
 use super::config::ShapeConfig;
 
+/// A scan whose rays are evenly spaced in angle: ray `k` points at `first + k * step` (rad,
+/// world frame), `k < n`. With it, [`Scene::cast`] tests each shape only against the rays
+/// inside the angle it subtends from the origin: a scan of many rays among many small shapes
+/// costs about one pass per shape over the few rays that can reach it, instead of every ray
+/// against every shape. The rays outside that angle cannot hit the shape, so the readings are
+/// bit-identical to the full pass.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Fan {
+    /// World angle of ray 0, rad.
+    pub(crate) first: f32,
+    /// Angle between neighbouring rays, rad (> 0).
+    pub(crate) step: f32,
+    /// Rays.
+    pub(crate) n: usize,
+}
+
+/// `atan2` within [`ATAN2_ERROR`] rad (a minimax polynomial on [0, 1] and the octant
+/// symmetries): the fan's culling needs a bearing, not a precise one, and libm's `atan2f` was a
+/// fifth of a 720-ray scan's cost.
+#[inline]
+fn fast_atan2(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (mn, mx) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if mx == 0.0 {
+        return 0.0;
+    }
+    let a = mn / mx;
+    let s = a * a;
+    // Hastings' degree-11 odd polynomial for atan on [0, 1].
+    let p = 0.052_653_32 + s * -0.011_721_2;
+    let p = -0.116_432_87 + s * p;
+    let p = 0.193_543_46 + s * p;
+    let p = -0.332_623_47 + s * p;
+    let p = 0.999_977_26 + s * p;
+    let mut r = a * p;
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
+/// Largest error of [`fast_atan2`], rad (measured by its test: 2.0e-6), well inside
+/// [`FAN_MARGIN`] (a compile-time check below).
+#[cfg_attr(not(test), allow(dead_code))]
+const ATAN2_ERROR: f32 = 5e-6;
+const _: () = assert!(ATAN2_ERROR < FAN_MARGIN);
+
+/// One shape's ray test over a run of rays: `(dx, dy, out)`.
+type Pass<'a> = &'a dyn Fn(&[f32], &[f32], &mut [f32]);
+
+/// Fewest rays for which the angular culling pays (below it, one vectorised pass over all rays
+/// per shape is cheaper than working out the angles).
+pub(crate) const FAN_MIN_RAYS: usize = 48;
+
+/// Extra angle on each side of a shape's subtended angle, rad: covers the f32 error of the
+/// rays' directions (rotated and renormalised per scan) and of `atan2`, a few 1e-7 rad.
+const FAN_MARGIN: f32 = 1e-4;
+
+impl Fan {
+    /// The index ranges (at most two, for a full circle) of the rays that can meet a shape of
+    /// bounding radius `rb` centred at (`cx`, `cy`) from the origin, whose distance is `d > rb`.
+    fn rays_toward(
+        &self,
+        cx: f32,
+        cy: f32,
+        d: f32,
+        rb: f32,
+        out: &mut [(usize, usize); 3],
+    ) -> usize {
+        // Half the subtended angle: asin(rb / d) <= atan(rb / sqrt(d^2 - rb^2)) exactly; the
+        // tangent bound needs no asin.
+        use std::f32::consts::TAU;
+        let w = rb / (d * d - rb * rb).max(1e-12).sqrt();
+        let w = w.min(std::f32::consts::PI) + FAN_MARGIN;
+        // Bearing relative to ray 0, in [0, 2 pi) (both angles are within a few pi of 0).
+        let mut rel = fast_atan2(cy, cx) - self.first;
+        while rel < 0.0 {
+            rel += TAU;
+        }
+        while rel >= TAU {
+            rel -= TAU;
+        }
+        let last = self.n - 1;
+        let inv = 1.0 / self.step;
+        let mut k = 0;
+        for shift in [-TAU, 0.0, TAU] {
+            let lo = (rel + shift - w) * inv;
+            let hi = (rel + shift + w) * inv;
+            if hi < 0.0 || lo > last as f32 {
+                continue;
+            }
+            // ceil(lo) and floor(hi), clamped to the rays (truncation is floor for >= 0).
+            let a = if lo <= 0.0 {
+                0
+            } else {
+                let t = lo as usize;
+                t + usize::from((t as f32) < lo)
+            };
+            let b = (hi as usize).min(last);
+            if a <= b {
+                out[k] = (a, b);
+                k += 1;
+            }
+        }
+        k
+    }
+}
+
 /// Largest difference from the exact reading the tests accept, m (0.1 mm; the measured maximum
 /// over the test's rays, 2.2e-5 m, is printed by `caster_matches_exact_geometry_and_rapier`).
 pub const TOLERANCE_M: f32 = 1e-4;
@@ -115,28 +231,58 @@ impl Scene {
     /// scene and the `movers` (shape, x, y and the rotation's cos and sin, as rapier's body holds
     /// them), writing distances capped at `max_range` into
     /// `out`. All three slices have the same length.
+    /// `fan`, when the rays are evenly spaced (and there are at least [`FAN_MIN_RAYS`]),
+    /// lets each shape be tested against only the rays that can reach it.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn cast(
         &self,
         origin: (f32, f32),
         dx: &[f32],
         dy: &[f32],
         max_range: f32,
+        fan: Option<Fan>,
         movers: impl Iterator<Item = (ShapeConfig, f32, f32, f32, f32)>,
         out: &mut [f32],
     ) {
         let n = out.len();
         let (dx, dy) = (&dx[..n], &dy[..n]);
         out.fill(max_range);
+        let fan = fan.filter(|f| f.n == n && n >= FAN_MIN_RAYS && f.step > 0.0);
+        let mut ranges = [(0, 0); 3];
+        // One shape: the full pass, or the passes over the rays inside its angle.
+        let mut each = |cx: f32, cy: f32, rb: f32, pass: Pass<'_>| {
+            let (vx, vy) = (cx - origin.0, cy - origin.1);
+            let d = (vx * vx + vy * vy).sqrt();
+            if d - rb >= max_range {
+                return;
+            }
+            match fan {
+                Some(f) if d > rb * 1.001 => {
+                    let k = f.rays_toward(vx, vy, d, rb, &mut ranges);
+                    for &(a, b) in &ranges[..k] {
+                        pass(&dx[a..=b], &dy[a..=b], &mut out[a..=b]);
+                    }
+                }
+                _ => pass(dx, dy, out),
+            }
+        };
         for d in &self.discs {
-            cast_disc(origin, d, max_range, dx, dy, out);
+            each(d.x, d.y, d.r, &|dx, dy, out| {
+                cast_disc(origin, d, max_range, dx, dy, out)
+            });
         }
         for r in &self.rects {
-            cast_rect(origin, r, max_range, dx, dy, out);
+            each(r.x, r.y, r.hx.hypot(r.hy), &|dx, dy, out| {
+                cast_rect(origin, r, max_range, dx, dy, out)
+            });
         }
         for (shape, x, y, cos, sin) in movers {
             match shape {
                 ShapeConfig::Circle { radius } => {
-                    cast_disc(origin, &Disc { x, y, r: radius }, max_range, dx, dy, out)
+                    let d = Disc { x, y, r: radius };
+                    each(x, y, radius, &|dx, dy, out| {
+                        cast_disc(origin, &d, max_range, dx, dy, out)
+                    })
                 }
                 ShapeConfig::Rect {
                     half_width,
@@ -150,7 +296,9 @@ impl Scene {
                         hx: half_width,
                         hy: half_height,
                     };
-                    cast_rect(origin, &r, max_range, dx, dy, out)
+                    each(x, y, half_width.hypot(half_height), &|dx, dy, out| {
+                        cast_rect(origin, &r, max_range, dx, dy, out)
+                    })
                 }
             }
         }
@@ -277,5 +425,28 @@ fn cast_polygon(o: (f32, f32), p: &Polygon, dx: &[f32], dy: &[f32], out: &mut [f
             }
         }
         *best = t_min;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_atan2_is_within_its_error() {
+        let mut worst = 0.0f64;
+        for i in 0..200_000 {
+            let a = i as f64 * std::f64::consts::TAU / 200_000.0;
+            for r in [1e-3, 1.0, 37.0] {
+                let (y, x) = ((r * a.sin()) as f32, (r * a.cos()) as f32);
+                let exact = (y as f64).atan2(x as f64);
+                let mut d = (fast_atan2(y, x) as f64 - exact).abs();
+                // +-pi are the same bearing.
+                d = d.min((d - std::f64::consts::TAU).abs());
+                worst = worst.max(d);
+            }
+        }
+        eprintln!("fast_atan2: largest error {worst:.2e} rad");
+        assert!(worst <= ATAN2_ERROR as f64, "{worst}");
     }
 }

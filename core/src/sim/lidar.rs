@@ -2,6 +2,7 @@
 //! (the LiDAR-spec study's approach A nearest pairs and B/C fixed-angle distances, the point-pairs
 //! paper's Cartesian points).
 
+use super::caster::Fan;
 use super::config::{Caster, LidarConfig, LidarOutput, ObstacleReadings};
 use super::robot::RobotPose;
 use super::world::World;
@@ -27,6 +28,8 @@ pub(crate) struct Lidar {
     order: Vec<u32>,
     origin: (f32, f32),
     heading: f32,
+    /// (angle of ray 0, spacing), robot frame, rad, when the rays are an even fan.
+    fan: Option<(f32, f32)>,
 }
 
 impl Lidar {
@@ -42,6 +45,18 @@ impl Lidar {
             .map(|a| ((*a as f64).cos() as f32, (*a as f64).sin() as f32))
             .collect();
         let n = angles.len();
+        // An even fan (as `num_rays` over `fov_deg` makes, checked rather than assumed, so an
+        // explicit list that happens to be even qualifies too).
+        let fan = (n >= 2)
+            .then(|| {
+                let step = (angles[n - 1] as f64 - angles[0] as f64) / (n - 1) as f64;
+                let even = angles
+                    .iter()
+                    .enumerate()
+                    .all(|(i, &a)| (a as f64 - (angles[0] as f64 + step * i as f64)).abs() < 1e-6);
+                (even && step > 0.0).then_some((angles[0], step as f32))
+            })
+            .flatten();
         Self {
             output: cfg.output,
             n_nearest: cfg.n_nearest as usize,
@@ -55,6 +70,7 @@ impl Lidar {
             order: (0..n as u32).collect(),
             origin: (0.0, 0.0),
             heading: 0.0,
+            fan,
         }
     }
 
@@ -76,12 +92,18 @@ impl Lidar {
         }
         self.origin = (pose.x as f32, pose.y as f32);
         self.heading = pose.theta as f32;
+        let fan = self.fan.map(|(a0, step)| Fan {
+            first: (pose.theta + a0 as f64) as f32,
+            step,
+            n: self.ranges.len(),
+        });
         world.cast_rays(
             self.caster,
             self.origin,
             &self.dir_x,
             &self.dir_y,
             self.max_range,
+            fan,
             &mut self.ranges,
         );
         if self.output == LidarOutput::Nearest {

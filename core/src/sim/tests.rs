@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::caster::Fan;
 use super::config::*;
 use super::env::Env;
 use super::eval::{
@@ -371,6 +372,7 @@ fn caster_matches_exact_geometry_and_rapier() {
         let n_rays = 360;
         let (mut dx, mut dy) = (vec![0.0f32; n_rays], vec![0.0f32; n_rays]);
         let (mut a, mut b) = (vec![0.0f32; n_rays], vec![0.0f32; n_rays]);
+        let mut c = vec![0.0f32; n_rays];
         for _ in 0..200 {
             let action = rng.below(u64::from(env.num_actions())) as u32;
             let info = env.step(action).expect("step");
@@ -390,8 +392,33 @@ fn caster_matches_exact_geometry_and_rapier() {
                 }
                 for max_range in [cfg.lidar.max_range, 20.0] {
                     let w = env.world();
-                    w.cast_rays(Caster::Shapes, origin, &dx, &dy, max_range, &mut a);
-                    w.cast_rays(Caster::Rapier, origin, &dx, &dy, max_range, &mut b);
+                    w.cast_rays(Caster::Shapes, origin, &dx, &dy, max_range, None, &mut a);
+                    w.cast_rays(Caster::Rapier, origin, &dx, &dy, max_range, None, &mut b);
+                    // The same rays as an even fan: each shape meets only the rays inside its
+                    // angle, and the readings are the full pass's, bit for bit.
+                    let fan = Fan {
+                        first: turn as f32,
+                        step: std::f32::consts::TAU / n_rays as f32,
+                        n: n_rays,
+                    };
+                    w.cast_rays(
+                        Caster::Shapes,
+                        origin,
+                        &dx,
+                        &dy,
+                        max_range,
+                        Some(fan),
+                        &mut c,
+                    );
+                    for i in 0..n_rays {
+                        assert_eq!(
+                            a[i].to_bits(),
+                            c[i].to_bits(),
+                            "{name}: ray {i} from {origin:?}: full pass {} vs fan {}",
+                            a[i],
+                            c[i]
+                        );
+                    }
                     for i in 0..n_rays {
                         let (exact, jumpy) =
                             exact_ray(&env, origin, (dx[i], dy[i]), max_range, 1e-6);

@@ -22,7 +22,7 @@ use rapier2d::prelude::*;
 
 use std::sync::Arc;
 
-use super::caster::Scene;
+use super::caster::{Fan, Scene};
 use super::config::{BoundaryConfig, Caster, ShapeConfig, WorldConfig};
 use super::map::OccupancyGrid;
 use crate::seed::SplitMix64;
@@ -655,7 +655,9 @@ impl World {
 
     /// Casts one ray per unit direction (`dx[i]`, `dy[i]`) from `origin`, writing distances (m,
     /// capped at `max_range`; no return = `max_range`) into `out`, with the chosen caster. Solid
-    /// casts: a ray starting inside a shape reads 0.
+    /// casts: a ray starting inside a shape reads 0. `fan` describes evenly spaced rays (the
+    /// shapes caster then tests each shape against the rays that can reach it only).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn cast_rays(
         &self,
         caster: Caster,
@@ -663,6 +665,7 @@ impl World {
         dx: &[f32],
         dy: &[f32],
         max_range: f32,
+        fan: Option<Fan>,
         out: &mut [f32],
     ) {
         match caster {
@@ -672,7 +675,7 @@ impl World {
                     let (t, r) = (rb.translation(), rb.rotation());
                     Some((m.shape, t.x, t.y, r.re, r.im))
                 });
-                self.scene.cast(origin, dx, dy, max_range, movers, out);
+                self.scene.cast(origin, dx, dy, max_range, fan, movers, out);
             }
             Caster::Rapier => {
                 let p = &self.phys;
