@@ -18,6 +18,7 @@ pub(crate) mod slot;
 pub mod supervise;
 pub mod sweep;
 pub(crate) mod trusted;
+pub mod worlds;
 
 use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;

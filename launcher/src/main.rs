@@ -101,6 +101,13 @@ enum Cmd {
         #[arg(long)]
         dry_run: bool,
     },
+    /// Generated worlds: `launcher worlds generate --count N --seed S --out DIR` writes a set of
+    /// cluttered worlds (cylinder fields from a cellular automaton, each kept only with a path
+    /// for the footprint) and an index of their difficulty figures.
+    Worlds {
+        #[command(subcommand)]
+        cmd: WorldsCmd,
+    },
     /// Draw the LiDAR study's success rate and total score per spec (the LiDAR-spec study's
     /// Fig. 5) from a JSON list of {"spec", "success_rate", "total_score"} or a sweep.json.
     PlotStudy {
@@ -110,6 +117,12 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+}
+
+#[derive(clap::Subcommand, Debug, Clone)]
+enum WorldsCmd {
+    /// Write N generated worlds and their index.json into a new folder.
+    Generate(navfleet_launcher::worlds::GenerateArgs),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -568,6 +581,9 @@ fn main() {
         Some(Cmd::Sweep(a)) => navfleet_launcher::sweep::run(a),
         Some(Cmd::Clean { dry_run }) => navfleet_launcher::clean::run(*dry_run),
         Some(Cmd::Config { args, reference }) => config(args, *reference),
+        Some(Cmd::Worlds {
+            cmd: WorldsCmd::Generate(a),
+        }) => navfleet_launcher::worlds::generate_set(a),
     };
     match result {
         Ok(code) => std::process::exit(code),

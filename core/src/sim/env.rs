@@ -71,6 +71,10 @@ pub struct Env {
     readings_kind: ObstacleReadings,
     stats: EnvStats,
     sampling_failures: u64,
+    /// `world.set`: the worlds episodes draw from, and which one `world` was built from.
+    set: Option<(crate::sim::set::WorldSet, usize)>,
+    /// rapier's step (one robot substep), for worlds built at a reset.
+    physics_dt: f32,
 }
 
 impl Env {
@@ -79,6 +83,7 @@ impl Env {
     pub fn new(cfg: &EnvConfig, seed: u64) -> Result<Env, SimError> {
         cfg.validate()?;
         let map = cfg.open_map()?;
+        let set = cfg.open_set()?.map(|s| (s, usize::MAX));
         let physics_dt = cfg.robot.action_dt / cfg.world.movers.physics_steps_per_action as f32;
         let readings_kind = match cfg.reward {
             RewardConfig::Paper001 { readings, .. } => readings,
@@ -106,6 +111,8 @@ impl Env {
             readings_kind,
             stats: EnvStats::default(),
             sampling_failures: 0,
+            set,
+            physics_dt,
         };
         env.try_reset()?;
         Ok(env)
@@ -128,6 +135,16 @@ impl Env {
         const LAYOUT_TRIES: u32 = 8;
         let attempts = self.cfg.episode.max_sampling_attempts;
         let r = self.cfg.robot.radius as f64;
+        // A set's episode draws its world first (only then: a config without a set keeps its
+        // random stream as it was).
+        if let Some((set, current)) = &mut self.set {
+            let k = self.rng.below_usize(set.len());
+            if k != *current {
+                let m = &set[k];
+                self.world = World::new(&m.world, self.physics_dt, m.map.clone());
+                *current = k;
+            }
+        }
         let mut result = Ok(());
         for _ in 0..LAYOUT_TRIES {
             // A fixed start keeps random obstacles 0.1 m clear of the robot.
@@ -456,6 +473,14 @@ impl Env {
     /// Movers at their current poses.
     pub fn movers(&self) -> Vec<ObstacleView> {
         self.world.movers()
+    }
+
+    /// Which member of `world.set` this episode's world is (its file), if the env has a set.
+    pub fn set_member(&self) -> Option<&std::path::Path> {
+        self.set
+            .as_ref()
+            .and_then(|(s, k)| s.get(*k))
+            .map(|m| m.file.as_path())
     }
 
     /// The world (boundary, raw queries).

@@ -35,6 +35,9 @@ pub enum SimError {
     /// `world.map` could not be used (the message names the file and the reason).
     #[error(transparent)]
     Map(#[from] crate::sim::map::MapError),
+    /// `world.set` could not be used (the message names the folder or the member file).
+    #[error(transparent)]
+    Set(#[from] crate::sim::set::SetError),
     /// An unknown LiDAR spec label was asked for.
     #[error("unknown LiDAR spec {label:?}: expected one of A1..A5, B1..B5, C1..C5")]
     UnknownSpec {

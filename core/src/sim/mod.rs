@@ -55,10 +55,13 @@ pub mod config;
 pub mod env;
 pub mod error;
 pub mod eval;
+pub mod generate;
 pub(crate) mod lidar;
 pub mod map;
+pub mod plan;
 pub(crate) mod reward;
 pub(crate) mod robot;
+pub mod set;
 pub mod vec_env;
 pub mod world;
 

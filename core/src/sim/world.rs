@@ -595,6 +595,21 @@ impl World {
             .is_some_and(|m| m.overlaps_disc(x, y, radius))
     }
 
+    /// The world's extent `[x0, y0, x1, y1]`, m: the boundary's, or without one the map's.
+    pub fn bounds(&self) -> [f64; 4] {
+        match self.cfg.boundary {
+            BoundaryConfig::Rect { width, height, .. } => {
+                let (hw, hh) = (width as f64 / 2.0, height as f64 / 2.0);
+                [-hw, -hh, hw, hh]
+            }
+            BoundaryConfig::Circle { radius, .. } => {
+                let r = radius as f64;
+                [-r, -r, r, r]
+            }
+            BoundaryConfig::None => self.map.as_ref().map_or([0.0; 4], |m| m.bounds()),
+        }
+    }
+
     /// The occupancy-grid map, if the world has one.
     pub fn map(&self) -> Option<&OccupancyGrid> {
         self.map.as_deref()

@@ -59,6 +59,15 @@ fn inside(
 }
 
 impl EnvConfig {
+    /// Loads `world.set` (shared within the process; every member checked as this config's
+    /// world); `None` without a set.
+    pub fn open_set(&self) -> Result<Option<crate::sim::set::WorldSet>, SimError> {
+        match &self.world.set {
+            Some(dir) => Ok(Some(crate::sim::set::open(self, Path::new(dir))?)),
+            None => Ok(None),
+        }
+    }
+
     /// Loads `world.map` (shared within the process) and checks that the robot fits somewhere
     /// in it and, with bouncers, that rapier can hold it; `None` without a map.
     pub fn open_map(&self) -> Result<Option<Arc<OccupancyGrid>>, SimError> {
@@ -127,11 +136,31 @@ impl EnvConfig {
                 )?;
             }
             BoundaryConfig::None => ensure(
-                w.map.is_some(),
+                w.map.is_some() || w.set.is_some(),
                 "world.boundary.kind",
                 "\"none\"",
-                "needs world.map (the map's edge is then the boundary)",
+                "needs world.map (the map's edge is then the boundary) or world.set",
             )?,
+        }
+        if let Some(s) = &w.set {
+            ensure(
+                !s.trim().is_empty(),
+                "world.set",
+                format!("{s:?}"),
+                "must name a folder of world files",
+            )?;
+            ensure(
+                w.map.is_none(),
+                "world.map",
+                format!("{:?}", w.map.as_deref().unwrap_or_default()),
+                "a world set's members give their own maps: set world.map or world.set, not both",
+            )?;
+            ensure(
+                w.obstacles.is_empty(),
+                "world.obstacles",
+                format!("[{} obstacles]", w.obstacles.len()),
+                "a world set's members give their own obstacles: leave world.obstacles empty",
+            )?;
         }
         if let Some(m) = &w.map {
             ensure(

@@ -28,6 +28,12 @@ pub struct WorldConfig {
     /// and no `boundary` or `obstacles` gets none of them (the map's edge bounds the world).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub map: Option<String>,
+    /// A folder of world files (`launcher worlds generate` writes them); each episode draws one
+    /// of them uniformly, whose `map`, `boundary` and `obstacles` replace this table's (this
+    /// table's `random_obstacles` and `movers` apply in every one; see `sim::set`). A relative
+    /// path is resolved as `map`'s. Default: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub set: Option<String>,
     /// Outer boundary (walls). Default: 7 x 7 m rectangle (LiDAR-spec study §2.1); with a map,
     /// `none`.
     pub boundary: BoundaryConfig,
@@ -44,19 +50,27 @@ pub struct WorldConfig {
 
 /// Prepares the `[world]` table of one config layer before it is laid over the others: a map
 /// path relative to `dir` (the layer file's folder, as a map YAML names its image) becomes
-/// absolute, and a layer that names a map but no `boundary` or `obstacles` sets them to none,
+/// absolute (a set's folder too), and a layer that names a map or a set but no `boundary` or
+/// `obstacles` sets them to none,
 /// so that the layers below (the default room) do not leave their walls and obstacles on the
 /// map.
 pub fn prepare_world_layer(world: &mut toml::Table, dir: Option<&std::path::Path>) {
-    let Some(toml::Value::String(map)) = world.get("map") else {
+    let mut named = false;
+    for key in ["map", "set"] {
+        let Some(toml::Value::String(path)) = world.get(key) else {
+            continue;
+        };
+        named = true;
+        if let Some(d) = dir.filter(|_| std::path::Path::new(path).is_relative()) {
+            let joined = d.join(path);
+            let abs = std::fs::canonicalize(&joined)
+                .or_else(|_| std::path::absolute(&joined))
+                .unwrap_or(joined);
+            world.insert(key.into(), abs.display().to_string().into());
+        }
+    }
+    if !named {
         return;
-    };
-    if let Some(d) = dir.filter(|_| std::path::Path::new(map).is_relative()) {
-        let joined = d.join(map);
-        let abs = std::fs::canonicalize(&joined)
-            .or_else(|_| std::path::absolute(&joined))
-            .unwrap_or(joined);
-        world.insert("map".into(), abs.display().to_string().into());
     }
     if !world.contains_key("boundary") {
         let mut none = toml::Table::new();
@@ -73,6 +87,7 @@ pub fn prepare_world_layer(world: &mut toml::Table, dir: Option<&std::path::Path
 #[serde(default, deny_unknown_fields)]
 struct WorldToml {
     map: Option<String>,
+    set: Option<String>,
     boundary: Option<BoundaryConfig>,
     obstacles: Option<Vec<ObstacleConfig>>,
     random_obstacles: Option<RandomObstaclesConfig>,
@@ -81,7 +96,7 @@ struct WorldToml {
 
 impl From<WorldToml> for WorldConfig {
     fn from(w: WorldToml) -> Self {
-        let with_map = w.map.is_some();
+        let with_map = w.map.is_some() || w.set.is_some();
         Self {
             boundary: w.boundary.unwrap_or(if with_map {
                 BoundaryConfig::None
@@ -96,6 +111,7 @@ impl From<WorldToml> for WorldConfig {
                 }
             }),
             map: w.map,
+            set: w.set,
             random_obstacles: w.random_obstacles,
             movers: w.movers,
         }
@@ -106,6 +122,7 @@ impl Default for WorldConfig {
     fn default() -> Self {
         Self {
             map: None,
+            set: None,
             boundary: BoundaryConfig::default(),
             obstacles: paper001_room_obstacles(),
             random_obstacles: None,

@@ -1,0 +1,128 @@
+//! Integration tests of worlds beyond the hand-written rooms through the CLI: `launcher worlds
+//! generate` writes a set and its index (and refuses bad arguments by name, exit 2), a run
+//! config takes the set (`world.set`) or one generated world as an env file, and a bad map is
+//! refused before anything starts.
+
+use navfleet_core::config::RunConfig;
+use navfleet_tests::fixtures::*;
+use std::time::Duration;
+
+const T: Duration = Duration::from_secs(120);
+
+#[test]
+fn generate_writes_a_set_that_a_run_config_takes() {
+    let d = TempDir::new("worlds-generate");
+    let out = d.path().join("set");
+    let o = out.display().to_string();
+    ok(&launcher(
+        d.path(),
+        &[
+            "worlds", "generate", "--count", "4", "--seed", "9", "--out", &o,
+        ],
+        T,
+    ));
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
+    let worlds = index["worlds"].as_array().unwrap();
+    assert_eq!(worlds.len(), 4);
+    for w in worlds {
+        let f = out.join(w["file"].as_str().unwrap());
+        assert!(f.exists(), "{f:?}");
+        let diff = &w["difficulty"];
+        assert!(
+            diff["path_length"].as_f64().unwrap()
+                >= diff["straight_distance"].as_f64().unwrap() - 0.05
+        );
+        assert!(diff["tortuosity"].as_f64().unwrap() >= 0.99, "{w}");
+        assert!(diff["narrowest_gap"].as_f64().unwrap() > 0.29, "{w}");
+        assert!(w["cylinders"].as_u64().unwrap() > 0, "{w}");
+    }
+    // The same seed writes the same worlds; another seed others.
+    let again = d.path().join("again");
+    ok(&launcher(
+        d.path(),
+        &[
+            "worlds",
+            "generate",
+            "--count",
+            "4",
+            "--seed",
+            "9",
+            "--out",
+            &again.display().to_string(),
+        ],
+        T,
+    ));
+    let f0 = |dir: &std::path::Path| std::fs::read_to_string(dir.join("world_0000.toml")).unwrap();
+    assert_eq!(f0(&out), f0(&again));
+    // One world as an env file: starts in its start area.
+    let one = out.join("world_0001.toml").display().to_string();
+    let cfg = RunConfig::from_toml_str(
+        &ok(&launcher(d.path(), &["config", "--env", &one], T)),
+        "config",
+    )
+    .unwrap();
+    assert!(cfg.env.world.obstacles.len() as u64 == worlds[1]["cylinders"].as_u64().unwrap());
+    // The set as a run's worlds (relative to the env file that names it).
+    std::fs::write(
+        d.path().join("train_on_set.toml"),
+        "[world]\nset = \"set\"\n\n[robot]\nstart = { kind = \"uniform\", clearance = 0.3 }\n",
+    )
+    .unwrap();
+    let env = d.path().join("train_on_set.toml").display().to_string();
+    let cfg = RunConfig::from_toml_str(
+        &ok(&launcher(d.path(), &["config", "--env", &env], T)),
+        "config",
+    )
+    .unwrap();
+    let set = std::fs::canonicalize(&out).unwrap();
+    assert_eq!(cfg.env.world.set.as_deref(), Some(set.to_str().unwrap()));
+    assert!(cfg.env.world.obstacles.is_empty());
+}
+
+#[test]
+fn bad_generator_arguments_and_bad_maps_are_refused_by_name() {
+    let d = TempDir::new("worlds-bad");
+    let o = d.path().join("x").display().to_string();
+    for (args, expect) in [
+        (vec!["--count", "0"], "--count 0"),
+        (vec!["--count", "2", "--fill", "1.5"], "--fill 1.5"),
+        (
+            vec!["--count", "2", "--robot-radius", "3"],
+            "--robot-radius 3",
+        ),
+        (vec!["--count", "2", "--cols", "0"], "--cols 0"),
+    ] {
+        let mut a = vec!["worlds", "generate", "--seed", "1", "--out", &o];
+        a.extend(args);
+        let out = launcher(d.path(), &a, T);
+        assert_eq!(out.status.code(), Some(2), "{a:?}");
+        let e = fails(&out);
+        assert!(e.contains(expect), "{a:?}: {e}");
+    }
+    // A folder that already holds files is not written into.
+    std::fs::create_dir_all(d.path().join("used")).unwrap();
+    std::fs::write(d.path().join("used/keep.txt"), "x").unwrap();
+    let used = d.path().join("used").display().to_string();
+    let out = launcher(
+        d.path(),
+        &[
+            "worlds", "generate", "--count", "1", "--seed", "1", "--out", &used,
+        ],
+        T,
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(fails(&out).contains("not empty"));
+    // A map whose image is missing: refused before the run starts, naming the image.
+    std::fs::write(
+        d.path().join("m.yaml"),
+        "image: gone.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    std::fs::write(d.path().join("w.toml"), "[world]\nmap = \"m.yaml\"\n").unwrap();
+    let w = d.path().join("w.toml").display().to_string();
+    let out = launcher(d.path(), &["config", "--env", &w], T);
+    assert_eq!(out.status.code(), Some(2));
+    let e = fails(&out);
+    assert!(e.contains("m.yaml") && e.contains("gone.pgm"), "{e}");
+}
