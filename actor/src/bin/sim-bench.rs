@@ -8,6 +8,7 @@
 //!   sim-bench --config configs/worlds/train_room.toml --config configs/lidar/A1.toml
 //!   sim-bench --suite          # the cases of docs/benchmarks.md, "Simulation"
 //!   sim-bench --suite --caster both   # the LiDAR's two ray casters, repeats interleaved
+//!   sim-bench --worlds   # beyond the rooms: 720 rays among 300 cylinders, a 100 m map
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -43,6 +44,12 @@ struct Args {
     /// random_000. Paths are relative to --configs-dir.
     #[arg(long)]
     suite: bool,
+    /// Run the cases beyond the papers' rooms instead: the static room with A1 (for scale), a
+    /// generated field of about 300 cylinders (radius 0.075 m, 4.5 m wide) seen by 720 rays over
+    /// 270 degrees (30 m), and a 100 m x 100 m building map at 5 cm seen by 360 rays over 360
+    /// degrees (30 m and 3.5 m). The map is written to a temporary folder and removed after.
+    #[arg(long)]
+    worlds: bool,
     /// Folder holding worlds/ and lidar/ (for --suite).
     #[arg(long, default_value = "configs")]
     configs_dir: PathBuf,
@@ -77,7 +84,14 @@ fn main() {
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
-    let cases: Vec<(String, EnvConfig)> = if args.suite {
+    let mut scratch = None;
+    let cases: Vec<(String, EnvConfig)> = if args.worlds {
+        let dir = std::env::temp_dir().join(format!("navfleet-sim-bench-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let cases = worlds_cases(&args.configs_dir, &dir);
+        scratch = Some(dir);
+        cases?
+    } else if args.suite {
         let d = &args.configs_dir;
         let mut v = Vec::new();
         for (world, lidar) in [
@@ -121,10 +135,122 @@ fn run(args: &Args) -> anyhow::Result<()> {
         args.envs,
         args.seed
     );
-    for (name, cfg) in cases {
-        bench(&name, &cfg, args)?;
+    let result = cases
+        .iter()
+        .try_for_each(|(name, cfg)| bench(name, cfg, args));
+    if let Some(d) = scratch {
+        let _ = std::fs::remove_dir_all(d);
     }
-    Ok(())
+    result
+}
+
+/// The `--worlds` cases (see the flag); the map is written into `dir`.
+fn worlds_cases(
+    configs: &std::path::Path,
+    dir: &std::path::Path,
+) -> anyhow::Result<Vec<(String, EnvConfig)>> {
+    use navfleet_core::sim::generate::{generate, GeneratorConfig};
+    use navfleet_core::sim::{LidarConfig, LidarOutput, StartConfig};
+    let room = EnvConfig::from_toml_files(&[
+        configs.join("worlds/train_room.toml"),
+        configs.join("lidar/A1.toml"),
+    ])?;
+    let lidar = |rays: u32, fov: f32, range: f32| LidarConfig {
+        output: LidarOutput::Distances,
+        num_rays: rays,
+        fov_deg: fov,
+        max_range: range,
+        ..LidarConfig::default()
+    };
+    let uniform = StartConfig::Uniform { clearance: 0.3 };
+    // The first generated field of 295..=305 cylinders.
+    let g = GeneratorConfig {
+        fill: 0.47,
+        ..GeneratorConfig::default()
+    };
+    let field = (0..1000)
+        .map(|s| generate(&g, s))
+        .find(|w| w.as_ref().is_ok_and(|w| (295..=305).contains(&w.cylinders)))
+        .context("no generated field of about 300 cylinders in 1000 seeds")??;
+    let mut cyl = EnvConfig {
+        world: field.world.clone(),
+        lidar: lidar(720, 270.0, 30.0),
+        ..Default::default()
+    };
+    cyl.robot.start = uniform.clone();
+    let map = dir.join("building.yaml");
+    write_building(&map)?;
+    let mut big = EnvConfig {
+        world: navfleet_core::sim::WorldConfig {
+            map: Some(map.display().to_string()),
+            boundary: navfleet_core::sim::BoundaryConfig::None,
+            obstacles: Vec::new(),
+            ..Default::default()
+        },
+        lidar: lidar(360, 360.0, 30.0),
+        ..Default::default()
+    };
+    big.robot.start = uniform;
+    let mut near = big.clone();
+    near.lidar.max_range = 3.5;
+    Ok(vec![
+        ("static room (train_room) + A1".into(), room),
+        (
+            format!(
+                "cylinder field ({} cylinders) + 720 rays/270 deg, 30 m",
+                field.cylinders
+            ),
+            cyl,
+        ),
+        ("100 m building map (5 cm) + 360 rays, 30 m".into(), big),
+        ("100 m building map (5 cm) + 360 rays, 3.5 m".into(), near),
+    ])
+}
+
+/// A 100 m x 100 m building at 5 cm (2000 x 2000 cells): outer walls, a 10 x 10 grid of 10 m
+/// rooms whose 10 cm walls each have a 1.2 m doorway, and in every room three 0.4 m pillars and
+/// a 1.6 x 0.8 m table at seeded places.
+fn write_building(yaml: &std::path::Path) -> anyhow::Result<()> {
+    const N: usize = 2000;
+    let res = 0.05;
+    let mut b = vec![false; N * N];
+    let mut fill = |x0: f64, y0: f64, x1: f64, y1: f64| {
+        let c = |v: f64| ((v / res).round().max(0.0) as usize).min(N);
+        for j in c(y0)..c(y1) {
+            for i in c(x0)..c(x1) {
+                b[j * N + i] = true;
+            }
+        }
+    };
+    fill(0.0, 0.0, 100.0, 0.2);
+    fill(0.0, 99.8, 100.0, 100.0);
+    fill(0.0, 0.0, 0.2, 100.0);
+    fill(99.8, 0.0, 100.0, 100.0);
+    for k in 1..10 {
+        let w = 10.0 * k as f64;
+        for r in 0..10 {
+            let (a, m) = (10.0 * r as f64, 10.0 * r as f64 + 5.0);
+            // A wall along y at x = w and one along x at y = w, each with a door at mid-room.
+            fill(w - 0.05, a, w + 0.05, m - 0.6);
+            fill(w - 0.05, m + 0.6, w + 0.05, a + 10.0);
+            fill(a, w - 0.05, m - 0.6, w + 0.05);
+            fill(m + 0.6, w - 0.05, a + 10.0, w + 0.05);
+        }
+    }
+    let mut rng = SplitMix64::new(0xB11D);
+    for ry in 0..10 {
+        for rx in 0..10 {
+            let (x0, y0) = (10.0 * rx as f64, 10.0 * ry as f64);
+            for _ in 0..3 {
+                let (x, y) = (x0 + rng.uniform(1.5, 8.5), y0 + rng.uniform(1.5, 8.5));
+                fill(x - 0.2, y - 0.2, x + 0.2, y + 0.2);
+            }
+            let (x, y) = (x0 + rng.uniform(2.0, 8.0), y0 + rng.uniform(2.0, 8.0));
+            fill(x - 0.8, y - 0.4, x + 0.8, y + 0.4);
+        }
+    }
+    navfleet_core::sim::map::write_map(yaml, N, N, res, [-50.0, -50.0], &b)
+        .with_context(|| format!("writing {}", yaml.display()))
 }
 
 /// `--trace`: one env, seeded random actions, one JSON line per step (first line: the initial

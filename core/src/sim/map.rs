@@ -19,7 +19,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, Weak};
 
-/// Most cells of one map (64 M: 400 x 400 m at 5 cm). Each cell costs 3 bytes in every process.
+/// Most cells of one map (64 M: 400 x 400 m at 5 cm). Each cell costs a byte in every process,
+/// and each free cell 4 more (the list starts and targets are drawn from).
 pub const MAX_CELLS: usize = 64 << 20;
 
 /// Why a map could not be used. Every message names the file.
@@ -101,10 +102,10 @@ pub struct OccupancyGrid {
     height: usize,
     resolution: f64,
     origin: [f64; 2],
-    /// 1 = blocked (occupied or unknown), row-major from the bottom row.
-    blocked: Vec<u8>,
-    /// Chessboard distance in cells to the nearest blocked cell or the outside (0 = blocked).
-    clear: Vec<u16>,
+    /// Per cell, row-major from the bottom row: the chessboard distance in cells to the nearest
+    /// blocked cell or the outside, capped at 255; 0 = blocked (occupied or unknown). One byte
+    /// per cell answers both "blocked?" and "how far may a ray jump?" from one cache line.
+    clear: Vec<u8>,
     /// Free cells, for sampling starts and targets.
     free: Vec<u32>,
     /// Where the map came from (for messages).
@@ -135,7 +136,6 @@ impl OccupancyGrid {
             height,
             resolution,
             origin,
-            blocked,
             clear,
             free,
             source: source.to_string(),
@@ -304,11 +304,11 @@ impl OccupancyGrid {
         if i < 0 || j < 0 || i >= self.width as i64 || j >= self.height as i64 {
             return true;
         }
-        self.blocked[j as usize * self.width + i as usize] != 0
+        self.clear[j as usize * self.width + i as usize] == 0
     }
 
     /// Chessboard clearance of cell (i, j) in cells (0 outside or blocked).
-    fn clearance(&self, i: i64, j: i64) -> u16 {
+    fn clearance(&self, i: i64, j: i64) -> u8 {
         if i < 0 || j < 0 || i >= self.width as i64 || j >= self.height as i64 {
             return 0;
         }
@@ -379,12 +379,48 @@ impl OccupancyGrid {
     /// Casts rays from `origin` along unit directions (`dx[i]`, `dy[i]`), keeping in `out[i]` the
     /// nearer of its value and the distance to the first blocked cell (solid: a ray starting in
     /// a blocked cell, or outside the map, reads 0).
+    ///
+    /// Four rays walk at once, one step each in turn: a walk is a chain of dependent loads and
+    /// conversions, and interleaving independent chains lets the CPU overlap them (the readings
+    /// are [`OccupancyGrid::cast_one`]'s, bit for bit).
     pub fn cast(&self, origin: (f32, f32), dx: &[f32], dy: &[f32], out: &mut [f32]) {
+        // 4 measured fastest (8: 13% slower on a 100 m map, 30 m range).
+        const LANES: usize = 4;
         let (ox, oy) = (origin.0 as f64, origin.1 as f64);
-        for ((&x, &y), best) in dx.iter().zip(dy).zip(out.iter_mut()) {
-            let t = self.cast_one(ox, oy, x as f64, y as f64, *best as f64);
-            if t < *best as f64 {
-                *best = t as f32;
+        let n = out.len().min(dx.len()).min(dy.len());
+        let mut lanes: [Option<(usize, Walk)>; LANES] = [None; LANES];
+        let mut next = 0;
+        let mut active = 0;
+        loop {
+            for lane in lanes.iter_mut() {
+                if lane.is_none() && next < n {
+                    let w = Walk::start(
+                        self,
+                        ox,
+                        oy,
+                        dx[next] as f64,
+                        dy[next] as f64,
+                        out[next] as f64,
+                    );
+                    match w {
+                        Ok(w) => {
+                            *lane = Some((next, w));
+                            active += 1;
+                        }
+                        Err(t) => keep(&mut out[next], t),
+                    }
+                    next += 1;
+                }
+                if let Some((k, w)) = lane {
+                    if let Some(t) = w.advance(self) {
+                        keep(&mut out[*k], t);
+                        *lane = None;
+                        active -= 1;
+                    }
+                }
+            }
+            if active == 0 && next >= n {
+                return;
             }
         }
     }
@@ -395,22 +431,33 @@ impl OccupancyGrid {
         // In cell units from here on.
         let (gx, gy) = ((ox - self.origin[0]) / r, (oy - self.origin[1]) / r);
         let t_end = max_t / r;
-        let (mut i, mut j) = (gx.floor() as i64, gy.floor() as i64);
+        let (mut i, mut j) = (floor(gx), floor(gy));
         if self.is_blocked(i, j) {
             return 0.0;
         }
         let (si, sj) = (if ux > 0.0 { 1 } else { -1 }, if uy > 0.0 { 1 } else { -1 });
         let (inv_x, inv_y) = (1.0 / ux, 1.0 / uy);
+        let (w, h) = (self.width as i64, self.height as i64);
         let mut t = 0.0f64;
+        let mut k = self.clear[j as usize * self.width + i as usize];
         loop {
-            let k = self.clear[j as usize * self.width + i as usize];
             if k >= 3 {
-                // Jump: every cell within k - 1 of this one is free (see the module's doc).
+                // Jump: every cell within k - 1 of this one is free (see the module's doc), so
+                // the cell landed in is free and inside the map.
                 t += k as f64 - 1.25;
                 if t >= t_end {
                     return max_t;
                 }
-                (i, j) = ((gx + t * ux).floor() as i64, (gy + t * uy).floor() as i64);
+                (i, j) = (floor(gx + t * ux), floor(gy + t * uy));
+                k = if i < 0 || j < 0 || i >= w || j >= h {
+                    0
+                } else {
+                    self.clear[j as usize * self.width + i as usize]
+                };
+                if k == 0 {
+                    // Unreachable unless rounding put the point on a far edge: be exact anyway.
+                    return self.cast_cells(gx, gy, ux, uy, max_t);
+                }
                 continue;
             }
             // One cell: the crossings of this cell's exit sides, from the origin (exact).
@@ -433,6 +480,43 @@ impl OccupancyGrid {
                 j += sj;
                 t = ty;
             }
+            if t >= t_end {
+                return max_t;
+            }
+            if i < 0 || j < 0 || i >= w || j >= h {
+                return (t * r).max(0.0);
+            }
+            k = self.clear[j as usize * self.width + i as usize];
+            if k == 0 {
+                return (t * r).max(0.0);
+            }
+        }
+    }
+
+    /// The cell-by-cell walk alone (no jumps), from the ray's origin in cell units.
+    fn cast_cells(&self, gx: f64, gy: f64, ux: f64, uy: f64, max_t: f64) -> f64 {
+        let r = self.resolution;
+        let t_end = max_t / r;
+        let (mut i, mut j) = (gx.floor() as i64, gy.floor() as i64);
+        let (si, sj) = (if ux > 0.0 { 1 } else { -1 }, if uy > 0.0 { 1 } else { -1 });
+        loop {
+            let tx = if ux != 0.0 {
+                ((i + i64::from(ux > 0.0)) as f64 - gx) / ux
+            } else {
+                f64::INFINITY
+            };
+            let ty = if uy != 0.0 {
+                ((j + i64::from(uy > 0.0)) as f64 - gy) / uy
+            } else {
+                f64::INFINITY
+            };
+            let t = if tx <= ty {
+                i += si;
+                tx
+            } else {
+                j += sj;
+                ty
+            };
             if t >= t_end {
                 return max_t;
             }
@@ -466,12 +550,12 @@ impl OccupancyGrid {
         for j in 0..=self.height {
             let mut runs = Vec::new();
             if j < self.height {
-                let row = &self.blocked[j * self.width..(j + 1) * self.width];
+                let row = &self.clear[j * self.width..(j + 1) * self.width];
                 let mut i = 0;
                 while i < self.width {
-                    if row[i] != 0 {
+                    if row[i] == 0 {
                         let s = i;
-                        while i < self.width && row[i] != 0 {
+                        while i < self.width && row[i] == 0 {
                             i += 1;
                         }
                         runs.push((s, i));
@@ -495,10 +579,128 @@ impl OccupancyGrid {
     }
 }
 
+/// Keeps the nearer reading.
+#[inline(always)]
+fn keep(best: &mut f32, t: f64) {
+    if t < *best as f64 {
+        *best = t as f32;
+    }
+}
+
+/// One ray's walk through the cells, a step at a time ([`OccupancyGrid::cast_one`] as a state
+/// machine, for [`OccupancyGrid::cast`]'s interleaving).
+#[derive(Debug, Clone, Copy)]
+struct Walk {
+    gx: f64,
+    gy: f64,
+    ux: f64,
+    uy: f64,
+    inv_x: f64,
+    inv_y: f64,
+    t: f64,
+    t_end: f64,
+    max_t: f64,
+    i: i64,
+    j: i64,
+    k: u8,
+}
+
+impl Walk {
+    /// The walk of one ray, or its reading at once (`Err`: it starts blocked).
+    #[inline(always)]
+    fn start(
+        g: &OccupancyGrid,
+        ox: f64,
+        oy: f64,
+        ux: f64,
+        uy: f64,
+        max_t: f64,
+    ) -> Result<Self, f64> {
+        let r = g.resolution;
+        let (gx, gy) = ((ox - g.origin[0]) / r, (oy - g.origin[1]) / r);
+        let (i, j) = (floor(gx), floor(gy));
+        if g.is_blocked(i, j) {
+            return Err(0.0);
+        }
+        Ok(Self {
+            gx,
+            gy,
+            ux,
+            uy,
+            inv_x: 1.0 / ux,
+            inv_y: 1.0 / uy,
+            t: 0.0,
+            t_end: max_t / r,
+            max_t,
+            i,
+            j,
+            k: g.clear[j as usize * g.width + i as usize],
+        })
+    }
+
+    /// One jump or one cell; `Some(reading)` when the walk is over.
+    #[inline(always)]
+    fn advance(&mut self, g: &OccupancyGrid) -> Option<f64> {
+        let (w, h) = (g.width as i64, g.height as i64);
+        if self.k >= 3 {
+            self.t += self.k as f64 - 1.25;
+            if self.t >= self.t_end {
+                return Some(self.max_t);
+            }
+            self.i = floor(self.gx + self.t * self.ux);
+            self.j = floor(self.gy + self.t * self.uy);
+            self.k = if self.i < 0 || self.j < 0 || self.i >= w || self.j >= h {
+                0
+            } else {
+                g.clear[self.j as usize * g.width + self.i as usize]
+            };
+            if self.k == 0 {
+                return Some(g.cast_cells(self.gx, self.gy, self.ux, self.uy, self.max_t));
+            }
+            return None;
+        }
+        let bx = (self.i + i64::from(self.ux > 0.0)) as f64;
+        let by = (self.j + i64::from(self.uy > 0.0)) as f64;
+        let tx = if self.ux != 0.0 {
+            (bx - self.gx) * self.inv_x
+        } else {
+            f64::INFINITY
+        };
+        let ty = if self.uy != 0.0 {
+            (by - self.gy) * self.inv_y
+        } else {
+            f64::INFINITY
+        };
+        if tx <= ty {
+            self.i += if self.ux > 0.0 { 1 } else { -1 };
+            self.t = tx;
+        } else {
+            self.j += if self.uy > 0.0 { 1 } else { -1 };
+            self.t = ty;
+        }
+        if self.t >= self.t_end {
+            return Some(self.max_t);
+        }
+        if self.i < 0 || self.j < 0 || self.i >= w || self.j >= h {
+            return Some((self.t * g.resolution).max(0.0));
+        }
+        self.k = g.clear[self.j as usize * g.width + self.i as usize];
+        (self.k == 0).then(|| (self.t * g.resolution).max(0.0))
+    }
+}
+
+/// `x.floor() as i64` without libm: the default x86-64 target has no SSE4.1 `roundsd`, so
+/// `f64::floor` is a library call, and it was a fifth of a long-range scan in a large map.
+#[inline(always)]
+fn floor(x: f64) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
+}
+
 /// Chessboard distance transform: per cell, the distance in cells to the nearest blocked cell,
 /// the outside of the grid counting as blocked (two passes; exact for the chessboard metric).
-fn chessboard(blocked: &[u8], w: usize, h: usize) -> Vec<u16> {
-    let cap = u16::MAX as u32;
+fn chessboard(blocked: &[u8], w: usize, h: usize) -> Vec<u8> {
+    let cap = u8::MAX as u32;
     let mut d: Vec<u32> = blocked
         .iter()
         .map(|&b| if b != 0 { 0 } else { cap })
@@ -536,7 +738,7 @@ fn chessboard(blocked: &[u8], w: usize, h: usize) -> Vec<u16> {
             d[c] = d[c].min(m + 1);
         }
     }
-    d.into_iter().map(|v| v.min(cap) as u16).collect()
+    d.into_iter().map(|v| v.min(cap) as u8).collect()
 }
 
 /// A binary PGM (`P5`, maxval < 256, `#` comments between header fields): width, height and the
@@ -756,6 +958,37 @@ mod tests {
     }
 
     #[test]
+    fn interleaved_casts_equal_single_walks() {
+        let (w, h) = (120, 90);
+        let g = OccupancyGrid::from_cells(w, h, 0.05, [-3.0, -2.0], noise(w, h, 0.03, 11), "t");
+        let mut rng = SplitMix64::new(4);
+        for n in [1usize, 3, 4, 5, 37, 360] {
+            let o = (rng.uniform(-3.2, 3.2) as f32, rng.uniform(-2.2, 2.7) as f32);
+            let (dx, dy): (Vec<f32>, Vec<f32>) = (0..n)
+                .map(|i| {
+                    let a = std::f64::consts::TAU * i as f64 / n as f64 + 0.3;
+                    (a.cos() as f32, a.sin() as f32)
+                })
+                .unzip();
+            let mut out: Vec<f32> = (0..n).map(|_| rng.uniform(0.5, 9.0) as f32).collect();
+            let want: Vec<f32> = out
+                .iter()
+                .zip(dx.iter().zip(&dy))
+                .map(|(&m, (&x, &y))| {
+                    let t = g.cast_one(o.0 as f64, o.1 as f64, x as f64, y as f64, m as f64);
+                    if t < m as f64 {
+                        t as f32
+                    } else {
+                        m
+                    }
+                })
+                .collect();
+            g.cast(o, &dx, &dy, &mut out);
+            assert_eq!(out, want, "{n} rays from {o:?}");
+        }
+    }
+
+    #[test]
     fn disc_overlap_is_exact() {
         let (w, h) = (50, 40);
         let g = OccupancyGrid::from_cells(w, h, 0.05, [0.0, 0.0], noise(w, h, 0.02, 3), "t");
@@ -771,7 +1004,7 @@ mod tests {
             let outside = x - r < 0.0 || y - r < 0.0 || x + r > 2.5 || y + r > 2.0;
             let cells = (0..w * h).any(|c| {
                 let (i, j) = ((c % w) as f64 * 0.05, (c / w) as f64 * 0.05);
-                g.blocked[c] != 0 && {
+                g.clear[c] == 0 && {
                     let dx = x - x.clamp(i, i + 0.05);
                     let dy = y - y.clamp(j, j + 0.05);
                     dx * dx + dy * dy <= r * r
@@ -800,8 +1033,9 @@ mod tests {
                 }
             }
         }
-        assert_eq!(covered, g.blocked, "every blocked cell once, no free cell");
-        assert!(g.rectangles().len() < g.blocked.iter().filter(|&&b| b != 0).count());
+        let blocked: Vec<u8> = g.clear.iter().map(|&k| u8::from(k == 0)).collect();
+        assert_eq!(covered, blocked, "every blocked cell once, no free cell");
+        assert!(g.rectangles().len() < blocked.iter().filter(|&&b| b != 0).count());
     }
 
     #[test]
@@ -826,9 +1060,15 @@ mod tests {
         std::fs::write(d.join("b.yaml"), yaml("a.png")).unwrap();
         let a = OccupancyGrid::load(&d.join("a.yaml")).unwrap();
         let b = OccupancyGrid::load(&d.join("b.yaml")).unwrap();
-        assert_eq!(a.blocked, b.blocked);
+        let blocked = |g: &OccupancyGrid| {
+            g.clear
+                .iter()
+                .map(|&k| u8::from(k == 0))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(blocked(&a), blocked(&b));
         // Bottom row (j = 0) is the image's last row.
-        assert_eq!(a.blocked, vec![0, 1, 0, 0, 1, 0, 1, 0]);
+        assert_eq!(blocked(&a), vec![0, 1, 0, 0, 1, 0, 1, 0]);
         assert_eq!(a.bounds(), [-1.0, -0.5, 1.0, 0.5]);
         std::fs::remove_dir_all(&d).unwrap();
     }
