@@ -50,6 +50,10 @@ struct Args {
     /// degrees (30 m and 3.5 m). The map is written to a temporary folder and removed after.
     #[arg(long)]
     worlds: bool,
+    /// With --worlds: also write each case's env config into DIR (case_N.toml; the map beside
+    /// them), so that another build can time the same worlds with --config.
+    #[arg(long, value_name = "DIR")]
+    dump: Option<PathBuf>,
     /// Folder holding worlds/ and lidar/ (for --suite).
     #[arg(long, default_value = "configs")]
     configs_dir: PathBuf,
@@ -86,11 +90,28 @@ fn main() {
 fn run(args: &Args) -> anyhow::Result<()> {
     let mut scratch = None;
     let cases: Vec<(String, EnvConfig)> = if args.worlds {
-        let dir = std::env::temp_dir().join(format!("navfleet-sim-bench-{}", std::process::id()));
+        let dir = match &args.dump {
+            Some(d) => d.clone(),
+            None => std::env::temp_dir().join(format!("navfleet-sim-bench-{}", std::process::id())),
+        };
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let cases = worlds_cases(&args.configs_dir, &dir);
-        scratch = Some(dir);
-        cases?
+        if args.dump.is_none() {
+            scratch = Some(dir.clone());
+        }
+        let cases = cases?;
+        if args.dump.is_some() {
+            for (i, (name, cfg)) in cases.iter().enumerate() {
+                let text = format!(
+                    "# sim-bench --worlds case {i}: {name}\n{}",
+                    cfg.to_toml_string()?
+                );
+                let path = dir.join(format!("case_{i}.toml"));
+                std::fs::write(&path, text)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+        }
+        cases
     } else if args.suite {
         let d = &args.configs_dir;
         let mut v = Vec::new();

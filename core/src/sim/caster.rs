@@ -248,6 +248,11 @@ impl Scene {
         let (dx, dy) = (&dx[..n], &dy[..n]);
         out.fill(max_range);
         let fan = fan.filter(|f| f.n == n && n >= FAN_MIN_RAYS && f.step > 0.0);
+        let Some(fan) = fan else {
+            // Few rays: one vectorised pass per shape over all of them.
+            self.cast_all(origin, dx, dy, max_range, movers, out);
+            return;
+        };
         let mut ranges = [(0, 0); 3];
         // One shape: the full pass, or the passes over the rays inside its angle.
         let mut each = |cx: f32, cy: f32, rb: f32, pass: Pass<'_>| {
@@ -256,14 +261,13 @@ impl Scene {
             if d - rb >= max_range {
                 return;
             }
-            match fan {
-                Some(f) if d > rb * 1.001 => {
-                    let k = f.rays_toward(vx, vy, d, rb, &mut ranges);
-                    for &(a, b) in &ranges[..k] {
-                        pass(&dx[a..=b], &dy[a..=b], &mut out[a..=b]);
-                    }
+            if d > rb * 1.001 {
+                let k = fan.rays_toward(vx, vy, d, rb, &mut ranges);
+                for &(a, b) in &ranges[..k] {
+                    pass(&dx[a..=b], &dy[a..=b], &mut out[a..=b]);
                 }
-                _ => pass(dx, dy, out),
+            } else {
+                pass(dx, dy, out)
             }
         };
         for d in &self.discs {
@@ -299,6 +303,50 @@ impl Scene {
                     each(x, y, half_width.hypot(half_height), &|dx, dy, out| {
                         cast_rect(origin, &r, max_range, dx, dy, out)
                     })
+                }
+            }
+        }
+        if let Some(p) = &self.polygon {
+            cast_polygon(origin, p, dx, dy, out);
+        }
+    }
+}
+
+impl Scene {
+    /// Every ray against every shape in range (the pass for scans of few rays).
+    fn cast_all(
+        &self,
+        origin: (f32, f32),
+        dx: &[f32],
+        dy: &[f32],
+        max_range: f32,
+        movers: impl Iterator<Item = (ShapeConfig, f32, f32, f32, f32)>,
+        out: &mut [f32],
+    ) {
+        for d in &self.discs {
+            cast_disc(origin, d, max_range, dx, dy, out);
+        }
+        for r in &self.rects {
+            cast_rect(origin, r, max_range, dx, dy, out);
+        }
+        for (shape, x, y, cos, sin) in movers {
+            match shape {
+                ShapeConfig::Circle { radius } => {
+                    cast_disc(origin, &Disc { x, y, r: radius }, max_range, dx, dy, out)
+                }
+                ShapeConfig::Rect {
+                    half_width,
+                    half_height,
+                } => {
+                    let r = Rect {
+                        x,
+                        y,
+                        cos,
+                        sin,
+                        hx: half_width,
+                        hy: half_height,
+                    };
+                    cast_rect(origin, &r, max_range, dx, dy, out)
                 }
             }
         }
