@@ -133,6 +133,14 @@ struct EvalCmd {
     /// World: train, unseen-static, unseen-dynamic, or an env fragment TOML file.
     #[arg(long, default_value = "train")]
     world: String,
+    /// Instead of the LiDAR-spec study's protocol: run every task of this scenario file
+    /// (docs/worlds.md, "Scenarios") with the greedy policy and with the classical baseline,
+    /// and write scenarios-<stem>.jsonl and .json.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["plot", "animate"])]
+    scenarios: Option<PathBuf>,
+    /// With --scenarios: episodes per task and agent.
+    #[arg(long, default_value_t = 1, requires = "scenarios")]
+    repeats: u32,
     /// Targets to reach (the LiDAR-spec study: 100).
     #[arg(long, default_value_t = 100)]
     targets: u32,
@@ -394,6 +402,24 @@ fn train(
 
 fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
     use navfleet_offline::animate::AnimateRequest;
+    if let Some(file) = &a.scenarios {
+        let (report, written) =
+            navfleet_offline::eval::eval_scenarios(&navfleet_offline::eval::ScenarioArgs {
+                checkpoint: a.checkpoint.clone(),
+                config: a.config.clone(),
+                scenarios: file.clone(),
+                repeats: a.repeats,
+                seed: a.seed,
+                out: a.out.clone(),
+            })?;
+        for p in &written {
+            navfleet_core::elog!("launcher: wrote {}", p.display());
+        }
+        for l in report.lines() {
+            navfleet_core::out!("{l}");
+        }
+        return Ok(0);
+    }
     use navfleet_offline::eval::{eval_checkpoint_animated, EvalAnimation, EvalArgs, WorldChoice};
     if a.targets == 0 || a.max_steps_per_target == 0 || a.max_attempts == 0 {
         anyhow::bail!("--targets, --max-steps-per-target and --max-attempts must be > 0");

@@ -1,6 +1,6 @@
 //! `launcher worlds generate`: a set of generated cluttered worlds (`sim::generate`) written as
 //! env fragments (`world_0000.toml`, ...) with an `index.json` of their seeds, starts, goals and
-//! difficulty figures. Training draws from such a set with `[env.world] set = "DIR"`; a held-out
+//! difficulty figures, and a `scenarios.toml` of their start-to-goal tasks. Training draws from such a set with `[env.world] set = "DIR"`; a held-out
 //! evaluation set is the same generator with other seeds.
 
 use anyhow::{bail, Context, Result};
@@ -120,6 +120,20 @@ pub fn generate_set(a: &GenerateArgs) -> Result<i32> {
             "difficulty": w.difficulty,
         }));
     }
+    // One task per world, start to goal, for `launcher eval --scenarios DIR/scenarios.toml`.
+    let mut tasks = String::from(
+        "# The start-to-goal task of every world of this set (docs/worlds.md, \"Scenarios\").\n",
+    );
+    for e in &entries {
+        let (s, g) = (&e["start"], &e["goal"]);
+        tasks += &format!(
+            "\n[[task]]\nworld = {:?}\nstart = [{}, {}, 90.0]\ngoal = [{}, {}]\ngoal_radius = 0.3\ntime_limit_s = 60.0\n",
+            e["file"].as_str().unwrap_or_default(),
+            s[0], s[1], g[0], g[1]
+        );
+    }
+    navfleet_core::fsutil::write_atomic(&a.out.join("scenarios.toml"), tasks.as_bytes())
+        .with_context(|| format!("writing {}", a.out.join("scenarios.toml").display()))?;
     let index = serde_json::json!({
         "generator": g,
         "seed": a.seed,

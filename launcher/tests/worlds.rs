@@ -126,3 +126,92 @@ fn bad_generator_arguments_and_bad_maps_are_refused_by_name() {
     let e = fails(&out);
     assert!(e.contains("m.yaml") && e.contains("gone.pgm"), "{e}");
 }
+
+/// `launcher eval --scenarios`: a generated set's own scenarios, a random-weights policy and the
+/// baseline; one line per episode and agent, summaries whose counts add up, and the baseline
+/// (which knows the map) reaching goals the random policy does not.
+#[test]
+fn eval_scenarios_scores_the_policy_and_the_baseline_on_the_same_tasks() {
+    let d = TempDir::new("worlds-scenarios");
+    let set = d.path().join("set").display().to_string();
+    ok(&launcher(
+        d.path(),
+        &[
+            "worlds", "generate", "--count", "3", "--seed", "4", "--out", &set, "--fill", "0.35",
+        ],
+        T,
+    ));
+    let mut cfg = RunConfig::embedded_default().unwrap();
+    cfg.learner.network.hidden = vec![16, 16];
+    let layout = cfg
+        .learner
+        .build_layout(cfg.env.obs_dim(), cfg.env.num_actions() as usize)
+        .unwrap();
+    write_run(d.path(), &cfg, &random_flat(&layout, 3), true);
+    let stdout = ok(&launcher(
+        d.path(),
+        &[
+            "eval",
+            "--checkpoint",
+            ".",
+            "--scenarios",
+            "set/scenarios.toml",
+            "--repeats",
+            "2",
+            "--out",
+            "out",
+        ],
+        T,
+    ));
+    let lines: Vec<serde_json::Value> =
+        std::fs::read_to_string(d.path().join("out/scenarios-scenarios.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+    assert_eq!(lines.len(), 3 * 2 * 2, "3 tasks x 2 repeats x 2 agents");
+    for l in &lines {
+        assert!(
+            ["reached", "collided", "timed_out"].contains(&l["outcome"].as_str().unwrap()),
+            "{l}"
+        );
+        assert!(
+            l["shortest_path_length"].as_f64().unwrap() >= 6.0 - 0.05,
+            "{l}"
+        );
+        assert!(l["time_s"].as_f64().unwrap() <= 60.0 + 0.1, "{l}");
+    }
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("out/scenarios-scenarios.json")).unwrap(),
+    )
+    .unwrap();
+    let s = report["summaries"].as_array().unwrap();
+    assert_eq!(s[0]["agent"], "policy");
+    assert_eq!(s[1]["agent"], "pure_pursuit");
+    for a in s {
+        assert_eq!(a["episodes"].as_u64(), Some(6));
+        let sum: f64 = ["success", "collision", "timeout"]
+            .iter()
+            .map(|k| a[*k]["rate"].as_f64().unwrap())
+            .sum();
+        assert!((sum - 1.0).abs() < 1e-9, "{a}");
+        assert!(a["success"]["low"].as_f64().unwrap() <= a["success"]["rate"].as_f64().unwrap());
+    }
+    // The baseline follows a planned path through a sparse field: it reaches most goals.
+    assert!(s[1]["success"]["rate"].as_f64().unwrap() >= 0.5, "{}", s[1]);
+    assert!(stdout.contains("SCENARIOS agent=pure_pursuit"), "{stdout}");
+    eprintln!("{stdout}");
+    // A bad scenario file is refused by name, exit 2.
+    std::fs::write(d.path().join("bad.toml"), "[[task]]\nworld = \"set/world_0000.toml\"\nstart = [0.0, -3.0, 90.0]\ngoal = [0.0, 3.0]\ngoal_radius = -1.0\n").unwrap();
+    let o = launcher(
+        d.path(),
+        &["eval", "--checkpoint", ".", "--scenarios", "bad.toml"],
+        T,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let e = fails(&o);
+    assert!(
+        e.contains("bad.toml") && e.contains("task 0 (goal_radius)"),
+        "{e}"
+    );
+}

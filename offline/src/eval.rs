@@ -382,3 +382,152 @@ mod tests {
         }
     }
 }
+
+/// Options of [`eval_scenarios`].
+#[derive(Debug, Clone)]
+pub struct ScenarioArgs {
+    /// Checkpoint or run directory.
+    pub checkpoint: PathBuf,
+    /// Run config override (default: the run directory's config.toml).
+    pub config: Option<PathBuf>,
+    /// The scenario file (`navfleet_core::sim::scenario`).
+    pub scenarios: PathBuf,
+    /// Episodes per task and agent.
+    pub repeats: u32,
+    /// Env seed (default: derived from the run's seed); repeat r of task i uses a seed derived
+    /// from it, the same for the policy and the baseline.
+    pub seed: Option<u64>,
+    /// Output directory (default: the checkpoint directory).
+    pub out: Option<PathBuf>,
+}
+
+/// What `eval_scenarios` wrote: both agents' summaries and the files.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScenarioReport {
+    /// The checkpoint evaluated.
+    pub checkpoint: String,
+    /// The scenario file.
+    pub scenarios: String,
+    /// Tasks in it.
+    pub tasks: usize,
+    /// Episodes per task and agent.
+    pub repeats: u32,
+    /// The root seed.
+    pub seed: u64,
+    /// The checkpoint's greedy policy, then the classical baseline (pure pursuit of the A* path).
+    pub summaries: Vec<navfleet_core::sim::scenario::Summary>,
+}
+
+/// Runs every task of the scenario file `repeats` times with the checkpoint's greedy policy and
+/// with the baseline; writes `scenarios-<stem>.jsonl` (one line per episode) and
+/// `scenarios-<stem>.json` (the summaries) into the output directory.
+pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)> {
+    use navfleet_core::sim::scenario::{self, Episode};
+    if a.repeats == 0 || a.repeats > 10_000 {
+        bail!("--repeats {}: must be 1..=10000", a.repeats);
+    }
+    let ck = load_checkpoint(&a.checkpoint, a.config.as_deref())?;
+    let policy = Policy::from_flat(&ck.layout, &ck.flat)
+        .with_context(|| format!("building the policy from {}", ck.dir.display()))?;
+    let tasks = scenario::load(&a.scenarios, &ck.config.env)?;
+    let seed = a.seed.unwrap_or_else(|| {
+        navfleet_core::seed::derive_seed(
+            ck.config.run.seed,
+            navfleet_core::seed::stream::OFFLINE_EVAL,
+        )
+    });
+    let mut episodes: Vec<Episode> = Vec::new();
+    for t in &tasks {
+        if t.env.obs_dim() != policy.layout().obs_dim
+            || t.env.num_actions() as usize != policy.layout().n_actions
+        {
+            bail!(
+                "{}: task {}: its world's observation/action sizes ({} / {}) do not fit the network ({} / {})",
+                a.scenarios.display(),
+                t.index,
+                t.env.obs_dim(),
+                t.env.num_actions(),
+                policy.layout().obs_dim,
+                policy.layout().n_actions
+            );
+        }
+        for r in 0..a.repeats {
+            let s = navfleet_core::seed::derive_seed(seed, (t.index as u64) << 20 | u64::from(r));
+            let mut err: Option<anyhow::Error> = None;
+            let mut step = 0u64;
+            let mut act = |e: &Env| {
+                step += 1;
+                greedy_action(&policy, e.observation(), step).unwrap_or_else(|x| {
+                    err.get_or_insert(x);
+                    0
+                })
+            };
+            let ep = scenario::run(t, "policy", r, s, &mut act)?;
+            if let Some(e) = err {
+                return Err(e.context(format!("task {}: the policy's forward pass", t.index)));
+            }
+            episodes.push(ep);
+            let path = t.pursuit.clone();
+            episodes.push(scenario::run(t, "pure_pursuit", r, s, &mut |e| {
+                scenario::pure_pursuit(e, &path)
+            })?);
+        }
+    }
+    let report = ScenarioReport {
+        checkpoint: ck.dir.display().to_string(),
+        scenarios: a.scenarios.display().to_string(),
+        tasks: tasks.len(),
+        repeats: a.repeats,
+        seed,
+        summaries: vec![
+            scenario::summarize("policy", &episodes),
+            scenario::summarize("pure_pursuit", &episodes),
+        ],
+    };
+    let out_dir = a.out.clone().unwrap_or_else(|| ck.dir.clone());
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let stem = a
+        .scenarios
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scenarios".into());
+    let lines: String = episodes
+        .iter()
+        .map(|e| serde_json::to_string(e).map(|l| l + "\n"))
+        .collect::<std::result::Result<_, _>>()?;
+    let jsonl = out_dir.join(format!("scenarios-{stem}.jsonl"));
+    crate::write_atomic(&jsonl, lines.as_bytes())?;
+    let json = out_dir.join(format!("scenarios-{stem}.json"));
+    crate::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    Ok((report, vec![jsonl, json]))
+}
+
+impl ScenarioReport {
+    /// One line per agent: success, collision, timeout (95% intervals), SPL, mean time.
+    pub fn lines(&self) -> Vec<String> {
+        let pct = |r: &navfleet_core::sim::scenario::Rate| {
+            format!(
+                "{:.1}% [{:.1}, {:.1}]",
+                100.0 * r.rate,
+                100.0 * r.low,
+                100.0 * r.high
+            )
+        };
+        self.summaries
+            .iter()
+            .map(|s| {
+                format!(
+                    "SCENARIOS agent={} episodes={} success={} collision={} timeout={} spl={:.3} mean_success_time_s={}",
+                    s.agent,
+                    s.episodes,
+                    pct(&s.success),
+                    pct(&s.collision),
+                    pct(&s.timeout),
+                    s.spl,
+                    s.mean_success_time_s
+                        .map_or("-".to_string(), |t| format!("{t:.2}"))
+                )
+            })
+            .collect()
+    }
+}

@@ -61,6 +61,7 @@ pub mod map;
 pub mod plan;
 pub(crate) mod reward;
 pub(crate) mod robot;
+pub mod scenario;
 pub mod set;
 pub mod vec_env;
 pub mod world;

@@ -582,7 +582,7 @@ impl World {
 
     /// True when a disc of `radius` at (x, y) is inside the boundary and touches no collider
     /// (walls, obstacles, movers). Exact (parry's ball-vs-shape intersection test).
-    pub(crate) fn is_clear(&self, x: f64, y: f64, radius: f64) -> bool {
+    pub fn is_clear(&self, x: f64, y: f64, radius: f64) -> bool {
         self.cfg.boundary.contains(x, y, radius)
             && !self.map_overlaps(x, y, radius)
             && !self.overlaps_colliders(x, y, radius as f32)

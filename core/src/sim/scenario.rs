@@ -1,0 +1,579 @@
+//! Scenario evaluation: fixed tasks (a world, a start pose, a goal, a goal radius and a time
+//! limit), each run by a controller (a policy, or the classical baseline here), scored as
+//! navigation benchmarks score: success, collision and timeout rates with 95% intervals, time,
+//! path length against the shortest footprint-feasible path, and SPL.
+//!
+//! A scenario file is TOML:
+//!
+//! ```toml
+//! [[task]]
+//! name = "office, door to door"      # optional
+//! world = "worlds/office_map.toml"   # an env fragment file, relative to this file: its [world]
+//! start = [-3.0, -2.0, 90.0]         # x m, y m, heading degrees
+//! goal = [3.0, 2.0]                  # m
+//! goal_radius = 0.3                  # m (default 0.3)
+//! time_limit_s = 60.0                # s (default 60)
+//! ```
+//!
+//! The classical baseline is **pure pursuit of the A\* path** (`sim::plan`): it knows the map
+//! (the planner sees the whole world), so it is an upper-bound reference rather than a mapless
+//! competitor. Its path keeps 0.15 m more clearance than the robot needs (where there is room),
+//! and at every action it aims at the point 0.4 m further along the path than the
+//! robot's nearest point on it, and takes the action after which the robot heads most directly
+//! at it (the unicycle's turn rate; the holonomic robot's direction).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::config::world::prepare_world_layer;
+use super::config::{EnvConfig, RobotModel, WorldConfig};
+use super::plan::{FreeGrid, GridPath};
+use super::{Env, RobotPose, SimError};
+
+/// Most tasks of one scenario file.
+pub const MAX_TASKS: usize = 100_000;
+
+/// One task as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Task {
+    /// A label for reports (default: the task's index).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// An env fragment file whose `[world]` is the task's world, relative to the scenario file.
+    pub world: String,
+    /// Start: x m, y m, heading degrees.
+    pub start: [f32; 3],
+    /// Goal: x m, y m.
+    pub goal: [f32; 2],
+    /// The goal is reached within this distance of the robot's centre, m.
+    #[serde(default = "default_goal_radius")]
+    pub goal_radius: f32,
+    /// Seconds before the task counts as timed out.
+    #[serde(default = "default_time_limit")]
+    pub time_limit_s: f32,
+}
+
+fn default_goal_radius() -> f32 {
+    0.3
+}
+fn default_time_limit() -> f32 {
+    60.0
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    task: Vec<Task>,
+}
+
+/// A task ready to run: its env config (the run's, with the task's world) and the shortest
+/// feasible path from its start to its goal.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    /// Index in the file.
+    pub index: usize,
+    /// The task as written.
+    pub task: Task,
+    /// The world file, resolved.
+    pub world_file: PathBuf,
+    /// The env to run it in.
+    pub env: EnvConfig,
+    /// The shortest footprint-feasible path (5 cm configuration-space grid).
+    pub shortest: GridPath,
+    /// The path the baseline follows: planned for the robot's radius plus
+    /// [`PURSUIT_MARGIN_M`] (where that leaves a path; else the shortest), so that the corners
+    /// a pursuit cuts are clear.
+    pub pursuit: GridPath,
+}
+
+/// Extra clearance of the baseline's path, m (a pursuit 0.4 m ahead cuts a right-angle corner by
+/// about 0.12 m).
+pub const PURSUIT_MARGIN_M: f64 = 0.15;
+
+/// Why a scenario file cannot be run. Every message names the file, and the task by index.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The file could not be read or parsed.
+    #[error("scenarios {}: {reason}", file.display())]
+    File {
+        /// The scenario file.
+        file: PathBuf,
+        /// What went wrong (the parser names the key).
+        reason: String,
+    },
+    /// One task is invalid.
+    #[error("scenarios {}: task {index} ({key}): {reason}", file.display())]
+    Task {
+        /// The scenario file.
+        file: PathBuf,
+        /// The task's index.
+        index: usize,
+        /// The offending key.
+        key: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// Reads `file` and prepares every task over `base` (the run's env config: its robot, LiDAR and
+/// observation; the task's world replaces its world).
+pub fn load(file: &Path, base: &EnvConfig) -> Result<Vec<Loaded>, ScenarioError> {
+    let bad_file = |reason: String| ScenarioError::File {
+        file: file.to_path_buf(),
+        reason,
+    };
+    let text = std::fs::read_to_string(file).map_err(|e| bad_file(e.to_string()))?;
+    let parsed: ScenarioFile = toml::from_str(&text).map_err(|e| bad_file(e.to_string()))?;
+    if parsed.task.is_empty() || parsed.task.len() > MAX_TASKS {
+        return Err(bad_file(format!(
+            "{} tasks: must be 1..={MAX_TASKS} ([[task]] tables)",
+            parsed.task.len()
+        )));
+    }
+    let dir = file.parent().unwrap_or(Path::new("."));
+    let mut out = Vec::new();
+    for (index, task) in parsed.task.into_iter().enumerate() {
+        let bad = |key: &'static str, reason: String| ScenarioError::Task {
+            file: file.to_path_buf(),
+            index,
+            key,
+            reason,
+        };
+        if !(task.goal_radius.is_finite() && task.goal_radius > 0.0 && task.goal_radius <= 10.0) {
+            return Err(bad(
+                "goal_radius",
+                format!("{}: must be in (0, 10] m", task.goal_radius),
+            ));
+        }
+        if !(task.time_limit_s.is_finite()
+            && task.time_limit_s > 0.0
+            && task.time_limit_s <= 3600.0)
+        {
+            return Err(bad(
+                "time_limit_s",
+                format!("{}: must be in (0, 3600] s", task.time_limit_s),
+            ));
+        }
+        if task.start.iter().chain(&task.goal).any(|v| !v.is_finite()) {
+            return Err(bad("start", "start and goal must be finite".into()));
+        }
+        let world_file = dir.join(&task.world);
+        let world = read_world(&world_file).map_err(|r| bad("world", r))?;
+        let mut env = base.clone();
+        env.world = WorldConfig {
+            random_obstacles: base.world.random_obstacles.clone(),
+            movers: base.world.movers.clone(),
+            ..world
+        };
+        env.robot.start = super::StartConfig::Fixed {
+            x: task.start[0],
+            y: task.start[1],
+            heading_deg: Some(task.start[2]),
+        };
+        env.episode.reach_distance = task.goal_radius;
+        let e = Env::new(&env, 0).map_err(|e| bad("start", e.to_string()))?;
+        let radius = env.robot.radius as f64;
+        let goal = [task.goal[0] as f64, task.goal[1] as f64];
+        if !e.world().is_clear(goal[0], goal[1], radius) {
+            return Err(bad(
+                "goal",
+                format!("{goal:?}: the robot does not fit there"),
+            ));
+        }
+        let grid = FreeGrid::of(e.world(), radius, 0.05)
+            .ok_or_else(|| bad("world", "too large to plan on a 5 cm grid".into()))?;
+        let start = [task.start[0] as f64, task.start[1] as f64];
+        let shortest = grid.shortest_path(start, goal).ok_or_else(|| {
+            bad(
+                "goal",
+                format!("no path for the robot from {start:?} to {goal:?}"),
+            )
+        })?;
+        let pursuit = FreeGrid::of(e.world(), radius + PURSUIT_MARGIN_M, 0.05)
+            .and_then(|g| g.shortest_path(start, goal))
+            .unwrap_or_else(|| shortest.clone());
+        out.push(Loaded {
+            index,
+            task,
+            world_file,
+            env,
+            shortest,
+            pursuit,
+        });
+    }
+    Ok(out)
+}
+
+/// The `[world]` of an env fragment file (map and set paths resolved from its folder).
+fn read_world(path: &Path) -> Result<WorldConfig, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut table: toml::Table =
+        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut w = match table.remove("world") {
+        Some(toml::Value::Table(w)) => w,
+        _ => return Err(format!("{}: no [world] table", path.display())),
+    };
+    prepare_world_layer(&mut w, path.parent());
+    if w.contains_key("set") {
+        return Err(format!(
+            "{}: a task's world is one world, not a set",
+            path.display()
+        ));
+    }
+    toml::Value::Table(w)
+        .try_into()
+        .map_err(|e: toml::de::Error| format!("{}: {}", path.display(), e.message()))
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Within the goal radius.
+    Reached,
+    /// Touched an obstacle, a mover or the boundary.
+    Collided,
+    /// The time limit passed (or the physics gave a non-finite state).
+    TimedOut,
+}
+
+/// One episode of one task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    /// The task's index in the file.
+    pub task: usize,
+    /// The task's name (or its index).
+    pub name: String,
+    /// Which controller drove ("policy" or "pure_pursuit").
+    pub agent: String,
+    /// Repeat number (0-based).
+    pub repeat: u32,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Time until the end, s.
+    pub time_s: f64,
+    /// Distance the robot travelled, m.
+    pub path_length: f64,
+    /// The shortest footprint-feasible path's length, m.
+    pub shortest_path_length: f64,
+}
+
+/// Runs one task once: `controller` picks an action from the env at every step.
+pub fn run(
+    t: &Loaded,
+    agent: &str,
+    repeat: u32,
+    seed: u64,
+    controller: &mut dyn FnMut(&Env) -> u32,
+) -> Result<Episode, SimError> {
+    let mut env_cfg = t.env.clone();
+    let steps = (t.task.time_limit_s / env_cfg.robot.action_dt)
+        .ceil()
+        .max(1.0) as u32;
+    env_cfg.episode.max_steps = steps.saturating_add(1);
+    let mut env = Env::new(&env_cfg, seed)?;
+    env.set_robot_pose(RobotPose {
+        x: t.task.start[0] as f64,
+        y: t.task.start[1] as f64,
+        theta: (t.task.start[2] as f64).to_radians(),
+    });
+    let goal = [t.task.goal[0] as f64, t.task.goal[1] as f64];
+    env.set_target(goal);
+    let r = t.task.goal_radius as f64;
+    let (mut travelled, mut outcome, mut taken) = (0.0, Outcome::TimedOut, 0);
+    for step in 1..=steps {
+        let before = env.robot_pose();
+        let action = controller(&env);
+        let info = env.step(action)?;
+        let p = env.robot_pose();
+        travelled += (p.x - before.x).hypot(p.y - before.y);
+        taken = step;
+        if info.collided {
+            outcome = Outcome::Collided;
+            break;
+        }
+        if info.reached || (p.x - goal[0]).hypot(p.y - goal[1]) <= r {
+            outcome = Outcome::Reached;
+            break;
+        }
+        if info.terminated || info.truncated {
+            break;
+        }
+    }
+    Ok(Episode {
+        task: t.index,
+        name: t.task.name.clone().unwrap_or_else(|| t.index.to_string()),
+        agent: agent.to_string(),
+        repeat,
+        outcome,
+        time_s: taken as f64 * env_cfg.robot.action_dt as f64,
+        path_length: travelled,
+        shortest_path_length: t.shortest.length,
+    })
+}
+
+/// Pure pursuit of `path` (see the module's doc): the action for `env`'s robot now.
+pub fn pure_pursuit(env: &Env, path: &GridPath) -> u32 {
+    let p = env.robot_pose();
+    let target = lookahead(&path.points, [p.x, p.y], LOOKAHEAD_M);
+    let cfg = env.config();
+    let dt = cfg.robot.action_dt as f64;
+    match &cfg.robot.model {
+        // The turn rate after whose action the robot heads most directly at the look-ahead
+        // point (the pursuit arc, quantised to the robot's discrete turn rates: rounding the
+        // arc's curvature to the nearest rate would drive straight on gentle curves for ever).
+        RobotModel::Unicycle {
+            speed,
+            angular_speeds,
+        } => {
+            let v = *speed as f64;
+            let err = |w: f64| {
+                let th = p.theta + w * dt;
+                let mid = p.theta + 0.5 * w * dt;
+                let (x, y) = (p.x + v * dt * mid.cos(), p.y + v * dt * mid.sin());
+                let a = (target[1] - y).atan2(target[0] - x) - th;
+                (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+            };
+            (0..angular_speeds.len())
+                .min_by(|&a, &b| {
+                    err(angular_speeds[a] as f64)
+                        .abs()
+                        .total_cmp(&err(angular_speeds[b] as f64).abs())
+                })
+                .unwrap_or(0) as u32
+        }
+        // Up, down, left, right: the one most along the look-ahead direction.
+        RobotModel::Holonomic { .. } => {
+            let (dx, dy) = (target[0] - p.x, target[1] - p.y);
+            [(0.0, 1.0), (0.0, -1.0), (-1.0, 0.0), (1.0, 0.0)]
+                .iter()
+                .enumerate()
+                .max_by(|a, b| (a.1 .0 * dx + a.1 .1 * dy).total_cmp(&(b.1 .0 * dx + b.1 .1 * dy)))
+                .map_or(0, |(i, _)| i as u32)
+        }
+    }
+}
+
+/// How far ahead along the path the baseline aims, m.
+const LOOKAHEAD_M: f64 = 0.4;
+
+/// The point `ahead` metres along the polyline `pts` beyond the point of it nearest to `p`
+/// (the last point if the path ends sooner).
+fn lookahead(pts: &[[f64; 2]], p: [f64; 2], ahead: f64) -> [f64; 2] {
+    let mut best = (f64::INFINITY, 0usize, 0.0f64);
+    for (k, w) in pts.windows(2).enumerate() {
+        let (ex, ey) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
+        let len2 = ex * ex + ey * ey;
+        let s = if len2 > 0.0 {
+            (((p[0] - w[0][0]) * ex + (p[1] - w[0][1]) * ey) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let d = (w[0][0] + s * ex - p[0]).hypot(w[0][1] + s * ey - p[1]);
+        if d < best.0 {
+            best = (d, k, s);
+        }
+    }
+    let (_, mut k, s) = best;
+    let Some(w) = pts.get(k..k + 2) else {
+        return pts[pts.len() - 1];
+    };
+    let mut from = [
+        w[0][0] + s * (w[1][0] - w[0][0]),
+        w[0][1] + s * (w[1][1] - w[0][1]),
+    ];
+    let mut left = ahead;
+    while k + 1 < pts.len() {
+        let to = pts[k + 1];
+        let seg = (to[0] - from[0]).hypot(to[1] - from[1]);
+        if seg >= left && seg > 0.0 {
+            let f = left / seg;
+            return [
+                from[0] + f * (to[0] - from[0]),
+                from[1] + f * (to[1] - from[1]),
+            ];
+        }
+        left -= seg;
+        from = to;
+        k += 1;
+    }
+    pts[pts.len() - 1]
+}
+
+/// A rate with its Wilson 95% interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Rate {
+    /// k / n.
+    pub rate: f64,
+    /// Lower end of the 95% interval.
+    pub low: f64,
+    /// Upper end.
+    pub high: f64,
+}
+
+/// The Wilson score interval of k successes in n trials, 95%.
+pub fn wilson(k: usize, n: usize) -> Rate {
+    if n == 0 {
+        return Rate {
+            rate: 0.0,
+            low: 0.0,
+            high: 1.0,
+        };
+    }
+    let (k, n, z) = (k as f64, n as f64, 1.959_964);
+    let p = k / n;
+    let d = 1.0 + z * z / n;
+    let c = (p + z * z / (2.0 * n)) / d;
+    let h = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / d;
+    Rate {
+        rate: p,
+        low: (c - h).max(0.0),
+        high: (c + h).min(1.0),
+    }
+}
+
+/// One agent's results over every episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Which controller.
+    pub agent: String,
+    /// Episodes.
+    pub episodes: usize,
+    /// Reached.
+    pub success: Rate,
+    /// Collided.
+    pub collision: Rate,
+    /// Timed out.
+    pub timeout: Rate,
+    /// Mean time of the successful episodes, s (null without any).
+    pub mean_success_time_s: Option<f64>,
+    /// Success weighted by path length (Anderson et al. 2018): mean of S_i l_i / max(p_i, l_i).
+    pub spl: f64,
+}
+
+/// The summary of `episodes` of `agent`.
+pub fn summarize(agent: &str, episodes: &[Episode]) -> Summary {
+    let mine: Vec<&Episode> = episodes.iter().filter(|e| e.agent == agent).collect();
+    let n = mine.len();
+    let count = |o: Outcome| mine.iter().filter(|e| e.outcome == o).count();
+    let ok: Vec<&&Episode> = mine
+        .iter()
+        .filter(|e| e.outcome == Outcome::Reached)
+        .collect();
+    let spl = if n == 0 {
+        0.0
+    } else {
+        ok.iter()
+            .map(|e| e.shortest_path_length / e.path_length.max(e.shortest_path_length).max(1e-9))
+            // From +0.0: an empty float `sum` is -0.0, which prints as "-0.000".
+            .fold(0.0, |a, b| a + b)
+            / n as f64
+    };
+    Summary {
+        agent: agent.to_string(),
+        episodes: n,
+        success: wilson(ok.len(), n),
+        collision: wilson(count(Outcome::Collided), n),
+        timeout: wilson(count(Outcome::TimedOut), n),
+        mean_success_time_s: (!ok.is_empty())
+            .then(|| ok.iter().map(|e| e.time_s).sum::<f64>() / ok.len() as f64),
+        spl,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("navfleet-scen-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    const ROOM: &str = "[world]\nboundary = { kind = \"rect\", width = 6.0, height = 4.0 }\nobstacles = [ { x = 0.0, y = -0.5, shape = { kind = \"rect\", half_width = 0.1, half_height = 1.5 } } ]\n";
+
+    #[test]
+    fn wilson_intervals_are_the_textbook_ones() {
+        let r = wilson(8, 10);
+        assert!(
+            (r.low - 0.4902).abs() < 1e-3 && (r.high - 0.9433).abs() < 1e-3,
+            "{r:?}"
+        );
+        let r = wilson(0, 20);
+        assert_eq!(r.low, 0.0);
+        assert!((r.high - 0.1611).abs() < 1e-3, "{r:?}");
+    }
+
+    #[test]
+    fn the_baseline_reaches_around_a_wall_and_the_scores_add_up() {
+        let d = tmp("pursuit");
+        std::fs::write(d.join("room.toml"), ROOM).unwrap();
+        std::fs::write(
+            d.join("s.toml"),
+            "[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n\n\
+             [[task]]\nname = \"short\"\nworld = \"room.toml\"\nstart = [-2.0, 1.0, 90.0]\ngoal = [-2.0, -1.0]\ntime_limit_s = 1.0\n",
+        )
+        .unwrap();
+        let tasks = load(&d.join("s.toml"), &EnvConfig::default()).unwrap();
+        assert_eq!(tasks.len(), 2);
+        // Around the wall's top: longer than the straight 4 m.
+        assert!(
+            tasks[0].shortest.length > 4.5,
+            "{}",
+            tasks[0].shortest.length
+        );
+        let mut eps = Vec::new();
+        for t in &tasks {
+            let path = t.pursuit.clone();
+            eps.push(run(t, "pure_pursuit", 0, 1, &mut |e| pure_pursuit(e, &path)).unwrap());
+        }
+        assert_eq!(eps[0].outcome, Outcome::Reached, "{:?}", eps[0]);
+        // It stops within the goal radius (0.3 m), so it can be that much shorter than the
+        // shortest path to the goal itself, never more.
+        assert!(
+            eps[0].path_length >= eps[0].shortest_path_length - 0.35,
+            "{:?}",
+            eps[0]
+        );
+        // 1 s at 0.5 m/s cannot cover 2 m.
+        assert_eq!(eps[1].outcome, Outcome::TimedOut, "{:?}", eps[1]);
+        assert_eq!(eps[1].name, "short");
+        let s = summarize("pure_pursuit", &eps);
+        assert_eq!(s.episodes, 2);
+        assert_eq!(s.success.rate, 0.5);
+        assert_eq!(s.timeout.rate, 0.5);
+        let spl =
+            0.5 * eps[0].shortest_path_length / eps[0].path_length.max(eps[0].shortest_path_length);
+        assert!((s.spl - spl).abs() < 1e-12);
+        // A controller that drives straight into the wall collides.
+        let e = run(&tasks[0], "policy", 0, 1, &mut |_| 2).unwrap();
+        assert_eq!(e.outcome, Outcome::Collided, "{e:?}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn bad_tasks_are_errors_naming_the_file_the_task_and_the_key() {
+        let d = tmp("bad");
+        std::fs::write(d.join("room.toml"), ROOM).unwrap();
+        let f = d.join("s.toml");
+        for (body, expect) in [
+            ("[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\ngoal_radius = 0.0\n", "task 0 (goal_radius)"),
+            ("[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\ntime_limit_s = -1.0\n", "task 0 (time_limit_s)"),
+            ("[[task]]\nworld = \"nope.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n", "task 0 (world)"),
+            ("[[task]]\nworld = \"room.toml\"\nstart = [0.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n", "task 0 (start)"),
+            ("[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [0.0, -1.0]\n", "task 0 (goal)"),
+            ("[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\nspeed = 3\n", "unknown field `speed`"),
+            ("", "missing field `task`"),
+        ] {
+            std::fs::write(&f, body).unwrap();
+            let e = load(&f, &EnvConfig::default()).unwrap_err().to_string();
+            assert!(e.contains("s.toml") && e.contains(expect), "{expect}: {e}");
+        }
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
