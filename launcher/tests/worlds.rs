@@ -215,3 +215,45 @@ fn eval_scenarios_scores_the_policy_and_the_baseline_on_the_same_tasks() {
         "{e}"
     );
 }
+
+/// `launcher render` draws a map's blocked cells: the office map shows far more ink than an
+/// all-free map of the same extent (whose only ink is its frame, robot, rays and target).
+#[test]
+fn render_draws_the_maps_cells() {
+    let d = TempDir::new("worlds-render");
+    let office = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/worlds/office_map.toml"
+    );
+    ok(&launcher(
+        d.path(),
+        &["render", "--env", office, "--out", "office.png"],
+        T,
+    ));
+    // The same extent, every cell free.
+    navfleet_core::sim::map::write_map(
+        &d.path().join("empty.yaml"),
+        160,
+        120,
+        0.05,
+        [-4.0, -3.0],
+        &vec![false; 160 * 120],
+    )
+    .unwrap();
+    std::fs::write(
+        d.path().join("empty.toml"),
+        "[world]\nmap = \"empty.yaml\"\n\n[robot]\nstart = { kind = \"uniform\", clearance = 0.3 }\n",
+    )
+    .unwrap();
+    ok(&launcher(
+        d.path(),
+        &["render", "--env", "empty.toml", "--out", "empty.png"],
+        T,
+    ));
+    let (_, _, ink_office) = decode_png(&d.path().join("office.png"));
+    let (_, _, ink_empty) = decode_png(&d.path().join("empty.png"));
+    assert!(
+        ink_office > ink_empty + 20_000,
+        "office {ink_office} vs empty {ink_empty} non-white pixels"
+    );
+}

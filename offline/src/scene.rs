@@ -14,7 +14,7 @@ pub(crate) struct Rgb(pub(crate) u8, pub(crate) u8, pub(crate) u8);
 pub(crate) struct WorldView {
     /// The boundary.
     pub(crate) boundary: BoundaryConfig,
-    /// Fixed obstacles.
+    /// Fixed obstacles (a map's blocked cells first, as merged rectangles).
     pub(crate) obstacles: Vec<ObstacleView>,
     /// Movers at their poses.
     pub(crate) movers: Vec<ObstacleView>,
@@ -25,9 +25,30 @@ pub(crate) struct WorldView {
 impl WorldView {
     /// Snapshot of `env`'s world.
     pub(crate) fn of(env: &Env) -> Self {
+        // A map's blocked cells are drawn as the obstacles they are: its merged rectangles.
+        let mut obstacles: Vec<ObstacleView> = env
+            .world()
+            .map()
+            .map(|m| {
+                m.rectangles()
+                    .iter()
+                    .map(|&(x, y, hx, hy)| ObstacleView {
+                        shape: ShapeConfig::Rect {
+                            half_width: hx as f32,
+                            half_height: hy as f32,
+                        },
+                        x: x as f32,
+                        y: y as f32,
+                        angle: 0.0,
+                        moving: false,
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        obstacles.extend_from_slice(env.obstacles());
         Self {
             boundary: env.world().boundary().clone(),
-            obstacles: env.obstacles().to_vec(),
+            obstacles,
             movers: env.movers(),
             map_bounds: env.world().map().map(|m| m.bounds()),
         }

@@ -1,6 +1,6 @@
-//! World sets (`[env.world] set = "DIR"`): every `*.toml` in a folder (as `launcher worlds
-//! generate` writes them) is one world, and each episode draws one uniformly from the env's
-//! own random stream.
+//! World sets (`[env.world] set = "DIR"`): the worlds a generated set's `index.json` lists (as
+//! `launcher worlds generate` writes them), or in a folder without an index every `*.toml`, are
+//! the members, and each episode draws one uniformly from the env's own random stream.
 //!
 //! A member contributes its `[world]` table's `map`, `boundary` and `obstacles` (its other
 //! sections, such as a generated world's `[robot] start`, are ignored in a set); the run's own
@@ -64,17 +64,42 @@ pub enum SetError {
     },
 }
 
-/// The `*.toml` files of `dir`, sorted by name.
+/// The members of `dir`: the files its `index.json` lists (a generated set's index: its
+/// `worlds[].file`), or without an index every `*.toml` in it, sorted by name.
 fn members_of(dir: &Path) -> Result<Vec<PathBuf>, SetError> {
-    let rd = std::fs::read_dir(dir).map_err(|source| SetError::Dir {
-        dir: dir.to_path_buf(),
-        source,
-    })?;
-    let mut files: Vec<PathBuf> = rd
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        .collect();
-    files.sort();
+    let index = dir.join("index.json");
+    let files: Vec<PathBuf> = if index.exists() {
+        let bad = |reason: String| SetError::Size {
+            dir: dir.to_path_buf(),
+            reason: format!("index.json: {reason}"),
+        };
+        let text = std::fs::read_to_string(&index).map_err(|e| bad(e.to_string()))?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let worlds = v["worlds"]
+            .as_array()
+            .ok_or_else(|| bad("no \"worlds\" list".into()))?;
+        worlds
+            .iter()
+            .map(|w| {
+                w["file"]
+                    .as_str()
+                    .filter(|f| !f.contains('/') && !f.contains('\\') && f.ends_with(".toml"))
+                    .map(|f| dir.join(f))
+                    .ok_or_else(|| bad(format!("{w}: \"file\" must name a .toml in the folder")))
+            })
+            .collect::<Result<_, _>>()?
+    } else {
+        let rd = std::fs::read_dir(dir).map_err(|source| SetError::Dir {
+            dir: dir.to_path_buf(),
+            source,
+        })?;
+        let mut files: Vec<PathBuf> = rd
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        files.sort();
+        files
+    };
     if files.is_empty() {
         return Err(SetError::Size {
             dir: dir.to_path_buf(),
