@@ -5,7 +5,8 @@
 //! uses), then the world, then the LiDAR spec, then `set` overrides (`env.lidar.max_range=5`, the
 //! launcher's `--set` syntax), then validation. A world or LiDAR is a preset name (the files of
 //! `configs/worlds/` and `configs/lidar/`, embedded so an installed wheel needs no checkout) or a
-//! path to a fragment file. Decision: a world replaces the config's `[env.world]` table as a
+//! path to a fragment file; a world may also be a map YAML or a world set's folder, named
+//! directly (a world of it alone, with uniform starts). Decision: a world replaces the config's `[env.world]` table as a
 //! whole and layers the fragment's other tables (robot, reward, episode) key by key, and a LiDAR
 //! spec replaces `[env.lidar]` as a whole. Key-by-key merging of two worlds would mix them (a
 //! circular boundary with a rectangle's width, the previous world's obstacles), and `launcher
@@ -86,6 +87,22 @@ fn fragment(
         return Ok((format!("{what} preset {name:?}"), text.to_string()));
     }
     let p = Path::new(value);
+    // A map YAML or a world set's folder, named directly: a world of it alone, with starts drawn
+    // from its free space (a fixed start at the origin may sit in a wall).
+    let is_map = p.is_file()
+        && p.extension()
+            .is_some_and(|x| x.eq_ignore_ascii_case("yaml") || x.eq_ignore_ascii_case("yml"));
+    if what == "world" && (is_map || p.is_dir()) {
+        let abs = std::fs::canonicalize(p)
+            .map_err(|e| anyhow::anyhow!("{what}={value:?}: {e}"))?
+            .display()
+            .to_string();
+        let key = if is_map { "map" } else { "set" };
+        let text = format!(
+            "[world]\n{key} = {abs:?}\n\n[robot.start]\nkind = \"uniform\"\n{START_CLEARANCE}"
+        );
+        return Ok((format!("{what} {key} {abs}"), text));
+    }
     if p.is_file() {
         let text = std::fs::read_to_string(p)
             .map_err(|e| anyhow::anyhow!("{what}={value:?}: reading {}: {e}", p.display()))?;
@@ -96,6 +113,10 @@ fn fragment(
         names.join(", ")
     )
 }
+
+/// The start clearance of a world given as a bare map or set: a marker `apply_fragment`
+/// replaces with the robot's radius plus 0.15 m.
+const START_CLEARANCE: &str = "# clearance: robot radius + 0.15 m\n";
 
 /// Lays `text` (a fragment of `[env]`) over `cfg`'s env, replacing the whole `replace` table
 /// when the fragment has one.
@@ -112,8 +133,22 @@ fn apply_fragment(
         .get_mut("env")
         .and_then(toml::Value::as_table_mut)
         .ok_or_else(|| anyhow::anyhow!("the resolved config has no [env] table"))?;
-    if let Some(t) = frag.remove(replace) {
+    if let Some(mut t) = frag.remove(replace) {
+        // A world file names its map or set relative to itself.
+        if let (Some(w), true) = (t.as_table_mut(), Path::new(origin).is_file()) {
+            navfleet_core::sim::config::world::prepare_world_layer(w, Path::new(origin).parent());
+        }
         env.insert(replace.to_string(), t);
+    }
+    if text.contains(START_CLEARANCE) {
+        let r = cfg.env.robot.radius as f64;
+        if let Some(s) = frag
+            .get_mut("robot")
+            .and_then(|r| r.get_mut("start"))
+            .and_then(toml::Value::as_table_mut)
+        {
+            s.insert("clearance".into(), toml::Value::Float(r + 0.15));
+        }
     }
     layer(env, frag);
     let merged = toml::to_string(&root)?;
@@ -164,6 +199,9 @@ pub(crate) fn resolve_config(
     }
     cfg.apply_overrides(sets)?;
     cfg.validate()?;
+    // Builds one env, as the launcher does: a map or set that cannot load, or a world the robot
+    // cannot start in, is an error here, naming its file, not at the first reset.
+    cfg.check_world()?;
     Ok((cfg, label.join("+")))
 }
 
@@ -191,19 +229,32 @@ impl EnvSpec {
 }
 
 /// Largest distance between two points of the world's free space (the boundary's diameter or
-/// diagonal): bounds goal distances and offsets.
+/// diagonal; a map's diagonal; the largest over a world set's members): bounds goal distances
+/// and offsets.
 fn world_span(env: &EnvConfig) -> f32 {
-    match &env.world.boundary {
+    // A map or set that cannot load fails in `Env::new` with its reason; 0 here meanwhile.
+    if env.world.set.is_some() {
+        return match env.open_set() {
+            Ok(Some(set)) => set
+                .iter()
+                .map(|m| span_of(&m.world.boundary, m.map.as_deref()))
+                .fold(0.0, f32::max),
+            _ => 0.0,
+        };
+    }
+    let map = env.open_map().ok().flatten();
+    span_of(&env.world.boundary, map.as_deref())
+}
+
+/// The span of one world: its boundary's, or without one its map's diagonal.
+fn span_of(b: &BoundaryConfig, map: Option<&navfleet_core::sim::map::OccupancyGrid>) -> f32 {
+    match b {
         BoundaryConfig::Rect { width, height, .. } => (width * width + height * height).sqrt(),
         BoundaryConfig::Circle { radius, .. } => 2.0 * radius,
-        // The map's diagonal (a map that cannot load fails in `Env::new` with its reason).
-        BoundaryConfig::None => match env.open_map() {
-            Ok(Some(m)) => {
-                let [x0, y0, x1, y1] = m.bounds();
-                (x1 - x0).hypot(y1 - y0) as f32
-            }
-            _ => 0.0,
-        },
+        BoundaryConfig::None => map.map_or(0.0, |m| {
+            let [x0, y0, x1, y1] = m.bounds();
+            (x1 - x0).hypot(y1 - y0) as f32
+        }),
     }
 }
 

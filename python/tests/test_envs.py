@@ -124,3 +124,35 @@ def test_a_spec_can_be_the_base_of_another():
     assert moved.bounds()[1][0] == base.bounds()[1][0] == 3.0
     assert "unseen_static" in moved.label
     assert navfleet.make(config=base).observation_space.shape == (9,)
+
+
+def test_a_map_a_world_file_and_a_world_set_make_envs(tmp_path):
+    from conftest import ROOT, Watchdog, bin_dir
+
+    # A map YAML named directly: a world of the map alone, starts from its free cells.
+    office = navfleet.make(world=str(ROOT / "configs" / "maps" / "office.yaml"),
+                           render_mode="rgb_array")
+    check_env(office, skip_render_check=False)
+    # The world file that names the same map (relative to itself) gives the same readings.
+    world_file = navfleet.make(world=str(ROOT / "configs" / "worlds" / "office_map.toml"))
+    a, _ = office.reset(seed=4)
+    b, _ = world_file.reset(seed=4)
+    assert np.array_equal(a, b)
+    # A generated world set, by folder: every episode in one of its worlds.
+    out = tmp_path / "set"
+    code, _, err = Watchdog([str(bin_dir() / "launcher"), "worlds", "generate", "--count", "3",
+                             "--seed", "2", "--out", str(out)], timeout=60).wait()
+    assert code == 0, err
+    env = navfleet.make(world=str(out))
+    obs, _ = env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        obs, r, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
+        assert env.observation_space.contains(obs)
+        if term or trunc:
+            env.reset()
+    # A map whose image is missing: a ValueError naming it.
+    (tmp_path / "m.yaml").write_text("image: gone.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\n"
+                                     "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    with pytest.raises(ValueError, match="gone.pgm"):
+        navfleet.make(world=str(tmp_path / "m.yaml"))
