@@ -33,6 +33,9 @@ pub mod stream {
     pub const EVAL_BASE: u64 = 0xe7a1;
     /// `launcher eval` on a checkpoint, when no `--seed` is given.
     pub const OFFLINE_EVAL: u64 = 0xe7a1_0000;
+    /// Inside an env: the LiDAR's noise and dropout (`derive_seed(env seed, SENSOR)`), apart from
+    /// the env's own stream so that a noisy sensor leaves the worlds' draws as they were.
+    pub const SENSOR: u64 = 0x5e45_0000;
 }
 
 /// SplitMix64, navfleet's only random number generator. `Clone` copies the stream position.

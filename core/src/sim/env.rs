@@ -93,7 +93,7 @@ impl Env {
             cfg: cfg.clone(),
             world: World::new(&cfg.world, physics_dt, map),
             rng: SplitMix64::new(seed),
-            lidar: Lidar::new(&cfg.lidar),
+            lidar: Lidar::new(&cfg.lidar, seed),
             pose: RobotPose {
                 x: 0.0,
                 y: 0.0,

@@ -30,11 +30,19 @@ pub(crate) struct Lidar {
     heading: f32,
     /// (angle of ray 0, spacing), robot frame, rad, when the rays are an even fan.
     fan: Option<(f32, f32)>,
+    /// `lidar.noise_std`, `lidar.dropout`, and their stream.
+    noise_std: f32,
+    dropout: f32,
+    rng: crate::seed::SplitMix64,
+    /// `lidar.mount` (m) and `lidar.mount_yaw_deg` (rad), robot frame.
+    mount: (f64, f64),
+    mount_yaw: f64,
 }
 
 impl Lidar {
     /// Builds the ray set of `cfg` (validated).
-    pub(crate) fn new(cfg: &LidarConfig) -> Self {
+    /// `seed` is the env's: the noise stream is derived from it.
+    pub(crate) fn new(cfg: &LidarConfig, seed: u64) -> Self {
         let angles: Vec<f32> = cfg
             .ray_angles_deg()
             .iter()
@@ -71,11 +79,31 @@ impl Lidar {
             origin: (0.0, 0.0),
             heading: 0.0,
             fan,
+            noise_std: cfg.noise_std,
+            dropout: cfg.dropout,
+            rng: crate::seed::SplitMix64::new(crate::seed::derive_seed(
+                seed,
+                crate::seed::stream::SENSOR,
+            )),
+            mount: (cfg.mount[0] as f64, cfg.mount[1] as f64),
+            mount_yaw: (cfg.mount_yaw_deg as f64).to_radians(),
         }
     }
 
     /// Casts every ray from the robot centre.
     pub(crate) fn scan(&mut self, world: &World, pose: &RobotPose) {
+        // The sensor's pose: the robot's, moved by the mount (the default mount is the identity,
+        // and adds exact zeros).
+        let pose = &if self.mount == (0.0, 0.0) && self.mount_yaw == 0.0 {
+            *pose
+        } else {
+            let (s, c) = pose.theta.sin_cos();
+            RobotPose {
+                x: pose.x + c * self.mount.0 - s * self.mount.1,
+                y: pose.y + s * self.mount.0 + c * self.mount.1,
+                theta: pose.theta + self.mount_yaw,
+            }
+        };
         let (s, c) = pose.theta.sin_cos();
         let (s, c) = (s as f32, c as f32);
         for ((wx, wy), l) in self
@@ -106,8 +134,28 @@ impl Lidar {
             fan,
             &mut self.ranges,
         );
+        if self.noise_std > 0.0 || self.dropout > 0.0 {
+            self.corrupt();
+        }
         if self.output == LidarOutput::Nearest {
             self.sort_nearest();
+        }
+    }
+
+    /// Dropout, then Gaussian noise (Box-Muller), per ray, clamped to [0, max_range].
+    fn corrupt(&mut self) {
+        let max = self.max_range;
+        for r in self.ranges.iter_mut() {
+            if self.dropout > 0.0 && self.rng.next_f64() < self.dropout as f64 {
+                *r = max;
+                continue;
+            }
+            if self.noise_std > 0.0 {
+                let u1 = 1.0 - self.rng.next_f64();
+                let u2 = self.rng.next_f64();
+                let n = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                *r = (*r as f64 + self.noise_std as f64 * n).clamp(0.0, max as f64) as f32;
+            }
         }
     }
 

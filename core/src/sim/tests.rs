@@ -1288,3 +1288,111 @@ fn an_observer_sees_every_pose_of_the_trajectory_and_changes_nothing() {
         .collect();
     assert_eq!(ends, logged);
 }
+
+// ---------------------------------------------------------------------------------------------
+// LiDAR noise, dropout and mounting
+
+/// An empty 7 x 5 m room with a 4-ray fan read as distances, the robot at (0.5, 0) facing +x.
+fn sensor_room(f: impl FnOnce(&mut LidarConfig)) -> Env {
+    let mut cfg = empty_room(7.0, 5.0);
+    cfg.lidar = LidarConfig {
+        output: LidarOutput::Distances,
+        angles_deg: vec![0.0, 90.0, 180.0, -90.0],
+        max_range: 10.0,
+        ..LidarConfig::default()
+    };
+    f(&mut cfg.lidar);
+    let mut env = Env::new(&cfg, 1).expect("env");
+    env.set_robot_pose(pose(0.5, 0.0, 0.0));
+    env
+}
+
+#[test]
+fn range_noise_is_gaussian_seeded_and_leaves_the_worlds_draws_alone() {
+    let exact = [3.0f64, 2.5, 4.0, 2.5];
+    let mut env = sensor_room(|l| l.noise_std = 0.05);
+    let (mut sum, mut sq, mut n) = (0.0, 0.0, 0.0);
+    let mut first = Vec::new();
+    for k in 0..2000 {
+        env.set_robot_pose(pose(0.5, 0.0, 0.0));
+        for (d, e) in env.ranges().iter().zip(exact) {
+            let x = *d as f64 - e;
+            (sum, sq, n) = (sum + x, sq + x * x, n + 1.0);
+        }
+        if k == 0 {
+            first = env.ranges().to_vec();
+        }
+    }
+    let (mean, std) = (sum / n, (sq / n - (sum / n).powi(2)).sqrt());
+    assert!(mean.abs() < 0.004, "mean {mean}");
+    assert!((std - 0.05).abs() < 0.004, "std {std}");
+    // Same seed, same noise.
+    let mut again = sensor_room(|l| l.noise_std = 0.05);
+    again.set_robot_pose(pose(0.5, 0.0, 0.0));
+    assert_eq!(again.ranges(), &first[..]);
+    // The world's own draws (targets here) do not depend on the sensor's noise.
+    let targets = |noise: f32| {
+        let mut cfg = world_cfg("train_room");
+        cfg.lidar.noise_std = noise;
+        let mut e = Env::new(&cfg, 9).expect("env");
+        (0..20)
+            .map(|_| {
+                e.reset();
+                e.target()
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(targets(0.0), targets(0.1));
+}
+
+#[test]
+fn dropout_reads_max_range_at_its_rate() {
+    let mut env = sensor_room(|l| l.dropout = 0.3);
+    let (mut dropped, mut n) = (0, 0);
+    for _ in 0..3000 {
+        env.set_robot_pose(pose(0.5, 0.0, 0.0));
+        dropped += env.ranges().iter().filter(|&&d| d == 10.0).count();
+        n += 4;
+    }
+    let rate = dropped as f64 / n as f64;
+    assert!((rate - 0.3).abs() < 0.02, "{rate}");
+}
+
+#[test]
+fn a_mounted_lidar_casts_from_its_mount_in_its_own_frame() {
+    // 0.2 m ahead of the centre: the east wall is 0.2 m nearer, the west one 0.2 m farther.
+    let env = sensor_room(|l| l.mount = [0.2, 0.0]);
+    let r = env.ranges();
+    assert!(
+        (r[0] - 2.8).abs() < 1e-5 && (r[2] - 4.2).abs() < 1e-5,
+        "{r:?}"
+    );
+    // Turned 90 degrees: its ray 0 looks north.
+    let env = sensor_room(|l| l.mount_yaw_deg = 90.0);
+    let r = env.ranges();
+    assert!(
+        (r[0] - 2.5).abs() < 1e-5 && (r[1] - 4.0).abs() < 1e-5,
+        "{r:?}"
+    );
+    // Bad values are refused by key.
+    for (f, key) in [
+        (
+            &(|l: &mut LidarConfig| l.noise_std = -1.0) as &dyn Fn(&mut LidarConfig),
+            "lidar.noise_std",
+        ),
+        (&|l: &mut LidarConfig| l.dropout = 1.0, "lidar.dropout"),
+        (
+            &|l: &mut LidarConfig| l.mount = [f32::NAN, 0.0],
+            "lidar.mount",
+        ),
+        (
+            &|l: &mut LidarConfig| l.mount_yaw_deg = 400.0,
+            "lidar.mount_yaw_deg",
+        ),
+    ] {
+        let mut cfg = EnvConfig::default();
+        f(&mut cfg.lidar);
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains(key), "{e}");
+    }
+}

@@ -57,6 +57,30 @@ pub struct LidarConfig {
     pub max_range: f32,
     /// Ray caster (default `shapes`; `rapier` is the reference implementation).
     pub caster: Caster,
+    /// Gaussian range noise: the standard deviation added to every reading, m, the result
+    /// clamped to [0, `max_range`] (default 0: exact readings). Drawn from the env's own sensor
+    /// stream (`seed::stream::SENSOR`), so a seed fixes it and the world's draws are unchanged.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub noise_std: f32,
+    /// Probability that a ray returns nothing and reads `max_range` (default 0), drawn per ray
+    /// and scan from the same stream.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub dropout: f32,
+    /// Where the LiDAR sits on the robot: `[x, y]` in the robot frame, m (default `[0, 0]`, the
+    /// centre). Rays start there.
+    #[serde(skip_serializing_if = "is_origin")]
+    pub mount: [f32; 2],
+    /// The LiDAR's yaw on the robot, degrees counter-clockwise (default 0); ray angles in the
+    /// observation are in the LiDAR's frame.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub mount_yaw_deg: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
+}
+fn is_origin(v: &[f32; 2]) -> bool {
+    v[0] == 0.0 && v[1] == 0.0
 }
 
 impl Default for LidarConfig {
@@ -69,6 +93,10 @@ impl Default for LidarConfig {
             n_nearest: 1,
             max_range: 3.5,
             caster: Caster::Shapes,
+            noise_std: 0.0,
+            dropout: 0.0,
+            mount: [0.0, 0.0],
+            mount_yaw_deg: 0.0,
         }
     }
 }

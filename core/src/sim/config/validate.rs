@@ -367,6 +367,30 @@ impl EnvConfig {
                 ));
             }
         }
+        ensure(
+            l.noise_std.is_finite() && (0.0..=10.0).contains(&l.noise_std),
+            "lidar.noise_std",
+            l.noise_std,
+            "must be in [0, 10] m",
+        )?;
+        ensure(
+            l.dropout.is_finite() && (0.0..1.0).contains(&l.dropout),
+            "lidar.dropout",
+            l.dropout,
+            "must be a probability in [0, 1)",
+        )?;
+        ensure(
+            l.mount.iter().all(|v| v.is_finite() && v.abs() <= 10.0),
+            "lidar.mount",
+            format!("{:?}", l.mount),
+            "each coordinate must be in [-10, 10] m",
+        )?;
+        ensure(
+            l.mount_yaw_deg.is_finite() && l.mount_yaw_deg.abs() <= 180.0,
+            "lidar.mount_yaw_deg",
+            l.mount_yaw_deg,
+            "must be in [-180, 180] degrees",
+        )?;
         let rays = l.num_cast_rays() as u32;
         ensure(
             l.output != LidarOutput::Nearest || (1..=rays).contains(&l.n_nearest),
