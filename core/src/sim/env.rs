@@ -75,6 +75,8 @@ pub struct Env {
     set: Option<(crate::sim::set::WorldSet, usize)>,
     /// rapier's step (one robot substep), for worlds built at a reset.
     physics_dt: f32,
+    /// The differential-drive robot's actual (v m/s, omega rad/s); at rest at every reset.
+    vel: (f64, f64),
 }
 
 impl Env {
@@ -113,6 +115,7 @@ impl Env {
             sampling_failures: 0,
             set,
             physics_dt,
+            vel: (0.0, 0.0),
         };
         env.try_reset()?;
         Ok(env)
@@ -164,6 +167,7 @@ impl Env {
             }
         }
         self.steps = 0;
+        self.vel = (0.0, 0.0);
         self.episode_return = 0.0;
         self.done = false;
         self.stats.episodes += 1;
@@ -301,6 +305,30 @@ impl Env {
                     dt,
                 ),
                 RobotModel::Holonomic { speed } => holonomic(self.pose, action, *speed as f64, dt),
+                RobotModel::DiffDrive {
+                    linear,
+                    angular,
+                    max_linear_accel,
+                    max_angular_accel,
+                    ..
+                } => {
+                    // The velocities move toward the command within the acceleration limits,
+                    // then the substep is the exact arc of the new velocities.
+                    let a = action as usize;
+                    let cmd = (
+                        linear[a / angular.len()] as f64,
+                        angular[a % angular.len()] as f64,
+                    );
+                    let (dv, dw) = (
+                        *max_linear_accel as f64 * dt,
+                        *max_angular_accel as f64 * dt,
+                    );
+                    self.vel = (
+                        self.vel.0 + (cmd.0 - self.vel.0).clamp(-dv, dv),
+                        self.vel.1 + (cmd.1 - self.vel.1).clamp(-dw, dw),
+                    );
+                    unicycle(self.pose, self.vel.0, self.vel.1, dt)
+                }
             };
             let hit = if moving_world {
                 if k % per == 0 {
@@ -473,6 +501,12 @@ impl Env {
     /// Movers at their current poses.
     pub fn movers(&self) -> Vec<ObstacleView> {
         self.world.movers()
+    }
+
+    /// The differential-drive robot's actual (linear m/s, angular rad/s) velocities (zeros for
+    /// the other models, whose actions set the velocity outright).
+    pub fn velocity(&self) -> (f64, f64) {
+        self.vel
     }
 
     /// Which member of `world.set` this episode's world is (its file), if the env has a set.

@@ -345,6 +345,43 @@ pub fn pure_pursuit(env: &Env, path: &GridPath) -> u32 {
                 })
                 .unwrap_or(0) as u32
         }
+        // The command after which the robot heads most directly at the look-ahead point,
+        // from its current velocities; among equally good ones the fastest.
+        RobotModel::DiffDrive {
+            linear,
+            angular,
+            max_linear_accel,
+            max_angular_accel,
+            ..
+        } => {
+            let (v0, w0) = env.velocity();
+            let score = |a: usize| {
+                let (cv, cw) = (
+                    linear[a / angular.len()] as f64,
+                    angular[a % angular.len()] as f64,
+                );
+                let dv = *max_linear_accel as f64 * dt;
+                let dw = *max_angular_accel as f64 * dt;
+                let v = v0 + (cv - v0).clamp(-dv, dv);
+                let w = w0 + (cw - w0).clamp(-dw, dw);
+                let th = p.theta + w * dt;
+                let mid = p.theta + 0.5 * w * dt;
+                let (x, y) = (p.x + v * dt * mid.cos(), p.y + v * dt * mid.sin());
+                let e = (target[1] - y).atan2(target[0] - x) - th;
+                let e = (e + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+                // Heading error first; far off course, slow down to turn.
+                let slow = if e.abs() > std::f64::consts::FRAC_PI_3 {
+                    v
+                } else {
+                    -v
+                };
+                (e.abs() * 100.0).round() + 1e-3 * slow
+            };
+            (0..linear.len() * angular.len())
+                .min_by(|&a, &b| score(a).total_cmp(&score(b)))
+                .unwrap_or(0) as u32
+        }
         // Up, down, left, right: the one most along the look-ahead direction.
         RobotModel::Holonomic { .. } => {
             let (dx, dy) = (target[0] - p.x, target[1] - p.y);
@@ -553,6 +590,29 @@ mod tests {
         // A controller that drives straight into the wall collides.
         let e = run(&tasks[0], "policy", 0, 1, &mut |_| 2).unwrap();
         assert_eq!(e.outcome, Outcome::Collided, "{e:?}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn the_baseline_drives_a_differential_drive_robot_around_the_wall_too() {
+        let d = tmp("diff");
+        std::fs::write(d.join("room.toml"), ROOM).unwrap();
+        std::fs::write(
+            d.join("s.toml"),
+            "[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n",
+        )
+        .unwrap();
+        let mut base = EnvConfig::default();
+        base.robot.model = toml::from_str("kind = \"diff_drive\"").unwrap();
+        let tasks = load(&d.join("s.toml"), &base).unwrap();
+        let path = tasks[0].pursuit.clone();
+        let e = run(&tasks[0], "pure_pursuit", 0, 1, &mut |e| {
+            pure_pursuit(e, &path)
+        })
+        .unwrap();
+        assert_eq!(e.outcome, Outcome::Reached, "{e:?}");
+        // Up to 1 m/s: faster than the unicycle's 0.5 m/s over the same path.
+        assert!(e.time_s < e.shortest_path_length / 0.5, "{e:?}");
         std::fs::remove_dir_all(&d).unwrap();
     }
 

@@ -1396,3 +1396,56 @@ fn a_mounted_lidar_casts_from_its_mount_in_its_own_frame() {
         assert!(e.contains(key), "{e}");
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Differential drive
+
+fn diff_drive(cfg: &mut EnvConfig) {
+    cfg.robot.model = toml::from_str("kind = \"diff_drive\"").expect("defaults");
+}
+
+#[test]
+fn diff_drive_accelerates_within_its_limits_and_follows_arcs() {
+    let mut cfg = empty_room(7.0, 5.0);
+    diff_drive(&mut cfg);
+    let mut env = Env::new(&cfg, 1).expect("env");
+    assert_eq!(env.num_actions(), 3 * 5);
+    env.set_robot_pose(pose(0.0, 0.0, 0.0));
+    // Action 12 = linear[2] (1.0 m/s), angular[2] (0): from rest at 2 m/s^2, 5 substeps of
+    // 10 ms: v = 0.02, 0.04, ..., 0.10, so the robot moves 0.003 m.
+    env.step(12).expect("step");
+    let p = env.robot_pose();
+    // (action_dt is an f32: 0.05 is 0.0500000007.)
+    assert!((p.x - 0.003).abs() < 1e-9 && p.y.abs() < 1e-12, "{p:?}");
+    assert!((env.velocity().0 - 0.1).abs() < 1e-8);
+    // After 0.5 s it cruises at the commanded 1 m/s.
+    for _ in 0..10 {
+        env.step(12).expect("step");
+    }
+    assert!(
+        (env.velocity().0 - 1.0).abs() < 1e-12,
+        "{:?}",
+        env.velocity()
+    );
+    // Turning: angular[4] = 1.5 rad/s at 6 rad/s^2 takes 0.25 s to reach.
+    for _ in 0..5 {
+        env.step(14).expect("step");
+    }
+    assert!(
+        (env.velocity().1 - 1.5).abs() < 1e-12,
+        "{:?}",
+        env.velocity()
+    );
+    // A new episode starts at rest.
+    env.reset();
+    assert_eq!(env.velocity(), (0.0, 0.0));
+    // Commands beyond the limits are refused by key.
+    let mut bad = cfg.clone();
+    bad.robot.model = toml::from_str("kind = \"diff_drive\"\nlinear = [0.0, 3.0]").unwrap();
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("robot.model.linear = 3"), "{e}");
+    let mut bad = cfg.clone();
+    bad.robot.model = toml::from_str("kind = \"diff_drive\"\nmax_angular_accel = 0.0").unwrap();
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("robot.model.max_angular_accel"), "{e}");
+}

@@ -170,6 +170,22 @@ pub(crate) fn action_meanings(env: &EnvConfig) -> Vec<String> {
             .iter()
             .map(|d| format!("holonomic: move {d} at {speed} m/s, world frame, for {dt} s"))
             .collect(),
+        RobotModel::DiffDrive {
+            linear,
+            angular,
+            max_linear_accel,
+            max_angular_accel,
+            ..
+        } => linear
+            .iter()
+            .flat_map(|v| {
+                angular.iter().map(move |w| {
+                    format!(
+                        "differential drive: command {v} m/s and {w} rad/s (CCW positive) for {dt} s, reached within {max_linear_accel} m/s^2 and {max_angular_accel} rad/s^2"
+                    )
+                })
+            })
+            .collect(),
     }
 }
 

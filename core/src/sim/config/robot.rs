@@ -58,6 +58,50 @@ pub enum RobotModel {
         #[serde(default = "default_holonomic_speed")]
         speed: f32,
     },
+    /// A differential-drive robot commanded in (v, omega): action `i * angular.len() + j` asks
+    /// for `linear[i]` m/s and `angular[j]` rad/s, and the robot's actual velocities move toward
+    /// the command by at most the acceleration limits per substep (they start at rest each
+    /// episode). Motion is the exact arc of each substep's velocities.
+    DiffDrive {
+        /// Commanded linear speeds, m/s, each within `max_linear` (default [0, 0.5, 1.0]).
+        #[serde(default = "default_diff_linear")]
+        linear: Vec<f32>,
+        /// Commanded angular speeds, rad/s, each within `max_angular` (default [-1.5, -0.75, 0,
+        /// 0.75, 1.5]).
+        #[serde(default = "default_diff_angular")]
+        angular: Vec<f32>,
+        /// Largest |v|, m/s (default 2.0).
+        #[serde(default = "default_diff_max_linear")]
+        max_linear: f32,
+        /// Largest |omega|, rad/s (default 3.0).
+        #[serde(default = "default_diff_max_angular")]
+        max_angular: f32,
+        /// Largest |dv/dt|, m/s^2 (default 2.0).
+        #[serde(default = "default_diff_linear_accel")]
+        max_linear_accel: f32,
+        /// Largest |domega/dt|, rad/s^2 (default 6.0).
+        #[serde(default = "default_diff_angular_accel")]
+        max_angular_accel: f32,
+    },
+}
+
+fn default_diff_linear() -> Vec<f32> {
+    vec![0.0, 0.5, 1.0]
+}
+fn default_diff_angular() -> Vec<f32> {
+    vec![-1.5, -0.75, 0.0, 0.75, 1.5]
+}
+fn default_diff_max_linear() -> f32 {
+    2.0
+}
+fn default_diff_max_angular() -> f32 {
+    3.0
+}
+fn default_diff_linear_accel() -> f32 {
+    2.0
+}
+fn default_diff_angular_accel() -> f32 {
+    6.0
 }
 
 fn default_unicycle_speed() -> f32 {
@@ -85,12 +129,16 @@ impl RobotModel {
         match self {
             RobotModel::Unicycle { angular_speeds, .. } => angular_speeds.len() as u32,
             RobotModel::Holonomic { .. } => 4,
+            RobotModel::DiffDrive {
+                linear, angular, ..
+            } => (linear.len() * angular.len()) as u32,
         }
     }
-    /// Linear speed, m/s.
+    /// Largest linear speed, m/s.
     pub fn speed(&self) -> f32 {
-        match *self {
-            RobotModel::Unicycle { speed, .. } | RobotModel::Holonomic { speed } => speed,
+        match self {
+            RobotModel::Unicycle { speed, .. } | RobotModel::Holonomic { speed } => *speed,
+            RobotModel::DiffDrive { max_linear, .. } => *max_linear,
         }
     }
 }

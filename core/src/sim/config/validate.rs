@@ -286,13 +286,66 @@ impl EnvConfig {
         let per_sub = speed * r.action_dt / r.substeps as f32;
         ensure(
             speed.is_finite() && speed >= 0.0 && per_sub < r.radius,
-            "robot.model.speed",
+            if matches!(r.model, RobotModel::DiffDrive { .. }) {
+                "robot.model.max_linear"
+            } else {
+                "robot.model.speed"
+            },
             speed,
             format!(
                 "must be >= 0 and move less than robot.radius = {} m per substep (now {per_sub} m)",
                 r.radius
             ),
         )?;
+        if let RobotModel::DiffDrive {
+            linear,
+            angular,
+            max_linear,
+            max_angular,
+            max_linear_accel,
+            max_angular_accel,
+        } = &r.model
+        {
+            in_range("robot.model.max_angular", *max_angular, 1000.0, "rad/s")?;
+            in_range(
+                "robot.model.max_linear_accel",
+                *max_linear_accel,
+                1000.0,
+                "m/s^2",
+            )?;
+            in_range(
+                "robot.model.max_angular_accel",
+                *max_angular_accel,
+                10_000.0,
+                "rad/s^2",
+            )?;
+            ensure(
+                !linear.is_empty() && !angular.is_empty() && linear.len() * angular.len() <= 1024,
+                "robot.model.linear",
+                format!("{} x {} commands", linear.len(), angular.len()),
+                "needs 1..=1024 commands (linear x angular)",
+            )?;
+            if let Some(v) = linear
+                .iter()
+                .find(|v| !(v.is_finite() && v.abs() <= *max_linear))
+            {
+                return Err(InvalidValue::new(
+                    "robot.model.linear",
+                    v,
+                    format!("each must be within max_linear = {max_linear} m/s"),
+                ));
+            }
+            if let Some(w) = angular
+                .iter()
+                .find(|w| !(w.is_finite() && w.abs() <= *max_angular))
+            {
+                return Err(InvalidValue::new(
+                    "robot.model.angular",
+                    w,
+                    format!("each must be within max_angular = {max_angular} rad/s"),
+                ));
+            }
+        }
         if let RobotModel::Unicycle { angular_speeds, .. } = &r.model {
             ensure(
                 (1..=256).contains(&angular_speeds.len()),
