@@ -3,8 +3,8 @@
 use std::f64::consts::PI;
 
 use super::config::{
-    EnvConfig, GoalEncoding, ObstacleReadings, OnReach, ProgressAcrossTargets, RewardConfig,
-    RobotModel, StartConfig, TimeLimit,
+    EnvConfig, Footprint, GoalEncoding, ObstacleReadings, OnReach, ProgressAcrossTargets,
+    RewardConfig, RobotModel, StartConfig, TimeLimit,
 };
 use super::error::SimError;
 use super::lidar::Lidar;
@@ -330,15 +330,31 @@ impl Env {
                     unicycle(self.pose, self.vel.0, self.vel.1, dt)
                 }
             };
-            let hit = if moving_world {
+            let frac = if moving_world {
                 if k % per == 0 {
                     self.world.step_physics();
                 }
-                let frac = ((k % per) + 1) as f32 / per as f32;
-                self.world
-                    .robot_collides_moving(self.pose.x, self.pose.y, radius, frac)
+                Some(((k % per) + 1) as f32 / per as f32)
             } else {
-                self.world.robot_collides(self.pose.x, self.pose.y, radius)
+                None
+            };
+            let hit = match (self.cfg.robot.footprint, frac) {
+                (Footprint::Rect { length, width }, _) => self.world.rect_robot_collides(
+                    self.pose.x,
+                    self.pose.y,
+                    self.pose.theta,
+                    0.5 * length,
+                    0.5 * width,
+                    radius,
+                    frac,
+                ),
+                (Footprint::Disc, Some(frac)) => {
+                    self.world
+                        .robot_collides_moving(self.pose.x, self.pose.y, radius, frac)
+                }
+                (Footprint::Disc, None) => {
+                    self.world.robot_collides(self.pose.x, self.pose.y, radius)
+                }
             };
             if hit {
                 collided = true;

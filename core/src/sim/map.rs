@@ -376,6 +376,42 @@ impl OccupancyGrid {
         false
     }
 
+    /// Exact: does a rectangle of half-extents (`hx`, `hy`), rotated by `theta` and centred at
+    /// (x, y), overlap a blocked cell or leave the map? (Separating axes: the cell's two and the
+    /// rectangle's two.)
+    pub fn overlaps_rect(&self, x: f64, y: f64, theta: f64, hx: f64, hy: f64) -> bool {
+        let r = self.resolution;
+        let (s, c) = theta.sin_cos();
+        // The rectangle's extent along the world axes.
+        let (ex, ey) = (c.abs() * hx + s.abs() * hy, s.abs() * hx + c.abs() * hy);
+        let (gx, gy) = ((x - self.origin[0]) / r, (y - self.origin[1]) / r);
+        let (i0, i1) = (floor(gx - ex / r), floor(gx + ex / r));
+        let (j0, j1) = (floor(gy - ey / r), floor(gy + ey / r));
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                if !self.is_blocked(i, j) {
+                    continue;
+                }
+                // The cell's centre relative to the rectangle's, m.
+                let (dx, dy) = (
+                    self.origin[0] + (i as f64 + 0.5) * r - x,
+                    self.origin[1] + (j as f64 + 0.5) * r - y,
+                );
+                let h = 0.5 * r;
+                // World axes: the rectangle's extent against the cell's half-size.
+                let sep_world = dx.abs() >= ex + h || dy.abs() >= ey + h;
+                // The rectangle's axes: the cell projects to h (|c| + |s|) on each.
+                let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
+                let hc = h * (c.abs() + s.abs());
+                let sep_rect = u.abs() >= hx + hc || v.abs() >= hy + hc;
+                if !(sep_world || sep_rect) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// Casts rays from `origin` along unit directions (`dx[i]`, `dy[i]`), keeping in `out[i]` the
     /// nearer of its value and the distance to the first blocked cell (solid: a ray starting in
     /// a blocked cell, or outside the map, reads 0).
@@ -1015,6 +1051,42 @@ mod tests {
             hits += usize::from(want);
         }
         assert!(hits > 300 && hits < 2700, "{hits}");
+    }
+
+    #[test]
+    fn rect_overlap_agrees_with_point_sampling_away_from_touching() {
+        let (w, h) = (40, 30);
+        let g = OccupancyGrid::from_cells(w, h, 0.05, [0.0, 0.0], noise(w, h, 0.03, 8), "t");
+        let mut rng = SplitMix64::new(21);
+        let inside_blocked = |x: f64, y: f64| g.is_blocked(floor(x / 0.05), floor(y / 0.05));
+        // Any sampled point of the rectangle grown (or shrunk) by `m` in a blocked cell.
+        let sampled = |x: f64, y: f64, th: f64, hx: f64, hy: f64, m: f64| {
+            let (s, c) = th.sin_cos();
+            let (ax, ay) = (hx + m, hy + m);
+            let n = 60;
+            (0..=n).any(|a| {
+                (0..=n).any(|b| {
+                    let lx = -ax + 2.0 * ax * a as f64 / n as f64;
+                    let ly = -ay + 2.0 * ay * b as f64 / n as f64;
+                    inside_blocked(x + c * lx - s * ly, y + s * lx + c * ly)
+                })
+            })
+        };
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..300 {
+            let (x, y) = (rng.uniform(0.2, 1.8), rng.uniform(0.2, 1.3));
+            let th = rng.uniform(-3.2, 3.2);
+            let (hx, hy) = (rng.uniform(0.02, 0.2), rng.uniform(0.02, 0.1));
+            let got = g.overlaps_rect(x, y, th, hx, hy);
+            if sampled(x, y, th, hx, hy, -0.004) {
+                assert!(got, "({x}, {y}) {th} {hx}x{hy}: overlaps but not reported");
+                hits += 1;
+            } else if !sampled(x, y, th, hx, hy, 0.004) {
+                assert!(!got, "({x}, {y}) {th} {hx}x{hy}: reported but clear");
+                misses += 1;
+            }
+        }
+        assert!(hits > 30 && misses > 30, "{hits} {misses}");
     }
 
     #[test]

@@ -1449,3 +1449,58 @@ fn diff_drive_accelerates_within_its_limits_and_follows_arcs() {
     let e = bad.validate().unwrap_err().to_string();
     assert!(e.contains("robot.model.max_angular_accel"), "{e}");
 }
+
+#[test]
+fn a_rectangular_robot_collides_by_its_shape_not_its_bounding_disc() {
+    // A 0.6 x 0.1 m robot (bounding disc 0.305 m) facing +x toward the east wall at x = 1.5.
+    let mut cfg = empty_room(3.0, 3.0);
+    cfg.robot.footprint = Footprint::Rect {
+        length: 0.6,
+        width: 0.1,
+    };
+    cfg.robot.radius = 0.31;
+    cfg.robot.model = RobotModel::Unicycle {
+        speed: 0.5,
+        angular_speeds: vec![0.0],
+    };
+    let mut env = Env::new(&cfg, 1).expect("env");
+    // Its nose is 0.03 m from the wall: the bounding disc would already overlap it, the
+    // rectangle does not; a step of 0.025 m leaves 5 mm, the next one hits.
+    env.set_robot_pose(pose(1.5 - 0.33, 0.0, 0.0));
+    assert!(!env.step(0).expect("step").collided);
+    assert!(env.step(0).expect("step").collided);
+    // Along the wall, 0.06 m from it (less than the half-length): no collision.
+    let mut env = Env::new(&cfg, 1).expect("env");
+    env.set_robot_pose(pose(0.0, 1.5 - 0.06, 0.0));
+    assert!(!env.step(0).expect("step").collided);
+    // A radius that does not contain the rectangle is refused by key.
+    let mut bad = cfg.clone();
+    bad.robot.radius = 0.2;
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("robot.radius") && e.contains("half-diagonal"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_rectangular_robot_on_a_map_hits_a_cell_only_when_its_shape_does() {
+    let mut cfg = world_cfg("office_map");
+    cfg.robot.footprint = Footprint::Rect {
+        length: 0.5,
+        width: 0.2,
+    };
+    cfg.robot.radius = 0.27;
+    cfg.robot.model = RobotModel::Unicycle {
+        speed: 0.5,
+        angular_speeds: vec![0.0],
+    };
+    // The office's east outer wall's inner face is at x = 3.9: facing it from 0.27 m (nose at
+    // 0.02 m): the first step hits; turned along it, the same centre is clear.
+    let mut env = Env::new(&cfg, 2).expect("env");
+    env.set_robot_pose(pose(3.9 - 0.27, 1.0, 0.0));
+    assert!(env.step(0).expect("step").collided);
+    let mut env = Env::new(&cfg, 2).expect("env");
+    env.set_robot_pose(pose(3.9 - 0.27, 1.0, std::f64::consts::FRAC_PI_2));
+    assert!(!env.step(0).expect("step").collided);
+}

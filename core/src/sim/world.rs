@@ -624,6 +624,68 @@ impl World {
         hit
     }
 
+    /// The collision test of a rectangular robot (half-extents `hx` along its heading `theta`,
+    /// `hy` across) at (x, y): a corner outside the boundary, or an exact overlap with the map's
+    /// cells, a collider, or (at fraction `frac` of the last physics step, as
+    /// [`World::robot_collides_moving`]) a mover. `bound` is its bounding disc's radius, for the
+    /// quick rejections.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn rect_robot_collides(
+        &self,
+        x: f64,
+        y: f64,
+        theta: f64,
+        hx: f32,
+        hy: f32,
+        bound: f32,
+        frac: Option<f32>,
+    ) -> bool {
+        let (s, c) = theta.sin_cos();
+        let corners = [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)].map(|(a, b)| {
+            let (lx, ly) = (a * hx as f64, b * hy as f64);
+            (x + c * lx - s * ly, y + s * lx + c * ly)
+        });
+        if corners
+            .iter()
+            .any(|&(cx, cy)| !self.cfg.boundary.contains(cx, cy, 0.0))
+        {
+            return true;
+        }
+        if let Some(m) = &self.map {
+            if m.overlaps_disc(x, y, bound as f64)
+                && m.overlaps_rect(x, y, theta, hx as f64, hy as f64)
+            {
+                return true;
+            }
+        }
+        let p = &self.phys;
+        let filter = match frac {
+            Some(_) => QueryFilter::from(
+                QueryFilterFlags::EXCLUDE_DYNAMIC | QueryFilterFlags::EXCLUDE_KINEMATIC,
+            ),
+            None => QueryFilter::default(),
+        };
+        let qp = p.query_pipeline(filter);
+        let cuboid = Cuboid::new(Vector::new(hx, hy));
+        let robot = pose(x, y, theta);
+        if qp.intersect_shape(robot, &cuboid).next().is_some() {
+            return true;
+        }
+        let Some(frac) = frac else {
+            return false;
+        };
+        self.movers.iter().any(|m| {
+            let Some(rb) = p.bodies.get(m.body) else {
+                return false;
+            };
+            let now = rb.translation();
+            let at = m.prev + (now - m.prev) * frac;
+            let mover = Pose::new(at, rb.rotation().angle());
+            rapier2d::parry::query::intersection_test(&robot, &cuboid, &mover, &*m.collider_shape)
+                .is_ok_and(|hit| hit.intersecting)
+        })
+    }
+
     /// The robot's collision test: outside the boundary, or overlapping any collider.
     pub(crate) fn robot_collides(&self, x: f64, y: f64, radius: f32) -> bool {
         !self.cfg.boundary.contains(x, y, radius as f64)

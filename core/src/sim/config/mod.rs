@@ -34,7 +34,7 @@ pub use lidar::{Caster, LidarConfig, LidarOutput};
 pub use observation::{GoalEncoding, ObservationConfig};
 pub use presets::paper001_room_obstacles;
 pub use reward::{ObstacleReadings, ProgressAcrossTargets, RewardConfig};
-pub use robot::{RobotConfig, RobotModel, StartConfig};
+pub use robot::{Footprint, RobotConfig, RobotModel, StartConfig};
 pub use world::{
     BouncersConfig, BoundaryConfig, MoversConfig, ObstacleConfig, PathMoverConfig,
     RandomObstaclesConfig, ShapeConfig, WorldConfig,

@@ -22,6 +22,34 @@ pub struct RobotConfig {
     /// Where episodes start; also the "origin" of LiDAR-spec study §3.2's evaluation restarts.
     /// Default: fixed at the world origin with a random heading.
     pub start: StartConfig,
+    /// The shape that collides (default `disc`: the disc of `radius`). A `rect` footprint is
+    /// tested exactly, rotated with the robot; `radius` is then its bounding disc (it must
+    /// contain the rectangle), which places starts and targets and bounds a substep's travel.
+    #[serde(skip_serializing_if = "Footprint::is_disc")]
+    pub footprint: Footprint,
+}
+
+/// The robot's collision shape.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Footprint {
+    /// The disc of `robot.radius`.
+    #[default]
+    Disc,
+    /// A rectangle centred on the rotation centre.
+    Rect {
+        /// Extent along the heading, m.
+        length: f32,
+        /// Extent across it, m.
+        width: f32,
+    },
+}
+
+impl Footprint {
+    /// True for the disc (the default, not written out).
+    pub fn is_disc(&self) -> bool {
+        matches!(self, Footprint::Disc)
+    }
 }
 
 impl Default for RobotConfig {
@@ -32,6 +60,7 @@ impl Default for RobotConfig {
             action_dt: 0.05,
             substeps: 5,
             start: StartConfig::default(),
+            footprint: Footprint::Disc,
         }
     }
 }

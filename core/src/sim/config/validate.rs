@@ -281,6 +281,19 @@ impl EnvConfig {
             r.substeps,
             "must be 1..=1000",
         )?;
+        if let super::Footprint::Rect { length, width } = r.footprint {
+            in_range("robot.footprint.length", length, 10.0, "m")?;
+            in_range("robot.footprint.width", width, 10.0, "m")?;
+            let half_diagonal = 0.5 * length.hypot(width);
+            ensure(
+                r.radius >= half_diagonal,
+                "robot.radius",
+                r.radius,
+                format!(
+                    "with a rect footprint, must contain it: at least its half-diagonal {half_diagonal} m"
+                ),
+            )?;
+        }
         let speed = r.model.speed();
         // No tunnelling: the robot moves less than its radius between two overlap checks.
         let per_sub = speed * r.action_dt / r.substeps as f32;
