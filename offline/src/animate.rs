@@ -325,7 +325,10 @@ fn draw_state(cv: &mut Canvas, env: &Env, path: &[(f64, f64)]) {
         ink::TARGET,
     );
     let r = env.config().robot.radius as f64;
-    cv.fill_polygon(&scene::circle_points(pose.x, pose.y, r, 48), ink::ROBOT);
+    cv.fill_polygon(
+        &scene::robot_outline(pose, r, env.config().robot.footprint),
+        ink::ROBOT,
+    );
     let tip = (
         pose.x + 1.6 * r * pose.theta.cos(),
         pose.y + 1.6 * r * pose.theta.sin(),

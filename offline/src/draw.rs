@@ -215,15 +215,17 @@ pub(crate) fn draw_world<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Draws the robot (disc of `radius`, heading line) at `pose`.
+/// Draws the robot (its footprint: the disc of `radius` or its rectangle; a heading line) at
+/// `pose`.
 pub(crate) fn draw_robot<DB: DrawingBackend>(
     chart: &mut MetreChart<'_, DB>,
     pose: RobotPose,
     radius: f64,
+    footprint: navfleet_core::sim::Footprint,
 ) -> Result<()> {
     chart
         .draw_series(std::iter::once(Polygon::new(
-            circle_points(pose.x, pose.y, radius, 48),
+            scene::robot_outline(pose, radius, footprint),
             ROBOT.mix(ROBOT_ALPHA).filled(),
         )))
         .map_err(de)?;

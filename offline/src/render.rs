@@ -34,6 +34,8 @@ pub struct WorldSnapshot {
     pub(crate) pose: RobotPose,
     /// Robot radius, m.
     pub(crate) radius: f64,
+    /// Robot footprint.
+    pub(crate) footprint: navfleet_core::sim::Footprint,
     /// LiDAR ray end points (world frame).
     pub(crate) rays: Vec<[f32; 2]>,
     /// Whether each ray hit something before its maximum range.
@@ -53,6 +55,7 @@ impl WorldSnapshot {
             world: WorldView::of(env),
             pose: env.robot_pose(),
             radius: env.config().robot.radius as f64,
+            footprint: env.config().robot.footprint,
             rays: env.ray_endpoints(),
             hit: {
                 let max = env.config().lidar.max_range;
@@ -83,7 +86,7 @@ impl Figure for WorldSnapshot {
             self.reach,
             draw::TARGET,
         )?;
-        draw::draw_robot(&mut chart, self.pose, self.radius)?;
+        draw::draw_robot(&mut chart, self.pose, self.radius, self.footprint)?;
         Ok(())
     }
 }

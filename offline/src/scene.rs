@@ -3,7 +3,7 @@
 //! outlines of shapes, and the palette. The figures (`draw.rs`, plotters) and the GIF animations
 //! (`animate.rs`, an own canvas) both draw from here, so a frame and a figure of one world match.
 
-use navfleet_core::sim::{BoundaryConfig, Env, ObstacleView, ShapeConfig};
+use navfleet_core::sim::{BoundaryConfig, Env, Footprint, ObstacleView, RobotPose, ShapeConfig};
 
 /// An sRGB colour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -105,6 +105,23 @@ pub(crate) fn circle_points(x: f64, y: f64, r: f64, n: usize) -> Vec<(f64, f64)>
             (x + r * a.cos(), y + r * a.sin())
         })
         .collect()
+}
+
+/// The robot's outline at `pose`: the disc of `radius`, or its rotated rectangle.
+pub(crate) fn robot_outline(pose: RobotPose, radius: f64, footprint: Footprint) -> Vec<(f64, f64)> {
+    match footprint {
+        Footprint::Disc => circle_points(pose.x, pose.y, radius, 48),
+        Footprint::Rect { length, width } => shape_outline(&ObstacleView {
+            shape: ShapeConfig::Rect {
+                half_width: 0.5 * length,
+                half_height: 0.5 * width,
+            },
+            x: pose.x as f32,
+            y: pose.y as f32,
+            angle: pose.theta as f32,
+            moving: false,
+        }),
+    }
 }
 
 /// Outline of a shape at a pose, as a closed polygon (first point not repeated).

@@ -70,7 +70,7 @@ pub mod world;
 mod tests;
 
 pub use config::{
-    paper001_room_obstacles, BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig,
+    paper001_room_obstacles, BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig, Footprint,
     GoalEncoding, LidarConfig, LidarOutput, MoversConfig, ObservationConfig, ObstacleConfig,
     ObstacleReadings, OnReach, PathMoverConfig, RandomObstaclesConfig, RewardConfig, RobotConfig,
     RobotModel, ShapeConfig, StartConfig, TimeLimit, WorldConfig,
