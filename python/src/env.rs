@@ -76,19 +76,33 @@ impl Env {
         let (info, obs) = py
             .detach(|| inner.step(a).map(|i| (i, inner.observation().to_vec())))
             .map_err(crate::value_error)?;
-        let d = PyDict::new(py);
-        d.set_item("reached", info.reached)?;
-        d.set_item("collided", info.collided)?;
-        d.set_item("nan_reset", info.nan_reset)?;
-        d.set_item("episode_steps", self.inner.episode_steps())?;
-        d.set_item("episode_return", self.inner.episode_return())?;
-        Ok((
-            PyArray1::from_vec(py, obs),
-            info.reward,
-            info.terminated,
-            info.truncated,
-            d,
-        ))
+        self.answer(py, info, obs)
+    }
+
+    /// One continuous command of a differential-drive robot, `v` m/s and `w` rad/s inside its
+    /// box (`EnvSpec.command_box`): returns what `step` returns. Outside the box: ValueError.
+    #[allow(clippy::type_complexity)]
+    fn step_command<'py>(
+        &mut self,
+        py: Python<'py>,
+        v: f64,
+        w: f64,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f32>>,
+        f32,
+        bool,
+        bool,
+        Bound<'py, PyDict>,
+    )> {
+        let inner = &mut self.inner;
+        let (info, obs) = py
+            .detach(|| {
+                inner
+                    .step_command(v, w)
+                    .map(|i| (i, inner.observation().to_vec()))
+            })
+            .map_err(crate::value_error)?;
+        self.answer(py, info, obs)
     }
 
     /// The world as an RGB frame, shape (height, width, 3), uint8: obstacles, movers, LiDAR
@@ -183,6 +197,37 @@ type VecStep<'py> = (
 /// Most envs of one `VecEnv` (the actors' `actor.num_envs` allows far fewer): a bound, so a
 /// typo cannot build envs until memory runs out.
 const MAX_ENVS: usize = 65_536;
+
+impl Env {
+    /// A step's (obs, reward, terminated, truncated, info) for Python.
+    #[allow(clippy::type_complexity)]
+    fn answer<'py>(
+        &self,
+        py: Python<'py>,
+        info: sim::StepInfo,
+        obs: Vec<f32>,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f32>>,
+        f32,
+        bool,
+        bool,
+        Bound<'py, PyDict>,
+    )> {
+        let d = PyDict::new(py);
+        d.set_item("reached", info.reached)?;
+        d.set_item("collided", info.collided)?;
+        d.set_item("nan_reset", info.nan_reset)?;
+        d.set_item("episode_steps", self.inner.episode_steps())?;
+        d.set_item("episode_return", self.inner.episode_return())?;
+        Ok((
+            PyArray1::from_vec(py, obs),
+            info.reward,
+            info.terminated,
+            info.truncated,
+            d,
+        ))
+    }
+}
 
 /// K worlds stepped by one call, auto-resetting ended episodes.
 #[pyclass(module = "navfleet._native")]

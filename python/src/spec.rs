@@ -310,6 +310,20 @@ impl EnvSpec {
         self.cfg.env.num_actions()
     }
 
+    /// The continuous command box (max |v| m/s, max |w| rad/s) of a differential-drive robot,
+    /// or None for the robots without continuous commands.
+    #[getter]
+    fn command_box(&self) -> Option<(f32, f32)> {
+        match self.cfg.env.robot.model {
+            navfleet_core::sim::RobotModel::DiffDrive {
+                max_linear,
+                max_angular,
+                ..
+            } => Some((max_linear, max_angular)),
+            _ => None,
+        }
+    }
+
     /// The run's root seed (`run.seed`).
     #[getter]
     fn run_seed(&self) -> u64 {

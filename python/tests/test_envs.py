@@ -156,3 +156,19 @@ def test_a_map_a_world_file_and_a_world_set_make_envs(tmp_path):
                                      "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
     with pytest.raises(ValueError, match="gone.pgm"):
         navfleet.make(world=str(tmp_path / "m.yaml"))
+
+
+def test_continuous_commands_for_the_differential_drive():
+    env = navfleet.make(world="train_room", set=[
+        'env.robot.model={kind="diff_drive"}', "env.robot.radius=0.15",
+        'env.robot.footprint={kind="disc"}'], continuous=True)
+    assert isinstance(env.action_space, gymnasium.spaces.Box)
+    assert env.action_space.shape == (2,)
+    check_env(env)
+    env.reset(seed=2)
+    obs, r, term, trunc, info = env.step(np.array([0.4, -0.3], dtype=np.float32))
+    assert env.observation_space.contains(obs)
+    with pytest.raises(ValueError, match="outside the box"):
+        env.step(np.array([5.0, 0.0]))
+    with pytest.raises(ValueError, match="only a diff_drive robot"):
+        navfleet.make(world="train_room", continuous=True)

@@ -50,6 +50,23 @@ pub struct EnvStats {
     pub sampling_failures: u64,
 }
 
+/// What one step does: a discrete action, or a continuous command of the differential drive.
+#[derive(Debug, Clone, Copy)]
+enum Act {
+    Index(u32),
+    Command(f64, f64),
+}
+
+impl Act {
+    /// The discrete action (a command only reaches the differential drive's arm).
+    fn index(self) -> u32 {
+        match self {
+            Act::Index(a) => a,
+            Act::Command(..) => 0,
+        }
+    }
+}
+
 /// One world with one robot. See `sim` (mod.rs) for the API contract.
 #[derive(Debug)]
 pub struct Env {
@@ -283,6 +300,49 @@ impl Env {
                 num_actions,
             });
         }
+        self.step_with(Act::Index(action))
+    }
+
+    /// One step of the differential-drive robot under a continuous command: `v` m/s and `w`
+    /// rad/s, inside the box `|v| <= max_linear`, `|w| <= max_angular` (the continuous action
+    /// space; the discrete grid is `step`'s). The velocities approach it within the
+    /// acceleration limits, as for a grid command. A command outside the box, or a robot
+    /// without continuous commands, is an error, never a clamp.
+    pub fn step_command(&mut self, v: f64, w: f64) -> Result<StepInfo, SimError> {
+        self.check_command(v, w)?;
+        self.step_with(Act::Command(v, w))
+    }
+
+    /// `step_command`'s check of a command, without stepping.
+    pub fn check_command(&self, v: f64, w: f64) -> Result<(), SimError> {
+        let RobotModel::DiffDrive {
+            max_linear,
+            max_angular,
+            ..
+        } = self.cfg.robot.model
+        else {
+            return Err(SimError::InvalidCommand {
+                v,
+                w,
+                reason: "only a diff_drive robot takes continuous commands".into(),
+            });
+        };
+        if !(v.is_finite() && w.is_finite())
+            || v.abs() > max_linear as f64
+            || w.abs() > max_angular as f64
+        {
+            return Err(SimError::InvalidCommand {
+                v,
+                w,
+                reason: format!(
+                    "outside the box |v| <= {max_linear} m/s, |w| <= {max_angular} rad/s"
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    fn step_with(&mut self, act: Act) -> Result<StepInfo, SimError> {
         if self.done {
             return Err(SimError::EpisodeOver);
         }
@@ -301,10 +361,12 @@ impl Env {
                 } => unicycle(
                     self.pose,
                     *speed as f64,
-                    angular_speeds[action as usize] as f64,
+                    angular_speeds[act.index() as usize] as f64,
                     dt,
                 ),
-                RobotModel::Holonomic { speed } => holonomic(self.pose, action, *speed as f64, dt),
+                RobotModel::Holonomic { speed } => {
+                    holonomic(self.pose, act.index(), *speed as f64, dt)
+                }
                 RobotModel::DiffDrive {
                     linear,
                     angular,
@@ -314,11 +376,13 @@ impl Env {
                 } => {
                     // The velocities move toward the command within the acceleration limits,
                     // then the substep is the exact arc of the new velocities.
-                    let a = action as usize;
-                    let cmd = (
-                        linear[a / angular.len()] as f64,
-                        angular[a % angular.len()] as f64,
-                    );
+                    let cmd = match act {
+                        Act::Index(a) => (
+                            linear[a as usize / angular.len()] as f64,
+                            angular[a as usize % angular.len()] as f64,
+                        ),
+                        Act::Command(v, w) => (v, w),
+                    };
                     let (dv, dw) = (
                         *max_linear_accel as f64 * dt,
                         *max_angular_accel as f64 * dt,

@@ -60,6 +60,16 @@ pub enum SimError {
         /// The number of discrete actions.
         num_actions: u32,
     },
+    /// A continuous command outside the robot's box, or for a robot without one.
+    #[error("command (v = {v} m/s, w = {w} rad/s): {reason}")]
+    InvalidCommand {
+        /// Linear speed asked for, m/s.
+        v: f64,
+        /// Angular speed asked for, rad/s.
+        w: f64,
+        /// What is wrong.
+        reason: String,
+    },
     /// `VecEnv::step` got the wrong number of actions.
     #[error("got {got} actions for {expected} envs")]
     ActionCount {

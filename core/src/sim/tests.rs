@@ -1504,3 +1504,40 @@ fn a_rectangular_robot_on_a_map_hits_a_cell_only_when_its_shape_does() {
     env.set_robot_pose(pose(3.9 - 0.27, 1.0, std::f64::consts::FRAC_PI_2));
     assert!(!env.step(0).expect("step").collided);
 }
+
+#[test]
+fn continuous_commands_drive_the_diff_drive_inside_its_box_and_match_the_grid() {
+    let mut cfg = empty_room(7.0, 5.0);
+    diff_drive(&mut cfg);
+    // A grid command and the same continuous command give the same step, bit for bit.
+    let mut a = Env::new(&cfg, 3).expect("env");
+    let mut b = Env::new(&cfg, 3).expect("env");
+    for _ in 0..20 {
+        let ia = a.step(14).expect("grid");
+        let ib = b.step_command(1.0, 1.5).expect("command");
+        assert_eq!(a.robot_pose(), b.robot_pose());
+        assert_eq!(ia.reward.to_bits(), ib.reward.to_bits());
+        if ia.terminated || ia.truncated {
+            break;
+        }
+    }
+    // Between the grid's values too.
+    let mut c = Env::new(&cfg, 3).expect("env");
+    c.step_command(0.37, -0.2).expect("command");
+    assert!(c.velocity().0 > 0.0 && c.velocity().1 < 0.0);
+    // Outside the box, non-finite, or a robot without continuous commands: errors.
+    for (v, w) in [(2.5, 0.0), (0.0, -3.5), (f64::NAN, 0.0)] {
+        let e = c.step_command(v, w).unwrap_err().to_string();
+        assert!(e.contains("outside the box"), "{e}");
+    }
+    let mut u = Env::new(&EnvConfig::default(), 1).expect("env");
+    let e = u.step_command(0.1, 0.0).unwrap_err().to_string();
+    assert!(e.contains("only a diff_drive robot"), "{e}");
+    // The vector env: every command checked before any env steps.
+    let mut v = VecEnv::new(&cfg, 2, 5).expect("vec");
+    let before = v.envs()[0].robot_pose();
+    assert!(v.step_commands(&[(0.5, 0.0), (9.0, 0.0)]).is_err());
+    assert_eq!(v.envs()[0].robot_pose(), before);
+    v.step_commands(&[(0.5, 0.0), (1.0, 0.5)])
+        .expect("commands");
+}

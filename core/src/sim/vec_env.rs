@@ -115,9 +115,33 @@ impl VecEnv {
                 num_actions,
             });
         }
+        self.step_each(|env, i| env.step(actions[i]))
+    }
+
+    /// Steps env i with the continuous command `commands[i]` = (v m/s, w rad/s) of its
+    /// differential-drive robot (`Env::step_command`), auto-resetting ended episodes. Checks
+    /// every command before stepping any env.
+    pub fn step_commands(&mut self, commands: &[(f64, f64)]) -> Result<(), SimError> {
+        if commands.len() != self.envs.len() {
+            return Err(SimError::ActionCount {
+                got: commands.len(),
+                expected: self.envs.len(),
+            });
+        }
+        for (env, &(v, w)) in self.envs.iter().zip(commands) {
+            env.check_command(v, w)?;
+        }
+        self.step_each(|env, i| env.step_command(commands[i].0, commands[i].1))
+    }
+
+    /// Steps every env with `step` and fills the buffers.
+    fn step_each(
+        &mut self,
+        mut step: impl FnMut(&mut Env, usize) -> Result<super::StepInfo, SimError>,
+    ) -> Result<(), SimError> {
         let d = self.obs_dim;
-        for (i, (env, &a)) in self.envs.iter_mut().zip(actions).enumerate() {
-            let info = env.step(a)?;
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let info = step(env, i)?;
             let rows = i * d..(i + 1) * d;
             self.next_obs[rows.clone()].copy_from_slice(env.observation());
             self.rewards[i] = info.reward;

@@ -87,13 +87,17 @@ def make(
     set: Sequence[str] = (),
     spec: Optional[EnvSpec] = None,
     render_mode: Optional[str] = None,
+    continuous: bool = False,
 ) -> NavfleetEnv:
     """A gymnasium.Env for a navfleet world (see `navfleet.spec` for the arguments).
 
     render_mode: None or "rgb_array" (`render()` returns an (H, W, 3) uint8 frame).
+    continuous: a Box action space of the differential-drive robot's (v m/s, w rad/s) commands
+        instead of its Discrete command grid (other robots: ValueError).
     """
     return NavfleetEnv(
-        _spec_of(spec, config=config, world=world, lidar=lidar, set=set), render_mode=render_mode
+        _spec_of(spec, config=config, world=world, lidar=lidar, set=set), render_mode=render_mode,
+        continuous=continuous,
     )
 
 

@@ -30,7 +30,8 @@ class NavfleetEnv(gymnasium.Env):
     """One navfleet world as a gymnasium.Env (see the module docs for seeding).
 
     Observation: raw SI units, layout in `observation_names`. Actions: Discrete(n) (the robot's
-    angular speeds, or the holonomic robot's directions). terminated = collision (or a reach with
+    angular speeds, the holonomic robot's directions, or the differential drive's command grid),
+    or with `continuous=True` the differential drive's (v, w) box. terminated = collision (or a reach with
     `on_reach = "end"`); truncated = `episode.max_steps`. info: `reached`, `collided`,
     `nan_reset` of the step, `episode_steps`, `episode_return`, and the counters
     `targets_reached` and `collisions` since the env was last built (`reset(seed=...)` builds a
@@ -40,13 +41,22 @@ class NavfleetEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, spec: "_native.EnvSpec", render_mode: Optional[str] = None,
-                 render_size: tuple[int, int] = (400, 400)):
+                 render_size: tuple[int, int] = (400, 400), continuous: bool = False):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r}: navfleet renders only 'rgb_array'")
         self.spec_ = spec
         self.render_mode = render_mode
         self.render_size = render_size
         self.observation_space, self.action_space = _spaces(spec)
+        # continuous=True: the differential-drive robot's (v m/s, w rad/s) command box.
+        self.continuous = bool(continuous)
+        if self.continuous:
+            box = spec.command_box
+            if box is None:
+                raise ValueError("continuous=True: only a diff_drive robot (robot.model.kind = "
+                                 "\"diff_drive\") takes continuous commands")
+            hi = np.array(box, dtype=np.float32)
+            self.action_space = spaces.Box(-hi, hi, dtype=np.float32)
         self.observation_names = spec.observation_names()
         self._env: Optional[_native.Env] = None
 
@@ -72,7 +82,11 @@ class NavfleetEnv(gymnasium.Env):
     def step(self, action):
         if self._env is None:
             raise RuntimeError("call reset() before step()")
-        obs, reward, terminated, truncated, info = self._env.step(int(action))
+        if self.continuous:
+            v, w = np.asarray(action, dtype=np.float64).reshape(2)
+            obs, reward, terminated, truncated, info = self._env.step_command(float(v), float(w))
+        else:
+            obs, reward, terminated, truncated, info = self._env.step(int(action))
         return obs, float(reward), bool(terminated), bool(truncated), self._info(info)
 
     def render(self):
