@@ -2,7 +2,6 @@
 //! before it waits, counting its own steps since the last level so a learner that stops
 //! publishing cannot leave the actors running without limit, and strict lock-step.
 
-use navfleet_core::config::Algo;
 use navfleet_protocol::Pace;
 
 /// The actor's side of pacing. A level says the learner had received `R` env steps and allows
@@ -36,11 +35,10 @@ impl Default for Pacer {
 impl Pacer {
     /// The pacer an actor of this run starts with (and restarts with when the learner does):
     /// no limit until the learner's first level, except under strict lock-step
-    /// (`learner.a2c.lock_step`), where nothing is stepped before the learner has said which
+    /// (`learner.a2c.lock_step` or `learner.ppo.lock_step`), where nothing is stepped before the learner has said which
     /// weights to act with (not even the uniform-random steps before the first weights).
     pub(crate) fn for_run(cfg: &navfleet_core::config::RunConfig) -> Self {
-        let lock_step =
-            cfg.learner.algo == Algo::A2c && cfg.learner.a2c.lock_step && cfg.actor.pace;
+        let lock_step = cfg.learner.lock_step() && cfg.actor.pace;
         if !lock_step {
             return Self::default();
         }

@@ -579,7 +579,7 @@ impl Actor {
                     let row = &out.primary[i * n_actions..(i + 1) * n_actions];
                     let (a, lp) = match self.s.cfg.learner.algo {
                         Algo::Dqn => epsilon_greedy(row, epsilon, rng.next_f32(), rng.next_f32()),
-                        Algo::A2c => sample_from_logits(row, rng.next_f32()),
+                        Algo::A2c | Algo::Ppo => sample_from_logits(row, rng.next_f32()),
                     };
                     self.actions[i] = a;
                     self.logps[i] = lp;

@@ -22,7 +22,8 @@ const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
 pub mod stream {
     /// Learner: parameter initialisation (`derive_seed(learner.seed, INIT)`).
     pub const INIT: u64 = 1;
-    /// Learner: replay sampling (`derive_seed(learner.seed, REPLAY)`).
+    /// Learner: replay sampling (`derive_seed(learner.seed, REPLAY)`), and PPO's minibatch
+    /// shuffles, the same stream (a run has one algorithm).
     pub const REPLAY: u64 = 2;
     /// Actor incarnations: `derive_seed(derive_seed(run.seed, ACTOR_BASE + id), restart)`.
     pub const ACTOR_BASE: u64 = 1;

@@ -36,6 +36,7 @@ use crate::guard::{check_weights, BadWeight, GuardCounters, SkipReason};
 use crate::ingest::{validate, IngestBounds, IngestError, IngestHandle, Staged, TransitionRef};
 use crate::metrics::MetricsRecord;
 use crate::net::{NetError, TchNet};
+use crate::ppo::Ppo;
 
 /// Errors building or resuming a learner.
 #[derive(Debug, Error)]
@@ -183,11 +184,17 @@ impl Learner {
                 derive_seed(cfg.seed, stream::REPLAY),
             )?),
             Algo::A2c => Box::new(A2c::new(&cfg.a2c, &layout, init_seed)?),
+            Algo::Ppo => Box::new(Ppo::new(
+                &cfg.ppo,
+                &layout,
+                init_seed,
+                derive_seed(cfg.seed, stream::REPLAY),
+            )?),
         };
         let progress = TrainingProgress::default();
         let bounds = IngestBounds::for_learner(obs_dim, n_actions, &cfg.guard);
-        // A2C's segments are cut where records are staged (the ingest thread), so its short
-        // updates do not pay for the per-record copies (`segments.rs`).
+        // A2C's and PPO's segments are cut where records are staged (the ingest thread), so
+        // their updates do not pay for the per-record copies (`segments.rs`).
         let ingest = match cfg.algo {
             Algo::Dqn => IngestHandle::new(bounds, cfg.max_staged),
             Algo::A2c => IngestHandle::with_segments(
@@ -195,6 +202,12 @@ impl Learner {
                 cfg.max_staged,
                 cfg.a2c.n_steps,
                 cfg.a2c.max_ready_batches * cfg.a2c.batch_segments,
+            ),
+            Algo::Ppo => IngestHandle::with_segments(
+                bounds,
+                cfg.max_staged,
+                cfg.ppo.n_steps,
+                cfg.ppo.max_ready_batches * cfg.ppo.batch_segments,
             ),
         };
         let mut l = Self {
@@ -593,12 +606,12 @@ impl Learner {
 
     /// `max |r| / (1 - gamma)` over the rewards drained so far: no return, discounted with the
     /// algorithm's gamma, can exceed it in magnitude, so no correct value estimate can either
-    /// (`None` before the first non-zero reward, for A2C, whose segments are cut before the
+    /// (`None` before the first non-zero reward, for A2C and PPO, whose segments are cut before the
     /// learner sees single rewards, and for gamma = 1).
     pub fn value_bound(&self) -> Option<f64> {
         let gamma = match self.cfg.algo {
             Algo::Dqn => self.cfg.dqn.gamma,
-            Algo::A2c => return None,
+            Algo::A2c | Algo::Ppo => return None,
         };
         (self.reward_abs_max > 0.0 && gamma < 1.0)
             .then(|| self.reward_abs_max as f64 / (1.0 - gamma))

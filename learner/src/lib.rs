@@ -1,10 +1,10 @@
 //! navfleet learner library: networks on tch built from the shared weight layout, the
-//! [`Algorithm`] interface with DQN (LiDAR-spec study) and A2C with optional V-trace (point-pairs
-//! paper), replay, ingest staging, checkpoints, metrics, and the learner process itself.
+//! [`Algorithm`] interface with DQN (LiDAR-spec study), A2C with optional V-trace (point-pairs
+//! paper) and PPO, replay, ingest staging, checkpoints, metrics, and the learner process itself.
 //!
 //! Only this crate links libtorch; it never starts other processes (the launcher does) and
 //! never steps a world except in its evaluation thread. Where to start reading: `dqn.rs` (the DQN loop top to
-//! bottom), `a2c.rs`, then `learner.rs` (what drives them) and `process/` (the IPC around it).
+//! bottom), `a2c.rs`, `ppo.rs`, then `learner.rs` (what drives them) and `process/` (the IPC around it).
 
 pub mod a2c;
 pub mod adam;
@@ -16,6 +16,7 @@ pub mod ingest;
 pub mod learner;
 pub mod metrics;
 pub mod net;
+pub mod ppo;
 pub mod precision;
 pub mod process;
 pub mod replay;

@@ -49,8 +49,13 @@ pub struct MetricsRecord {
     pub value_loss: Option<f64>,
     /// A2C: mean policy entropy in nats.
     pub entropy: Option<f64>,
-    /// A2C with V-trace: mean clipped importance weight.
+    /// A2C with V-trace: mean clipped importance weight; PPO: mean ratio pi/mu at the
+    /// rollout's start (the policy lag's effect, 1 without lag).
     pub mean_rho: Option<f64>,
+    /// PPO: mean approximate KL divergence from the acting policy, `E[(r - 1) - log r]`.
+    pub approx_kl: Option<f64>,
+    /// PPO: fraction of samples whose ratio was outside the clip range.
+    pub clip_fraction: Option<f64>,
     /// Mean global gradient norm before clipping.
     pub grad_norm: Option<f64>,
     /// DQN: transitions in replay.

@@ -53,11 +53,13 @@ pub enum PrecisionError {
     },
 }
 
-/// The batch one update trains on: DQN's minibatch, A2C's `[T, B]` segments.
+/// The batch one update trains on: DQN's minibatch, A2C's `[T, B]` segments, PPO's minibatch.
 fn update_batch(cfg: &LearnerConfig) -> usize {
     match cfg.algo {
         Algo::Dqn => cfg.dqn.batch_size,
         Algo::A2c => cfg.a2c.n_steps * cfg.a2c.batch_segments,
+        // One minibatch: what each forward and backward pass of PPO sees.
+        Algo::Ppo => cfg.ppo.rollout_len() / cfg.ppo.minibatches,
     }
 }
 

@@ -1,4 +1,5 @@
-//! A2C / V-trace targets as a pure function (unit-tested against a naive loop).
+//! A2C / V-trace targets and PPO's GAE advantages as pure functions (unit-tested against naive
+//! loops).
 //!
 //! Conventions: `terminated` means no bootstrap (collision, goal); `truncated` means the time
 //! limit cut the episode, so the target bootstraps from the true final observation (`next_obs`).
@@ -63,4 +64,29 @@ pub fn vtrace_targets(
         }
     }
     (vs, adv)
+}
+
+/// Generalised advantage estimates (Schulman et al. 2016) and the value targets `adv + V`:
+/// `delta_t = r_t + gamma (1 - term_t) V(next_t) - V(x_t)`,
+/// `adv_t = delta_t + gamma lambda (1 - end_t) adv_{t+1}` within a segment (the last step's is
+/// its `delta`, which bootstraps from `V(next)`; a time-limit truncation bootstraps from the
+/// true final observation the same way). `s.log_ratio` is not used: PPO corrects for the
+/// policy that acted in its surrogate, not in its targets.
+pub fn gae(s: &SegmentView<'_>, gamma: f32, lambda: f32) -> (Vec<f32>, Vec<f32>) {
+    let n = s.t * s.b;
+    let mut adv = vec![0.0f32; n];
+    let mut ret = vec![0.0f32; n];
+    for b in 0..s.b {
+        let mut acc = 0.0f32; // adv_{t+1}
+        for t in (0..s.t).rev() {
+            let i = t * s.b + b;
+            let not_term = if s.terminated[i] { 0.0 } else { 1.0 };
+            let inside = !s.episode_end[i] && t + 1 < s.t;
+            let delta = s.rewards[i] + gamma * not_term * s.next_values[i] - s.values[i];
+            acc = delta + if inside { gamma * lambda * acc } else { 0.0 };
+            adv[i] = acc;
+            ret[i] = acc + s.values[i];
+        }
+    }
+    (adv, ret)
 }

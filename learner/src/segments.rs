@@ -164,6 +164,54 @@ impl SegmentQueue {
     }
 }
 
+/// A `[T, B]` batch of segments flattened time-major (index `t * B + j`), on the host.
+#[derive(Debug, Default)]
+pub(crate) struct SegmentBatch {
+    pub(crate) obs: Vec<f32>,
+    pub(crate) next_obs: Vec<f32>,
+    pub(crate) keys: Vec<u64>,
+    pub(crate) next_keys: Vec<u64>,
+    pub(crate) actions: Vec<i64>,
+    pub(crate) rewards: Vec<f32>,
+    pub(crate) terminated: Vec<bool>,
+    pub(crate) episode_end: Vec<bool>,
+    pub(crate) log_mu: Vec<f32>,
+    pub(crate) versions: Vec<u64>,
+}
+
+impl SegmentBatch {
+    /// Refills the batch from `segs` (each of `t` steps, observations of width `d`).
+    pub(crate) fn fill(&mut self, segs: &[Segment], t: usize, d: usize) {
+        let b = segs.len();
+        let n = t * b;
+        self.obs.resize(n * d, 0.0);
+        self.next_obs.resize(n * d, 0.0);
+        self.keys.resize(n, 0);
+        self.next_keys.resize(n, 0);
+        self.actions.resize(n, 0);
+        self.rewards.resize(n, 0.0);
+        self.terminated.resize(n, false);
+        self.episode_end.resize(n, false);
+        self.log_mu.resize(n, 0.0);
+        self.versions.resize(n, 0);
+        for (j, s) in segs.iter().enumerate() {
+            for (k, st) in s.steps.iter().enumerate() {
+                let i = k * b + j;
+                self.obs[i * d..(i + 1) * d].copy_from_slice(&s.obs[k * d..(k + 1) * d]);
+                self.next_obs[i * d..(i + 1) * d].copy_from_slice(&s.next_obs[k * d..(k + 1) * d]);
+                self.keys[i] = st.key;
+                self.next_keys[i] = st.next_key;
+                self.actions[i] = i64::from(st.action);
+                self.rewards[i] = st.reward;
+                self.terminated[i] = st.terminated;
+                self.episode_end[i] = st.terminated || st.truncated;
+                self.log_mu[i] = st.log_mu;
+                self.versions[i] = st.version;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,7 +13,9 @@
 //! eval --world` replaces the world the same way.
 
 use navfleet_core::config::{layer, RunConfig};
-use navfleet_core::sim::{BoundaryConfig, EnvConfig, GoalEncoding, LidarOutput};
+use navfleet_core::sim::{
+    motion_axis, BoundaryConfig, EnvConfig, GoalEncoding, LidarOutput, MotionElement,
+};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use std::path::{Path, PathBuf};
@@ -293,6 +295,30 @@ fn layout(env: &EnvConfig) -> Vec<(String, f32, f32)> {
             v.push(("robot_minus_goal_y_m".into(), -span, span));
         }
     }
+    // The motion part: earlier readings named after the LiDAR element they follow, then the
+    // robot's command and velocity (`[env.observation]`; empty by default).
+    for e in env.motion_elements() {
+        let unit = |u: &str| if u == "m/s" { "mps" } else { "radps" };
+        v.push(match e {
+            MotionElement::Difference { index, lag } => {
+                let (name, lo, hi) = v[index].clone();
+                (format!("{name}_diff_{lag}"), lo - hi, hi - lo)
+            }
+            MotionElement::Frame { index, lag } => {
+                let (name, lo, hi) = v[index].clone();
+                (format!("{name}_t-{lag}"), lo, hi)
+            }
+            MotionElement::Command { axis, bound } => {
+                let (a, u) = motion_axis(&env.robot.model, axis);
+                (format!("last_command_{a}_{}", unit(u)), -bound, bound)
+            }
+            MotionElement::Velocity { axis, bound } => {
+                let (a, u) = motion_axis(&env.robot.model, axis);
+                (format!("velocity_{a}_{}", unit(u)), -bound, bound)
+            }
+        });
+    }
+    debug_assert_eq!(v.len(), env.obs_dim());
     v
 }
 

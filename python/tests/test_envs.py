@@ -44,6 +44,36 @@ def test_spaces_match_the_config():
     assert pp.observation_names[-2:] == ["robot_minus_goal_x_m", "robot_minus_goal_y_m"]
 
 
+def test_observation_history_and_motion_are_named_and_bounded():
+    env = navfleet.make(
+        world="dynamic_room",
+        lidar="B4",
+        set=[
+            "env.observation.history=2",
+            "env.observation.history_stride=2",
+            "env.observation.last_command=true",
+            "env.observation.velocity=true",
+        ],
+    )
+    # 7 distances + 2 goal values + 2 blocks of 7 differences + command + velocity.
+    assert env.observation_space.shape == (7 + 2 + 14 + 4,)
+    names = env.observation_names
+    assert names[9] == "lidar_ray_1_distance_m_diff_2"
+    assert names[16] == "lidar_ray_1_distance_m_diff_4"
+    assert names[-4:] == [
+        "last_command_v_mps",
+        "last_command_omega_radps",
+        "velocity_v_mps",
+        "velocity_omega_radps",
+    ]
+    obs, _ = env.reset(seed=2)
+    assert np.all(obs[9:23] == 0.0)
+    obs2, *_ = env.step(4)
+    assert np.allclose(obs2[9:16], obs2[:7] - obs[:7])
+    assert obs2[-4:].tolist() == [0.5, 4.0, 0.5, 4.0]
+    assert env.observation_space.contains(obs2)
+
+
 def test_terminated_is_a_collision_and_truncated_is_the_step_limit():
     env = navfleet.make(world="train_room", set=["env.episode.max_steps=40"])
     rng = np.random.default_rng(1)

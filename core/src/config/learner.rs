@@ -1,13 +1,13 @@
 //! `[learner]`: the learner's whole configuration (algorithm choice, process settings,
 //! checkpointing, metrics), its validation, and building the network layout it trains.
 //!
-//! The algorithm sections live beside it: [`super::network`], [`super::dqn`], [`super::a2c`].
+//! The algorithm sections live beside it: [`super::network`], [`super::dqn`], [`super::a2c`], [`super::ppo`].
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::invalid::{count, seconds, InvalidValue};
-use super::{A2cConfig, DqnConfig, GuardConfig, NetworkConfig};
+use super::{A2cConfig, DqnConfig, GuardConfig, NetworkConfig, PpoConfig};
 use crate::policy::{LayoutError, NetworkLayout};
 
 /// A bad `[learner]` section.
@@ -39,6 +39,16 @@ pub enum Algo {
     Dqn,
     /// Advantage actor-critic (the point-pairs paper).
     A2c,
+    /// Proximal policy optimisation (`[learner.ppo]`).
+    Ppo,
+}
+
+impl Algo {
+    /// True for the algorithms with a policy head and a value head, whose actors sample from
+    /// the policy (A2C, PPO); false for DQN's Q-network and epsilon-greedy actors.
+    pub fn is_actor_critic(self) -> bool {
+        matches!(self, Algo::A2c | Algo::Ppo)
+    }
 }
 
 /// `learner.precision`: the precision of the learner's matmuls.
@@ -128,7 +138,7 @@ impl Default for MetricsConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LearnerConfig {
-    /// `dqn` or `a2c`. Default `dqn`.
+    /// `dqn`, `a2c` or `ppo`. Default `dqn`.
     pub algo: Algo,
     /// Root seed of parameter init, replay sampling and shuffles. Default 0.
     pub seed: u64,
@@ -149,6 +159,8 @@ pub struct LearnerConfig {
     pub dqn: DqnConfig,
     /// A2C section.
     pub a2c: A2cConfig,
+    /// PPO section.
+    pub ppo: PpoConfig,
     /// Checkpoint section.
     pub checkpoint: CheckpointConfig,
     /// Metrics section.
@@ -169,6 +181,7 @@ impl Default for LearnerConfig {
             network: NetworkConfig::default(),
             dqn: DqnConfig::default(),
             a2c: A2cConfig::default(),
+            ppo: PpoConfig::default(),
             checkpoint: CheckpointConfig::default(),
             metrics: MetricsConfig::default(),
             guard: GuardConfig::default(),
@@ -178,7 +191,8 @@ impl Default for LearnerConfig {
 
 impl LearnerConfig {
     /// Checks every value that does not depend on the environment; the first offending key wins
-    /// (in order: process settings, network, algorithm fit, dqn, a2c, checkpoint, metrics, guard).
+    /// (in order: process settings, network, algorithm fit, dqn, a2c, ppo, checkpoint, metrics,
+    /// guard).
     pub fn validate(&self) -> Result<(), ConfigError> {
         let t = self.torch_threads as u64;
         count("learner.torch_threads", t, 1, MAX_TORCH_THREADS)?;
@@ -189,6 +203,7 @@ impl LearnerConfig {
         self.network.validate_for(self.algo)?;
         self.dqn.validate()?;
         self.a2c.validate()?;
+        self.ppo.validate()?;
         let c = &self.checkpoint;
         seconds("learner.checkpoint.interval_secs", c.interval_secs)?;
         count(
@@ -200,6 +215,25 @@ impl LearnerConfig {
         seconds("learner.metrics.interval_secs", self.metrics.interval_secs)?;
         self.guard.validate()?;
         Ok(())
+    }
+
+    /// Whether the run is strictly on-policy lock-step (`learner.a2c.lock_step` or
+    /// `learner.ppo.lock_step` of the algorithm that runs).
+    pub fn lock_step(&self) -> bool {
+        match self.algo {
+            Algo::Dqn => false,
+            Algo::A2c => self.a2c.lock_step,
+            Algo::Ppo => self.ppo.lock_step,
+        }
+    }
+
+    /// Transitions per update of the on-policy algorithms (T x B), `None` for DQN.
+    pub fn rollout_len(&self) -> Option<usize> {
+        match self.algo {
+            Algo::Dqn => None,
+            Algo::A2c => Some(self.a2c.n_steps * self.a2c.batch_segments),
+            Algo::Ppo => Some(self.ppo.rollout_len()),
+        }
     }
 
     /// The network layout for an environment with `obs_dim` inputs and `n_actions` actions.

@@ -149,9 +149,9 @@ impl NetworkConfig {
                 self.encoder != Encoder::LocalNotion,
                 "learner.network.encoder",
                 "\"local_notion\"",
-                "the Local Notion network is an actor-critic; use algo = \"a2c\"",
+                "the Local Notion network is an actor-critic; use algo = \"a2c\" or \"ppo\"",
             ),
-            Algo::A2c => ensure(
+            Algo::A2c | Algo::Ppo => ensure(
                 !self.dueling,
                 "learner.network.dueling",
                 true,
@@ -179,14 +179,14 @@ impl NetworkConfig {
                 self.activation,
                 self.dueling,
             )?,
-            (Algo::A2c, Encoder::Mlp) => NetworkLayout::mlp_actor_critic(
+            (Algo::A2c | Algo::Ppo, Encoder::Mlp) => NetworkLayout::mlp_actor_critic(
                 obs_dim,
                 n_actions,
                 &self.hidden,
                 &self.head_hidden,
                 self.activation,
             )?,
-            (Algo::A2c, Encoder::LocalNotion) => {
+            (Algo::A2c | Algo::Ppo, Encoder::LocalNotion) => {
                 let ln = &self.local_notion;
                 let lidar = obs_dim.saturating_sub(ln.goal_dim);
                 ensure(

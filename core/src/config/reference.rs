@@ -22,6 +22,7 @@ const SOURCES: &[(&str, &str)] = &[
     ("config/network.rs", include_str!("network.rs")),
     ("config/dqn.rs", include_str!("dqn.rs")),
     ("config/a2c.rs", include_str!("a2c.rs")),
+    ("config/ppo.rs", include_str!("ppo.rs")),
     ("config/guard.rs", include_str!("guard.rs")),
     ("sim/config/mod.rs", include_str!("../sim/config/mod.rs")),
     (

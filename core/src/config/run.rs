@@ -362,18 +362,44 @@ impl RunConfig {
             1,
             1000,
         )?;
-        if self.learner.algo == crate::config::Algo::A2c && self.learner.a2c.lock_step {
+        if self.learner.lock_step() {
+            let key = match self.learner.algo {
+                crate::config::Algo::Ppo => "learner.ppo.lock_step",
+                _ => "learner.a2c.lock_step",
+            };
             ensure(
                 self.learner.publish_every_updates == 1,
                 "learner.publish_every_updates",
                 self.learner.publish_every_updates,
-                "must be 1 with learner.a2c.lock_step = true (actors wait for every update's weights)",
+                format!("must be 1 with {key} = true (actors wait for every update's weights)"),
             )?;
             ensure(
                 self.actor.pace,
                 "actor.pace",
                 self.actor.pace,
-                "must be true with learner.a2c.lock_step = true (lock-step is carried by the pacing signal)",
+                format!(
+                    "must be true with {key} = true (lock-step is carried by the pacing signal)"
+                ),
+            )?;
+        }
+        let motion = self.env.observation.extra_len(self.env.lidar.obs_len());
+        if motion > 0
+            && self.learner.network.encoder == crate::config::Encoder::LocalNotion
+            && self.learner.algo.is_actor_critic()
+        {
+            // The Local Notion encoder takes everything but its last goal_dim inputs as LiDAR
+            // pairs, so a motion part must be counted there, or it would be read as points.
+            let extra = 2 + motion;
+            let ln = &self.learner.network.local_notion;
+            ensure(
+                ln.goal_dim == extra && ln.lidar_offset == 0,
+                "learner.network.local_notion.goal_dim",
+                ln.goal_dim,
+                format!(
+                    "must be {extra} for this observation (the goal's 2 values and the {} of \
+                     env.observation's motion part after the LiDAR points), with lidar_offset 0",
+                    extra - 2
+                ),
             )?;
         }
         self.env.validate()?;

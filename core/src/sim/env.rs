@@ -3,8 +3,8 @@
 use std::f64::consts::PI;
 
 use super::config::{
-    EnvConfig, Footprint, GoalEncoding, ObstacleReadings, OnReach, ProgressAcrossTargets,
-    RewardConfig, RobotModel, StartConfig, TimeLimit,
+    EnvConfig, Footprint, GoalEncoding, HistoryKind, ObstacleReadings, OnReach,
+    ProgressAcrossTargets, RewardConfig, RobotModel, StartConfig, TimeLimit,
 };
 use super::error::SimError;
 use super::lidar::Lidar;
@@ -94,6 +94,13 @@ pub struct Env {
     physics_dt: f32,
     /// The differential-drive robot's actual (v m/s, omega rad/s); at rest at every reset.
     vel: (f64, f64),
+    /// The last step's command in the model's units (`observation.last_command`); zeros after
+    /// a reset.
+    cmd: (f64, f64),
+    /// The last `observation.history * history_stride` LiDAR parts, a ring of frames of
+    /// `lidar.obs_len()` values; `ring_head` is the slot the next one goes to (the oldest).
+    ring: Vec<f32>,
+    ring_head: usize,
 }
 
 impl Env {
@@ -133,6 +140,9 @@ impl Env {
             set,
             physics_dt,
             vel: (0.0, 0.0),
+            cmd: (0.0, 0.0),
+            ring: vec![0.0; cfg.observation.ring_frames() * cfg.lidar.obs_len()],
+            ring_head: 0,
         };
         env.try_reset()?;
         Ok(env)
@@ -185,6 +195,7 @@ impl Env {
         }
         self.steps = 0;
         self.vel = (0.0, 0.0);
+        self.cmd = (0.0, 0.0);
         self.episode_return = 0.0;
         self.done = false;
         self.stats.episodes += 1;
@@ -192,7 +203,7 @@ impl Env {
         self.lidar.readings(self.readings_kind, &mut self.readings);
         self.readings_prev.clone_from(&self.readings);
         self.d_prev = self.goal_distance();
-        self.write_obs();
+        self.write_obs(true);
         result
     }
 
@@ -267,9 +278,19 @@ impl Env {
         (self.target[0] - self.pose.x).hypot(self.target[1] - self.pose.y)
     }
 
-    fn write_obs(&mut self) {
+    /// Writes the observation from the current scan, pose and target. `restart_history` (a
+    /// reset, a teleport) makes every earlier reading the current one; otherwise the ring holds
+    /// what [`Self::push_history`] kept.
+    fn write_obs(&mut self, restart_history: bool) {
         let m = self.cfg.lidar.obs_len();
         self.lidar.encode(&mut self.obs[..m]);
+        if restart_history && !self.ring.is_empty() {
+            let (now, ring) = (&self.obs[..m], &mut self.ring);
+            for frame in ring.chunks_exact_mut(m) {
+                frame.copy_from_slice(now);
+            }
+            self.ring_head = 0;
+        }
         let (dx, dy) = (self.target[0] - self.pose.x, self.target[1] - self.pose.y);
         match self.cfg.observation.goal {
             GoalEncoding::DistanceHeading => {
@@ -280,6 +301,91 @@ impl Env {
                 self.obs[m] = -dx as f32;
                 self.obs[m + 1] = -dy as f32;
             }
+        }
+        self.write_motion(m + 2);
+    }
+
+    /// The motion part (`[env.observation]`): history blocks, last command, velocity, from
+    /// `at` on.
+    fn write_motion(&mut self, mut at: usize) {
+        let o = &self.cfg.observation;
+        let m = self.cfg.lidar.obs_len();
+        let frames = o.ring_frames();
+        for k in 1..=o.history {
+            // The reading k * stride steps ago; the ring's newest is at head - 1.
+            let slot = (self.ring_head + frames - k * o.history_stride) % frames;
+            let past = &self.ring[slot * m..(slot + 1) * m];
+            let (now, block) = self.obs[..at + m].split_at_mut(at);
+            let block = &mut block[..m];
+            match o.history_kind {
+                HistoryKind::Differences => {
+                    for ((b, &n), &p) in block.iter_mut().zip(&now[..m]).zip(past) {
+                        *b = n - p;
+                    }
+                }
+                HistoryKind::Frames => block.copy_from_slice(past),
+            }
+            at += m;
+        }
+        if o.last_command {
+            self.obs[at] = self.cmd.0 as f32;
+            self.obs[at + 1] = self.cmd.1 as f32;
+            at += 2;
+        }
+        if o.velocity {
+            let v = match self.cfg.robot.model {
+                RobotModel::DiffDrive { .. } => self.vel,
+                _ => self.cmd,
+            };
+            self.obs[at] = v.0 as f32;
+            self.obs[at + 1] = v.1 as f32;
+        }
+    }
+
+    /// Keeps the current LiDAR part as the newest earlier reading (before a step's new scan).
+    fn push_history(&mut self) {
+        if self.ring.is_empty() {
+            return;
+        }
+        let m = self.cfg.lidar.obs_len();
+        let h = self.ring_head;
+        self.ring[h * m..(h + 1) * m].copy_from_slice(&self.obs[..m]);
+        self.ring_head = (h + 1) % (self.ring.len() / m);
+    }
+
+    /// The command `act` gives, in the model's units (see `observation.last_command`).
+    fn command_of(&self, act: Act) -> (f64, f64) {
+        match (&self.cfg.robot.model, act) {
+            (
+                RobotModel::Unicycle {
+                    speed,
+                    angular_speeds,
+                },
+                a,
+            ) => (*speed as f64, angular_speeds[a.index() as usize] as f64),
+            (RobotModel::Holonomic { speed }, a) => {
+                let p = holonomic(
+                    RobotPose {
+                        x: 0.0,
+                        y: 0.0,
+                        theta: 0.0,
+                    },
+                    a.index(),
+                    1.0,
+                    1.0,
+                );
+                (*speed as f64 * p.x, *speed as f64 * p.y)
+            }
+            (RobotModel::DiffDrive { .. }, Act::Command(v, w)) => (v, w),
+            (
+                RobotModel::DiffDrive {
+                    linear, angular, ..
+                },
+                Act::Index(a),
+            ) => (
+                linear[a as usize / angular.len()] as f64,
+                angular[a as usize % angular.len()] as f64,
+            ),
         }
     }
 
@@ -353,6 +459,7 @@ impl Env {
         // Robot substeps per physics step (validated to divide `n`).
         let per = n / self.cfg.world.movers.physics_steps_per_action;
         let mut collided = false;
+        self.cmd = self.command_of(act);
         for k in 0..n {
             self.pose = match &self.cfg.robot.model {
                 RobotModel::Unicycle {
@@ -425,6 +532,7 @@ impl Env {
                 break;
             }
         }
+        self.push_history();
         self.lidar.scan(&self.world, &self.pose);
         std::mem::swap(&mut self.readings, &mut self.readings_prev);
         self.lidar.readings(self.readings_kind, &mut self.readings);
@@ -498,7 +606,7 @@ impl Env {
         } else {
             self.d_prev = d_now;
         }
-        self.write_obs();
+        self.write_obs(false);
         let mut reward = reward as f32;
         let mut nan_reset = false;
         if !(reward.is_finite() && self.pose.is_finite() && self.obs.iter().all(|v| v.is_finite()))
@@ -542,8 +650,9 @@ impl Env {
         self.last_terms
     }
 
-    /// The current observation: LiDAR part (see `LidarOutput`) then goal part (see
-    /// `GoalEncoding`); `obs_dim()` values, SI units.
+    /// The current observation: LiDAR part (see `LidarOutput`), goal part (see
+    /// `GoalEncoding`), then the motion part `[env.observation]` asks for (none by default);
+    /// `obs_dim()` values, SI units.
     pub fn observation(&self) -> &[f32] {
         &self.obs
     }
@@ -648,13 +757,13 @@ impl Env {
         self.lidar.readings(self.readings_kind, &mut self.readings);
         self.readings_prev.clone_from(&self.readings);
         self.d_prev = self.goal_distance();
-        self.write_obs();
+        self.write_obs(true);
     }
 
     /// Sets the target (scripted tests, evaluation replays); recomputes the observation.
     pub fn set_target(&mut self, target: [f64; 2]) {
         self.target = target;
         self.d_prev = self.goal_distance();
-        self.write_obs();
+        self.write_obs(false);
     }
 }

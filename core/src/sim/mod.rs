@@ -20,14 +20,18 @@
 //!   [`evaluate_observed`] also shows the env to an observer after every step ([`EvalEvent`]).
 //!
 //! # Observation (raw SI units, no normalisation)
-//! `[lidar part (m values)] ++ [goal part (2 values)]`:
+//! `[lidar part (m values)] ++ [goal part (2 values)] ++ [motion part]`:
 //! - approach A (`output = "nearest"`): `(d_1, phi_1, ..., d_n, phi_n)`, distances m from the robot
 //!   centre, angles rad in the robot frame (CCW positive, 0 = ahead), nearest first;
 //! - approaches B/C (`"distances"`): one distance per listed angle, in list order;
 //! - The point-pairs paper (`"points"`): `(x_1, y_1, ...)` robot-frame points, m; no return =
 //!   max-range point;
 //! - goal: the LiDAR-spec study's `(distance m, bearing rad in (-pi, pi])`, or the point-pairs
-//!   paper's `p_robot - p_goal` (m).
+//!   paper's `p_robot - p_goal` (m);
+//! - motion part, empty by default (`[env.observation]`, [`ObservationConfig`]): `history`
+//!   blocks of m values (the current LiDAR part minus the one `k * history_stride` steps ago,
+//!   or that earlier part itself), then the last command (2 values), then the velocity (2
+//!   values). [`EnvConfig::motion_elements`] describes every element.
 //!
 //! # Defaults chosen here (neither paper states them)
 //! Robot radius 0.15 m; LiDAR max range 3.5 m; start (= the evaluation "origin") at the world
@@ -67,13 +71,16 @@ pub mod vec_env;
 pub mod world;
 
 #[cfg(test)]
+mod observation_tests;
+#[cfg(test)]
 mod tests;
 
 pub use config::{
-    paper001_room_obstacles, BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig, Footprint,
-    GoalEncoding, LidarConfig, LidarOutput, MoversConfig, ObservationConfig, ObstacleConfig,
-    ObstacleReadings, OnReach, PathMoverConfig, RandomObstaclesConfig, RewardConfig, RobotConfig,
-    RobotModel, ShapeConfig, StartConfig, TimeLimit, WorldConfig,
+    motion_axis, paper001_room_obstacles, BouncersConfig, BoundaryConfig, EnvConfig, EpisodeConfig,
+    Footprint, GoalEncoding, HistoryKind, LidarConfig, LidarOutput, MotionElement, MoversConfig,
+    ObservationConfig, ObstacleConfig, ObstacleReadings, OnReach, PathMoverConfig,
+    RandomObstaclesConfig, RewardConfig, RobotConfig, RobotModel, ShapeConfig, StartConfig,
+    TimeLimit, WorldConfig,
 };
 pub use env::{Env, EnvStats, StepInfo};
 pub use error::SimError;

@@ -32,6 +32,10 @@ struct Args {
     /// it trains on, and learner.a2c.max_ready_batches allows 1024 batches waiting).
     #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(1..=1000))]
     a2c_updates: u64,
+    /// Timed PPO updates (rollouts of T x B transitions, each `epochs x minibatches` steps) per
+    /// repeat (at most 1000, as for A2C).
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    ppo_updates: u64,
     /// Torch thread counts to test.
     #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
     threads: Vec<usize>,
@@ -55,7 +59,7 @@ struct Args {
     #[arg(long, default_value_t = 1)]
     ingest_period_ms: u64,
     /// Cases to run (comma list of: bare, bf16-mixed, bf16, flat, dqn, dqn-bf16, dqn-ingest,
-    /// dqn-publish, a2c, a2c-bf16, a2c-ingest, a2c-ln, a2c-ln-ingest, guard), or "all". A ratio
+    /// dqn-publish, a2c, a2c-bf16, a2c-ingest, a2c-ln, a2c-ln-ingest, ppo, ppo-ingest, guard), or "all". A ratio
     /// needs its base case in the list too (bare-loop bf16 cases: bare; Learner bf16 cases:
     /// their fp32 case).
     #[arg(long, value_delimiter = ',', default_values_t = vec!["all".to_string()])]
@@ -386,6 +390,16 @@ fn a2c_cfg(threads: usize, encoder: Encoder) -> LearnerConfig {
     c
 }
 
+fn ppo_cfg(threads: usize) -> LearnerConfig {
+    let mut c = LearnerConfig {
+        algo: Algo::Ppo,
+        torch_threads: threads,
+        ..Default::default()
+    };
+    c.ppo.max_ready_batches = 1_000;
+    c
+}
+
 /// Runs `updates` learner updates; `ingest` adds the synthetic ingest thread, `publish` exports
 /// weights every 10 updates. Returns (updates/s, achieved ingest rate).
 fn learner_case(
@@ -401,15 +415,11 @@ fn learner_case(
     if precision != Precision::Auto {
         l.set_precision(precision);
     }
-    let is_a2c = l.config().algo == Algo::A2c;
-    let per_update = if is_a2c {
-        l.config().a2c.n_steps * l.config().a2c.batch_segments
-    } else {
-        0
-    };
-    // Prefill: DQN replay with 100k transitions; A2C with segments for the whole run when
-    // standalone (drained before timing).
-    let prefill = if is_a2c {
+    let on_policy = l.config().rollout_len();
+    let per_update = on_policy.unwrap_or(0);
+    // Prefill: DQN replay with 100k transitions; A2C and PPO with segments for the whole run
+    // when standalone (drained before timing).
+    let prefill = if on_policy.is_some() {
         if ingest {
             20_000
         } else {
@@ -474,8 +484,8 @@ fn learner_case(
                 if publish && l.publish_due() {
                     let _ = l.export_weights(&mut buf);
                 }
-            } else if is_a2c {
-                // Standalone A2C ran out of prefilled segments: should not happen by design.
+            } else if on_policy.is_some() {
+                // Standalone A2C or PPO ran out of prefilled segments: should not happen by design.
                 std::thread::yield_now();
             }
         }
@@ -504,7 +514,7 @@ fn main() {
     let all = a.cases.iter().any(|c| c == "all");
     let want = |c: &str| all || a.cases.iter().any(|x| x == c);
     navfleet_core::out!(
-        "learner-bench: obs_dim {} actions {} DQN batch {} hidden {:?}; A2C T=5 B=16; \
+        "learner-bench: obs_dim {} actions {} DQN batch {} hidden {:?}; A2C T=5 B=16; PPO T=32 B=32, 4 epochs x 4 minibatches; \
          ingest {} transitions/s; median of {} repeats (cases interleaved within each repeat, \
          ratios are medians of per-repeat ratios)",
         a.obs_dim,
@@ -656,6 +666,25 @@ fn main() {
                         true,
                         true,
                     )
+                }),
+            ));
+        }
+        const PPO: &str = "Learner PPO MLP 3x256 standalone (1024/rollout, 4x4 steps)";
+        if want("ppo") {
+            cases.push((
+                PPO,
+                None,
+                Box::new(move || {
+                    learner_case(ar, ppo_cfg(th), ar.ppo_updates as usize, false, false)
+                }),
+            ));
+        }
+        if want("ppo-ingest") {
+            cases.push((
+                "Learner PPO MLP + ingest + export/10",
+                Some(PPO),
+                Box::new(move || {
+                    learner_case(ar, ppo_cfg(th), ar.ppo_updates as usize, true, true)
                 }),
             ));
         }

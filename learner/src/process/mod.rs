@@ -429,7 +429,7 @@ impl LearnerProcess {
             self.learner.env_steps_wanted(received, slack)
         };
         // Strict on-policy lock-step: the actors step only with the newest published weights.
-        let lock_step = self.cfg.learner.algo == Algo::A2c && self.cfg.learner.a2c.lock_step;
+        let lock_step = self.cfg.learner.lock_step();
         let min_version = if lock_step { self.version } else { 0 };
         let (last, level, sent_min) = self.timers.pace;
         if allowed != level

@@ -37,6 +37,9 @@ fn small_cfg(algo: Algo) -> LearnerConfig {
     c.dqn.target_update_interval = 5;
     c.a2c.n_steps = 3;
     c.a2c.batch_segments = 2;
+    c.ppo.n_steps = 3;
+    c.ppo.batch_segments = 2;
+    c.ppo.minibatches = 2;
     c.checkpoint.keep_last = 2;
     c
 }
@@ -95,8 +98,8 @@ fn roundtrip(algo: Algo) {
     );
     assert_eq!(wa, wb);
     // DQN resumed training continues exactly: same data, same next update, same weights.
-    // A2C does not save partially assembled segments (stale on-policy data after a restart),
-    // so there the resumed learner only has to train again from fresh data.
+    // A2C and PPO do not save partially assembled segments (stale on-policy data after a
+    // restart), so there the resumed learner only has to train again from fresh data.
     let mut rng_a = SplitMix64::new(9);
     let mut rng_b = SplitMix64::new(9);
     feed(&l, &mut rng_a, 12, 5000);
@@ -119,6 +122,11 @@ fn dqn_checkpoint_roundtrip_and_exact_resume() {
 #[test]
 fn a2c_checkpoint_roundtrip_and_exact_resume() {
     roundtrip(Algo::A2c);
+}
+
+#[test]
+fn ppo_checkpoint_roundtrip_and_exact_resume() {
+    roundtrip(Algo::Ppo);
 }
 
 #[test]

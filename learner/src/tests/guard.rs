@@ -39,6 +39,13 @@ fn cfg(algo: Algo, lr: f64) -> LearnerConfig {
     c.a2c.lr = lr;
     c.a2c.n_steps = 3;
     c.a2c.batch_segments = 2;
+    c.ppo.lr = lr;
+    c.ppo.n_steps = 3;
+    c.ppo.batch_segments = 2;
+    // One minibatch step per rollout, so a rollout is applied or skipped as a whole (the
+    // rollout-level restore is tested on its own below).
+    c.ppo.epochs = 1;
+    c.ppo.minibatches = 1;
     c.publish_every_updates = 1;
     c.guard.snapshot_every_updates = 1;
     c.guard.max_rollbacks = 0;
@@ -94,8 +101,8 @@ fn train_and_export(l: &mut Learner, rounds: usize) -> u64 {
 }
 
 #[test]
-fn a_huge_learning_rate_is_skipped_and_rolled_back_for_both_algorithms() {
-    for algo in [Algo::Dqn, Algo::A2c] {
+fn a_huge_learning_rate_is_skipped_and_rolled_back_for_every_algorithm() {
+    for algo in [Algo::Dqn, Algo::A2c, Algo::Ppo] {
         let mut c = cfg(algo, 1e12);
         // Publishing after every update would catch the huge weights at export first (also a
         // rollback, counted in `refused_exports`); every 10th lets the loss guard see them.

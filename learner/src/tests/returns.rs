@@ -1,11 +1,11 @@
-//! n-step returns and V-trace equal naive reference loops written from the definitions.
+//! n-step returns, V-trace and GAE equal naive reference loops written from the definitions.
 
 use navfleet_core::seed::SplitMix64;
 
 use super::uniform;
 use crate::dqn::NStepAssembler;
 use crate::ingest::TransitionRef;
-use crate::returns::{vtrace_targets, SegmentView};
+use crate::returns::{gae, vtrace_targets, SegmentView};
 
 #[derive(Clone)]
 struct Rec {
@@ -307,6 +307,60 @@ fn on_policy_targets_are_n_step_returns() {
                 assert!((vs[i] - ret).abs() < 1e-4, "{} vs {ret}", vs[i]);
                 assert!((adv[i] - (ret - c.v[i])).abs() < 1e-4);
             }
+        }
+    }
+}
+
+/// GAE from its definition (Schulman et al. 2016, eq. 16): adv_s = sum_{t=s}^{e}
+/// (gamma lambda)^{t-s} delta_t, with e the first episode end at or after s, or the segment's
+/// last step.
+fn naive_gae(c: &Case, gamma: f32, lambda: f32) -> Vec<f32> {
+    let idx = |t: usize, b: usize| t * c.b + b;
+    let mut adv = vec![0.0; c.t * c.b];
+    for b in 0..c.b {
+        for s in 0..c.t {
+            let e = (s..c.t).find(|&t| c.end[idx(t, b)]).unwrap_or(c.t - 1);
+            let mut sum = 0.0f32;
+            for t in s..=e {
+                let i = idx(t, b);
+                let nt = if c.term[i] { 0.0 } else { 1.0 };
+                let delta = c.r[i] + gamma * nt * c.nv[i] - c.v[i];
+                sum += (gamma * lambda).powi((t - s) as i32) * delta;
+            }
+            adv[idx(s, b)] = sum;
+        }
+    }
+    adv
+}
+
+#[test]
+fn gae_matches_definition_and_its_lambda_one_targets_are_the_a2c_ones() {
+    for seed in 20..25 {
+        let c = random_case(seed);
+        let (v, _) = view(&c, false);
+        for lambda in [0.0f32, 0.5, 0.95, 1.0] {
+            let (adv, ret) = gae(&v, 0.97, lambda);
+            let expect = naive_gae(&c, 0.97, lambda);
+            for i in 0..adv.len() {
+                assert!(
+                    (adv[i] - expect[i]).abs() < 1e-4,
+                    "seed {seed} lambda {lambda} i {i}"
+                );
+                assert!((ret[i] - (adv[i] + c.v[i])).abs() < 1e-6);
+            }
+        }
+        // lambda = 0 is the one-step TD error.
+        let (adv0, _) = gae(&v, 0.97, 0.0);
+        let i = 3;
+        let nt = if c.term[i] { 0.0 } else { 1.0 };
+        assert!((adv0[i] - (c.r[i] + 0.97 * nt * c.nv[i] - c.v[i])).abs() < 1e-6);
+        // lambda = 1: the targets are V-trace's on-policy ones (plain n-step A2C).
+        let (mut v1, zeros) = view(&c, true);
+        v1.log_ratio = &zeros;
+        let (_, ret1) = gae(&v1, 0.97, 1.0);
+        let (vs, _) = vtrace_targets(&v1, 0.97, f32::INFINITY, f32::INFINITY);
+        for i in 0..vs.len() {
+            assert!((ret1[i] - vs[i]).abs() < 1e-4, "seed {seed} i {i}");
         }
     }
 }

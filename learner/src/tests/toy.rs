@@ -1,4 +1,4 @@
-//! DQN and A2C each solve a tiny deterministic task in-process within a bounded number of
+//! DQN, A2C and PPO each solve a tiny deterministic task in-process within a bounded number of
 //! updates, acting through the exported weights and the actors' pure-Rust policy (so the whole
 //! publish -> act -> ingest -> update loop is exercised).
 //!
@@ -156,6 +156,31 @@ fn a2c_solves_chain() {
     c.a2c.vtrace = true;
     let l = Learner::new(c, L, 2).unwrap();
     let mut l = train(l, 2_500, 400);
+    let wrong = greedy_is_right_everywhere(&mut l);
+    assert!(
+        wrong.is_empty(),
+        "most likely action is not 'right' in states {wrong:?} after {} updates",
+        l.progress().updates
+    );
+}
+
+#[test]
+fn ppo_solves_chain() {
+    let mut c = LearnerConfig {
+        algo: Algo::Ppo,
+        seed: 7,
+        ..Default::default()
+    };
+    c.network.hidden = vec![32];
+    c.ppo.lr = 3e-3;
+    c.ppo.gamma = 0.9;
+    c.ppo.n_steps = 5;
+    c.ppo.batch_segments = ENVS;
+    c.ppo.minibatches = 2;
+    c.ppo.lr_end = Some(1e-4);
+    c.ppo.anneal_updates = 100;
+    let l = Learner::new(c, L, 2).unwrap();
+    let mut l = train(l, 2_500, 150);
     let wrong = greedy_is_right_everywhere(&mut l);
     assert!(
         wrong.is_empty(),

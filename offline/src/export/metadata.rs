@@ -8,7 +8,9 @@
 //! `EnvConfig`, so a deployment reads the layout from the model instead of from navfleet's docs.
 
 use navfleet_core::policy::{NetworkLayout, ShuffleMode};
-use navfleet_core::sim::{EnvConfig, GoalEncoding, LidarOutput, RobotModel};
+use navfleet_core::sim::{
+    motion_axis, EnvConfig, GoalEncoding, LidarOutput, MotionElement, RobotModel,
+};
 use serde::Serialize;
 use serde_json::json;
 
@@ -27,7 +29,7 @@ pub(crate) struct ObsElement {
     pub(crate) index: usize,
     /// Short name (`d_1`, `phi_1`, `r_3`, `x_7`, `goal_distance`, ...).
     pub(crate) name: String,
-    /// `m` or `rad`.
+    /// `m`, `rad`, `m/s` or `rad/s`.
     pub(crate) unit: &'static str,
     /// The ray's angle in the robot frame, degrees, for elements tied to one ray.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -37,7 +39,7 @@ pub(crate) struct ObsElement {
 }
 
 /// The observation of `env`, element by element (`core/src/sim/mod.rs`, "Observation"): the
-/// LiDAR part, then the two goal values. Its length is `env.obs_dim()`.
+/// LiDAR part, the two goal values, then the motion part. Its length is `env.obs_dim()`.
 pub(crate) fn observation_layout(env: &EnvConfig) -> Vec<ObsElement> {
     let lidar = &env.lidar;
     let angles = lidar.ray_angles_deg();
@@ -135,6 +137,55 @@ pub(crate) fn observation_layout(env: &EnvConfig) -> Vec<ObsElement> {
                 );
             }
         }
+    }
+    // The motion part (`[env.observation]`, empty by default): earlier readings after the
+    // LiDAR element they follow, then the last command and the velocity.
+    for e in env.motion_elements() {
+        let (name, unit, ray_angle_deg, meaning) = match e {
+            MotionElement::Difference { index, lag } => {
+                let src = &v[index];
+                (
+                    format!("{}_diff_{lag}", src.name),
+                    src.unit,
+                    src.ray_angle_deg,
+                    format!("{0} now minus {0} {lag} steps ago (the reset's reading until {lag} steps have passed)", src.name),
+                )
+            }
+            MotionElement::Frame { index, lag } => {
+                let src = &v[index];
+                (
+                    format!("{}_t-{lag}", src.name),
+                    src.unit,
+                    src.ray_angle_deg,
+                    format!("{} as it was {lag} steps ago (the reset's reading until {lag} steps have passed)", src.name),
+                )
+            }
+            MotionElement::Command { axis, bound } => {
+                let (a, unit) = motion_axis(&env.robot.model, axis);
+                (
+                    format!("last_command_{a}"),
+                    unit,
+                    None,
+                    format!("the last step's command, {a} (|value| <= {bound}); 0 after a reset"),
+                )
+            }
+            MotionElement::Velocity { axis, bound } => {
+                let (a, unit) = motion_axis(&env.robot.model, axis);
+                (
+                    format!("velocity_{a}"),
+                    unit,
+                    None,
+                    format!("the robot's velocity at the end of the last step, {a} (|value| <= {bound}); 0 after a reset"),
+                )
+            }
+        };
+        v.push(ObsElement {
+            index: v.len(),
+            name,
+            unit,
+            ray_angle_deg,
+            meaning,
+        });
     }
     v
 }
@@ -369,5 +420,41 @@ mod tests {
             Some("robot_minus_goal_y")
         );
         assert_eq!(action_meanings(&env).len(), env.num_actions() as usize);
+    }
+
+    #[test]
+    fn the_motion_part_is_named_after_the_elements_it_follows() {
+        let mut env = EnvConfig::default();
+        env.lidar.output = LidarOutput::Distances;
+        env.lidar.num_rays = 4;
+        env.observation.history = 2;
+        env.observation.history_stride = 3;
+        env.observation.last_command = true;
+        env.observation.velocity = true;
+        let obs = observation_layout(&env);
+        assert_eq!(obs.len(), env.obs_dim());
+        assert!(obs.iter().enumerate().all(|(i, e)| e.index == i));
+        let names: Vec<&str> = obs[6..].iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "r_1_diff_3",
+                "r_2_diff_3",
+                "r_3_diff_3",
+                "r_4_diff_3",
+                "r_1_diff_6",
+                "r_2_diff_6",
+                "r_3_diff_6",
+                "r_4_diff_6",
+                "last_command_v",
+                "last_command_omega",
+                "velocity_v",
+                "velocity_omega"
+            ]
+        );
+        assert_eq!(obs[6].ray_angle_deg, obs[0].ray_angle_deg);
+        assert_eq!((obs[15].unit, obs[17].unit), ("rad/s", "rad/s"));
+        env.observation.history_kind = navfleet_core::sim::HistoryKind::Frames;
+        assert_eq!(observation_layout(&env)[6].name, "r_1_t-3");
     }
 }

@@ -89,6 +89,8 @@ const RENAMED: &[(Source, &str, &str)] = &[
     (Source::Metrics, "value_loss", "losses/value_loss"),
     (Source::Metrics, "entropy", "losses/entropy"),
     (Source::Metrics, "grad_norm", "losses/grad_norm"),
+    (Source::Metrics, "approx_kl", "losses/approx_kl"),
+    (Source::Metrics, "clip_fraction", "losses/clip_fraction"),
     (Source::Metrics, "time_s", "charts/learner_time_s"),
     (
         Source::Metrics,
@@ -478,6 +480,7 @@ fn hparams(rec: &RunRecord, cfg: &RunConfig) -> Vec<(String, HParam)> {
     let (lr, gamma) = match cfg.learner.algo {
         Algo::Dqn => (cfg.learner.dqn.lr, cfg.learner.dqn.gamma),
         Algo::A2c => (cfg.learner.a2c.lr, cfg.learner.a2c.gamma),
+        Algo::Ppo => (cfg.learner.ppo.lr, cfg.learner.ppo.gamma),
     };
     let json = serde_json::to_value(cfg).unwrap_or_default();
     let text_of = |v: &serde_json::Value| v.as_str().map(str::to_string).unwrap_or(v.to_string());

@@ -50,9 +50,11 @@ impl EnvConfig {
         toml::to_string(self)
     }
 
-    /// Observation length: LiDAR part (the LiDAR-spec study's m) + 2 goal values.
+    /// Observation length: LiDAR part (the LiDAR-spec study's m) + 2 goal values + what
+    /// `observation` appends (history, last command, velocity; none by default).
     pub fn obs_dim(&self) -> usize {
-        self.lidar.obs_len() + 2
+        let m = self.lidar.obs_len();
+        m + 2 + self.observation.extra_len(m)
     }
 
     /// Number of discrete actions.

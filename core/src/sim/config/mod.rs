@@ -31,7 +31,10 @@ mod tests;
 
 pub use episode::{EpisodeConfig, OnReach, TimeLimit};
 pub use lidar::{Caster, LidarConfig, LidarOutput};
-pub use observation::{GoalEncoding, ObservationConfig};
+pub use observation::{
+    motion_axis, GoalEncoding, HistoryKind, MotionElement, ObservationConfig, MAX_HISTORY,
+    MAX_HISTORY_STRIDE,
+};
 pub use presets::paper001_room_obstacles;
 pub use reward::{ObstacleReadings, ProgressAcrossTargets, RewardConfig};
 pub use robot::{Footprint, RobotConfig, RobotModel, StartConfig};

@@ -107,6 +107,7 @@ impl EnvConfig {
         self.validate_lidar()?;
         self.validate_reward()?;
         self.validate_episode()?;
+        self.observation.validate()?;
         Ok(())
     }
 
