@@ -25,7 +25,8 @@
 //!      passes it;
 //!    - f: the guard: a non-finite or exploding minibatch loss restores the weights and Adam's
 //!      state from before the rollout, so a skipped update changes nothing (`guard.rs`).
-//! 5. **Pacing**: as A2C's: more env steps only while no rollout is waiting; with `lock_step`,
+//! 5. **Pacing**: more env steps only while no rollout is waiting, and then one rollout's worth
+//!    (the learner, not the actors, is the bottleneck of PPO on two cores); with `lock_step`,
 //!    one rollout of env steps per update and the actors wait for its weights.
 //!
 //! **Policy lag.** The actors act with weights a few versions old (the fleet does not stop
@@ -176,11 +177,19 @@ impl Ppo {
             .sum::<f64>()
             / n as f64;
 
-        // c. GAE advantages and value targets.
+        // c. GAE advantages and value targets, on the rewards times `reward_scale`.
+        let scaled: Vec<f32>;
+        let rewards = if self.cfg.reward_scale == 1.0 {
+            &bt.rewards
+        } else {
+            let k = self.cfg.reward_scale as f32;
+            scaled = bt.rewards.iter().map(|r| r * k).collect();
+            &scaled
+        };
         let view = SegmentView {
             t,
             b,
-            rewards: &bt.rewards,
+            rewards,
             values: &v_host,
             next_values: &nv_host,
             terminated: &bt.terminated,
@@ -385,18 +394,23 @@ impl Algorithm for Ppo {
         if self.can_update() {
             return received;
         }
-        if self.cfg.lock_step {
-            // As A2C's lock-step: one rollout of env steps per update, and one more if a
-            // rollout's worth was drained and still none is ready (segments cut by gaps).
-            let batch = self.cfg.rollout_len() as u64;
-            let room = self.env_steps_at_update + batch;
-            return if p.env_steps >= room {
-                received.max(p.env_steps) + batch
-            } else {
-                room
-            };
+        if !self.cfg.lock_step {
+            // One rollout's worth beyond what has arrived, not the whole slack: every actor
+            // counts its own steps against the level, so two actors with the full slack made
+            // four rollouts while the learner trained one, and the queue dropped half of
+            // them. The level still slides with `received`, so many envs whose partial
+            // segments hold more than a rollout keep stepping.
+            return received + slack.min(self.cfg.rollout_len() as u64);
         }
-        received + slack
+        // As A2C's lock-step: one rollout of env steps per update, and one more if a rollout's
+        // worth was drained and still none is ready (segments cut by gaps).
+        let batch = self.cfg.rollout_len() as u64;
+        let room = self.env_steps_at_update + batch;
+        if p.env_steps >= room {
+            received.max(p.env_steps) + batch
+        } else {
+            room
+        }
     }
 
     fn policy_net(&self) -> &TchNet {

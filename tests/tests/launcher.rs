@@ -480,6 +480,76 @@ fn a2c_lock_step_trains_every_step_once_with_zero_policy_lag() {
     assert_eq!(updates, received, "{s:#}");
 }
 
+/// PPO's strict lock-step (`learner.ppo.lock_step`): one world, rollouts of one 4-step segment,
+/// one minibatch step each. Every env step is trained on exactly once, in the rollout of the
+/// weights that acted it (policy lag 0 in every window), nothing is dropped, and the fleet's
+/// metrics carry PPO's own figures (KL, clip fraction, the ratio at the rollout's start).
+#[test]
+fn ppo_lock_step_trains_every_step_once_with_zero_policy_lag() {
+    let wd = Watchdog::new("ppo_lock_step", Duration::from_secs(240));
+    let dir = TempDir::new("ppo-lockstep");
+    let run = dir.path().join("run");
+    let child = train(
+        &wd,
+        &run,
+        &[
+            "--actors",
+            "1",
+            "--set",
+            "learner.algo=\"ppo\"",
+            "--set",
+            "actor.num_envs=1",
+            "--set",
+            "actor.batch_len=1",
+            "--set",
+            "learner.ppo.n_steps=4",
+            "--set",
+            "learner.ppo.batch_segments=1",
+            "--set",
+            "learner.ppo.minibatches=1",
+            "--set",
+            "learner.ppo.epochs=1",
+            "--set",
+            "learner.ppo.lock_step=true",
+            "--set",
+            "learner.publish_every_updates=1",
+            "--set",
+            "run.max_env_steps=1200",
+        ],
+    );
+    assert_success(&child.wait_output(Duration::from_secs(200)), "launcher");
+    let s = assert_accounting(&run);
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let metrics: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let mut windows = 0;
+    for m in &metrics {
+        if let Some(max) = m["policy_lag_max"].as_f64() {
+            assert_eq!(max, 0.0, "policy lag under lock-step: {m}");
+            assert_eq!(m["algo"], "ppo", "{m}");
+            let rho = m["mean_rho"].as_f64().unwrap();
+            // Lag 0: the weights that acted are the rollout's, so the ratio starts at 1.
+            assert!((rho - 1.0).abs() < 1e-3, "{m}");
+            assert!(m["approx_kl"].as_f64().unwrap().is_finite(), "{m}");
+            assert!(
+                (0.0..=1.0).contains(&m["clip_fraction"].as_f64().unwrap()),
+                "{m}"
+            );
+            windows += 1;
+        }
+    }
+    assert!(windows > 0, "no metrics window measured the lag");
+    let last = metrics.last().expect("metrics.jsonl is empty");
+    assert_eq!(last["segments_dropped"].as_f64(), Some(0.0), "{last}");
+    // One update per 4-step rollout, every step received trained on once.
+    let received = s["learner_summary"][0]["received"].as_f64().unwrap();
+    let updates = s["learner_summary"][0]["updates"].as_f64().unwrap();
+    assert!(received >= 1200.0, "{s:#}");
+    assert_eq!(4.0 * updates, received, "{s:#}");
+}
+
 /// `launcher bench --synthetic`: each actor takes one real vector step, then re-sends it. The
 /// replayed steps end no episode (a real run of this length ends over 2,000: the worlds'
 /// episodes are at most 500 steps), every transition is still accounted for, and the batches

@@ -350,3 +350,104 @@ fn a_learner_killed_mid_run_resumes_learning_where_it_was_and_the_run_meets_its_
         "{s:#}"
     );
 }
+
+/// Best greedy success per learner incarnation, from `evals.jsonl` (an incarnation's
+/// evaluations restart their `time_s`).
+fn best_eval_by_incarnation(run: &Path) -> Vec<f64> {
+    let text = std::fs::read_to_string(run.join("evals.jsonl")).unwrap_or_default();
+    let mut out: Vec<f64> = Vec::new();
+    let mut last_t = f64::INFINITY;
+    for l in text.lines().filter(|l| !l.trim().is_empty()) {
+        let e: serde_json::Value = serde_json::from_str(l).unwrap();
+        let t = e["time_s"].as_f64().unwrap();
+        if t < last_t {
+            out.push(0.0);
+        }
+        last_t = t;
+        let best = out.last_mut().unwrap();
+        *best = best.max(e["success_rate"].as_f64().unwrap());
+    }
+    out
+}
+
+#[test]
+fn a_ppo_learner_killed_mid_run_resumes_from_its_checkpoint_and_goes_on_learning() {
+    // PPO on the default world, killed after three metrics windows of training with a
+    // checkpoint every 3 s; the resumed learner must continue from the checkpoint's weights
+    // version (not from fresh weights), train without a skipped update or a rollback, and
+    // evaluate at least about as well as before the kill.
+    let wd = Watchdog::new("ppo_resume", Duration::from_secs(420));
+    let dir = TempDir::new("ppo-resume");
+    let run = dir.path().join("run");
+    let child = train(
+        &wd,
+        &run,
+        &[],
+        &[
+            "--actors",
+            "2",
+            "--set",
+            "learner.algo=\"ppo\"",
+            "--set",
+            "learner.ppo.reward_scale=0.01",
+            "--set",
+            "learner.ppo.entropy_coef=0.0",
+            "--set",
+            "learner.checkpoint.interval_secs=3",
+            "--set",
+            "run.target_success=0",
+            "--set",
+            "run.max_seconds=50",
+        ],
+    );
+    let mut pid = None;
+    wait_for(
+        "the PPO learner into training, with a checkpoint",
+        Duration::from_secs(180),
+        || {
+            pid = learner_pid(&run);
+            pid.is_some()
+                && !checkpoints(&run).is_empty()
+                && metrics_by_incarnation(&run)
+                    .first()
+                    .is_some_and(|w| w.iter().filter(|m| m["policy_loss"].is_number()).count() >= 3)
+        },
+    );
+    send_signal(pid.unwrap(), libc::SIGKILL);
+    let out = child.wait_output(Duration::from_secs(240));
+    assert_success(&out, "launcher");
+    let s = assert_accounting_across_learners(&run);
+    assert_eq!(s["learner_restarts"], 1, "{s:#}");
+    let inc = metrics_by_incarnation(&run);
+    assert_eq!(inc.len(), 2, "two learner incarnations: {inc:#?}");
+    let (before, after) = (&inc[0], &inc[1]);
+    let trained: Vec<&serde_json::Value> = after
+        .iter()
+        .filter(|m| m["policy_loss"].is_number())
+        .collect();
+    assert!(
+        trained.len() >= 2,
+        "the resumed learner trained on: {after:#?}"
+    );
+    // Versions continue from the checkpoint: the resumed learner's first window is already
+    // past the first incarnation's early versions.
+    let first_before = before[0]["version"].as_u64().unwrap();
+    let first_after = after[0]["version"].as_u64().unwrap();
+    assert!(first_after > first_before + 10, "{before:#?} {after:#?}");
+    for m in after {
+        assert_eq!(m["algo"], "ppo", "{m}");
+        assert_eq!(m["rollbacks"], 0, "{m}");
+        assert_eq!(m["skipped_updates"], 0, "{m}");
+    }
+    for m in &trained {
+        assert!(m["value_loss"].as_f64().unwrap().is_finite(), "{m}");
+    }
+    let best = best_eval_by_incarnation(&run);
+    assert_eq!(best.len(), 2, "{best:?}");
+    assert!(
+        best[1] >= 0.8 * best[0],
+        "best evaluation before the kill {}, after {}",
+        best[0],
+        best[1]
+    );
+}

@@ -56,6 +56,12 @@ pub struct PpoConfig {
     /// from the rollout's value before the loss stops rewarding it; `None` (default) is the
     /// plain squared error, which Andrychowicz et al. 2021 found as good or better.
     pub clip_value: Option<f64>,
+    /// Factor applied to every reward before the advantages and value targets (the policy sees
+    /// the same ordering of actions; only the value's scale changes), > 0. The LiDAR-spec
+    /// study's reward pays 200 at a reach, so values in the hundreds make the value loss
+    /// dwarf the surrogate in a shared network's clipped gradient; 0.01 brings them near 1.
+    /// Default 1 (the rewards as the env gives them).
+    pub reward_scale: f64,
     /// Value-loss coefficient. Default 0.5.
     pub value_coef: f64,
     /// Entropy-bonus coefficient. Default 0.01.
@@ -70,7 +76,9 @@ pub struct PpoConfig {
     pub target_kl: Option<f64>,
     /// Complete segments kept waiting, in rollouts of `batch_segments`: beyond
     /// `max_ready_batches * batch_segments` the oldest are dropped and counted.
-    /// 1..=[`MAX_PPO_READY_BATCHES`]. Default 2: older data is far off-policy.
+    /// 1..=[`MAX_PPO_READY_BATCHES`]. Default 4: the fleet's envs finish their segments
+    /// together (64 envs make two rollouts at once), so fewer would drop fresh data in every
+    /// burst, and more only trains on older data.
     pub max_ready_batches: usize,
     /// Strict on-policy lock-step, as A2C's: the actors wait for every rollout's weights and
     /// the learner allows one rollout of env steps per update. Needs
@@ -95,12 +103,13 @@ impl Default for PpoConfig {
             minibatches: 4,
             clip: 0.2,
             clip_value: None,
+            reward_scale: 1.0,
             value_coef: 0.5,
             entropy_coef: 0.01,
             max_grad_norm: 0.5,
             normalize_advantages: true,
             target_kl: None,
-            max_ready_batches: 2,
+            max_ready_batches: 4,
             lock_step: false,
         }
     }
@@ -170,6 +179,7 @@ impl PpoConfig {
         if let Some(c) = self.clip_value {
             positive("learner.ppo.clip_value", c)?;
         }
+        positive("learner.ppo.reward_scale", self.reward_scale)?;
         non_negative("learner.ppo.value_coef", self.value_coef)?;
         non_negative("learner.ppo.entropy_coef", self.entropy_coef)?;
         positive("learner.ppo.max_grad_norm", self.max_grad_norm)?;

@@ -1,0 +1,261 @@
+#!/usr/bin/env python3
+#! docs/results/agents.md from the data of scripts/agents-study.sh.
+#!
+#!   python3 scripts/agents-report.py collect OUT   # OUT's cells -> docs/results/agents/cells.jsonl
+#!   python3 scripts/agents-report.py [--check]     # cells.jsonl -> docs/results/agents.md
+#!
+#! `collect` keeps one compact line per trained cell (the part, the grid point, the seed, how the
+#! run ended, when it met its criterion, and every evaluation), so the report is regenerated from
+#! committed data; `--check` exits 1 if agents.md is not what the data gives.
+import glob
+import json
+import math
+import os
+import re
+import statistics
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))
+from reportlib import write_or_check  # noqa: E402
+
+ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), ".."))
+DATA = os.path.join(ROOT, "docs/results/agents/cells.jsonl")
+REPORT = os.path.join(ROOT, "docs/results/agents.md")
+PARTS = ["dynamic", "unseen", "specs", "pointpairs", "generated"]
+# Two-sided 95% Student t quantiles by degrees of freedom (seeds - 1).
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+
+def load(path):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def collect(out):
+    rows = []
+    for part in PARTS:
+        sweep = load(os.path.join(out, part, "sweep.json"))
+        if sweep is None:
+            continue
+        for c in sweep["cells"]:
+            d = os.path.join(out, part, c["run_dir"])
+            summary = load(os.path.join(d, "summary.json")) or {}
+            target = load(os.path.join(d, "target.json"))
+            reason = summary.get("reason", c.get("status", ""))
+            m = re.search(r"after ([0-9.]+) s", reason)
+            row = {
+                "part": part,
+                "point": c["point"],
+                "seed": c["seed"],
+                "status": c["status"],
+                "solved": reason.startswith("target reached"),
+                "reason": reason,
+                "seconds_to_target": float(m.group(1)) if m and reason.startswith("target") else None,
+                "env_steps_at_target": target["env_steps"] if target else None,
+                "env_steps": c.get("metrics", {}).get("env_steps"),
+                "elapsed_s": c.get("metrics", {}).get("elapsed_s"),
+                "evals": {},
+                "scenarios": {},
+            }
+            for f in sorted(glob.glob(os.path.join(d, "eval", "eval-*.json"))):
+                e = load(f) or {}
+                world = os.path.basename(f)[len("eval-"):-len(".json")]
+                row["evals"][world] = {k: e.get(k) for k in
+                                       ["success_rate", "targets_reached", "attempts", "collisions",
+                                        "timeouts", "steps_per_target", "completed"]}
+            for f in sorted(glob.glob(os.path.join(d, "eval-*", "scenarios-*.json"))):
+                s = load(f) or {}
+                which = os.path.basename(os.path.dirname(f))[len("eval-"):]
+                row["scenarios"][which] = s
+            rows.append(row)
+    os.makedirs(os.path.dirname(DATA), exist_ok=True)
+    tmp = DATA + ".tmp"
+    with open(tmp, "w") as f:
+        for r in rows:
+            f.write(json.dumps(r, sort_keys=True) + "\n")
+    os.replace(tmp, DATA)
+    print(f"agents-report: {len(rows)} cells -> {os.path.relpath(DATA, ROOT)}")
+
+
+def wilson(k, n, z=1.96):
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (c - h, c + h)
+
+
+def mean_ci(xs):
+    """Mean and the half-width of its 95% t interval over seeds ('-' for one value)."""
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return "-"
+    m = statistics.mean(xs)
+    if len(xs) < 2:
+        return f"{m:.3g}"
+    h = T95.get(len(xs) - 1, 1.96) * statistics.stdev(xs) / math.sqrt(len(xs))
+    return f"{m:.3g} ± {h:.2g}"
+
+
+def pooled(rows, world):
+    """Targets reached / attempts summed over seeds, with a Wilson 95% interval."""
+    k = sum(r["evals"][world]["targets_reached"] or 0 for r in rows if world in r["evals"])
+    n = sum(r["evals"][world]["attempts"] or 0 for r in rows if world in r["evals"])
+    if n == 0:
+        return "-"
+    lo, hi = wilson(k, n)
+    return f"{100 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] ({k}/{n})"
+
+
+def med(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else None
+
+
+def fmt(x, spec):
+    return "-" if x is None else format(x, spec)
+
+
+def by_point(rows):
+    out = {}
+    for r in rows:
+        out.setdefault(r["point"], []).append(r)
+    return out
+
+
+def report(rows):
+    parts = {p: [r for r in rows if r["part"] == p] for p in PARTS}
+    L = []
+    w = L.append
+    w("# Agents on the hard worlds")
+    w("")
+    w("Generated by `python3 scripts/agents-report.py` from `docs/results/agents/cells.jsonl`, the")
+    w("data `scripts/agents-study.sh OUT` trains and evaluates (`agents-report.py collect OUT`")
+    w("gathers it). Every cell is one training from one seed with `launcher --actors 2` on the")
+    w("machine in `docs/benchmarks.md`; 95% intervals are Student t over seeds for means and")
+    w("Wilson over the pooled targets for success rates. Each section names the command that")
+    w("reproduces it. Agents: `dqn` is the default run's DQN; `-history` adds earlier LiDAR")
+    w("readings to the observation (`[env.observation]`, docs/config.md); `ppo` is")
+    w("`learner.algo = \"ppo\"` with the settings in scripts/agents-study.sh.")
+    w("")
+
+    def solved_table(rows, worlds, criterion):
+        w(f"| agent | criterion met ({criterion}) | seconds to it, median | env steps to it, median | "
+          + " | ".join(f"greedy success, {x}" for x in worlds) + " |")
+        w("|---|---:|---:|---:|" + "---:|" * len(worlds))
+        for point, rs in by_point(rows).items():
+            solved = [r for r in rs if r["solved"]]
+            w(f"| {point} | {len(solved)} of {len(rs)} | {fmt(med([r['seconds_to_target'] for r in solved]), '.1f')} | "
+              f"{fmt(med([r['env_steps_at_target'] for r in solved]), ',.0f')} | "
+              + " | ".join(pooled(rs, x) for x in worlds) + " |")
+        w("")
+
+    if parts["dynamic"]:
+        w("## The dynamic room")
+        w("")
+        w("`scripts/agents-study.sh OUT dynamic`: the LiDAR-spec study's room with 4 movers and")
+        w("LiDAR A3, 5 seeds, 60 s cap, criterion greedy success >= 0.97 and mean training episode")
+        w("length >= 485 (configs/worlds/dynamic_room.toml says why), each policy then evaluated in")
+        w("the training room and in the unseen dynamic world (100 targets).")
+        w("")
+        solved_table(parts["dynamic"], ["train", "unseen-dynamic"], "5 seeds")
+    if parts["unseen"] or parts["dynamic"]:
+        w("## The unseen dynamic world")
+        w("")
+        w("`scripts/agents-study.sh OUT unseen` (A1) and the A3 cells above: policies trained in the")
+        w("dynamic room, evaluated in the LiDAR-spec study's unseen dynamic world (Table 5 reports")
+        w("100% for A1 there; under the study's own regime navfleet's A1 reached 88.8%).")
+        w("")
+        w("| LiDAR | agent | seeds | greedy success, unseen dynamic (pooled) | per seed |")
+        w("|---|---|---:|---:|---|")
+        for label, rs in [("A1", parts["unseen"])] + [("A3", v) for k, v in by_point(parts["dynamic"]).items() if k != "agent=ppo-history"]:
+            if not rs:
+                continue
+            per = ", ".join(f"{100 * r['evals']['unseen-dynamic']['success_rate']:.0f}%"
+                            for r in rs if "unseen-dynamic" in r["evals"])
+            w(f"| {label} | {rs[0]['point']} | {len(rs)} | {pooled(rs, 'unseen-dynamic')} | {per} |")
+        w("")
+    if parts["specs"]:
+        w("## The LiDAR-spec study's sparse specs")
+        w("")
+        w("`scripts/agents-study.sh OUT specs`: B1 (one ray), B2, C2 (three rays), C3 (five rays) in")
+        w("the training room, the default run (fast regime) with four earlier readings every 2")
+        w("steps and the last command, stopped at the saturation criterion (greedy success >=")
+        w("0.99 and mean episode length >= 495) or at 180,000 env steps. Without history the same")
+        w("specs end at 55%, 76%, 63% and 74% greedy success (docs/results/lidar-study/table.md).")
+        w("")
+        w("| spec and agent | saturated within 180k env steps | env steps to it, median | greedy success after training (pooled) |")
+        w("|---|---:|---:|---:|")
+        for point, rs in by_point(parts["specs"]).items():
+            solved = [r for r in rs if r["solved"]]
+            w(f"| {point} | {len(solved)} of {len(rs)} | {fmt(med([r['env_steps_at_target'] for r in solved]), ',.0f')} | {pooled(rs, 'train')} |")
+        w("")
+    if parts["pointpairs"]:
+        w("## The point-pairs paper's world")
+        w("")
+        w("`scripts/agents-study.sh OUT pointpairs`: random_000 (the holonomic robot, 36 LiDAR")
+        w("points), DQN on the paper's observation, 120 s cap or greedy success >= 0.95, then 100")
+        w("targets under the LiDAR-spec protocol (at most 2000 attempts). The paper-faithful A2C")
+        w("reaches 1.8% to 32.4% there (docs/results/pointpairs-a2c.md).")
+        w("")
+        solved_table(parts["pointpairs"], ["train"], "success >= 0.95")
+    if parts["generated"]:
+        w("## Generated cluttered worlds")
+        w("")
+        w("`scripts/agents-study.sh OUT generated`: 40 worlds of `launcher worlds generate --seed 1`")
+        w("to train on (uniform starts and targets), 20 of `--seed 2` held out; LiDAR B5, DQN, 180 s")
+        w("or greedy success >= 0.95; then `launcher eval --scenarios` on each set's start-to-goal")
+        w("tasks, 3 repeats each, beside the A* pure-pursuit baseline (which plans on the whole map).")
+        w("")
+        w("| set | agent success (pooled, Wilson 95%) | agent SPL, mean over seeds | baseline success | baseline SPL |")
+        w("|---|---:|---:|---:|---:|")
+        rs = parts["generated"]
+        rates = {}
+        for which in ["train", "held"]:
+            k = n = 0
+            spl, bk, bn, bspl = [], 0, 0, []
+            for r in rs:
+                s = r["scenarios"].get(which)
+                if not s:
+                    continue
+                # The checkpoint's greedy policy first, then the baseline.
+                for i, a in enumerate(s.get("summaries", [])[:2]):
+                    eps = a["episodes"]
+                    succ = round(a["success"]["rate"] * eps)
+                    if i == 0:
+                        k, n = k + succ, n + eps
+                        spl.append(a["spl"])
+                    else:
+                        bk, bn = bk + succ, bn + eps
+                        bspl.append(a["spl"])
+            if n:
+                lo, hi = wilson(k, n)
+                rates[which] = k / n
+                b = f"{100 * bk / bn:.1f}%" if bn else "-"
+                w(f"| {which} | {100 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] ({k}/{n}) | {mean_ci(spl)} | {b} | {mean_ci(bspl)} |")
+        w("")
+        if "train" in rates and "held" in rates:
+            w(f"Generalisation gap (training-set success minus held-out success): "
+              f"{100 * (rates['train'] - rates['held']):+.1f} points.")
+            w("")
+    return "\n".join(L)
+
+
+def main():
+    args = sys.argv[1:]
+    if args[:1] == ["collect"]:
+        collect(args[1])
+        return
+    check = "--check" in args
+    with open(DATA) as f:
+        rows = [json.loads(l) for l in f if l.strip()]
+    write_or_check(REPORT, report(rows), check, "scripts/agents-report.py", ROOT)
+
+
+if __name__ == "__main__":
+    main()

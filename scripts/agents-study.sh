@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+#! The hard worlds with navfleet's agents (docs/results/agents.md, written from this script's data
+#! by scripts/agents-report.py): one `launcher sweep` per part, every cell a training from a
+#! seed, each evaluated with `launcher eval`.
+#!
+#! Parts (all by default):
+#!   dynamic     the dynamic room (4 movers, LiDAR A3): DQN, DQN with one earlier reading, PPO
+#!               with one earlier reading; criterion 0.97 / 485 (the world file says why), 60 s
+#!               cap, 5 seeds; each cell also evaluated in the unseen dynamic world.
+#!   unseen      A1 trained in the dynamic room with one earlier reading, 3 seeds, evaluated in
+#!               the unseen dynamic world (A3's cells come from `dynamic`).
+#!   specs       the LiDAR-spec study's B1, B2, C2, C3 in the fast regime (the default run),
+#!               with four earlier readings every 2 steps and the last command; the saturation
+#!               criterion within 180,000 env steps (run.max_env_steps), 3 seeds.
+#!   pointpairs  the point-pairs paper's world (random_000): DQN on its observation, 3 seeds,
+#!               120 s, evaluated over 100 targets.
+#!   generated   40 generated cluttered worlds to train on, 20 held-out ones (another seed) to
+#!               evaluate with `launcher eval --scenarios`, LiDAR B5, DQN, 3 seeds, 180 s.
+#!
+#! Usage: scripts/agents-study.sh OUT [PART...]
+#!   SEEDS=2 scripts/agents-study.sh /tmp/agents dynamic   # fewer seeds, one part
+#! Needs the release build (cargo build --release --workspace --bins; LAUNCHER=PATH for another).
+#! Rerunning with the same OUT skips finished cells (launcher sweep resumes).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+out="${1:?usage: scripts/agents-study.sh OUT [PART...]}"
+shift
+parts=("$@")
+[[ ${#parts[@]} -gt 0 ]] || parts=(dynamic unseen specs pointpairs generated)
+L="${LAUNCHER:-target/release/launcher}"
+[[ -x "$L" ]] || { echo "build first: cargo build --release --workspace --bins" >&2; exit 1; }
+mkdir -p "$out"
+hist1='env.observation.history=1'
+hist4='env.observation.history=4;env.observation.history_kind="frames";env.observation.history_stride=2;env.observation.last_command=true'
+ppo='learner.algo="ppo";learner.ppo.reward_scale=0.01;learner.ppo.entropy_coef=0.0;learner.ppo.epochs=2;learner.ppo.n_steps=16'
+sweep() { # PART ARGS...: one sweep into OUT/PART; 1 (some cells failed) is reported, not fatal
+    local part="$1"
+    shift
+    local rc=0
+    "$L" sweep --out "$out/$part" --actors 2 "$@" || rc=$?
+    [[ $rc -eq 0 || $rc -eq 1 ]] || { echo "agents-study: part $part failed ($rc)" >&2; exit "$rc"; }
+}
+for part in "${parts[@]}"; do
+    case "$part" in
+    dynamic)
+        sweep dynamic --seeds "${SEEDS:-5}" \
+            --env configs/worlds/dynamic_room.toml --env configs/lidar/A3.toml \
+            --set run.target_success=0.97 --set run.target_episode_len=485 --set run.max_seconds=60 \
+            --grid "agent=dqn{learner.algo=\"dqn\"},dqn-history{$hist1},ppo-history{$ppo;$hist1}" \
+            --eval-world train,unseen-dynamic
+        ;;
+    unseen)
+        sweep unseen --seeds "${SEEDS:-3}" \
+            --env configs/worlds/dynamic_room.toml --env configs/lidar/A1.toml \
+            --set run.target_success=0.97 --set run.target_episode_len=485 --set run.max_seconds=60 \
+            --grid "agent=dqn-history{$hist1}" --eval-world unseen-dynamic
+        ;;
+    specs)
+        sweep specs --seeds "${SEEDS:-3}" --set run.max_env_steps=180000 --set run.max_seconds=300 \
+            --grid "env=configs/lidar/B1.toml,configs/lidar/B2.toml,configs/lidar/C2.toml,configs/lidar/C3.toml" \
+            --grid "agent=dqn-history{$hist4}" --eval-world train
+        ;;
+    pointpairs)
+        sweep pointpairs --seeds "${SEEDS:-3}" --env configs/worlds/random_000.toml \
+            --set run.target_success=0.95 --set run.target_episode_len=0 --set run.max_seconds=120 \
+            --grid "agent=dqn{learner.algo=\"dqn\"}" --eval-world train --eval-max-attempts 2000
+        ;;
+    generated)
+        w="$out/generated-worlds"
+        if [[ ! -f "$w/held/index.json" ]]; then
+            rm -rf "$w"
+            "$L" worlds generate --count 40 --seed 1 --out "$w/train" >/dev/null
+            "$L" worlds generate --count 20 --seed 2 --out "$w/held" >/dev/null
+        fi
+        frag="$out/generated-env.toml"
+        printf '[world]\nset = "%s"\n\n[robot]\nstart = { kind = "uniform", clearance = 0.3 }\n' \
+            "$(realpath "$w/train")" >"$frag"
+        sweep generated --seeds "${SEEDS:-3}" --env "$frag" --env configs/lidar/B5.toml \
+            --set run.target_success=0.95 --set run.target_episode_len=0 --set run.max_seconds=180 \
+            --grid "agent=dqn{learner.algo=\"dqn\"}"
+        for cell in "$out"/generated/cells/*/; do
+            for s in train held; do
+                [[ -f "$cell/eval-$s/scenarios-scenarios.json" ]] && continue
+                "$L" eval --checkpoint "$cell" --scenarios "$w/$s/scenarios.toml" --repeats 3 \
+                    --out "$cell/eval-$s" >/dev/null || echo "agents-study: eval of $cell on $s failed" >&2
+            done
+        done
+        ;;
+    *) echo "agents-study: unknown part $part (dynamic unseen specs pointpairs generated)" >&2; exit 2 ;;
+    esac
+done
+echo "agents-study: done; report with python3 scripts/agents-report.py $out"
