@@ -7,6 +7,8 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 python3 scripts/lidar-report.py --check
 # The point-pairs report likewise (scripts/pointpairs-report.py).
 python3 scripts/pointpairs-report.py --check
+# The agents report likewise (scripts/agents-report.py).
+python3 scripts/agents-report.py --check
 bash scripts/bootstrap-libtorch.sh
 # The TensorBoard tests read event files back with the real `tensorboard` package from this venv.
 NAVFLEET_TEST_PYTHON="$(bash scripts/bootstrap-pyenv.sh)"

@@ -267,6 +267,27 @@ fn mlp_actor_critic_matches_onnxruntime() {
     parity("mlp_actor_critic", &c, false);
 }
 
+/// A PPO policy over an observation with a motion part (two difference blocks, the last
+/// command and the velocity): separate policy and value MLPs, as the SB3 comparison trains.
+#[test]
+fn ppo_with_observation_history_matches_onnxruntime() {
+    let c = with(
+        RunConfig::embedded_default().unwrap(),
+        &[
+            "learner.algo=\"ppo\"",
+            "learner.network.hidden=[]",
+            "learner.network.head_hidden=[48, 24]",
+            "env.observation.history=2",
+            "env.observation.history_stride=3",
+            "env.observation.last_command=true",
+            "env.observation.velocity=true",
+        ],
+    );
+    let m = c.env.lidar.obs_len();
+    assert_eq!(layout_of(&c).obs_dim, m + 2 + 2 * m + 4);
+    parity("ppo_history", &c, false);
+}
+
 #[test]
 fn local_notion_without_shuffle_matches_onnxruntime() {
     let c = pointpairs(&["learner.network.local_notion.shuffle=\"off\""]);

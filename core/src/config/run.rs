@@ -586,6 +586,37 @@ mod tests {
         assert_eq!(c.run.max_env_steps, 180_000);
     }
 
+    /// The agents' presets load and validate: the dynamic-worlds one over the default run, the
+    /// PPO one over the struct defaults, each with the values its comments name.
+    #[test]
+    fn the_agent_profiles_load_and_hold_what_they_say() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let read = |p: &str| std::fs::read_to_string(dir.join(p)).unwrap();
+        let c = RunConfig::from_layers(&[
+            ("default.toml".into(), read("default.toml"), None),
+            (
+                "dynamic-history.toml".into(),
+                read("profiles/dynamic-history.toml"),
+                None,
+            ),
+        ])
+        .unwrap();
+        c.validate().unwrap();
+        assert_eq!(c.env.observation.history, 1);
+        assert_eq!(c.run.target_success, 0.97);
+        assert_eq!(
+            c.learner.dqn.lr_end,
+            Some(1e-4),
+            "the default run's DQN underneath"
+        );
+        let p = RunConfig::from_layers(&[("ppo.toml".into(), read("profiles/ppo.toml"), None)])
+            .unwrap();
+        p.validate().unwrap();
+        assert_eq!(p.learner.algo, crate::config::Algo::Ppo);
+        assert_eq!(p.learner.ppo.reward_scale, 0.01);
+        assert_eq!(p.learner.ppo.epochs, 2);
+    }
+
     #[test]
     fn overrides_set_nested_values_and_reject_unknown_keys() {
         let mut c = RunConfig::default();
