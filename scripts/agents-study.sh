@@ -7,8 +7,8 @@
 #!   dynamic     the dynamic room (4 movers, LiDAR A3): DQN, DQN with one earlier reading, PPO
 #!               with one earlier reading; criterion 0.97 / 485 (the world file says why), 60 s
 #!               cap, 5 seeds; each cell also evaluated in the unseen dynamic world.
-#!   unseen      A1 trained in the dynamic room with one earlier reading, 3 seeds, evaluated in
-#!               the unseen dynamic world (A3's cells come from `dynamic`).
+#!   unseen      A1 and A3 trained in the dynamic room with one earlier reading to greedy
+#!               success 0.99 (120 s cap), 3 seeds, evaluated in the unseen dynamic world.
 #!   specs       the LiDAR-spec study's B1, B2, C2, C3 in the fast regime (the default run),
 #!               with four earlier readings every 2 steps and the last command; the saturation
 #!               criterion within 180,000 env steps (run.max_env_steps), 3 seeds.
@@ -37,7 +37,9 @@ sweep() { # PART ARGS...: one sweep into OUT/PART; 1 (some cells failed) is repo
     local part="$1"
     shift
     local rc=0
-    "$L" sweep --out "$out/$part" --actors 2 "$@" || rc=$?
+    # No replay buffer in the checkpoints: no cell is resumed, and with it the 39 cells took
+    # 16 GB.
+    "$L" sweep --out "$out/$part" --actors 2 --set learner.checkpoint.include_replay=false "$@" || rc=$?
     [[ $rc -eq 0 || $rc -eq 1 ]] || { echo "agents-study: part $part failed ($rc)" >&2; exit "$rc"; }
 }
 for part in "${parts[@]}"; do
@@ -50,10 +52,10 @@ for part in "${parts[@]}"; do
             --eval-world train,unseen-dynamic
         ;;
     unseen)
-        sweep unseen --seeds "${SEEDS:-3}" \
-            --env configs/worlds/dynamic_room.toml --env configs/lidar/A1.toml \
-            --set run.target_success=0.97 --set run.target_episode_len=485 --set run.max_seconds=60 \
-            --grid "agent=dqn-history{$hist1}" --eval-world unseen-dynamic
+        sweep unseen --seeds "${SEEDS:-3}" --env configs/worlds/dynamic_room.toml \
+            --set run.target_success=0.99 --set run.target_episode_len=485 --set run.max_seconds=120 \
+            --grid "env=configs/lidar/A1.toml,configs/lidar/A3.toml" --grid "agent=dqn-history{$hist1}" \
+            --eval-world unseen-dynamic
         ;;
     specs)
         sweep specs --seeds "${SEEDS:-3}" --set run.max_env_steps=180000 --set run.max_seconds=300 \

@@ -81,8 +81,8 @@ fn corpus(dir: &Path) -> Vec<Case> {
         set("integer for a bool", "actor.pace=3", &["actor.pace", "3"]),
         set(
             "unknown enum variant",
-            "learner.algo=ppo",
-            &["learner.algo", "ppo"],
+            "learner.algo=sac",
+            &["learner.algo", "sac"],
         ),
         set(
             "float for a count",
