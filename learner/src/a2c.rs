@@ -38,7 +38,7 @@ use crate::ingest::TransitionRef;
 use crate::metrics::MetricsRecord;
 use crate::net::{to_vec_f32, NetError, TchNet};
 use crate::returns::{vtrace_targets, SegmentView};
-use crate::segments::{Segment, SegmentAssembler, SegmentBatch, SegmentQueue};
+use crate::segments::{lock_step_level, Segment, SegmentAssembler, SegmentBatch, SegmentQueue};
 
 /// Per-update statistics.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -269,18 +269,8 @@ impl Algorithm for A2c {
             return received;
         }
         if self.cfg.lock_step {
-            // One batch of env steps per update. If a batch's worth has been *drained* into the
-            // assembler and still no batch is ready (segments cut by gaps, or spread over more
-            // worlds than one batch takes), one batch more: never a learner waiting for actors
-            // it paused. Received-but-not-yet-drained steps do not count as starving: they are
-            // the batch on its way (counting them granted an extra step acted one version late).
             let batch = (self.cfg.n_steps * self.cfg.batch_segments) as u64;
-            let room = self.env_steps_at_update + batch;
-            return if p.env_steps >= room {
-                received.max(p.env_steps) + batch
-            } else {
-                room
-            };
+            return lock_step_level(self.env_steps_at_update, batch, p.env_steps, received);
         }
         received + slack
     }
@@ -309,9 +299,7 @@ impl Algorithm for A2c {
         r.value_loss = mean(w.value_loss);
         r.entropy = mean(w.entropy);
         r.mean_rho = mean(w.mean_rho);
-        r.segments_ready = Some(self.segments.ready() as u64);
-        r.seq_gaps = self.segments.cut;
-        r.segments_dropped = self.segments.dropped;
+        self.segments.record_metrics(r);
     }
 
     fn buffered(&self) -> u64 {

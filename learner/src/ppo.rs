@@ -54,7 +54,7 @@ use crate::ingest::TransitionRef;
 use crate::metrics::MetricsRecord;
 use crate::net::{to_vec_f32, NetError, TchNet};
 use crate::returns::{gae, SegmentView};
-use crate::segments::{Segment, SegmentAssembler, SegmentBatch, SegmentQueue};
+use crate::segments::{lock_step_level, Segment, SegmentAssembler, SegmentBatch, SegmentQueue};
 
 /// Statistics of one rollout update (means over its minibatch steps).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -402,15 +402,8 @@ impl Algorithm for Ppo {
             // segments hold more than a rollout keep stepping.
             return received + slack.min(self.cfg.rollout_len() as u64);
         }
-        // As A2C's lock-step: one rollout of env steps per update, and one more if a rollout's
-        // worth was drained and still none is ready (segments cut by gaps).
         let batch = self.cfg.rollout_len() as u64;
-        let room = self.env_steps_at_update + batch;
-        if p.env_steps >= room {
-            received.max(p.env_steps) + batch
-        } else {
-            room
-        }
+        lock_step_level(self.env_steps_at_update, batch, p.env_steps, received)
     }
 
     fn policy_net(&self) -> &TchNet {
@@ -440,9 +433,7 @@ impl Algorithm for Ppo {
         r.mean_rho = mean(w.mean_rho);
         r.approx_kl = mean(w.approx_kl);
         r.clip_fraction = mean(w.clip_fraction);
-        r.segments_ready = Some(self.segments.ready() as u64);
-        r.seq_gaps = self.segments.cut;
-        r.segments_dropped = self.segments.dropped;
+        self.segments.record_metrics(r);
     }
 
     fn buffered(&self) -> u64 {

@@ -136,6 +136,21 @@ impl SegmentAssembler {
     }
 }
 
+/// The pacing level of strict on-policy lock-step (A2C's and PPO's `lock_step`): one batch of
+/// `batch` env steps beyond `at_update`, the env steps drained when the last update ran. If a
+/// batch's worth has been *drained* into the assembler and still no batch is ready (segments cut
+/// by gaps, or spread over more worlds than one batch takes), one batch more: never a learner
+/// waiting for actors it paused. Received-but-not-yet-drained steps do not count as starving:
+/// they are the batch on its way (counting them granted an extra step acted one version late).
+pub(crate) fn lock_step_level(at_update: u64, batch: u64, drained: u64, received: u64) -> u64 {
+    let room = at_update + batch;
+    if drained >= room {
+        received.max(drained) + batch
+    } else {
+        room
+    }
+}
+
 /// The update thread's side: complete segments oldest first, the consumed ones to hand back,
 /// and the run's gap and drop counts.
 #[derive(Debug, Default)]
@@ -161,6 +176,13 @@ impl SegmentQueue {
     /// Complete segments waiting.
     pub fn ready(&self) -> usize {
         self.ready.len()
+    }
+
+    /// Writes the queue's fields of a metrics record: ready segments, gaps and drops.
+    pub(crate) fn record_metrics(&self, r: &mut crate::metrics::MetricsRecord) {
+        r.segments_ready = Some(self.ready() as u64);
+        r.seq_gaps = self.cut;
+        r.segments_dropped = self.dropped;
     }
 }
 

@@ -218,16 +218,22 @@ impl Default for DqnConfig {
     }
 }
 
+/// A learning rate going linearly from `lr` to `end` over `over` updates (at least 1), then
+/// staying at `end`; constant `lr` without an end. The schedule of DQN's `lr_end` and PPO's.
+pub(crate) fn linear_lr(lr: f64, end: Option<f64>, over: u64, updates: u64) -> f64 {
+    match end {
+        None => lr,
+        Some(end) => {
+            let f = (updates as f64 / over.max(1) as f64).min(1.0);
+            lr + f * (end - lr)
+        }
+    }
+}
+
 impl DqnConfig {
     /// The learning rate of the update that follows `updates` applied ones.
     pub fn lr_at(&self, updates: u64) -> f64 {
-        match self.lr_end {
-            None => self.lr,
-            Some(end) => {
-                let f = (updates as f64 / self.lr_decay_updates.max(1) as f64).min(1.0);
-                self.lr + f * (end - self.lr)
-            }
-        }
+        linear_lr(self.lr, self.lr_end, self.lr_decay_updates, updates)
     }
 
     /// Checks every value (keys `learner.dqn.*`); the first offending key wins.

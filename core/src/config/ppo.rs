@@ -118,13 +118,7 @@ impl Default for PpoConfig {
 impl PpoConfig {
     /// The learning rate of the rollout update that follows `updates` applied ones.
     pub fn lr_at(&self, updates: u64) -> f64 {
-        match self.lr_end {
-            None => self.lr,
-            Some(end) => {
-                let f = (updates as f64 / self.anneal_updates.max(1) as f64).min(1.0);
-                self.lr + f * (end - self.lr)
-            }
-        }
+        super::dqn::linear_lr(self.lr, self.lr_end, self.anneal_updates, updates)
     }
 
     /// Transitions per rollout (T x B).
