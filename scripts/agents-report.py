@@ -3,10 +3,15 @@
 #!
 #!   python3 scripts/agents-report.py collect OUT   # OUT's cells -> docs/results/agents/cells.jsonl
 #!   python3 scripts/agents-report.py [--check]     # cells.jsonl -> docs/results/agents.md
+#!   python3 scripts/agents-report.py rebaseline CKPT  # re-measure the generated worlds' baseline
 #!
 #! `collect` keeps one compact line per trained cell (the part, the grid point, the seed, how the
 #! run ended, when it met its criterion, and every evaluation), so the report is regenerated from
-#! committed data; `--check` exits 1 if agents.md is not what the data gives.
+#! committed data; `--check` exits 1 if agents.md is not what the data gives. `rebaseline` runs
+#! `launcher eval --scenarios` with CKPT (any checkpoint of the same LiDAR: the baseline does not
+#! read the policy) on each generated-worlds cell's scenarios and seed, and replaces only that
+#! cell's pure-pursuit summary, marking it with the revision that measured it: the baseline's
+#! code can change without retraining the agents.
 import glob
 import json
 import math
@@ -262,6 +267,14 @@ def report(rows):
                 b = f"{100 * bk / bn:.1f}%" if bn else "-"
                 w(f"| {which} | {100 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] ({k}/{n}) | {mean_ci(spl)} | {b} | {mean_ci(bspl)} |")
         w("")
+        revs = sorted({a.get("measured_by_revision") for r in rs
+                       for sc in r["scenarios"].values()
+                       for a in sc.get("summaries", [])[1:2] if a.get("measured_by_revision")})
+        if revs:
+            w("The baseline's columns were re-measured on the same tasks and seeds after a change")
+            w("to the baseline (`agents-report.py rebaseline`, revision "
+              + ", ".join(f"`{v[:7]}`" for v in revs) + "); the agent's are from its training runs.")
+            w("")
         if "train" in rates and "held" in rates:
             w(f"Generalisation gap (training-set success minus held-out success): "
               f"{100 * (rates['train'] - rates['held']):+.1f} points.")
@@ -269,10 +282,42 @@ def report(rows):
     return "\n".join(L)
 
 
+def rebaseline(ckpt):
+    import subprocess
+    import tempfile
+    launcher = os.environ.get("LAUNCHER", os.path.join(ROOT, "target/release/launcher"))
+    rev = subprocess.run(["git", "-C", ROOT, "rev-parse", "HEAD"], capture_output=True,
+                         text=True, check=True).stdout.strip()
+    with open(DATA) as f:
+        rows = [json.loads(l) for l in f if l.strip()]
+    for r in rows:
+        for which, s in r.get("scenarios", {}).items():
+            if r["part"] != "generated" or len(s.get("summaries", [])) < 2:
+                continue
+            with tempfile.TemporaryDirectory() as out:
+                subprocess.run([launcher, "eval", "--checkpoint", ckpt, "--scenarios",
+                                s["scenarios"], "--seed", str(s["seed"]), "--repeats",
+                                str(s["repeats"]), "--out", out, "--no-trajectory"],
+                               check=True, capture_output=True)
+                new = load(glob.glob(os.path.join(out, "scenarios-*.json"))[0])
+            b = [a for a in new["summaries"] if a["agent"] == "pure_pursuit"][0]
+            b["measured_by_revision"] = rev
+            s["summaries"][1] = b
+            print(f"rebaseline: {r['point']} seed {r['seed']} {which}: "
+                  f"success {b['success']['rate']:.3f} spl {b['spl']:.3f}")
+    with open(DATA + ".tmp", "w") as f:
+        for r in rows:
+            f.write(json.dumps(r, sort_keys=True) + "\n")
+    os.replace(DATA + ".tmp", DATA)
+
+
 def main():
     args = sys.argv[1:]
     if args[:1] == ["collect"]:
         collect(args[1])
+        return
+    if args[:1] == ["rebaseline"]:
+        rebaseline(args[1])
         return
     check = "--check" in args
     with open(DATA) as f:

@@ -11,7 +11,8 @@ use anyhow::{bail, Context, Result};
 use iceoryx2::node::Node;
 use navfleet_core::config::{apex_epsilon, Algo, RunConfig};
 use navfleet_core::policy::{
-    epsilon_greedy, sample_from_logits, sample_key, NetworkLayout, Policy,
+    epsilon_greedy, sample_from_logits, sample_gaussian, sample_key, standard_normal,
+    NetworkLayout, Policy,
 };
 use navfleet_core::seed::{actor_seed, derive_seed, stream, SplitMix64};
 use navfleet_core::signals;
@@ -210,6 +211,8 @@ struct Actor {
     /// Per-env transition sequence numbers.
     seqs: Vec<u64>,
     actions: Vec<u32>,
+    /// A continuous policy's drawn commands (unit coordinates, unclipped).
+    commands: Vec<[f32; 2]>,
     logps: Vec<f32>,
     keys: Vec<u64>,
     /// The observations the actions were chosen on.
@@ -290,6 +293,7 @@ impl Actor {
             pacer,
             seqs: vec![0; k],
             actions: vec![0; k],
+            commands: vec![[0.0; 2]; k],
             logps: vec![0.0; k],
             keys: vec![0; k],
         })
@@ -556,10 +560,19 @@ impl Actor {
         }
         let t0 = Instant::now();
         let (k, n_actions) = (self.s.cfg.actor.num_envs, self.s.n_actions);
+        let continuous = self.s.layout.is_gaussian();
         let venv = &mut self.s.venv;
         let rng = &mut self.s.rng;
         self.prev_obs.copy_from_slice(&venv.obs);
         match &self.behaviour.policy {
+            None if continuous => {
+                // No weights yet: commands uniform over the box, whose density in unit
+                // coordinates is 1/4 (each axis spans 2).
+                for (c, lp) in self.commands.iter_mut().zip(self.logps.iter_mut()) {
+                    *c = [2.0 * rng.next_f32() - 1.0, 2.0 * rng.next_f32() - 1.0];
+                    *lp = -(4.0f32).ln();
+                }
+            }
             None => {
                 // No weights yet: uniform random actions (DQN fills its replay buffer with them
                 // anyway); never wait for the learner.
@@ -574,9 +587,20 @@ impl Actor {
                     *key = sample_key(self.s.args.actor_id, i as u32, self.seqs[i]);
                 }
                 let out = p.forward_batch_keyed(&self.prev_obs, k, &self.keys)?;
+                let width = p.layout().n_actions;
                 let epsilon = self.behaviour.epsilon;
                 for i in 0..k {
-                    let row = &out.primary[i * n_actions..(i + 1) * n_actions];
+                    let row = &out.primary[i * width..(i + 1) * width];
+                    if let Some(log_std) = p.log_std() {
+                        // A Gaussian policy: mean + std * z, its density as drawn; the env
+                        // clips the command to its box.
+                        let z = [
+                            standard_normal(rng.next_f32(), rng.next_f32()),
+                            standard_normal(rng.next_f32(), rng.next_f32()),
+                        ];
+                        self.logps[i] = sample_gaussian(row, log_std, &z, &mut self.commands[i]);
+                        continue;
+                    }
                     let (a, lp) = match self.s.cfg.learner.algo {
                         Algo::Dqn => epsilon_greedy(row, epsilon, rng.next_f32(), rng.next_f32()),
                         Algo::A2c | Algo::Ppo => sample_from_logits(row, rng.next_f32()),
@@ -586,7 +610,12 @@ impl Actor {
                 }
             }
         }
-        venv.step(&self.actions).context("stepping the worlds")?;
+        if continuous {
+            venv.step_units(&self.commands)
+        } else {
+            venv.step(&self.actions)
+        }
+        .context("stepping the worlds")?;
         self.tally.busy += t0.elapsed();
         Ok(())
     }
@@ -623,6 +652,7 @@ impl Actor {
                 behaviour_log_prob: self.logps[i],
                 flags,
                 _reserved: 0,
+                command: self.commands[i],
             };
             self.seqs[i] += 1;
             let obs = i * obs_dim..(i + 1) * obs_dim;

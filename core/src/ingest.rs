@@ -22,6 +22,8 @@ pub struct TransitionRef<'a> {
     pub obs: &'a [f32],
     /// Action taken.
     pub action: u32,
+    /// The unit-coordinate command a Gaussian policy drew (zeros under a discrete policy).
+    pub command: [f32; 2],
     /// Reward received.
     pub reward: f32,
     /// The episode ended in a terminal state (collision, goal): no bootstrap.
@@ -111,6 +113,9 @@ pub struct IngestBounds {
     /// `learner.guard.max_abs_value`: the largest |value| of observations, rewards and
     /// log-probabilities.
     pub max_abs_value: f32,
+    /// The policy is continuous (Gaussian): its behaviour log-probability is a log-density,
+    /// which may be above 0.
+    pub continuous: bool,
 }
 
 impl IngestBounds {
@@ -127,6 +132,7 @@ impl IngestBounds {
             max_actors: u32::MAX,
             num_envs: u32::MAX,
             max_abs_value: guard.max_abs_value as f32,
+            continuous: false,
         }
     }
 }
@@ -237,8 +243,9 @@ fn in_range(values: &[f32], max: f32) -> Result<(), (usize, f32)> {
 }
 
 /// Checks one record against the run: actor id and env index in range, both observations
-/// `obs_dim` wide with every value finite and within `max_abs_value`, the reward likewise, the
-/// action below `n_actions`, the behaviour log-probability finite, within the bound and <= 0,
+/// `obs_dim` wide with every value finite and within `max_abs_value`, the reward and the command
+/// likewise, the action below `n_actions`, the behaviour log-probability finite, within the bound
+/// and <= 0 (a continuous policy's log-density may be above 0),
 /// `terminated` and `truncated` not both set. The first broken rule is the reason.
 pub fn validate(t: &TransitionRef<'_>, b: &IngestBounds) -> Result<(), IngestError> {
     let refuse = |reason, detail: String| IngestError::Invalid {
@@ -301,11 +308,29 @@ pub fn validate(t: &TransitionRef<'_>, b: &IngestBounds) -> Result<(), IngestErr
             format!("action {} not below {} actions", t.action, b.n_actions),
         ));
     }
+    if let Err((i, v)) = in_range(&t.command, max) {
+        return Err(refuse(
+            RefusalReason::Action,
+            format!(
+                "command[{i}] = {v} (must be finite, |v| <= learner.guard.max_abs_value = {max})"
+            ),
+        ));
+    }
     let lp = t.behaviour_log_prob;
-    if !(lp.abs() <= max && lp <= LOG_PROB_TOLERANCE) {
+    let top = if b.continuous {
+        max
+    } else {
+        LOG_PROB_TOLERANCE
+    };
+    if !(lp.abs() <= max && lp <= top) {
+        let kind = if b.continuous {
+            "a log-density: finite"
+        } else {
+            "finite, <= 0 and"
+        };
         return Err(refuse(
             RefusalReason::LogProb,
-            format!("behaviour_log_prob {lp} (must be finite, <= 0 and >= -{max})"),
+            format!("behaviour_log_prob {lp} (must be {kind} >= -{max})"),
         ));
     }
     if t.terminated && t.truncated {

@@ -38,6 +38,7 @@ fn check(h: &TransitionBatchHeader, payload: &[f32]) {
             policy_version: m.policy_version,
             obs,
             action: m.action,
+            command: m.command,
             reward: m.reward,
             terminated: m.terminated(),
             truncated: m.truncated(),

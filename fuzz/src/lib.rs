@@ -114,6 +114,7 @@ pub const BOUNDS: navfleet_core::ingest::IngestBounds = navfleet_core::ingest::I
     max_actors: 3,
     num_envs: 2,
     max_abs_value: 1e6,
+    continuous: false,
 };
 
 /// A record of type `T` from the input's next bytes, zero-filled where the input runs out (every

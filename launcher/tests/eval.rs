@@ -117,7 +117,13 @@ fn random_weights_give_consistent_counts_and_match_policy_from_flat() {
         record_trajectory: true,
         max_attempts: 25,
     };
-    let rep = evaluate(&cfg.env, &mut |o| policy.greedy(o).unwrap(), &opts, 5).unwrap();
+    let rep = evaluate(
+        &cfg.env,
+        &mut |o| policy.greedy(o).unwrap().into(),
+        &opts,
+        5,
+    )
+    .unwrap();
     assert_eq!(rep.targets_reached as u64, reached);
     assert_eq!(rep.attempts as u64, attempts);
     assert_eq!(rep.collisions as u64, u(&j, "collisions"));
@@ -455,7 +461,7 @@ fn actor_critic_checkpoints_evaluate_greedily_on_their_logits() {
         step += 1;
         let a = navfleet_core::policy::argmax(&policy.logits(o, step).unwrap()) as u32;
         used.insert(a);
-        a
+        a.into()
     };
     let opts = EvalOptions {
         targets: 2,

@@ -192,7 +192,10 @@ impl Learner {
             )?),
         };
         let progress = TrainingProgress::default();
-        let bounds = IngestBounds::for_learner(obs_dim, n_actions, &cfg.guard);
+        let bounds = IngestBounds {
+            continuous: layout.is_gaussian(),
+            ..IngestBounds::for_learner(obs_dim, n_actions, &cfg.guard)
+        };
         // A2C's and PPO's segments are cut where records are staged (the ingest thread), so
         // their updates do not pay for the per-record copies (`segments.rs`).
         let ingest = match cfg.algo {

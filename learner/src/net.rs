@@ -37,14 +37,18 @@ pub enum NetError {
     Torch(#[from] tch::TchError),
 }
 
-/// Network outputs: `primary` is Q-values or logits `[B, n_actions]`; `value` is `[B]` for
-/// actor-critics.
+/// Network outputs: `primary` is Q-values, logits or Gaussian means `[B, n_actions]`; `value` is
+/// `[B]` for actor-critics; `log_std` is a Gaussian head's `[n_actions]`.
 #[derive(Debug)]
 pub struct NetOut {
-    /// Q-values (Q-networks) or logits (actor-critics), `[B, n_actions]`.
+    /// Q-values (Q-networks), logits (categorical actor-critics) or means in unit command
+    /// coordinates (Gaussian actor-critics), `[B, n_actions]`.
     pub primary: Tensor,
     /// State values `[B]` (actor-critics only).
     pub value: Option<Tensor>,
+    /// The Gaussian head's state-independent log standard deviations `[n_actions]` (fp32, a
+    /// view of the parameters, so gradients reach them).
+    pub log_std: Option<Tensor>,
 }
 
 /// A network whose parameters are one flat tensor.
@@ -71,6 +75,8 @@ impl TchNet {
     /// A freshly initialised network: every weight and bias uniform in
     /// `[-1/sqrt(fan_in), 1/sqrt(fan_in)]` (PyTorch's `nn.Linear` default, which SB3 and the
     /// point-pairs paper's code used), drawn from `SplitMix64(seed)` so init does not depend on torch's global RNG.
+    /// A Gaussian head's log-std starts at 0 (standard deviation 1 in unit command coordinates,
+    /// SB3's default); `set_log_std` changes it.
     pub fn new(layout: &NetworkLayout, seed: u64) -> Result<Self, NetError> {
         layout.validate()?;
         let mut rng = SplitMix64::new(seed);
@@ -83,7 +89,28 @@ impl TchNet {
                 flat.push(((2.0 * rng.next_f64() - 1.0) * bound) as f32);
             }
         }
+        if layout.is_gaussian() {
+            flat.resize(flat.len() + layout.n_actions, 0.0);
+        }
         Self::from_flat(layout, &flat)
+    }
+
+    /// Sets every log standard deviation of a Gaussian head to `v` (a no-op for other heads).
+    pub fn set_log_std(&mut self, v: f64) {
+        if let Some(t) = self.log_std_of(&self.params) {
+            tch::no_grad(|| {
+                let _ = t.shallow_clone().fill_(v);
+            });
+        }
+    }
+
+    /// The Gaussian head's log-std as a view of `flat` (the last `n_actions` values).
+    fn log_std_of(&self, flat: &Tensor) -> Option<Tensor> {
+        let l = &self.layout;
+        l.is_gaussian().then(|| {
+            let n = l.n_actions as i64;
+            flat.narrow(0, self.n_params() as i64 - n, n)
+        })
     }
 
     /// A network with the given flat weights (layout order).
@@ -163,9 +190,12 @@ impl TchNet {
         self.views_of(&self.params)
     }
 
-    /// Per-tensor views of `flat` (the parameters, or their bf16 cast).
+    /// Per-layer views of `flat` (the parameters, or their bf16 cast); a Gaussian head's
+    /// trailing log-std is not a layer ([`Self::log_std_of`]).
     fn views_of(&self, flat: &Tensor) -> Vec<(Tensor, Tensor)> {
+        let layers = 2 * self.layout.layers.len();
         let parts = flat.split_with_sizes(self.sizes.as_slice(), 0);
+        let parts: Vec<Tensor> = parts.into_iter().take(layers).collect();
         let mut out = Vec::with_capacity(parts.len() / 2);
         let mut it = parts.into_iter().zip(self.shapes.iter());
         while let (Some((w, ws)), Some((b, bs))) = (it.next(), it.next()) {
@@ -182,6 +212,9 @@ impl TchNet {
         for (i, (w, b)) in v.into_iter().enumerate() {
             out.push((names[2 * i].name.clone(), w.detach().contiguous()));
             out.push((names[2 * i + 1].name.clone(), b.detach().contiguous()));
+        }
+        if let (Some(t), Some(spec)) = (self.log_std_of(&self.params), names.last()) {
+            out.push((spec.name.clone(), t.detach().contiguous()));
         }
         out
     }
@@ -240,6 +273,8 @@ impl TchNet {
         NetOut {
             primary: out.primary.to_kind(Kind::Float),
             value: out.value.map(|v| v.to_kind(Kind::Float)),
+            // The log-std is no matmul input: it stays the fp32 parameters themselves.
+            log_std: self.log_std_of(&self.params),
         }
     }
 
@@ -309,6 +344,7 @@ impl TchNet {
             NetworkKind::MlpQ => NetOut {
                 primary: run(Stage::Q, t),
                 value: None,
+                log_std: None,
             },
             NetworkKind::DuelingQ => {
                 let v = run(Stage::Value, t.shallow_clone());
@@ -317,11 +353,13 @@ impl TchNet {
                 NetOut {
                     primary: q,
                     value: None,
+                    log_std: None,
                 }
             }
             NetworkKind::MlpActorCritic | NetworkKind::LocalNotionActorCritic => NetOut {
                 primary: run(Stage::Policy, t.shallow_clone()),
                 value: Some(run(Stage::Value, t).squeeze_dim(1)),
+                log_std: self.log_std_of(params),
             },
         }
     }

@@ -29,6 +29,16 @@
 //!    (the learner, not the actors, is the bottleneck of PPO on two cores); with `lock_step`,
 //!    one rollout of env steps per update and the actors wait for its weights.
 //!
+//! **Action kinds.** `learner.ppo.actions = "discrete"` is a categorical policy over the
+//! robot's grid; `"continuous"` a diagonal Gaussian over the differential drive's (v, omega)
+//! command box in unit coordinates, whose means are the policy head and whose log standard
+//! deviations are one learned, state-independent tensor (`policy.log_std`, initialised to
+//! `log_std_init`). The actor draws `a = mean + std * z` and sends `a` itself with its
+//! log-density; the env clips `a` to the box when it applies it (`sim::Env::unit_command`).
+//! Clipping rather than squashing with tanh: the log-probability of the drawn `a` is exact
+//! without a Jacobian term, the greedy command is the mean, and this is what SB3's PPO does by
+//! default. Step b (log-probabilities only) and the loss read both kinds through `Dist`.
+//!
 //! **Policy lag.** The actors act with weights a few versions old (the fleet does not stop
 //! for updates). The surrogate's ratio is taken against the behaviour policy `mu` that acted,
 //! not against the learner's weights at the rollout's start, so the clip bounds how far the
@@ -40,7 +50,7 @@
 //! cost of actors idle during every update.
 
 pub use navfleet_core::config::PpoConfig;
-use navfleet_core::policy::NetworkLayout;
+use navfleet_core::policy::{NetworkLayout, HALF_LN_2PI};
 use navfleet_core::seed::SplitMix64;
 use tch::{Kind, Tensor};
 
@@ -52,7 +62,7 @@ use crate::checkpoint::CheckpointError;
 use crate::guard::{check_loss, SkipReason};
 use crate::ingest::TransitionRef;
 use crate::metrics::MetricsRecord;
-use crate::net::{to_vec_f32, NetError, TchNet};
+use crate::net::{to_vec_f32, NetError, NetOut, TchNet};
 use crate::returns::{gae, SegmentView};
 use crate::segments::{lock_step_level, Segment, SegmentAssembler, SegmentBatch, SegmentQueue};
 
@@ -112,7 +122,8 @@ impl Ppo {
         seed: u64,
         shuffle_seed: u64,
     ) -> Result<Self, NetError> {
-        let net = TchNet::new(layout, seed)?;
+        let mut net = TchNet::new(layout, seed)?;
+        net.set_log_std(cfg.log_std_init);
         let max_ready = cfg.max_ready_batches * cfg.batch_segments;
         Ok(Self {
             cfg: cfg.clone(),
@@ -149,6 +160,7 @@ impl Ppo {
         let bt = &self.batch;
         let obs_t = Tensor::from_slice(&bt.obs).view([n as i64, d as i64]);
         let act_t = Tensor::from_slice(&bt.actions).view([n as i64, 1]);
+        let cmd_t = Tensor::from_slice(&bt.commands).view([n as i64, 2]);
         let zeros = || Tensor::zeros([n as i64], (Kind::Float, tch::Device::Cpu));
 
         // b. Values, bootstrap values and log pi(a|s) of the current weights, without grad.
@@ -160,11 +172,7 @@ impl Ppo {
                 .forward(&next_t, &bt.next_keys)
                 .value
                 .unwrap_or_else(zeros);
-            let lp = out
-                .primary
-                .log_softmax(1, Kind::Float)
-                .gather(1, &act_t, false)
-                .squeeze_dim(1);
+            let lp = Dist::of(&out).log_prob(&act_t, &cmd_t);
             (out.value.unwrap_or_else(zeros), nv, lp)
         });
         let v_host = to_vec_f32(&values);
@@ -231,11 +239,12 @@ impl Ppo {
                 let keys: Vec<u64> = idx.iter().map(|&i| self.batch.keys[i as usize]).collect();
                 let idx_t = Tensor::from_slice(&idx);
                 let out = self.net.forward(&obs_t.index_select(0, &idx_t), &keys);
-                let log_all = out.primary.log_softmax(1, Kind::Float);
-                let log_pi = log_all
-                    .gather(1, &act_t.index_select(0, &idx_t), false)
-                    .squeeze_dim(1);
-                let entropy = -(log_all.exp() * &log_all).sum_dim_intlist(1, false, Kind::Float);
+                let dist = Dist::of(&out);
+                let log_pi = dist.log_prob(
+                    &act_t.index_select(0, &idx_t),
+                    &cmd_t.index_select(0, &idx_t),
+                );
+                let entropy = dist.entropy();
                 let log_ratio = &log_pi - log_mu_t.index_select(0, &idx_t);
                 let ratio = log_ratio.exp();
                 let mut a = adv_t.index_select(0, &idx_t);
@@ -328,6 +337,58 @@ impl Ppo {
             steps: sum.steps,
         };
         Some(Ok((stats, &self.batch.versions)))
+    }
+}
+
+/// The policy's distribution over actions given the network's outputs.
+enum Dist<'a> {
+    /// A categorical head: the log-softmax of its logits, `[N, A]`.
+    Categorical(Tensor),
+    /// A Gaussian head: its means `[N, D]` and state-independent log-std `[D]`.
+    Gaussian {
+        mean: &'a Tensor,
+        log_std: &'a Tensor,
+    },
+}
+
+impl<'a> Dist<'a> {
+    fn of(out: &'a NetOut) -> Self {
+        match &out.log_std {
+            None => Dist::Categorical(out.primary.log_softmax(1, Kind::Float)),
+            Some(log_std) => Dist::Gaussian {
+                mean: &out.primary,
+                log_std,
+            },
+        }
+    }
+
+    /// `log pi(a|s)` per sample, `[N]`: the log-softmax at `actions` (`[N, 1]`), or the
+    /// diagonal Gaussian's log-density at `commands` (`[N, D]`, the samples as drawn).
+    fn log_prob(&self, actions: &Tensor, commands: &Tensor) -> Tensor {
+        match self {
+            Dist::Categorical(log_all) => log_all.gather(1, actions, false).squeeze_dim(1),
+            Dist::Gaussian { mean, log_std } => {
+                let z = (commands - *mean) / log_std.exp();
+                (z.square() * -0.5 - *log_std - f64::from(HALF_LN_2PI)).sum_dim_intlist(
+                    1,
+                    false,
+                    Kind::Float,
+                )
+            }
+        }
+    }
+
+    /// The entropy per sample, `[N]`; a Gaussian's is `sum(log_std + 1/2 + ln(2 pi)/2)`, the
+    /// same for every sample.
+    fn entropy(&self) -> Tensor {
+        match self {
+            Dist::Categorical(log_all) => {
+                -(log_all.exp() * log_all).sum_dim_intlist(1, false, Kind::Float)
+            }
+            Dist::Gaussian { mean, log_std } => (*log_std + 0.5 + f64::from(HALF_LN_2PI))
+                .sum(Kind::Float)
+                .expand([mean.size()[0]], false),
+        }
     }
 }
 
@@ -479,6 +540,7 @@ mod tests {
                     policy_version: 0,
                     obs: &obs,
                     action: (k % 3) as u32,
+                    command: [0.0; 2],
                     reward: rng.next_f32(),
                     terminated: false,
                     truncated: false,
@@ -538,6 +600,40 @@ mod tests {
         assert_eq!(p.net.export(), before);
         assert_eq!(p.adam.steps(), 0);
         assert_eq!(to_vec_f32(p.adam.moments().0), to_vec_f32(&m_before));
+    }
+
+    #[test]
+    fn the_gaussian_log_prob_and_entropy_match_their_definitions() {
+        // Means [2, 2] and log-std [2] as the network gives them; commands as drawn.
+        let mean = [0.1f32, -0.4, 0.7, 0.0];
+        let log_std = [-0.5f32, 0.3];
+        let cmd = [0.3f32, -1.2, 0.2, 0.5];
+        let out = NetOut {
+            primary: Tensor::from_slice(&mean).view([2, 2]),
+            value: None,
+            log_std: Some(Tensor::from_slice(&log_std)),
+        };
+        let dist = Dist::of(&out);
+        let lp = dist.log_prob(
+            &Tensor::zeros([2, 1], (Kind::Int64, tch::Device::Cpu)),
+            &Tensor::from_slice(&cmd).view([2, 2]),
+        );
+        let ent = dist.entropy();
+        let (lp, ent) = (to_vec_f32(&lp), to_vec_f32(&ent));
+        for i in 0..2 {
+            let want = navfleet_core::policy::gaussian_log_prob(
+                &cmd[2 * i..2 * i + 2],
+                &mean[2 * i..2 * i + 2],
+                &log_std,
+            );
+            assert!((lp[i] - want).abs() < 1e-5, "{} vs {want}", lp[i]);
+            // Entropy of a diagonal Gaussian: sum of (1/2) ln(2 pi e sigma^2).
+            let h: f64 = log_std
+                .iter()
+                .map(|&l| 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E).ln() + l as f64)
+                .sum();
+            assert!((f64::from(ent[i]) - h).abs() < 1e-5);
+        }
     }
 
     #[test]

@@ -16,6 +16,7 @@ pub(crate) struct Step {
     pub(crate) key: u64,
     pub(crate) next_key: u64,
     pub(crate) action: u32,
+    pub(crate) command: [f32; 2],
     pub(crate) reward: f32,
     pub(crate) terminated: bool,
     pub(crate) truncated: bool,
@@ -81,6 +82,7 @@ impl SegmentAssembler {
             key: sample_key(tr.actor_id, tr.env_index, tr.seq),
             next_key: sample_key(tr.actor_id, tr.env_index, tr.seq.wrapping_add(1)),
             action: tr.action,
+            command: tr.command,
             reward: tr.reward,
             terminated: tr.terminated,
             truncated: tr.truncated,
@@ -194,6 +196,8 @@ pub(crate) struct SegmentBatch {
     pub(crate) keys: Vec<u64>,
     pub(crate) next_keys: Vec<u64>,
     pub(crate) actions: Vec<i64>,
+    /// `[n][2]` unit commands (Gaussian policies).
+    pub(crate) commands: Vec<f32>,
     pub(crate) rewards: Vec<f32>,
     pub(crate) terminated: Vec<bool>,
     pub(crate) episode_end: Vec<bool>,
@@ -211,6 +215,7 @@ impl SegmentBatch {
         self.keys.resize(n, 0);
         self.next_keys.resize(n, 0);
         self.actions.resize(n, 0);
+        self.commands.resize(2 * n, 0.0);
         self.rewards.resize(n, 0.0);
         self.terminated.resize(n, false);
         self.episode_end.resize(n, false);
@@ -224,6 +229,7 @@ impl SegmentBatch {
                 self.keys[i] = st.key;
                 self.next_keys[i] = st.next_key;
                 self.actions[i] = i64::from(st.action);
+                self.commands[2 * i..2 * i + 2].copy_from_slice(&st.command);
                 self.rewards[i] = st.reward;
                 self.terminated[i] = st.terminated;
                 self.episode_end[i] = st.terminated || st.truncated;
@@ -246,6 +252,7 @@ mod tests {
             policy_version: seq,
             obs,
             action: 1,
+            command: [0.0; 2],
             reward: seq as f32,
             terminated: false,
             truncated: false,

@@ -9,7 +9,9 @@ use crate::checkpoint::load_checkpoint;
 use anyhow::{bail, Context, Result};
 use navfleet_core::config::RunConfig;
 use navfleet_core::policy::Policy;
-use navfleet_core::sim::{evaluate_observed, Env, EnvConfig, EvalEvent, EvalOptions, EvalReport};
+use navfleet_core::sim::{
+    evaluate_observed, greedy_act, Action, Env, EnvConfig, EvalEvent, EvalOptions, EvalReport,
+};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -87,10 +89,27 @@ impl WorldChoice {
     }
 }
 
-/// The greedy action of `policy`: argmax of Q-values, or of the logits for actor-critics (the
-/// shuffle key is the step index, which only matters for `per_sample` shuffling).
-pub(crate) fn greedy_action(policy: &Policy, obs: &[f32], step: u64) -> Result<u32> {
-    Ok(policy.greedy_action(obs, step)?)
+/// The greedy action of `policy`: argmax of Q-values, or of the logits for actor-critics, or a
+/// Gaussian policy's mean command (the shuffle key is the step index, which only matters for
+/// `per_sample` shuffling).
+pub(crate) fn greedy_action(policy: &Policy, obs: &[f32], step: u64) -> Result<Action> {
+    Ok(greedy_act(policy, obs, step)?)
+}
+
+/// `None` if `policy` fits `env`'s observation and action widths (a Gaussian policy's actions
+/// are the command's axes), else the sizes that differ, as "observation/action sizes (a / b) do
+/// not fit the network (c / d)".
+fn misfit(env: &EnvConfig, policy: &Policy) -> Option<String> {
+    let l = policy.layout();
+    let actions = env.policy_actions(l.is_gaussian());
+    (env.obs_dim() != l.obs_dim || actions != l.n_actions).then(|| {
+        format!(
+            "observation/action sizes ({} / {actions}) do not fit the network ({} / {})",
+            env.obs_dim(),
+            l.obs_dim,
+            l.n_actions
+        )
+    })
 }
 
 /// Runs the LiDAR-spec study's protocol (§3.2) with the checkpoint's greedy policy in `env`,
@@ -102,26 +121,20 @@ pub(crate) fn run_protocol(
     seed: u64,
     observer: &mut dyn FnMut(&Env, EvalEvent),
 ) -> Result<EvalReport> {
-    if env.obs_dim() != policy.layout().obs_dim
-        || env.num_actions() as usize != policy.layout().n_actions
-    {
+    if let Some(sizes) = misfit(env, policy) {
         bail!(
-            "the world's observation/action sizes ({} / {}) do not fit the network ({} / {}); an eval world may change the world only, not the LiDAR or the robot's actions",
-            env.obs_dim(),
-            env.num_actions(),
-            policy.layout().obs_dim,
-            policy.layout().n_actions
+            "the world's {sizes}; an eval world may change the world only, not the LiDAR or the robot's actions"
         );
     }
     let mut err: Option<anyhow::Error> = None;
     let mut step = 0u64;
-    let mut act = |obs: &[f32]| -> u32 {
+    let mut act = |obs: &[f32]| -> Action {
         step += 1;
         match greedy_action(policy, obs, step) {
             Ok(a) => a,
             Err(e) => {
                 err.get_or_insert(e);
-                0
+                Action::Index(0)
             }
         }
     };
@@ -357,7 +370,7 @@ mod tests {
             ..EvalOptions::default()
         };
         assert_eq!(opts.max_steps_per_target, 600);
-        let rep = navfleet_core::sim::evaluate(&run.env, &mut |_| 4, &opts, 9).unwrap();
+        let rep = navfleet_core::sim::evaluate(&run.env, &mut |_| 4.into(), &opts, 9).unwrap();
         assert_eq!(
             (
                 rep.attempts,
@@ -438,17 +451,11 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
     });
     let mut episodes: Vec<Episode> = Vec::new();
     for t in &tasks {
-        if t.env.obs_dim() != policy.layout().obs_dim
-            || t.env.num_actions() as usize != policy.layout().n_actions
-        {
+        if let Some(sizes) = misfit(&t.env, &policy) {
             bail!(
-                "{}: task {}: its world's observation/action sizes ({} / {}) do not fit the network ({} / {})",
+                "{}: task {}: its world's {sizes}",
                 a.scenarios.display(),
-                t.index,
-                t.env.obs_dim(),
-                t.env.num_actions(),
-                policy.layout().obs_dim,
-                policy.layout().n_actions
+                t.index
             );
         }
         for r in 0..a.repeats {
@@ -459,7 +466,7 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
                 step += 1;
                 greedy_action(&policy, e.observation(), step).unwrap_or_else(|x| {
                     err.get_or_insert(x);
-                    0
+                    Action::Index(0)
                 })
             };
             let ep = scenario::run(t, "policy", r, s, &mut act)?;
@@ -469,7 +476,7 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
             episodes.push(ep);
             let path = t.pursuit.clone();
             episodes.push(scenario::run(t, "pure_pursuit", r, s, &mut |e| {
-                scenario::pure_pursuit(e, &path)
+                scenario::pure_pursuit(e, &path).into()
             })?);
         }
     }

@@ -70,8 +70,9 @@ pub use weights::{check_weights, WeightsPublisher, WeightsSubscriber};
 /// Version 2: every message kind carries a keyed MAC ([`auth`]); batch headers and receipts name
 /// the learner incarnation they belong to. Version 3: [`Pace`] carries `min_weights_version`
 /// (strict on-policy lock-step). Version 4: [`Counters`] carries the learner's learning signals
-/// (`learning_flags`, `mean_value`, `value_bound`).
-pub const PROTOCOL_VERSION: u32 = 4;
+/// (`learning_flags`, `mean_value`, `value_bound`). Version 5: [`TransitionMeta`] carries the
+/// continuous `command` a Gaussian policy drew.
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// Process-wide iceoryx2 service flavour used by navfleet processes: ports are used from the
 /// thread that created them, so the cheaper single-threaded variant suffices.

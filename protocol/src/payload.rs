@@ -43,7 +43,7 @@ pub const FLAG_TRUNCATED: u32 = 2;
     Immutable,
     KnownLayout,
 )]
-#[type_name("navfleet.TransitionMeta.v1")]
+#[type_name("navfleet.TransitionMeta.v2")]
 #[repr(C)]
 pub struct TransitionMeta {
     /// Per-env step sequence number: the actor's `n`-th step of that env since the actor started
@@ -64,6 +64,10 @@ pub struct TransitionMeta {
     pub flags: u32,
     /// Explicit padding so the layout has no implicit holes.
     pub _reserved: u32,
+    /// The continuous command a Gaussian policy drew, in unit coordinates and before the
+    /// env clipped it to its box (the behaviour log-probability is this sample's density);
+    /// zeros under a discrete policy, whose choice is `action`.
+    pub command: [f32; 2],
 }
 
 impl TransitionMeta {
@@ -84,7 +88,7 @@ impl TransitionMeta {
 /// successor is the true `s_{t+1}` even at an episode end (the final observation, not the reset
 /// one), so nothing is lost at episode boundaries and truncations can bootstrap.
 #[derive(Debug, Clone, Copy, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
-#[type_name("navfleet.TransitionBatchHeader.v2")]
+#[type_name("navfleet.TransitionBatchHeader.v3")]
 #[repr(C)]
 pub struct TransitionBatchHeader {
     /// Keyed MAC of the rest of the header and of the slice payload ([`crate::auth`]).
@@ -492,7 +496,7 @@ mod tests {
         // repr(C) sizes equal the sum of field sizes: nothing uninitialised crosses processes.
         // `M` is the leading MAC every message kind carries.
         const M: usize = crate::auth::MAC_LEN;
-        assert_eq!(size_of::<TransitionMeta>(), 8 + 8 + 4 * 6);
+        assert_eq!(size_of::<TransitionMeta>(), 8 + 8 + 4 * 8);
         assert_eq!(
             size_of::<TransitionBatchHeader>(),
             M + 4 + 4 + 8 + 8 + 8 + 8 + 4 + 4 + MAX_BATCH * size_of::<TransitionMeta>()
@@ -519,10 +523,10 @@ mod tests {
             // SAFETY: type_name is a plain accessor of the derive.
             unsafe { <T as ZeroCopySend>::type_name() }
         }
-        assert_eq!(name::<TransitionMeta>(), "navfleet.TransitionMeta.v1");
+        assert_eq!(name::<TransitionMeta>(), "navfleet.TransitionMeta.v2");
         assert_eq!(
             name::<TransitionBatchHeader>(),
-            "navfleet.TransitionBatchHeader.v2"
+            "navfleet.TransitionBatchHeader.v3"
         );
         assert_eq!(name::<WeightsHeader>(), "navfleet.WeightsHeader.v2");
         assert_eq!(name::<Counters>(), "navfleet.Counters.v3");

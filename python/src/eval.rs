@@ -3,7 +3,7 @@
 
 use crate::spec::EnvSpec;
 use navfleet_core::seed::{derive_seed, stream};
-use navfleet_core::sim::{self, EvalOptions};
+use navfleet_core::sim::{self, Action, EvalOptions};
 use navfleet_offline::eval::EvalFile;
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -45,9 +45,11 @@ pub fn evaluate(
     let n = spec.env().num_actions();
     let mut err: Option<PyErr> = None;
     let mut steps = 0u64;
-    let mut act = |obs: &[f32]| -> u32 {
+    // What stops the protocol at the next step: an action the env refuses.
+    const STOP: Action = Action::Index(u32::MAX);
+    let mut act = |obs: &[f32]| -> Action {
         if err.is_some() {
-            return u32::MAX;
+            return STOP;
         }
         // A native policy (`Policy.act`) runs no Python bytecode, so Ctrl-C would wait for the
         // whole protocol: check for signals now and then.
@@ -55,23 +57,35 @@ pub fn evaluate(
         if steps.is_multiple_of(1024) {
             if let Err(e) = py.check_signals() {
                 err = Some(e);
-                return u32::MAX;
+                return STOP;
             }
         }
-        let r = policy
-            .call1((PyArray1::from_slice(py, obs),))
-            .and_then(|a| a.extract::<i64>());
+        let r = policy.call1((PyArray1::from_slice(py, obs),));
+        // An int is a discrete action; a pair of numbers a (v m/s, w rad/s) command, as a
+        // continuous `Policy.act` returns it.
+        let r = r.and_then(|a| match a.extract::<i64>() {
+            Ok(i) => Ok(Err(i)),
+            Err(_) => a.extract::<Vec<f64>>().map(Ok),
+        });
         match r {
-            Ok(a) if a >= 0 && a < i64::from(n) => a as u32,
-            Ok(a) => {
+            Ok(Err(a)) if a >= 0 && a < i64::from(n) => Action::Index(a as u32),
+            Ok(Err(a)) => {
                 err = Some(crate::value_error(format!(
                     "the policy returned action {a}: this env has actions 0..{n}"
                 )));
-                u32::MAX
+                STOP
+            }
+            Ok(Ok(c)) if c.len() == 2 => Action::Command(c[0], c[1]),
+            Ok(Ok(c)) => {
+                err = Some(crate::value_error(format!(
+                    "the policy returned {} numbers: a command is (v, w)",
+                    c.len()
+                )));
+                STOP
             }
             Err(e) => {
                 err = Some(e);
-                u32::MAX
+                STOP
             }
         }
     };

@@ -43,7 +43,8 @@ impl Policy {
 
     /// Batched forward pass of `obs` (float32, shape (batch, obs_dim)). Returns
     /// `{"q_values": (batch, n_actions)}` for Q-networks, `{"logits": (batch, n_actions),
-    /// "value": (batch, 1)}` for actor-critics. `keys` (uint64, one per row) are the per-sample
+    /// "value": (batch, 1)}` for actor-critics, `{"mean": (batch, 2), "log_std": (2,),
+    /// "value": (batch, 1)}` for a continuous (Gaussian) policy, in unit command coordinates. `keys` (uint64, one per row) are the per-sample
     /// shuffle keys of a Local Notion network with `shuffle = "per_sample"` (default: all 0).
     #[pyo3(signature = (obs, keys=None))]
     fn forward<'py>(
@@ -80,6 +81,11 @@ impl Policy {
         let primary = Array2::from_shape_vec((b, n), out.primary).map_err(crate::value_error)?;
         if l.kind.is_q() {
             d.set_item("q_values", primary.into_pyarray(py))?;
+        } else if let Some(log_std) = net.log_std() {
+            d.set_item("mean", primary.into_pyarray(py))?;
+            d.set_item("log_std", log_std.to_vec().into_pyarray(py))?;
+            let v = Array2::from_shape_vec((b, 1), out.value).map_err(crate::value_error)?;
+            d.set_item("value", v.into_pyarray(py))?;
         } else {
             d.set_item("logits", primary.into_pyarray(py))?;
             let v = Array2::from_shape_vec((b, 1), out.value).map_err(crate::value_error)?;
@@ -88,13 +94,47 @@ impl Policy {
         Ok(d)
     }
 
-    /// The greedy action for one observation (float32, obs_dim): argmax of the Q-values or
-    /// logits, as `launcher eval` acts.
+    /// The greedy action for one observation (float32, obs_dim), as `launcher eval` acts: the
+    /// argmax of the Q-values or logits (an int), or for a continuous policy its mean command
+    /// clipped to the box, as a float64 array `[v m/s, w rad/s]` (what `env.step` of
+    /// `navfleet.make(..., continuous=True)` takes).
     #[pyo3(signature = (obs, key=0))]
-    fn act(&self, obs: PyReadonlyArray1<'_, f32>, key: u64) -> PyResult<u32> {
-        self.net
-            .greedy_action(obs.as_slice()?, key)
-            .map_err(crate::value_error)
+    fn act<'py>(
+        &self,
+        py: Python<'py>,
+        obs: PyReadonlyArray1<'py, f32>,
+        key: u64,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let obs = obs.as_slice()?;
+        if !self.net.layout().is_gaussian() {
+            let a = self
+                .net
+                .greedy_action(obs, key)
+                .map_err(crate::value_error)?;
+            return Ok(a.into_pyobject(py)?.into_any());
+        }
+        let m = self.net.mean_action(obs, key).map_err(crate::value_error)?;
+        let [v_max, w_max] = self
+            .ck
+            .config
+            .env
+            .robot
+            .model
+            .command_box()
+            .ok_or_else(|| {
+                PyValueError::new_err("a continuous policy needs a diff_drive robot's command box")
+            })?;
+        let cmd = vec![
+            policy::unit_to_box(m[0], v_max),
+            policy::unit_to_box(m[1], w_max),
+        ];
+        Ok(cmd.into_pyarray(py).into_any())
+    }
+
+    /// True for a continuous (Gaussian) policy: `act` returns a command, not an index.
+    #[getter]
+    fn continuous(&self) -> bool {
+        self.ck.layout.is_gaussian()
     }
 
     /// Every tensor of the network by name (`trunk.0.weight`, ...), float32 arrays in
@@ -130,7 +170,7 @@ impl Policy {
         self.ck.layout.obs_dim
     }
 
-    /// Number of actions.
+    /// Number of actions (of command axes, 2, for a continuous policy).
     #[getter]
     fn num_actions(&self) -> usize {
         self.ck.layout.n_actions

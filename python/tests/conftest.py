@@ -69,3 +69,26 @@ FAST_TRAIN = [
     "--set", "run.target_success=0",
     "--set", "learner.metrics.interval_secs=0.5",
 ]
+
+
+def assert_evaluate_matches_launcher_eval(run_dir, launcher, out_dir, targets, max_attempts):
+    """Runs `launcher eval` on `run_dir`'s policy and `navfleet.evaluate` with its `Policy.act`
+    under the same options: every report field must agree (the score within 1e-9). Returns the
+    loaded policy."""
+    import json
+
+    import navfleet
+
+    w = Watchdog(launcher("eval", "--checkpoint", run_dir, "--targets", targets,
+                          "--max-attempts", max_attempts, "--out", out_dir, "--no-trajectory"),
+                 timeout=120)
+    code, _, err = w.wait()
+    assert code == 0, err
+    ref = json.loads((Path(out_dir) / "eval-train.json").read_text())
+    pol = navfleet.Policy.load(str(run_dir))
+    rep = navfleet.evaluate(pol.act, spec=pol.spec(), targets=targets, max_attempts=max_attempts)
+    for k in ("seed", "attempts", "targets_reached", "collisions", "timeouts", "total_steps",
+              "attempt_log", "options"):
+        assert rep[k] == ref[k], k
+    assert rep["total_score"] == pytest.approx(ref["total_score"], abs=1e-9)
+    return pol

@@ -3,7 +3,6 @@ trains (also from a fork child, which must be refused without harming the parent
 summary afterwards, the checkpoint's weights, and `navfleet.evaluate` with the checkpoint's
 policy giving exactly `launcher eval`'s report."""
 
-import json
 import os
 import signal
 import threading
@@ -13,7 +12,7 @@ import numpy as np
 import pytest
 
 import navfleet
-from conftest import FAST_TRAIN, Watchdog
+from conftest import FAST_TRAIN, Watchdog, assert_evaluate_matches_launcher_eval
 
 
 @pytest.fixture(scope="module")
@@ -186,18 +185,7 @@ def test_checkpoint_weights_and_forward(trained):
 
 def test_evaluate_with_the_checkpoint_matches_launcher_eval(trained, launcher_cmd, tmp_path):
     run_dir, _ = trained
-    w = Watchdog(launcher_cmd("eval", "--checkpoint", run_dir, "--targets", "4",
-                              "--max-attempts", "30", "--out", tmp_path, "--no-trajectory"),
-                 timeout=120)
-    code, out, err = w.wait()
-    assert code == 0, err
-    ref = json.loads((tmp_path / "eval-train.json").read_text())
-    pol = navfleet.Policy.load(str(run_dir))
-    rep = navfleet.evaluate(pol.act, spec=pol.spec(), targets=4, max_attempts=30)
-    for k in ("seed", "attempts", "targets_reached", "collisions", "timeouts", "total_steps",
-              "attempt_log", "options"):
-        assert rep[k] == ref[k], k
-    assert rep["total_score"] == pytest.approx(ref["total_score"], abs=1e-9)
+    assert_evaluate_matches_launcher_eval(run_dir, launcher_cmd, tmp_path, 4, 30)
 
 
 def test_run_on_a_directory_that_is_not_a_run(tmp_path):

@@ -8,7 +8,8 @@ Usage: check_onnx.py MODEL IN_DIR OUT_DIR
   the model has a `pair_order` input also IN_DIR/pair_order.i64 (int64 LE [batch, pairs]) and
   IN_DIR/shuffle_keys.json (each row's shuffle key, a JSON list of integers).
 - Checks: onnx.checker.check_model(full_check=True); IR 8, opset 17; input `obs` (and
-  `pair_order`) and outputs `q_values` or `logits` + `value`, with the symbolic dim `batch`;
+  `pair_order`) and outputs `q_values`, or `logits` + `value`, or for a Gaussian policy
+  (metadata `navfleet.log_std`) `action` + `mean` + `value`, with the symbolic dim `batch`;
   the navfleet.* metadata (observation layout of obs_dim elements, one action meaning per action,
   the pair_order doc for per-sample shuffles); every row of the given pair_order equals the
   permutation computed here from the metadata's description and that row's key; a batch of one
@@ -92,8 +93,14 @@ def main():
                 fail("per-sample model without the navfleet.pair_order doc")
     if inputs != want_in:
         fail(f"inputs {inputs}, expected {want_in}")
+    gaussian = "navfleet.log_std" in meta
     if kind in ("mlp_q", "dueling_q"):
         want_out = {"q_values": ["batch", n_actions]}
+    elif gaussian:
+        if len(json.loads(meta["navfleet.log_std"])) != n_actions:
+            fail("navfleet.log_std does not have one entry per command axis")
+        want_out = {"action": ["batch", n_actions], "mean": ["batch", n_actions],
+                    "value": ["batch", 1]}
     else:
         want_out = {"logits": ["batch", n_actions], "value": ["batch", 1]}
     if outputs != want_out:

@@ -147,7 +147,8 @@ pub fn check_svg(p: &Path) {
     );
 }
 
-/// Random weights uniform in [-1/sqrt(fan_in), 1/sqrt(fan_in)] (the learner's init), flat.
+/// Random weights uniform in [-1/sqrt(fan_in), 1/sqrt(fan_in)] (the learner's init), flat; a
+/// Gaussian head's log-std uniform in [-0.5, 0.5].
 pub fn random_flat(layout: &NetworkLayout, seed: u64) -> Vec<f32> {
     let mut rng = SplitMix64::new(seed);
     let mut flat = Vec::with_capacity(layout.n_params());
@@ -157,6 +158,10 @@ pub fn random_flat(layout: &NetworkLayout, seed: u64) -> Vec<f32> {
         for _ in 0..n {
             flat.push(((2.0 * rng.next_f64() - 1.0) * bound) as f32);
         }
+    }
+    // A Gaussian head's log-std (its last tensor): random too, around the learner's 0.
+    for _ in flat.len()..layout.n_params() {
+        flat.push((rng.next_f64() - 0.5) as f32);
     }
     flat
 }

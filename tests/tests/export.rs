@@ -98,11 +98,13 @@ fn compare(
     case: &str,
     dir: &Path,
     prefix: &str,
-    is_q: bool,
+    layout: &NetworkLayout,
     rust: &navfleet_core::policy::Outputs,
 ) -> f32 {
-    let pairs: Vec<(&str, &[f32])> = if is_q {
+    let pairs: Vec<(&str, &[f32])> = if layout.kind.is_q() {
         vec![("q_values", &rust.primary)]
+    } else if layout.is_gaussian() {
+        vec![("mean", &rust.primary), ("value", &rust.value)]
     } else {
         vec![("logits", &rust.primary), ("value", &rust.value)]
     };
@@ -213,7 +215,32 @@ fn parity(case: &str, cfg: &RunConfig, by_ckpt_dir: bool) {
 
     let policy = Policy::from_flat(&layout, &flat).unwrap();
     let rust = policy.forward_batch_keyed(&obs, BATCH, &keys).unwrap();
-    let worst = compare(case, &output, "", layout.kind.is_q(), &rust);
+    let worst = compare(case, &output, "", &layout, &rust);
+    if layout.is_gaussian() {
+        // The greedy command is what `launcher eval` drives: the env's clip and scale of the
+        // mean, for every row.
+        let got = read_f32(&output.join("action.f32"));
+        let env = navfleet_core::sim::Env::new(&cfg.env, 1).unwrap();
+        let want: Vec<f32> = rust
+            .primary
+            .chunks_exact(2)
+            .flat_map(|m| {
+                let (v, w) = env.unit_command([m[0], m[1]]).unwrap();
+                [v as f32, w as f32]
+            })
+            .collect();
+        let d = max_diff(&format!("{case} action"), &got, &want);
+        assert!(
+            d <= TOL,
+            "{case}: action differs from the env's command by {d:e}"
+        );
+        // Random weights on inputs in [-4, 4] drive some means past the box: the clip is seen.
+        let [v_max, _] = cfg.env.robot.model.command_box().unwrap();
+        assert!(got
+            .iter()
+            .step_by(2)
+            .any(|&v| (v.abs() - v_max).abs() < 1e-6));
+    }
     eprintln!("PARITY case={case} max_abs_diff={worst:e}");
     if per_sample {
         // The identity order computes the network without a shuffle.
@@ -225,7 +252,7 @@ fn parity(case: &str, cfg: &RunConfig, by_ckpt_dir: bool) {
             .unwrap()
             .forward_batch(&obs, BATCH)
             .unwrap();
-        compare(case, &output, "identity.", false, &plain);
+        compare(case, &output, "identity.", &off, &plain);
         // ...and differs from the shuffled outputs, so the test sees the permutations.
         let shuffled = max_diff("shuffled vs identity", &rust.primary, &plain.primary);
         assert!(
@@ -286,6 +313,24 @@ fn ppo_with_observation_history_matches_onnxruntime() {
     let m = c.env.lidar.obs_len();
     assert_eq!(layout_of(&c).obs_dim, m + 2 + 2 * m + 4);
     parity("ppo_history", &c, false);
+}
+
+/// A continuous PPO policy (a Gaussian over the differential drive's command box): its means
+/// and value match, and its `action` output is the env's clipped, scaled command.
+#[test]
+fn gaussian_ppo_matches_onnxruntime_and_its_action_is_the_envs_command() {
+    let c = with(
+        RunConfig::embedded_default().unwrap(),
+        &[
+            "learner.algo=\"ppo\"",
+            "learner.ppo.actions=\"continuous\"",
+            "env.robot.model={kind=\"diff_drive\", max_linear=1.0, max_angular=2.0}",
+            "learner.network.hidden=[32]",
+        ],
+    );
+    let l = layout_of(&c);
+    assert!(l.is_gaussian() && l.n_actions == 2);
+    parity("ppo_gaussian", &c, false);
 }
 
 #[test]

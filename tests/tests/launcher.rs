@@ -486,37 +486,55 @@ fn a2c_lock_step_trains_every_step_once_with_zero_policy_lag() {
 /// metrics carry PPO's own figures (KL, clip fraction, the ratio at the rollout's start).
 #[test]
 fn ppo_lock_step_trains_every_step_once_with_zero_policy_lag() {
-    let wd = Watchdog::new("ppo_lock_step", Duration::from_secs(240));
-    let dir = TempDir::new("ppo-lockstep");
-    let run = dir.path().join("run");
-    let child = train(
-        &wd,
-        &run,
+    ppo_lock_step("ppo_lock_step", &[]);
+}
+
+/// The same with a continuous policy: a Gaussian over the differential drive's command box,
+/// sampled by the actor, its commands and log-densities carried over the wire, trained on by
+/// the learner with the same zero lag and a starting ratio of 1.
+#[test]
+fn continuous_ppo_lock_step_trains_every_step_once_with_zero_policy_lag() {
+    ppo_lock_step(
+        "ppo_lock_step_continuous",
         &[
-            "--actors",
-            "1",
             "--set",
-            "learner.algo=\"ppo\"",
+            "learner.ppo.actions=\"continuous\"",
             "--set",
-            "actor.num_envs=1",
-            "--set",
-            "actor.batch_len=1",
-            "--set",
-            "learner.ppo.n_steps=4",
-            "--set",
-            "learner.ppo.batch_segments=1",
-            "--set",
-            "learner.ppo.minibatches=1",
-            "--set",
-            "learner.ppo.epochs=1",
-            "--set",
-            "learner.ppo.lock_step=true",
-            "--set",
-            "learner.publish_every_updates=1",
-            "--set",
-            "run.max_env_steps=1200",
+            "env.robot.model={kind=\"diff_drive\", max_linear=1.0, max_angular=2.0}",
         ],
     );
+}
+
+fn ppo_lock_step(name: &'static str, extra: &[&str]) {
+    let wd = Watchdog::new(name, Duration::from_secs(240));
+    let dir = TempDir::new(name);
+    let run = dir.path().join("run");
+    let mut args = vec![
+        "--actors",
+        "1",
+        "--set",
+        "learner.algo=\"ppo\"",
+        "--set",
+        "actor.num_envs=1",
+        "--set",
+        "actor.batch_len=1",
+        "--set",
+        "learner.ppo.n_steps=4",
+        "--set",
+        "learner.ppo.batch_segments=1",
+        "--set",
+        "learner.ppo.minibatches=1",
+        "--set",
+        "learner.ppo.epochs=1",
+        "--set",
+        "learner.ppo.lock_step=true",
+        "--set",
+        "learner.publish_every_updates=1",
+        "--set",
+        "run.max_env_steps=1200",
+    ];
+    args.extend_from_slice(extra);
+    let child = train(&wd, &run, &args);
     assert_success(&child.wait_output(Duration::from_secs(200)), "launcher");
     let s = assert_accounting(&run);
     let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::invalid::{count, seconds, InvalidValue};
-use super::{A2cConfig, DqnConfig, GuardConfig, NetworkConfig, PpoConfig};
+use super::{A2cConfig, DqnConfig, GuardConfig, NetworkConfig, PpoActions, PpoConfig};
 use crate::policy::{LayoutError, NetworkLayout};
 
 /// A bad `[learner]` section.
@@ -236,14 +236,25 @@ impl LearnerConfig {
         }
     }
 
-    /// The network layout for an environment with `obs_dim` inputs and `n_actions` actions.
-    /// Validates first, so the launcher can call this alone.
+    /// True when the policy is continuous (PPO with `actions = "continuous"`).
+    pub fn continuous(&self) -> bool {
+        self.algo == Algo::Ppo && self.ppo.actions == PpoActions::Continuous
+    }
+
+    /// The network layout for an environment with `obs_dim` inputs and `n_actions` discrete
+    /// actions. A continuous policy ignores `n_actions`: its head is a Gaussian over the
+    /// differential drive's two command axes. Validates first, so the launcher can call this
+    /// alone.
     pub fn build_layout(
         &self,
         obs_dim: usize,
         n_actions: usize,
     ) -> Result<NetworkLayout, ConfigError> {
         self.validate()?;
+        if self.continuous() {
+            let l = self.network.layout(self.algo, self.seed, obs_dim, 2)?;
+            return Ok(l.into_gaussian()?);
+        }
         self.network
             .layout(self.algo, self.seed, obs_dim, n_actions)
     }

@@ -18,6 +18,20 @@ pub const MAX_PPO_MINIBATCHES: u64 = 1024;
 /// Largest `learner.ppo.max_ready_batches`.
 pub const MAX_PPO_READY_BATCHES: u64 = 1024;
 
+/// PPO's action distribution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PpoActions {
+    /// A categorical policy over the robot's discrete actions (`env.robot.model`'s grid).
+    #[default]
+    Discrete,
+    /// A diagonal Gaussian over the differential drive's (v, omega) command box, with a
+    /// learned state-independent log-std; samples are clipped to the box when applied
+    /// (`navfleet_core::policy::ActionHead::Gaussian`). Needs `env.robot.model.kind =
+    /// "diff_drive"`.
+    Continuous,
+}
+
 /// PPO hyperparameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -86,6 +100,13 @@ pub struct PpoConfig {
     /// keep stepping during an update and the surrogate's ratio is taken against the policy
     /// that acted (see `learner/src/ppo.rs`).
     pub lock_step: bool,
+    /// `discrete` (a categorical policy over the robot's action grid, the default) or
+    /// `continuous` (a Gaussian policy over the differential drive's command box).
+    pub actions: PpoActions,
+    /// A continuous policy's initial log standard deviation per axis, in unit command
+    /// coordinates (the box's half-width is 1). Default 0 (std 1: SB3's default), which explores
+    /// the whole box at first. -5..=2.
+    pub log_std_init: f64,
 }
 
 impl Default for PpoConfig {
@@ -111,6 +132,8 @@ impl Default for PpoConfig {
             target_kl: None,
             max_ready_batches: 4,
             lock_step: false,
+            actions: PpoActions::Discrete,
+            log_std_init: 0.0,
         }
     }
 }
@@ -180,6 +203,12 @@ impl PpoConfig {
         if let Some(k) = self.target_kl {
             positive("learner.ppo.target_kl", k)?;
         }
+        ensure(
+            (-5.0..=2.0).contains(&self.log_std_init),
+            "learner.ppo.log_std_init",
+            self.log_std_init,
+            "must be in -5..=2",
+        )?;
         let r = self.max_ready_batches as u64;
         count("learner.ppo.max_ready_batches", r, 1, MAX_PPO_READY_BATCHES)
     }
@@ -207,12 +236,13 @@ mod tests {
     #[test]
     fn bad_values_name_their_key() {
         type Edit = fn(&mut PpoConfig);
-        let cases: [(&str, Edit); 5] = [
+        let cases: [(&str, Edit); 6] = [
             ("learner.ppo.clip", |c| c.clip = 1.0),
             ("learner.ppo.minibatches", |c| c.minibatches = 2000),
             ("learner.ppo.lr_end", |c| c.lr_end = Some(1.0)),
             ("learner.ppo.gae_lambda", |c| c.gae_lambda = 1.5),
             ("learner.ppo.clip_value", |c| c.clip_value = Some(-1.0)),
+            ("learner.ppo.log_std_init", |c| c.log_std_init = 3.0),
         ];
         for (key, f) in cases {
             let mut c = PpoConfig::default();

@@ -402,6 +402,14 @@ impl RunConfig {
                 ),
             )?;
         }
+        if self.learner.continuous() {
+            ensure(
+                self.env.robot.model.command_box().is_some(),
+                "learner.ppo.actions",
+                "\"continuous\"",
+                "needs a robot with continuous commands: env.robot.model.kind = \"diff_drive\"",
+            )?;
+        }
         self.env.validate()?;
         let layout = self
             .learner
@@ -615,6 +623,21 @@ mod tests {
         assert_eq!(p.learner.algo, crate::config::Algo::Ppo);
         assert_eq!(p.learner.ppo.reward_scale, 0.01);
         assert_eq!(p.learner.ppo.epochs, 2);
+        let g = RunConfig::from_layers(&[(
+            "ppo-continuous.toml".into(),
+            read("profiles/ppo-continuous.toml"),
+            None,
+        )])
+        .unwrap();
+        g.validate().unwrap();
+        assert!(g.learner.continuous());
+        assert!(g.env.observation.velocity);
+        assert_eq!(g.env.robot.model.command_box(), Some([0.5, 1.5]));
+        let l = g
+            .learner
+            .build_layout(g.env.obs_dim(), g.env.num_actions() as usize)
+            .unwrap();
+        assert!(l.is_gaussian());
     }
 
     #[test]
@@ -829,6 +852,33 @@ mod tests {
         let mut a = c.clone();
         a.learner.algo = crate::config::Algo::A2c;
         a.check_memory(n, Some(net as u64)).unwrap();
+    }
+
+    #[test]
+    fn a_continuous_policy_needs_the_differential_drive_and_has_a_gaussian_head() {
+        let mut c = RunConfig::embedded_default().unwrap();
+        c.apply_overrides(&[
+            "learner.algo=\"ppo\"".into(),
+            "learner.ppo.actions=\"continuous\"".into(),
+        ])
+        .unwrap();
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("learner.ppo.actions") && e.contains("diff_drive"),
+            "{e}"
+        );
+        c.apply_overrides(&["env.robot.model={kind=\"diff_drive\"}".into()])
+            .unwrap();
+        c.validate().unwrap();
+        let l = c
+            .learner
+            .build_layout(c.env.obs_dim(), c.env.num_actions() as usize)
+            .unwrap();
+        assert!(l.is_gaussian());
+        assert_eq!(l.n_actions, c.env.policy_actions(true));
+        // DQN and A2C stay discrete whatever learner.ppo says.
+        c.learner.algo = crate::config::Algo::A2c;
+        assert!(!c.learner.continuous());
     }
 
     #[test]

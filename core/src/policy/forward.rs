@@ -96,6 +96,8 @@ pub struct Policy {
     layout: NetworkLayout,
     ops: Vec<(Stage, Op)>,
     fixed_perm: Option<Vec<usize>>,
+    /// A Gaussian head's state-independent log standard deviations.
+    log_std: Option<Vec<f32>>,
 }
 
 /// A batch's activations between layers: a `(features, batch)` matrix, or the packed kernel's
@@ -196,11 +198,21 @@ impl Policy {
             }
             _ => None,
         };
+        let log_std = layout.is_gaussian().then(|| {
+            let t = &tensors[tensors.len() - 1];
+            flat[t.offset..t.offset + t.len].to_vec()
+        });
         Ok(Self {
             layout: layout.clone(),
             ops,
             fixed_perm,
+            log_std,
         })
+    }
+
+    /// A Gaussian policy's log standard deviations (`None` for every other head).
+    pub fn log_std(&self) -> Option<&[f32]> {
+        self.log_std.as_deref()
     }
 
     /// The layout this policy was built from.
@@ -390,10 +402,17 @@ impl Policy {
         Ok(argmax(&self.q_values(obs)?) as u32)
     }
 
-    /// The greedy action for any network kind: argmax of the Q-values (Q-networks) or of the
-    /// logits (actor-critics; `key` is the shuffle key, only read in per-sample shuffle mode).
-    /// Evaluation uses this, so DQN and A2C policies are evaluated the same way.
+    /// The greedy action for any discrete network: argmax of the Q-values (Q-networks) or of
+    /// the logits (actor-critics; `key` is the shuffle key, only read in per-sample shuffle
+    /// mode). Evaluation uses this, so DQN and A2C policies are evaluated the same way. A
+    /// Gaussian policy has no discrete action: use [`Policy::mean_action`].
     pub fn greedy_action(&self, obs: &[f32], key: u64) -> Result<u32, PolicyError> {
+        if self.layout.is_gaussian() {
+            return Err(PolicyError::WrongKind {
+                kind: self.layout.kind,
+                what: "discrete action (a Gaussian policy acts with commands)",
+            });
+        }
         let v = if self.layout.kind.is_q() {
             self.q_values(obs)?
         } else {
@@ -412,6 +431,18 @@ impl Policy {
         }
         let o = self.forward_batch_keyed(obs, 1, &[key])?;
         Ok((o.primary, o.value[0]))
+    }
+
+    /// A Gaussian policy's mean action of one observation, in unit command coordinates (not yet
+    /// clipped to [-1, 1]): its greedy command.
+    pub fn mean_action(&self, obs: &[f32], key: u64) -> Result<Vec<f32>, PolicyError> {
+        if !self.layout.is_gaussian() {
+            return Err(PolicyError::WrongKind {
+                kind: self.layout.kind,
+                what: "mean command (only a Gaussian policy has one)",
+            });
+        }
+        Ok(self.logits_value(obs, key)?.0)
     }
 
     /// Logits of one observation (actor-critics).

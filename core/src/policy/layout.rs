@@ -215,6 +215,29 @@ impl LocalNotionSpec {
     }
 }
 
+/// What an actor-critic's policy head parameterises.
+///
+/// `Gaussian` is the continuous policy: the head's `n_actions` outputs are the means of a
+/// diagonal Gaussian over the command in *unit* coordinates (each axis of the robot's command
+/// box scaled to [-1, 1]), and one more tensor, `policy.log_std` (`[n_actions]`, last in the flat
+/// vector), holds its state-independent log standard deviations. A sample is used as drawn for
+/// the log-probability and clipped to [-1, 1] only when the env applies it (clipped, not
+/// squashed: the log-probability needs no tanh correction and the mean is the greedy command;
+/// SB3's PPO does the same by default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionHead {
+    /// `n_actions` logits of a categorical distribution over the discrete actions.
+    #[default]
+    Categorical,
+    /// `n_actions` means of a diagonal Gaussian in unit command coordinates, plus
+    /// `policy.log_std`.
+    Gaussian,
+}
+
+/// Name of the Gaussian policy's log-std tensor (see [`ActionHead::Gaussian`]).
+pub const LOG_STD_TENSOR: &str = "policy.log_std";
+
 /// A complete network description. `PartialEq` compares everything, `layout_hash` summarises it.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct NetworkLayout {
@@ -224,8 +247,12 @@ pub struct NetworkLayout {
     pub kind: NetworkKind,
     /// Observation width.
     pub obs_dim: usize,
-    /// Number of discrete actions.
+    /// Number of discrete actions, or of command axes under a Gaussian head.
     pub n_actions: usize,
+    /// The policy head's distribution (actor-critics; Q-networks are always `categorical`).
+    /// Absent in layouts written before continuous policies existed, which were categorical.
+    #[serde(default)]
+    pub action: ActionHead,
     /// Local Notion encoder (only for `local_notion_actor_critic`).
     pub local_notion: Option<LocalNotionSpec>,
     /// All layers, in flat-vector order (within a stage, in evaluation order).
@@ -489,11 +516,25 @@ impl NetworkLayout {
             kind,
             obs_dim,
             n_actions,
+            action: ActionHead::Categorical,
             local_notion,
             layers,
         };
         l.validate()?;
         Ok(l)
+    }
+
+    /// This actor-critic with a Gaussian policy head instead of the categorical one: the policy
+    /// head's outputs become the means over `n_actions` command axes (see [`ActionHead`]).
+    pub fn into_gaussian(mut self) -> Result<Self, LayoutError> {
+        self.action = ActionHead::Gaussian;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// True for a continuous (Gaussian) policy.
+    pub fn is_gaussian(&self) -> bool {
+        self.action == ActionHead::Gaussian
     }
 
     /// Layers of one stage, in evaluation order.
@@ -525,6 +566,12 @@ impl NetworkLayout {
                 what: "n_actions",
                 value: 0,
                 reason: "must be > 0",
+            });
+        }
+        if self.is_gaussian() && self.kind.is_q() {
+            return Err(LayoutError::Structure {
+                kind: self.kind.name(),
+                reason: "a Gaussian policy head needs an actor-critic".into(),
             });
         }
         for l in &self.layers {
@@ -651,7 +698,8 @@ impl NetworkLayout {
         Ok(())
     }
 
-    /// Every tensor of the flat vector in order: for each layer, weight then bias.
+    /// Every tensor of the flat vector in order: for each layer, weight then bias; then a
+    /// Gaussian head's `policy.log_std`.
     pub fn tensors(&self) -> Vec<TensorSpec> {
         let mut out = Vec::with_capacity(2 * self.layers.len());
         let mut offset = 0;
@@ -666,6 +714,14 @@ impl NetworkLayout {
                 });
                 offset += len;
             }
+        }
+        if self.is_gaussian() {
+            out.push(TensorSpec {
+                name: LOG_STD_TENSOR.into(),
+                shape: vec![self.n_actions],
+                offset,
+                len: self.n_actions,
+            });
         }
         out
     }
@@ -693,6 +749,10 @@ impl NetworkLayout {
                 ln.shuffle.name(),
                 ln.shuffle_seed
             );
+        }
+        // Only a Gaussian head adds to the string, so every categorical layout keeps its hash.
+        if self.is_gaussian() {
+            s += ";head=gaussian";
         }
         for l in &self.layers {
             let shape: Vec<String> = l.shape.iter().map(|d| d.to_string()).collect();
@@ -762,6 +822,29 @@ mod tests {
         assert_eq!(l.layers[2].shape, vec![32, 20]);
         // Trunk input = lidar output 16 + goal 2.
         assert_eq!(l.stage(Stage::Trunk).next().unwrap().1.shape, vec![32, 18]);
+    }
+
+    #[test]
+    fn a_gaussian_head_adds_its_log_std_last_and_changes_the_hash() {
+        let c = NetworkLayout::mlp_actor_critic(6, 2, &[8], &[], Activation::Tanh).unwrap();
+        let g = c.clone().into_gaussian().unwrap();
+        assert_eq!(g.n_params(), c.n_params() + 2);
+        let t = g.tensors();
+        let last = t.last().unwrap();
+        assert_eq!((last.name.as_str(), last.len), (LOG_STD_TENSOR, 2));
+        assert_eq!(last.offset, c.n_params());
+        assert_ne!(g.layout_hash(), c.layout_hash());
+        assert!(!c.canonical_string().contains("gaussian"));
+        let q = NetworkLayout::mlp_q(6, 2, &[8], &[], Activation::Relu, false).unwrap();
+        assert!(matches!(
+            q.into_gaussian(),
+            Err(LayoutError::Structure { .. })
+        ));
+        // A layout serialised before the field existed reads as categorical.
+        let mut v = serde_json::to_value(&c).unwrap();
+        v.as_object_mut().unwrap().remove("action");
+        let back: NetworkLayout = serde_json::from_value(v).unwrap();
+        assert_eq!(back, c);
     }
 
     #[test]

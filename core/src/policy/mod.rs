@@ -10,8 +10,11 @@ pub mod shuffle;
 pub use dense::Isa;
 pub use forward::{argmax, Outputs, Policy, PolicyError};
 pub use layout::{
-    Activation, LayerSpec, LayoutError, LocalNotionSpec, NetworkKind, NetworkLayout, ShuffleMode,
-    Stage, TensorSpec, LAYOUT_FORMAT,
+    ActionHead, Activation, LayerSpec, LayoutError, LocalNotionSpec, NetworkKind, NetworkLayout,
+    ShuffleMode, Stage, TensorSpec, LAYOUT_FORMAT, LOG_STD_TENSOR,
 };
-pub use sample::{epsilon_greedy, log_prob, log_softmax, sample_from_logits};
+pub use sample::{
+    epsilon_greedy, gaussian_log_prob, log_prob, log_softmax, sample_from_logits, sample_gaussian,
+    standard_normal, unit_to_box, HALF_LN_2PI,
+};
 pub use shuffle::{permutation, sample_key};

@@ -50,6 +50,27 @@ pub struct EnvStats {
     pub sampling_failures: u64,
 }
 
+/// What a policy tells an env to do: a discrete action, or a continuous command of the
+/// differential drive in unit coordinates (each axis in [-1, 1] spans the command box
+/// `-max..=max`; values outside are clipped, see [`crate::policy::unit_to_box`]). The second is
+/// what a Gaussian policy outputs, so the env, not the policy, knows the robot's units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// A discrete action index.
+    Index(u32),
+    /// A unit-coordinate (v, omega) command.
+    Unit([f32; 2]),
+    /// A (v m/s, omega rad/s) command inside the box (`Env::step_command`: outside it is an
+    /// error, not a clip), as a controller in the robot's own units gives it.
+    Command(f64, f64),
+}
+
+impl From<u32> for Action {
+    fn from(a: u32) -> Self {
+        Action::Index(a)
+    }
+}
+
 /// What one step does: a discrete action, or a continuous command of the differential drive.
 #[derive(Debug, Clone, Copy)]
 enum Act {
@@ -419,20 +440,33 @@ impl Env {
         self.step_with(Act::Command(v, w))
     }
 
+    /// One step under a policy's [`Action`]: `step` for an index, `step_command` for a
+    /// command; for a unit command, the command clipped to the box and scaled to m/s and rad/s,
+    /// then `step_command`.
+    pub fn act(&mut self, action: Action) -> Result<StepInfo, SimError> {
+        match action {
+            Action::Index(a) => self.step(a),
+            Action::Command(v, w) => self.step_command(v, w),
+            Action::Unit(u) => {
+                let (v, w) = self.unit_command(u)?;
+                self.step_command(v, w)
+            }
+        }
+    }
+
+    /// A unit-coordinate command in the robot's units (m/s, rad/s), clipped to the box; an
+    /// error for a robot without continuous commands.
+    pub fn unit_command(&self, u: [f32; 2]) -> Result<(f64, f64), SimError> {
+        let [max_v, max_w] = self.command_box(f64::from(u[0]), f64::from(u[1]))?;
+        Ok((
+            crate::policy::unit_to_box(u[0], max_v),
+            crate::policy::unit_to_box(u[1], max_w),
+        ))
+    }
+
     /// `step_command`'s check of a command, without stepping.
     pub fn check_command(&self, v: f64, w: f64) -> Result<(), SimError> {
-        let RobotModel::DiffDrive {
-            max_linear,
-            max_angular,
-            ..
-        } = self.cfg.robot.model
-        else {
-            return Err(SimError::InvalidCommand {
-                v,
-                w,
-                reason: "only a diff_drive robot takes continuous commands".into(),
-            });
-        };
+        let [max_linear, max_angular] = self.command_box(v, w)?;
         if !(v.is_finite() && w.is_finite())
             || v.abs() > max_linear as f64
             || w.abs() > max_angular as f64
@@ -446,6 +480,20 @@ impl Env {
             });
         }
         Ok(())
+    }
+
+    /// The robot's command box, or the error for the command (v, w) that a robot without
+    /// continuous commands was given.
+    fn command_box(&self, v: f64, w: f64) -> Result<[f32; 2], SimError> {
+        self.cfg
+            .robot
+            .model
+            .command_box()
+            .ok_or_else(|| SimError::InvalidCommand {
+                v,
+                w,
+                reason: "only a diff_drive robot takes continuous commands".into(),
+            })
     }
 
     fn step_with(&mut self, act: Act) -> Result<StepInfo, SimError> {

@@ -13,9 +13,10 @@
 use serde::{Deserialize, Serialize};
 
 use super::config::{EnvConfig, OnReach};
-use super::env::{Env, StepInfo};
+use super::env::{Action, Env, StepInfo};
 use super::error::SimError;
 use super::reward::RewardTerms;
+use crate::policy::{Policy, PolicyError};
 
 /// Options of `evaluate`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -126,13 +127,28 @@ pub enum EvalEvent {
     Restart,
 }
 
+/// The greedy action of `policy` on `obs` as an env [`Action`]: the discrete argmax
+/// ([`Policy::greedy_action`]), or a Gaussian policy's mean command ([`Policy::mean_action`];
+/// the env clips it to the box). `key` is the shuffle key (per-sample shuffling only).
+pub fn greedy_act(policy: &Policy, obs: &[f32], key: u64) -> Result<Action, PolicyError> {
+    if policy.layout().is_gaussian() {
+        let m = policy.mean_action(obs, key)?;
+        Ok(Action::Unit([
+            m.first().copied().unwrap_or(0.0),
+            m.get(1).copied().unwrap_or(0.0),
+        ]))
+    } else {
+        policy.greedy_action(obs, key).map(Action::Index)
+    }
+}
+
 /// Runs LiDAR-spec study §3.2's protocol with `policy` (called with the current observation,
 /// returns an action) in a fresh env seeded with `seed`. The env config's episode rules are
 /// overridden for the protocol: new target on reach, and no `max_steps` truncation (the per-target
 /// time-out replaces it). An out-of-range action from the policy is an error.
 pub fn evaluate(
     cfg: &EnvConfig,
-    policy: &mut dyn FnMut(&[f32]) -> u32,
+    policy: &mut dyn FnMut(&[f32]) -> Action,
     opts: &EvalOptions,
     seed: u64,
 ) -> Result<EvalReport, SimError> {
@@ -144,7 +160,7 @@ pub fn evaluate(
 /// returns for the same arguments.
 pub fn evaluate_observed(
     cfg: &EnvConfig,
-    policy: &mut dyn FnMut(&[f32]) -> u32,
+    policy: &mut dyn FnMut(&[f32]) -> Action,
     opts: &EvalOptions,
     seed: u64,
     observer: &mut dyn FnMut(&Env, EvalEvent),
@@ -185,7 +201,7 @@ pub fn evaluate_observed(
         let mut score = 0.0f64;
         let end = loop {
             let action = policy(env.observation());
-            let info = env.step(action)?;
+            let info = env.act(action)?;
             steps += 1;
             score += info.reward as f64;
             rep.score_terms.add(&env.last_reward_terms());
@@ -277,7 +293,7 @@ pub struct EpisodesReport {
 /// (counted as truncated), so a policy that never ends an episode cannot stall the caller.
 pub fn greedy_episodes(
     cfg: &EnvConfig,
-    policy: &mut dyn FnMut(&[f32]) -> u32,
+    policy: &mut dyn FnMut(&[f32]) -> Action,
     episodes: u32,
     seed: u64,
 ) -> Result<EpisodesReport, SimError> {
@@ -293,7 +309,7 @@ pub fn greedy_episodes(
     while rep.episodes < episodes {
         let (mut len, mut ret) = (0u64, 0.0f64);
         loop {
-            let info = env.step(policy(env.observation()))?;
+            let info = env.act(policy(env.observation()))?;
             len += 1;
             ret += info.reward as f64;
             if info.terminated || info.truncated || len >= MAX_GREEDY_EPISODE_STEPS {

@@ -82,11 +82,11 @@ pub use config::{
     RandomObstaclesConfig, RewardConfig, RobotConfig, RobotModel, ShapeConfig, StartConfig,
     TimeLimit, WorldConfig,
 };
-pub use env::{Env, EnvStats, StepInfo};
+pub use env::{Action, Env, EnvStats, StepInfo};
 pub use error::SimError;
 pub use eval::{
-    evaluate, evaluate_observed, greedy_episodes, Attempt, AttemptEnd, EpisodesReport, EvalEvent,
-    EvalOptions, EvalReport, MAX_GREEDY_EPISODE_STEPS,
+    evaluate, evaluate_observed, greedy_act, greedy_episodes, Attempt, AttemptEnd, EpisodesReport,
+    EvalEvent, EvalOptions, EvalReport, MAX_GREEDY_EPISODE_STEPS,
 };
 pub use reward::RewardTerms;
 pub use robot::RobotPose;

@@ -17,10 +17,14 @@
 //!
 //! The classical baseline is **pure pursuit of the A\* path** (`sim::plan`): it knows the map
 //! (the planner sees the whole world), so it is an upper-bound reference rather than a mapless
-//! competitor. Its path keeps 0.15 m more clearance than the robot needs (where there is room),
-//! and at every action it aims at the point 0.4 m further along the path than the
-//! robot's nearest point on it, and takes the action after which the robot heads most directly
-//! at it (the unicycle's turn rate; the holonomic robot's direction).
+//! competitor. Its path keeps as much clearance beyond the robot's radius as the world leaves
+//! room for (the first of 0.15, 0.10, 0.06 and 0.03 m that has a path, else none), and at every
+//! action it aims at the point a look-ahead further along the path than the robot's nearest
+//! point on it, and takes the action after which the robot heads most directly at it (the
+//! unicycle's turn rate; the holonomic robot's direction). The look-ahead is 0.4 m in the open
+//! and shrinks with the room around the robot (2.5 times its clearance beyond its radius, at
+//! least 0.1 m): aiming 0.4 m ahead cuts a right-angle corner by about 0.12 m, more than a
+//! cluttered world's gaps leave.
 
 use std::path::{Path, PathBuf};
 
@@ -28,8 +32,8 @@ use serde::{Deserialize, Serialize};
 
 use super::config::world::prepare_world_layer;
 use super::config::{EnvConfig, RobotModel, WorldConfig};
-use super::plan::{FreeGrid, GridPath};
-use super::{Env, RobotPose, SimError};
+use super::plan::{clearance, FreeGrid, GridPath};
+use super::{Action, Env, RobotPose, SimError};
 
 /// Most tasks of one scenario file.
 pub const MAX_TASKS: usize = 100_000;
@@ -82,15 +86,15 @@ pub struct Loaded {
     pub env: EnvConfig,
     /// The shortest footprint-feasible path (5 cm configuration-space grid).
     pub shortest: GridPath,
-    /// The path the baseline follows: planned for the robot's radius plus
-    /// [`PURSUIT_MARGIN_M`] (where that leaves a path; else the shortest), so that the corners
-    /// a pursuit cuts are clear.
+    /// The path the baseline follows: planned for the robot's radius plus the largest of
+    /// [`PURSUIT_MARGINS_M`] that leaves a path (else the shortest), so that the corners a
+    /// pursuit cuts are clear.
     pub pursuit: GridPath,
 }
 
 /// Extra clearance of the baseline's path, m (a pursuit 0.4 m ahead cuts a right-angle corner by
-/// about 0.12 m).
-pub const PURSUIT_MARGIN_M: f64 = 0.15;
+/// about 0.12 m): the largest of these that leaves a path is planned for.
+pub const PURSUIT_MARGINS_M: [f64; 4] = [0.15, 0.10, 0.06, 0.03];
 
 /// Why a scenario file cannot be run. Every message names the file, and the task by index.
 #[derive(Debug, thiserror::Error)]
@@ -192,8 +196,11 @@ pub fn load(file: &Path, base: &EnvConfig) -> Result<Vec<Loaded>, ScenarioError>
                 format!("no path for the robot from {start:?} to {goal:?}"),
             )
         })?;
-        let pursuit = FreeGrid::of(e.world(), radius + PURSUIT_MARGIN_M, 0.05)
-            .and_then(|g| g.shortest_path(start, goal))
+        let pursuit = PURSUIT_MARGINS_M
+            .iter()
+            .find_map(|m| {
+                FreeGrid::of(e.world(), radius + m, 0.05).and_then(|g| g.shortest_path(start, goal))
+            })
             .unwrap_or_else(|| shortest.clone());
         out.push(Loaded {
             index,
@@ -267,7 +274,7 @@ pub fn run(
     agent: &str,
     repeat: u32,
     seed: u64,
-    controller: &mut dyn FnMut(&Env) -> u32,
+    controller: &mut dyn FnMut(&Env) -> Action,
 ) -> Result<Episode, SimError> {
     let mut env_cfg = t.env.clone();
     let steps = (t.task.time_limit_s / env_cfg.robot.action_dt)
@@ -287,7 +294,7 @@ pub fn run(
     for step in 1..=steps {
         let before = env.robot_pose();
         let action = controller(&env);
-        let info = env.step(action)?;
+        let info = env.act(action)?;
         let p = env.robot_pose();
         travelled += (p.x - before.x).hypot(p.y - before.y);
         taken = step;
@@ -318,8 +325,10 @@ pub fn run(
 /// Pure pursuit of `path` (see the module's doc): the action for `env`'s robot now.
 pub fn pure_pursuit(env: &Env, path: &GridPath) -> u32 {
     let p = env.robot_pose();
-    let target = lookahead(&path.points, [p.x, p.y], LOOKAHEAD_M);
     let cfg = env.config();
+    let room = clearance(env.world(), p.x, p.y, LOOKAHEAD_M) - cfg.robot.radius as f64;
+    let ahead = (LOOKAHEAD_ROOM_FACTOR * room).clamp(MIN_LOOKAHEAD_M, LOOKAHEAD_M);
+    let target = lookahead(&path.points, [p.x, p.y], ahead);
     let dt = cfg.robot.action_dt as f64;
     match &cfg.robot.model {
         // The turn rate after whose action the robot heads most directly at the look-ahead
@@ -394,8 +403,13 @@ pub fn pure_pursuit(env: &Env, path: &GridPath) -> u32 {
     }
 }
 
-/// How far ahead along the path the baseline aims, m.
+/// How far ahead along the path the baseline aims in the open, m.
 const LOOKAHEAD_M: f64 = 0.4;
+/// The shortest look-ahead, m (four unicycle steps at 0.5 m/s and 0.05 s).
+const MIN_LOOKAHEAD_M: f64 = 0.1;
+/// The look-ahead per metre of clearance beyond the robot's radius: a corner is cut by about
+/// 0.3 times the look-ahead, so this keeps the cut inside the room there is.
+const LOOKAHEAD_ROOM_FACTOR: f64 = 2.5;
 
 /// The point `ahead` metres along the polyline `pts` beyond the point of it nearest to `p`
 /// (the last point if the path ends sooner).
@@ -546,6 +560,30 @@ mod tests {
         assert!((r.high - 0.1611).abs() < 1e-3, "{r:?}");
     }
 
+    /// A gap 6 cm wider than the robot, reached and left by right-angle turns: a pursuit that
+    /// aims 0.4 m ahead cuts those corners into the wall; the baseline must not.
+    #[test]
+    fn the_baseline_threads_a_gap_barely_wider_than_the_robot() {
+        let d = tmp("gap");
+        std::fs::write(
+            d.join("gap.toml"),
+            "[world]\nboundary = { kind = \"rect\", width = 6.0, height = 4.0 }\nobstacles = [ { x = 0.0, y = -0.18, shape = { kind = \"rect\", half_width = 0.1, half_height = 1.82 } } ]\n",
+        )
+        .unwrap();
+        std::fs::write(
+            d.join("s.toml"),
+            "[[task]]\nworld = \"gap.toml\"\nstart = [-1.0, 0.0, 90.0]\ngoal = [1.0, 0.0]\n",
+        )
+        .unwrap();
+        let tasks = load(&d.join("s.toml"), &EnvConfig::default()).unwrap();
+        let path = tasks[0].pursuit.clone();
+        let e = run(&tasks[0], "pure_pursuit", 0, 1, &mut |e| {
+            pure_pursuit(e, &path).into()
+        })
+        .unwrap();
+        assert_eq!(e.outcome, Outcome::Reached, "{e:?}");
+    }
+
     #[test]
     fn the_baseline_reaches_around_a_wall_and_the_scores_add_up() {
         let d = tmp("pursuit");
@@ -567,7 +605,12 @@ mod tests {
         let mut eps = Vec::new();
         for t in &tasks {
             let path = t.pursuit.clone();
-            eps.push(run(t, "pure_pursuit", 0, 1, &mut |e| pure_pursuit(e, &path)).unwrap());
+            eps.push(
+                run(t, "pure_pursuit", 0, 1, &mut |e| {
+                    pure_pursuit(e, &path).into()
+                })
+                .unwrap(),
+            );
         }
         assert_eq!(eps[0].outcome, Outcome::Reached, "{:?}", eps[0]);
         // It stops within the goal radius (0.3 m), so it can be that much shorter than the
@@ -588,7 +631,7 @@ mod tests {
             0.5 * eps[0].shortest_path_length / eps[0].path_length.max(eps[0].shortest_path_length);
         assert!((s.spl - spl).abs() < 1e-12);
         // A controller that drives straight into the wall collides.
-        let e = run(&tasks[0], "policy", 0, 1, &mut |_| 2).unwrap();
+        let e = run(&tasks[0], "policy", 0, 1, &mut |_| 2.into()).unwrap();
         assert_eq!(e.outcome, Outcome::Collided, "{e:?}");
         std::fs::remove_dir_all(&d).unwrap();
     }
@@ -607,7 +650,7 @@ mod tests {
         let tasks = load(&d.join("s.toml"), &base).unwrap();
         let path = tasks[0].pursuit.clone();
         let e = run(&tasks[0], "pure_pursuit", 0, 1, &mut |e| {
-            pure_pursuit(e, &path)
+            pure_pursuit(e, &path).into()
         })
         .unwrap();
         assert_eq!(e.outcome, Outcome::Reached, "{e:?}");

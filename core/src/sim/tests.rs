@@ -1130,7 +1130,7 @@ fn evaluation_protocol_counts() {
         targets: 10,
         ..EvalOptions::default()
     };
-    let rep = evaluate(&cfg, &mut homing, &opts, 3).expect("eval");
+    let rep = evaluate(&cfg, &mut |o| homing(o).into(), &opts, 3).expect("eval");
     assert!(rep.completed);
     assert_eq!(rep.targets_reached, 10);
     assert_eq!(
@@ -1183,7 +1183,7 @@ fn evaluation_restarts_on_collision_and_timeout() {
         record_trajectory: true,
         max_attempts: 30,
     };
-    let rep = evaluate(&cfg, &mut |_| 2, &opts, 4).expect("eval");
+    let rep = evaluate(&cfg, &mut |_| 2.into(), &opts, 4).expect("eval");
     assert_eq!(
         rep.attempts,
         rep.targets_reached + rep.collisions + rep.timeouts
@@ -1213,12 +1213,12 @@ fn evaluation_restarts_on_collision_and_timeout() {
 fn greedy_episodes_follow_the_env_episode_rules() {
     let mut cfg = empty_room(7.0, 7.0);
     cfg.episode.max_steps = 37;
-    let rep = greedy_episodes(&cfg, &mut |_| 4, 5, 7).expect("episodes");
+    let rep = greedy_episodes(&cfg, &mut |_| 4.into(), 5, 7).expect("episodes");
     assert_eq!((rep.episodes, rep.truncated, rep.collisions), (5, 5, 0));
     assert_eq!(rep.mean_len, 37.0);
 
     let cfg = world_cfg("train_room");
-    let rep = greedy_episodes(&cfg, &mut |_| 2, 6, 4).expect("episodes");
+    let rep = greedy_episodes(&cfg, &mut |_| 2.into(), 6, 4).expect("episodes");
     assert_eq!(rep.episodes, 6);
     assert!(rep.collisions > 0, "{rep:?}");
     let mut env = Env::new(&cfg, 4).expect("env");
@@ -1239,7 +1239,7 @@ fn greedy_episodes_follow_the_env_episode_rules() {
     assert!((rep.mean_return - rets / 6.0).abs() < 1e-9);
     assert_eq!(rep.collisions, collisions);
     assert_eq!(
-        greedy_episodes(&cfg, &mut |_| 2, 0, 4)
+        greedy_episodes(&cfg, &mut |_| 2.into(), 0, 4)
             .expect("none")
             .episodes,
         0
@@ -1256,11 +1256,11 @@ fn an_observer_sees_every_pose_of_the_trajectory_and_changes_nothing() {
         record_trajectory: true,
         max_attempts: 6,
     };
-    let plain = evaluate(&cfg, &mut |_| 2, &opts, 4).expect("eval");
+    let plain = evaluate(&cfg, &mut |_| 2.into(), &opts, 4).expect("eval");
     let mut seen: Vec<[f32; 3]> = Vec::new();
     let (mut starts, mut restarts, mut ends) = (0u32, 0u32, Vec::new());
     let mut last_attempt = 0u32;
-    let observed = evaluate_observed(&cfg, &mut |_| 2, &opts, 4, &mut |env, ev| {
+    let observed = evaluate_observed(&cfg, &mut |_| 2.into(), &opts, 4, &mut |env, ev| {
         let p = env.robot_pose();
         seen.push([p.x as f32, p.y as f32, p.theta as f32]);
         match ev {
@@ -1540,4 +1540,37 @@ fn continuous_commands_drive_the_diff_drive_inside_its_box_and_match_the_grid() 
     assert_eq!(v.envs()[0].robot_pose(), before);
     v.step_commands(&[(0.5, 0.0), (1.0, 0.5)])
         .expect("commands");
+}
+
+/// A policy's unit command is the box's command scaled per axis and clipped at its edges, and
+/// it drives the env exactly as `step_command` with that command would.
+#[test]
+fn unit_commands_are_the_box_scaled_and_clipped() {
+    use super::Action;
+    let mut cfg = empty_room(7.0, 5.0);
+    diff_drive(&mut cfg);
+    let [v_max, w_max] = cfg.robot.model.command_box().expect("diff drive box");
+    let mut a = Env::new(&cfg, 3).expect("env");
+    let mut b = Env::new(&cfg, 3).expect("env");
+    assert_eq!(
+        a.unit_command([0.5, -2.0]).unwrap(),
+        (0.5 * v_max as f64, -(w_max as f64))
+    );
+    for u in [[0.5f32, -0.25], [3.0, 1.0], [-0.1, f32::NAN]] {
+        let (v, w) = a.unit_command(u).unwrap();
+        let ia = a.act(Action::Unit(u)).expect("unit");
+        let ib = b.step_command(v, w).expect("command");
+        assert_eq!(a.robot_pose(), b.robot_pose());
+        assert_eq!(ia.reward.to_bits(), ib.reward.to_bits());
+    }
+    // An index is a grid step; a robot without a box refuses unit commands.
+    assert!(a.act(Action::Index(0)).is_ok());
+    let mut u = Env::new(&EnvConfig::default(), 1).expect("env");
+    let e = u.act(Action::Unit([0.0; 2])).unwrap_err().to_string();
+    assert!(e.contains("only a diff_drive robot"), "{e}");
+    let mut uv = VecEnv::new(&EnvConfig::default(), 2, 1).expect("vec");
+    assert!(uv.step_units(&[[0.0; 2]; 2]).is_err());
+    let mut v = VecEnv::new(&cfg, 2, 5).expect("vec");
+    assert!(v.step_units(&[[0.0; 2]]).is_err());
+    v.step_units(&[[0.5, 0.0], [1.5, -0.5]]).expect("units");
 }

@@ -134,6 +134,22 @@ impl VecEnv {
         self.step_each(|env, i| env.step_command(commands[i].0, commands[i].1))
     }
 
+    /// Steps env i with the unit-coordinate command `units[i]` (`Env::act` with
+    /// `Action::Unit`: clipped to the box, then scaled), auto-resetting ended episodes. What a
+    /// Gaussian policy's samples drive.
+    pub fn step_units(&mut self, units: &[[f32; 2]]) -> Result<(), SimError> {
+        if units.len() != self.envs.len() {
+            return Err(SimError::ActionCount {
+                got: units.len(),
+                expected: self.envs.len(),
+            });
+        }
+        if let Some(e) = self.envs.first() {
+            e.unit_command([0.0; 2])?;
+        }
+        self.step_each(|env, i| env.act(super::Action::Unit(units[i])))
+    }
+
     /// Steps every env with `step` and fills the buffers.
     fn step_each(
         &mut self,

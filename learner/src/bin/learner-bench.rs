@@ -59,7 +59,7 @@ struct Args {
     #[arg(long, default_value_t = 1)]
     ingest_period_ms: u64,
     /// Cases to run (comma list of: bare, bf16-mixed, bf16, flat, dqn, dqn-bf16, dqn-ingest,
-    /// dqn-publish, a2c, a2c-bf16, a2c-ingest, a2c-ln, a2c-ln-ingest, ppo, ppo-ingest, guard), or "all". A ratio
+    /// dqn-publish, a2c, a2c-bf16, a2c-ingest, a2c-ln, a2c-ln-ingest, ppo, ppo-ingest, ppo-continuous, guard), or "all". A ratio
     /// needs its base case in the list too (bare-loop bf16 cases: bare; Learner bf16 cases:
     /// their fp32 case).
     #[arg(long, value_delimiter = ',', default_values_t = vec!["all".to_string()])]
@@ -138,6 +138,7 @@ impl Ingestor {
                         policy_version: 0,
                         obs: &pool[i * d..(i + 1) * d],
                         action: (k % n_actions) as u32,
+                        command: [0.0; 2],
                         reward: 0.1,
                         terminated: k.is_multiple_of(499),
                         truncated: false,
@@ -444,6 +445,7 @@ fn learner_case(
                 policy_version: 0,
                 obs: &pool[i * d..(i + 1) * d],
                 action: (k % a.n_actions) as u32,
+                command: [0.0; 2],
                 reward: 0.1,
                 terminated: k.is_multiple_of(499),
                 truncated: false,
@@ -685,6 +687,17 @@ fn main() {
                 Some(PPO),
                 Box::new(move || {
                     learner_case(ar, ppo_cfg(th), ar.ppo_updates as usize, true, true)
+                }),
+            ));
+        }
+        if want("ppo-continuous") {
+            cases.push((
+                "Learner PPO MLP, Gaussian (v, omega) head",
+                Some(PPO),
+                Box::new(move || {
+                    let mut c = ppo_cfg(th);
+                    c.ppo.actions = navfleet_core::config::PpoActions::Continuous;
+                    learner_case(ar, c, ar.ppo_updates as usize, false, false)
                 }),
             ));
         }

@@ -35,6 +35,8 @@ pub struct Meta {
     /// See [`TransitionRef`].
     pub action: u32,
     /// See [`TransitionRef`].
+    pub command: [f32; 2],
+    /// See [`TransitionRef`].
     pub reward: f32,
     /// See [`TransitionRef`].
     pub terminated: bool,
@@ -86,6 +88,7 @@ impl Staged {
             seq: t.seq,
             policy_version: t.policy_version,
             action: t.action,
+            command: t.command,
             reward: t.reward,
             terminated: t.terminated,
             truncated: t.truncated,
@@ -106,6 +109,7 @@ impl Staged {
             policy_version: m.policy_version,
             obs: &self.obs[i * d..(i + 1) * d],
             action: m.action,
+            command: m.command,
             reward: m.reward,
             terminated: m.terminated,
             truncated: m.truncated,
@@ -379,6 +383,7 @@ mod tests {
             max_actors: 4,
             num_envs: 8,
             max_abs_value: 1e6,
+            continuous: false,
         }
     }
 
@@ -390,6 +395,7 @@ mod tests {
             policy_version: 0,
             obs,
             action: 0,
+            command: [0.0; 2],
             reward: seq as f32,
             terminated: false,
             truncated: false,

@@ -272,6 +272,7 @@ fn record<'b>(b: &proto::BatchView<'b>, i: usize) -> TransitionRef<'b> {
         policy_version: m.policy_version,
         obs,
         action: m.action,
+        command: m.command,
         reward: m.reward,
         terminated: m.terminated(),
         truncated: m.truncated(),

@@ -6,7 +6,9 @@ use anyhow::{Context, Result};
 use navfleet_core::config::RunConfig;
 use navfleet_core::policy::{NetworkLayout, Policy};
 use navfleet_core::seed::{derive_seed, stream};
-use navfleet_core::sim::{evaluate, greedy_episodes, EpisodesReport, EvalOptions, EvalReport};
+use navfleet_core::sim::{
+    evaluate, greedy_act, greedy_episodes, Action, EpisodesReport, EvalOptions, EvalReport,
+};
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 use std::time::Instant;
@@ -191,11 +193,11 @@ fn run_eval(
     let mut step = 0u64;
     let mut act = |obs: &[f32]| {
         step += 1;
-        match policy.greedy_action(obs, step) {
+        match greedy_act(&policy, obs, step) {
             Ok(a) => a,
             Err(e) => {
                 failure.get_or_insert(e);
-                0
+                Action::Index(0)
             }
         }
     };

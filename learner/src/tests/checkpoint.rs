@@ -55,6 +55,8 @@ fn feed(l: &Learner, rng: &mut SplitMix64, n: usize, start_seq: u64) {
             policy_version: 0,
             obs: &obs,
             action: (k % ACT) as u32,
+            // Read by a Gaussian policy only; a discrete one ignores it.
+            command: [rng.next_f32() - 0.5, 0.25],
             reward: rng.next_f32(),
             terminated: k % 7 == 6,
             truncated: false,
@@ -72,9 +74,14 @@ fn outputs(l: &Learner) -> Vec<f32> {
 }
 
 fn roundtrip(algo: Algo) {
-    let dir = tmpdir(&format!("rt-{algo:?}"));
+    roundtrip_with(small_cfg(algo));
+}
+
+fn roundtrip_with(cfg: LearnerConfig) {
+    let algo = cfg.algo;
+    let dir = tmpdir(&format!("rt-{algo:?}-{:?}", cfg.ppo.actions));
     let mut rng = SplitMix64::new(1);
-    let mut l = Learner::new(small_cfg(algo), OBS, ACT).unwrap();
+    let mut l = Learner::new(cfg.clone(), OBS, ACT).unwrap();
     feed(&l, &mut rng, 64, 0);
     for _ in 0..5 {
         l.step();
@@ -88,7 +95,7 @@ fn roundtrip(algo: Algo) {
     // keep_last = 2
     assert_eq!(list_checkpoints(&dir).unwrap().len(), 2);
     let path = latest_checkpoint(&dir).unwrap();
-    let mut r = Learner::resume(small_cfg(algo), OBS, ACT, &path).unwrap();
+    let mut r = Learner::resume(cfg, OBS, ACT, &path).unwrap();
     assert_eq!(r.progress(), l.progress());
     assert_eq!(outputs(&r), outputs(&l));
     let (mut wa, mut wb) = (Vec::new(), Vec::new());
@@ -127,6 +134,14 @@ fn a2c_checkpoint_roundtrip_and_exact_resume() {
 #[test]
 fn ppo_checkpoint_roundtrip_and_exact_resume() {
     roundtrip(Algo::Ppo);
+}
+
+#[test]
+fn gaussian_ppo_checkpoint_roundtrip_keeps_its_log_std() {
+    let mut c = small_cfg(Algo::Ppo);
+    c.ppo.actions = navfleet_core::config::PpoActions::Continuous;
+    c.ppo.log_std_init = -0.5;
+    roundtrip_with(c);
 }
 
 #[test]
@@ -290,6 +305,7 @@ fn the_value_bound_follows_the_largest_reward_and_flags_values_beyond_it() {
             policy_version: 0,
             obs: &obs,
             action: 0,
+            command: [0.0; 2],
             reward,
             terminated: false,
             truncated: false,

@@ -74,6 +74,9 @@ fn check_with(layout: &NetworkLayout, seed: u64, isa: Isa) {
             layout.kind
         );
     }
+    if let Some(ls) = &out.log_std {
+        assert_eq!(Some(to_vec_f32(ls).as_slice()), policy.log_std());
+    }
     // Outputs must not be trivially zero (a forward that ignores weights would pass otherwise).
     assert!(rust.primary.iter().any(|v| v.abs() > 1e-3));
 }
@@ -147,6 +150,34 @@ fn mlp_actor_critic_tanh() {
         &NetworkLayout::mlp_actor_critic(12, 5, &[64, 64], &[16], Activation::Tanh).unwrap(),
         3,
     );
+}
+
+#[test]
+fn gaussian_actor_critics_and_their_log_std() {
+    let mlp = NetworkLayout::mlp_actor_critic(12, 2, &[32, 32], &[8], Activation::Tanh)
+        .unwrap()
+        .into_gaussian()
+        .unwrap();
+    check(&mlp, 21);
+    let spec = LocalNotionSpec {
+        lidar_offset: 0,
+        n_pairs: 5,
+        shuffle: ShuffleMode::PerSample,
+        shuffle_seed: 3,
+    };
+    let ln = NetworkLayout::local_notion(12, 2, spec, &[4], &[16], &[16], &[], Activation::Relu)
+        .unwrap()
+        .into_gaussian()
+        .unwrap();
+    check(&ln, 22);
+    // The log-std is the flat vector's last tensor on both sides, and is saved by name.
+    let mut net = TchNet::new(&mlp, 3).unwrap();
+    net.set_log_std(-0.7);
+    let p = Policy::from_flat(&mlp, &net.export()).unwrap();
+    assert_eq!(p.log_std(), Some([-0.7f32, -0.7].as_slice()));
+    let named = net.named_tensors();
+    assert_eq!(named.last().unwrap().0, "policy.log_std");
+    assert_eq!(to_vec_f32(&named.last().unwrap().1), vec![-0.7f32, -0.7]);
 }
 
 #[test]

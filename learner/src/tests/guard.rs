@@ -63,6 +63,7 @@ fn feed(l: &Learner, rng: &mut SplitMix64, n: usize, seq0: u64) {
             policy_version: 0,
             obs: &obs,
             action: (k % ACT) as u32,
+            command: [0.0; 2],
             reward: 10.0 * rng.next_f32(),
             terminated: k % 7 == 6,
             truncated: false,

@@ -81,6 +81,7 @@ fn feed(l: &Learner, rng: &mut SplitMix64, n: usize, start_seq: u64) {
             policy_version: 0,
             obs: &obs,
             action: (k % 3) as u32,
+            command: [0.0; 2],
             reward: rng.next_f32(),
             terminated: k % 9 == 8,
             truncated: false,

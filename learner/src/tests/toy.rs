@@ -71,6 +71,7 @@ fn train(mut l: Learner, steps: usize, max_updates: u64) -> Learner {
                 policy_version: hdr.version,
                 obs: &obs,
                 action: a,
+                command: [0.0; 2],
                 reward,
                 terminated,
                 truncated,
@@ -186,5 +187,94 @@ fn ppo_solves_chain() {
         wrong.is_empty(),
         "most likely action is not 'right' in states {wrong:?} after {} updates",
         l.progress().updates
+    );
+}
+
+/// The continuous toy: a one-step task whose context `c` (one of four values, inside the box so
+/// that clipping never flattens the reward near a target) asks for the
+/// command `(c, -c / 2)` in unit coordinates; the reward is minus the squared distance of the
+/// applied (clipped) command from it. A Gaussian PPO policy must move its mean to the target of
+/// every context and narrow its standard deviation.
+#[test]
+fn ppo_gaussian_learns_a_continuous_target() {
+    use navfleet_core::config::PpoActions;
+    use navfleet_core::policy::{sample_gaussian, standard_normal};
+    const CONTEXTS: [f32; 4] = [-0.6, -0.2, 0.3, 0.7];
+    let target = |c: f32| [c, -0.5 * c];
+    let mut c = LearnerConfig {
+        algo: Algo::Ppo,
+        seed: 11,
+        ..Default::default()
+    };
+    c.network.hidden = vec![32];
+    c.ppo.actions = PpoActions::Continuous;
+    c.ppo.lr = 1e-3;
+    c.ppo.n_steps = 4;
+    c.ppo.batch_segments = ENVS;
+    c.ppo.minibatches = 2;
+    c.ppo.entropy_coef = 0.0;
+    let mut l = Learner::new(c, 2, 9).unwrap();
+    assert!(l.layout().is_gaussian());
+    assert_eq!(l.layout().n_actions, 2);
+    let mut rng = SplitMix64::new(5);
+    let mut buf = Vec::new();
+    let mut hdr = l.export_weights(&mut buf).unwrap();
+    let mut policy = Policy::from_flat(l.layout(), &buf).unwrap();
+    let std0 = policy.log_std().unwrap()[0].exp();
+    let mut seqs = [0u64; ENVS];
+    for _ in 0..3_000 {
+        for (e, seq) in seqs.iter_mut().enumerate() {
+            let ctx = CONTEXTS[rng.below(CONTEXTS.len() as u64) as usize];
+            let obs = [ctx, 1.0];
+            let mean = policy.mean_action(&obs, 0).unwrap();
+            let z = [
+                standard_normal(rng.next_f32(), rng.next_f32()),
+                standard_normal(rng.next_f32(), rng.next_f32()),
+            ];
+            let mut u = [0.0f32; 2];
+            let logp = sample_gaussian(&mean, policy.log_std().unwrap(), &z, &mut u);
+            let t = target(ctx);
+            let reward = -(0..2)
+                .map(|k| (u[k].clamp(-1.0, 1.0) - t[k]).powi(2))
+                .sum::<f32>();
+            l.ingest(&TransitionRef {
+                actor_id: 0,
+                env_index: e as u32,
+                seq: *seq,
+                policy_version: hdr.version,
+                obs: &obs,
+                action: 0,
+                command: u,
+                reward,
+                terminated: true,
+                truncated: false,
+                next_obs: &obs,
+                behaviour_log_prob: logp,
+            })
+            .unwrap();
+            *seq += 1;
+        }
+        while l.step().is_some() {}
+        if l.publish_due() {
+            hdr = l.export_weights(&mut buf).unwrap();
+            policy = Policy::from_flat(l.layout(), &buf).unwrap();
+        }
+    }
+    l.export_weights(&mut buf).unwrap();
+    let p = Policy::from_flat(l.layout(), &buf).unwrap();
+    for ctx in CONTEXTS {
+        let m = p.mean_action(&[ctx, 1.0], 0).unwrap();
+        let t = target(ctx);
+        let err = (m[0] - t[0]).abs().max((m[1] - t[1]).abs());
+        assert!(
+            err < 0.1,
+            "context {ctx}: mean {m:?}, target {t:?} after {} updates",
+            l.progress().updates
+        );
+    }
+    let std: Vec<f32> = p.log_std().unwrap().iter().map(|v| v.exp()).collect();
+    assert!(
+        std.iter().all(|&s| s < 0.5 * std0),
+        "std {std:?} did not narrow from {std0}"
     );
 }

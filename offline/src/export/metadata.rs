@@ -240,6 +240,16 @@ pub(crate) fn action_meanings(env: &EnvConfig) -> Vec<String> {
     }
 }
 
+/// One line per command axis of a Gaussian policy: what its unit coordinate means.
+pub(crate) fn command_meanings(env: &EnvConfig) -> Vec<String> {
+    let dt = env.robot.action_dt;
+    let [v, w] = env.robot.model.command_box().unwrap_or_default();
+    vec![
+        format!("differential drive: linear velocity command, unit coordinate u0 in [-1, 1] = {v} * u0 m/s, for {dt} s"),
+        format!("differential drive: angular velocity command, unit coordinate u1 in [-1, 1] = {w} * u1 rad/s (CCW positive), for {dt} s"),
+    ]
+}
+
 /// Where the model came from (checkpoint directory name, its counters).
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Provenance {
@@ -290,6 +300,7 @@ pub(crate) fn metadata_props(
     layout: &NetworkLayout,
     env: &EnvConfig,
     from: &Provenance,
+    gaussian_log_std: Option<&[f32]>,
 ) -> Vec<(String, String)> {
     let obs = observation_layout(env);
     let kind = serde_name(&layout.kind);
@@ -342,11 +353,21 @@ navfleet.observation_layout lists every element.",
         ),
         (
             "navfleet.actions".into(),
-            serde_json::to_string(&action_meanings(env)).unwrap_or_default(),
+            if layout.is_gaussian() {
+                serde_json::to_string(&command_meanings(env)).unwrap_or_default()
+            } else {
+                serde_json::to_string(&action_meanings(env)).unwrap_or_default()
+            },
         ),
         (
             "navfleet.outputs".into(),
-            if layout.kind.is_q() {
+            if layout.is_gaussian() {
+                "action [batch, 2]: the greedy command (v m/s, omega rad/s), the Gaussian's mean \
+clipped to the command box, as `launcher eval` drives; mean [batch, 2]: the Gaussian's mean in \
+unit coordinates (each axis's [-1, 1] spans the box), unclipped, with navfleet.log_std its whole \
+distribution; value [batch, 1]: the critic's state value V(s)."
+                    .to_string()
+            } else if layout.kind.is_q() {
                 "q_values [batch, n_actions]: Q(s, a) per action; the greedy action is the first \
 index of the maximum (argmax), as navfleet's actors and `launcher eval` pick it."
                     .to_string()
@@ -358,6 +379,12 @@ value [batch, 1]: the critic's state value V(s)."
             },
         ),
     ];
+    if let Some(log_std) = gaussian_log_std {
+        m.push((
+            "navfleet.log_std".into(),
+            serde_json::to_string(log_std).unwrap_or_default(),
+        ));
+    }
     if let Some(ln) = &layout.local_notion {
         m.push((
             "navfleet.local_notion".into(),

@@ -113,8 +113,13 @@ pub fn export(a: &ExportArgs) -> Result<ExportSummary> {
         env_steps: ck.env_steps,
         algo: metadata::serde_name(&ck.config.learner.algo),
     };
+    // A Gaussian policy's log-std is the flat vector's last tensor (`policy.log_std`).
+    let log_std = ck
+        .layout
+        .is_gaussian()
+        .then(|| &ck.flat[ck.flat.len().saturating_sub(ck.layout.n_actions)..]);
     let info = onnx::ModelInfo {
-        metadata: metadata::metadata_props(&ck.layout, &ck.config.env, &from),
+        metadata: metadata::metadata_props(&ck.layout, &ck.config.env, &from, log_std),
         doc: format!(
             "navfleet policy {} exported by `launcher export` from {} (layout hash {:#018x}); \
 see metadata_props navfleet.* for the observation layout, actions and outputs.",
@@ -123,6 +128,7 @@ see metadata_props navfleet.* for the observation layout, actions and outputs.",
             ck.layout.layout_hash()
         ),
         version: from.version.and_then(|v| i64::try_from(v).ok()),
+        command_box: ck.config.env.robot.model.command_box(),
     };
     let model = match a.format {
         ExportFormat::Onnx => onnx::policy_model(&ck.layout, &ck.flat, &info)

@@ -19,7 +19,10 @@
 //!   layers as batched `MatMul` with `W^T` (`[pairs, in, out]`) plus the bias `[pairs, 1, out]`,
 //!   back to `[batch, pairs * out]`, the Lidar MLP, `Concat` with the goal inputs (every obs value
 //!   outside the LiDAR range, in order), then trunk and heads;
-//! - dueling Q: `q = A + (V - ReduceMean(A))`, in forward.rs's order of operations.
+//! - dueling Q: `q = A + (V - ReduceMean(A))`, in forward.rs's order of operations;
+//! - a Gaussian policy: the head's means (`mean`), and `action = Clip(mean, -1, 1) * box`, the
+//!   greedy command in m/s and rad/s (the env's clip and scale, `sim::Env::unit_command`); its
+//!   log-std is a constant of the policy, so it is metadata (`navfleet.log_std`), not an output.
 //!
 //! Initializers are the checkpoint's tensors under their own names and shapes (`trunk.0.weight`
 //! `[out, in]`, `pair.0.weight` `[pairs, out, in]`, ...); transposes and reshapes of them are
@@ -58,6 +61,12 @@ pub const Q_VALUES: &str = "q_values";
 pub const LOGITS: &str = "logits";
 /// Actor-critics' value output, `[batch, 1]`.
 pub const VALUE: &str = "value";
+/// A Gaussian policy's greedy command in the robot's units, `[batch, 2]` (m/s, rad/s): the mean
+/// clipped to [-1, 1] and scaled by the command box, what `launcher eval` drives with.
+pub const ACTION: &str = "action";
+/// A Gaussian policy's mean in unit command coordinates, unclipped, `[batch, 2]` (with
+/// `navfleet.log_std`, the whole distribution).
+pub const MEAN: &str = "mean";
 /// The symbolic batch dimension of every input and output.
 pub const BATCH: &str = "batch";
 
@@ -74,6 +83,9 @@ pub(crate) struct ModelInfo {
     pub(crate) doc: String,
     /// `model_version` (the checkpoint's weight version), when known.
     pub(crate) version: Option<i64>,
+    /// A Gaussian policy's command box (largest |v| m/s, largest |omega| rad/s), which scales
+    /// its `action` output.
+    pub(crate) command_box: Option<[f32; 2]>,
 }
 
 enum Dim {
@@ -153,16 +165,28 @@ impl<'a> Builder<'a> {
         out.to_string()
     }
 
-    /// An int64 constant initializer.
-    fn const_i64(&mut self, name: &str, dims: &[usize], v: &[i64]) -> String {
+    /// An initializer of `dims` and element type `ty` holding the little-endian `raw` bytes.
+    fn init(&mut self, name: &str, dims: &[usize], ty: DataType, raw: Vec<u8>) -> String {
         self.inits.push(TensorProto {
             name: Some(name.into()),
             dims: dims.iter().map(|&d| d as i64).collect(),
-            data_type: Some(DataType::Int64 as i32),
-            raw_data: Some(v.iter().flat_map(|x| x.to_le_bytes()).collect()),
+            data_type: Some(ty as i32),
+            raw_data: Some(raw),
             ..Default::default()
         });
         name.to_string()
+    }
+
+    /// An int64 constant initializer.
+    fn const_i64(&mut self, name: &str, dims: &[usize], v: &[i64]) -> String {
+        let raw = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.init(name, dims, DataType::Int64, raw)
+    }
+
+    /// A float constant initializer.
+    fn const_f32(&mut self, name: &str, dims: &[usize], v: &[f32]) -> String {
+        let raw = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.init(name, dims, DataType::Float, raw)
     }
 
     /// The checkpoint tensor `name` (`<layer>.weight` / `<layer>.bias`) as a float initializer of
@@ -171,15 +195,8 @@ impl<'a> Builder<'a> {
         let Some(t) = self.tensors.iter().find(|t| t.name == name) else {
             bail!("the network layout has no tensor '{name}'");
         };
-        let data = &self.flat[t.offset..t.offset + t.len];
-        self.inits.push(TensorProto {
-            name: Some(name.into()),
-            dims: t.shape.iter().map(|&d| d as i64).collect(),
-            data_type: Some(DataType::Float as i32),
-            raw_data: Some(data.iter().flat_map(|x| x.to_le_bytes()).collect()),
-            ..Default::default()
-        });
-        Ok(name.to_string())
+        let (shape, data) = (t.shape.clone(), &self.flat[t.offset..t.offset + t.len]);
+        Ok(self.const_f32(name, &shape, data))
     }
 
     /// `act(x)` into `out` (identity: `x` itself).
@@ -455,6 +472,31 @@ pub(crate) fn policy_model(
             b.node("Add", "dueling/Add", &[&a, &vm], Q_VALUES, vec![]);
             vec![value_info(Q_VALUES, DataType::Float, &actions())]
         }
+        NetworkKind::MlpActorCritic | NetworkKind::LocalNotionActorCritic
+            if layout.is_gaussian() =>
+        {
+            let Some(high) = info.command_box else {
+                bail!("a Gaussian policy's export needs the robot's command box");
+            };
+            let mean = b.stage(Stage::Policy, &t, Some(MEAN))?;
+            let lo = b.const_f32("action.clip_min", &[], &[-1.0]);
+            let hi = b.const_f32("action.clip_max", &[], &[1.0]);
+            let clipped = b.node(
+                "Clip",
+                "action/Clip",
+                &[&mean, &lo, &hi],
+                "action.unit",
+                vec![],
+            );
+            let scale = b.const_f32("action.box", &[2], &high);
+            b.node("Mul", "action/Mul", &[&clipped, &scale], ACTION, vec![]);
+            b.stage(Stage::Value, &t, Some(VALUE))?;
+            vec![
+                value_info(ACTION, DataType::Float, &actions()),
+                value_info(MEAN, DataType::Float, &actions()),
+                value_info(VALUE, DataType::Float, &[Dim::Batch, Dim::Fixed(1)]),
+            ]
+        }
         NetworkKind::MlpActorCritic | NetworkKind::LocalNotionActorCritic => {
             b.stage(Stage::Policy, &t, Some(LOGITS))?;
             b.stage(Stage::Value, &t, Some(VALUE))?;
@@ -518,6 +560,29 @@ mod tests {
         let flat = vec![0.5f32; l.n_params()];
         let m = policy_model(l, &flat, &ModelInfo::default()).unwrap();
         ModelProto::decode(encode(&m).as_slice()).unwrap()
+    }
+
+    #[test]
+    fn a_gaussian_policy_outputs_its_command_mean_and_value_and_needs_the_box() {
+        let g = NetworkLayout::mlp_actor_critic(4, 2, &[8], &[], Activation::Relu)
+            .unwrap()
+            .into_gaussian()
+            .unwrap();
+        let flat = vec![0.5f32; g.n_params()];
+        let e = policy_model(&g, &flat, &ModelInfo::default()).unwrap_err();
+        assert!(e.to_string().contains("command box"), "{e}");
+        let info = ModelInfo {
+            command_box: Some([1.0, 2.0]),
+            ..Default::default()
+        };
+        let m = policy_model(&g, &flat, &info).unwrap();
+        let graph = m.graph.unwrap();
+        assert_eq!(names(&graph.output), vec![ACTION, MEAN, VALUE]);
+        // The log-std is no graph input: no initializer carries it.
+        assert!(graph
+            .initializer
+            .iter()
+            .all(|t| t.name.as_deref() != Some(navfleet_core::policy::LOG_STD_TENSOR)));
     }
 
     #[test]

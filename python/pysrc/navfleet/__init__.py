@@ -121,7 +121,7 @@ def make_vec(
 
 
 def evaluate(
-    policy_fn: Callable[[np.ndarray], int],
+    policy_fn: Callable[[np.ndarray], Union[int, Sequence[float]]],
     config: Optional[PathLike] = None,
     lidar: Optional[str] = None,
     world: Optional[str] = None,
@@ -135,7 +135,9 @@ def evaluate(
 ) -> dict:
     """The LiDAR-spec study's evaluation protocol (§3.2) with any callable `policy_fn(obs) ->
     action`: new target on reach, restart from the origin after a collision or
-    `max_steps_per_target` steps, until `targets` targets are reached. Returns the report of
+    `max_steps_per_target` steps, until `targets` targets are reached. `policy_fn` returns a
+    discrete action (an int), or for a differential-drive robot a command (v m/s, w rad/s)
+    inside its box, as a continuous `Policy.act` does. Returns the report of
     `launcher eval` (success_rate, total_score, collisions, timeouts, steps_per_target,
     attempt_log, ...). `seed` defaults to the one `launcher eval` derives from the run seed."""
     s = _spec_of(spec, config=config, world=world, lidar=lidar, set=set)

@@ -61,4 +61,15 @@ impl EnvConfig {
     pub fn num_actions(&self) -> u32 {
         self.robot.model.num_actions()
     }
+
+    /// The width of a policy's action on this env: the discrete action count, or for a
+    /// continuous (Gaussian) policy the command's two axes (0 if the robot takes no continuous
+    /// commands, so no Gaussian network fits it).
+    pub fn policy_actions(&self, continuous: bool) -> usize {
+        if continuous {
+            self.robot.model.command_box().map_or(0, |_| 2)
+        } else {
+            self.num_actions() as usize
+        }
+    }
 }

@@ -163,6 +163,18 @@ impl RobotModel {
             } => (linear.len() * angular.len()) as u32,
         }
     }
+    /// The continuous command box (largest |v| m/s, largest |omega| rad/s) of the differential
+    /// drive, the only model with continuous commands; `None` for the others.
+    pub fn command_box(&self) -> Option<[f32; 2]> {
+        match self {
+            RobotModel::DiffDrive {
+                max_linear,
+                max_angular,
+                ..
+            } => Some([*max_linear, *max_angular]),
+            _ => None,
+        }
+    }
     /// Largest linear speed, m/s.
     pub fn speed(&self) -> f32 {
         match self {
