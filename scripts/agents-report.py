@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 #! docs/results/agents.md from the data of scripts/agents-study.sh.
 #!
-#!   python3 scripts/agents-report.py collect OUT   # OUT's cells -> docs/results/agents/cells.jsonl
+#!   python3 scripts/agents-report.py collect OUT   # OUT's cells -> docs/results/agents/cells.jsonl (its agents only)
 #!   python3 scripts/agents-report.py [--check]     # cells.jsonl -> docs/results/agents.md
 #!   python3 scripts/agents-report.py rebaseline CKPT  # re-measure the generated worlds' baseline
 #!
@@ -82,13 +82,24 @@ def collect(out):
                 which = os.path.basename(os.path.dirname(f))[len("eval-"):]
                 row["scenarios"][which] = s
             rows.append(row)
+    # A study of some agents replaces those agents' rows (per part and grid point) and keeps the
+    # others', so one agent can be added or re-run without re-running the rest.
+    fresh = {(r["part"], r["point"]) for r in rows}
+    kept = []
+    if os.path.exists(DATA):
+        with open(DATA) as f:
+            kept = [r for r in (json.loads(l) for l in f if l.strip())
+                    if (r["part"], r["point"]) not in fresh]
+    rows = kept + rows
     os.makedirs(os.path.dirname(DATA), exist_ok=True)
     tmp = DATA + ".tmp"
     with open(tmp, "w") as f:
         for r in rows:
             f.write(json.dumps(r, sort_keys=True) + "\n")
     os.replace(tmp, DATA)
-    print(f"agents-report: {len(rows)} cells -> {os.path.relpath(DATA, ROOT)}")
+    print(f"agents-report: {len(rows) - len(kept)} cells of "
+          f"{', '.join(sorted(f'{a}/{b}' for a, b in fresh)) or 'nothing'} "
+          f"(+{len(kept)} kept) -> {os.path.relpath(DATA, ROOT)}")
 
 
 def wilson(k, n, z=1.96):
@@ -192,11 +203,12 @@ def report(rows):
     if parts["unseen"] or parts["dynamic"]:
         w("## The unseen dynamic world")
         w("")
-        w("`scripts/agents-study.sh OUT unseen`: A1 and A3 trained in the dynamic room with one")
-        w("earlier reading until greedy success >= 0.99 (and episodes >= 485; 120 s cap), beside")
-        w("the dynamic room's cells above (criterion 0.97), evaluated in the LiDAR-spec study's")
-        w("unseen dynamic world (Table 5 reports 100% for A1 there; under the study's own regime")
-        w("navfleet's A1 reached 88.8%).")
+        w("`scripts/agents-study.sh OUT unseen`: A1 and A3 trained in the dynamic room, with and")
+        w("without one earlier reading, until greedy success >= 0.99 (and episodes >= 485; 120 s")
+        w("cap), beside the dynamic room's cells above (criterion 0.97), evaluated in the LiDAR-spec")
+        w("study's unseen dynamic world (Table 5 reports 100% for A1 there; under the study's own")
+        w("regime navfleet's A1 reached 88.8%). The goal is 99%: no agent here reaches it on every")
+        w("seed; the failures are collisions with movers.")
         w("")
         w("| agent | trained to | seeds | greedy success, unseen dynamic (pooled) | per seed |")
         w("|---|---|---:|---:|---|")
@@ -212,7 +224,9 @@ def report(rows):
         w("")
         w("`scripts/agents-study.sh OUT specs`: B1 (one ray), B2, C2 (three rays), C3 (five rays) in")
         w("the training room, the default run (fast regime) with four earlier readings every 2")
-        w("steps and the last command, stopped at the saturation criterion (greedy success >=")
+        w("steps and the last command (`dqn-history`), and the same with eight times the updates per")
+        w("env step (`dqn-history-rr8`: 1 per 8 instead of 1 per 64, so about 22,500 updates within")
+        w("the budget instead of 2,800), stopped at the saturation criterion (greedy success >=")
         w("0.99 and mean episode length >= 495) or at 180,000 env steps. Without history, after")
         w("about 57 s of training each (far more env steps), the same specs ended at 55%, 76%,")
         w("63% and 74% greedy success (docs/results/lidar-study/table.md).")
@@ -227,9 +241,12 @@ def report(rows):
         w("## The point-pairs paper's world")
         w("")
         w("`scripts/agents-study.sh OUT pointpairs`: random_000 (the holonomic robot, 36 LiDAR")
-        w("points), DQN on the paper's observation, 120 s cap or greedy success >= 0.95, then 100")
-        w("targets under the LiDAR-spec protocol (at most 2000 attempts). The paper-faithful A2C")
-        w("reaches 1.8% to 32.4% there (docs/results/pointpairs-a2c.md).")
+        w("points), DQN on the paper's observation with the paper's reward (`dqn`) and with -100")
+        w("instead of -10 on a collision (`dqn-col100`: the paper's -0.1 per metre still to go,")
+        w("every step, makes a collision at -10 the cheapest end of an episode whose goal is far),")
+        w("120 s cap or greedy success >= 0.95, then 100 targets under the LiDAR-spec protocol (at")
+        w("most 2000 attempts). The paper-faithful A2C reaches 1.8% to 32.4% there")
+        w("(docs/results/pointpairs-a2c.md). The goal is 90%: not reached.")
         w("")
         solved_table(parts["pointpairs"], ["train"], "success >= 0.95")
     if parts["generated"]:
@@ -239,33 +256,40 @@ def report(rows):
         w("to train on (uniform starts and targets), 20 of `--seed 2` held out; LiDAR B5, DQN, 180 s")
         w("or greedy success >= 0.95; then `launcher eval --scenarios` on each set's start-to-goal")
         w("tasks, 3 repeats each, beside the A* pure-pursuit baseline (which plans on the whole map).")
+        w("The goal is 90% on the held-out set: not reached. Denser LiDARs, longer training trips")
+        w("and a narrower obstacle term were tried at one seed each and did no better")
+        w("(docs/benchmarks.md, \"The hard worlds, second pass\").")
         w("")
-        w("| set | agent success (pooled, Wilson 95%) | agent SPL, mean over seeds | baseline success | baseline SPL |")
-        w("|---|---:|---:|---:|---:|")
+        w("| agent | set | agent success (pooled, Wilson 95%) | agent SPL, mean over seeds | baseline success | baseline SPL |")
+        w("|---|---|---:|---:|---:|---:|")
         rs = parts["generated"]
-        rates = {}
-        for which in ["train", "held"]:
-            k = n = 0
-            spl, bk, bn, bspl = [], 0, 0, []
-            for r in rs:
-                s = r["scenarios"].get(which)
-                if not s:
-                    continue
-                # The checkpoint's greedy policy first, then the baseline.
-                for i, a in enumerate(s.get("summaries", [])[:2]):
-                    eps = a["episodes"]
-                    succ = round(a["success"]["rate"] * eps)
-                    if i == 0:
-                        k, n = k + succ, n + eps
-                        spl.append(a["spl"])
-                    else:
-                        bk, bn = bk + succ, bn + eps
-                        bspl.append(a["spl"])
-            if n:
-                lo, hi = wilson(k, n)
-                rates[which] = k / n
-                b = f"{100 * bk / bn:.1f}%" if bn else "-"
-                w(f"| {which} | {100 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] ({k}/{n}) | {mean_ci(spl)} | {b} | {mean_ci(bspl)} |")
+        gaps = []
+        for point, prs in by_point(rs).items():
+            rates = {}
+            for which in ["train", "held"]:
+                k = n = 0
+                spl, bk, bn, bspl = [], 0, 0, []
+                for r in prs:
+                    s = r["scenarios"].get(which)
+                    if not s:
+                        continue
+                    # The checkpoint's greedy policy first, then the baseline.
+                    for i, a in enumerate(s.get("summaries", [])[:2]):
+                        eps = a["episodes"]
+                        succ = round(a["success"]["rate"] * eps)
+                        if i == 0:
+                            k, n = k + succ, n + eps
+                            spl.append(a["spl"])
+                        else:
+                            bk, bn = bk + succ, bn + eps
+                            bspl.append(a["spl"])
+                if n:
+                    lo, hi = wilson(k, n)
+                    rates[which] = k / n
+                    b = f"{100 * bk / bn:.1f}%" if bn else "-"
+                    w(f"| {point} ({len(prs)} seeds) | {which} | {100 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] ({k}/{n}) | {mean_ci(spl)} | {b} | {mean_ci(bspl)} |")
+            if "train" in rates and "held" in rates:
+                gaps.append(f"{point} {100 * (rates['train'] - rates['held']):+.1f} points")
         w("")
         revs = sorted({a.get("measured_by_revision") for r in rs
                        for sc in r["scenarios"].values()
@@ -275,9 +299,9 @@ def report(rows):
             w("to the baseline (`agents-report.py rebaseline`, revision "
               + ", ".join(f"`{v[:7]}`" for v in revs) + "); the agent's are from its training runs.")
             w("")
-        if "train" in rates and "held" in rates:
-            w(f"Generalisation gap (training-set success minus held-out success): "
-              f"{100 * (rates['train'] - rates['held']):+.1f} points.")
+        if gaps:
+            w("Generalisation gap (training-set success minus held-out success): "
+              + "; ".join(gaps) + ".")
             w("")
     return "\n".join(L)
 

@@ -7,13 +7,16 @@
 #!   dynamic     the dynamic room (4 movers, LiDAR A3): DQN, DQN with one earlier reading, PPO
 #!               with one earlier reading; criterion 0.97 / 485 (the world file says why), 60 s
 #!               cap, 5 seeds; each cell also evaluated in the unseen dynamic world.
-#!   unseen      A1 and A3 trained in the dynamic room with one earlier reading to greedy
-#!               success 0.99 (120 s cap), 3 seeds, evaluated in the unseen dynamic world.
+#!   unseen      A1 and A3 trained in the dynamic room, with and without one earlier reading,
+#!               to greedy success 0.99 (120 s cap), 3 seeds, evaluated in the unseen dynamic
+#!               world.
 #!   specs       the LiDAR-spec study's B1, B2, C2, C3 in the fast regime (the default run),
-#!               with four earlier readings every 2 steps and the last command; the saturation
+#!               with four earlier readings every 2 steps and the last command, at the default
+#!               run's updates per env step and at eight times as many; the saturation
 #!               criterion within 180,000 env steps (run.max_env_steps), 3 seeds.
-#!   pointpairs  the point-pairs paper's world (random_000): DQN on its observation, 3 seeds,
-#!               120 s, evaluated over 100 targets.
+#!   pointpairs  the point-pairs paper's world (random_000): DQN on its observation, with the
+#!               paper's reward and with a ten times larger collision penalty, 3 seeds, 120 s,
+#!               evaluated over 100 targets.
 #!   generated   40 generated cluttered worlds to train on, 20 held-out ones (another seed) to
 #!               evaluate with `launcher eval --scenarios`, LiDAR B5, DQN, 3 seeds, 180 s.
 #!
@@ -33,6 +36,20 @@ mkdir -p "$out"
 hist1='env.observation.history=1'
 hist4='env.observation.history=4;env.observation.history_kind="frames";env.observation.history_stride=2;env.observation.last_command=true'
 ppo='learner.algo="ppo";learner.ppo.reward_scale=0.01;learner.ppo.entropy_coef=0.0;learner.ppo.epochs=2;learner.ppo.n_steps=16'
+# Eight times the default run's updates per env step (1 per 8 instead of 1 per 64), its learning
+# rate decayed over as many more updates: within a budget of env steps (the sparse specs' 180,000)
+# the fast regime's ~2,800 updates are what runs out first.
+rr8='learner.dqn.replay_ratio=0.125;learner.dqn.lr_decay_updates=20000'
+# AGENTS="a b" runs only those agents of each part's grid (all by default).
+agents() { # NAME{SETTINGS}...: the grid value of the chosen agents
+    local keep=() a
+    for a in "$@"; do
+        if [[ -z "${AGENTS:-}" || " $AGENTS " == *" ${a%%\{*} "* ]]; then keep+=("$a"); fi
+    done
+    [[ ${#keep[@]} -gt 0 ]] || return 1
+    local IFS=,
+    echo "agent=${keep[*]}"
+}
 sweep() { # PART ARGS...: one sweep into OUT/PART; 1 (some cells failed) is reported, not fatal
     local part="$1"
     shift
@@ -45,27 +62,35 @@ sweep() { # PART ARGS...: one sweep into OUT/PART; 1 (some cells failed) is repo
 for part in "${parts[@]}"; do
     case "$part" in
     dynamic)
+        g="$(agents "dqn{learner.algo=\"dqn\"}" "dqn-history{$hist1}" "ppo-history{$ppo;$hist1}")" || continue
         sweep dynamic --seeds "${SEEDS:-5}" \
             --env configs/worlds/dynamic_room.toml --env configs/lidar/A3.toml \
             --set run.target_success=0.97 --set run.target_episode_len=485 --set run.max_seconds=60 \
-            --grid "agent=dqn{learner.algo=\"dqn\"},dqn-history{$hist1},ppo-history{$ppo;$hist1}" \
+            --grid "$g" \
             --eval-world train,unseen-dynamic
         ;;
     unseen)
+        g="$(agents "dqn-history{$hist1}" "dqn{learner.algo=\"dqn\"}")" || continue
         sweep unseen --seeds "${SEEDS:-3}" --env configs/worlds/dynamic_room.toml \
             --set run.target_success=0.99 --set run.target_episode_len=485 --set run.max_seconds=120 \
-            --grid "env=configs/lidar/A1.toml,configs/lidar/A3.toml" --grid "agent=dqn-history{$hist1}" \
+            --grid "env=configs/lidar/A1.toml,configs/lidar/A3.toml" --grid "$g" \
             --eval-world unseen-dynamic
         ;;
     specs)
+        g="$(agents "dqn-history{$hist4}" "dqn-history-rr8{$hist4;$rr8}")" || continue
         sweep specs --seeds "${SEEDS:-3}" --set run.max_env_steps=180000 --set run.max_seconds=300 \
             --grid "env=configs/lidar/B1.toml,configs/lidar/B2.toml,configs/lidar/C2.toml,configs/lidar/C3.toml" \
-            --grid "agent=dqn-history{$hist4}" --eval-world train
+            --grid "$g" --eval-world train
         ;;
     pointpairs)
+        # dqn-col100: the paper's reward with -100 instead of -10 on a collision. With -0.1 per
+        # metre still to go, every step, a collision at -10 is the cheapest way to end an episode
+        # whose goal is far; at -100 it costs more than any way round.
+        g="$(agents "dqn{learner.algo=\"dqn\"}" "dqn-col100{env.reward.collision_reward=-100.0}")" || continue
         sweep pointpairs --seeds "${SEEDS:-3}" --env configs/worlds/random_000.toml \
             --set run.target_success=0.95 --set run.target_episode_len=0 --set run.max_seconds=120 \
-            --grid "agent=dqn{learner.algo=\"dqn\"}" --eval-world train --eval-max-attempts 2000
+            --grid "$g" \
+            --eval-world train --eval-max-attempts 2000
         ;;
     generated)
         w="$out/generated-worlds"
@@ -77,9 +102,10 @@ for part in "${parts[@]}"; do
         frag="$out/generated-env.toml"
         printf '[world]\nset = "%s"\n\n[robot]\nstart = { kind = "uniform", clearance = 0.3 }\n' \
             "$(realpath "$w/train")" >"$frag"
-        sweep generated --seeds "${SEEDS:-3}" --env "$frag" --env configs/lidar/B5.toml \
+        g="$(agents "dqn{env=configs/lidar/B5.toml}")" || continue
+        sweep generated --seeds "${SEEDS:-3}" --env "$frag" \
             --set run.target_success=0.95 --set run.target_episode_len=0 --set run.max_seconds=180 \
-            --grid "agent=dqn{learner.algo=\"dqn\"}"
+            --grid "$g"
         for cell in "$out"/generated/cells/*/; do
             for s in train held; do
                 [[ -f "$cell/eval-$s/scenarios-scenarios.json" ]] && continue

@@ -617,6 +617,28 @@ mod tests {
             Some(1e-4),
             "the default run's DQN underneath"
         );
+        let s = RunConfig::from_layers(&[
+            ("default.toml".into(), read("default.toml"), None),
+            (
+                "sparse-lidar.toml".into(),
+                read("profiles/sparse-lidar.toml"),
+                None,
+            ),
+        ])
+        .unwrap();
+        s.validate().unwrap();
+        assert_eq!(s.env.observation.history, 4);
+        assert_eq!(s.env.observation.history_stride, 2);
+        assert!(s.env.observation.last_command);
+        assert_eq!(
+            s.learner.dqn.replay_ratio,
+            crate::config::dqn::ReplayRatio::Ratio(0.125)
+        );
+        assert_eq!(s.learner.dqn.lr_decay_updates, 20000);
+        assert_eq!(
+            s.learner.dqn.batch_size, 128,
+            "the default run's DQN underneath"
+        );
         let p = RunConfig::from_layers(&[("ppo.toml".into(), read("profiles/ppo.toml"), None)])
             .unwrap();
         p.validate().unwrap();

@@ -11,7 +11,7 @@ use crate::config::layer;
 fn every_config_file_parses() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
     let mut seen = 0;
-    for sub in ["worlds", "lidar"] {
+    for sub in ["worlds", "lidar", "robots", "sensors", "rewards"] {
         let dir = root.join(sub);
         let mut entries: Vec<_> = std::fs::read_dir(&dir)
             .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
