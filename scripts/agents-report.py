@@ -207,12 +207,14 @@ def report(rows):
         w("without one earlier reading, until greedy success >= 0.99 (and episodes >= 485; 120 s")
         w("cap), beside the dynamic room's cells above (criterion 0.97), evaluated in the LiDAR-spec")
         w("study's unseen dynamic world (Table 5 reports 100% for A1 there; under the study's own")
-        w("regime navfleet's A1 reached 88.8%). The goal is 99%: no agent here reaches it on every")
-        w("seed; the failures are collisions with movers.")
+        w("regime navfleet's A1 reached 88.8%). `dqn-movers8` is the default run's DQN trained")
+        w("for a fixed 60 s in the dynamic room with 8 movers instead of 4, so that episodes hold")
+        w("more encounters to learn from. The goal is 99%; the failures are collisions with movers.")
         w("")
         w("| agent | trained to | seeds | greedy success, unseen dynamic (pooled) | per seed |")
         w("|---|---|---:|---:|---|")
-        groups = [(k, "0.99", v) for k, v in by_point(parts["unseen"]).items()]
+        groups = [(k, "60 s among 8 movers" if "movers8" in k else "0.99", v)
+                  for k, v in by_point(parts["unseen"]).items()]
         groups += [(f"A3, {k}", "0.97", v) for k, v in by_point(parts["dynamic"]).items()]
         for label, crit, rs in groups:
             per = ", ".join(f"{100 * r['evals']['unseen-dynamic']['success_rate']:.0f}%"

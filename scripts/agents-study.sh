@@ -8,8 +8,8 @@
 #!               with one earlier reading; criterion 0.97 / 485 (the world file says why), 60 s
 #!               cap, 5 seeds; each cell also evaluated in the unseen dynamic world.
 #!   unseen      A1 and A3 trained in the dynamic room, with and without one earlier reading,
-#!               to greedy success 0.99 (120 s cap), 3 seeds, evaluated in the unseen dynamic
-#!               world.
+#!               to greedy success 0.99 (120 s cap), and with 8 movers for 60 s, 3 seeds,
+#!               evaluated in the unseen dynamic world.
 #!   specs       the LiDAR-spec study's B1, B2, C2, C3 in the fast regime (the default run),
 #!               with four earlier readings every 2 steps and the last command, at the default
 #!               run's updates per env step and at eight times as many; the saturation
@@ -70,7 +70,11 @@ for part in "${parts[@]}"; do
             --eval-world train,unseen-dynamic
         ;;
     unseen)
-        g="$(agents "dqn-history{$hist1}" "dqn{learner.algo=\"dqn\"}")" || continue
+        # dqn-movers8: trained among twice the movers (8) for a fixed 60 s, so every episode
+        # holds more encounters to learn from; the criterion is not used (8 movers end episodes
+        # early however well the robot drives).
+        g="$(agents "dqn-history{$hist1}" "dqn{learner.algo=\"dqn\"}" \
+            "dqn-movers8{env.world.movers.bouncers.count=8;run.target_success=0.0;run.max_seconds=60.0}")" || continue
         sweep unseen --seeds "${SEEDS:-3}" --env configs/worlds/dynamic_room.toml \
             --set run.target_success=0.99 --set run.target_episode_len=485 --set run.max_seconds=120 \
             --grid "env=configs/lidar/A1.toml,configs/lidar/A3.toml" --grid "$g" \
