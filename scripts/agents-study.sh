@@ -89,7 +89,8 @@ for part in "${parts[@]}"; do
     pointpairs)
         # dqn-col100: the paper's reward with -100 instead of -10 on a collision. With -0.1 per
         # metre still to go, every step, a collision at -10 is the cheapest way to end an episode
-        # whose goal is far; at -100 it costs more than any way round.
+        # whose goal is far; -100 is what 100 steps 10 m from the goal cost, far more than a way
+        # round an obstacle.
         g="$(agents "dqn{learner.algo=\"dqn\"}" "dqn-col100{env.reward.collision_reward=-100.0}")" || continue
         sweep pointpairs --seeds "${SEEDS:-3}" --env configs/worlds/random_000.toml \
             --set run.target_success=0.95 --set run.target_episode_len=0 --set run.max_seconds=120 \
