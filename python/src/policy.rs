@@ -44,8 +44,9 @@ impl Policy {
     /// Batched forward pass of `obs` (float32, shape (batch, obs_dim)). Returns
     /// `{"q_values": (batch, n_actions)}` for Q-networks, `{"logits": (batch, n_actions),
     /// "value": (batch, 1)}` for actor-critics, `{"mean": (batch, 2), "log_std": (2,),
-    /// "value": (batch, 1)}` for a continuous (Gaussian) policy, in unit command coordinates. `keys` (uint64, one per row) are the per-sample
-    /// shuffle keys of a Local Notion network with `shuffle = "per_sample"` (default: all 0).
+    /// "value": (batch, 1)}` for a continuous (Gaussian) policy, in unit command coordinates.
+    /// `keys` (uint64, one per row) are the per-sample shuffle keys of a Local Notion network
+    /// with `shuffle = "per_sample"` (default: all 0).
     #[pyo3(signature = (obs, keys=None))]
     fn forward<'py>(
         &self,
@@ -81,16 +82,16 @@ impl Policy {
         let primary = Array2::from_shape_vec((b, n), out.primary).map_err(crate::value_error)?;
         if l.kind.is_q() {
             d.set_item("q_values", primary.into_pyarray(py))?;
-        } else if let Some(log_std) = net.log_std() {
+            return Ok(d);
+        }
+        if let Some(log_std) = net.log_std() {
             d.set_item("mean", primary.into_pyarray(py))?;
             d.set_item("log_std", log_std.to_vec().into_pyarray(py))?;
-            let v = Array2::from_shape_vec((b, 1), out.value).map_err(crate::value_error)?;
-            d.set_item("value", v.into_pyarray(py))?;
         } else {
             d.set_item("logits", primary.into_pyarray(py))?;
-            let v = Array2::from_shape_vec((b, 1), out.value).map_err(crate::value_error)?;
-            d.set_item("value", v.into_pyarray(py))?;
         }
+        let v = Array2::from_shape_vec((b, 1), out.value).map_err(crate::value_error)?;
+        d.set_item("value", v.into_pyarray(py))?;
         Ok(d)
     }
 
@@ -114,20 +115,17 @@ impl Policy {
             return Ok(a.into_pyobject(py)?.into_any());
         }
         let m = self.net.mean_action(obs, key).map_err(crate::value_error)?;
-        let [v_max, w_max] = self
+        let (v, w) = self
             .ck
             .config
             .env
             .robot
             .model
-            .command_box()
+            .unit_command([m[0], m[1]])
             .ok_or_else(|| {
                 PyValueError::new_err("a continuous policy needs a diff_drive robot's command box")
             })?;
-        let cmd = vec![
-            policy::unit_to_box(m[0], v_max),
-            policy::unit_to_box(m[1], w_max),
-        ];
+        let cmd = vec![v, w];
         Ok(cmd.into_pyarray(py).into_any())
     }
 

@@ -6,11 +6,11 @@
 //! launcher's `--set` syntax), then validation. A world or LiDAR is a preset name (the files of
 //! `configs/worlds/` and `configs/lidar/`, embedded so an installed wheel needs no checkout) or a
 //! path to a fragment file; a world may also be a map YAML or a world set's folder, named
-//! directly (a world of it alone, with uniform starts). Decision: a world replaces the config's `[env.world]` table as a
-//! whole and layers the fragment's other tables (robot, reward, episode) key by key, and a LiDAR
-//! spec replaces `[env.lidar]` as a whole. Key-by-key merging of two worlds would mix them (a
-//! circular boundary with a rectangle's width, the previous world's obstacles), and `launcher
-//! eval --world` replaces the world the same way.
+//! directly (a world of it alone, with uniform starts). Decision: a world replaces the config's
+//! `[env.world]` table as a whole and layers the fragment's other tables (robot, reward,
+//! episode) key by key, and a LiDAR spec replaces `[env.lidar]` as a whole. Key-by-key merging
+//! of two worlds would mix them (a circular boundary with a rectangle's width, the previous
+//! world's obstacles), and `launcher eval --world` replaces the world the same way.
 
 use navfleet_core::config::{layer, RunConfig};
 use navfleet_core::sim::{
@@ -340,14 +340,8 @@ impl EnvSpec {
     /// or None for the robots without continuous commands.
     #[getter]
     fn command_box(&self) -> Option<(f32, f32)> {
-        match self.cfg.env.robot.model {
-            navfleet_core::sim::RobotModel::DiffDrive {
-                max_linear,
-                max_angular,
-                ..
-            } => Some((max_linear, max_angular)),
-            _ => None,
-        }
+        let [v, w] = self.cfg.env.robot.model.command_box()?;
+        Some((v, w))
     }
 
     /// The run's root seed (`run.seed`).

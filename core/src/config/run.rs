@@ -594,22 +594,27 @@ mod tests {
         assert_eq!(c.run.max_env_steps, 180_000);
     }
 
-    /// The agents' presets load and validate: the dynamic-worlds one over the default run, the
-    /// PPO one over the struct defaults, each with the values its comments name.
+    /// The agents' presets load and validate: the dynamic-worlds and sparse-LiDAR ones over the
+    /// default run, the two PPO ones over the struct defaults, each with the values its comments
+    /// name.
     #[test]
     fn the_agent_profiles_load_and_hold_what_they_say() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-        let read = |p: &str| std::fs::read_to_string(dir.join(p)).unwrap();
-        let c = RunConfig::from_layers(&[
-            ("default.toml".into(), read("default.toml"), None),
-            (
-                "dynamic-history.toml".into(),
-                read("profiles/dynamic-history.toml"),
-                None,
-            ),
-        ])
-        .unwrap();
-        c.validate().unwrap();
+        // Layers the files in order, each named by its file name, and validates the result.
+        let load = |files: &[&str]| {
+            let layers: Vec<_> = files
+                .iter()
+                .map(|f| {
+                    let name = std::path::Path::new(f).file_name().unwrap();
+                    let text = std::fs::read_to_string(dir.join(f)).unwrap();
+                    (name.to_string_lossy().into_owned(), text, None)
+                })
+                .collect();
+            let c = RunConfig::from_layers(&layers).unwrap();
+            c.validate().unwrap();
+            c
+        };
+        let c = load(&["default.toml", "profiles/dynamic-history.toml"]);
         assert_eq!(c.env.observation.history, 1);
         assert_eq!(c.run.target_success, 0.97);
         assert_eq!(
@@ -617,16 +622,7 @@ mod tests {
             Some(1e-4),
             "the default run's DQN underneath"
         );
-        let s = RunConfig::from_layers(&[
-            ("default.toml".into(), read("default.toml"), None),
-            (
-                "sparse-lidar.toml".into(),
-                read("profiles/sparse-lidar.toml"),
-                None,
-            ),
-        ])
-        .unwrap();
-        s.validate().unwrap();
+        let s = load(&["default.toml", "profiles/sparse-lidar.toml"]);
         assert_eq!(s.env.observation.history, 4);
         assert_eq!(s.env.observation.history_stride, 2);
         assert!(s.env.observation.last_command);
@@ -639,19 +635,11 @@ mod tests {
             s.learner.dqn.batch_size, 128,
             "the default run's DQN underneath"
         );
-        let p = RunConfig::from_layers(&[("ppo.toml".into(), read("profiles/ppo.toml"), None)])
-            .unwrap();
-        p.validate().unwrap();
+        let p = load(&["profiles/ppo.toml"]);
         assert_eq!(p.learner.algo, crate::config::Algo::Ppo);
         assert_eq!(p.learner.ppo.reward_scale, 0.01);
         assert_eq!(p.learner.ppo.epochs, 2);
-        let g = RunConfig::from_layers(&[(
-            "ppo-continuous.toml".into(),
-            read("profiles/ppo-continuous.toml"),
-            None,
-        )])
-        .unwrap();
-        g.validate().unwrap();
+        let g = load(&["profiles/ppo-continuous.toml"]);
         assert!(g.learner.continuous());
         assert!(g.env.observation.velocity);
         assert_eq!(g.env.robot.model.command_box(), Some([0.5, 1.5]));

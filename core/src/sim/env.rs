@@ -457,11 +457,11 @@ impl Env {
     /// A unit-coordinate command in the robot's units (m/s, rad/s), clipped to the box; an
     /// error for a robot without continuous commands.
     pub fn unit_command(&self, u: [f32; 2]) -> Result<(f64, f64), SimError> {
-        let [max_v, max_w] = self.command_box(f64::from(u[0]), f64::from(u[1]))?;
-        Ok((
-            crate::policy::unit_to_box(u[0], max_v),
-            crate::policy::unit_to_box(u[1], max_w),
-        ))
+        self.cfg
+            .robot
+            .model
+            .unit_command(u)
+            .ok_or_else(|| no_command_box(f64::from(u[0]), f64::from(u[1])))
     }
 
     /// `step_command`'s check of a command, without stepping.
@@ -489,11 +489,7 @@ impl Env {
             .robot
             .model
             .command_box()
-            .ok_or_else(|| SimError::InvalidCommand {
-                v,
-                w,
-                reason: "only a diff_drive robot takes continuous commands".into(),
-            })
+            .ok_or_else(|| no_command_box(v, w))
     }
 
     fn step_with(&mut self, act: Act) -> Result<StepInfo, SimError> {
@@ -813,5 +809,14 @@ impl Env {
         self.target = target;
         self.d_prev = self.goal_distance();
         self.write_obs(false);
+    }
+}
+
+/// The error for a continuous command (v, w) given to a robot without continuous commands.
+fn no_command_box(v: f64, w: f64) -> SimError {
+    SimError::InvalidCommand {
+        v,
+        w,
+        reason: "only a diff_drive robot takes continuous commands".into(),
     }
 }

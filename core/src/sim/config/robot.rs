@@ -175,6 +175,17 @@ impl RobotModel {
             _ => None,
         }
     }
+    /// A unit-coordinate command (each axis in -1..=1, the continuous policy's output) in the
+    /// robot's units (m/s, rad/s), clipped to the command box; `None` for a robot without
+    /// continuous commands. The one place where a policy's command becomes a wheel command, so
+    /// the simulator and the Python `Policy` cannot disagree on it.
+    pub fn unit_command(&self, u: [f32; 2]) -> Option<(f64, f64)> {
+        let [max_v, max_w] = self.command_box()?;
+        Some((
+            crate::policy::unit_to_box(u[0], max_v),
+            crate::policy::unit_to_box(u[1], max_w),
+        ))
+    }
     /// Largest linear speed, m/s.
     pub fn speed(&self) -> f32 {
         match self {
