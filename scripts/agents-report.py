@@ -209,12 +209,18 @@ def report(rows):
         w("study's unseen dynamic world (Table 5 reports 100% for A1 there; under the study's own")
         w("regime navfleet's A1 reached 88.8%). `dqn-movers8` is the default run's DQN trained")
         w("for a fixed 60 s in the dynamic room with 8 movers instead of 4, so that episodes hold")
-        w("more encounters to learn from. The goal is 99%; the failures are collisions with movers.")
+        w("more encounters to learn from. `dqn-history4` observes four earlier readings every 2")
+        w("steps and the last command (the sparse specs' observation); `-60s` trains it for a")
+        w("fixed 60 s instead of to the criterion. The goal is 99%; the failures are collisions")
+        w("with movers.")
         w("")
         w("| agent | trained to | seeds | greedy success, unseen dynamic (pooled) | per seed |")
         w("|---|---|---:|---:|---|")
-        groups = [(k, "60 s among 8 movers" if "movers8" in k else "0.99", v)
-                  for k, v in by_point(parts["unseen"]).items()]
+        def trained_to(k):
+            if "movers8" in k:
+                return "60 s among 8 movers"
+            return "60 s" if k.endswith("-60s") else "0.99"
+        groups = [(k, trained_to(k), v) for k, v in by_point(parts["unseen"]).items()]
         groups += [(f"A3, {k}", "0.97", v) for k, v in by_point(parts["dynamic"]).items()]
         for label, crit, rs in groups:
             per = ", ".join(f"{100 * r['evals']['unseen-dynamic']['success_rate']:.0f}%"
@@ -258,44 +264,59 @@ def report(rows):
         w("to train on (uniform starts and targets), 20 of `--seed 2` held out; LiDAR B5, DQN, 180 s")
         w("or greedy success >= 0.95; then `launcher eval --scenarios` on each set's start-to-goal")
         w("tasks, 3 repeats each, beside the A* pure-pursuit baseline (which plans on the whole map).")
-        w("The goal is 90% on the held-out set: not reached. Denser LiDARs, longer training trips")
-        w("and a narrower obstacle term were tried at one seed each and did no better")
+        w("`dqn-local` is trained on short trips instead (targets 0.5 to 1.5 m from the robot,")
+        w("`env.episode.target_max_distance`) for the whole 180 s. The rows \"A* waypoints\" are the")
+        w("same checkpoints as the local planner of the baseline's A* path (`launcher eval")
+        w("--guide-lookahead`, docs/worlds.md): the target is moved to the waypoint that far along")
+        w("the path before every action; like the baseline, these agents know the map. The goal is")
+        w("90% on the held-out set. Denser LiDARs, longer training trips and a narrower obstacle")
+        w("term were tried at one seed each and did no better for the mapless agent")
         w("(docs/benchmarks.md, \"The hard worlds, second pass\").")
         w("")
         w("| agent | set | agent success (pooled, Wilson 95%) | agent SPL, mean over seeds | baseline success | baseline SPL |")
         w("|---|---|---:|---:|---:|---:|")
         rs = parts["generated"]
         gaps = []
+        # Per cell and set, the summaries by agent: the checkpoint's greedy policy ("policy"),
+        # the baseline ("pure_pursuit") and, where evaluated with a look-ahead, the policy as the
+        # local planner of the baseline's A* path ("policy_guided").
+        def summary(sc, agent):
+            return next((a for a in sc.get("summaries", []) if a["agent"] == agent), None)
         for point, prs in by_point(rs).items():
-            rates = {}
-            for which in ["train", "held"]:
-                k = n = 0
-                spl, bk, bn, bspl = [], 0, 0, []
-                for r in prs:
-                    s = r["scenarios"].get(which)
-                    if not s:
-                        continue
-                    # The checkpoint's greedy policy first, then the baseline.
-                    for i, a in enumerate(s.get("summaries", [])[:2]):
-                        eps = a["episodes"]
-                        succ = round(a["success"]["rate"] * eps)
-                        if i == 0:
-                            k, n = k + succ, n + eps
-                            spl.append(a["spl"])
-                        else:
-                            bk, bn = bk + succ, bn + eps
-                            bspl.append(a["spl"])
-                if n:
-                    lo, hi = wilson(k, n)
-                    rates[which] = k / n
-                    b = f"{100 * bk / bn:.1f}%" if bn else "-"
-                    w(f"| {point} ({len(prs)} seeds) | {which} | {100 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] ({k}/{n}) | {mean_ci(spl)} | {b} | {mean_ci(bspl)} |")
-            if "train" in rates and "held" in rates:
-                gaps.append(f"{point} {100 * (rates['train'] - rates['held']):+.1f} points")
+            looks = sorted({r["scenarios"][k].get("guide_lookahead_m") for r in prs
+                            for k in r["scenarios"] if r["scenarios"][k].get("guide_lookahead_m")})
+            kinds = [("policy", point)] + [("policy_guided", f"{point}, A* waypoints {m:g} m ahead")
+                                           for m in looks[:1]]
+            for agent, label in kinds:
+                rates = {}
+                for which in ["train", "held"]:
+                    k = n = 0
+                    spl, bk, bn, bspl = [], 0, 0, []
+                    seeds = 0
+                    for r in prs:
+                        sc = r["scenarios"].get(which)
+                        a = sc and summary(sc, agent)
+                        if not a:
+                            continue
+                        seeds += 1
+                        k, n = k + round(a["success"]["rate"] * a["episodes"]), n + a["episodes"]
+                        spl.append(a["spl"])
+                        b = summary(sc, "pure_pursuit")
+                        if b:
+                            bk, bn = bk + round(b["success"]["rate"] * b["episodes"]), bn + b["episodes"]
+                            bspl.append(b["spl"])
+                    if n:
+                        lo, hi = wilson(k, n)
+                        rates[which] = k / n
+                        b = f"{100 * bk / bn:.1f}%" if bn else "-"
+                        w(f"| {label} ({seeds} seeds) | {which} | {100 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}] ({k}/{n}) | {mean_ci(spl)} | {b} | {mean_ci(bspl)} |")
+                if "train" in rates and "held" in rates:
+                    gaps.append(f"{label} {100 * (rates['train'] - rates['held']):+.1f} points")
         w("")
         revs = sorted({a.get("measured_by_revision") for r in rs
                        for sc in r["scenarios"].values()
-                       for a in sc.get("summaries", [])[1:2] if a.get("measured_by_revision")})
+                       for a in sc.get("summaries", [])
+                       if a["agent"] == "pure_pursuit" and a.get("measured_by_revision")})
         if revs:
             w("The baseline's columns were re-measured on the same tasks and seeds after a change")
             w("to the baseline (`agents-report.py rebaseline`, revision "
@@ -328,7 +349,7 @@ def rebaseline(ckpt):
                 new = load(glob.glob(os.path.join(out, "scenarios-*.json"))[0])
             b = [a for a in new["summaries"] if a["agent"] == "pure_pursuit"][0]
             b["measured_by_revision"] = rev
-            s["summaries"][1] = b
+            s["summaries"] = [b if a["agent"] == "pure_pursuit" else a for a in s["summaries"]]
             print(f"rebaseline: {r['point']} seed {r['seed']} {which}: "
                   f"success {b['success']['rate']:.3f} spl {b['spl']:.3f}")
     with open(DATA + ".tmp", "w") as f:

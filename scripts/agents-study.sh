@@ -7,9 +7,10 @@
 #!   dynamic     the dynamic room (4 movers, LiDAR A3): DQN, DQN with one earlier reading, PPO
 #!               with one earlier reading; criterion 0.97 / 485 (the world file says why), 60 s
 #!               cap, 5 seeds; each cell also evaluated in the unseen dynamic world.
-#!   unseen      A1 and A3 trained in the dynamic room, with and without one earlier reading,
-#!               to greedy success 0.99 (120 s cap), and with 8 movers for 60 s, 3 seeds,
-#!               evaluated in the unseen dynamic world.
+#!   unseen      A1 and A3 trained in the dynamic room, without history, with one earlier
+#!               reading and with four and the last command, to greedy success 0.99 (120 s
+#!               cap), and with 8 movers for 60 s, 3 seeds, evaluated in the unseen dynamic
+#!               world.
 #!   specs       the LiDAR-spec study's B1, B2, C2, C3 in the fast regime (the default run),
 #!               with four earlier readings every 2 steps and the last command, at the default
 #!               run's updates per env step and at eight times as many; the saturation
@@ -18,7 +19,9 @@
 #!               paper's reward and with a ten times larger collision penalty, 3 seeds, 120 s,
 #!               evaluated over 100 targets.
 #!   generated   40 generated cluttered worlds to train on, 20 held-out ones (another seed) to
-#!               evaluate with `launcher eval --scenarios`, LiDAR B5, DQN, 3 seeds, 180 s.
+#!               evaluate with `launcher eval --scenarios`, LiDAR B5, DQN on uniform targets and
+#!               on short trips, 3 seeds, 180 s; each also evaluated as the local planner of the
+#!               baseline's A* path (waypoints GUIDE m ahead, default 1.0).
 #!
 #! Usage: scripts/agents-study.sh OUT [PART...]
 #!   SEEDS=2 scripts/agents-study.sh /tmp/agents dynamic   # fewer seeds, one part
@@ -73,8 +76,13 @@ for part in "${parts[@]}"; do
         # dqn-movers8: trained among twice the movers (8) for a fixed 60 s, so every episode
         # holds more encounters to learn from; the criterion is not used (8 movers end episodes
         # early however well the robot drives).
+        # dqn-history4: four earlier readings every 2 steps and the last command (the sparse
+        # specs' observation), so that a mover's approach over 0.4 s shows in what A1's one
+        # nearest point and A3's three did; -60s: the same for a fixed 60 s, past the criterion.
         g="$(agents "dqn-history{$hist1}" "dqn{learner.algo=\"dqn\"}" \
-            "dqn-movers8{env.world.movers.bouncers.count=8;run.target_success=0.0;run.max_seconds=60.0}")" || continue
+            "dqn-movers8{env.world.movers.bouncers.count=8;run.target_success=0.0;run.max_seconds=60.0}" \
+            "dqn-history4{$hist4}" \
+            "dqn-history4-60s{$hist4;run.target_success=0.0;run.max_seconds=60.0}")" || continue
         sweep unseen --seeds "${SEEDS:-3}" --env configs/worlds/dynamic_room.toml \
             --set run.target_success=0.99 --set run.target_episode_len=485 --set run.max_seconds=120 \
             --grid "env=configs/lidar/A1.toml,configs/lidar/A3.toml" --grid "$g" \
@@ -107,7 +115,15 @@ for part in "${parts[@]}"; do
         frag="$out/generated-env.toml"
         printf '[world]\nset = "%s"\n\n[robot]\nstart = { kind = "uniform", clearance = 0.3 }\n' \
             "$(realpath "$w/train")" >"$frag"
-        g="$(agents "dqn{env=configs/lidar/B5.toml}")" || continue
+        # The policy is also evaluated as the local planner of the baseline's A* path (agent
+        # policy_guided): its target is the waypoint this far along the path.
+        guide="${GUIDE:-1.0}"
+        # dqn-local: trained on short trips (targets 0.5 to 1.5 m from the robot), the local
+        # planner's job when it follows waypoints about a metre ahead, for the whole 180 s: the
+        # criterion is met on short trips within seconds, long before the policy can drive a
+        # whole task.
+        g="$(agents "dqn{env=configs/lidar/B5.toml}" \
+            "dqn-local{env=configs/lidar/B5.toml;env.episode.target_min_distance=0.5;env.episode.target_max_distance=1.5;run.target_success=0.0}")" || continue
         sweep generated --seeds "${SEEDS:-3}" --env "$frag" \
             --set run.target_success=0.95 --set run.target_episode_len=0 --set run.max_seconds=180 \
             --grid "$g"
@@ -115,7 +131,8 @@ for part in "${parts[@]}"; do
             for s in train held; do
                 [[ -f "$cell/eval-$s/scenarios-scenarios.json" ]] && continue
                 "$L" eval --checkpoint "$cell" --scenarios "$w/$s/scenarios.toml" --repeats 3 \
-                    --out "$cell/eval-$s" >/dev/null || echo "agents-study: eval of $cell on $s failed" >&2
+                    --guide-lookahead "$guide" --out "$cell/eval-$s" >/dev/null ||
+                    echo "agents-study: eval of $cell on $s failed" >&2
             done
         done
         ;;

@@ -141,6 +141,12 @@ struct EvalCmd {
     /// With --scenarios: episodes per task and agent.
     #[arg(long, default_value_t = 1, requires = "scenarios")]
     repeats: u32,
+    /// With --scenarios: also run the policy as the local planner of the baseline's A* path
+    /// (agent `policy_guided`): its target is moved, before every action, to the waypoint this
+    /// many metres along the path ahead of the robot. The planner knows the map; the policy
+    /// still sees only its LiDAR and the waypoint.
+    #[arg(long, value_name = "M", requires = "scenarios")]
+    guide_lookahead: Option<f64>,
     /// Targets to reach (the LiDAR-spec study: 100).
     #[arg(long, default_value_t = 100)]
     targets: u32,
@@ -409,6 +415,7 @@ fn eval(a: &EvalCmd) -> anyhow::Result<i32> {
                 config: a.config.clone(),
                 scenarios: file.clone(),
                 repeats: a.repeats,
+                guide_lookahead: a.guide_lookahead,
                 seed: a.seed,
                 out: a.out.clone(),
             })?;

@@ -201,6 +201,62 @@ fn eval_scenarios_scores_the_policy_and_the_baseline_on_the_same_tasks() {
     assert!(s[1]["success"]["rate"].as_f64().unwrap() >= 0.5, "{}", s[1]);
     assert!(stdout.contains("SCENARIOS agent=pure_pursuit"), "{stdout}");
     eprintln!("{stdout}");
+    // With a look-ahead, the same policy also drives as the local planner of the baseline's
+    // path: a third agent over the same tasks and repeats, the look-ahead in the report.
+    let stdout = ok(&launcher(
+        d.path(),
+        &[
+            "eval",
+            "--checkpoint",
+            ".",
+            "--scenarios",
+            "set/scenarios.toml",
+            "--repeats",
+            "2",
+            "--guide-lookahead",
+            "0.8",
+            "--out",
+            "guided",
+        ],
+        T,
+    ));
+    let guided: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("guided/scenarios-scenarios.json")).unwrap(),
+    )
+    .unwrap();
+    let g = guided["summaries"].as_array().unwrap();
+    let agents: Vec<&str> = g.iter().map(|a| a["agent"].as_str().unwrap()).collect();
+    assert_eq!(agents, ["policy", "pure_pursuit", "policy_guided"]);
+    assert_eq!(guided["guide_lookahead_m"].as_f64(), Some(0.8));
+    assert_eq!(g[2]["episodes"].as_u64(), Some(6));
+    // The unguided agents' episodes are those of the run without a look-ahead.
+    assert_eq!(g[0], s[0]);
+    assert_eq!(g[1], s[1]);
+    assert!(stdout.contains("SCENARIOS agent=policy_guided"), "{stdout}");
+    let jsonl = std::fs::read_to_string(d.path().join("guided/scenarios-scenarios.jsonl")).unwrap();
+    assert_eq!(
+        jsonl.lines().count(),
+        3 * 2 * 3,
+        "3 tasks x 2 repeats x 3 agents"
+    );
+    for bad in ["0", "-1", "11", "nan"] {
+        let arg = format!("--guide-lookahead={bad}");
+        let o = launcher(
+            d.path(),
+            &[
+                "eval",
+                "--checkpoint",
+                ".",
+                "--scenarios",
+                "set/scenarios.toml",
+                &arg,
+            ],
+            T,
+        );
+        assert_ne!(o.status.code(), Some(0), "--guide-lookahead {bad}");
+        let e = fails(&o);
+        assert!(e.contains("--guide-lookahead"), "{bad}: {e}");
+    }
     // A bad scenario file is refused by name, exit 2.
     std::fs::write(d.path().join("bad.toml"), "[[task]]\nworld = \"set/world_0000.toml\"\nstart = [0.0, -3.0, 90.0]\ngoal = [0.0, 3.0]\ngoal_radius = -1.0\n").unwrap();
     let o = launcher(

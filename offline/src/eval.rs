@@ -407,6 +407,9 @@ pub struct ScenarioArgs {
     pub scenarios: PathBuf,
     /// Episodes per task and agent.
     pub repeats: u32,
+    /// If set, a third agent, `policy_guided`: the policy driving to the waypoint this many
+    /// metres along the baseline's A* path ([`navfleet_core::sim::scenario::run_guided`]).
+    pub guide_lookahead: Option<f64>,
     /// Env seed (default: derived from the run's seed); repeat r of task i uses a seed derived
     /// from it, the same for the policy and the baseline.
     pub seed: Option<u64>,
@@ -427,7 +430,11 @@ pub struct ScenarioReport {
     pub repeats: u32,
     /// The root seed.
     pub seed: u64,
-    /// The checkpoint's greedy policy, then the classical baseline (pure pursuit of the A* path).
+    /// The A* waypoint look-ahead of the `policy_guided` agent, m (absent: not run).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub guide_lookahead_m: Option<f64>,
+    /// The checkpoint's greedy policy, then the classical baseline (pure pursuit of the A* path),
+    /// then, with a look-ahead, the policy guided along that path.
     pub summaries: Vec<navfleet_core::sim::scenario::Summary>,
 }
 
@@ -438,6 +445,12 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
     use navfleet_core::sim::scenario::{self, Episode};
     if a.repeats == 0 || a.repeats > 10_000 {
         bail!("--repeats {}: must be 1..=10000", a.repeats);
+    }
+    if let Some(m) = a.guide_lookahead {
+        let max = scenario::MAX_GUIDE_LOOKAHEAD_M;
+        if !(m.is_finite() && m > 0.0 && m <= max) {
+            bail!("--guide-lookahead {m}: must be in (0, {max}] m");
+        }
     }
     let ck = load_checkpoint(&a.checkpoint, a.config.as_deref())?;
     let policy = Policy::from_flat(&ck.layout, &ck.flat)
@@ -460,24 +473,31 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
         }
         for r in 0..a.repeats {
             let s = navfleet_core::seed::derive_seed(seed, (t.index as u64) << 20 | u64::from(r));
-            let mut err: Option<anyhow::Error> = None;
-            let mut step = 0u64;
-            let mut act = |e: &Env| {
-                step += 1;
-                greedy_action(&policy, e.observation(), step).unwrap_or_else(|x| {
-                    err.get_or_insert(x);
-                    Action::Index(0)
-                })
-            };
-            let ep = scenario::run(t, "policy", r, s, &mut act)?;
-            if let Some(e) = err {
-                return Err(e.context(format!("task {}: the policy's forward pass", t.index)));
+            for guide in std::iter::once(None).chain(a.guide_lookahead.map(Some)) {
+                let mut err: Option<anyhow::Error> = None;
+                let mut step = 0u64;
+                let mut act = |e: &Env| {
+                    step += 1;
+                    greedy_action(&policy, e.observation(), step).unwrap_or_else(|x| {
+                        err.get_or_insert(x);
+                        Action::Index(0)
+                    })
+                };
+                let ep = match guide {
+                    None => scenario::run(t, "policy", r, s, &mut act)?,
+                    Some(m) => scenario::run_guided(t, "policy_guided", r, s, m, &mut act)?,
+                };
+                if let Some(e) = err {
+                    return Err(e.context(format!("task {}: the policy's forward pass", t.index)));
+                }
+                episodes.push(ep);
+                if guide.is_none() {
+                    let path = t.pursuit.clone();
+                    episodes.push(scenario::run(t, "pure_pursuit", r, s, &mut |e| {
+                        scenario::pure_pursuit(e, &path).into()
+                    })?);
+                }
             }
-            episodes.push(ep);
-            let path = t.pursuit.clone();
-            episodes.push(scenario::run(t, "pure_pursuit", r, s, &mut |e| {
-                scenario::pure_pursuit(e, &path).into()
-            })?);
         }
     }
     let report = ScenarioReport {
@@ -486,10 +506,12 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
         tasks: tasks.len(),
         repeats: a.repeats,
         seed,
-        summaries: vec![
-            scenario::summarize("policy", &episodes),
-            scenario::summarize("pure_pursuit", &episodes),
-        ],
+        guide_lookahead_m: a.guide_lookahead,
+        summaries: ["policy", "pure_pursuit"]
+            .into_iter()
+            .chain(a.guide_lookahead.map(|_| "policy_guided"))
+            .map(|agent| scenario::summarize(agent, &episodes))
+            .collect(),
     };
     let out_dir = a.out.clone().unwrap_or_else(|| ck.dir.clone());
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;

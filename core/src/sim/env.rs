@@ -278,12 +278,31 @@ impl Env {
     }
 
     /// Draws a target uniform over the free space, `target_clearance` from every collider
-    /// (movers included, at their current poses) and `target_min_distance` from the robot.
+    /// (movers included, at their current poses) and `target_min_distance` from the robot; with
+    /// `target_max_distance`, uniform over the free part of that annulus round the robot (drawn
+    /// in the annulus itself, so a short trip in a large map costs no more attempts than in a
+    /// room).
     fn new_target(&mut self, attempts: u32) -> Result<(), SimError> {
         let c = self.cfg.episode.target_clearance as f64;
         let dmin = self.cfg.episode.target_min_distance as f64;
+        let dmax = self.cfg.episode.target_max_distance.map(f64::from);
+        let [x0, y0, x1, y1] = self.world.bounds();
         for _ in 0..attempts {
-            let (x, y) = self.world.sample_in_boundary(&mut self.rng, c);
+            let (x, y) = match dmax {
+                None => self.world.sample_in_boundary(&mut self.rng, c),
+                Some(dmax) => {
+                    // Uniform over the annulus: r^2 uniform between dmin^2 and dmax^2.
+                    let r = self.rng.uniform(dmin * dmin, dmax * dmax).sqrt();
+                    let a = self
+                        .rng
+                        .uniform(-std::f64::consts::PI, std::f64::consts::PI);
+                    let (x, y) = (self.pose.x + r * a.cos(), self.pose.y + r * a.sin());
+                    if !(x0 + c..=x1 - c).contains(&x) || !(y0 + c..=y1 - c).contains(&y) {
+                        continue;
+                    }
+                    (x, y)
+                }
+            };
             if (x - self.pose.x).hypot(y - self.pose.y) >= dmin && self.world.is_clear(x, y, c) {
                 self.target = [x, y];
                 return Ok(());

@@ -276,7 +276,43 @@ pub fn run(
     seed: u64,
     controller: &mut dyn FnMut(&Env) -> Action,
 ) -> Result<Episode, SimError> {
+    run_with(t, agent, repeat, seed, None, controller)
+}
+
+/// Runs one task once with the robot's target moved, before every action, to the waypoint
+/// `lookahead_m` metres along the task's planned path (the baseline's, [`Loaded::pursuit`])
+/// beyond the robot's nearest point on it; the task's goal once the path ends sooner. This is
+/// the usual split of a navigation stack: a global planner that knows the map, and a local
+/// planner (here the policy, which sees only its LiDAR and the waypoint) that drives to it.
+/// Only the task's goal counts as reached; reaching a waypoint does not end the episode.
+pub fn run_guided(
+    t: &Loaded,
+    agent: &str,
+    repeat: u32,
+    seed: u64,
+    lookahead_m: f64,
+    controller: &mut dyn FnMut(&Env) -> Action,
+) -> Result<Episode, SimError> {
+    run_with(t, agent, repeat, seed, Some(lookahead_m), controller)
+}
+
+/// The longest waypoint look-ahead `run_guided` takes, m: beyond it the waypoint cuts corners
+/// through whatever stands inside them and the guidance stops being a path.
+pub const MAX_GUIDE_LOOKAHEAD_M: f64 = 10.0;
+
+fn run_with(
+    t: &Loaded,
+    agent: &str,
+    repeat: u32,
+    seed: u64,
+    guide: Option<f64>,
+    controller: &mut dyn FnMut(&Env) -> Action,
+) -> Result<Episode, SimError> {
     let mut env_cfg = t.env.clone();
+    if guide.is_some() {
+        // A reached waypoint must not end the episode (the point-pairs worlds end on a reach).
+        env_cfg.episode.on_reach = super::config::OnReach::NewTarget;
+    }
     let steps = (t.task.time_limit_s / env_cfg.robot.action_dt)
         .ceil()
         .max(1.0) as u32;
@@ -293,6 +329,9 @@ pub fn run(
     let (mut travelled, mut outcome, mut taken) = (0.0, Outcome::TimedOut, 0);
     for step in 1..=steps {
         let before = env.robot_pose();
+        if let Some(ahead) = guide {
+            env.set_target(lookahead(&t.pursuit.points, [before.x, before.y], ahead));
+        }
         let action = controller(&env);
         let info = env.act(action)?;
         let p = env.robot_pose();
@@ -302,7 +341,7 @@ pub fn run(
             outcome = Outcome::Collided;
             break;
         }
-        if info.reached || (p.x - goal[0]).hypot(p.y - goal[1]) <= r {
+        if (info.reached && guide.is_none()) || (p.x - goal[0]).hypot(p.y - goal[1]) <= r {
             outcome = Outcome::Reached;
             break;
         }
@@ -633,6 +672,63 @@ mod tests {
         // A controller that drives straight into the wall collides.
         let e = run(&tasks[0], "policy", 0, 1, &mut |_| 2.into()).unwrap();
         assert_eq!(e.outcome, Outcome::Collided, "{e:?}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// The unicycle action that turns the robot most directly at the env's target: a local
+    /// planner that sees no obstacle at all.
+    fn head_at_target(e: &Env) -> Action {
+        let p = e.robot_pose();
+        let t = e.target();
+        let RobotModel::Unicycle { angular_speeds, .. } = &e.config().robot.model else {
+            unreachable!("the tests' robot is the default unicycle")
+        };
+        let want = (t[1] - p.y).atan2(t[0] - p.x) - p.theta;
+        let want =
+            (want + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        let dt = e.config().robot.action_dt as f64;
+        let best = (0..angular_speeds.len())
+            .min_by(|&a, &b| {
+                let err = |i: usize| (want - angular_speeds[i] as f64 * dt).abs();
+                err(a).total_cmp(&err(b))
+            })
+            .unwrap();
+        (best as u32).into()
+    }
+
+    /// Guided along the A* path, a controller that only heads at its target gets round the
+    /// wall it drives straight into when its target is the goal; a waypoint it passes is not
+    /// the goal, and the path it drove is scored against the task's shortest path as before.
+    #[test]
+    fn a_guided_controller_reaches_the_goal_round_the_wall_it_hits_unguided() {
+        let d = tmp("guided");
+        std::fs::write(d.join("room.toml"), ROOM).unwrap();
+        std::fs::write(
+            d.join("s.toml"),
+            "[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n",
+        )
+        .unwrap();
+        let tasks = load(&d.join("s.toml"), &EnvConfig::default()).unwrap();
+        let plain = run(&tasks[0], "policy", 0, 1, &mut head_at_target).unwrap();
+        assert_eq!(plain.outcome, Outcome::Collided, "{plain:?}");
+        let mut targets = Vec::new();
+        let guided = run_guided(&tasks[0], "policy_guided", 0, 1, 0.5, &mut |e| {
+            targets.push(e.target());
+            head_at_target(e)
+        })
+        .unwrap();
+        assert_eq!(guided.outcome, Outcome::Reached, "{guided:?}");
+        assert_eq!(guided.agent, "policy_guided");
+        assert!(
+            guided.path_length >= guided.shortest_path_length - 0.35,
+            "{guided:?}"
+        );
+        // The first waypoint is 0.5 m along the path (so at most that far in a straight line,
+        // less where the grid path bends), not the goal 4 m away; the last, the goal.
+        let first = targets[0];
+        let d0 = (first[0] + 2.0).hypot(first[1]);
+        assert!((0.3..=0.501).contains(&d0), "{first:?} at {d0} m");
+        assert_eq!(*targets.last().unwrap(), [2.0, 0.0]);
         std::fs::remove_dir_all(&d).unwrap();
     }
 

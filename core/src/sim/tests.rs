@@ -1033,6 +1033,67 @@ fn starts_and_targets_never_overlap_obstacles() {
     }
 }
 
+/// With `target_max_distance`, every target (the first of an episode and each after a reach) is
+/// between the least and the largest distance from the robot, clear of everything, and drawn
+/// over the whole annulus, not only at one of its edges.
+#[test]
+fn targets_keep_within_the_largest_distance() {
+    for name in WORLDS {
+        let mut cfg = world_cfg(name);
+        cfg.episode.target_min_distance = 0.5;
+        cfg.episode.target_max_distance = Some(1.5);
+        cfg.validate().unwrap();
+        let mut env = Env::new(&cfg, 8).expect("env");
+        let tc = cfg.episode.target_clearance as f64;
+        let mut ds = Vec::new();
+        for _ in 0..60 {
+            env.reset();
+            for _ in 0..4 {
+                let (p, t) = (env.robot_pose(), env.target());
+                let d = (t[0] - p.x).hypot(t[1] - p.y);
+                assert!(
+                    (0.5 - 1e-9..=1.5 + 1e-9).contains(&d),
+                    "{name}: {t:?} at {d} m"
+                );
+                assert!(env.world().is_clear(t[0], t[1], tc - 1e-6), "{name}: {t:?}");
+                ds.push(d);
+                env.set_robot_pose(RobotPose {
+                    x: t[0],
+                    y: t[1],
+                    theta: 0.0,
+                });
+                let info = env.step(0).expect("step");
+                if info.terminated || info.truncated || !info.reached {
+                    break;
+                }
+            }
+        }
+        assert_eq!(env.stats().sampling_failures, 0, "{name}");
+        let near = ds.iter().filter(|d| **d < 0.9).count();
+        let far = ds.iter().filter(|d| **d > 1.2).count();
+        assert!(
+            near > 0 && far > 0,
+            "{name}: {near} near, {far} far of {}",
+            ds.len()
+        );
+    }
+}
+
+/// A largest target distance below the least, or not positive, is refused by its key.
+#[test]
+fn a_target_max_distance_below_the_min_is_refused_by_name() {
+    for bad in [0.5f32, 0.0, -1.0, f32::NAN] {
+        let mut cfg = world_cfg("train_room");
+        cfg.episode.target_max_distance = Some(bad);
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("episode.target_max_distance"), "{bad}: {e}");
+    }
+    let mut cfg = world_cfg("train_room");
+    cfg.episode.target_max_distance = Some(1.0);
+    cfg.validate()
+        .expect("equal to the least distance (1.0 m) is allowed");
+}
+
 #[test]
 fn random_world_changes_every_episode() {
     let cfg = world_cfg("random_000");

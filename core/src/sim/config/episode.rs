@@ -47,6 +47,12 @@ pub struct EpisodeConfig {
     /// Minimum distance from the robot to a new target, m (default 1.0; keeps R_g from being
     /// collected for free by a target spawned at the robot).
     pub target_min_distance: f32,
+    /// Largest distance from the robot to a new target, m (default: none, anywhere in the
+    /// world); must be at least `target_min_distance`. Short trips are the job of a local
+    /// planner that follows a global planner's nearby waypoints (`launcher eval
+    /// --guide-lookahead`); in the generated cluttered worlds, though, a policy trained on
+    /// them followed waypoints worse than one trained on uniform targets (docs/benchmarks.md).
+    pub target_max_distance: Option<f32>,
     /// Rejection-sampling budget per placement, 1..=[`MAX_SAMPLING_ATTEMPTS`] (default 10000).
     pub max_sampling_attempts: u32,
     /// What reaching `max_steps` is (default `truncate`).
@@ -61,6 +67,7 @@ impl Default for EpisodeConfig {
             reach_distance: 0.2,
             target_clearance: 0.3,
             target_min_distance: 1.0,
+            target_max_distance: None,
             max_sampling_attempts: 10_000,
             time_limit: TimeLimit::Truncate,
         }

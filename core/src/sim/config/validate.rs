@@ -514,6 +514,17 @@ impl EnvConfig {
         )?;
         non_negative_m("episode.target_clearance", e.target_clearance)?;
         non_negative_m("episode.target_min_distance", e.target_min_distance)?;
+        if let Some(d) = e.target_max_distance {
+            ensure(
+                d.is_finite() && d > 0.0 && d >= e.target_min_distance,
+                "episode.target_max_distance",
+                d,
+                format!(
+                    "must be > 0 m and >= episode.target_min_distance ({} m)",
+                    e.target_min_distance
+                ),
+            )?;
+        }
         ensure(
             (1..=MAX_SAMPLING_ATTEMPTS).contains(&e.max_sampling_attempts),
             "episode.max_sampling_attempts",
