@@ -264,6 +264,12 @@ def report(rows):
         w("to train on (uniform starts and targets), 20 of `--seed 2` held out; LiDAR B5, DQN, 180 s")
         w("or greedy success >= 0.95; then `launcher eval --scenarios` on each set's start-to-goal")
         w("tasks, 3 repeats each, beside the A* pure-pursuit baseline (which plans on the whole map).")
+        earlier = sorted({(r.get("git_revision") or "?")[:7] for r in parts["generated"]
+                          if r["point"] == "agent=dqn-earlier-run"})
+        if earlier:
+            w("`dqn-earlier-run` is the same agent and seeds trained in an earlier session (revision")
+            w(", ".join(f"`{v}`" for v in earlier) + "), kept beside the later `dqn`: with training")
+            w("capped at 180 s, runs of one agent differ this much from run to run.")
         w("`dqn-local` is trained on short trips instead (targets 0.5 to 1.5 m from the robot,")
         w("`env.episode.target_max_distance`) for the whole 180 s. The rows \"A* waypoints\" are the")
         w("same checkpoints as the local planner of the baseline's A* path (`launcher eval")
@@ -280,14 +286,17 @@ def report(rows):
         # Per cell and set, the summaries by agent: the checkpoint's greedy policy ("policy"),
         # the baseline ("pure_pursuit") and, where evaluated with a look-ahead, the policy as the
         # local planner of the baseline's A* path ("policy_guided").
-        def summary(sc, agent):
+        def summary(sc, agent, look=None):
+            if look is not None and sc.get("guide_lookahead_m") != look:
+                return None
             return next((a for a in sc.get("summaries", []) if a["agent"] == agent), None)
         for point, prs in by_point(rs).items():
             looks = sorted({r["scenarios"][k].get("guide_lookahead_m") for r in prs
                             for k in r["scenarios"] if r["scenarios"][k].get("guide_lookahead_m")})
-            kinds = [("policy", point)] + [("policy_guided", f"{point}, A* waypoints {m:g} m ahead")
-                                           for m in looks[:1]]
-            for agent, label in kinds:
+            # One row per look-ahead: guided results of different look-aheads are not pooled.
+            kinds = [("policy", None, point)] + [
+                ("policy_guided", m, f"{point}, A* waypoints {m:g} m ahead") for m in looks]
+            for agent, look, label in kinds:
                 rates = {}
                 for which in ["train", "held"]:
                     k = n = 0
@@ -295,7 +304,7 @@ def report(rows):
                     seeds = 0
                     for r in prs:
                         sc = r["scenarios"].get(which)
-                        a = sc and summary(sc, agent)
+                        a = sc and summary(sc, agent, look)
                         if not a:
                             continue
                         seeds += 1
@@ -313,14 +322,17 @@ def report(rows):
                 if "train" in rates and "held" in rates:
                     gaps.append(f"{label} {100 * (rates['train'] - rates['held']):+.1f} points")
         w("")
-        revs = sorted({a.get("measured_by_revision") for r in rs
-                       for sc in r["scenarios"].values()
-                       for a in sc.get("summaries", [])
-                       if a["agent"] == "pure_pursuit" and a.get("measured_by_revision")})
-        if revs:
-            w("The baseline's columns were re-measured on the same tasks and seeds after a change")
-            w("to the baseline (`agents-report.py rebaseline`, revision "
-              + ", ".join(f"`{v[:7]}`" for v in revs) + "); the agent's are from its training runs.")
+        remeasured = [(name, a["measured_by_revision"]) for name, prs in by_point(rs).items()
+                      for r in prs for sc in r["scenarios"].values()
+                      for a in sc.get("summaries", [])
+                      if a["agent"] == "pure_pursuit" and a.get("measured_by_revision")]
+        if remeasured:
+            names = sorted({n for n, _ in remeasured})
+            revs = sorted({v for _, v in remeasured})
+            w("The baseline's columns of " + ", ".join(f"`{n}`" for n in names) + " were re-measured")
+            w("on the same tasks and seeds after a change to the baseline (`agents-report.py")
+            w("rebaseline`, revision " + ", ".join(f"`{v[:7]}`" for v in revs) + "); the agent's are")
+            w("from its training runs.")
             w("")
         if gaps:
             w("Generalisation gap (training-set success minus held-out success): "

@@ -129,7 +129,12 @@ for part in "${parts[@]}"; do
             --grid "$g"
         for cell in "$out"/generated/cells/*/; do
             for s in train held; do
-                [[ -f "$cell/eval-$s/scenarios-scenarios.json" ]] && continue
+                # Done already, with this look-ahead (an older evaluation, or another GUIDE, is
+                # run again).
+                python3 -c 'import json, sys
+d = json.load(open(sys.argv[1]))
+sys.exit(0 if d.get("guide_lookahead_m") == float(sys.argv[2]) else 1)' \
+                    "$cell/eval-$s/scenarios-scenarios.json" "$guide" 2>/dev/null && continue
                 "$L" eval --checkpoint "$cell" --scenarios "$w/$s/scenarios.toml" --repeats 3 \
                     --guide-lookahead "$guide" --out "$cell/eval-$s" >/dev/null ||
                     echo "agents-study: eval of $cell on $s failed" >&2

@@ -144,7 +144,7 @@ struct EvalCmd {
     /// With --scenarios: also run the policy as the local planner of the baseline's A* path
     /// (agent `policy_guided`): its target is moved, before every action, to the waypoint this
     /// many metres along the path ahead of the robot. The planner knows the map; the policy
-    /// still sees only its LiDAR and the waypoint.
+    /// keeps its own observation, with no map, the waypoint as its target.
     #[arg(long, value_name = "M", requires = "scenarios")]
     guide_lookahead: Option<f64>,
     /// Targets to reach (the LiDAR-spec study: 100).

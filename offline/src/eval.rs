@@ -411,13 +411,13 @@ pub struct ScenarioArgs {
     /// metres along the baseline's A* path ([`navfleet_core::sim::scenario::run_guided`]).
     pub guide_lookahead: Option<f64>,
     /// Env seed (default: derived from the run's seed); repeat r of task i uses a seed derived
-    /// from it, the same for the policy and the baseline.
+    /// from it, the same for every agent.
     pub seed: Option<u64>,
     /// Output directory (default: the checkpoint directory).
     pub out: Option<PathBuf>,
 }
 
-/// What `eval_scenarios` wrote: both agents' summaries and the files.
+/// What `eval_scenarios` wrote: every agent's summary and the files.
 #[derive(Debug, Clone, Serialize)]
 pub struct ScenarioReport {
     /// The checkpoint evaluated.
@@ -438,9 +438,10 @@ pub struct ScenarioReport {
     pub summaries: Vec<navfleet_core::sim::scenario::Summary>,
 }
 
-/// Runs every task of the scenario file `repeats` times with the checkpoint's greedy policy and
-/// with the baseline; writes `scenarios-<stem>.jsonl` (one line per episode) and
-/// `scenarios-<stem>.json` (the summaries) into the output directory.
+/// Runs every task of the scenario file `repeats` times with the checkpoint's greedy policy, with
+/// the baseline and, given a look-ahead, with the policy guided along the baseline's path;
+/// writes `scenarios-<stem>.jsonl` (one line per episode) and `scenarios-<stem>.json` (the
+/// summaries) into the output directory.
 pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)> {
     use navfleet_core::sim::scenario::{self, Episode};
     if a.repeats == 0 || a.repeats > 10_000 {
@@ -473,7 +474,8 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
         }
         for r in 0..a.repeats {
             let s = navfleet_core::seed::derive_seed(seed, (t.index as u64) << 20 | u64::from(r));
-            for guide in std::iter::once(None).chain(a.guide_lookahead.map(Some)) {
+            // The policy, unguided or as the local planner of the baseline's path.
+            let run_policy = |guide: Option<f64>| -> Result<Episode> {
                 let mut err: Option<anyhow::Error> = None;
                 let mut step = 0u64;
                 let mut act = |e: &Env| {
@@ -485,19 +487,24 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
                 };
                 let ep = match guide {
                     None => scenario::run(t, "policy", r, s, &mut act)?,
-                    Some(m) => scenario::run_guided(t, "policy_guided", r, s, m, &mut act)?,
+                    Some(m) => scenario::run_guided(t, "policy_guided", r, s, m, &mut act)
+                        .with_context(|| format!("--guide-lookahead, task {}", t.index))?,
                 };
-                if let Some(e) = err {
-                    return Err(e.context(format!("task {}: the policy's forward pass", t.index)));
+                match err {
+                    Some(e) => {
+                        Err(e.context(format!("task {}: the policy's forward pass", t.index)))
+                    }
+                    None => Ok(ep),
                 }
-                episodes.push(ep);
-                if guide.is_none() {
-                    let path = t.pursuit.clone();
-                    episodes.push(scenario::run(t, "pure_pursuit", r, s, &mut |e| {
-                        scenario::pure_pursuit(e, &path).into()
-                    })?);
-                }
+            };
+            episodes.push(run_policy(None)?);
+            if let Some(m) = a.guide_lookahead {
+                episodes.push(run_policy(Some(m))?);
             }
+            let path = t.pursuit.clone();
+            episodes.push(scenario::run(t, "pure_pursuit", r, s, &mut |e| {
+                scenario::pure_pursuit(e, &path).into()
+            })?);
         }
     }
     let report = ScenarioReport {

@@ -297,6 +297,8 @@ impl Env {
                         .rng
                         .uniform(-std::f64::consts::PI, std::f64::consts::PI);
                     let (x, y) = (self.pose.x + r * a.cos(), self.pose.y + r * a.sin());
+                    // Inside the world's extent: a map world has no boundary for `is_clear`
+                    // to test.
                     if !(x0 + c..=x1 - c).contains(&x) || !(y0 + c..=y1 - c).contains(&y) {
                         continue;
                     }
@@ -309,7 +311,13 @@ impl Env {
             }
         }
         Err(SimError::Sampling {
-            what: "target".into(),
+            what: match dmax {
+                None => "target".into(),
+                Some(dmax) => format!(
+                    "target between episode.target_min_distance ({dmin} m) and \
+                     episode.target_max_distance ({dmax} m) of the robot"
+                ),
+            },
             attempts,
         })
     }

@@ -178,6 +178,9 @@ pub fn load(file: &Path, base: &EnvConfig) -> Result<Vec<Loaded>, ScenarioError>
             heading_deg: Some(task.start[2]),
         };
         env.episode.reach_distance = task.goal_radius;
+        // A task has its own goal: the training's short-trip rule would only constrain the
+        // throwaway first target `Env::new` draws, and could fail to place it.
+        env.episode.target_max_distance = None;
         let e = Env::new(&env, 0).map_err(|e| bad("start", e.to_string()))?;
         let radius = env.robot.radius as f64;
         let goal = [task.goal[0] as f64, task.goal[1] as f64];
@@ -254,7 +257,7 @@ pub struct Episode {
     pub task: usize,
     /// The task's name (or its index).
     pub name: String,
-    /// Which controller drove ("policy" or "pure_pursuit").
+    /// Which controller drove ("policy", "pure_pursuit" or "policy_guided").
     pub agent: String,
     /// Repeat number (0-based).
     pub repeat: u32,
@@ -283,8 +286,10 @@ pub fn run(
 /// `lookahead_m` metres along the task's planned path (the baseline's, [`Loaded::pursuit`])
 /// beyond the robot's nearest point on it; the task's goal once the path ends sooner. This is
 /// the usual split of a navigation stack: a global planner that knows the map, and a local
-/// planner (here the policy, which sees only its LiDAR and the waypoint) that drives to it.
-/// Only the task's goal counts as reached; reaching a waypoint does not end the episode.
+/// planner (here the policy, with its own observation and no map, the waypoint as its target)
+/// that drives to it. Only the task's goal counts as reached; reaching a waypoint does not end
+/// the episode. The look-ahead must be longer than the task's goal radius (a shorter one puts
+/// every waypoint within reach) and at most [`MAX_GUIDE_LOOKAHEAD_M`].
 pub fn run_guided(
     t: &Loaded,
     agent: &str,
@@ -293,7 +298,25 @@ pub fn run_guided(
     lookahead_m: f64,
     controller: &mut dyn FnMut(&Env) -> Action,
 ) -> Result<Episode, SimError> {
+    check_lookahead(lookahead_m, t.task.goal_radius)?;
     run_with(t, agent, repeat, seed, Some(lookahead_m), controller)
+}
+
+/// `run_guided`'s look-ahead rule: finite, longer than the goal radius, at most
+/// [`MAX_GUIDE_LOOKAHEAD_M`].
+pub fn check_lookahead(lookahead_m: f64, goal_radius: f32) -> Result<(), SimError> {
+    let r = f64::from(goal_radius);
+    if lookahead_m.is_finite() && lookahead_m > r && lookahead_m <= MAX_GUIDE_LOOKAHEAD_M {
+        return Ok(());
+    }
+    Err(crate::config::InvalidValue::new(
+        "guide look-ahead",
+        format!("{lookahead_m} m"),
+        format!(
+            "must be longer than the goal radius ({r} m) and at most {MAX_GUIDE_LOOKAHEAD_M} m"
+        ),
+    )
+    .into())
 }
 
 /// The longest waypoint look-ahead `run_guided` takes, m: beyond it the waypoint cuts corners
@@ -311,6 +334,8 @@ fn run_with(
     let mut env_cfg = t.env.clone();
     if guide.is_some() {
         // A reached waypoint must not end the episode (the point-pairs worlds end on a reach).
+        // With a look-ahead longer than the goal radius this takes a bend sharp enough to bring
+        // the waypoint within reach, so it is a guard rather than the rule.
         env_cfg.episode.on_reach = super::config::OnReach::NewTarget;
     }
     let steps = (t.task.time_limit_s / env_cfg.robot.action_dt)
@@ -683,9 +708,7 @@ mod tests {
         let RobotModel::Unicycle { angular_speeds, .. } = &e.config().robot.model else {
             unreachable!("the tests' robot is the default unicycle")
         };
-        let want = (t[1] - p.y).atan2(t[0] - p.x) - p.theta;
-        let want =
-            (want + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        let want = crate::sim::robot::wrap_angle((t[1] - p.y).atan2(t[0] - p.x) - p.theta);
         let dt = e.config().robot.action_dt as f64;
         let best = (0..angular_speeds.len())
             .min_by(|&a, &b| {
@@ -729,6 +752,17 @@ mod tests {
         let d0 = (first[0] + 2.0).hypot(first[1]);
         assert!((0.3..=0.501).contains(&d0), "{first:?} at {d0} m");
         assert_eq!(*targets.last().unwrap(), [2.0, 0.0]);
+        // A look-ahead within the goal radius (0.3 m) would put every waypoint within reach;
+        // it is refused, as are one past the largest and a NaN, each naming the rule.
+        for bad in [0.3, 0.1, -1.0, MAX_GUIDE_LOOKAHEAD_M + 0.1, f64::NAN] {
+            let e = run_guided(&tasks[0], "policy_guided", 0, 1, bad, &mut head_at_target)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("guide look-ahead") && e.contains("goal radius"),
+                "{bad}: {e}"
+            );
+        }
         std::fs::remove_dir_all(&d).unwrap();
     }
 

@@ -1042,13 +1042,16 @@ fn targets_keep_within_the_largest_distance() {
         let mut cfg = world_cfg(name);
         cfg.episode.target_min_distance = 0.5;
         cfg.episode.target_max_distance = Some(1.5);
+        // Worlds whose episodes end on a reach draw targets after reaches too here.
+        cfg.episode.on_reach = OnReach::NewTarget;
         cfg.validate().unwrap();
         let mut env = Env::new(&cfg, 8).expect("env");
         let tc = cfg.episode.target_clearance as f64;
-        let mut ds = Vec::new();
+        let (mut ds, mut after_reach) = (Vec::new(), 0);
         for _ in 0..60 {
             env.reset();
-            for _ in 0..4 {
+            for k in 0..4 {
+                after_reach += usize::from(k > 0);
                 let (p, t) = (env.robot_pose(), env.target());
                 let d = (t[0] - p.x).hypot(t[1] - p.y);
                 assert!(
@@ -1069,6 +1072,10 @@ fn targets_keep_within_the_largest_distance() {
             }
         }
         assert_eq!(env.stats().sampling_failures, 0, "{name}");
+        assert!(
+            after_reach > 0,
+            "{name}: no target drawn after a reach was checked"
+        );
         let near = ds.iter().filter(|d| **d < 0.9).count();
         let far = ds.iter().filter(|d| **d > 1.2).count();
         assert!(
@@ -1088,6 +1095,14 @@ fn a_target_max_distance_below_the_min_is_refused_by_name() {
         let e = cfg.validate().unwrap_err().to_string();
         assert!(e.contains("episode.target_max_distance"), "{bad}: {e}");
     }
+    let mut cfg = world_cfg("train_room");
+    cfg.episode.target_min_distance = 0.0;
+    cfg.episode.target_max_distance = Some(0.0);
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("episode.target_max_distance"),
+        "0 with a least of 0: {e}"
+    );
     let mut cfg = world_cfg("train_room");
     cfg.episode.target_max_distance = Some(1.0);
     cfg.validate()

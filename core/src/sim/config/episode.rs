@@ -52,6 +52,8 @@ pub struct EpisodeConfig {
     /// planner that follows a global planner's nearby waypoints (`launcher eval
     /// --guide-lookahead`); in the generated cluttered worlds, though, a policy trained on
     /// them followed waypoints worse than one trained on uniform targets (docs/benchmarks.md).
+    /// `launcher eval --world` draws its targets by the same rule; scenario tasks have their
+    /// own goals and ignore it.
     pub target_max_distance: Option<f32>,
     /// Rejection-sampling budget per placement, 1..=[`MAX_SAMPLING_ATTEMPTS`] (default 10000).
     pub max_sampling_attempts: u32,

@@ -177,8 +177,9 @@ impl RobotModel {
     }
     /// A unit-coordinate command (each axis in -1..=1, the continuous policy's output) in the
     /// robot's units (m/s, rad/s), clipped to the command box; `None` for a robot without
-    /// continuous commands. The one place where a policy's command becomes a wheel command, so
-    /// the simulator and the Python `Policy` cannot disagree on it.
+    /// continuous commands. The simulator and the Python `Policy` both call this, so they
+    /// cannot disagree; the ONNX export writes the same clip and scale as graph nodes (where a
+    /// NaN stays NaN, while this maps it to 0).
     pub fn unit_command(&self, u: [f32; 2]) -> Option<(f64, f64)> {
         let [max_v, max_w] = self.command_box()?;
         Some((

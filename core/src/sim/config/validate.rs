@@ -519,10 +519,7 @@ impl EnvConfig {
                 d.is_finite() && d > 0.0 && d >= e.target_min_distance,
                 "episode.target_max_distance",
                 d,
-                format!(
-                    "must be > 0 m and >= episode.target_min_distance ({} m)",
-                    e.target_min_distance
-                ),
+                "must be > 0 m and >= episode.target_min_distance",
             )?;
         }
         ensure(
