@@ -561,11 +561,16 @@ fn ppo_lock_step(name: &'static str, extra: &[&str]) {
     assert!(windows > 0, "no metrics window measured the lag");
     let last = metrics.last().expect("metrics.jsonl is empty");
     assert_eq!(last["segments_dropped"].as_f64(), Some(0.0), "{last}");
-    // One update per 4-step rollout, every step received trained on once.
+    // One update per 4-step rollout: every full rollout received is trained on once. The stop
+    // can cut the last rollout short (fewer than 4 steps received after the last update), and
+    // no update takes a partial rollout.
     let received = s["learner_summary"][0]["received"].as_f64().unwrap();
     let updates = s["learner_summary"][0]["updates"].as_f64().unwrap();
     assert!(received >= 1200.0, "{s:#}");
-    assert_eq!(4.0 * updates, received, "{s:#}");
+    assert!(
+        4.0 * updates <= received && received < 4.0 * (updates + 1.0),
+        "{updates} updates of 4 steps for {received} received: {s:#}"
+    );
 }
 
 /// `launcher bench --synthetic`: each actor takes one real vector step, then re-sends it. The
