@@ -17,6 +17,7 @@ use iceoryx2::prelude::SemanticStringError;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::service_name::ServiceNameError;
+use iceoryx2::service::ServiceRemoveError;
 use thiserror::Error;
 
 pub use crate::auth::AuthError;
@@ -124,6 +125,53 @@ pub enum OpenError {
         #[source]
         source: EventOpenOrCreateError,
     },
+    /// The service was left half-created by a process that died while creating it, and its
+    /// remains could not be removed.
+    #[error("removing the half-created remains of service {service:?}")]
+    RemoveOrphan {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's failure.
+        #[source]
+        source: ServiceRemoveError,
+    },
+    /// The unfinished static config file of a half-created service could not be removed.
+    #[error("removing the unfinished static config {} of service {service:?}", path.display())]
+    RemoveOrphanFile {
+        /// Service name.
+        service: &'static str,
+        /// The file.
+        path: std::path::PathBuf,
+        /// The failure.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl OpenError {
+    /// Whether iceoryx2 gave up because the service stayed half-created for its whole
+    /// creation timeout.
+    pub fn hangs_in_creation(&self) -> bool {
+        use iceoryx2::service::builder::event::EventOpenError;
+        use iceoryx2::service::builder::publish_subscribe::{
+            PublishSubscribeCreateError, PublishSubscribeOpenError,
+        };
+        match self {
+            Self::PublishSubscribe { source, .. } => matches!(
+                source,
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::HangsInCreation
+                ) | PublishSubscribeOpenOrCreateError::PublishSubscribeCreateError(
+                    PublishSubscribeCreateError::HangsInCreation
+                )
+            ),
+            Self::Event { source, .. } => matches!(
+                source,
+                EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation)
+            ),
+            _ => false,
+        }
+    }
 }
 
 /// Creating a port (publisher, subscriber, notifier, listener) failed.

@@ -21,6 +21,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::service::service_hash::ServiceHash;
 
 /// Service names. They are relative: the run prefix (see [`crate::iox_config`]) isolates runs.
 pub mod names {
@@ -195,13 +196,20 @@ fn open_fixed<S: Service, T: core::fmt::Debug + ZeroCopySend>(
     name: &'static str,
     settings: PubSub,
 ) -> Result<publish_subscribe::PortFactory<S, T, ()>, OpenError> {
-    let builder = node
-        .service_builder(&service_name(name)?)
-        .publish_subscribe::<T>();
-    settings
-        .apply(limits, builder)
-        .open_or_create()
-        .map_err(pub_sub_err(name))
+    let service = service_name(name)?;
+    open_recovering(
+        node,
+        name,
+        &service,
+        MessagingPattern::PublishSubscribe,
+        || {
+            let builder = node.service_builder(&service).publish_subscribe::<T>();
+            settings
+                .apply(limits, builder)
+                .open_or_create()
+                .map_err(pub_sub_err(name))
+        },
+    )
 }
 
 /// Opens (or creates) a service of `[f32]` slices with a user header `H`.
@@ -211,14 +219,23 @@ fn open_f32_slices<S: Service, H: core::fmt::Debug + ZeroCopySend>(
     name: &'static str,
     settings: PubSub,
 ) -> Result<publish_subscribe::PortFactory<S, [f32], H>, OpenError> {
-    let builder = node
-        .service_builder(&service_name(name)?)
-        .publish_subscribe::<[f32]>()
-        .user_header::<H>();
-    settings
-        .apply(limits, builder)
-        .open_or_create()
-        .map_err(pub_sub_err(name))
+    let service = service_name(name)?;
+    open_recovering(
+        node,
+        name,
+        &service,
+        MessagingPattern::PublishSubscribe,
+        || {
+            let builder = node
+                .service_builder(&service)
+                .publish_subscribe::<[f32]>()
+                .user_header::<H>();
+            settings
+                .apply(limits, builder)
+                .open_or_create()
+                .map_err(pub_sub_err(name))
+        },
+    )
 }
 
 /// The event service paired with a publish-subscribe service.
@@ -229,16 +246,97 @@ fn open_event<S: Service>(
     max_notifiers: usize,
     max_listeners: usize,
 ) -> Result<EventService<S>, OpenError> {
-    node.service_builder(&service_name(name)?)
-        .event()
-        .max_notifiers(max_notifiers)
-        .max_listeners(max_listeners)
-        .max_nodes(limits.nodes())
-        .open_or_create()
-        .map_err(|source| OpenError::Event {
+    let service = service_name(name)?;
+    open_recovering(node, name, &service, MessagingPattern::Event, || {
+        node.service_builder(&service)
+            .event()
+            .max_notifiers(max_notifiers)
+            .max_listeners(max_listeners)
+            .max_nodes(limits.nodes())
+            .open_or_create()
+            .map_err(|source| OpenError::Event {
+                service: name,
+                source,
+            })
+    })
+}
+
+/// Runs `open` (an `open_or_create`); when the service stays "hanging in creation", recovers it.
+///
+/// iceoryx2 creates a service in steps: the static config file (first writable, then made
+/// read-only once written), then the dynamic config that lets others connect. A process killed
+/// between those steps leaves a service nobody can ever open or create again: every opener
+/// waits iceoryx2's creation timeout (1 s) and gets `HangsInCreation`, and so would every
+/// restarted actor of the run. (A test that kills actors tens of milliseconds after their start
+/// hit exactly this.) Such a service has no users: nobody can connect before the dynamic config
+/// exists. So after a second full timeout (a creator that is alive but descheduled has had two
+/// seconds for microseconds of work) the service counts as orphaned, is removed by force, and
+/// `open` runs once more. The recovery is reported on stderr, never silent.
+fn open_recovering<S: Service, T>(
+    node: &Node<S>,
+    name: &'static str,
+    service: &ServiceName,
+    pattern: MessagingPattern,
+    open: impl Fn() -> Result<T, OpenError>,
+) -> Result<T, OpenError> {
+    for _ in 0..2 {
+        match open() {
+            Err(e) if e.hangs_in_creation() => {}
+            done => return done,
+        }
+    }
+    // SAFETY: the service has hung in creation for two creation timeouts, so no process uses
+    // it: nobody can open it before its creator finishes, and that creator is gone (see above).
+    let removed = unsafe { node.force_remove_service(service, pattern) }.map_err(|source| {
+        OpenError::RemoveOrphan {
             service: name,
             source,
-        })
+        }
+    })?;
+    // iceoryx2 takes a static config that was never made read-only for one that does not
+    // exist, so it removes the finalized case only; the unfinalized file goes here.
+    let unfinalized = static_config_path(node, service, pattern);
+    let removed_file = match std::fs::remove_file(&unfinalized) {
+        Ok(()) => true,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
+        Err(source) => {
+            return Err(OpenError::RemoveOrphanFile {
+                service: name,
+                path: unfinalized,
+                source,
+            })
+        }
+    };
+    eprintln!(
+        "navfleet: warning: service {name:?} was left half-created by a process that died while \
+         creating it; {} and created it again",
+        match (removed, removed_file) {
+            (true, _) => "removed it by force".to_string(),
+            (false, true) => format!("removed its unfinished {}", unfinalized.display()),
+            (false, false) => "found nothing left to remove".to_string(),
+        }
+    );
+    open()
+}
+
+/// Where iceoryx2 keeps the static config file of `service` for `node`'s run: the root's
+/// service directory, the run prefix, the hash of the pattern and name, and the suffix.
+fn static_config_path<S: Service>(
+    node: &Node<S>,
+    service: &ServiceName,
+    pattern: MessagingPattern,
+) -> std::path::PathBuf {
+    let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+    let global = &node.config().global;
+    let hash = ServiceHash::new::<S::ServiceNameHasher>(service, pattern);
+    std::path::PathBuf::from(text(global.root_path().as_bytes()))
+        .join(text(global.service.directory.as_bytes()))
+        .join(format!(
+            "{}{}{}",
+            text(global.prefix.as_bytes()),
+            hash.as_str(),
+            text(global.service.static_config_storage_suffix.as_bytes())
+        ))
 }
 
 /// Opens (or creates) the transitions service.
@@ -368,4 +466,71 @@ pub fn open_acks<S: Service>(node: &Node<S>, limits: &Limits) -> Result<AcksServ
 /// Opens (or creates) the pace service.
 pub fn open_pace<S: Service>(node: &Node<S>, limits: &Limits) -> Result<PaceService<S>, OpenError> {
     open_fixed::<S, Pace>(node, limits, names::PACE, PubSub::learner_broadcast(limits))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::payload::RunInfo;
+    use std::os::unix::fs::PermissionsExt;
+
+    /// The static-config files of `prefix`'s services (under the per-user root).
+    fn static_configs(prefix: &str) -> Vec<(std::path::PathBuf, Vec<u8>, u32)> {
+        crate::leftover_files(prefix)
+            .into_iter()
+            .filter(|p| p.extension().is_some_and(|e| e == "service"))
+            .map(|p| {
+                let bytes = std::fs::read(&p).unwrap();
+                let mode = std::fs::metadata(&p).unwrap().permissions().mode() & 0o777;
+                (p, bytes, mode)
+            })
+            .collect()
+    }
+
+    /// A process killed while it creates a service leaves its static config behind: written
+    /// but never finalized (the file keeps its first, writable mode), or finalized with no
+    /// dynamic config beside it. No process can open such a service, ever. Both states are
+    /// rebuilt here from a real service's file, and the opener must recover the service.
+    #[test]
+    fn a_service_left_half_created_by_a_dead_creator_is_recreated() {
+        let limits = Limits::default();
+        for unfinalized in [false, true] {
+            let prefix = format!("nft_orphan{}_{}_", std::process::id(), unfinalized as u8);
+            let node = crate::create_node::<crate::Ipc>(&prefix, "creator").unwrap();
+            let service = open_run_info(&node, &limits).unwrap();
+            let saved = static_configs(&prefix);
+            assert_eq!(saved.len(), 1, "{saved:?}");
+            let name = service_name(names::RUN_INFO).unwrap();
+            let computed = static_config_path(&node, &name, MessagingPattern::PublishSubscribe);
+            drop(service);
+            drop(node);
+            assert_eq!(
+                crate::leftover_files(&prefix),
+                Vec::<std::path::PathBuf>::new()
+            );
+            let (path, bytes, mode) = &saved[0];
+            assert_eq!(path, &computed);
+            std::fs::write(path, bytes).unwrap();
+            let left = if unfinalized { 0o600 } else { *mode };
+            std::fs::set_permissions(path, std::fs::Permissions::from_mode(left)).unwrap();
+
+            let node = crate::create_node::<crate::Ipc>(&prefix, "next").unwrap();
+            let service = open_run_info(&node, &limits)
+                .unwrap_or_else(|e| panic!("unfinalized {unfinalized}: {e:?}"));
+            let publisher = service.publisher_builder().create().unwrap();
+            let subscriber = service.subscriber_builder().create().unwrap();
+            let info = RunInfo {
+                obs_dim: 11,
+                ..Default::default()
+            };
+            publisher.send_copy(info).unwrap();
+            let got = subscriber.receive().unwrap().expect("the announcement");
+            assert_eq!(got.obs_dim, 11);
+            drop((got, subscriber, publisher, service, node));
+            assert_eq!(
+                crate::leftover_files(&prefix),
+                Vec::<std::path::PathBuf>::new()
+            );
+        }
+    }
 }
