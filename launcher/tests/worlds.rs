@@ -148,21 +148,19 @@ fn eval_scenarios_scores_the_policy_and_the_baseline_on_the_same_tasks() {
         .build_layout(cfg.env.obs_dim(), cfg.env.num_actions() as usize)
         .unwrap();
     write_run(d.path(), &cfg, &random_flat(&layout, 3), true);
-    let stdout = ok(&launcher(
-        d.path(),
-        &[
+    // `launcher eval` of this run's checkpoint on the generated set, with `extra` arguments.
+    let eval = |extra: &[&str]| {
+        let mut args = vec![
             "eval",
             "--checkpoint",
             ".",
             "--scenarios",
             "set/scenarios.toml",
-            "--repeats",
-            "2",
-            "--out",
-            "out",
-        ],
-        T,
-    ));
+        ];
+        args.extend_from_slice(extra);
+        launcher(d.path(), &args, T)
+    };
+    let stdout = ok(&eval(&["--repeats", "2", "--out", "out"]));
     let lines: Vec<serde_json::Value> =
         std::fs::read_to_string(d.path().join("out/scenarios-scenarios.jsonl"))
             .unwrap()
@@ -203,23 +201,14 @@ fn eval_scenarios_scores_the_policy_and_the_baseline_on_the_same_tasks() {
     eprintln!("{stdout}");
     // With a look-ahead, the same policy also drives as the local planner of the baseline's
     // path: a third agent over the same tasks and repeats, the look-ahead in the report.
-    let stdout = ok(&launcher(
-        d.path(),
-        &[
-            "eval",
-            "--checkpoint",
-            ".",
-            "--scenarios",
-            "set/scenarios.toml",
-            "--repeats",
-            "2",
-            "--guide-lookahead",
-            "0.8",
-            "--out",
-            "guided",
-        ],
-        T,
-    ));
+    let stdout = ok(&eval(&[
+        "--repeats",
+        "2",
+        "--guide-lookahead",
+        "0.8",
+        "--out",
+        "guided",
+    ]));
     let guided: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(d.path().join("guided/scenarios-scenarios.json")).unwrap(),
     )
@@ -241,18 +230,7 @@ fn eval_scenarios_scores_the_policy_and_the_baseline_on_the_same_tasks() {
     );
     for bad in ["0", "-1", "11", "nan"] {
         let arg = format!("--guide-lookahead={bad}");
-        let o = launcher(
-            d.path(),
-            &[
-                "eval",
-                "--checkpoint",
-                ".",
-                "--scenarios",
-                "set/scenarios.toml",
-                &arg,
-            ],
-            T,
-        );
+        let o = eval(&[&arg]);
         assert_ne!(o.status.code(), Some(0), "--guide-lookahead {bad}");
         let e = fails(&o);
         assert!(e.contains("--guide-lookahead"), "{bad}: {e}");

@@ -447,12 +447,6 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
     if a.repeats == 0 || a.repeats > 10_000 {
         bail!("--repeats {}: must be 1..=10000", a.repeats);
     }
-    if let Some(m) = a.guide_lookahead {
-        let max = scenario::MAX_GUIDE_LOOKAHEAD_M;
-        if !(m.is_finite() && m > 0.0 && m <= max) {
-            bail!("--guide-lookahead {m}: must be in (0, {max}] m");
-        }
-    }
     let ck = load_checkpoint(&a.checkpoint, a.config.as_deref())?;
     let policy = Policy::from_flat(&ck.layout, &ck.flat)
         .with_context(|| format!("building the policy from {}", ck.dir.display()))?;
@@ -472,6 +466,11 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
                 t.index
             );
         }
+        // One rule for the look-ahead, core's (it depends on the task's goal radius).
+        if let Some(m) = a.guide_lookahead {
+            scenario::check_lookahead(m, t.task.goal_radius)
+                .with_context(|| format!("--guide-lookahead, task {}", t.index))?;
+        }
         for r in 0..a.repeats {
             let s = navfleet_core::seed::derive_seed(seed, (t.index as u64) << 20 | u64::from(r));
             // The policy, unguided or as the local planner of the baseline's path.
@@ -487,8 +486,7 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
                 };
                 let ep = match guide {
                     None => scenario::run(t, "policy", r, s, &mut act)?,
-                    Some(m) => scenario::run_guided(t, "policy_guided", r, s, m, &mut act)
-                        .with_context(|| format!("--guide-lookahead, task {}", t.index))?,
+                    Some(m) => scenario::run_guided(t, "policy_guided", r, s, m, &mut act)?,
                 };
                 match err {
                     Some(e) => {

@@ -288,11 +288,23 @@ impl Env {
         let dmax = self.cfg.episode.target_max_distance.map(f64::from);
         let [x0, y0, x1, y1] = self.world.bounds();
         for _ in 0..attempts {
+            // Each branch yields a candidate already at an allowed distance from the robot.
             let (x, y) = match dmax {
-                None => self.world.sample_in_boundary(&mut self.rng, c),
+                None => {
+                    let (x, y) = self.world.sample_in_boundary(&mut self.rng, c);
+                    if (x - self.pose.x).hypot(y - self.pose.y) < dmin {
+                        continue;
+                    }
+                    (x, y)
+                }
                 Some(dmax) => {
-                    // Uniform over the annulus: r^2 uniform between dmin^2 and dmax^2.
-                    let r = self.rng.uniform(dmin * dmin, dmax * dmax).sqrt();
+                    // Uniform over the annulus: r^2 uniform between dmin^2 and dmax^2 (the
+                    // clamp only absorbs the square root's rounding).
+                    let r = self
+                        .rng
+                        .uniform(dmin * dmin, dmax * dmax)
+                        .sqrt()
+                        .clamp(dmin, dmax);
                     let a = self
                         .rng
                         .uniform(-std::f64::consts::PI, std::f64::consts::PI);
@@ -305,7 +317,7 @@ impl Env {
                     (x, y)
                 }
             };
-            if (x - self.pose.x).hypot(y - self.pose.y) >= dmin && self.world.is_clear(x, y, c) {
+            if self.world.is_clear(x, y, c) {
                 self.target = [x, y];
                 return Ok(());
             }

@@ -612,6 +612,20 @@ mod tests {
 
     const ROOM: &str = "[world]\nboundary = { kind = \"rect\", width = 6.0, height = 4.0 }\nobstacles = [ { x = 0.0, y = -0.5, shape = { kind = \"rect\", half_width = 0.1, half_height = 1.5 } } ]\n";
 
+    /// One task from the left of [`ROOM`]'s wall to its right.
+    const ACROSS: &str =
+        "[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n";
+
+    /// Writes [`ROOM`] and the scenario file `tasks` into a fresh directory and loads it over
+    /// `base`; returns the directory (for the test to remove) and the tasks.
+    fn room_tasks(tag: &str, tasks: &str, base: &EnvConfig) -> (PathBuf, Vec<Loaded>) {
+        let d = tmp(tag);
+        std::fs::write(d.join("room.toml"), ROOM).unwrap();
+        std::fs::write(d.join("s.toml"), tasks).unwrap();
+        let loaded = load(&d.join("s.toml"), base).unwrap();
+        (d, loaded)
+    }
+
     #[test]
     fn wilson_intervals_are_the_textbook_ones() {
         let r = wilson(8, 10);
@@ -650,15 +664,12 @@ mod tests {
 
     #[test]
     fn the_baseline_reaches_around_a_wall_and_the_scores_add_up() {
-        let d = tmp("pursuit");
-        std::fs::write(d.join("room.toml"), ROOM).unwrap();
-        std::fs::write(
-            d.join("s.toml"),
-            "[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n\n\
-             [[task]]\nname = \"short\"\nworld = \"room.toml\"\nstart = [-2.0, 1.0, 90.0]\ngoal = [-2.0, -1.0]\ntime_limit_s = 1.0\n",
-        )
-        .unwrap();
-        let tasks = load(&d.join("s.toml"), &EnvConfig::default()).unwrap();
+        let short = "[[task]]\nname = \"short\"\nworld = \"room.toml\"\nstart = [-2.0, 1.0, 90.0]\ngoal = [-2.0, -1.0]\ntime_limit_s = 1.0\n";
+        let (d, tasks) = room_tasks(
+            "pursuit",
+            &format!("{ACROSS}\n{short}"),
+            &EnvConfig::default(),
+        );
         assert_eq!(tasks.len(), 2);
         // Around the wall's top: longer than the straight 4 m.
         assert!(
@@ -724,14 +735,7 @@ mod tests {
     /// the goal, and the path it drove is scored against the task's shortest path as before.
     #[test]
     fn a_guided_controller_reaches_the_goal_round_the_wall_it_hits_unguided() {
-        let d = tmp("guided");
-        std::fs::write(d.join("room.toml"), ROOM).unwrap();
-        std::fs::write(
-            d.join("s.toml"),
-            "[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n",
-        )
-        .unwrap();
-        let tasks = load(&d.join("s.toml"), &EnvConfig::default()).unwrap();
+        let (d, tasks) = room_tasks("guided", ACROSS, &EnvConfig::default());
         let plain = run(&tasks[0], "policy", 0, 1, &mut head_at_target).unwrap();
         assert_eq!(plain.outcome, Outcome::Collided, "{plain:?}");
         let mut targets = Vec::new();
@@ -768,16 +772,9 @@ mod tests {
 
     #[test]
     fn the_baseline_drives_a_differential_drive_robot_around_the_wall_too() {
-        let d = tmp("diff");
-        std::fs::write(d.join("room.toml"), ROOM).unwrap();
-        std::fs::write(
-            d.join("s.toml"),
-            "[[task]]\nworld = \"room.toml\"\nstart = [-2.0, 0.0, 0.0]\ngoal = [2.0, 0.0]\n",
-        )
-        .unwrap();
         let mut base = EnvConfig::default();
         base.robot.model = toml::from_str("kind = \"diff_drive\"").unwrap();
-        let tasks = load(&d.join("s.toml"), &base).unwrap();
+        let (d, tasks) = room_tasks("diff", ACROSS, &base);
         let path = tasks[0].pursuit.clone();
         let e = run(&tasks[0], "pure_pursuit", 0, 1, &mut |e| {
             pure_pursuit(e, &path).into()
