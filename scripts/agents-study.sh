@@ -19,9 +19,9 @@
 #!               paper's reward and with a ten times larger collision penalty, 3 seeds, 120 s,
 #!               evaluated over 100 targets.
 #!   generated   40 generated cluttered worlds to train on, 20 held-out ones (another seed) to
-#!               evaluate with `launcher eval --scenarios`, LiDAR B5, DQN on uniform targets and
-#!               on short trips, 3 seeds, 180 s; each also evaluated as the local planner of the
-#!               baseline's A* path (waypoints GUIDE m ahead, default 1.0).
+#!               evaluate with `launcher eval --scenarios`, LiDAR B5, DQN on uniform targets, on
+#!               short trips and guided along A* paths, 3 seeds, 180 s; each also evaluated as the
+#!               local planner of the baseline's A* path (waypoints GUIDE m ahead, default 1.0).
 #!
 #! Usage: scripts/agents-study.sh OUT [PART...]
 #!   SEEDS=2 scripts/agents-study.sh /tmp/agents dynamic   # fewer seeds, one part
@@ -122,8 +122,12 @@ for part in "${parts[@]}"; do
         # planner's job when it follows waypoints about a metre ahead, for the whole 180 s: the
         # criterion is met on short trips within seconds, long before the policy can drive a
         # whole task.
+        # dqn-guided: trained as that local planner (env.episode.guide_lookahead: its target is
+        # the waypoint 1 m along the A* path to each uniform target), its periodic evaluation
+        # guided the same way.
         g="$(agents "dqn{env=configs/lidar/B5.toml}" \
-            "dqn-local{env=configs/lidar/B5.toml;env.episode.target_min_distance=0.5;env.episode.target_max_distance=1.5;run.target_success=0.0}")" || continue
+            "dqn-local{env=configs/lidar/B5.toml;env.episode.target_min_distance=0.5;env.episode.target_max_distance=1.5;run.target_success=0.0}" \
+            "dqn-guided{env=configs/lidar/B5.toml;env.episode.guide_lookahead=1.0}")" || continue
         sweep generated --seeds "${SEEDS:-3}" --env "$frag" \
             --set run.target_success=0.95 --set run.target_episode_len=0 --set run.max_seconds=180 \
             --grid "$g"

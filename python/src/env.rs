@@ -150,7 +150,7 @@ impl Env {
     }
 
     /// Counters over the env's lifetime (episodes, steps, targets_reached, collisions,
-    /// nan_resets, sampling_failures).
+    /// nan_resets, sampling_failures, unguided_targets).
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         stats_dict(py, self.inner.stats())
     }
@@ -178,6 +178,7 @@ fn stats_dict(py: Python<'_>, s: sim::EnvStats) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("collisions", s.collisions)?;
     d.set_item("nan_resets", s.nan_resets)?;
     d.set_item("sampling_failures", s.sampling_failures)?;
+    d.set_item("unguided_targets", s.unguided_targets)?;
     Ok(d)
 }
 

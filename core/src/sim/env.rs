@@ -7,6 +7,7 @@ use super::config::{
     ProgressAcrossTargets, RewardConfig, RobotModel, StartConfig, TimeLimit,
 };
 use super::error::SimError;
+use super::guide::Guide;
 use super::lidar::Lidar;
 use super::reward::{reward_000_terms, reward_001_terms, RewardInput, RewardTerms};
 use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
@@ -48,6 +49,8 @@ pub struct EnvStats {
     /// Starts or targets that exhausted the sampling budget (a best-effort pose was used), plus
     /// random obstacles or movers left out for lack of space.
     pub sampling_failures: u64,
+    /// Targets with `episode.guide_lookahead` that had no planned path (steered at directly).
+    pub unguided_targets: u64,
 }
 
 /// What a policy tells an env to do: a discrete action, or a continuous command of the
@@ -97,6 +100,11 @@ pub struct Env {
     lidar: Lidar,
     pose: RobotPose,
     target: [f64; 2],
+    /// What the policy steers at: the target, or with `episode.guide_lookahead` the waypoint
+    /// along the planned path to it (updated whenever the robot or the target moves).
+    aim: [f64; 2],
+    /// The planner behind `aim` (`episode.guide_lookahead`).
+    guide: Option<Guide>,
     obs: Vec<f32>,
     readings: Vec<f32>,
     readings_prev: Vec<f32>,
@@ -147,6 +155,11 @@ impl Env {
                 theta: 0.0,
             },
             target: [0.0, 0.0],
+            aim: [0.0, 0.0],
+            guide: cfg
+                .episode
+                .guide_lookahead
+                .map(|m| Guide::new(f64::from(m), f64::from(cfg.robot.radius))),
             obs: vec![0.0; cfg.obs_dim()],
             readings: Vec::new(),
             readings_prev: Vec::new(),
@@ -214,6 +227,13 @@ impl Env {
                 break;
             }
         }
+        if let Some(g) = &mut self.guide {
+            // A world laid out the same in every episode keeps its planning grids.
+            let fixed = self.world.fixed_layout();
+            let member = self.set.as_ref().map_or(0, |(_, k)| *k);
+            g.begin_episode(&self.world, fixed.then_some(member));
+        }
+        self.replan();
         self.steps = 0;
         self.vel = (0.0, 0.0);
         self.cmd = (0.0, 0.0);
@@ -223,9 +243,28 @@ impl Env {
         self.lidar.scan(&self.world, &self.pose);
         self.lidar.readings(self.readings_kind, &mut self.readings);
         self.readings_prev.clone_from(&self.readings);
-        self.d_prev = self.goal_distance();
+        self.d_prev = self.aim_distance();
         self.write_obs(true);
         result
+    }
+
+    /// Plans the guide's path to the current target (counted when there is none) and moves
+    /// the aim; without a guide the aim is the target.
+    fn replan(&mut self) {
+        if let Some(g) = &mut self.guide {
+            if !g.plan([self.pose.x, self.pose.y], self.target) {
+                self.stats.unguided_targets += 1;
+            }
+        }
+        self.update_aim();
+    }
+
+    /// The aim for the robot's current pose.
+    fn update_aim(&mut self) {
+        self.aim = match &self.guide {
+            Some(g) => g.aim([self.pose.x, self.pose.y], self.target),
+            None => self.target,
+        };
     }
 
     fn place_robot(&mut self, attempts: u32) -> Result<(), SimError> {
@@ -338,6 +377,12 @@ impl Env {
         (self.target[0] - self.pose.x).hypot(self.target[1] - self.pose.y)
     }
 
+    /// Distance to the aim: what the progress reward and the observation's goal part measure
+    /// (the target's own distance without a guide).
+    fn aim_distance(&self) -> f64 {
+        (self.aim[0] - self.pose.x).hypot(self.aim[1] - self.pose.y)
+    }
+
     /// Writes the observation from the current scan, pose and target. `restart_history` (a
     /// reset, a teleport) makes every earlier reading the current one; otherwise the ring holds
     /// what [`Self::push_history`] kept.
@@ -351,7 +396,7 @@ impl Env {
             }
             self.ring_head = 0;
         }
-        let (dx, dy) = (self.target[0] - self.pose.x, self.target[1] - self.pose.y);
+        let (dx, dy) = (self.aim[0] - self.pose.x, self.aim[1] - self.pose.y);
         match self.cfg.observation.goal {
             GoalEncoding::DistanceHeading => {
                 self.obs[m] = dx.hypot(dy) as f32;
@@ -619,8 +664,11 @@ impl Env {
         self.lidar.scan(&self.world, &self.pose);
         std::mem::swap(&mut self.readings, &mut self.readings_prev);
         self.lidar.readings(self.readings_kind, &mut self.readings);
-        let d_now = self.goal_distance();
-        let mut reached = !collided && d_now <= self.cfg.episode.reach_distance as f64;
+        // Progress is measured to the aim the step was taken towards (the target without a
+        // guide); only the target itself is reached.
+        let d_now = self.aim_distance();
+        let mut reached =
+            !collided && self.goal_distance() <= self.cfg.episode.reach_distance as f64;
         let inp = RewardInput {
             d_goal_prev: self.d_prev,
             d_goal_now: d_now,
@@ -679,13 +727,18 @@ impl Env {
             // R_d's previous distance: the new target's (`reset`) or the old one's at the reach
             // (`carry`, so the next step pays back the new target's distance). A new episode
             // always restarts it (`reset()`).
+            self.replan();
             self.d_prev = match self.cfg.reward {
                 RewardConfig::Paper001 {
                     progress_across_targets: ProgressAcrossTargets::Carry,
                     ..
-                } => d_now,
-                _ => self.goal_distance(),
+                } if self.guide.is_none() => d_now,
+                _ => self.aim_distance(),
             };
+        } else if self.guide.is_some() {
+            // The aim moves on along the path: the next step's progress is measured to it.
+            self.update_aim();
+            self.d_prev = self.aim_distance();
         } else {
             self.d_prev = d_now;
         }
@@ -839,15 +892,24 @@ impl Env {
         self.lidar.scan(&self.world, &self.pose);
         self.lidar.readings(self.readings_kind, &mut self.readings);
         self.readings_prev.clone_from(&self.readings);
-        self.d_prev = self.goal_distance();
+        self.update_aim();
+        self.d_prev = self.aim_distance();
         self.write_obs(true);
     }
 
-    /// Sets the target (scripted tests, evaluation replays); recomputes the observation.
+    /// Sets the target (scripted tests, evaluation replays); with a guide, plans the path to it
+    /// from where the robot is; recomputes the observation.
     pub fn set_target(&mut self, target: [f64; 2]) {
         self.target = target;
-        self.d_prev = self.goal_distance();
+        self.replan();
+        self.d_prev = self.aim_distance();
         self.write_obs(false);
+    }
+
+    /// What the policy steers at now: [`Self::target`], or with `episode.guide_lookahead` the
+    /// waypoint along the planned path to it.
+    pub fn aim(&self) -> [f64; 2] {
+        self.aim
     }
 }
 

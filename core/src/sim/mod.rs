@@ -60,6 +60,7 @@ pub mod env;
 pub mod error;
 pub mod eval;
 pub mod generate;
+pub mod guide;
 pub(crate) mod lidar;
 pub mod map;
 pub mod plan;

@@ -181,6 +181,9 @@ pub fn load(file: &Path, base: &EnvConfig) -> Result<Vec<Loaded>, ScenarioError>
         // A task has its own goal: the training's short-trip rule would only constrain the
         // throwaway first target `Env::new` draws, and could fail to place it.
         env.episode.target_max_distance = None;
+        // A task's unguided agent is mapless; its guided one is `run_guided`'s (along the
+        // baseline's path), so a policy trained with a guide is scored both ways.
+        env.episode.guide_lookahead = None;
         let e = Env::new(&env, 0).map_err(|e| bad("start", e.to_string()))?;
         let radius = env.robot.radius as f64;
         let goal = [task.goal[0] as f64, task.goal[1] as f64];
@@ -319,9 +322,9 @@ pub fn check_lookahead(lookahead_m: f64, goal_radius: f32) -> Result<(), SimErro
     .into())
 }
 
-/// The longest waypoint look-ahead `run_guided` takes, m: beyond it the waypoint cuts corners
-/// through whatever stands inside them and the guidance stops being a path.
-pub const MAX_GUIDE_LOOKAHEAD_M: f64 = 10.0;
+use super::guide::waypoint;
+/// The longest waypoint look-ahead `run_guided` takes, m (the training guide's).
+pub use super::guide::MAX_GUIDE_LOOKAHEAD_M;
 
 fn run_with(
     t: &Loaded,
@@ -355,7 +358,7 @@ fn run_with(
     for step in 1..=steps {
         let before = env.robot_pose();
         if let Some(ahead) = guide {
-            env.set_target(lookahead(&t.pursuit.points, [before.x, before.y], ahead));
+            env.set_target(waypoint(&t.pursuit.points, [before.x, before.y], ahead));
         }
         let action = controller(&env);
         let info = env.act(action)?;
@@ -392,7 +395,7 @@ pub fn pure_pursuit(env: &Env, path: &GridPath) -> u32 {
     let cfg = env.config();
     let room = clearance(env.world(), p.x, p.y, LOOKAHEAD_M) - cfg.robot.radius as f64;
     let ahead = (LOOKAHEAD_ROOM_FACTOR * room).clamp(MIN_LOOKAHEAD_M, LOOKAHEAD_M);
-    let target = lookahead(&path.points, [p.x, p.y], ahead);
+    let target = waypoint(&path.points, [p.x, p.y], ahead);
     let dt = cfg.robot.action_dt as f64;
     match &cfg.robot.model {
         // The turn rate after whose action the robot heads most directly at the look-ahead
@@ -474,49 +477,6 @@ const MIN_LOOKAHEAD_M: f64 = 0.1;
 /// The look-ahead per metre of clearance beyond the robot's radius: a corner is cut by about
 /// 0.3 times the look-ahead, so this keeps the cut inside the room there is.
 const LOOKAHEAD_ROOM_FACTOR: f64 = 2.5;
-
-/// The point `ahead` metres along the polyline `pts` beyond the point of it nearest to `p`
-/// (the last point if the path ends sooner).
-fn lookahead(pts: &[[f64; 2]], p: [f64; 2], ahead: f64) -> [f64; 2] {
-    let mut best = (f64::INFINITY, 0usize, 0.0f64);
-    for (k, w) in pts.windows(2).enumerate() {
-        let (ex, ey) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
-        let len2 = ex * ex + ey * ey;
-        let s = if len2 > 0.0 {
-            (((p[0] - w[0][0]) * ex + (p[1] - w[0][1]) * ey) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let d = (w[0][0] + s * ex - p[0]).hypot(w[0][1] + s * ey - p[1]);
-        if d < best.0 {
-            best = (d, k, s);
-        }
-    }
-    let (_, mut k, s) = best;
-    let Some(w) = pts.get(k..k + 2) else {
-        return pts[pts.len() - 1];
-    };
-    let mut from = [
-        w[0][0] + s * (w[1][0] - w[0][0]),
-        w[0][1] + s * (w[1][1] - w[0][1]),
-    ];
-    let mut left = ahead;
-    while k + 1 < pts.len() {
-        let to = pts[k + 1];
-        let seg = (to[0] - from[0]).hypot(to[1] - from[1]);
-        if seg >= left && seg > 0.0 {
-            let f = left / seg;
-            return [
-                from[0] + f * (to[0] - from[0]),
-                from[1] + f * (to[1] - from[1]),
-            ];
-        }
-        left -= seg;
-        from = to;
-        k += 1;
-    }
-    pts[pts.len() - 1]
-}
 
 /// A rate with its Wilson 95% interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -735,7 +695,11 @@ mod tests {
     /// the goal, and the path it drove is scored against the task's shortest path as before.
     #[test]
     fn a_guided_controller_reaches_the_goal_round_the_wall_it_hits_unguided() {
-        let (d, tasks) = room_tasks("guided", ACROSS, &EnvConfig::default());
+        // Trained with a guide of its own or not, a task's unguided agent is mapless.
+        let mut base = EnvConfig::default();
+        base.episode.guide_lookahead = Some(0.5);
+        let (d, tasks) = room_tasks("guided", ACROSS, &base);
+        assert_eq!(tasks[0].env.episode.guide_lookahead, None);
         let plain = run(&tasks[0], "policy", 0, 1, &mut head_at_target).unwrap();
         assert_eq!(plain.outcome, Outcome::Collided, "{plain:?}");
         let mut targets = Vec::new();

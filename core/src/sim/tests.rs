@@ -1650,3 +1650,109 @@ fn unit_commands_are_the_box_scaled_and_clipped() {
     assert!(v.step_units(&[[0.0; 2]]).is_err());
     v.step_units(&[[0.5, 0.0], [1.5, -0.5]]).expect("units");
 }
+
+/// A 6 x 4 m room split by a wall from the bottom to 1 m below the top, the robot at (-2, 0)
+/// facing the goal (2, 0) straight through the wall; `guide` m of guidance if given.
+fn walled_room(guide: Option<f32>) -> EnvConfig {
+    let mut cfg = EnvConfig::from_toml_str(
+        "[world]\nboundary = { kind = \"rect\", width = 6.0, height = 4.0 }\n\
+         obstacles = [ { x = 0.0, y = -0.5, shape = { kind = \"rect\", half_width = 0.1, half_height = 1.5 } } ]\n\
+         [robot]\nstart = { kind = \"fixed\", x = -2.0, y = 0.0, heading_deg = 0.0 }\n",
+    )
+    .unwrap();
+    cfg.episode.max_steps = 2000;
+    cfg.episode.guide_lookahead = guide;
+    cfg
+}
+
+/// The unicycle action that turns the robot most directly at `p`: a controller that sees no
+/// obstacle at all.
+fn head_at(env: &Env, p: [f64; 2]) -> u32 {
+    let r = env.robot_pose();
+    let RobotModel::Unicycle { angular_speeds, .. } = &env.config().robot.model else {
+        unreachable!("the default unicycle")
+    };
+    let want = super::robot::wrap_angle((p[1] - r.y).atan2(p[0] - r.x) - r.theta);
+    let dt = env.config().robot.action_dt as f64;
+    (0..angular_speeds.len())
+        .min_by(|&a, &b| {
+            let err = |i: usize| (want - angular_speeds[i] as f64 * dt).abs();
+            err(a).total_cmp(&err(b))
+        })
+        .unwrap() as u32
+}
+
+/// With a guide, the policy's target is a waypoint along the planned path: a controller that
+/// only heads at what it observes gets round the wall it drives into without one. The
+/// observation's goal part and the progress reward measure the waypoint; only the target
+/// itself is reached.
+#[test]
+fn a_guided_env_leads_round_the_wall_that_an_unguided_one_drives_into() {
+    let goal = [2.0, 0.0];
+    let drive = |cfg: &EnvConfig| {
+        let mut env = Env::new(cfg, 3).unwrap();
+        env.set_target(goal);
+        let (mut aims, mut progress, mut last) = (Vec::new(), Vec::new(), None);
+        for _ in 0..cfg.episode.max_steps {
+            let aim = env.aim();
+            aims.push(aim);
+            let before = (aim[0] - env.robot_pose().x).hypot(aim[1] - env.robot_pose().y);
+            // The observation's goal part (distance, bearing) is the aim's.
+            let m = cfg.lidar.obs_len();
+            assert!((f64::from(env.observation()[m]) - before).abs() < 1e-4);
+            let info = env.step(head_at(&env, aim)).unwrap();
+            let after = (aim[0] - env.robot_pose().x).hypot(aim[1] - env.robot_pose().y);
+            progress.push((before - after, env.last_reward_terms()));
+            if info.reached || info.collided {
+                last = Some(info);
+                break;
+            }
+        }
+        (
+            env,
+            aims,
+            progress,
+            last.expect("the episode ends within 2000 steps"),
+        )
+    };
+    let (_, aims, _, plain) = drive(&walled_room(None));
+    assert!(plain.collided, "unguided: {plain:?}");
+    assert!(aims.iter().all(|&a| a == goal));
+
+    let (env, aims, progress, guided) = drive(&walled_room(Some(0.5)));
+    assert!(guided.reached && !guided.collided, "guided: {guided:?}");
+    let p = env.robot_pose();
+    assert!((p.x - goal[0]).hypot(p.y - goal[1]) <= 0.2);
+    assert_eq!(env.stats().targets_reached, 1);
+    assert_eq!(env.stats().unguided_targets, 0);
+    // The first aim is 0.5 m along the path (less in a straight line where it bends), the
+    // last the goal; the path goes over the wall's top end (y = 1).
+    let d0 = (aims[0][0] + 2.0).hypot(aims[0][1]);
+    assert!((0.3..=0.501).contains(&d0), "{:?} at {d0} m", aims[0]);
+    assert_eq!(*aims.last().unwrap(), goal);
+    assert!(aims.iter().any(|a| a[1] > 1.0), "over the wall's end");
+    // Each step's progress term pays for approaching the aim it was taken towards.
+    let RewardConfig::Paper001 { progress_gain, .. } = EnvConfig::default().reward else {
+        unreachable!()
+    };
+    for (k, (closer, terms)) in progress.iter().enumerate() {
+        let want = f64::from(progress_gain) * closer;
+        assert!(
+            (terms.progress - want).abs() < 1e-9,
+            "step {k}: {terms:?} vs {want}"
+        );
+    }
+}
+
+/// A look-ahead within the reach distance, past the largest, or not finite, is refused by name.
+#[test]
+fn a_bad_guide_lookahead_is_refused_by_name() {
+    for bad in [0.2f32, 0.1, -1.0, 10.5, f32::NAN, f32::INFINITY] {
+        let e = walled_room(Some(bad)).validate().unwrap_err().to_string();
+        assert!(
+            e.contains("episode.guide_lookahead") && e.contains("reach_distance"),
+            "{bad}: {e}"
+        );
+    }
+    walled_room(Some(10.0)).validate().expect("10 m is allowed");
+}

@@ -194,6 +194,7 @@ impl VecEnv {
                 collisions: a.collisions + s.collisions,
                 nan_resets: a.nan_resets + s.nan_resets,
                 sampling_failures: a.sampling_failures + s.sampling_failures,
+                unguided_targets: a.unguided_targets + s.unguided_targets,
             })
     }
 }

@@ -312,6 +312,16 @@ impl World {
         self.cfg.movers.count() > 0
     }
 
+    /// Whether every episode lays this world out the same: no random obstacles, no movers.
+    pub(crate) fn fixed_layout(&self) -> bool {
+        !self.has_movers()
+            && self
+                .cfg
+                .random_obstacles
+                .as_ref()
+                .is_none_or(|g| g.count == 0)
+    }
+
     /// Updates the broad phase / query BVH after insertions without advancing time
     /// (`CollisionPipeline::step`, the note's verified way; never a `dt = 0` physics step).
     fn refresh(&mut self) {

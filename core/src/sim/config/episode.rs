@@ -55,6 +55,14 @@ pub struct EpisodeConfig {
     /// `launcher eval --world` draws its targets by the same rule; scenario tasks have their
     /// own goals and ignore it.
     pub target_max_distance: Option<f32>,
+    /// Guidance along a planned path, m (default: none). With it, the target the policy sees
+    /// (the observation's goal part) and is paid for approaching is the waypoint this far along
+    /// the shortest footprint-feasible path (A* on a 5 cm grid of the world) from the robot to
+    /// the target, moved on at every step; only the target itself counts as reached. This trains
+    /// the local planner of a map-aware stack, the job `launcher eval --guide-lookahead` scores
+    /// (see `sim::guide`). Longer than `reach_distance`, at most 10 m. Scenario tasks ignore it:
+    /// their guided agent is `launcher eval --guide-lookahead`'s.
+    pub guide_lookahead: Option<f32>,
     /// Rejection-sampling budget per placement, 1..=[`MAX_SAMPLING_ATTEMPTS`] (default 10000).
     pub max_sampling_attempts: u32,
     /// What reaching `max_steps` is (default `truncate`).
@@ -70,6 +78,7 @@ impl Default for EpisodeConfig {
             target_clearance: 0.3,
             target_min_distance: 1.0,
             target_max_distance: None,
+            guide_lookahead: None,
             max_sampling_attempts: 10_000,
             time_limit: TimeLimit::Truncate,
         }

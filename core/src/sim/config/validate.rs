@@ -522,6 +522,15 @@ impl EnvConfig {
                 "must be > 0 m and >= episode.target_min_distance",
             )?;
         }
+        if let Some(m) = e.guide_lookahead {
+            let max = crate::sim::guide::MAX_GUIDE_LOOKAHEAD_M;
+            ensure(
+                m.is_finite() && m > e.reach_distance && f64::from(m) <= max,
+                "episode.guide_lookahead",
+                m,
+                format!("must be longer than episode.reach_distance and at most {max} m"),
+            )?;
+        }
         ensure(
             (1..=MAX_SAMPLING_ATTEMPTS).contains(&e.max_sampling_attempts),
             "episode.max_sampling_attempts",
