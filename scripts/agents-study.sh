@@ -124,10 +124,14 @@ for part in "${parts[@]}"; do
         # whole task.
         # dqn-guided: trained as that local planner (env.episode.guide_lookahead: its target is
         # the waypoint 1 m along the A* path to each uniform target), its periodic evaluation
-        # guided the same way.
+        # guided the same way; dqn-guided-61 the same with a forward fan of 61 rays 3 degrees
+        # apart (which no cylinder within 2 m slips through), since finding the way is the
+        # planner's job there; dqn-360s is dqn trained twice as long.
         g="$(agents "dqn{env=configs/lidar/B5.toml}" \
             "dqn-local{env=configs/lidar/B5.toml;env.episode.target_min_distance=0.5;env.episode.target_max_distance=1.5;run.target_success=0.0}" \
-            "dqn-guided{env=configs/lidar/B5.toml;env.episode.guide_lookahead=1.0}")" || continue
+            "dqn-guided{env=configs/lidar/B5.toml;env.episode.guide_lookahead=1.0}" \
+            "dqn-guided-61{env=configs/sensors/lidar-180-61.toml;env.episode.guide_lookahead=1.0}" \
+            "dqn-360s{env=configs/lidar/B5.toml;run.max_seconds=360}")" || continue
         sweep generated --seeds "${SEEDS:-3}" --env "$frag" \
             --set run.target_success=0.95 --set run.target_episode_len=0 --set run.max_seconds=180 \
             --grid "$g"

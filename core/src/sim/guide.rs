@@ -65,6 +65,12 @@ impl Guide {
             .iter()
             .chain(&[0.0])
             .filter_map(|m| FreeGrid::of(world, radius + m, GUIDE_RESOLUTION_M))
+            .map(|mut g| {
+                // Many targets are planned on each grid, and a margin with no path is the
+                // common case in a tight world: answer it without a search.
+                g.label_components();
+                g
+            })
             .collect()
     }
 

@@ -24,6 +24,10 @@ pub struct FreeGrid {
     w: usize,
     h: usize,
     free: Vec<bool>,
+    /// Connected-component label per cell (by A*'s own moves), once
+    /// [`FreeGrid::label_components`] ran: a start and goal in different components have no
+    /// path, which is then known without searching the start's whole component.
+    labels: Option<Vec<u32>>,
 }
 
 /// Most cells of a planning grid (16 M: a 200 m square at 5 cm).
@@ -56,7 +60,64 @@ impl FreeGrid {
             w,
             h,
             free,
+            labels: None,
         })
+    }
+
+    /// The free cells reachable from cell `c` by one A* move: a side neighbour, or a diagonal
+    /// one between two free side cells (so that no move cuts a corner).
+    fn moves(&self, c: usize) -> impl Iterator<Item = (usize, bool)> + '_ {
+        let (i, j) = ((c % self.w) as i64, (c / self.w) as i64);
+        [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ]
+        .into_iter()
+        .filter_map(move |(di, dj)| {
+            let (ni, nj) = (i + di, j + dj);
+            if ni < 0 || nj < 0 || ni >= self.w as i64 || nj >= self.h as i64 {
+                return None;
+            }
+            let n = nj as usize * self.w + ni as usize;
+            let diagonal = di != 0 && dj != 0;
+            let ok = self.free[n]
+                && (!diagonal
+                    || (self.free[j as usize * self.w + ni as usize]
+                        && self.free[nj as usize * self.w + i as usize]));
+            ok.then_some((n, diagonal))
+        })
+    }
+
+    /// Labels the grid's connected components, so that [`Self::shortest_path`] answers "no
+    /// path" between two components at once (for a grid planned on many times, such as a
+    /// training guide's).
+    pub fn label_components(&mut self) {
+        let mut labels = vec![u32::MAX; self.free.len()];
+        let mut next = 0u32;
+        let mut stack = Vec::new();
+        for c0 in 0..self.free.len() {
+            if !self.free[c0] || labels[c0] != u32::MAX {
+                continue;
+            }
+            labels[c0] = next;
+            stack.push(c0);
+            while let Some(c) = stack.pop() {
+                for (n, _) in self.moves(c) {
+                    if labels[n] == u32::MAX {
+                        labels[n] = next;
+                        stack.push(n);
+                    }
+                }
+            }
+            next += 1;
+        }
+        self.labels = Some(labels);
     }
 
     /// The cell holding (x, y), if inside the grid.
@@ -107,6 +168,9 @@ impl FreeGrid {
     pub fn shortest_path(&self, start: [f64; 2], goal: [f64; 2]) -> Option<GridPath> {
         let s = self.nearest_free(start[0], start[1], 2)?;
         let g = self.nearest_free(goal[0], goal[1], 2)?;
+        if self.labels.as_ref().is_some_and(|l| l[s] != l[g]) {
+            return None;
+        }
         let (gi, gj) = ((g % self.w) as i64, (g / self.w) as i64);
         let octile = |c: usize| {
             let (di, dj) = (
@@ -127,32 +191,7 @@ impl FreeGrid {
             if f > cost[c] + octile(c) + 1e-12 {
                 continue;
             }
-            let (i, j) = ((c % self.w) as i64, (c / self.w) as i64);
-            for (di, dj) in [
-                (1, 0),
-                (-1, 0),
-                (0, 1),
-                (0, -1),
-                (1, 1),
-                (1, -1),
-                (-1, 1),
-                (-1, -1),
-            ] {
-                let (ni, nj) = (i + di, j + dj);
-                if ni < 0 || nj < 0 || ni >= self.w as i64 || nj >= self.h as i64 {
-                    continue;
-                }
-                let n = nj as usize * self.w + ni as usize;
-                if !self.free[n] {
-                    continue;
-                }
-                let diagonal = di != 0 && dj != 0;
-                if diagonal
-                    && !(self.free[j as usize * self.w + ni as usize]
-                        && self.free[nj as usize * self.w + i as usize])
-                {
-                    continue;
-                }
+            for (n, diagonal) in self.moves(c) {
                 let step = if diagonal {
                     std::f64::consts::SQRT_2 * self.res
                 } else {
@@ -381,5 +420,44 @@ mod tests {
         // Closed off entirely (the gap above is 1 m; a 0.6 m robot radius does not pass).
         let g = FreeGrid::of(&w, 0.6, 0.05).unwrap();
         assert!(g.shortest_path([-2.0, 0.0], [2.0, 0.0]).is_none());
+    }
+
+    /// Labelled components change no answer: the same path, or none, between any two points,
+    /// in a room whose wall splits it for a large robot and not for a small one.
+    #[test]
+    fn labelled_components_give_the_same_paths_and_refusals() {
+        let wall = ObstacleConfig {
+            x: 0.0,
+            y: -0.5,
+            angle_deg: 0.0,
+            shape: crate::sim::ShapeConfig::Rect {
+                half_width: 0.1,
+                half_height: 1.5,
+            },
+        };
+        let w = room(vec![wall]);
+        let mut rng = crate::seed::SplitMix64::new(7);
+        let (mut some, mut none) = (0, 0);
+        for radius in [0.2, 0.6] {
+            let plain = FreeGrid::of(&w, radius, 0.05).unwrap();
+            let mut labelled = plain.clone();
+            labelled.label_components();
+            for _ in 0..40 {
+                let mut p = || [rng.uniform(-2.5, 2.5), rng.uniform(-1.5, 1.5)];
+                let (a, b) = (p(), p());
+                let want = plain.shortest_path(a, b);
+                match &want {
+                    Some(_) => some += 1,
+                    None => none += 1,
+                }
+                assert_eq!(
+                    labelled.shortest_path(a, b),
+                    want,
+                    "{radius}: {a:?} -> {b:?}"
+                );
+            }
+        }
+        // Both answers were exercised.
+        assert!(some > 10 && none > 10, "{some} paths, {none} refusals");
     }
 }

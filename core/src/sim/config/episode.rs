@@ -61,7 +61,9 @@ pub struct EpisodeConfig {
     /// the target, moved on at every step; only the target itself counts as reached. This trains
     /// the local planner of a map-aware stack, the job `launcher eval --guide-lookahead` scores
     /// (see `sim::guide`). Longer than `reach_distance`, at most 10 m. Scenario tasks ignore it:
-    /// their guided agent is `launcher eval --guide-lookahead`'s.
+    /// their guided agent is `launcher eval --guide-lookahead`'s. In the generated cluttered
+    /// worlds a policy trained this way followed the waypoints worse than one trained on
+    /// uniform targets (docs/benchmarks.md, "The hard worlds, fourth pass").
     pub guide_lookahead: Option<f32>,
     /// Rejection-sampling budget per placement, 1..=[`MAX_SAMPLING_ATTEMPTS`] (default 10000).
     pub max_sampling_attempts: u32,
