@@ -457,6 +457,14 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
             navfleet_core::seed::stream::OFFLINE_EVAL,
         )
     });
+    // One rule for the look-ahead, core's (it depends on each task's goal radius), checked for
+    // every task before any runs.
+    if let Some(m) = a.guide_lookahead {
+        for t in &tasks {
+            scenario::check_lookahead(m, t.task.goal_radius)
+                .with_context(|| format!("--guide-lookahead, task {}", t.index))?;
+        }
+    }
     let mut episodes: Vec<Episode> = Vec::new();
     for t in &tasks {
         if let Some(sizes) = misfit(&t.env, &policy) {
@@ -465,11 +473,6 @@ pub fn eval_scenarios(a: &ScenarioArgs) -> Result<(ScenarioReport, Vec<PathBuf>)
                 a.scenarios.display(),
                 t.index
             );
-        }
-        // One rule for the look-ahead, core's (it depends on the task's goal radius).
-        if let Some(m) = a.guide_lookahead {
-            scenario::check_lookahead(m, t.task.goal_radius)
-                .with_context(|| format!("--guide-lookahead, task {}", t.index))?;
         }
         for r in 0..a.repeats {
             let s = navfleet_core::seed::derive_seed(seed, (t.index as u64) << 20 | u64::from(r));

@@ -135,6 +135,17 @@ pub enum OpenError {
         #[source]
         source: ServiceRemoveError,
     },
+    /// The lock that one recoverer of a half-created service holds could not be taken.
+    #[error("taking the recovery lock {} of service {service:?}", path.display())]
+    RecoveryLock {
+        /// Service name.
+        service: &'static str,
+        /// The lock file.
+        path: std::path::PathBuf,
+        /// The failure.
+        #[source]
+        source: std::io::Error,
+    },
     /// The unfinished static config file of a half-created service could not be removed.
     #[error("removing the unfinished static config {} of service {service:?}", path.display())]
     RemoveOrphanFile {
@@ -149,25 +160,34 @@ pub enum OpenError {
 }
 
 impl OpenError {
-    /// Whether iceoryx2 gave up because the service stayed half-created for its whole
-    /// creation timeout.
-    pub fn hangs_in_creation(&self) -> bool {
-        use iceoryx2::service::builder::event::EventOpenError;
+    /// Whether iceoryx2's `open_or_create` gave up because the service stayed half-created
+    /// for its whole creation timeout. Its loop retries every transient state (does not exist,
+    /// hangs in creation, already exists, being created, marked for destruction) until that
+    /// timeout and then reports the oldest error it kept, so any of them means "stuck".
+    pub fn stuck_in_creation(&self) -> bool {
+        use iceoryx2::service::builder::event::{EventCreateError, EventOpenError};
         use iceoryx2::service::builder::publish_subscribe::{
-            PublishSubscribeCreateError, PublishSubscribeOpenError,
+            PublishSubscribeCreateError as PC, PublishSubscribeOpenError as PO,
         };
         match self {
             Self::PublishSubscribe { source, .. } => matches!(
                 source,
                 PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-                    PublishSubscribeOpenError::HangsInCreation
+                    PO::HangsInCreation | PO::DoesNotExist | PO::IsMarkedForDestruction
                 ) | PublishSubscribeOpenOrCreateError::PublishSubscribeCreateError(
-                    PublishSubscribeCreateError::HangsInCreation
+                    PC::HangsInCreation | PC::AlreadyExists | PC::IsBeingCreatedByAnotherInstance
                 )
             ),
             Self::Event { source, .. } => matches!(
                 source,
-                EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation)
+                EventOpenOrCreateError::EventOpenError(
+                    EventOpenError::HangsInCreation
+                        | EventOpenError::DoesNotExist
+                        | EventOpenError::IsMarkedForDestruction
+                ) | EventOpenOrCreateError::EventCreateError(
+                    EventCreateError::AlreadyExists
+                        | EventCreateError::IsBeingCreatedByAnotherInstance
+                )
             ),
             _ => false,
         }

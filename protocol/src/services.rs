@@ -261,17 +261,20 @@ fn open_event<S: Service>(
     })
 }
 
-/// Runs `open` (an `open_or_create`); when the service stays "hanging in creation", recovers it.
+/// Runs `open` (an `open_or_create`); when the service stays stuck in creation, recovers it.
 ///
 /// iceoryx2 creates a service in steps: the static config file (first writable, then made
 /// read-only once written), then the dynamic config that lets others connect. A process killed
 /// between those steps leaves a service nobody can ever open or create again: every opener
-/// waits iceoryx2's creation timeout (1 s) and gets `HangsInCreation`, and so would every
-/// restarted actor of the run. (A test that kills actors tens of milliseconds after their start
-/// hit exactly this.) Such a service has no users: nobody can connect before the dynamic config
-/// exists. So after a second full timeout (a creator that is alive but descheduled has had two
-/// seconds for microseconds of work) the service counts as orphaned, is removed by force, and
-/// `open` runs once more. The recovery is reported on stderr, never silent.
+/// waits iceoryx2's creation timeout (1 s) and fails, and so would every restarted actor of the
+/// run. (A test that kills actors tens of milliseconds after their start hit exactly this.) Such
+/// a service has no users: nobody can connect before the dynamic config exists. So after a
+/// second full timeout (a creator that is alive but descheduled has had two seconds for
+/// microseconds of work; one stopped inside that window for longer would lose its service, a
+/// risk accepted here) the service counts as orphaned. One recoverer per service at a time,
+/// under a file lock: it looks once more (a recoverer before it may have made the service
+/// whole), removes the remains, and `open` runs once more. The recovery is reported on stderr,
+/// never silent.
 fn open_recovering<S: Service, T>(
     node: &Node<S>,
     name: &'static str,
@@ -281,12 +284,19 @@ fn open_recovering<S: Service, T>(
 ) -> Result<T, OpenError> {
     for _ in 0..2 {
         match open() {
-            Err(e) if e.hangs_in_creation() => {}
+            Err(e) if e.stuck_in_creation() => {}
             done => return done,
         }
     }
-    // SAFETY: the service has hung in creation for two creation timeouts, so no process uses
-    // it: nobody can open it before its creator finishes, and that creator is gone (see above).
+    let config_file = static_config_path(node, service, pattern);
+    let _lock = RecoveryLock::take(name, &config_file)?;
+    match open() {
+        Err(e) if e.stuck_in_creation() => {}
+        done => return done,
+    }
+    // SAFETY: the service has been stuck in creation for three creation timeouts, so no
+    // process uses it: nobody can open it before its creator finishes, and that creator is gone
+    // (see above); other recoverers wait for the lock.
     let removed = unsafe { node.force_remove_service(service, pattern) }.map_err(|source| {
         OpenError::RemoveOrphan {
             service: name,
@@ -295,28 +305,84 @@ fn open_recovering<S: Service, T>(
     })?;
     // iceoryx2 takes a static config that was never made read-only for one that does not
     // exist, so it removes the finalized case only; the unfinalized file goes here.
-    let unfinalized = static_config_path(node, service, pattern);
-    let removed_file = match std::fs::remove_file(&unfinalized) {
-        Ok(()) => true,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
-        Err(source) => {
-            return Err(OpenError::RemoveOrphanFile {
-                service: name,
-                path: unfinalized,
-                source,
-            })
-        }
-    };
+    let removed_file = !removed
+        && match std::fs::remove_file(&config_file) {
+            Ok(()) => true,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
+            Err(source) => {
+                return Err(OpenError::RemoveOrphanFile {
+                    service: name,
+                    path: config_file,
+                    source,
+                })
+            }
+        };
     eprintln!(
         "navfleet: warning: service {name:?} was left half-created by a process that died while \
          creating it; {} and created it again",
         match (removed, removed_file) {
             (true, _) => "removed it by force".to_string(),
-            (false, true) => format!("removed its unfinished {}", unfinalized.display()),
+            (false, true) => format!("removed its unfinished {}", config_file.display()),
             (false, false) => "found nothing left to remove".to_string(),
         }
     );
     open()
+}
+
+/// The lock one recoverer of a stuck service holds (`<static config>.recovering` beside the
+/// service's static config, under the run's prefix so that a run's cleanup removes a file a
+/// killed recoverer leaves). The kernel drops the lock when its holder dies; a holder that
+/// keeps it past [`RecoveryLock::WAIT`] is reported as an error, never waited on forever.
+struct RecoveryLock {
+    file: std::fs::File,
+    path: std::path::PathBuf,
+}
+
+impl RecoveryLock {
+    /// How long a recoverer waits for another one: three creation timeouts and a margin.
+    const WAIT: std::time::Duration = std::time::Duration::from_secs(10);
+
+    fn take(service: &'static str, config_file: &std::path::Path) -> Result<Self, OpenError> {
+        let mut name = config_file.as_os_str().to_owned();
+        name.push(".recovering");
+        let path = std::path::PathBuf::from(name);
+        let fail = |source| OpenError::RecoveryLock {
+            service,
+            path: path.clone(),
+            source,
+        };
+        let file = std::fs::File::options()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(fail)?;
+        let deadline = std::time::Instant::now() + Self::WAIT;
+        loop {
+            match file.try_lock() {
+                Ok(()) => return Ok(Self { file, path }),
+                Err(std::fs::TryLockError::WouldBlock) if std::time::Instant::now() < deadline => {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                Err(std::fs::TryLockError::WouldBlock) => {
+                    return Err(fail(std::io::Error::new(
+                        std::io::ErrorKind::TimedOut,
+                        format!("another process held it for {} s", Self::WAIT.as_secs()),
+                    )))
+                }
+                Err(std::fs::TryLockError::Error(e)) => return Err(fail(e)),
+            }
+        }
+    }
+}
+
+impl Drop for RecoveryLock {
+    fn drop(&mut self) {
+        // Removed while still held: a waiter that then locks the unlinked file finds the
+        // service whole when it looks again, so it never removes anything.
+        let _ = std::fs::remove_file(&self.path);
+        let _ = self.file.unlock();
+    }
 }
 
 /// Where iceoryx2 keeps the static config file of `service` for `node`'s run: the root's
@@ -514,19 +580,39 @@ mod tests {
             let left = if unfinalized { 0o600 } else { *mode };
             std::fs::set_permissions(path, std::fs::Permissions::from_mode(left)).unwrap();
 
-            let node = crate::create_node::<crate::Ipc>(&prefix, "next").unwrap();
-            let service = open_run_info(&node, &limits)
-                .unwrap_or_else(|e| panic!("unfinalized {unfinalized}: {e:?}"));
-            let publisher = service.publisher_builder().create().unwrap();
-            let subscriber = service.subscriber_builder().create().unwrap();
-            let info = RunInfo {
-                obs_dim: 11,
-                ..Default::default()
-            };
-            publisher.send_copy(info).unwrap();
-            let got = subscriber.receive().unwrap().expect("the announcement");
-            assert_eq!(got.obs_dim, 11);
-            drop((got, subscriber, publisher, service, node));
+            // Two processes' worth of openers at once: one recovers, the other waits for its
+            // lock and then finds the service whole; both must end up on the same service.
+            let barrier = std::sync::Barrier::new(2);
+            std::thread::scope(|scope| {
+                for who in 0..2u32 {
+                    let (prefix, barrier) = (&prefix, &barrier);
+                    scope.spawn(move || {
+                        let node = crate::create_node::<crate::Ipc>(prefix, "next").unwrap();
+                        let service = open_run_info(&node, &limits)
+                            .unwrap_or_else(|e| panic!("unfinalized {unfinalized}, {who}: {e:?}"));
+                        // The subscriber exists before the publisher sends, then reads.
+                        let subscriber =
+                            (who == 1).then(|| service.subscriber_builder().create().unwrap());
+                        barrier.wait();
+                        if who == 0 {
+                            let publisher = service.publisher_builder().create().unwrap();
+                            let info = RunInfo {
+                                obs_dim: 11,
+                                ..Default::default()
+                            };
+                            publisher.send_copy(info).unwrap();
+                            barrier.wait();
+                            // Held until the other has read (a dropped publisher's samples go).
+                            barrier.wait();
+                        } else {
+                            barrier.wait();
+                            let got = subscriber.unwrap().receive().unwrap().map(|s| s.obs_dim);
+                            barrier.wait();
+                            assert_eq!(got, Some(11), "both openers are on one service");
+                        }
+                    });
+                }
+            });
             assert_eq!(
                 crate::leftover_files(&prefix),
                 Vec::<std::path::PathBuf>::new()

@@ -50,6 +50,7 @@ pub struct EnvStats {
     /// random obstacles or movers left out for lack of space.
     pub sampling_failures: u64,
     /// Targets with `episode.guide_lookahead` that had no planned path (steered at directly).
+    #[serde(default)]
     pub unguided_targets: u64,
 }
 
@@ -327,7 +328,8 @@ impl Env {
         let dmax = self.cfg.episode.target_max_distance.map(f64::from);
         let [x0, y0, x1, y1] = self.world.bounds();
         for _ in 0..attempts {
-            // Each branch yields a candidate already at an allowed distance from the robot.
+            // Each branch yields a candidate at an allowed distance from the robot (up to the
+            // rounding of its coordinates).
             let (x, y) = match dmax {
                 None => {
                     let (x, y) = self.world.sample_in_boundary(&mut self.rng, c);
@@ -892,7 +894,8 @@ impl Env {
         self.lidar.scan(&self.world, &self.pose);
         self.lidar.readings(self.readings_kind, &mut self.readings);
         self.readings_prev.clone_from(&self.readings);
-        self.update_aim();
+        // A teleport leaves the path to the target behind: plan again from the new pose.
+        self.replan();
         self.d_prev = self.aim_distance();
         self.write_obs(true);
     }

@@ -101,10 +101,6 @@ impl Guide {
             .find_map(|g| g.shortest_path(from, target))
             .map(|p| p.points)
             .unwrap_or_default();
-        // The path ends at the grid cell nearest the target; the target itself ends it.
-        if let Some(last) = self.path.last_mut() {
-            *last = target;
-        }
         !self.path.is_empty()
     }
 

@@ -446,9 +446,12 @@ mod tests {
                 let mut p = || [rng.uniform(-2.5, 2.5), rng.uniform(-1.5, 1.5)];
                 let (a, b) = (p(), p());
                 let want = plain.shortest_path(a, b);
+                let placed = w.is_clear(a[0], a[1], radius) && w.is_clear(b[0], b[1], radius);
                 match &want {
                     Some(_) => some += 1,
-                    None => none += 1,
+                    // Refused although both points are free: different components.
+                    None if placed => none += 1,
+                    None => {}
                 }
                 assert_eq!(
                     labelled.shortest_path(a, b),
@@ -458,6 +461,6 @@ mod tests {
             }
         }
         // Both answers were exercised.
-        assert!(some > 10 && none > 10, "{some} paths, {none} refusals");
+        assert!(some > 10 && none > 3, "{some} paths, {none} refusals");
     }
 }

@@ -60,7 +60,9 @@ pub struct EpisodeConfig {
     /// the shortest footprint-feasible path (A* on a 5 cm grid of the world) from the robot to
     /// the target, moved on at every step; only the target itself counts as reached. This trains
     /// the local planner of a map-aware stack, the job `launcher eval --guide-lookahead` scores
-    /// (see `sim::guide`). Longer than `reach_distance`, at most 10 m. Scenario tasks ignore it:
+    /// (see `sim::guide`); the reward's `progress_across_targets` then has no effect (each step's
+    /// progress is measured to the waypoint it was taken towards). Longer than
+    /// `reach_distance`, at most 10 m. Scenario tasks ignore it:
     /// their guided agent is `launcher eval --guide-lookahead`'s. In the generated cluttered
     /// worlds a policy trained this way followed the waypoints worse than one trained on
     /// uniform targets (docs/benchmarks.md, "The hard worlds, fourth pass").
