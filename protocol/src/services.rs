@@ -617,6 +617,8 @@ mod tests {
                 crate::leftover_files(&prefix),
                 Vec::<std::path::PathBuf>::new()
             );
+            // The 16-byte marker iceoryx2 keeps by design goes too.
+            crate::remove_run_files(&prefix);
         }
     }
 }

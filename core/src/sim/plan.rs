@@ -377,6 +377,19 @@ mod tests {
         World::new(&cfg, 0.01, None)
     }
 
+    /// A wall from the room's bottom up to y = 1.0 at x = 0 (0.2 m thick; a 1 m gap above it).
+    fn wall() -> ObstacleConfig {
+        ObstacleConfig {
+            x: 0.0,
+            y: -0.5,
+            angle_deg: 0.0,
+            shape: crate::sim::ShapeConfig::Rect {
+                half_width: 0.1,
+                half_height: 1.5,
+            },
+        }
+    }
+
     #[test]
     fn an_empty_room_gives_the_straight_line_and_a_wall_forces_a_detour() {
         let w = room(Vec::new());
@@ -390,16 +403,7 @@ mod tests {
         assert!((d.narrowest_gap - 2.0).abs() < 0.06, "{d:?}");
         // A wall from the bottom up to y = 1.0 between them: around its top (the gap above it
         // is 1 m, the robot needs 0.4 m).
-        let wall = ObstacleConfig {
-            x: 0.0,
-            y: -0.5,
-            angle_deg: 0.0,
-            shape: crate::sim::ShapeConfig::Rect {
-                half_width: 0.1,
-                half_height: 1.5,
-            },
-        };
-        let w = room(vec![wall]);
+        let w = room(vec![wall()]);
         let g = FreeGrid::of(&w, 0.2, 0.05).unwrap();
         let p = g.shortest_path([-2.0, 0.0], [2.0, 0.0]).unwrap();
         // Exact shortest: tangents from start and goal to the radius-0.2 arcs around the
@@ -426,16 +430,7 @@ mod tests {
     /// in a room whose wall splits it for a large robot and not for a small one.
     #[test]
     fn labelled_components_give_the_same_paths_and_refusals() {
-        let wall = ObstacleConfig {
-            x: 0.0,
-            y: -0.5,
-            angle_deg: 0.0,
-            shape: crate::sim::ShapeConfig::Rect {
-                half_width: 0.1,
-                half_height: 1.5,
-            },
-        };
-        let w = room(vec![wall]);
+        let w = room(vec![wall()]);
         let mut rng = crate::seed::SplitMix64::new(7);
         let (mut some, mut none) = (0, 0);
         for radius in [0.2, 0.6] {

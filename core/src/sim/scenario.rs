@@ -620,6 +620,7 @@ mod tests {
         })
         .unwrap();
         assert_eq!(e.outcome, Outcome::Reached, "{e:?}");
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
