@@ -65,6 +65,7 @@ fn random_weights_give_consistent_counts_and_match_policy_from_flat() {
         "success_rate=",
         "total_score=",
         "collisions=",
+        "mover_collisions=",
         "timeouts=",
         "steps_per_target=",
     ] {

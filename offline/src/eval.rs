@@ -190,11 +190,12 @@ impl EvalFile {
     pub fn summary(&self) -> String {
         let r = &self.report;
         format!(
-            "EVAL world={} success_rate={:.4} total_score={:.2} collisions={} timeouts={} steps_per_target={:.1} reached={} attempts={} completed={}",
+            "EVAL world={} success_rate={:.4} total_score={:.2} collisions={} mover_collisions={} timeouts={} steps_per_target={:.1} reached={} attempts={} completed={}",
             self.world,
             r.success_rate,
             r.total_score,
             r.collisions,
+            r.mover_collisions,
             r.timeouts,
             r.steps_per_target,
             r.targets_reached,

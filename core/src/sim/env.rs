@@ -11,7 +11,7 @@ use super::guide::Guide;
 use super::lidar::Lidar;
 use super::reward::{reward_000_terms, reward_001_terms, RewardInput, RewardTerms};
 use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
-use super::world::{ObstacleView, World};
+use super::world::{Hit, HitFootprint, ObstacleView, World};
 use crate::config::InvalidValue;
 use crate::seed::SplitMix64;
 
@@ -112,6 +112,8 @@ pub struct Env {
     d_prev: f64,
     /// The last step's reward terms.
     last_terms: RewardTerms,
+    /// What the last step's collision hit (none when it did not collide).
+    last_hit: Option<Hit>,
     steps: u32,
     episode_return: f64,
     done: bool,
@@ -166,6 +168,7 @@ impl Env {
             readings_prev: Vec::new(),
             d_prev: 0.0,
             last_terms: RewardTerms::default(),
+            last_hit: None,
             steps: 0,
             episode_return: 0.0,
             done: true,
@@ -240,6 +243,7 @@ impl Env {
         self.cmd = (0.0, 0.0);
         self.episode_return = 0.0;
         self.done = false;
+        self.last_hit = None;
         self.stats.episodes += 1;
         self.lidar.scan(&self.world, &self.pose);
         self.lidar.readings(self.readings_kind, &mut self.readings);
@@ -589,6 +593,7 @@ impl Env {
         // Robot substeps per physics step (validated to divide `n`).
         let per = n / self.cfg.world.movers.physics_steps_per_action;
         let mut collided = false;
+        self.last_hit = None;
         self.cmd = self.command_of(act);
         for k in 0..n {
             self.pose = match &self.cfg.robot.model {
@@ -659,6 +664,20 @@ impl Env {
             };
             if hit {
                 collided = true;
+                let footprint = match self.cfg.robot.footprint {
+                    Footprint::Rect { length, width } => HitFootprint::Rect {
+                        hx: 0.5 * length,
+                        hy: 0.5 * width,
+                    },
+                    Footprint::Disc => HitFootprint::Disc { radius },
+                };
+                self.last_hit = Some(self.world.hit_by(
+                    self.pose.x,
+                    self.pose.y,
+                    self.pose.theta,
+                    footprint,
+                    frac,
+                ));
                 break;
             }
         }
@@ -760,6 +779,7 @@ impl Env {
             truncated = true;
             terminated = false;
             collided = false;
+            self.last_hit = None;
             reached = false;
             reward = 0.0;
             self.last_terms = RewardTerms::default();
@@ -786,6 +806,12 @@ impl Env {
     /// rounding; all zero after a physics NaN, whose reward is 0).
     pub fn last_reward_terms(&self) -> RewardTerms {
         self.last_terms
+    }
+
+    /// What the last step's collision hit: the boundary, a map cell or a fixed obstacle, or a
+    /// mover (with where it was and how fast it closed in); none when the step did not collide.
+    pub fn last_hit(&self) -> Option<Hit> {
+        self.last_hit
     }
 
     /// The current observation: LiDAR part (see `LidarOutput`), goal part (see

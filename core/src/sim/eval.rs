@@ -16,6 +16,7 @@ use super::config::{EnvConfig, OnReach};
 use super::env::{Action, Env, StepInfo};
 use super::error::SimError;
 use super::reward::RewardTerms;
+use super::world::Hit;
 use crate::policy::{Policy, PolicyError};
 
 /// Options of `evaluate`.
@@ -72,6 +73,9 @@ pub struct Attempt {
     pub score: f64,
     /// Outcome.
     pub end: AttemptEnd,
+    /// What the collision hit, for attempts that ended in one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hit: Option<Hit>,
 }
 
 /// Result of `evaluate` (serde-serialisable for plots and run records).
@@ -90,6 +94,10 @@ pub struct EvalReport {
     pub score_terms: RewardTerms,
     /// Collisions.
     pub collisions: u32,
+    /// The collisions with movers (the rest hit something fixed); which movers, from where:
+    /// `attempt_log`'s `hit`.
+    #[serde(default)]
+    pub mover_collisions: u32,
     /// Time-outs.
     pub timeouts: u32,
     /// Physics NaN resets.
@@ -176,6 +184,7 @@ pub fn evaluate_observed(
         total_score: 0.0,
         score_terms: RewardTerms::default(),
         collisions: 0,
+        mover_collisions: 0,
         timeouts: 0,
         nan_resets: 0,
         total_steps: 0,
@@ -199,6 +208,7 @@ pub fn evaluate_observed(
         let first_point = rep.trajectory.len().saturating_sub(1);
         let mut steps = 0u32;
         let mut score = 0.0f64;
+        let mut hit = None;
         let end = loop {
             let action = policy(env.observation());
             let info = env.act(action)?;
@@ -209,6 +219,7 @@ pub fn evaluate_observed(
             let end = if info.nan_reset {
                 Some(AttemptEnd::NanReset)
             } else if info.collided {
+                hit = env.last_hit();
                 Some(AttemptEnd::Collision)
             } else if info.reached {
                 Some(AttemptEnd::Reached)
@@ -237,7 +248,10 @@ pub fn evaluate_observed(
                 rep.targets_reached += 1;
                 reached_steps += steps as u64;
             }
-            AttemptEnd::Collision => rep.collisions += 1,
+            AttemptEnd::Collision => {
+                rep.collisions += 1;
+                rep.mover_collisions += matches!(hit, Some(Hit::Mover { .. })) as u32;
+            }
             AttemptEnd::Timeout => rep.timeouts += 1,
             AttemptEnd::NanReset => rep.nan_resets += 1,
         }
@@ -247,6 +261,7 @@ pub fn evaluate_observed(
             steps,
             score,
             end,
+            hit,
         });
         if end != AttemptEnd::Reached {
             // Restart from the origin with a new target (a reached target was already replaced

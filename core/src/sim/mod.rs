@@ -92,4 +92,4 @@ pub use eval::{
 pub use reward::RewardTerms;
 pub use robot::RobotPose;
 pub use vec_env::VecEnv;
-pub use world::ObstacleView;
+pub use world::{Hit, ObstacleView};

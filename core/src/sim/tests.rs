@@ -5,13 +5,13 @@ use std::path::{Path, PathBuf};
 
 use super::caster::Fan;
 use super::config::*;
-use super::env::Env;
+use super::env::{Action, Env};
 use super::eval::{
     evaluate, evaluate_observed, greedy_episodes, AttemptEnd, EvalEvent, EvalOptions,
 };
 use super::robot::RobotPose;
 use super::vec_env::VecEnv;
-use super::world::{ObstacleView, World};
+use super::world::{Hit, ObstacleView, World};
 use crate::seed::{derive_seed, SplitMix64};
 
 fn configs_dir() -> PathBuf {
@@ -566,6 +566,78 @@ fn scripted_drive_hits_obstacle_at_known_step() {
     env.set_target([-3.0, -3.0]);
     let first = (1..=100).find(|_| env.step(2).expect("step").collided);
     assert_eq!(first, Some(68));
+}
+
+/// The empty room with one path mover going from `from` to `to` at `speed`.
+fn room_with_mover(from: [f32; 2], to: [f32; 2], speed: f32) -> EnvConfig {
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.world.movers.paths = vec![PathMoverConfig {
+        shape: ShapeConfig::Circle { radius: 0.15 },
+        waypoints: vec![from, to],
+        speed,
+        phase: 0.0,
+    }];
+    cfg
+}
+
+/// Drives straight (action 2) until the first collision; returns what it hit.
+fn straight_until_hit(env: &mut Env) -> Hit {
+    env.set_target([-3.0, -3.0]);
+    for _ in 0..400 {
+        let info = env.step(2).expect("step");
+        if info.collided {
+            return env.last_hit().expect("a collision says what it hit");
+        }
+        assert_eq!(env.last_hit(), None, "no collision, nothing hit");
+    }
+    panic!("no collision within 400 steps");
+}
+
+#[test]
+fn a_collision_says_whether_a_mover_hit_the_robot_and_from_where() {
+    // A wall and a fixed obstacle are fixed hits.
+    let mut env = Env::new(&empty_room(7.0, 7.0), 5).expect("env");
+    assert_eq!(straight_until_hit(&mut env), Hit::Fixed);
+    let mut cfg = empty_room(7.0, 7.0);
+    cfg.world.obstacles = vec![ObstacleConfig::circle(2.0, 0.0, 0.15)];
+    let mut env = Env::new(&cfg, 6).expect("env");
+    assert_eq!(straight_until_hit(&mut env), Hit::Fixed);
+    // A mover crossing the robot's track from its left at 1 m/s runs into it ahead-left
+    // (robot at (0.5 t, 0), mover at (1, 2 - t): contact near t = 1.8 s).
+    let mut env = Env::new(&room_with_mover([1.0, 2.0], [1.0, -3.0], 1.0), 7).expect("env");
+    match straight_until_hit(&mut env) {
+        Hit::Mover {
+            bearing_deg,
+            closing_speed,
+        } => {
+            assert!((0.0..90.0).contains(&bearing_deg), "{bearing_deg}");
+            assert!(closing_speed > 0.5, "it closed in: {closing_speed}");
+        }
+        h => panic!("expected a mover, got {h:?}"),
+    }
+    // A slow mover ahead going the same way is run into from behind: dead ahead, and it moves
+    // away from the robot (a negative closing speed).
+    let mut env = Env::new(&room_with_mover([1.0, 0.0], [3.0, 0.0], 0.1), 7).expect("env");
+    match straight_until_hit(&mut env) {
+        Hit::Mover {
+            bearing_deg,
+            closing_speed,
+        } => {
+            assert!(bearing_deg.abs() < 1.0, "{bearing_deg}");
+            assert!((closing_speed + 0.1).abs() < 1e-3, "{closing_speed}");
+        }
+        h => panic!("expected a mover, got {h:?}"),
+    }
+    // The evaluation counts it and logs it with the attempt (one target, one attempt).
+    let cfg = room_with_mover([1.0, 0.0], [3.0, 0.0], 0.1);
+    let opts = EvalOptions {
+        targets: 1,
+        max_attempts: 1,
+        ..EvalOptions::default()
+    };
+    let rep = evaluate(&cfg, &mut |_: &[f32]| Action::Index(2), &opts, 7).expect("eval");
+    assert_eq!((rep.collisions, rep.mover_collisions), (1, 1), "{rep:?}");
+    assert!(matches!(rep.attempt_log[0].hit, Some(Hit::Mover { .. })));
 }
 
 #[test]
@@ -1622,7 +1694,6 @@ fn continuous_commands_drive_the_diff_drive_inside_its_box_and_match_the_grid() 
 /// it drives the env exactly as `step_command` with that command would.
 #[test]
 fn unit_commands_are_the_box_scaled_and_clipped() {
-    use super::Action;
     let mut cfg = empty_room(7.0, 5.0);
     diff_drive(&mut cfg);
     let [v_max, w_max] = cfg.robot.model.command_box().expect("diff drive box");

@@ -109,6 +109,34 @@ struct Mover {
     prev: Vector,
 }
 
+/// What a collision hit (for evaluation reports): something fixed (the boundary, a map cell or
+/// a fixed obstacle), or a mover.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Hit {
+    /// The boundary, a map cell or a fixed obstacle.
+    Fixed,
+    /// A moving obstacle.
+    Mover {
+        /// Direction of the mover's centre from the robot's, relative to the robot's heading,
+        /// degrees in [-180, 180) (0 dead ahead, positive to the left): outside the LiDAR's
+        /// field of view, the robot could not have seen it coming.
+        bearing_deg: f32,
+        /// The mover's velocity component towards the robot, m/s: positive when it closed in
+        /// on the robot, zero or negative when the robot drove into it.
+        closing_speed: f32,
+    },
+}
+
+/// The robot's footprint for [`World::hit_by`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum HitFootprint {
+    /// A disc of this radius, m.
+    Disc { radius: f32 },
+    /// A rectangle of these half extents (along, across the heading), m.
+    Rect { hx: f32, hy: f32 },
+}
+
 /// One world. Created by `Env`; public for benchmarks and tests that need raw queries.
 pub struct World {
     cfg: WorldConfig,
@@ -684,16 +712,69 @@ impl World {
         let Some(frac) = frac else {
             return false;
         };
-        self.movers.iter().any(|m| {
-            let Some(rb) = p.bodies.get(m.body) else {
+        self.mover_overlapping(&robot, &cuboid, frac).is_some()
+    }
+
+    /// The first mover that overlaps `shape` at `robot`, at its pose a fraction `frac` (0..=1]
+    /// through the last physics step (see [`World::robot_collides_moving`]).
+    fn mover_overlapping(&self, robot: &Pose, shape: &dyn Shape, frac: f32) -> Option<&Mover> {
+        self.movers.iter().find(|m| {
+            let Some(rb) = self.phys.bodies.get(m.body) else {
                 return false;
             };
             let now = rb.translation();
             let at = m.prev + (now - m.prev) * frac;
             let mover = Pose::new(at, rb.rotation().angle());
-            rapier2d::parry::query::intersection_test(&robot, &cuboid, &mover, &*m.collider_shape)
+            rapier2d::parry::query::intersection_test(robot, shape, &mover, &*m.collider_shape)
                 .is_ok_and(|hit| hit.intersecting)
         })
+    }
+
+    /// What a robot found colliding at (`x`, `y`, `theta`) hit: a mover when one overlaps it
+    /// (at fraction `frac` of the last physics step; a mover that touches the robot is what
+    /// ended the attempt even when a wall is touched too), else something fixed. Only for
+    /// reports, so it runs once per collision, after the collision test.
+    pub(crate) fn hit_by(
+        &self,
+        x: f64,
+        y: f64,
+        theta: f64,
+        footprint: HitFootprint,
+        frac: Option<f32>,
+    ) -> Hit {
+        let Some(frac) = frac else {
+            return Hit::Fixed;
+        };
+        let robot = pose(x, y, theta);
+        let found = match footprint {
+            HitFootprint::Disc { radius } => {
+                self.mover_overlapping(&robot, &Ball::new(radius), frac)
+            }
+            HitFootprint::Rect { hx, hy } => {
+                self.mover_overlapping(&robot, &Cuboid::new(Vector::new(hx, hy)), frac)
+            }
+        };
+        let Some(m) = found else {
+            return Hit::Fixed;
+        };
+        let Some(rb) = self.phys.bodies.get(m.body) else {
+            return Hit::Fixed;
+        };
+        let now = rb.translation();
+        let at = m.prev + (now - m.prev) * frac;
+        let (dx, dy) = (at.x as f64 - x, at.y as f64 - y);
+        let dist = dx.hypot(dy).max(1e-9);
+        let bearing = (dy.atan2(dx) - theta + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        let v = rb.linvel();
+        // The mover's speed towards the robot: positive when it closes in (it ran into the
+        // robot at least partly), negative or zero when the robot drove into it.
+        let closing = -(v.x as f64 * dx + v.y as f64 * dy) / dist;
+        Hit::Mover {
+            bearing_deg: bearing.to_degrees() as f32,
+            closing_speed: closing as f32,
+        }
     }
 
     /// The robot's collision test: outside the boundary, or overlapping any collider.
@@ -728,16 +809,7 @@ impl World {
         if qp.intersect_shape(robot, &ball).next().is_some() {
             return true;
         }
-        self.movers.iter().any(|m| {
-            let Some(rb) = p.bodies.get(m.body) else {
-                return false;
-            };
-            let now = rb.translation();
-            let at = m.prev + (now - m.prev) * frac;
-            let mover = Pose::new(at, rb.rotation().angle());
-            rapier2d::parry::query::intersection_test(&robot, &ball, &mover, &*m.collider_shape)
-                .is_ok_and(|hit| hit.intersecting)
-        })
+        self.mover_overlapping(&robot, &ball, frac).is_some()
     }
 
     /// Casts one ray per unit direction (`dx[i]`, `dy[i]`) from `origin`, writing distances (m,
