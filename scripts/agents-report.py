@@ -278,7 +278,9 @@ def report(rows):
         w("(`configs/sensors/lidar-180-61.toml`); `dqn-360s` is `dqn` trained for 360 s. The rows \"A* waypoints\" are the")
         w("same checkpoints as the local planner of the baseline's A* path (`launcher eval")
         w("--guide-lookahead`, docs/worlds.md): the target is moved to the waypoint that far along")
-        w("the path before every action; like the baseline, these agents know the map. The goal is")
+        w("the path before every action; like the baseline, these agents know the map. `dqn` is")
+        w("evaluated so at several look-aheads (`GUIDE=\"1.0 1.5 2.0\"`): a look-ahead is to be")
+        w("chosen on the training set's tasks, never on the held-out ones. The goal is")
         w("90% on the held-out set. Denser LiDARs, longer training trips and a narrower obstacle")
         w("term were tried at one seed each and did no better for the mapless agent")
         w("(docs/benchmarks.md, \"The hard worlds, second pass\").")
@@ -307,10 +309,16 @@ def report(rows):
                     spl, bk, bn, bspl = [], 0, 0, []
                     seeds = 0
                     for r in prs:
-                        sc = r["scenarios"].get(which)
-                        a = sc and summary(sc, agent, look)
+                        # `eval-SET` holds the policy, the baseline and the first look-ahead;
+                        # `eval-SET@M` another look-ahead's guided runs (and the same policy
+                        # and baseline again, not counted twice).
+                        keys = [which] if look is None else [
+                            k for k in r["scenarios"] if k.split("@")[0] == which]
+                        a = next((summary(r["scenarios"][k], agent, look) for k in keys
+                                  if summary(r["scenarios"][k], agent, look)), None)
                         if not a:
                             continue
+                        sc = r["scenarios"].get(which) or r["scenarios"][keys[0]]
                         seeds += 1
                         k, n = k + round(a["success"]["rate"] * a["episodes"]), n + a["episodes"]
                         spl.append(a["spl"])

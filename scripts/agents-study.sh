@@ -21,7 +21,8 @@
 #!   generated   40 generated cluttered worlds to train on, 20 held-out ones (another seed) to
 #!               evaluate with `launcher eval --scenarios`, LiDAR B5, DQN on uniform targets, on
 #!               short trips and guided along A* paths, 3 seeds, 180 s; each also evaluated as the
-#!               local planner of the baseline's A* path (waypoints GUIDE m ahead, default 1.0).
+#!               local planner of the baseline's A* path (waypoints GUIDE m ahead, default 1.0; a
+#!               list such as GUIDE="1.0 1.5" evaluates each look-ahead).
 #!
 #! Usage: scripts/agents-study.sh OUT [PART...]
 #!   SEEDS=2 scripts/agents-study.sh /tmp/agents dynamic   # fewer seeds, one part
@@ -116,8 +117,10 @@ for part in "${parts[@]}"; do
         printf '[world]\nset = "%s"\n\n[robot]\nstart = { kind = "uniform", clearance = 0.3 }\n' \
             "$(realpath "$w/train")" >"$frag"
         # The policy is also evaluated as the local planner of the baseline's A* path (agent
-        # policy_guided): its target is the waypoint this far along the path.
-        guide="${GUIDE:-1.0}"
+        # policy_guided): its target is the waypoint this far along the path. GUIDE may list
+        # several look-aheads: the first one's evaluation goes to eval-SET, each other one's to
+        # eval-SET@M (agents-report.py reports one row per look-ahead).
+        read -ra guides <<<"${GUIDE:-1.0}"
         # dqn-local: trained on short trips (targets 0.5 to 1.5 m from the robot), the local
         # planner's job when it follows waypoints about a metre ahead, for the whole 180 s: the
         # criterion is met on short trips within seconds, long before the policy can drive a
@@ -126,8 +129,11 @@ for part in "${parts[@]}"; do
         # the waypoint 1 m along the A* path to each uniform target), its periodic evaluation
         # guided the same way; dqn-guided-61 the same with a forward fan of 61 rays 3 degrees
         # apart (which no cylinder within 2 m slips through), since finding the way is the
-        # planner's job there; dqn-360s is dqn trained twice as long.
+        # planner's job there; dqn-360s is dqn trained twice as long. dqn-col200: a collision
+        # costs 200 (the reach bonus) instead of nothing, since with targets far across a
+        # cluttered world the progress term pays for rushing through gaps.
         g="$(agents "dqn{env=configs/lidar/B5.toml}" \
+            "dqn-col200{env=configs/lidar/B5.toml;env.reward.collision_reward=-200.0}" \
             "dqn-local{env=configs/lidar/B5.toml;env.episode.target_min_distance=0.5;env.episode.target_max_distance=1.5;run.target_success=0.0}" \
             "dqn-guided{env=configs/lidar/B5.toml;env.episode.guide_lookahead=1.0}" \
             "dqn-guided-61{env=configs/sensors/lidar-180-61.toml;env.episode.guide_lookahead=1.0}" \
@@ -137,15 +143,20 @@ for part in "${parts[@]}"; do
             --grid "$g"
         for cell in "$out"/generated/cells/*/; do
             for s in train held; do
-                # Done already, with this look-ahead (an older evaluation, or another GUIDE, is
-                # run again).
-                python3 -c 'import json, sys
+                for i in "${!guides[@]}"; do
+                    g="${guides[$i]}"
+                    dir="$cell/eval-$s"
+                    [[ $i -eq 0 ]] || dir="$cell/eval-$s@$g"
+                    # Done already, with this look-ahead (an older evaluation, or another GUIDE,
+                    # is run again).
+                    python3 -c 'import json, sys
 d = json.load(open(sys.argv[1]))
 sys.exit(0 if d.get("guide_lookahead_m") == float(sys.argv[2]) else 1)' \
-                    "$cell/eval-$s/scenarios-scenarios.json" "$guide" 2>/dev/null && continue
-                "$L" eval --checkpoint "$cell" --scenarios "$w/$s/scenarios.toml" --repeats 3 \
-                    --guide-lookahead "$guide" --out "$cell/eval-$s" >/dev/null ||
-                    echo "agents-study: eval of $cell on $s failed" >&2
+                        "$dir/scenarios-scenarios.json" "$g" 2>/dev/null && continue
+                    "$L" eval --checkpoint "$cell" --scenarios "$w/$s/scenarios.toml" --repeats 3 \
+                        --guide-lookahead "$g" --out "$dir" >/dev/null ||
+                        echo "agents-study: eval of $cell on $s (look-ahead $g) failed" >&2
+                done
             done
         done
         ;;
