@@ -716,17 +716,22 @@ impl World {
     }
 
     /// The first mover that overlaps `shape` at `robot`, at its pose a fraction `frac` (0..=1]
-    /// through the last physics step (see [`World::robot_collides_moving`]).
-    fn mover_overlapping(&self, robot: &Pose, shape: &dyn Shape, frac: f32) -> Option<&Mover> {
-        self.movers.iter().find(|m| {
-            let Some(rb) = self.phys.bodies.get(m.body) else {
-                return false;
-            };
+    /// through the last physics step (see [`World::robot_collides_moving`]): its body and that
+    /// centre.
+    fn mover_overlapping(
+        &self,
+        robot: &Pose,
+        shape: &dyn Shape,
+        frac: f32,
+    ) -> Option<(&RigidBody, Vector)> {
+        self.movers.iter().find_map(|m| {
+            let rb = self.phys.bodies.get(m.body)?;
             let now = rb.translation();
             let at = m.prev + (now - m.prev) * frac;
             let mover = Pose::new(at, rb.rotation().angle());
             rapier2d::parry::query::intersection_test(robot, shape, &mover, &*m.collider_shape)
                 .is_ok_and(|hit| hit.intersecting)
+                .then_some((rb, at))
         })
     }
 
@@ -754,14 +759,9 @@ impl World {
                 self.mover_overlapping(&robot, &Cuboid::new(Vector::new(hx, hy)), frac)
             }
         };
-        let Some(m) = found else {
+        let Some((rb, at)) = found else {
             return Hit::Fixed;
         };
-        let Some(rb) = self.phys.bodies.get(m.body) else {
-            return Hit::Fixed;
-        };
-        let now = rb.translation();
-        let at = m.prev + (now - m.prev) * frac;
         let (dx, dy) = (at.x as f64 - x, at.y as f64 - y);
         let dist = dx.hypot(dy).max(1e-9);
         let bearing = (dy.atan2(dx) - theta + std::f64::consts::PI)
