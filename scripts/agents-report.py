@@ -316,8 +316,8 @@ def report(rows):
                         # and baseline again, not counted twice).
                         keys = [which] if look is None else [
                             k for k in r["scenarios"] if k.split("@")[0] == which]
-                        a = next((summary(r["scenarios"][k], agent, look) for k in keys
-                                  if summary(r["scenarios"][k], agent, look)), None)
+                        a = next(filter(None, (summary(r["scenarios"][k], agent, look)
+                                               for k in keys)), None)
                         if not a:
                             continue
                         sc = r["scenarios"].get(which) or r["scenarios"][keys[0]]

@@ -144,18 +144,18 @@ for part in "${parts[@]}"; do
         for cell in "$out"/generated/cells/*/; do
             for s in train held; do
                 for i in "${!guides[@]}"; do
-                    g="${guides[$i]}"
+                    look="${guides[$i]}"
                     dir="$cell/eval-$s"
-                    [[ $i -eq 0 ]] || dir="$cell/eval-$s@$g"
+                    [[ $i -eq 0 ]] || dir="$cell/eval-$s@$look"
                     # Done already, with this look-ahead (an older evaluation, or another GUIDE,
                     # is run again).
                     python3 -c 'import json, sys
 d = json.load(open(sys.argv[1]))
 sys.exit(0 if d.get("guide_lookahead_m") == float(sys.argv[2]) else 1)' \
-                        "$dir/scenarios-scenarios.json" "$g" 2>/dev/null && continue
+                        "$dir/scenarios-scenarios.json" "$look" 2>/dev/null && continue
                     "$L" eval --checkpoint "$cell" --scenarios "$w/$s/scenarios.toml" --repeats 3 \
-                        --guide-lookahead "$g" --out "$dir" >/dev/null ||
-                        echo "agents-study: eval of $cell on $s (look-ahead $g) failed" >&2
+                        --guide-lookahead "$look" --out "$dir" >/dev/null ||
+                        echo "agents-study: eval of $cell on $s (look-ahead $look) failed" >&2
                 done
             done
         done

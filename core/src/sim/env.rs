@@ -11,7 +11,7 @@ use super::guide::Guide;
 use super::lidar::Lidar;
 use super::reward::{reward_000_terms, reward_001_terms, RewardInput, RewardTerms};
 use super::robot::{holonomic, unicycle, wrap_angle, RobotPose};
-use super::world::{Hit, HitFootprint, ObstacleView, World};
+use super::world::{Hit, ObstacleView, World};
 use crate::config::InvalidValue;
 use crate::seed::SplitMix64;
 
@@ -664,18 +664,12 @@ impl Env {
             };
             if hit {
                 collided = true;
-                let footprint = match self.cfg.robot.footprint {
-                    Footprint::Rect { length, width } => HitFootprint::Rect {
-                        hx: 0.5 * length,
-                        hy: 0.5 * width,
-                    },
-                    Footprint::Disc => HitFootprint::Disc { radius },
-                };
                 self.last_hit = Some(self.world.hit_by(
                     self.pose.x,
                     self.pose.y,
                     self.pose.theta,
-                    footprint,
+                    self.cfg.robot.footprint,
+                    radius,
                     frac,
                 ));
                 break;

@@ -23,7 +23,7 @@ use rapier2d::prelude::*;
 use std::sync::Arc;
 
 use super::caster::{Fan, Scene};
-use super::config::{BoundaryConfig, Caster, ShapeConfig, WorldConfig};
+use super::config::{BoundaryConfig, Caster, Footprint, ShapeConfig, WorldConfig};
 use super::map::OccupancyGrid;
 use crate::seed::SplitMix64;
 
@@ -126,15 +126,6 @@ pub enum Hit {
         /// on the robot, zero or negative when the robot drove into it.
         closing_speed: f32,
     },
-}
-
-/// The robot's footprint for [`World::hit_by`].
-#[derive(Debug, Clone, Copy)]
-pub(crate) enum HitFootprint {
-    /// A disc of this radius, m.
-    Disc { radius: f32 },
-    /// A rectangle of these half extents (along, across the heading), m.
-    Rect { hx: f32, hy: f32 },
 }
 
 /// One world. Created by `Env`; public for benchmarks and tests that need raw queries.
@@ -739,12 +730,14 @@ impl World {
     /// (at fraction `frac` of the last physics step; a mover that touches the robot is what
     /// ended the attempt even when a wall is touched too), else something fixed. Only for
     /// reports, so it runs once per collision, after the collision test.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn hit_by(
         &self,
         x: f64,
         y: f64,
         theta: f64,
-        footprint: HitFootprint,
+        footprint: Footprint,
+        radius: f32,
         frac: Option<f32>,
     ) -> Hit {
         let Some(frac) = frac else {
@@ -752,12 +745,12 @@ impl World {
         };
         let robot = pose(x, y, theta);
         let found = match footprint {
-            HitFootprint::Disc { radius } => {
-                self.mover_overlapping(&robot, &Ball::new(radius), frac)
-            }
-            HitFootprint::Rect { hx, hy } => {
-                self.mover_overlapping(&robot, &Cuboid::new(Vector::new(hx, hy)), frac)
-            }
+            Footprint::Disc => self.mover_overlapping(&robot, &Ball::new(radius), frac),
+            Footprint::Rect { length, width } => self.mover_overlapping(
+                &robot,
+                &Cuboid::new(Vector::new(0.5 * length, 0.5 * width)),
+                frac,
+            ),
         };
         let Some((rb, at)) = found else {
             return Hit::Fixed;
